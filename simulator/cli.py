@@ -1,0 +1,60 @@
+"""The ``python -m simulator`` command line: one table of subcommands, each in its own module.
+
+A subcommand module exposes ``configure(parser)`` (adds its arguments, or its own
+subcommands) and ``run(args) -> int`` (the exit status). The module is imported only when its
+command runs, so ``--help`` stays fast and a missing optional dependency only affects its own
+command. Expected failures (bad input files, bad settings) raise :class:`CommandError`; the
+message is printed without a traceback and the exit status is 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# name -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "version": ("simulator.cli_version", "print the simulator version"),
+}
+
+
+class CommandError(Exception):
+    """An error the user can fix; printed as one clear message, exit status 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m simulator",
+        description="SOE shotcrete simulator: station program, practice, tools.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module_name, help_text) in COMMANDS.items():
+        command = sub.add_parser(name, help=help_text, description=help_text)
+        command.set_defaults(_module=module_name)
+        # configure() is resolved lazily: argparse needs the arguments before parsing, so the
+        # chosen command's module is imported in main() and its parser rebuilt there.
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in COMMANDS:
+        parser.parse_args(argv or ["--help"])
+        return 0
+    name = argv[0]
+    module_name, help_text = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    command_parser = argparse.ArgumentParser(prog=f"python -m simulator {name}", description=help_text)
+    module.configure(command_parser)
+    args = command_parser.parse_args(argv[1:])
+    try:
+        return int(module.run(args) or 0)
+    except CommandError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,1 @@
+"""Tunnel surfaces: the segmented Environment mesh, its builders, regions and file format."""
