@@ -34,6 +34,9 @@ class Metric:
     per_region  : whether it can be computed for a named region (``metric@region``)
     minimum, maximum : the physically possible range (inclusive); None means unbounded
     integer     : True for counts
+    monotone    : True when the value can never decrease during a session (a running total
+                  such as time, volume pumped or a count); the rules use it to know that a
+                  "stay below" requirement, once broken, is broken for good
     """
 
     name: str
@@ -44,6 +47,7 @@ class Metric:
     minimum: float | None = 0.0
     maximum: float | None = None
     integer: bool = False
+    monotone: bool = False
 
     def check_value(self, value: float) -> None:
         """Raise ValueError when ``value`` cannot be taken by this metric (for thresholds)."""
@@ -77,16 +81,24 @@ def _metric(*args, **kwargs) -> Metric:
 
 
 # --- time and material -------------------------------------------------------------------
-TIME_S = _metric("time_s", "s", "Time since the session started.", "none")
-SPRAY_TIME_S = _metric("spray_time_s", "s", "Time with the spray on and concrete leaving the nozzle.", "none")
-SPRAYED_M3 = _metric("sprayed_m3", "m3", "Concrete pumped out of the nozzle.", "none")
+TIME_S = _metric("time_s", "s", "Time since the session started.", "none", monotone=True)
+SPRAY_TIME_S = _metric(
+    "spray_time_s", "s", "Time with the spray on and concrete leaving the nozzle.", "none", monotone=True,
+)
+SPRAYED_M3 = _metric("sprayed_m3", "m3", "Concrete pumped out of the nozzle.", "none", monotone=True)
 ADHERED_M3 = _metric("adhered_m3", "m3", "Concrete that stuck to the surface and stayed there.", "higher", per_region=True)
-REBOUND_M3 = _metric("rebound_m3", "m3", "Concrete that bounced off the surface and fell to the floor.", "lower")
+REBOUND_M3 = _metric(
+    "rebound_m3", "m3", "Concrete that bounced off the surface and fell to the floor.", "lower", monotone=True,
+)
 OVERSPRAY_M3 = _metric(
     "overspray_m3", "m3",
     "Concrete that stuck outside the assessed region or above the target thickness.", "lower",
+    monotone=True,
 )
-FALLOUT_M3 = _metric("fallout_m3", "m3", "Concrete that stuck at first but sagged and fell off (too thick a layer).", "lower")
+FALLOUT_M3 = _metric(
+    "fallout_m3", "m3", "Concrete that stuck at first but sagged and fell off (too thick a layer).", "lower",
+    monotone=True,
+)
 ADHESION_RATIO = _metric(
     "adhesion_ratio", "ratio", "Share of the sprayed concrete that stayed on the surface.", "higher",
     maximum=1.0,
@@ -134,10 +146,18 @@ BOTTOM_UP_SCORE = _metric(
     "time each patch reached target; 1 = strictly bottom-up, -1 = top-down).",
     "higher", minimum=-1.0, maximum=1.0,
 )
-PATH_LENGTH_M = _metric("path_length_m", "m", "Distance the nozzle travelled.", "none")
-COLLISIONS = _metric("collisions", "count", "Times the boom ran into the rock.", "lower", integer=True)
-FALLOUT_EVENTS = _metric("fallout_events", "count", "Times a patch of concrete sagged and fell off.", "lower", integer=True)
-BALLOONS_HIT = _metric("balloons_hit", "count", "Targets popped with the nozzle tip (manoeuvring drills).", "higher", integer=True)
+PATH_LENGTH_M = _metric("path_length_m", "m", "Distance the nozzle travelled.", "none", monotone=True)
+COLLISIONS = _metric(
+    "collisions", "count", "Times the boom ran into the rock.", "lower", integer=True, monotone=True,
+)
+FALLOUT_EVENTS = _metric(
+    "fallout_events", "count", "Times a patch of concrete sagged and fell off.", "lower", integer=True,
+    monotone=True,
+)
+BALLOONS_HIT = _metric(
+    "balloons_hit", "count", "Targets popped with the nozzle tip (manoeuvring drills).", "higher",
+    integer=True, monotone=True,
+)
 
 METRICS: tuple[Metric, ...] = tuple(_REGISTRY.values())
 
