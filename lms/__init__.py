@@ -1,0 +1,1 @@
+"""The SOE learning management system: the Django project and its apps."""

@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Set up and run the whole test suite: once on the embedded defaults (SQLite, in-memory
+# channel layer), and again against PostgreSQL and Redis when they answer on 127.0.0.1.
+# Extra arguments go to pytest. Fails when a test fails or when no test ran.
+source "$(dirname "$0")/setup.sh"
+soe_setup "test"
+soe_apt xvfb Xvfb
+
+echo "== ruff"
+ruff check .
+exec python scripts/run_tests.py "$@"

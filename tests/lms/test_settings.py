@@ -1,0 +1,62 @@
+"""Settings come from the environment and are secure when DEBUG is off."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def settings_in_subprocess(env: dict[str, str], expression: str) -> subprocess.CompletedProcess:
+    clean = {k: v for k, v in os.environ.items() if k not in ("SECRET_KEY", "DEBUG", "DJANGO_SETTINGS_MODULE")}
+    code = (
+        "import os; os.environ['DJANGO_SETTINGS_MODULE'] = 'lms.settings';"
+        "import django; django.setup(); from django.conf import settings;"
+        f"print({expression})"
+    )
+    return subprocess.run(
+        [sys.executable, "-c", code], env={**clean, **env}, cwd=ROOT, capture_output=True, text=True, timeout=60
+    )
+
+
+def test_missing_secret_key_refuses_to_start_with_a_clear_message():
+    result = settings_in_subprocess({"DEBUG": "0"}, "settings.SECRET_KEY")
+    assert result.returncode != 0
+    assert "SECRET_KEY is not set" in result.stderr
+
+
+def test_production_settings_are_secure():
+    result = settings_in_subprocess(
+        {"DEBUG": "0", "SECRET_KEY": "x" * 50, "ALLOWED_HOSTS": "lms.example.com, stations.example.com"},
+        "settings.SESSION_COOKIE_SECURE, settings.CSRF_COOKIE_SECURE, settings.SECURE_HSTS_SECONDS,"
+        " settings.ALLOWED_HOSTS, settings.DEBUG",
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "True True 31536000 ['lms.example.com', 'stations.example.com'] False"
+
+
+def test_debug_flag_must_be_a_boolean_word():
+    result = settings_in_subprocess({"DEBUG": "maybe", "SECRET_KEY": "x" * 50}, "settings.DEBUG")
+    assert result.returncode != 0
+    assert "DEBUG must be" in result.stderr
+
+
+def test_database_and_redis_come_from_the_environment():
+    result = settings_in_subprocess(
+        {
+            "DEBUG": "1",
+            "DATABASE_URL": "postgres://soe:pw@db.internal:5433/soe",
+            "REDIS_URL": "redis://cache.internal:6380/2",
+        },
+        "settings.DATABASES['default']['ENGINE'], settings.DATABASES['default']['HOST'],"
+        " settings.CHANNEL_LAYERS['default']['BACKEND']",
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == [
+        "django.db.backends.postgresql",
+        "db.internal",
+        "channels_redis.core.RedisChannelLayer",
+    ]
