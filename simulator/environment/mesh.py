@@ -1,0 +1,707 @@
+"""The segmented tunnel mesh every other part works on: :class:`Environment`.
+
+An Environment is a :class:`~simulator.environment.surface.Surface` that has been validated,
+repaired where that is safe, and cut into **segments**: the bounding box is divided into a grid
+of boxes and each box that holds geometry becomes a segment. Vertices are reordered so each
+segment owns one contiguous range of them; triangles are sorted so each segment draws one
+contiguous range, and inside a segment they are grouped in Morton order into small
+**clusters** (a shallow, refittable bounding hierarchy the spray's ray caster culls with).
+Per vertex it holds the rest geometry, the Voronoi (mixed) area, the concrete thickness and the
+current, displaced geometry (``rest + thickness * rest_normal``). Segment and cluster bounds and
+``seg_version`` are kept current by whoever moves vertices (the concrete engine updates only
+what it touched; :meth:`Environment.set_thickness` redoes everything). Files are one ``.npz``
+with the arrays and a JSON header that carries the metadata and a sha256 content hash.
+"""
+
+from __future__ import annotations
+
+import copy as _copy
+import hashlib
+import json
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from simulator.environment.surface import Surface
+
+DEFAULT_SEGMENT_SIZE_M = 2.0
+"""Edge of the segment grid boxes, metres (a design choice: a few thousand to ~10,000 vertices
+per segment at 1-3 cm spacing, so a jet touches a handful of segments)."""
+
+CLUSTER_FACES = 32
+"""Triangles per culling cluster inside a segment (measured: 32 gave the fastest cone cast in
+bench/concrete.py among 16, 32, 64 and 128)."""
+
+MAX_REPAIRED_FACE_SHARE = 0.10
+"""A mesh that would lose more than this share of its triangles to repairs is refused."""
+
+FILE_FORMAT = "soe-environment"
+FILE_VERSION = 1
+
+
+class MeshError(ValueError):
+    """A mesh that cannot become an Environment; the message says what is wrong and where."""
+
+
+class SelectorError(ValueError):
+    """A region selector that does not parse or names an unknown region."""
+
+
+# ------------------------------------------------------------------------------------------
+# validation and repair
+
+
+def _plural(count: int, word: str) -> str:
+    if count == 1:
+        return f"{count} {word}"
+    return f"{count} {word[:-1] + 'ices' if word.endswith('vertex') else word + 's'}"
+
+
+def _edge_keys(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Directed edges of ``faces`` as (3m,) int64 keys of the sorted pair, and the direction.
+
+    Returns (key, forward): ``key = lo * n + hi`` and ``forward`` True where the edge runs
+    lo -> hi in the face's winding. Edge ``3 * f + j`` runs from corner j to corner j + 1.
+    """
+    a = faces.astype(np.int64)
+    b = np.roll(a, -1, axis=1)
+    lo = np.minimum(a, b).ravel()
+    hi = np.maximum(a, b).ravel()
+    return lo * n_vertices + hi, (a.ravel() == lo)
+
+
+def _check_shapes(surface: Surface) -> None:
+    v, f = surface.vertices, surface.faces
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise MeshError(f"vertices must have shape (n, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise MeshError(f"faces must have shape (m, 3), got {f.shape}")
+    n = len(v)
+    if n < 3 or len(f) == 0:
+        raise MeshError(f"the mesh is empty ({_plural(n, 'vertex')}, {_plural(len(f), 'triangle')})")
+    for name in ("region_id", "chainage", "girth"):
+        shape = getattr(surface, name).shape
+        if shape != (n,):
+            raise MeshError(f"{name} must have one value per vertex, shape ({n},), got {shape}")
+    names = surface.region_names
+    if not names or any(not isinstance(x, str) or not x for x in names) or len(set(names)) != len(names):
+        raise MeshError(f"region_names must be distinct non-empty strings, got {names!r}")
+    bad_region = (surface.region_id < 0) | (surface.region_id >= len(names))
+    if bad_region.any():
+        raise MeshError(
+            f"{_plural(int(bad_region.sum()), 'vertex')} have a region id outside 0..{len(names) - 1} "
+            f"(first: vertex {int(np.flatnonzero(bad_region)[0])})"
+        )
+    if f.min() < 0 or f.max() >= n:
+        bad = int(np.flatnonzero((f < 0).any(axis=1) | (f >= n).any(axis=1))[0])
+        raise MeshError(
+            f"triangle {bad} refers to vertex {f[bad].tolist()}, but there are only {n} vertices; "
+            "the file is corrupt"
+        )
+
+
+def _fix_winding(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, int]:
+    """Make adjacent triangles agree in winding; each connected part keeps its majority's.
+
+    faces : (m, 3) int32, manifold (every edge in at most two triangles)
+    Returns the faces (flipped where needed) and how many were flipped.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+    m = len(faces)
+    key, forward = _edge_keys(faces, n_vertices)
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    pair = np.flatnonzero(skey[1:] == skey[:-1])
+    fa, fb = order[pair] // 3, order[pair + 1] // 3
+    # adjacent triangles are consistent when they run their shared edge in opposite directions
+    same_direction = forward[order[pair]] == forward[order[pair + 1]]
+    if not same_direction.any():
+        return faces, 0
+    graph = coo_matrix(
+        (np.where(same_direction, 2, 1).astype(np.int8), (fa, fb)), shape=(m, m)
+    ).tocsr()
+    graph = graph + graph.T
+    n_parts, part = connected_components(graph, directed=False)
+    # the flip of a triangle is the parity of disagreeing edges on its BFS-tree path to the root
+    parent = np.arange(m)
+    for root in np.unique(part, return_index=True)[1]:
+        visit, pred = breadth_first_order(graph, root, directed=False, return_predecessors=True)
+        parent[visit[1:]] = pred[visit[1:]]
+    child = np.flatnonzero(parent != np.arange(m))
+    flip = np.zeros(m, dtype=bool)
+    flip[child] = np.asarray(graph[child, parent[child]]).ravel() == 2
+    ancestor = parent.copy()
+    while True:
+        further = ancestor[ancestor]
+        if (further == ancestor).all():
+            break
+        flip = flip ^ flip[ancestor]
+        ancestor = further
+    for p in range(n_parts):
+        members = part == p
+        if flip[members].sum() * 2 > members.sum():
+            flip[members] = ~flip[members]
+    fixed = faces.copy()
+    fixed[flip] = fixed[flip][:, ::-1]
+    return fixed, int(flip.sum())
+
+
+def repair_surface(surface: Surface) -> tuple[Surface, list[str]]:
+    """Validate ``surface`` and repair what can be repaired safely.
+
+    Removed: triangles touching non-finite vertices, degenerate triangles (a repeated corner or
+    zero area), duplicate triangles (same three corners in any order), triangles beyond the
+    first two on a non-manifold edge, and vertices no triangle uses. Flipped: triangles whose
+    winding disagrees with their neighbours'. Refused with :class:`MeshError`: wrong shapes,
+    out-of-range indices or region ids, non-finite chainage or girth, an empty result, or a mesh
+    that would lose more than ``MAX_REPAIRED_FACE_SHARE`` of its triangles.
+
+    Returns the repaired surface and one plain sentence per repair made.
+    """
+    _check_shapes(surface)
+    vertices, faces = surface.vertices, surface.faces
+    n, m0 = len(vertices), len(faces)
+    repairs: list[str] = []
+
+    finite = np.isfinite(vertices).all(axis=1)
+    keep = finite[faces].all(axis=1)
+    if not keep.all():
+        repairs.append(
+            f"removed {_plural(int((~keep).sum()), 'triangle')} touching "
+            f"{_plural(int((~finite).sum()), 'vertex')} with NaN or infinite coordinates"
+        )
+        faces = faces[keep]
+
+    tri = trimesh.Trimesh(np.where(finite[:, None], vertices, 0.0), faces, process=False, validate=False)
+    edge_len = np.linalg.norm(np.diff(vertices[faces][:, [0, 1, 2, 0]], axis=1), axis=2)
+    scale = float(np.median(edge_len)) if len(faces) else 1.0
+    repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+    degenerate = repeated | (tri.area_faces <= 1e-10 * scale * scale)
+    if degenerate.any():
+        repairs.append(
+            f"removed {_plural(int(degenerate.sum()), 'degenerate triangle')} (zero area or a repeated corner)"
+        )
+        faces = faces[~degenerate]
+
+    unique = np.sort(trimesh.grouping.unique_rows(np.sort(faces, axis=1))[0])
+    if len(unique) < len(faces):
+        repairs.append(f"removed {_plural(len(faces) - len(unique), 'duplicate triangle')}")
+        faces = faces[unique]
+
+    key, _ = _edge_keys(faces, n)
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    starts = np.r_[0, np.flatnonzero(skey[1:] != skey[:-1]) + 1]
+    rank = np.arange(len(skey)) - np.repeat(starts, np.diff(np.r_[starts, len(skey)]))
+    extra = np.zeros(len(faces), dtype=bool)
+    extra[order[rank >= 2] // 3] = True
+    if extra.any():
+        n_edges = int(np.unique(skey[rank >= 2]).size)
+        repairs.append(
+            f"removed {_plural(int(extra.sum()), 'triangle')} beyond the first two on "
+            f"{_plural(n_edges, 'non-manifold edge')}"
+        )
+        faces = faces[~extra]
+
+    if len(faces) == 0 or len(faces) < (1.0 - MAX_REPAIRED_FACE_SHARE) * m0:
+        raise MeshError(
+            f"the mesh is too broken to use: repairs would remove {m0 - len(faces)} of {m0} triangles "
+            f"({'; '.join(repairs)})"
+        )
+
+    faces, flipped = _fix_winding(np.ascontiguousarray(faces, dtype=np.int32), n)
+    if flipped:
+        repairs.append(f"flipped {_plural(flipped, 'triangle')} whose winding disagreed with their neighbours")
+
+    used = np.zeros(n, dtype=bool)
+    used[faces.ravel()] = True
+    if not used.all():
+        repairs.append(f"removed {_plural(int((~used).sum()), 'unreferenced vertex')}")
+    remap = np.cumsum(used) - 1
+    faces = remap[faces].astype(np.int32)
+    for name in ("chainage", "girth"):
+        values = getattr(surface, name)[used]
+        if not np.isfinite(values).all():
+            raise MeshError(f"{name} is NaN or infinite at {_plural(int((~np.isfinite(values)).sum()), 'vertex')}")
+    repaired = Surface(
+        vertices[used], faces, surface.region_id[used], surface.region_names,
+        surface.chainage[used], surface.girth[used], dict(surface.meta),
+    )
+    return repaired, repairs
+
+
+# ------------------------------------------------------------------------------------------
+# segments and ordering
+
+
+def _part1by2(x: np.ndarray) -> np.ndarray:
+    """Spread the low 21 bits of each value three apart (for 63-bit Morton codes)."""
+    x = x.astype(np.uint64) & np.uint64(0x1FFFFF)
+    x = (x | (x << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
+    x = (x | (x << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
+    x = (x | (x << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
+    x = (x | (x << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
+    x = (x | (x << np.uint64(2))) & np.uint64(0x1249249249249249)
+    return x
+
+
+def _morton(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """63-bit Morton codes of ``points`` (k, 3) quantised over the box lo..hi."""
+    span = np.maximum(hi - lo, 1e-12)
+    q = np.clip(((points - lo) / span * 2097151.0).astype(np.int64), 0, 2097151)
+    return _part1by2(q[:, 0]) | (_part1by2(q[:, 1]) << np.uint64(1)) | (_part1by2(q[:, 2]) << np.uint64(2))
+
+
+def _segment_and_order(surface: Surface, segment_size: float) -> tuple[Surface, np.ndarray, np.ndarray]:
+    """Cut the surface into segment boxes and reorder it so segments are contiguous.
+
+    Returns the reordered surface, seg_vertex_ptr (k+1,) int64 and seg_face_ptr (k+1,) int64.
+    A triangle is drawn by the segment holding most of its corners (the lowest on a three-way
+    tie). Segments are numbered along the tunnel (y), then across (x), then up (z).
+    """
+    v = surface.vertices
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    cell = np.floor((v - lo) / segment_size).astype(np.int64)
+    dims = cell.max(axis=0) + 1
+    key = (cell[:, 1] * dims[0] + cell[:, 0]) * dims[2] + cell[:, 2]
+    cells, vertex_segment = np.unique(key, return_inverse=True)
+    morton = _morton(v, lo, hi)
+    vorder = np.lexsort((morton, vertex_segment))
+    new_index = np.empty(len(v), dtype=np.int64)
+    new_index[vorder] = np.arange(len(v))
+    faces = new_index[surface.faces].astype(np.int32)
+    vseg = vertex_segment[vorder]
+    s = vseg[faces]
+    face_segment = np.where(
+        (s[:, 0] == s[:, 1]) | (s[:, 0] == s[:, 2]), s[:, 0],
+        np.where(s[:, 1] == s[:, 2], s[:, 1], s.min(axis=1)),
+    )
+    vs = v[vorder]
+    fmorton = _morton(vs[faces].mean(axis=1), lo, hi)
+    forder = np.lexsort((fmorton, face_segment))
+    k = len(cells)
+    seg_vertex_ptr = np.r_[0, np.cumsum(np.bincount(vseg, minlength=k))].astype(np.int64)
+    seg_face_ptr = np.r_[0, np.cumsum(np.bincount(face_segment, minlength=k))].astype(np.int64)
+    ordered = Surface(
+        vs, faces[forder], surface.region_id[vorder], surface.region_names,
+        surface.chainage[vorder], surface.girth[vorder], surface.meta,
+    )
+    return ordered, seg_vertex_ptr, seg_face_ptr
+
+
+# ------------------------------------------------------------------------------------------
+# geometry helpers (whole-mesh, numpy; the concrete engine updates incrementally in numba)
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals.
+
+    vertices : (n, 3) float64, metres;  faces : (m, 3) int32
+    Returns (n, 3) float64 unit vectors (0, 0, 1 where a vertex's triangles cancel out).
+    """
+    p = vertices[faces]
+    cross = _cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    n = len(vertices)
+    flat = faces.ravel()
+    out = np.empty((n, 3))
+    for axis in range(3):
+        out[:, axis] = np.bincount(flat, weights=np.repeat(cross[:, axis], 3), minlength=n)
+    length = np.linalg.norm(out, axis=1)
+    bad = length <= 0.0
+    out[bad] = (0.0, 0.0, 1.0)
+    length[bad] = 1.0
+    return out / length[:, None]
+
+
+def mixed_vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Voronoi (mixed) area of each vertex, after Meyer et al. (2003), m².
+
+    vertices : (n, 3) float64, metres;  faces : (m, 3) int32
+    Returns (n,) float64; the areas add up to the mesh's area. A non-obtuse triangle gives each
+    corner its Voronoi share; an obtuse one gives half to the obtuse corner, a quarter to each
+    of the others.
+    """
+    p = vertices[faces]
+    e0, e1, e2 = p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0]  # opposite each corner
+    area = 0.5 * np.linalg.norm(_cross(e1, e2), axis=1)
+    l0, l1, l2 = (np.einsum("ij,ij->i", e, e) for e in (e0, e1, e2))
+    double = np.maximum(2.0 * area, 1e-300)
+    cot0 = -np.einsum("ij,ij->i", e1, e2) / double
+    cot1 = -np.einsum("ij,ij->i", e2, e0) / double
+    cot2 = -np.einsum("ij,ij->i", e0, e1) / double
+    share = np.stack([(l1 * cot1 + l2 * cot2) / 8.0, (l0 * cot0 + l2 * cot2) / 8.0,
+                      (l0 * cot0 + l1 * cot1) / 8.0], axis=1)
+    obtuse = np.stack([cot0 < 0, cot1 < 0, cot2 < 0], axis=1)
+    any_obtuse = obtuse.any(axis=1)
+    share[any_obtuse] = np.where(obtuse[any_obtuse], 0.5, 0.25) * area[any_obtuse, None]
+    return np.bincount(faces.ravel(), weights=share.ravel(), minlength=len(vertices))
+
+
+def _sorted_unique(values: np.ndarray) -> np.ndarray:
+    """The distinct values, ascending (sort-based; faster than hashing for large int arrays)."""
+    values = np.sort(values)
+    return values[np.r_[True, values[1:] != values[:-1]]] if len(values) else values
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (k, 3) arrays (plain arithmetic; faster than np.cross)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def _csr(rows: np.ndarray, cols: np.ndarray, n_rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR (ptr (n_rows+1,) int64, idx int32) of the pairs, rows ascending, cols in input order."""
+    order = np.argsort(rows, kind="stable")
+    ptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n_rows))].astype(np.int64)
+    return ptr, cols[order].astype(np.int32)
+
+
+def _range_bounds(points: np.ndarray, ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-range min and max of ``points`` (p, 3) over the ranges ptr[i]:ptr[i+1] (empty -> +-inf)."""
+    count = len(ptr) - 1
+    lo = np.full((count, 3), np.inf)
+    hi = np.full((count, 3), -np.inf)
+    full = np.flatnonzero(ptr[1:] > ptr[:-1])
+    if len(full):
+        lo[full] = np.minimum.reduceat(points, ptr[full], axis=0)
+        hi[full] = np.maximum.reduceat(points, ptr[full], axis=0)
+    return lo, hi
+
+
+def _hash_geometry(surface: Surface) -> str:
+    digest = hashlib.sha256()
+    digest.update(f"{FILE_FORMAT}/{FILE_VERSION}".encode())
+    for array in (surface.vertices, surface.faces, surface.region_id, surface.chainage, surface.girth):
+        digest.update(str(array.shape).encode())
+        digest.update(np.ascontiguousarray(array).tobytes())
+    digest.update(json.dumps(list(surface.region_names)).encode())
+    return digest.hexdigest()
+
+
+_CHAINAGE = re.compile(r"^chainage:\s*(-?\d+(?:\.\d*)?)\s*-\s*(-?\d+(?:\.\d*)?)$")
+
+
+# ------------------------------------------------------------------------------------------
+# the Environment
+
+
+class Environment:
+    """A segmented tunnel surface with its concrete layer; see the module docstring.
+
+    Per vertex (n), reordered so each segment's vertices are one contiguous range:
+
+    rest_vertices : (n, 3) float64, m          rest_normals : (n, 3) float64, unit
+    vertex_area   : (n,) float64, m²           thickness    : (n,) float64, m of concrete
+    vertices      : (n, 3) float64, m, current = rest_vertices + thickness * rest_normals
+    normals       : (n, 3) float64, current unit normals
+    region_id     : (n,) int32 into region_names;   chainage, girth : (n,) float64, m
+    vertex_segment: (n,) int32
+
+    Per triangle (m): faces (m, 3) int32, sorted so each segment's drawn triangles are
+    contiguous; face_segment, face_cluster (m,) int32.
+
+    Per segment (k): seg_vertex_ptr, seg_face_ptr (k+1,) int64 ranges; seg_touch_ptr (k+1,)
+    int64 and seg_touch_idx int32: the triangles touching the segment's vertices;
+    seg_cluster_ptr (k+1,) int64; seg_lo, seg_hi (k, 3) float64 current bounds of the segment's
+    vertices and drawn triangles; seg_version (k,) int64, bumped whenever a segment's vertex
+    positions or normals change; seg_lod_faces: list of (faces, ptr) coarser levels (faces
+    index the same vertex array, ptr (k+1,) per segment).
+
+    Per cluster (c): cluster_face_ptr (c+1,) int64; cluster_lo, cluster_hi (c, 3) float64.
+
+    Adjacency: vf_ptr (n+1,) int64, vf_idx (3m,) int32 (triangles of each vertex);
+    vv_ptr (n+1,) int64, vv_idx int32 (neighbouring vertices).
+    """
+
+    def __init__(
+        self,
+        surface: Surface,
+        seg_vertex_ptr: np.ndarray,
+        seg_face_ptr: np.ndarray,
+        segment_size: float,
+        thickness: np.ndarray | None = None,
+    ) -> None:
+        """Build the derived structures of an already repaired and ordered surface.
+
+        Use :meth:`from_surface` or :meth:`load`; this constructor trusts its input.
+        """
+        self.segment_size = float(segment_size)
+        self.region_names: tuple[str, ...] = tuple(surface.region_names)
+        self.meta: dict[str, Any] = dict(surface.meta)
+        self.rest_vertices = surface.vertices
+        self.faces = surface.faces
+        self.region_id = surface.region_id
+        self.chainage = surface.chainage
+        self.girth = surface.girth
+        self.seg_vertex_ptr = np.ascontiguousarray(seg_vertex_ptr, dtype=np.int64)
+        self.seg_face_ptr = np.ascontiguousarray(seg_face_ptr, dtype=np.int64)
+        self.content_hash = _hash_geometry(surface)
+        n, m, k = self.n_vertices, self.n_faces, self.n_segments
+
+        self.vertex_segment = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.seg_vertex_ptr))
+        self.face_segment = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.seg_face_ptr))
+        self.rest_normals = vertex_normals(self.rest_vertices, self.faces)
+        self.vertex_area = mixed_vertex_areas(self.rest_vertices, self.faces)
+
+        corner_face = np.repeat(np.arange(m, dtype=np.int32), 3)
+        self.vf_ptr, self.vf_idx = _csr(self.faces.ravel(), corner_face, n)
+        a = self.faces.astype(np.int64)
+        b = np.roll(a, -1, axis=1)
+        pairs = _sorted_unique(np.concatenate([(a * n + b).ravel(), (b * n + a).ravel()]))
+        self.vv_ptr, self.vv_idx = _csr(pairs // n, pairs % n, n)
+        edges = pairs[pairs // n < pairs % n]
+        lengths = np.linalg.norm(self.rest_vertices[edges // n] - self.rest_vertices[edges % n], axis=1)
+        self.edge_length = {
+            "min": float(lengths.min()), "median": float(np.median(lengths)),
+            "mean": float(lengths.mean()), "max": float(lengths.max()),
+        }
+
+        touch = _sorted_unique((self.vertex_segment[self.faces].astype(np.int64) * m + corner_face.reshape(m, 3)).ravel())
+        self.seg_touch_ptr, self.seg_touch_idx = _csr(touch // m, touch % m, k)
+
+        sizes = np.diff(self.seg_face_ptr)
+        per_seg = -(-sizes // CLUSTER_FACES)
+        self.seg_cluster_ptr = np.r_[0, np.cumsum(per_seg)].astype(np.int64)
+        starts = [np.arange(self.seg_face_ptr[s], self.seg_face_ptr[s + 1], CLUSTER_FACES) for s in range(k)]
+        self.cluster_face_ptr = np.r_[np.concatenate(starts) if starts else np.zeros(0), m].astype(np.int64)
+        self.face_cluster = np.repeat(
+            np.arange(len(self.cluster_face_ptr) - 1, dtype=np.int32), np.diff(self.cluster_face_ptr)
+        )
+        self.seg_lod_faces: list[tuple[np.ndarray, np.ndarray]] = []
+
+        for name in ("rest_vertices", "faces", "region_id", "chainage", "girth", "seg_vertex_ptr",
+                     "seg_face_ptr", "vertex_segment", "face_segment", "rest_normals", "vertex_area",
+                     "vf_ptr", "vf_idx", "vv_ptr", "vv_idx", "seg_touch_ptr", "seg_touch_idx",
+                     "seg_cluster_ptr", "cluster_face_ptr", "face_cluster"):
+            getattr(self, name).flags.writeable = False
+
+        self.seg_version = np.zeros(k, dtype=np.int64)
+        self.thickness = np.zeros(n)
+        self.set_thickness(np.zeros(n) if thickness is None else thickness)
+
+    # --- construction ---------------------------------------------------------------------
+
+    @classmethod
+    def from_surface(cls, surface: Surface, segment_size: float = DEFAULT_SEGMENT_SIZE_M) -> Environment:
+        """Validate, repair, segment and reorder ``surface``.
+
+        segment_size : edge of the segment grid boxes, metres
+        Raises MeshError for a mesh that cannot be used; what was repaired is listed in
+        ``meta["repairs"]`` (an empty list when nothing was needed).
+        """
+        if not (isinstance(segment_size, (int, float)) and math.isfinite(segment_size) and segment_size > 0):
+            raise MeshError(f"segment_size must be a positive number of metres, got {segment_size!r}")
+        repaired, repairs = repair_surface(surface)
+        ordered, seg_vertex_ptr, seg_face_ptr = _segment_and_order(repaired, float(segment_size))
+        ordered.meta = {**ordered.meta, "repairs": repairs}
+        return cls(ordered, seg_vertex_ptr, seg_face_ptr, segment_size)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the environment (geometry, regions, segments, current thickness) to ``path``.
+
+        One ``.npz`` (the suffix is added when missing) holding the arrays and a JSON header
+        with the metadata and the content hash. Returns the path written.
+        """
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
+        header = {
+            "format": FILE_FORMAT, "version": FILE_VERSION, "content_hash": self.content_hash,
+            "region_names": list(self.region_names), "segment_size": self.segment_size, "meta": self.meta,
+        }
+        with open(path, "wb") as handle:
+            np.savez_compressed(
+                handle,
+                header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
+                rest_vertices=self.rest_vertices, faces=self.faces, region_id=self.region_id,
+                chainage=self.chainage, girth=self.girth, seg_vertex_ptr=self.seg_vertex_ptr,
+                seg_face_ptr=self.seg_face_ptr, thickness=self.thickness,
+            )
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Environment:
+        """Read an environment written by :meth:`save`; MeshError if it is not one or is corrupt."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {key: data[key] for key in data.files}
+        except (OSError, ValueError, EOFError) as error:
+            raise MeshError(f"{path}: not a readable environment file ({error})") from None
+        needed = ("header", "rest_vertices", "faces", "region_id", "chainage", "girth",
+                  "seg_vertex_ptr", "seg_face_ptr", "thickness")
+        missing = [key for key in needed if key not in arrays]
+        if missing:
+            raise MeshError(f"{path}: not an environment file (missing {', '.join(missing)})")
+        try:
+            header = json.loads(arrays["header"].tobytes().decode())
+            if header.get("format") != FILE_FORMAT or header.get("version") != FILE_VERSION:
+                raise MeshError(
+                    f"{path}: unsupported file format {header.get('format')!r} version {header.get('version')!r}"
+                )
+            surface = Surface(
+                arrays["rest_vertices"], arrays["faces"], arrays["region_id"], header["region_names"],
+                arrays["chainage"], arrays["girth"], header["meta"],
+            )
+            segment_size = float(header["segment_size"])
+        except (KeyError, TypeError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise MeshError(f"{path}: damaged header ({error})") from None
+        _check_shapes(surface)
+        if not np.isfinite(surface.vertices).all():
+            raise MeshError(f"{path}: vertices contain NaN or infinite values")
+        actual = _hash_geometry(surface)
+        if actual != header.get("content_hash"):
+            raise MeshError(
+                f"{path}: content hash mismatch (header says {header.get('content_hash')}, the geometry "
+                f"hashes to {actual}); the file is corrupt or was edited"
+            )
+        n, m = len(surface.vertices), len(surface.faces)
+        vptr, fptr, thickness = arrays["seg_vertex_ptr"], arrays["seg_face_ptr"], arrays["thickness"]
+        for name, ptr, total in (("seg_vertex_ptr", vptr, n), ("seg_face_ptr", fptr, m)):
+            if ptr.ndim != 1 or len(ptr) < 2 or ptr[0] != 0 or ptr[-1] != total or (np.diff(ptr) < 0).any():
+                raise MeshError(f"{path}: {name} does not describe contiguous segments")
+        if len(vptr) != len(fptr):
+            raise MeshError(f"{path}: seg_vertex_ptr and seg_face_ptr disagree on the segment count")
+        if thickness.shape != (n,) or not np.isfinite(thickness).all():
+            raise MeshError(f"{path}: thickness must be {n} finite values")
+        return cls(surface, vptr, fptr, segment_size, thickness=thickness)
+
+    def copy(self) -> Environment:
+        """An Environment sharing this one's (read-only) geometry with its own concrete state."""
+        other = _copy.copy(self)
+        other.meta = _copy.deepcopy(self.meta)
+        for name in ("thickness", "vertices", "normals", "seg_lo", "seg_hi", "cluster_lo",
+                     "cluster_hi", "seg_version"):
+            setattr(other, name, getattr(self, name).copy())
+        return other
+
+    # --- concrete state -------------------------------------------------------------------
+
+    def set_thickness(self, thickness: np.ndarray | float) -> None:
+        """Set the concrete thickness everywhere and bring positions, normals and bounds up to date.
+
+        thickness : (n,) float64 or a scalar, metres, >= 0
+        Every segment's version is bumped. (The concrete engine updates incrementally instead.)
+        """
+        values = np.broadcast_to(np.asarray(thickness, dtype=np.float64), (self.n_vertices,))
+        if not np.isfinite(values).all() or (values < 0).any():
+            raise ValueError("thickness must be finite and not negative")
+        self.thickness = np.array(values, dtype=np.float64)
+        self.vertices = self.rest_vertices + self.thickness[:, None] * self.rest_normals
+        if self.thickness.any():
+            self.normals = vertex_normals(self.vertices, self.faces)
+        else:
+            self.normals = self.rest_normals.copy()
+        self.refresh_bounds()
+        self.seg_version += 1
+
+    def reset_concrete(self) -> None:
+        """Remove all concrete: thickness zero, geometry back at rest."""
+        self.set_thickness(0.0)
+
+    def refresh_bounds(self) -> None:
+        """Recompute every cluster's and segment's bounds from the current vertices."""
+        corners = self.vertices[self.faces]
+        face_lo, face_hi = corners.min(axis=1), corners.max(axis=1)
+        self.cluster_lo = np.minimum.reduceat(face_lo, self.cluster_face_ptr[:-1], axis=0)
+        self.cluster_hi = np.maximum.reduceat(face_hi, self.cluster_face_ptr[:-1], axis=0)
+        vlo, vhi = _range_bounds(self.vertices, self.seg_vertex_ptr)
+        flo, fhi = _range_bounds(face_lo, self.seg_face_ptr)
+        self.seg_lo = np.minimum(vlo, flo)
+        self.seg_hi = np.maximum(vhi, fhi)
+
+    # --- queries --------------------------------------------------------------------------
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.rest_vertices)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.faces)
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.seg_vertex_ptr) - 1
+
+    @property
+    def n_clusters(self) -> int:
+        return len(self.cluster_face_ptr) - 1
+
+    @property
+    def spacing(self) -> float:
+        """Mean edge length of the rest mesh, metres."""
+        return self.edge_length["mean"]
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo (3,), hi (3,)) of the current vertices, metres."""
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
+
+    @property
+    def total_area(self) -> float:
+        """Area of the rest surface, m²."""
+        return float(self.vertex_area.sum())
+
+    @property
+    def repairs(self) -> list[str]:
+        """What :meth:`from_surface` repaired, one sentence each (empty when nothing)."""
+        return list(self.meta.get("repairs", []))
+
+    def concrete_volume(self, mask: np.ndarray | None = None) -> float:
+        """Concrete on the surface (thickness times Voronoi area), m³, optionally over ``mask``."""
+        volume = self.thickness * self.vertex_area
+        return float(volume.sum() if mask is None else volume[mask].sum())
+
+    def region_mask(self, selector: str | None) -> np.ndarray:
+        """Vertices selected by ``selector``, (n,) bool.
+
+        Grammar: terms joined by ``+`` (union), each term factors joined by ``&`` (intersection);
+        a factor is a region name, ``all``, or ``chainage:A-B`` (metres, inclusive).
+        Examples: ``"left_wall"``, ``"left_wall+crown"``, ``"left_wall&chainage:2-6"``;
+        None or ``""`` selects everything. Raises SelectorError naming the known regions.
+        """
+        if selector is None or not selector.strip():
+            return np.ones(self.n_vertices, dtype=bool)
+        result = np.zeros(self.n_vertices, dtype=bool)
+        for term in selector.split("+"):
+            part = np.ones(self.n_vertices, dtype=bool)
+            for factor in term.split("&"):
+                part &= self._factor_mask(factor.strip(), selector)
+            result |= part
+        return result
+
+    def _factor_mask(self, factor: str, selector: str) -> np.ndarray:
+        if factor == "all":
+            return np.ones(self.n_vertices, dtype=bool)
+        if factor in self.region_names:
+            return self.region_id == self.region_names.index(factor)
+        match = _CHAINAGE.match(factor)
+        if match:
+            a, b = float(match.group(1)), float(match.group(2))
+            if a > b:
+                raise SelectorError(f"bad region selector {selector!r}: chainage range {a:g}-{b:g} is reversed")
+            return (self.chainage >= a) & (self.chainage <= b)
+        raise SelectorError(
+            f"bad region selector {selector!r}: {factor!r} is not a region "
+            f"(known: {', '.join(self.region_names)}, all, chainage:A-B)"
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """Sizes, spacing and bounds as a JSON-friendly dict (for CLI output and logs)."""
+        lo, hi = self.bounds
+        return {
+            "vertices": self.n_vertices, "faces": self.n_faces, "segments": self.n_segments,
+            "clusters": self.n_clusters, "area_m2": self.total_area, "edge_length_m": self.edge_length,
+            "bounds_m": [lo.tolist(), hi.tolist()], "regions": list(self.region_names),
+            "content_hash": self.content_hash, "repairs": self.repairs,
+        }
