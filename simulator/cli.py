@@ -17,6 +17,7 @@ from collections.abc import Sequence
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "version": ("simulator.cli_version", "print the simulator version"),
+    "controls": ("simulator.controls.command", "serial remote tools: learn a mapping, monitor live values"),
 }
 
 

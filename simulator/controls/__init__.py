@@ -1,0 +1,1 @@
+"""Control devices: the control state, mappings, the serial remote, gamepad, keyboard, autopilot."""

@@ -1,0 +1,61 @@
+"""ControlState: names, clamping, immutability, and the log record round trip."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from simulator.controls.state import AXES, BUTTONS, RECORD_SIZE, ControlState
+
+
+def test_named_axes_and_buttons_are_read_back_clamped():
+    state = ControlState({"boom_lift": 0.5, "drive": -3.0}, {"spray", "lights"})
+    assert state.axis("boom_lift") == pytest.approx(0.5, abs=1e-4)
+    assert state.axis("drive") == -1.0
+    assert state.axis("steer") == 0.0
+    assert state.button("spray") and state.button("lights") and not state.button("end")
+    assert state.buttons == {"spray", "lights"}
+
+
+def test_unknown_names_are_refused_with_the_valid_ones():
+    with pytest.raises(ValueError, match="boom_lift"):
+        ControlState({"boom_lfit": 1.0})
+    with pytest.raises(ValueError, match="spray"):
+        ControlState(buttons={"spary"})
+    with pytest.raises(ValueError):
+        ControlState().axis("nope")
+
+
+def test_state_is_immutable_and_replace_returns_a_new_one():
+    state = ControlState({"boom_lift": 1.0}, {"spray"})
+    with pytest.raises(AttributeError):
+        state.spray = False
+    changed = state.replace(axes={"boom_lift": 0.0}, buttons={"spray": False, "end": True})
+    assert state.axis("boom_lift") == 1.0 and state.button("spray")
+    assert changed.axis("boom_lift") == 0.0 and changed.buttons == {"end"}
+
+
+def test_lost_state_has_spray_off_and_everything_centred():
+    state = ControlState({"boom_lift": 1.0}, {"spray"}, device_lost=True)
+    assert state == ControlState.lost()
+    assert state.device_lost and not state.button("spray") and state.axis("boom_lift") == 0.0
+
+
+@given(axes=st.dictionaries(st.sampled_from(AXES), st.floats(allow_nan=True, allow_infinity=True)),
+       buttons=st.sets(st.sampled_from(BUTTONS)), lost=st.booleans())
+def test_log_record_round_trip_is_exact(axes, buttons, lost):
+    state = ControlState(axes, buttons, device_lost=lost)
+    record = state.encode()
+    assert len(record) == RECORD_SIZE
+    again = ControlState.decode(record)
+    assert again == state and hash(again) == hash(state)
+    assert again.axes == state.axes  # the live value is already the logged one
+
+
+def test_record_is_compact_and_bad_records_are_refused():
+    assert RECORD_SIZE <= 2 * len(AXES) + 3
+    with pytest.raises(ValueError, match="bytes"):
+        ControlState.decode(b"\x00" * (RECORD_SIZE - 1))
+    with pytest.raises(ValueError, match="corrupt"):
+        ControlState.decode(b"\x00" * (RECORD_SIZE - 1) + b"\x80")
