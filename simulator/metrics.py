@@ -93,7 +93,6 @@ REBOUND_M3 = _metric(
 OVERSPRAY_M3 = _metric(
     "overspray_m3", "m3",
     "Concrete that stuck outside the assessed region or above the target thickness.", "lower",
-    monotone=True,
 )
 FALLOUT_M3 = _metric(
     "fallout_m3", "m3", "Concrete that stuck at first but sagged and fell off (too thick a layer).", "lower",

@@ -274,3 +274,45 @@ def replay_log(path: str | Path, *, environment: Any = None, progress: Any = Non
     if reader.stopped is not None and not session.ended:
         session.stop(reader.stopped)
     return session, reader
+
+
+# Verification: how close a replay must come to the statistics a station reported. The session
+# is deterministic, so a replay on the same build is bit-identical; the tolerance absorbs only
+# last-digit differences of float sums across machines. Counts must match exactly.
+VERIFY_RTOL = 1e-9
+VERIFY_ATOL = 1e-9
+
+
+def verify_stats(
+    expected: Mapping[str, float],
+    replayed: Mapping[str, float],
+    *,
+    rtol: float = VERIFY_RTOL,
+    atol: float = VERIFY_ATOL,
+) -> list[str]:
+    """Every metric of ``expected`` that ``replayed`` does not reproduce, one sentence each.
+
+    A value matches when ``|replayed - expected| <= atol + rtol * |expected|`` (counts: exactly).
+    Keys are statistics keys (``coverage_ratio@crown``); an unknown or missing key differs.
+    """
+    from simulator import metrics
+
+    differences = []
+    for key, want in expected.items():
+        try:
+            metric, _ = metrics.split_qualified(key)
+        except KeyError:
+            differences.append(f"{key}: not a metric")
+            continue
+        if key not in replayed:
+            differences.append(f"{key}: the replay does not compute it")
+            continue
+        got = replayed[key]
+        if not isinstance(want, (int, float)) or isinstance(want, bool):
+            differences.append(f"{key}: reported value {want!r} is not a number")
+            continue
+        close = got == want if metric.integer else abs(got - want) <= atol + rtol * abs(want)
+        if not close:
+            differences.append(f"{key}: reported {want!r}, replay gives {got!r} "
+                               f"(difference {got - want:.3g} {metric.unit})")
+    return differences
