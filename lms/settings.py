@@ -78,6 +78,8 @@ INSTALLED_APPS = [
     "django.contrib.staticfiles",
     "channels",
     "lms.accounts",
+    "lms.stations",
+    "lms.courses",
     "assignments",
 ]
 

@@ -1,0 +1,271 @@
+"""Assignments (a scenario plus its rules), their frozen versions, attempts, results and overrides.
+
+An :class:`Assignment` holds the scenario fields of :mod:`simulator.scenario` as columns and
+its requirements and ending conditions as rows, so instructors edit them in the admin. Each
+time it is published or launched, its scenario document is frozen into an
+:class:`AssignmentVersion` (one per distinct document); an :class:`Attempt` points at the
+version it ran, so later edits never change how an old attempt reads or grades. A
+:class:`Result` holds the final statistics and the grade; a :class:`GradeOverride` row records
+every change an instructor makes to a grade — who, when, why, and what it was before — and is
+never edited or deleted.
+"""
+
+from __future__ import annotations
+
+from django.conf import settings
+from django.core.exceptions import ValidationError
+from django.db import models
+from django.db.models import F, Q
+
+from assignments import rules
+from assignments.wording import metric_choices
+from simulator import scenario as scenario_schema
+
+OPERATOR_CHOICES = [(op, op) for op in rules.OPS]
+
+
+class Mix(models.TextChoices):
+    WET = "wet", "Wet mix"
+    DRY = "dry", "Dry mix"
+
+
+class Assignment(models.Model):
+    """One exercise: where and with what the student sprays, and how it is graded.
+
+    organisation : the organisation that owns it; blank is the shared catalogue (the built-in
+                   course), which only superusers edit
+    goal         : what the student is asked to do, in plain words
+    the scenario fields, in the units of :mod:`simulator.scenario`
+    """
+
+    title = models.CharField(max_length=200)
+    organisation = models.ForeignKey("accounts.Organisation", on_delete=models.PROTECT, null=True,
+                                     blank=True, related_name="assignments",
+                                     help_text="Blank: the shared catalogue, for every organisation.")
+    goal = models.TextField(help_text="What the student is asked to do, in plain words.")
+    environment = models.CharField(max_length=64, default="drift",
+                                   help_text="A built-in environment name or an environment's content hash.")
+    robot = models.CharField(max_length=40, default="potenza")
+    mix = models.CharField(max_length=3, choices=Mix.choices, default=Mix.WET)
+    pump_m3h = models.FloatField("pump output (m³/h)", null=True, blank=True,
+                                 help_text="Blank: the robot's default.")
+    accelerator_pct = models.FloatField("accelerator dosage (% of cement)", null=True, blank=True)
+    air_pressure_bar = models.FloatField("nozzle air pressure (bar)", null=True, blank=True)
+    target_thickness_mm = models.FloatField("target thickness (mm)", default=50.0)
+    assessed_region = models.CharField(
+        max_length=200, blank=True,
+        help_text="Region selector, e.g. left_wall, left_wall+crown, left_wall&chainage:2-6. Blank: everything.")
+    time_limit_s = models.FloatField("time limit (s)", null=True, blank=True)
+    step_hz = models.PositiveSmallIntegerField("simulation rate (steps/s)", default=60)
+    targets = models.JSONField(default=list, blank=True,
+                               help_text='Balloons to pop: [{"position": [x, y, z]}, ...] in metres.')
+    good_distance_min_m = models.FloatField("good distance from (m)", default=scenario_schema.GOOD_DISTANCE_MIN_M)
+    good_distance_max_m = models.FloatField("good distance to (m)", default=scenario_schema.GOOD_DISTANCE_MAX_M)
+    good_angle_max_deg = models.FloatField("good angle up to (° off perpendicular)",
+                                           default=scenario_schema.GOOD_ANGLE_MAX_DEG)
+    published = models.BooleanField(default=False)
+    builtin_key = models.CharField(max_length=80, unique=True, null=True, blank=True, editable=False)
+    created_by = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.SET_NULL, null=True,
+                                   blank=True, editable=False, related_name="+")
+    created_at = models.DateTimeField(auto_now_add=True)
+    updated_at = models.DateTimeField(auto_now=True)
+
+    class Meta:
+        ordering = ["title", "pk"]
+        constraints = [
+            models.CheckConstraint(condition=Q(mix__in=Mix.values), name="assignment_mix_known"),
+            models.CheckConstraint(condition=Q(target_thickness_mm__gt=0), name="assignment_target_positive"),
+            models.CheckConstraint(condition=Q(pump_m3h__isnull=True) | Q(pump_m3h__gt=0),
+                                   name="assignment_pump_positive"),
+            models.CheckConstraint(condition=Q(accelerator_pct__isnull=True) | Q(accelerator_pct__gte=0),
+                                   name="assignment_accelerator_not_negative"),
+            models.CheckConstraint(condition=Q(air_pressure_bar__isnull=True) | Q(air_pressure_bar__gt=0),
+                                   name="assignment_air_positive"),
+            models.CheckConstraint(condition=Q(time_limit_s__isnull=True) | Q(time_limit_s__gt=0),
+                                   name="assignment_time_limit_positive"),
+            models.CheckConstraint(condition=Q(step_hz__gte=10) & Q(step_hz__lte=1000),
+                                   name="assignment_step_rate_range"),
+            models.CheckConstraint(condition=Q(good_distance_min_m__gte=0)
+                                   & Q(good_distance_max_m__gt=F("good_distance_min_m")),
+                                   name="assignment_good_distance_band"),
+            models.CheckConstraint(condition=Q(good_angle_max_deg__gt=0) & Q(good_angle_max_deg__lte=90),
+                                   name="assignment_good_angle_range"),
+        ]
+
+    def __str__(self) -> str:
+        return self.title
+
+
+class RuleRow(models.Model):
+    """What a requirement and an ending condition share: ``metric op value`` over a region."""
+
+    position = models.PositiveSmallIntegerField(default=0)
+    metric = models.CharField(max_length=64, choices=metric_choices)
+    op = models.CharField("comparison", max_length=2, choices=OPERATOR_CHOICES, default=">=")
+    value = models.FloatField(help_text="In the metric's unit: ratios 0–1, millimetres, m³, seconds.")
+    region = models.CharField(max_length=40, blank=True,
+                              help_text="Only for per-region metrics, e.g. crown. Blank: the assessed region.")
+
+    class Meta:
+        abstract = True
+        ordering = ["position", "pk"]
+
+    def __str__(self) -> str:
+        region = f"@{self.region}" if self.region else ""
+        return f"{self.metric}{region} {self.op} {self.value:g}"
+
+    def clean(self) -> None:
+        """Refuse a rule that cannot be built or can never hold, naming the field and why."""
+        try:
+            self.to_rule()
+        except rules.RuleError as error:
+            field = error.field if error.field in {f.name for f in self._meta.fields} else None
+            raise ValidationError({field: error.message} if field else error.message) from None
+
+
+class Requirement(RuleRow):
+    """``metric op value`` the attempt must satisfy to pass; ``weight`` is its share of the score."""
+
+    assignment = models.ForeignKey(Assignment, on_delete=models.CASCADE, related_name="requirements")
+    weight = models.FloatField(default=1.0)
+
+    class Meta(RuleRow.Meta):
+        constraints = [
+            models.CheckConstraint(condition=Q(op__in=list(rules.OPS)), name="requirement_op_known"),
+            models.CheckConstraint(condition=Q(weight__gt=0), name="requirement_weight_positive"),
+        ]
+
+    def to_rule(self) -> rules.Requirement:
+        """The pure rule; raises :class:`assignments.rules.RuleError` for an impossible one."""
+        return rules.Requirement(self.metric, self.op, self.value, self.region or None, self.weight)
+
+
+class EndingCondition(RuleRow):
+    """``metric op value`` that ends the attempt when it holds (e.g. 2 m³ pumped)."""
+
+    assignment = models.ForeignKey(Assignment, on_delete=models.CASCADE, related_name="ending_conditions")
+
+    class Meta(RuleRow.Meta):
+        constraints = [
+            models.CheckConstraint(condition=Q(op__in=list(rules.OPS)), name="ending_condition_op_known"),
+        ]
+
+    def to_rule(self) -> rules.EndingCondition:
+        return rules.EndingCondition(self.metric, self.op, self.value, self.region or None)
+
+
+class AssignmentVersion(models.Model):
+    """An assignment's scenario document, frozen; attempts point here."""
+
+    assignment = models.ForeignKey(Assignment, on_delete=models.CASCADE, related_name="versions")
+    number = models.PositiveIntegerField()
+    scenario = models.JSONField(help_text="The validated scenario document (simulator.scenario).")
+    digest = models.CharField(max_length=64, help_text="SHA-256 of the canonical scenario JSON.")
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["assignment", "-number"]
+        constraints = [
+            models.UniqueConstraint(fields=["assignment", "number"], name="version_number_unique"),
+            models.UniqueConstraint(fields=["assignment", "digest"], name="version_document_unique"),
+            models.CheckConstraint(condition=Q(number__gte=1), name="version_number_positive"),
+        ]
+
+    def __str__(self) -> str:
+        return f"{self.assignment} v{self.number}"
+
+    def to_scenario(self) -> scenario_schema.Scenario:
+        return scenario_schema.validate_scenario(self.scenario)
+
+
+class AttemptStatus(models.TextChoices):
+    LAUNCHED = "launched", "Launched"
+    RUNNING = "running", "Running"
+    FINISHED = "finished", "Finished, awaiting verification"
+    VERIFIED = "verified", "Verified"
+    REJECTED = "rejected", "Rejected"
+    CANCELLED = "cancelled", "Cancelled"
+
+
+class Attempt(models.Model):
+    """One run of one assignment version by one student (launched → running → finished →
+    verified or rejected; or cancelled before it finished)."""
+
+    student = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.PROTECT, related_name="attempts")
+    version = models.ForeignKey(AssignmentVersion, on_delete=models.PROTECT, related_name="attempts")
+    station = models.ForeignKey("stations.Station", on_delete=models.SET_NULL, null=True, blank=True,
+                                related_name="attempts")
+    status = models.CharField(max_length=10, choices=AttemptStatus.choices, default=AttemptStatus.LAUNCHED)
+    seed = models.PositiveIntegerField(default=0)
+    note = models.TextField(blank=True, help_text="Why it was rejected or cancelled.")
+    launched_at = models.DateTimeField(auto_now_add=True)
+    started_at = models.DateTimeField(null=True, blank=True)
+    finished_at = models.DateTimeField(null=True, blank=True)
+
+    class Meta:
+        ordering = ["-launched_at", "-pk"]
+        constraints = [
+            models.CheckConstraint(condition=Q(status__in=AttemptStatus.values), name="attempt_status_known"),
+            models.CheckConstraint(condition=Q(finished_at__isnull=True) | Q(finished_at__gte=F("launched_at")),
+                                   name="attempt_finishes_after_launch"),
+        ]
+
+    def __str__(self) -> str:
+        return f"{self.version} by {self.student} ({self.get_status_display()})"
+
+
+class Result(models.Model):
+    """The graded outcome of a finished attempt.
+
+    stats        : the final statistics, flat, keyed by metric names (``metric@region`` per region)
+    outcomes     : one entry per requirement (``Evaluation.to_dict()["requirements"]``)
+    series       : statistics over time for the plots: ``{"time_s": [...], metric: [...]}``
+    score/passed : the automatic grade; final_score/final_passed after any override
+    """
+
+    attempt = models.OneToOneField(Attempt, on_delete=models.PROTECT, related_name="result")
+    stats = models.JSONField(default=dict)
+    outcomes = models.JSONField(default=list)
+    reason = models.TextField(blank=True, help_text="Why the attempt ended.")
+    terminated = models.BooleanField(default=False)
+    score = models.FloatField()
+    passed = models.BooleanField()
+    final_score = models.FloatField()
+    final_passed = models.BooleanField()
+    series = models.JSONField(default=dict, blank=True)
+    thickness_map = models.FileField(upload_to="thickness-maps/%Y/%m/", blank=True)
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["-created_at", "-pk"]
+        constraints = [
+            models.CheckConstraint(condition=Q(score__gte=0) & Q(score__lte=100), name="result_score_range"),
+            models.CheckConstraint(condition=Q(final_score__gte=0) & Q(final_score__lte=100),
+                                   name="result_final_score_range"),
+        ]
+
+    def __str__(self) -> str:
+        return f"{self.attempt}: {self.final_score:.0f} ({'passed' if self.final_passed else 'not passed'})"
+
+
+class GradeOverride(models.Model):
+    """An instructor's change to a grade, with the reason; append-only (the audit trail)."""
+
+    result = models.ForeignKey(Result, on_delete=models.PROTECT, related_name="overrides")
+    by = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.PROTECT, related_name="+")
+    at = models.DateTimeField(auto_now_add=True)
+    reason = models.TextField()
+    passed = models.BooleanField()
+    score = models.FloatField()
+    previous_passed = models.BooleanField()
+    previous_score = models.FloatField()
+
+    class Meta:
+        ordering = ["-at", "-pk"]
+        constraints = [
+            models.CheckConstraint(condition=~Q(reason=""), name="override_reason_required"),
+            models.CheckConstraint(condition=Q(score__gte=0) & Q(score__lte=100), name="override_score_range"),
+        ]
+
+    def __str__(self) -> str:
+        return f"{self.result.attempt}: set to {'passed' if self.passed else 'not passed'} by {self.by}"

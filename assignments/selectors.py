@@ -1,0 +1,116 @@
+"""Reads of assignments, versions, attempts and results.
+
+Scoping by organisation and role is the LMS's business (``lms.accounts.selectors``); these
+functions read what they are asked for, by student or by assignment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+from django.core.exceptions import ValidationError
+from django.db.models import Count, Max, Q, QuerySet
+
+from assignments.models import Assignment, Attempt, AttemptStatus, Result
+from simulator.scenario import Scenario, ScenarioError, validate_scenario
+
+
+def assignment_scenario_document(assignment: Assignment, *, with_rules: bool = True) -> dict[str, Any]:
+    """The scenario document (:mod:`simulator.scenario`) the assignment's fields and rows make.
+
+    with_rules : False leaves the requirements and ending conditions out (an unsaved assignment
+                 has no rows yet)
+    """
+    concrete: dict[str, Any] = {"mix": assignment.mix}
+    for name in ("pump_m3h", "accelerator_pct", "air_pressure_bar"):
+        value = getattr(assignment, name)
+        if value is not None:
+            concrete[name] = value
+    doc = {
+        "name": assignment.title,
+        "description": assignment.goal,
+        "environment": assignment.environment,
+        "robot": assignment.robot,
+        "concrete": concrete,
+        "target_thickness_mm": assignment.target_thickness_mm,
+        "assessed_region": assignment.assessed_region or None,
+        "time_limit_s": assignment.time_limit_s,
+        "step_hz": assignment.step_hz,
+        "targets": assignment.targets or [],
+        "good_pose": {
+            "distance_min_m": assignment.good_distance_min_m,
+            "distance_max_m": assignment.good_distance_max_m,
+            "angle_max_deg": assignment.good_angle_max_deg,
+        },
+        "requirements": [],
+        "ending_conditions": [],
+    }
+    if with_rules:
+        doc["requirements"] = [
+            {"metric": r.metric, "op": r.op, "value": r.value, "region": r.region or None, "weight": r.weight}
+            for r in assignment.requirements.all()
+        ]
+        doc["ending_conditions"] = [
+            {"metric": c.metric, "op": c.op, "value": c.value, "region": c.region or None}
+            for c in assignment.ending_conditions.all()
+        ]
+    return doc
+
+
+def assignment_scenario(assignment: Assignment) -> Scenario:
+    """The validated scenario; a bad one raises ValidationError naming the field path."""
+    try:
+        return validate_scenario(assignment_scenario_document(assignment))
+    except ScenarioError as error:
+        raise ValidationError(f"The scenario is not valid: {error}") from None
+
+
+def attempts_of(student) -> QuerySet[Attempt]:
+    """A student's attempts, newest first, with their assignment and result."""
+    return (Attempt.objects.filter(student=student)
+            .select_related("version__assignment", "station", "result"))
+
+
+def results_of(student) -> QuerySet[Result]:
+    """A student's graded results, newest first."""
+    return Result.objects.filter(attempt__student=student).select_related("attempt__version__assignment")
+
+
+def counted_results() -> QuerySet[Result]:
+    """Results that count towards a course: of verified attempts, or confirmed by an instructor's
+    override (DESIGN §3: only verified attempts count)."""
+    return Result.objects.filter(Q(attempt__status=AttemptStatus.VERIFIED) | Q(overrides__isnull=False))
+
+
+def pass_counts(student, assignment_ids: Iterable[int]) -> dict[int, int]:
+    """Counted passes per assignment id (every version of it) for one student."""
+    rows = (counted_results()
+            .filter(attempt__student=student, final_passed=True,
+                    attempt__version__assignment_id__in=list(assignment_ids))
+            .values("attempt__version__assignment_id")
+            .annotate(passes=Count("pk", distinct=True)))
+    return {row["attempt__version__assignment_id"]: row["passes"] for row in rows}
+
+
+def attempt_summaries(student, assignment_ids: Iterable[int]) -> dict[int, dict[str, Any]]:
+    """Per assignment id: how many attempts the student made and their best final score."""
+    rows = (Attempt.objects.filter(student=student, version__assignment_id__in=list(assignment_ids))
+            .values("version__assignment_id")
+            .annotate(attempts=Count("pk"), best_score=Max("result__final_score")))
+    return {row["version__assignment_id"]: {"attempts": row["attempts"], "best_score": row["best_score"]}
+            for row in rows}
+
+
+def assignments_of(organisations, *, catalogue: bool) -> QuerySet[Assignment]:
+    """Assignments owned by ``organisations`` (a queryset), plus the shared catalogue if asked."""
+    scope = Q(organisation__in=organisations)
+    if catalogue:
+        scope |= Q(organisation__isnull=True)
+    return Assignment.objects.filter(scope)
+
+
+def attempts_of_students(students) -> QuerySet[Attempt]:
+    """Attempts of the students in ``students`` (a queryset of users)."""
+    return (Attempt.objects.filter(student__in=students)
+            .select_related("student", "version__assignment", "station", "result"))

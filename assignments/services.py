@@ -1,0 +1,246 @@
+"""Writes of assignments, versions, attempts and grades.
+
+Authoring: duplicate, publish and unpublish an assignment; freeze its scenario into a version.
+Attempts: launch (which freezes the version it will run), start, finish (grading with
+:mod:`assignments.rules` on the final statistics), record the verification, cancel.
+Grades: an override writes an audit row with who, when, why and what it replaced.
+Every function is keyword-only and atomic; bad input raises ValidationError and changes nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import secrets
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from django.contrib.auth.models import AbstractBaseUser
+from django.core.exceptions import ValidationError
+from django.core.files.base import ContentFile
+from django.db import transaction
+from django.db.models import Max
+from django.utils import timezone
+
+from assignments.models import (
+    Assignment,
+    AssignmentVersion,
+    Attempt,
+    AttemptStatus,
+    GradeOverride,
+    Result,
+)
+from assignments.selectors import assignment_scenario
+from simulator import metrics
+
+SEED_RANGE = 2**31
+
+# Statistics of a finished attempt may carry at most this many keys and series this many points
+# (a 10-minute session sampled at 2 Hz is 1,200): more is a malformed upload, not a session.
+MAX_STATS_KEYS = 2_000
+MAX_SERIES_POINTS = 20_000
+
+
+@transaction.atomic
+def assignment_version_freeze(*, assignment: Assignment) -> AssignmentVersion:
+    """The version holding the assignment's current scenario document, created if it is new.
+
+    Raises ValidationError when the scenario does not validate.
+    """
+    scenario = assignment_scenario(assignment)
+    text = scenario.to_json()
+    digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    Assignment.objects.select_for_update().filter(pk=assignment.pk).first()
+    existing = assignment.versions.filter(digest=digest).first()
+    if existing is not None:
+        return existing
+    number = (assignment.versions.aggregate(top=Max("number"))["top"] or 0) + 1
+    return AssignmentVersion.objects.create(assignment=assignment, number=number,
+                                            scenario=scenario.to_dict(), digest=digest)
+
+
+@transaction.atomic
+def assignment_publish(*, assignment: Assignment) -> AssignmentVersion:
+    """Validate, freeze and publish: students can now launch it."""
+    version = assignment_version_freeze(assignment=assignment)
+    if not assignment.published:
+        assignment.published = True
+        assignment.save(update_fields=["published", "updated_at"])
+    return version
+
+
+@transaction.atomic
+def assignment_unpublish(*, assignment: Assignment) -> Assignment:
+    """Withdraw: no new attempts; past attempts and results stay."""
+    if assignment.published:
+        assignment.published = False
+        assignment.save(update_fields=["published", "updated_at"])
+    return assignment
+
+
+_COPIED_FIELDS = ("goal", "environment", "robot", "mix", "pump_m3h", "accelerator_pct",
+                  "air_pressure_bar", "target_thickness_mm", "assessed_region", "time_limit_s",
+                  "step_hz", "targets", "good_distance_min_m", "good_distance_max_m", "good_angle_max_deg")
+
+
+@transaction.atomic
+def assignment_duplicate(*, assignment: Assignment, organisation, by: AbstractBaseUser | None,
+                         title: str = "") -> Assignment:
+    """An unpublished copy with the same scenario and rules, owned by ``organisation``."""
+    copy = Assignment(title=title or f"{assignment.title} (copy)", organisation=organisation,
+                      created_by=by, published=False,
+                      **{name: getattr(assignment, name) for name in _COPIED_FIELDS})
+    copy.full_clean()
+    copy.save()
+    for row in assignment.requirements.all():
+        copy.requirements.create(position=row.position, metric=row.metric, op=row.op,
+                                 value=row.value, region=row.region, weight=row.weight)
+    for row in assignment.ending_conditions.all():
+        copy.ending_conditions.create(position=row.position, metric=row.metric, op=row.op,
+                                      value=row.value, region=row.region)
+    return copy
+
+
+@transaction.atomic
+def attempt_launch(*, student: AbstractBaseUser, assignment: Assignment, station=None,
+                   seed: int | None = None) -> Attempt:
+    """Create an attempt of the assignment's current version (frozen now) for ``student``."""
+    if not assignment.published:
+        raise ValidationError("This assignment is not published.")
+    if station is not None and station.organisation_id not in set(
+            student.memberships.values_list("organisation_id", flat=True)):
+        raise ValidationError("That station belongs to another organisation.")
+    version = assignment_version_freeze(assignment=assignment)
+    return Attempt.objects.create(student=student, version=version, station=station,
+                                  seed=secrets.randbelow(SEED_RANGE) if seed is None else seed)
+
+
+@transaction.atomic
+def attempt_start(*, attempt: Attempt) -> Attempt:
+    """The station has begun the session."""
+    if attempt.status != AttemptStatus.LAUNCHED:
+        raise ValidationError(f"Only a launched attempt can start; this one is {attempt.status}.")
+    attempt.status = AttemptStatus.RUNNING
+    attempt.started_at = timezone.now()
+    attempt.save(update_fields=["status", "started_at"])
+    return attempt
+
+
+def _checked_stats(stats: Any) -> dict[str, float]:
+    if not isinstance(stats, Mapping):
+        raise ValidationError("Statistics must be an object of metric names to numbers.")
+    if len(stats) > MAX_STATS_KEYS:
+        raise ValidationError(f"Too many statistics ({len(stats)}; at most {MAX_STATS_KEYS}).")
+    clean: dict[str, float] = {}
+    for key, value in stats.items():
+        try:
+            metrics.split_qualified(key)
+        except (KeyError, ValueError, TypeError):
+            raise ValidationError(f"Unknown statistic {key!r}.") from None
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValidationError(f"Statistic {key!r} must be a finite number, not {value!r}.")
+        clean[key] = float(value)
+    return clean
+
+
+def _checked_series(series: Any) -> dict[str, list[float]]:
+    if series is None:
+        return {}
+    if not isinstance(series, Mapping) or metrics.TIME_S.name not in series:
+        raise ValidationError(f"A series must be an object with a {metrics.TIME_S.name!r} list.")
+    length = len(series[metrics.TIME_S.name]) if isinstance(series[metrics.TIME_S.name], Sequence) else -1
+    if not 0 <= length <= MAX_SERIES_POINTS:
+        raise ValidationError(f"A series holds at most {MAX_SERIES_POINTS} points.")
+    clean: dict[str, list[float]] = {}
+    for key, values in series.items():
+        try:
+            metrics.split_qualified(key)
+        except (KeyError, ValueError, TypeError):
+            raise ValidationError(f"Unknown statistic {key!r} in the series.") from None
+        if not isinstance(values, Sequence) or len(values) != length or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values):
+            raise ValidationError(f"Series {key!r} must be {length} finite numbers, like {metrics.TIME_S.name!r}.")
+        clean[key] = [float(v) for v in values]
+    return clean
+
+
+@transaction.atomic
+def attempt_finish(*, attempt: Attempt, stats: Mapping[str, float],
+                   series: Mapping[str, Sequence[float]] | None = None,
+                   thickness_map_png: bytes | None = None, stopped: str | None = None) -> Result:
+    """Grade the final statistics with the version's rules and store the result.
+
+    stats   : flat final statistics keyed by metric names (``metric@region`` per region)
+    series  : statistics over time for the plots, ``{"time_s": [...], name: [...]}``
+    stopped : why the session was stopped from outside, if it was; a session that ended
+              without reaching an ending condition is graded as stopped all the same
+    """
+    if attempt.status not in (AttemptStatus.LAUNCHED, AttemptStatus.RUNNING):
+        raise ValidationError(f"This attempt is {attempt.get_status_display().lower()}; it cannot finish again.")
+    clean = _checked_stats(stats)
+    clean_series = _checked_series(series)
+    if thickness_map_png is not None and not thickness_map_png.startswith(b"\x89PNG\r\n\x1a\n"):
+        raise ValidationError("The thickness map must be a PNG image.")
+    rules = attempt.version.to_scenario().session_rules()
+    evaluation = rules.evaluate(clean, stopped=stopped)
+    if not evaluation.ended:
+        evaluation = rules.evaluate(clean, stopped="ended before an ending condition was reached")
+    result = Result(attempt=attempt, stats=clean, outcomes=evaluation.to_dict()["requirements"],
+                    reason=evaluation.reason, terminated=evaluation.terminated,
+                    score=evaluation.score, passed=evaluation.passed,
+                    final_score=evaluation.score, final_passed=evaluation.passed,
+                    series=clean_series)
+    if thickness_map_png is not None:
+        result.thickness_map.save(f"attempt-{attempt.pk}.png", ContentFile(thickness_map_png), save=False)
+    result.save()
+    attempt.status = AttemptStatus.FINISHED
+    attempt.finished_at = timezone.now()
+    attempt.save(update_fields=["status", "finished_at"])
+    return result
+
+
+@transaction.atomic
+def attempt_verification_record(*, attempt: Attempt, verified: bool, note: str = "") -> Attempt:
+    """Record the replay check of a finished attempt: verified (it counts) or rejected."""
+    if attempt.status != AttemptStatus.FINISHED:
+        raise ValidationError(f"Only a finished attempt can be verified; this one is {attempt.status}.")
+    attempt.status = AttemptStatus.VERIFIED if verified else AttemptStatus.REJECTED
+    attempt.note = note
+    attempt.save(update_fields=["status", "note"])
+    return attempt
+
+
+@transaction.atomic
+def attempt_cancel(*, attempt: Attempt, reason: str) -> Attempt:
+    """Cancel an attempt that has not finished (the station never ran it, or it was abandoned)."""
+    if attempt.status not in (AttemptStatus.LAUNCHED, AttemptStatus.RUNNING):
+        raise ValidationError("Only an attempt that has not finished can be cancelled.")
+    attempt.status = AttemptStatus.CANCELLED
+    attempt.note = reason
+    attempt.save(update_fields=["status", "note"])
+    return attempt
+
+
+@transaction.atomic
+def result_override(*, result: Result, by: AbstractBaseUser, passed: bool, reason: str,
+                    score: float | None = None) -> GradeOverride:
+    """Set the final grade of ``result``; ``reason`` is required and kept with who and when.
+
+    score : the new final score, 0..100; None keeps the current one
+    """
+    reason = (reason or "").strip()
+    if not reason:
+        raise ValidationError({"reason": "Give the reason for changing the grade."})
+    if score is not None and (isinstance(score, bool) or not isinstance(score, (int, float))
+                              or not 0.0 <= score <= 100.0):
+        raise ValidationError({"score": "A score is a number from 0 to 100."})
+    result = Result.objects.select_for_update().get(pk=result.pk)
+    override = GradeOverride.objects.create(
+        result=result, by=by, reason=reason, passed=bool(passed),
+        score=result.final_score if score is None else float(score),
+        previous_passed=result.final_passed, previous_score=result.final_score,
+    )
+    result.final_passed = override.passed
+    result.final_score = override.score
+    result.save(update_fields=["final_passed", "final_score"])
+    return override

@@ -1,0 +1,15 @@
+"""Routes of the attempt pages."""
+
+from django.urls import path
+
+from assignments import views
+
+app_name = "assignments"
+
+urlpatterns = [
+    path("results/", views.result_list, name="results"),
+    path("attempts/<int:attempt_id>/", views.attempt_detail, name="attempt_detail"),
+    path("attempts/<int:attempt_id>/thickness-map.png", views.attempt_thickness_map, name="thickness_map"),
+    path("attempts/<int:attempt_id>/override/", views.attempt_override, name="attempt_override"),
+    path("environments/<slug:name>/preview.png", views.environment_preview, name="environment_preview"),
+]

@@ -1,0 +1,136 @@
+"""Attempt pages: my results, an attempt (the student's view and the instructor's review),
+its thickness map, the grade override, and environment previews for the admin.
+
+Who may open an attempt: its student, and the instructors and company admins of the student's
+organisations (``lms.accounts.selectors.students_visible_to``); anyone else gets 404. Only the
+instructors of the student's organisations may override the grade.
+"""
+
+from __future__ import annotations
+
+from django.contrib import messages
+from django.contrib.auth.decorators import login_required
+from django.core.exceptions import PermissionDenied, ValidationError
+from django.http import FileResponse, Http404, HttpRequest, HttpResponse
+from django.shortcuts import redirect, render
+from django.views.decorators.cache import cache_control
+from django.views.decorators.http import require_GET, require_POST
+
+from assignments import previews, services
+from assignments.forms import GradeOverrideForm
+from assignments.models import Attempt
+from assignments.plots import charts_for
+from assignments.selectors import attempts_of_students, results_of
+from assignments.wording import format_value, metric_title, requirement_sentence
+from lms.accounts.selectors import students_taught_by, students_visible_to, user_is_instructor
+from simulator import metrics
+
+
+def _attempt_or_404(request: HttpRequest, attempt_id: int) -> Attempt:
+    attempt = attempts_of_students(students_visible_to(request.user)).filter(pk=attempt_id).first()
+    if attempt is None:
+        raise Http404("No such attempt among those you may see.")
+    return attempt
+
+
+def _may_grade(request: HttpRequest, attempt: Attempt) -> bool:
+    return user_is_instructor(request.user) and students_taught_by(request.user).filter(pk=attempt.student_id).exists()
+
+
+@login_required
+@require_GET
+def result_list(request: HttpRequest) -> HttpResponse:
+    """My graded attempts, newest first."""
+    return render(request, "assignments/result_list.html", {"results": results_of(request.user)})
+
+
+def _outcome_rows(result) -> list[dict]:
+    rows = []
+    for outcome in result.outcomes:
+        rows.append({
+            "sentence": requirement_sentence(outcome["metric"], outcome["op"], outcome["value"], outcome["region"]),
+            "value": format_value(outcome["metric"], outcome["current"]),
+            "state": outcome["state"],
+        })
+    return rows
+
+
+def _stat_rows(stats: dict[str, float]) -> list[dict]:
+    rows = []
+    for key, value in stats.items():
+        metric, region = metrics.split_qualified(key)
+        rows.append({"key": key, "title": metric_title(metric.name), "region": region or "",
+                     "value": format_value(metric.name, value)})
+    return rows
+
+
+@login_required
+@require_GET
+def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
+    """An attempt: status, per-requirement outcome, thickness map; for instructors the full
+    statistics, plots over time and the grade override form."""
+    attempt = _attempt_or_404(request, attempt_id)
+    result = getattr(attempt, "result", None)
+    reviewer = attempt.student_id != request.user.pk
+    context = {"attempt": attempt, "result": result, "reviewer": reviewer,
+               "may_grade": _may_grade(request, attempt), "scenario": attempt.version.to_scenario()}
+    if result is not None:
+        context["outcomes"] = _outcome_rows(result)
+        context["overrides"] = result.overrides.select_related("by")
+        if reviewer:
+            context["stats"] = _stat_rows(result.stats)
+            context["charts"] = charts_for(result.series)
+        if context["may_grade"]:
+            context["override_form"] = GradeOverrideForm(initial={"passed": "1" if result.final_passed else "0"})
+    return render(request, "assignments/attempt_detail.html", context)
+
+
+@login_required
+@require_GET
+def attempt_thickness_map(request: HttpRequest, attempt_id: int) -> FileResponse:
+    """The thickness map PNG of an attempt (served only to those who may see the attempt)."""
+    attempt = _attempt_or_404(request, attempt_id)
+    result = getattr(attempt, "result", None)
+    if result is None or not result.thickness_map:
+        raise Http404("This attempt has no thickness map.")
+    return FileResponse(result.thickness_map.open("rb"), content_type="image/png")
+
+
+@login_required
+@require_POST
+def attempt_override(request: HttpRequest, attempt_id: int) -> HttpResponse:
+    """Change the final grade, with a required reason (kept with who and when)."""
+    attempt = _attempt_or_404(request, attempt_id)
+    if not _may_grade(request, attempt):
+        raise PermissionDenied("Only the student's instructors may change a grade.")
+    result = getattr(attempt, "result", None)
+    if result is None:
+        raise Http404("This attempt has no result to change.")
+    form = GradeOverrideForm(request.POST)
+    if form.is_valid():
+        try:
+            services.result_override(result=result, by=request.user, passed=form.cleaned_data["passed"],
+                                     score=form.cleaned_data["score"], reason=form.cleaned_data["reason"])
+        except ValidationError as error:
+            messages.error(request, " ".join(error.messages))
+        else:
+            messages.success(request, "Grade changed; the change and its reason are recorded.")
+            return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
+    else:
+        messages.error(request, "The grade was not changed: " + " ".join(
+            f"{name}: {' '.join(errors)}" for name, errors in form.errors.items()))
+    return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
+
+
+@login_required
+@require_GET
+@cache_control(private=True, max_age=3600)
+def environment_preview(request: HttpRequest, name: str) -> HttpResponse:
+    """The preview image of a built-in environment (for instructors authoring assignments)."""
+    if not user_is_instructor(request.user):
+        raise PermissionDenied("Environment previews are for instructors.")
+    try:
+        png = previews.environment_preview_png(name)
+    except previews.PreviewUnavailable as error:
+        raise Http404(str(error)) from None
+    return HttpResponse(png, content_type="image/png")

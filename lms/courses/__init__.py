@@ -1,0 +1,1 @@
+"""Courses: ordered assignments, a theory quiz and pass rules; enrolments and progress."""

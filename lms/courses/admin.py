@@ -1,0 +1,203 @@
+"""The admin where instructors author courses and quizzes and enrol students.
+
+Courses list their assignments inline, in order, with the passes each needs. Actions publish and
+unpublish; a course's page links to the CSV enrolment form, which reports every row refused and
+why. Scoping as everywhere: the organisations an instructor teaches, plus the shared catalogue
+read-only.
+"""
+
+from __future__ import annotations
+
+from django.contrib import admin, messages
+from django.core.exceptions import ValidationError
+from django.db.models import Count, Q, QuerySet
+from django.http import Http404, HttpRequest, HttpResponse
+from django.shortcuts import render
+from django.urls import path, reverse
+from django.utils.html import format_html
+
+from assignments.selectors import assignments_of
+from lms.accounts.scoped_admin import ScopedAdmin, ScopedInlineMixin
+from lms.accounts.selectors import organisations_taught_by, students_visible_to
+from lms.courses import selectors, services
+from lms.courses.forms import EnrolmentCsvForm, OptionFormSet
+from lms.courses.models import Course, CourseAssignment, Enrollment, Option, Question, Quiz
+
+
+def _organisation_field(db_field, request, kwargs) -> None:
+    """Instructors pick one of the organisations they teach; only superusers leave it blank."""
+    if db_field.name == "organisation" and not request.user.is_superuser:
+        kwargs["queryset"] = organisations_taught_by(request.user)
+        kwargs["required"] = True
+
+
+class CourseAssignmentInline(ScopedInlineMixin, admin.TabularInline):
+    model = CourseAssignment
+    extra = 1
+    fields = ["position", "assignment", "required", "passes_required"]
+
+    def formfield_for_foreignkey(self, db_field, request, **kwargs):
+        if db_field.name == "assignment" and not request.user.is_superuser:
+            kwargs["queryset"] = assignments_of(organisations_taught_by(request.user), catalogue=True)
+        return super().formfield_for_foreignkey(db_field, request, **kwargs)
+
+
+@admin.register(Course)
+class CourseAdmin(ScopedAdmin):
+    list_display = ["title", "organisation", "published", "assignment_count", "enrolled", "pages"]
+    list_filter = ["published", "organisation"]
+    search_fields = ["title"]
+    actions = ["publish", "unpublish"]
+    inlines = [CourseAssignmentInline]
+    fields = ["title", "organisation", "description", "quiz", "quiz_min_score_pct",
+              "certificate_validity_months", "published"]
+
+    def visible(self, request: HttpRequest) -> QuerySet:
+        return selectors.courses_taught_by(request.user)
+
+    def editable(self, request: HttpRequest) -> QuerySet:
+        return selectors.courses_editable_by(request.user)
+
+    def formfield_for_foreignkey(self, db_field, request, **kwargs):
+        _organisation_field(db_field, request, kwargs)
+        if db_field.name == "quiz":
+            kwargs["queryset"] = selectors.quizzes_taught_by(request.user)
+        return super().formfield_for_foreignkey(db_field, request, **kwargs)
+
+    @admin.display(description="assignments", ordering="_items")
+    def assignment_count(self, obj: Course) -> int:
+        return obj._items
+
+    def get_queryset(self, request: HttpRequest) -> QuerySet:
+        yours = Q(enrollments__student__in=students_visible_to(request.user))
+        return super().get_queryset(request).annotate(
+            _enrolled=Count("enrollments", filter=yours, distinct=True),
+            _items=Count("items", distinct=True))
+
+    @admin.display(description="enrolled (yours)", ordering="_enrolled")
+    def enrolled(self, obj: Course) -> int:
+        return obj._enrolled
+
+    @admin.display(description="")
+    def pages(self, obj: Course) -> str:
+        return format_html('<a href="{}">Roster</a> · <a href="{}">Enrol from CSV</a>',
+                           reverse("courses:roster", args=[obj.pk]),
+                           reverse("admin:courses_course_enrol_csv", args=[obj.pk]))
+
+    def get_urls(self):
+        return [path("<int:course_id>/enrol-csv/", self.admin_site.admin_view(self.enrol_csv_view),
+                     name="courses_course_enrol_csv"), *super().get_urls()]
+
+    def enrol_csv_view(self, request: HttpRequest, course_id: int) -> HttpResponse:
+        """Upload a CSV of students; show the report of what was enrolled and what was refused."""
+        course = self.visible(request).filter(pk=course_id).first()
+        organisations = organisations_taught_by(request.user)
+        if course is None or not self._allowed(request):
+            raise Http404("No such course.")
+        report = None
+        form = EnrolmentCsvForm(request.POST or None, request.FILES or None, organisations=organisations)
+        if request.method == "POST" and form.is_valid():
+            try:
+                report = services.enrollment_bulk_from_csv(
+                    course=course, organisation=form.cleaned_data["organisation"],
+                    data=form.cleaned_data["file"].read(), by=request.user)
+            except ValidationError as error:
+                form.add_error("file", error)
+        context = {**self.admin_site.each_context(request), "opts": self.model._meta, "course": course,
+                   "form": form, "report": report, "title": f"Enrol students in {course}"}
+        return render(request, "admin/courses/course/enrol_csv.html", context)
+
+    @admin.action(description="Publish the selected courses")
+    def publish(self, request: HttpRequest, queryset: QuerySet) -> None:
+        count = queryset.filter(pk__in=self.editable(request).values("pk")).update(published=True)
+        self.message_user(request, f"Published {count} course(s).")
+
+    @admin.action(description="Unpublish the selected courses")
+    def unpublish(self, request: HttpRequest, queryset: QuerySet) -> None:
+        count = queryset.filter(pk__in=self.editable(request).values("pk")).update(published=False)
+        self.message_user(request, f"Unpublished {count} course(s).", messages.INFO)
+
+
+@admin.register(Enrollment)
+class EnrollmentAdmin(ScopedAdmin):
+    list_display = ["student", "course", "enrolled_at", "enrolled_by"]
+    list_filter = ["course"]
+    search_fields = ["student__username", "student__last_name"]
+
+    def visible(self, request: HttpRequest) -> QuerySet:
+        return (Enrollment.objects.filter(student__in=students_visible_to(request.user),
+                                          course__in=selectors.courses_taught_by(request.user))
+                .select_related("student", "course", "enrolled_by"))
+
+    def editable(self, request: HttpRequest) -> QuerySet:
+        return self.visible(request)
+
+    def formfield_for_foreignkey(self, db_field, request, **kwargs):
+        if db_field.name == "student":
+            kwargs["queryset"] = students_visible_to(request.user)
+        elif db_field.name == "course":
+            kwargs["queryset"] = selectors.courses_taught_by(request.user)
+        return super().formfield_for_foreignkey(db_field, request, **kwargs)
+
+    def save_model(self, request: HttpRequest, obj: Enrollment, form, change: bool) -> None:
+        if not change:
+            obj.enrolled_by = request.user
+        super().save_model(request, obj, form, change)
+
+
+class QuestionInline(ScopedInlineMixin, admin.TabularInline):
+    model = Question
+    extra = 0
+    fields = ["position", "text"]
+    show_change_link = True
+
+
+@admin.register(Quiz)
+class QuizAdmin(ScopedAdmin):
+    list_display = ["title", "organisation", "pass_mark_pct", "question_count"]
+    search_fields = ["title"]
+    inlines = [QuestionInline]
+    fields = ["title", "organisation", "description", "pass_mark_pct"]
+
+    def visible(self, request: HttpRequest) -> QuerySet:
+        return selectors.quizzes_taught_by(request.user)
+
+    def editable(self, request: HttpRequest) -> QuerySet:
+        return selectors.quizzes_editable_by(request.user)
+
+    def formfield_for_foreignkey(self, db_field, request, **kwargs):
+        _organisation_field(db_field, request, kwargs)
+        return super().formfield_for_foreignkey(db_field, request, **kwargs)
+
+    @admin.display(description="questions")
+    def question_count(self, obj: Quiz) -> int:
+        return obj.questions.count()
+
+
+class OptionInline(ScopedInlineMixin, admin.TabularInline):
+    model = Option
+    formset = OptionFormSet
+    extra = 4
+    fields = ["position", "text", "correct"]
+
+
+@admin.register(Question)
+class QuestionAdmin(ScopedAdmin):
+    list_display = ["__str__", "quiz", "position"]
+    list_filter = ["quiz"]
+    inlines = [OptionInline]
+    fields = ["quiz", "position", "text", "explanation"]
+
+    def visible(self, request: HttpRequest) -> QuerySet:
+        return Question.objects.filter(quiz__in=selectors.quizzes_taught_by(request.user)).select_related("quiz")
+
+    def editable(self, request: HttpRequest) -> QuerySet:
+        return Question.objects.filter(quiz__in=selectors.quizzes_editable_by(request.user))
+
+    def has_module_permission(self, request: HttpRequest) -> bool:
+        return False  # reached from its quiz
+
+    def formfield_for_foreignkey(self, db_field, request, **kwargs):
+        if db_field.name == "quiz":
+            kwargs["queryset"] = selectors.quizzes_editable_by(request.user)
+        return super().formfield_for_foreignkey(db_field, request, **kwargs)

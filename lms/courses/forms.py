@@ -1,0 +1,58 @@
+"""Forms of the course pages and of the admin's CSV enrolment."""
+
+from __future__ import annotations
+
+from django import forms
+from django.core.exceptions import ValidationError
+from django.forms import BaseInlineFormSet
+
+from lms.courses.models import Quiz
+from lms.courses.services import CSV_COLUMNS, CSV_MAX_BYTES
+
+
+class EnrolmentCsvForm(forms.Form):
+    organisation = forms.ModelChoiceField(queryset=None, help_text="New accounts are created in this organisation.")
+    file = forms.FileField(help_text=f"CSV (UTF-8) with a header line; columns: {', '.join(CSV_COLUMNS)} "
+                                     "(only username is required).")
+
+    def __init__(self, *args, organisations, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.fields["organisation"].queryset = organisations
+
+    def clean_file(self):
+        upload = self.cleaned_data["file"]
+        if upload.size > CSV_MAX_BYTES:
+            raise ValidationError(f"The file is larger than {CSV_MAX_BYTES // 1000} kB.")
+        return upload
+
+
+class OptionFormSet(BaseInlineFormSet):
+    """A question's options: at least two, exactly one of them correct."""
+
+    def clean(self) -> None:
+        super().clean()
+        kept = [form for form in self.forms
+                if form.cleaned_data and not form.cleaned_data.get("DELETE", False)]
+        if len(kept) < 2:
+            raise ValidationError("A question needs at least two options.")
+        correct = sum(1 for form in kept if form.cleaned_data.get("correct"))
+        if correct != 1:
+            raise ValidationError(f"Mark exactly one option as correct ({correct} are marked).")
+
+
+class QuizForm(forms.Form):
+    """One radio group per question; the field of question ``q`` is ``question_<q.pk>``."""
+
+    def __init__(self, *args, quiz: Quiz, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.questions = list(quiz.questions.prefetch_related("options"))
+        for number, question in enumerate(self.questions, 1):
+            self.fields[f"question_{question.pk}"] = forms.TypedChoiceField(
+                label=f"{number}. {question.text}", coerce=int, widget=forms.RadioSelect,
+                choices=[(option.pk, option.text) for option in question.options.all()],
+                error_messages={"required": "Choose one answer."},
+            )
+
+    def answers(self) -> dict[int, int]:
+        """Question id -> chosen option id (after ``is_valid()``)."""
+        return {question.pk: self.cleaned_data[f"question_{question.pk}"] for question in self.questions}

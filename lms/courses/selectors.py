@@ -1,0 +1,189 @@
+"""Reads of courses, enrolments, quizzes and progress, scoped to who is asking.
+
+Who sees which course: a student the published courses they are enrolled in; an instructor the
+shared catalogue and the courses of the organisations they teach; a company admin the courses
+their people are enrolled in; a superuser everything. Rosters list only the students the viewer
+may see (``lms.accounts.selectors.students_visible_to``). Progress is computed here from counted
+attempt results and quiz submissions (:func:`course_progress`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from django.db.models import Max, Q, QuerySet
+
+from assignments.models import Attempt
+from assignments.selectors import attempt_summaries, pass_counts
+from lms.accounts.selectors import (
+    AnyUser,
+    organisations_administered_by,
+    organisations_taught_by,
+    students_visible_to,
+    user_is_instructor,
+)
+from lms.courses.models import Course, CourseAssignment, Enrollment, Quiz, QuizAttempt
+
+
+def courses_taught_by(user: AnyUser) -> QuerySet[Course]:
+    """Courses ``user`` may author or enrol students in: the catalogue and their organisations'."""
+    if not user_is_instructor(user):
+        return Course.objects.none()
+    if user.is_superuser:
+        return Course.objects.all()
+    return Course.objects.filter(Q(organisation__isnull=True) | Q(organisation__in=organisations_taught_by(user)))
+
+
+def courses_editable_by(user: AnyUser) -> QuerySet[Course]:
+    """Courses ``user`` may change: their organisations' (the catalogue only for a superuser)."""
+    if user.is_authenticated and user.is_superuser:
+        return Course.objects.all()
+    return Course.objects.filter(organisation__in=organisations_taught_by(user))
+
+
+def quizzes_taught_by(user: AnyUser) -> QuerySet[Quiz]:
+    if not user_is_instructor(user):
+        return Quiz.objects.none()
+    if user.is_superuser:
+        return Quiz.objects.all()
+    return Quiz.objects.filter(Q(organisation__isnull=True) | Q(organisation__in=organisations_taught_by(user)))
+
+
+def quizzes_editable_by(user: AnyUser) -> QuerySet[Quiz]:
+    if user.is_authenticated and user.is_superuser:
+        return Quiz.objects.all()
+    return Quiz.objects.filter(organisation__in=organisations_taught_by(user))
+
+
+def enrollments_of(student: AnyUser) -> QuerySet[Enrollment]:
+    """The student's enrolments in published courses."""
+    if not student.is_authenticated:
+        return Enrollment.objects.none()
+    return Enrollment.objects.filter(student=student, course__published=True).select_related("course__quiz")
+
+
+def enrollment_get(student: AnyUser, course_id: int) -> Enrollment | None:
+    """The student's enrolment in a published course, or None."""
+    return enrollments_of(student).filter(course_id=course_id).first()
+
+
+def course_item_for_student(student: AnyUser, course_id: int, assignment_id: int) -> CourseAssignment | None:
+    """The published assignment ``assignment_id`` of a course the student is enrolled in, or None."""
+    if enrollment_get(student, course_id) is None:
+        return None
+    return (CourseAssignment.objects.filter(course_id=course_id, assignment_id=assignment_id,
+                                            assignment__published=True)
+            .select_related("course", "assignment").first())
+
+
+def course_items(course: Course) -> QuerySet[CourseAssignment]:
+    return course.items.select_related("assignment").order_by("position", "pk")
+
+
+@dataclass(frozen=True)
+class ItemProgress:
+    """Where a student stands on one assignment of a course."""
+
+    item: CourseAssignment
+    passes: int
+    attempts: int
+    best_score: float | None
+
+    @property
+    def done(self) -> bool:
+        return self.passes >= self.item.passes_required
+
+
+@dataclass(frozen=True)
+class CourseProgress:
+    """Where a student stands on a course.
+
+    A course is complete when every required assignment has its passes and, if it has a quiz,
+    the best quiz score reaches the score the course needs. ``percent`` counts the required
+    assignments and the quiz as equal steps.
+    """
+
+    course: Course
+    items: tuple[ItemProgress, ...]
+    quiz_best_pct: float | None
+    quiz_needed_pct: int | None
+
+    @property
+    def quiz_passed(self) -> bool:
+        if self.quiz_needed_pct is None:
+            return True
+        return self.quiz_best_pct is not None and self.quiz_best_pct >= self.quiz_needed_pct
+
+    @property
+    def steps_total(self) -> int:
+        return sum(1 for p in self.items if p.item.required) + (self.quiz_needed_pct is not None)
+
+    @property
+    def steps_done(self) -> int:
+        done = sum(1 for p in self.items if p.item.required and p.done)
+        return done + (self.quiz_needed_pct is not None and self.quiz_passed)
+
+    @property
+    def percent(self) -> int:
+        return 100 if self.steps_total == 0 else int(100 * self.steps_done // self.steps_total)
+
+    @property
+    def complete(self) -> bool:
+        return self.steps_done == self.steps_total
+
+    @property
+    def next_item(self) -> ItemProgress | None:
+        """The first required assignment not done yet."""
+        return next((p for p in self.items if p.item.required and not p.done), None)
+
+
+def quiz_best_score(student: AnyUser, quiz: Quiz) -> float | None:
+    return QuizAttempt.objects.filter(student=student, quiz=quiz).aggregate(best=Max("score_pct"))["best"]
+
+
+def course_progress(course: Course, student: AnyUser) -> CourseProgress:
+    """Progress of ``student`` on ``course`` (callers check that the viewer may see it)."""
+    items = list(course_items(course))
+    ids = [item.assignment_id for item in items]
+    passes = pass_counts(student, ids)
+    summaries = attempt_summaries(student, ids)
+    progress = tuple(
+        ItemProgress(item=item, passes=passes.get(item.assignment_id, 0),
+                     attempts=summaries.get(item.assignment_id, {}).get("attempts", 0),
+                     best_score=summaries.get(item.assignment_id, {}).get("best_score"))
+        for item in items
+    )
+    best = quiz_best_score(student, course.quiz) if course.quiz is not None else None
+    return CourseProgress(course=course, items=progress, quiz_best_pct=best,
+                          quiz_needed_pct=course.quiz_score_needed)
+
+
+def course_roster(course: Course, viewer: AnyUser) -> list[tuple[Enrollment, CourseProgress]]:
+    """The enrolments of ``course`` whose students ``viewer`` may see, with their progress."""
+    enrollments = (course.enrollments.filter(student__in=students_visible_to(viewer))
+                   .select_related("student").order_by("student__last_name", "student__username"))
+    return [(enrollment, course_progress(course, enrollment.student)) for enrollment in enrollments]
+
+
+def course_recent_attempts(course: Course, viewer: AnyUser, limit: int = 20) -> QuerySet:
+    """The latest attempts on ``course``'s assignments by its students that ``viewer`` may see."""
+    students = course.enrollments.filter(student__in=students_visible_to(viewer)).values("student")
+    return (Attempt.objects.filter(student__in=students, version__assignment__course_items__course=course)
+            .select_related("student", "version__assignment", "result")
+            .order_by("-launched_at", "-pk")[:limit])
+
+
+def course_for_roster(viewer: AnyUser, course_id: int) -> Course | None:
+    """A course whose roster ``viewer`` may open: one they teach, or, for a company admin, one
+    their people are enrolled in."""
+    taught = courses_taught_by(viewer).filter(pk=course_id).first()
+    if taught is not None:
+        return taught
+    return courses_of_company(viewer).filter(pk=course_id).first()
+
+
+def courses_of_company(viewer: AnyUser) -> QuerySet[Course]:
+    """Courses the people of the organisations ``viewer`` administers are enrolled in."""
+    organisations = organisations_administered_by(viewer)
+    return Course.objects.filter(
+        enrollments__student__memberships__organisation__in=organisations).distinct()

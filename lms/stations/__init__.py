@@ -1,0 +1,1 @@
+"""Stations: the registered simulator machines, their keys and their presence."""

@@ -1,0 +1,38 @@
+"""A station: a registered simulator machine of one organisation.
+
+A station authenticates with a key that is shown once, when it is registered or rotated, and
+stored only as a SHA-256 hash. The key is ``soe_<prefix>_<secret>``: the prefix is stored in
+clear to find the row, the whole key is compared by hash in constant time. Presence (online,
+last seen) is kept here for the instructor's monitor; the live link updates it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+from django.db import models
+
+
+def station_key_hash(key: str) -> str:
+    """The stored form of a station key (SHA-256 hex; keys are random, so no salt is needed)."""
+    return hashlib.sha256(key.encode("utf-8")).hexdigest()
+
+
+class Station(models.Model):
+    name = models.CharField(max_length=100)
+    organisation = models.ForeignKey("accounts.Organisation", on_delete=models.CASCADE, related_name="stations")
+    key_prefix = models.CharField(max_length=16, unique=True, editable=False)
+    key_hash = models.CharField(max_length=64, editable=False)
+    online = models.BooleanField(default=False)
+    last_seen_at = models.DateTimeField(null=True, blank=True)
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["organisation__name", "name"]
+        constraints = [
+            models.UniqueConstraint(fields=["organisation", "name"], name="station_name_unique_in_organisation"),
+            models.CheckConstraint(condition=models.Q(key_hash__regex=r"^[0-9a-f]{64}$"), name="station_key_hash_is_sha256"),
+        ]
+
+    def __str__(self) -> str:
+        return f"{self.name} ({self.organisation})"

@@ -1,0 +1,53 @@
+"""Writes of stations: registration with a fresh key, key rotation, presence."""
+
+from __future__ import annotations
+
+import secrets
+
+from django.core.exceptions import ValidationError
+from django.db import transaction
+from django.utils import timezone
+
+from lms.accounts.models import Organisation
+from lms.stations.models import Station, station_key_hash
+
+KEY_PREFIX_BYTES = 6    # 12 hex characters: the part stored in clear, to find the row
+KEY_SECRET_BYTES = 32   # 256 bits of secret
+
+
+def _new_key() -> tuple[str, str]:
+    prefix = secrets.token_hex(KEY_PREFIX_BYTES)
+    return prefix, f"soe_{prefix}_{secrets.token_urlsafe(KEY_SECRET_BYTES)}"
+
+
+@transaction.atomic
+def station_register(*, name: str, organisation: Organisation) -> tuple[Station, str]:
+    """Register a station; returns it and its key, which is never shown again."""
+    prefix, key = _new_key()
+    station = Station(name=name.strip(), organisation=organisation, key_prefix=prefix,
+                      key_hash=station_key_hash(key))
+    if not station.name:
+        raise ValidationError({"name": "A station needs a name."})
+    station.full_clean()
+    station.save()
+    return station, key
+
+
+@transaction.atomic
+def station_key_rotate(*, station: Station) -> str:
+    """Give ``station`` a new key (the old one stops working at once); returns the new key."""
+    prefix, key = _new_key()
+    station.key_prefix = prefix
+    station.key_hash = station_key_hash(key)
+    station.online = False
+    station.save(update_fields=["key_prefix", "key_hash", "online"])
+    return key
+
+
+@transaction.atomic
+def station_presence_set(*, station: Station, online: bool) -> Station:
+    """Mark ``station`` online or offline, and seen now."""
+    station.online = online
+    station.last_seen_at = timezone.now()
+    station.save(update_fields=["online", "last_seen_at"])
+    return station
