@@ -1,0 +1,168 @@
+"""Clearance between the robot's convex collision shapes and the current tunnel surface.
+
+The surface moves as concrete builds up, so the check runs against ``env.vertices`` as they are
+at this step rather than a collision mesh baked once (which would go stale, and which pybullet
+could only hold split into many pieces). One numba kernel does it all: it places each shape
+(box, cylinder, sphere) from its link's pose, culls the environment's segments by their
+current bounds (``seg_lo``/``seg_hi``) against the shape's box grown by the search reach, and
+takes the exact signed distance from the shape to every surviving surface vertex (negative
+inside the shape). The surface is sampled at its vertices, so a shape face lying between
+vertices reads up to about 0.6 mesh spacings too far; :func:`contact_margin` folds that into
+the touching threshold.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from simulator.robot.spec import Shape
+
+KIND = {"box": 0, "cylinder": 1, "sphere": 2}
+
+# A shape face between surface vertices is at most the triangle's circumradius (edge / sqrt(3)
+# for an equilateral triangle) from the nearest vertex; 0.6 edges covers it (geometry).
+SPACING_FACTOR = 0.6
+
+
+def contact_margin(spec_margin_m: float, median_edge_m: float) -> float:
+    """Clearance below which a shape counts as touching, m: the model's margin, or the
+    vertex-sampling error of a coarse mesh when that is larger."""
+    return max(spec_margin_m, SPACING_FACTOR * median_edge_m)
+
+
+class ContactShapes:
+    """The collision shapes of the checked links, packed for :func:`shape_clearances`.
+
+    link_slot : (s,) int64 index of each shape's link in the pose arrays
+    kind      : (s,) int64 (0 box, 1 cylinder, 2 sphere)
+    local_pos : (s, 3) float64 m, local_rot : (s, 3, 3) shape frame in the link frame
+    dims      : (s, 3) float64 m: box half extents; cylinder (radius, half length, 0);
+                sphere (radius, 0, 0)
+    names     : link name of each shape
+    """
+
+    def __init__(self, shapes: list[Shape], slots: dict[str, int]) -> None:
+        self.names = [shape.link for shape in shapes]
+        self.link_slot = np.array([slots[shape.link] for shape in shapes], dtype=np.int64)
+        self.kind = np.array([KIND[shape.kind] for shape in shapes], dtype=np.int64)
+        self.local_pos = np.array([shape.xyz for shape in shapes], dtype=np.float64).reshape(-1, 3)
+        self.local_rot = np.array([shape.rotation() for shape in shapes], dtype=np.float64).reshape(-1, 3, 3)
+        dims = []
+        for shape in shapes:
+            if shape.kind == "box":
+                dims.append([s / 2.0 for s in shape.size])
+            elif shape.kind == "cylinder":
+                dims.append([shape.size[0], shape.size[1] / 2.0, 0.0])
+            else:
+                dims.append([shape.size[0], 0.0, 0.0])
+        self.dims = np.array(dims, dtype=np.float64).reshape(-1, 3)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+@njit(cache=True)
+def shape_clearances(
+    link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach,
+    seg_lo, seg_hi, seg_ptr, vertices, out_distance, out_vertex,
+):
+    """Signed clearance of each shape to the nearest surface vertex, capped at ``reach``.
+
+    link_pos  : (L, 3) float64 m, link_rot : (L, 3, 3) link frames in the world
+    link_slot, kind, local_pos, local_rot, dims : see :class:`ContactShapes`
+    reach     : float m, vertices farther than this are not looked at
+    seg_lo, seg_hi : (k, 3) float64 current segment bounds; seg_ptr : (k+1,) int64
+    vertices  : (n, 3) float64 m, the current surface
+    out_distance : (s,) float64 written: clearance m (``reach`` when nothing is nearer)
+    out_vertex   : (s,) int64 written: the nearest vertex (-1 when none within reach)
+    """
+    s_count = link_slot.shape[0]
+    k = seg_ptr.shape[0] - 1
+    centers = np.empty((s_count, 3))
+    rots = np.empty((s_count, 3, 3))
+    lo = np.empty((s_count, 3))
+    hi = np.empty((s_count, 3))
+    all_lo = np.full(3, np.inf)
+    all_hi = np.full(3, -np.inf)
+    for s in range(s_count):
+        slot = link_slot[s]
+        for i in range(3):
+            c = link_pos[slot, i]
+            for j in range(3):
+                c += link_rot[slot, i, j] * local_pos[s, j]
+            centers[s, i] = c
+            for j in range(3):
+                r = 0.0
+                for m in range(3):
+                    r += link_rot[slot, i, m] * local_rot[s, m, j]
+                rots[s, i, j] = r
+        if kind[s] == 0:
+            h0, h1, h2 = dims[s, 0], dims[s, 1], dims[s, 2]
+        elif kind[s] == 1:
+            h0, h1, h2 = dims[s, 0], dims[s, 0], dims[s, 1]
+        else:
+            h0, h1, h2 = dims[s, 0], dims[s, 0], dims[s, 0]
+        for i in range(3):
+            half = abs(rots[s, i, 0]) * h0 + abs(rots[s, i, 1]) * h1 + abs(rots[s, i, 2]) * h2 + reach
+            lo[s, i] = centers[s, i] - half
+            hi[s, i] = centers[s, i] + half
+            all_lo[i] = min(all_lo[i], lo[s, i])
+            all_hi[i] = max(all_hi[i], hi[s, i])
+        out_distance[s] = reach
+        out_vertex[s] = -1
+    for seg in range(k):
+        if (seg_lo[seg, 0] > all_hi[0] or seg_hi[seg, 0] < all_lo[0] or seg_lo[seg, 1] > all_hi[1]
+                or seg_hi[seg, 1] < all_lo[1] or seg_lo[seg, 2] > all_hi[2] or seg_hi[seg, 2] < all_lo[2]):
+            continue
+        for s in range(s_count):
+            if (seg_lo[seg, 0] > hi[s, 0] or seg_hi[seg, 0] < lo[s, 0] or seg_lo[seg, 1] > hi[s, 1]
+                    or seg_hi[seg, 1] < lo[s, 1] or seg_lo[seg, 2] > hi[s, 2] or seg_hi[seg, 2] < lo[s, 2]):
+                continue
+            cx, cy, cz = centers[s, 0], centers[s, 1], centers[s, 2]
+            best = out_distance[s]
+            best_vertex = out_vertex[s]
+            for v in range(seg_ptr[seg], seg_ptr[seg + 1]):
+                x, y, z = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+                if x < lo[s, 0] or x > hi[s, 0] or y < lo[s, 1] or y > hi[s, 1] or z < lo[s, 2] or z > hi[s, 2]:
+                    continue
+                px, py, pz = x - cx, y - cy, z - cz
+                q0 = rots[s, 0, 0] * px + rots[s, 1, 0] * py + rots[s, 2, 0] * pz
+                q1 = rots[s, 0, 1] * px + rots[s, 1, 1] * py + rots[s, 2, 1] * pz
+                q2 = rots[s, 0, 2] * px + rots[s, 1, 2] * py + rots[s, 2, 2] * pz
+                if kind[s] == 0:
+                    e0 = abs(q0) - dims[s, 0]
+                    e1 = abs(q1) - dims[s, 1]
+                    e2 = abs(q2) - dims[s, 2]
+                    outside = np.sqrt(max(e0, 0.0) ** 2 + max(e1, 0.0) ** 2 + max(e2, 0.0) ** 2)
+                    d = outside + min(max(e0, max(e1, e2)), 0.0)
+                elif kind[s] == 1:
+                    radial = np.sqrt(q0 * q0 + q1 * q1) - dims[s, 0]
+                    axial = abs(q2) - dims[s, 1]
+                    outside = np.sqrt(max(radial, 0.0) ** 2 + max(axial, 0.0) ** 2)
+                    d = outside + min(max(radial, axial), 0.0)
+                else:
+                    d = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2) - dims[s, 0]
+                if d < best:
+                    best = d
+                    best_vertex = v
+            out_distance[s] = best
+            out_vertex[s] = best_vertex
+
+
+@njit(cache=True)
+def quaternions_to_matrices(quats):
+    """(L, 4) unit quaternions (x, y, z, w) -> (L, 3, 3) rotation matrices."""
+    out = np.empty((quats.shape[0], 3, 3))
+    for i in range(quats.shape[0]):
+        x, y, z, w = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
+        out[i, 0, 0] = 1 - 2 * (y * y + z * z)
+        out[i, 0, 1] = 2 * (x * y - z * w)
+        out[i, 0, 2] = 2 * (x * z + y * w)
+        out[i, 1, 0] = 2 * (x * y + z * w)
+        out[i, 1, 1] = 1 - 2 * (x * x + z * z)
+        out[i, 1, 2] = 2 * (y * z - x * w)
+        out[i, 2, 0] = 2 * (x * z - y * w)
+        out[i, 2, 1] = 2 * (y * z + x * w)
+        out[i, 2, 2] = 1 - 2 * (x * x + y * y)
+    return out

@@ -1,0 +1,492 @@
+"""The simulated sprayer: a URDF model in pybullet (DIRECT), moved kinematically, stopped by the rock.
+
+Each :meth:`Robot.step` turns the control axes into joint speed commands, moves every joint
+towards its commanded speed within its acceleration, brakes in time for its limits and never
+passes them (kinematic motion, no constraint solver: the original found a solved chain
+unstable), drives the carrier with a bicycle model, and poses the pybullet body. Then the
+checked links are measured against the **current** tunnel surface (``env.vertices``, which
+move as concrete builds; :mod:`simulator.robot.contact`). A motion that would bring a link
+into contact while getting closer is blocked: that joint (or the carrier) stays where it was
+and stops, the step reports a collision, and the other joints keep moving. Coming within the
+model's warning distance is reported as ``near_rock``.
+
+Frames: the tunnel frame of :mod:`simulator.environment.surface`; the carrier's heading is its
+rotation about z, 0 facing +y (towards the face), positive to the left.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from simulator.controls.state import ControlState
+from simulator.robot.contact import (
+    ContactShapes,
+    contact_margin,
+    quaternions_to_matrices,
+    shape_clearances,
+)
+from simulator.robot.spec import MODELS_DIR, RobotSpec, load_spec
+
+DEFAULT_MODEL = "potenza"
+LIMIT_SNAP = 1e-9  # a joint this close to its limit (rad or m) is at it
+CLOSER_TOLERANCE_M = 1e-4  # a link in contact may move by this much closer (numerical noise)
+FLOOR_CELL_M = 1.0  # floor height grid under the carrier, from the invert's vertices
+FACE_CLEARANCE_M = 3.0  # default carrier position: the home nozzle this far from the far end
+
+
+@dataclass(frozen=True)
+class RobotStep:
+    """What a step of the robot did.
+
+    collision       : a motion into the rock was blocked in this step
+    near_rock       : a checked link is closer to the surface than the warning distance
+    min_clearance_m : the smallest clearance of a checked link to the surface, m; anything
+                      beyond the warning distance reads as the warning distance
+    nearest_link    : the link with that clearance (None when nothing is within warning)
+    blocked         : the joints (and "carrier") whose motion was blocked
+    """
+
+    collision: bool
+    near_rock: bool
+    min_clearance_m: float
+    nearest_link: str | None = None
+    blocked: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class LightPose:
+    """A lamp as it is now: position (3,) m, direction (3,) unit, cone half-angle deg, lm."""
+
+    name: str
+    position: np.ndarray
+    direction: np.ndarray
+    cone_deg: float
+    lumen: float
+    on: bool
+
+
+@contextmanager
+def _quiet_stdout():
+    """Silence pybullet's C-level prints while loading (it warns about missing inertia,
+    which a kinematic robot does not use)."""
+    try:
+        saved = os.dup(1)
+    except OSError:
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+class Robot:
+    """A robot model in its own pybullet DIRECT world, optionally in an environment.
+
+    model_name : a model in ``simulator/robot/models/`` ("potenza", "mamba")
+    env        : the :class:`~simulator.environment.mesh.Environment` it works in (None: no
+                 contact checks, no floor: the carrier stands at z = 0)
+    base_pose  : (x m, y m, heading rad) of the carrier; None puts it on the tunnel axis near
+                 the far end (see :func:`default_base_pose`)
+    joints     : starting joint positions by name (rad or m); the model's home otherwise
+    models_dir : where the model's two files are (the shipped models by default)
+    """
+
+    def __init__(
+        self,
+        model_name: str = DEFAULT_MODEL,
+        env=None,
+        base_pose: tuple[float, float, float] | None = None,
+        joints: dict[str, float] | None = None,
+        models_dir: Path = MODELS_DIR,
+    ) -> None:
+        import pybullet
+
+        self.spec: RobotSpec = load_spec(model_name, models_dir)
+        self.env = env
+        self._p = pybullet
+        with _quiet_stdout():
+            self._client = pybullet.connect(pybullet.DIRECT)
+            self._body = pybullet.loadURDF(
+                str(self.spec.urdf_path), useFixedBase=True, physicsClientId=self._client
+            )
+        names = {}
+        self._link_names = [self.spec.base_link]
+        for index in range(pybullet.getNumJoints(self._body, physicsClientId=self._client)):
+            info = pybullet.getJointInfo(self._body, index, physicsClientId=self._client)
+            names[info[1].decode()] = index
+            self._link_names.append(info[12].decode())
+        self._joint_index = [names[joint.name] for joint in self.spec.joints]
+        self._link_indices = list(range(len(self._link_names) - 1))
+        self._slots = {name: slot for slot, name in enumerate(self._link_names)}
+        self._q = np.array([joint.home for joint in self.spec.joints])
+        self._v = np.zeros(len(self.spec.joints))
+        self._speed = 0.0
+        self._steer = 0.0
+        self.time_s = 0.0
+        self.oscillating = False
+        self.lights_on = True
+        self.collisions = 0
+        self._held: frozenset[str] = frozenset()
+        self._was_blocked = False
+        # blocked motions stay blocked while the operator keeps pushing that way:
+        # joint name (or "carrier") -> sign of the command that ran into the rock
+        self._latched: dict[str, float] = {}
+
+        self._shapes = ContactShapes(
+            [s for s in self.spec.collisions if s.link in self.spec.contact_links], self._slots
+        )
+        self._distance = np.full(len(self._shapes), self.spec.warning_m)
+        self._nearest = np.full(len(self._shapes), -1, dtype=np.int64)
+        self._floor = _FloorGrid(env)
+        if env is not None:
+            self.margin_m = contact_margin(self.spec.contact_margin_m, env.edge_length["median"])
+        else:
+            self.margin_m = self.spec.contact_margin_m
+        self._carrier = np.zeros(3)
+        if joints:
+            self.set_joint_positions(joints)
+        self._pose_and_measure(self._q, self._carrier)
+        if base_pose is None and env is not None:
+            base_pose = default_base_pose(env, self.nozzle_pose()[0][1])
+        if base_pose is not None:
+            self.set_carrier_pose(*base_pose)
+
+    # --- state --------------------------------------------------------------------------
+
+    @property
+    def joint_positions(self) -> dict[str, float]:
+        """Joint positions by name, rad or m."""
+        return {joint.name: float(q) for joint, q in zip(self.spec.joints, self._q, strict=True)}
+
+    @property
+    def joint_velocities(self) -> dict[str, float]:
+        """Joint speeds by name, rad/s or m/s."""
+        return {joint.name: float(v) for joint, v in zip(self.spec.joints, self._v, strict=True)}
+
+    @property
+    def carrier_pose(self) -> tuple[float, float, float]:
+        """(x m, y m, heading rad) of the carrier."""
+        return tuple(float(c) for c in self._carrier)
+
+    @property
+    def carrier_speed(self) -> float:
+        """Carrier speed along its heading, m/s (negative reversing)."""
+        return self._speed
+
+    def set_joint_positions(self, positions: dict[str, float]) -> None:
+        """Place joints (rad or m, clamped to their limits) and stop them; for set-up, no checks."""
+        for name, value in positions.items():
+            joint = self.spec.joint(name)
+            i = self.spec.joints.index(joint)
+            self._q[i] = min(joint.upper, max(joint.lower, float(value)))
+            self._v[i] = 0.0
+        self._pose_and_measure(self._q, self._carrier)
+
+    def set_carrier_pose(self, x: float, y: float, heading: float) -> None:
+        """Place the carrier (m, m, rad) and stop it; for set-up, no checks."""
+        self._carrier = np.array([x, y, heading], dtype=np.float64)
+        self._speed = 0.0
+        self._pose_and_measure(self._q, self._carrier)
+
+    # --- stepping -----------------------------------------------------------------------
+
+    def step(self, controls: ControlState, dt: float) -> RobotStep:
+        """Move the robot for ``dt`` seconds under ``controls``; see :class:`RobotStep`."""
+        pressed = controls.buttons - self._held
+        self._held = controls.buttons
+        if "oscillation" in pressed:
+            self.oscillating = not self.oscillating
+        if "lights" in pressed:
+            self.lights_on = not self.lights_on
+        self.time_s += dt
+        for name, sign in list(self._latched.items()):
+            if self._command(controls, name) * sign <= 0:
+                del self._latched[name]
+
+        q_old, carrier_old = self._q.copy(), self._carrier.copy()
+        q_new, v_new = self._advance_joints(controls, dt)
+        carrier_new = self._advance_carrier(controls, dt)
+        distance = self._pose_and_measure(q_new, carrier_new)
+        blocked: list[str] = []
+        if self.env is not None and self._violates(distance):
+            moving = [i for i in range(len(q_new)) if q_new[i] != q_old[i]]
+            carrier_moving = bool((carrier_new != carrier_old).any())
+            accepted = []
+            for i in moving:
+                trial = q_old.copy()
+                trial[i] = q_new[i]
+                if not self._violates(self._pose_and_measure(trial, carrier_old)):
+                    accepted.append(i)
+            carrier_ok = carrier_moving and not self._violates(self._pose_and_measure(q_old, carrier_new))
+            final_q = q_old.copy()
+            final_q[accepted] = q_new[accepted]
+            final_carrier = carrier_new if carrier_ok else carrier_old
+            distance = self._pose_and_measure(final_q, final_carrier)
+            if self._violates(distance):
+                accepted, carrier_ok = [], False
+                final_q, final_carrier = q_old, carrier_old
+                distance = self._pose_and_measure(final_q, final_carrier)
+            for i in moving:
+                if i not in accepted:
+                    q_new[i], v_new[i] = q_old[i], 0.0
+                    blocked.append(self.spec.joints[i].name)
+            if carrier_moving and not carrier_ok:
+                carrier_new = carrier_old
+                self._speed = 0.0
+                blocked.append("carrier")
+            for name in blocked:
+                sign = math.copysign(1.0, self._command(controls, name)) if self._command(controls, name) else 0.0
+                if sign:
+                    self._latched[name] = sign
+        blocked += [name for name in self._latched if name not in blocked]
+        self._q, self._v, self._carrier = q_new, v_new, carrier_new
+        self._distance = distance
+        collision = bool(blocked)
+        if collision and not self._was_blocked:
+            self.collisions += 1
+        self._was_blocked = collision
+        return self._report(collision, tuple(blocked))
+
+    def clearance(self) -> RobotStep:
+        """Re-measure the clearance where the robot stands (after the surface changed)."""
+        self._distance = self._pose_and_measure(self._q, self._carrier)
+        return self._report(False, ())
+
+    def _report(self, collision: bool, blocked: tuple[str, ...]) -> RobotStep:
+        if len(self._distance) == 0 or self.env is None:
+            return RobotStep(collision, False, self.spec.warning_m, None, blocked)
+        s = int(np.argmin(self._distance))
+        clearance = float(max(self._distance[s], 0.0))
+        near = clearance < self.spec.warning_m
+        return RobotStep(collision, near, min(clearance, self.spec.warning_m),
+                         self._shapes.names[s] if near else None, blocked)
+
+    def _violates(self, distance: np.ndarray) -> bool:
+        """Whether a pose brings a link into contact while getting closer than it was."""
+        return bool(((distance < self.margin_m) & (distance < self._distance - CLOSER_TOLERANCE_M)).any())
+
+    def _command(self, controls: ControlState, name: str) -> float:
+        """The control axis value driving joint ``name`` (or the carrier's drive)."""
+        return controls.axis("drive" if name == "carrier" else self.spec.joint(name).control)
+
+    def _advance_joints(self, controls: ControlState, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        q = self._q.copy()
+        v = self._v.copy()
+        for i, joint in enumerate(self.spec.joints):
+            if joint.name in self._latched:
+                v[i] = 0.0
+                continue
+            target = controls.axis(joint.control) * joint.speed
+            step = joint.accel * dt
+            speed = v[i] + min(step, max(-step, target - v[i]))
+            # brake in time: never faster than the speed that can still stop at the limit
+            if speed > 0 and math.isfinite(joint.upper):
+                speed = min(speed, _braking_speed(joint.upper - q[i], joint.accel, dt))
+            elif speed < 0 and math.isfinite(joint.lower):
+                speed = max(speed, -_braking_speed(q[i] - joint.lower, joint.accel, dt))
+            position = q[i] + speed * dt
+            if position >= joint.upper - LIMIT_SNAP:
+                position, speed = joint.upper, (joint.upper - q[i]) / dt
+            elif position <= joint.lower + LIMIT_SNAP:
+                position, speed = joint.lower, (joint.lower - q[i]) / dt
+            if joint.kind == "continuous":
+                position = math.remainder(position, 2.0 * math.pi)
+            q[i], v[i] = position, speed
+        return q, v
+
+    def _advance_carrier(self, controls: ControlState, dt: float) -> np.ndarray:
+        carrier = self.spec.carrier
+        target = controls.axis("drive") * carrier.max_speed_m_s
+        step = carrier.accel_m_s2 * dt
+        self._speed += min(step, max(-step, target - self._speed))
+        steer_target = controls.axis("steer") * carrier.max_steer_rad
+        step = carrier.steer_rate_rad_s * dt
+        self._steer += min(step, max(-step, steer_target - self._steer))
+        if "carrier" in self._latched:
+            self._speed = 0.0
+        x, y, heading = self._carrier
+        if self._speed == 0.0:
+            return self._carrier.copy()
+        heading += self._speed * math.tan(self._steer) / carrier.wheelbase_m * dt
+        x -= math.sin(heading) * self._speed * dt
+        y += math.cos(heading) * self._speed * dt
+        return np.array([x, y, heading])
+
+    def _pose_and_measure(self, q: np.ndarray, carrier: np.ndarray) -> np.ndarray:
+        """Pose the pybullet body; return each checked shape's clearance (m)."""
+        p, client, body = self._p, self._client, self._body
+        x, y, heading = carrier
+        z = self._floor.height(x, y)
+        base_quat = (0.0, 0.0, math.sin(heading / 2.0), math.cos(heading / 2.0))
+        p.resetBasePositionAndOrientation(body, (x, y, z), base_quat, physicsClientId=client)
+        for index, value in zip(self._joint_index, q, strict=True):
+            p.resetJointState(body, index, float(value), physicsClientId=client)
+        states = p.getLinkStates(body, self._link_indices, computeForwardKinematics=1, physicsClientId=client)
+        positions = np.empty((len(self._link_names), 3))
+        quats = np.empty((len(self._link_names), 4))
+        positions[0] = (x, y, z)
+        quats[0] = base_quat
+        for slot, state in enumerate(states, start=1):
+            positions[slot] = state[4]
+            quats[slot] = state[5]
+        self._link_pos = positions
+        self._link_quat = quats
+        self._link_rot = quaternions_to_matrices(quats)
+        distance = np.full(len(self._shapes), self.spec.warning_m)
+        if self.env is not None and len(self._shapes):
+            env = self.env
+            shape_clearances(
+                positions, self._link_rot, self._shapes.link_slot, self._shapes.kind,
+                self._shapes.local_pos, self._shapes.local_rot, self._shapes.dims, self.spec.warning_m,
+                env.seg_lo, env.seg_hi, env.seg_vertex_ptr, env.vertices, distance, self._nearest,
+            )
+        return distance
+
+    # --- poses --------------------------------------------------------------------------
+
+    def link_pose(self, link: str) -> tuple[np.ndarray, np.ndarray]:
+        """(position (3,) m, rotation (3, 3)) of a link's frame in the world."""
+        slot = self._slots[link]
+        return self._link_pos[slot].copy(), self._link_rot[slot].copy()
+
+    def link_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Every link's (position (3,) m, quaternion (4,) x-y-z-w) in the world, for rendering
+        (the shapes to draw are ``spec.visuals``, in link frames)."""
+        return {name: (self._link_pos[slot].copy(), self._link_quat[slot].copy())
+                for name, slot in self._slots.items()}
+
+    def nozzle_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(jet origin (3,) m, jet direction (3,) unit) in the world, oscillation included."""
+        nozzle = self.spec.nozzle
+        position, rotation = self.link_pose(nozzle.link)
+        axis = np.array(nozzle.axis)
+        if self.oscillating and nozzle.oscillation_rad > 0:
+            helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+            b1 = np.cross(axis, helper)
+            b1 /= np.linalg.norm(b1)
+            b2 = np.cross(axis, b1)
+            phase = 2.0 * math.pi * nozzle.oscillation_hz * self.time_s
+            amplitude = nozzle.oscillation_rad
+            axis = math.cos(amplitude) * axis + math.sin(amplitude) * (math.cos(phase) * b1 + math.sin(phase) * b2)
+        return position + rotation @ np.array(nozzle.origin), rotation @ axis
+
+    def light_poses(self) -> list[LightPose]:
+        """The lamps where they are now, and whether they are switched on."""
+        lights = []
+        for light in self.spec.lights:
+            position, rotation = self.link_pose(light.link)
+            lights.append(LightPose(light.name, position + rotation @ np.array(light.origin),
+                                    rotation @ np.array(light.direction), light.cone_deg, light.lumen,
+                                    self.lights_on))
+        return lights
+
+    def jacobian(self, link: str, point: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """(linear (3, j), angular (3, j)) Jacobian of a point fixed in ``link`` (link frame, m)
+        with respect to the joints in ``spec.joints`` order, in the world frame, at the current
+        pose (the carrier held still)."""
+        # pybullet wants the moving joints in its own index order and answers in that order
+        order = sorted(range(len(self._joint_index)), key=self._joint_index.__getitem__)
+        q = [float(self._q[i]) for i in order]
+        zeros = [0.0] * len(q)
+        linear, angular = self._p.calculateJacobian(
+            self._body, self._slots[link] - 1, list(point), q, zeros, zeros, physicsClientId=self._client
+        )
+        lin = np.empty((3, len(q)))
+        ang = np.empty((3, len(q)))
+        lin[:, order] = np.array(linear)
+        ang[:, order] = np.array(angular)
+        base = self._link_rot[0]
+        return base @ lin, base @ ang
+
+    def close(self) -> None:
+        """Disconnect the pybullet world."""
+        if self._client is not None:
+            try:
+                self._p.disconnect(physicsClientId=self._client)
+            finally:
+                self._client = None
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: pybullet may already be gone
+            pass
+
+
+def _braking_speed(room: float, accel: float, dt: float) -> float:
+    """The highest speed (per s) from which a joint ``room`` short of its limit can still stop
+    there, braking at ``accel`` after moving for one more step of ``dt`` seconds."""
+    if room <= 0.0:
+        return 0.0
+    if room <= accel * dt * dt:
+        return room / dt
+    return -accel * dt + math.sqrt((accel * dt) ** 2 + 2.0 * accel * room)
+
+
+class _FloorGrid:
+    """Height of the invert under the carrier: mean z of the invert's vertices per cell."""
+
+    def __init__(self, env) -> None:
+        self._cells: dict[tuple[int, int], float] = {}
+        if env is None or "invert" not in env.region_names:
+            return
+        mask = env.region_id == env.region_names.index("invert")
+        points = env.rest_vertices[mask]
+        if not len(points):
+            return
+        keys = np.floor(points[:, :2] / FLOOR_CELL_M).astype(np.int64)
+        unique, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+        sums = np.bincount(inverse.ravel(), weights=points[:, 2], minlength=len(unique))
+        self._cells = {(int(i), int(j)): float(s / c) for (i, j), s, c in zip(unique, sums, counts, strict=True)}
+
+    def height(self, x: float, y: float) -> float:
+        """Floor z (m) at (x, y): the mean of the cells around it; 0 where there is no invert."""
+        if not self._cells:
+            return 0.0
+        ci, cj = math.floor(x / FLOOR_CELL_M), math.floor(y / FLOOR_CELL_M)
+        near = [self._cells[key] for key in ((ci + a, cj + b) for a in (-1, 0, 1) for b in (-1, 0, 1))
+                if key in self._cells]
+        return sum(near) / len(near) if near else 0.0
+
+
+def default_base_pose(env, reach_ahead_m: float) -> tuple[float, float, float]:
+    """A working position in ``env``: on the tunnel axis, facing along increasing chainage,
+    with the nozzle ``FACE_CLEARANCE_M`` short of the far end (the face).
+
+    reach_ahead_m : how far ahead of the carrier's origin the nozzle is, m
+    Returns (x m, y m, heading rad).
+    """
+    lo, hi = float(env.chainage.min()), float(env.chainage.max())
+    station = max(lo, hi - reach_ahead_m - FACE_CLEARANCE_M)
+    centre = axis_point(env, station)
+    ahead = axis_point(env, min(hi, station + 1.0))
+    behind = axis_point(env, max(lo, station - 1.0))
+    direction = ahead - behind
+    heading = math.atan2(-direction[0], direction[1]) if np.linalg.norm(direction[:2]) > 0 else 0.0
+    return float(centre[0]), float(centre[1]), heading
+
+
+def axis_point(env, chainage: float, band_m: float = 0.5) -> np.ndarray:
+    """(3,) point of the tunnel axis at ``chainage`` (m): the middle of that cross-section's
+    walls and crown (the invert and face left out), at floor level z = 0."""
+    keep = np.ones(env.n_vertices, dtype=bool)
+    for name in ("invert", "face"):
+        if name in env.region_names:
+            keep &= env.region_id != env.region_names.index(name)
+    near = keep & (np.abs(env.chainage - chainage) <= band_m)
+    if not near.any():
+        near = keep if keep.any() else np.ones(env.n_vertices, dtype=bool)
+    points = env.rest_vertices[near]
+    centre = (points.min(axis=0) + points.max(axis=0)) / 2.0
+    return np.array([centre[0], centre[1], 0.0])

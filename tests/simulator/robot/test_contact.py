@@ -1,0 +1,112 @@
+"""Boom against rock: motion into the current (sprayed) surface is blocked and counted."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simulator.controls.state import ControlState
+from simulator.robot.robot import Robot
+
+DT = 1 / 60
+SLEW_LEFT = ControlState({"boom_slew": 1.0})
+START = (0.0, 3.0, 0.0)  # carrier on the axis, the home nozzle about 14 m in, short of the face
+
+
+def _slew_until_blocked(robot: Robot, seconds: float = 8.0):
+    steps = []
+    for _ in range(round(seconds / DT)):
+        steps.append(robot.step(SLEW_LEFT, DT))
+        if steps[-1].collision:
+            break
+    return steps
+
+
+def _left_wall_x(env, point: np.ndarray) -> float:
+    """x of the current left wall near ``point`` (the most negative x of nearby wall vertices)."""
+    wall = env.region_id == env.region_names.index("left_wall")
+    near = wall & (np.abs(env.vertices[:, 1] - point[1]) < 0.5) & (np.abs(env.vertices[:, 2] - point[2]) < 0.5)
+    return float(env.vertices[near, 0].max())
+
+
+def test_driving_the_boom_into_the_wall_is_warned_then_blocked_and_counted_once(fresh_tunnel):
+    robot = Robot("potenza", fresh_tunnel, base_pose=START)
+    steps = _slew_until_blocked(robot)
+    assert steps[-1].collision and steps[-1].blocked == ("boom_slew",)
+    first_warning = next(i for i, s in enumerate(steps) if s.near_rock)
+    assert first_warning < len(steps) - 5  # warned well before the stop
+    assert 0.0 <= steps[-1].min_clearance_m < robot.spec.warning_m
+    nozzle = robot.nozzle_pose()[0]
+    assert nozzle[0] > _left_wall_x(fresh_tunnel, nozzle)  # still on the air side of the wall
+    held = robot.joint_positions["boom_slew"]
+    for _ in range(60):  # the operator keeps pushing
+        step = robot.step(SLEW_LEFT, DT)
+        assert step.collision
+    assert robot.joint_positions["boom_slew"] == held
+    assert robot.collisions == 1
+    for _ in range(30):  # backing out is allowed
+        step = robot.step(ControlState({"boom_slew": -1.0}), DT)
+        assert not step.collision
+    assert robot.joint_positions["boom_slew"] < held
+    robot.close()
+
+
+def test_other_joints_keep_moving_while_one_is_blocked(fresh_tunnel):
+    robot = Robot("potenza", fresh_tunnel, base_pose=START)
+    _slew_until_blocked(robot)
+    telescope = robot.joint_positions["boom_telescope"]
+    for _ in range(30):
+        robot.step(ControlState({"boom_slew": 1.0, "boom_telescope": -0.5}), DT)
+    assert robot.joint_positions["boom_telescope"] == telescope  # already fully in: at its limit
+    lift = robot.joint_positions["boom_lift"]
+    for _ in range(10):
+        step = robot.step(ControlState({"boom_slew": 1.0, "boom_lift": 0.5}), DT)
+        assert "boom_slew" in step.blocked
+    assert robot.joint_positions["boom_lift"] > lift
+    robot.close()
+
+
+def test_a_thick_sprayed_layer_blocks_the_boom_earlier(fresh_tunnel):
+    env = fresh_tunnel
+    robot = Robot("potenza", env, base_pose=START)
+    _slew_until_blocked(robot)
+    bare_angle = robot.joint_positions["boom_slew"]
+    bare_x = robot.nozzle_pose()[0][0]
+    robot.close()
+
+    # same robot set-up first, then the concrete goes on: the check must see the new surface
+    robot = Robot("potenza", env, base_pose=START)
+    layer = 0.3
+    thickness = np.where(env.region_id == env.region_names.index("left_wall"), layer, 0.0)
+    env.set_thickness(thickness)
+    _slew_until_blocked(robot)
+    thick_angle = robot.joint_positions["boom_slew"]
+    thick_x = robot.nozzle_pose()[0][0]
+    assert thick_angle < bare_angle
+    assert thick_x - bare_x == pytest.approx(layer, abs=0.12)  # stopped about a layer sooner
+    robot.close()
+
+
+def test_concrete_sprayed_while_standing_still_is_seen_at_once(fresh_tunnel):
+    env = fresh_tunnel
+    robot = Robot("potenza", env, base_pose=START)
+    _slew_until_blocked(robot)
+    robot.step(ControlState(), DT)
+    before = robot.clearance().min_clearance_m
+    env.set_thickness(np.where(env.region_id == env.region_names.index("left_wall"), 0.05, 0.0))
+    after = robot.clearance().min_clearance_m
+    assert after < before
+    robot.close()
+
+
+def test_driving_the_carrier_into_the_face_is_blocked(fresh_tunnel):
+    robot = Robot("mamba", fresh_tunnel, base_pose=(0.0, 2.0, 0.0))
+    for _ in range(round(20 / DT)):
+        step = robot.step(ControlState({"drive": 1.0}), DT)
+        if step.collision:
+            break
+    assert step.collision and "carrier" in step.blocked
+    assert robot.carrier_speed == 0.0
+    nozzle = robot.nozzle_pose()[0]
+    assert nozzle[1] < fresh_tunnel.rest_vertices[:, 1].max()
+    robot.close()
