@@ -118,7 +118,7 @@ def _enrol_row(*, course: Course, organisation: Organisation, by: AbstractBaseUs
             # Say nothing of which organisation holds the name: never another company's data.
             return CsvRow(line, username, "refused", f"this username belongs to an account outside {organisation}")
         if membership.role != Role.STUDENT:
-            return CsvRow(line, username, "refused", f"this account is a {membership.get_role_display().lower()}, not a student")
+            return CsvRow(line, username, "refused", f"not a student: the account's role here is {membership.get_role_display().lower()}")
     _, created = enrollment_create(course=course, student=user, by=by)
     if not created:
         return CsvRow(line, username, "already enrolled")

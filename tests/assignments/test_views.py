@@ -1,0 +1,65 @@
+"""The attempt pages: the student's outcome per requirement in plain words and units with the
+thickness map; the instructor's review with statistics, plots over time and the grade override."""
+
+from __future__ import annotations
+
+import pytest
+from django.urls import reverse
+
+from tests.lms.factories import POOR_STATS, finished_attempt
+
+pytestmark = pytest.mark.django_db
+
+
+def test_the_student_sees_each_requirement_and_the_thickness_map(client, world):
+    attempt = finished_attempt(world.a.student, world.a.assignment, POOR_STATS)
+    client.force_login(world.a.student)
+    page = client.get(reverse("assignments:attempt_detail", args=[attempt.pk])).content.decode()
+    assert "Not passed" in page
+    assert "Share of the sprayed concrete that stayed on the surface: at least 70 %" in page
+    assert "55 %" in page and "✘ not met" in page
+    assert reverse("assignments:thickness_map", args=[attempt.pk]) in page
+    assert "Change the grade" not in page and "<svg" not in page
+    image = client.get(reverse("assignments:thickness_map", args=[attempt.pk]))
+    assert image["Content-Type"] == "image/png" and b"".join(image.streaming_content).startswith(b"\x89PNG")
+
+
+def test_the_results_history_lists_my_attempts(client, world):
+    finished_attempt(world.a.student, world.a.assignment, POOR_STATS)
+    client.force_login(world.a.student)
+    page = client.get(reverse("assignments:results")).content.decode()
+    assert page.count("Wall A") == 2 and "not passed" in page and "passed" in page
+
+
+def test_the_instructor_reviews_and_overrides_with_a_reason(client, world):
+    attempt = finished_attempt(world.a.student, world.a.assignment, POOR_STATS)
+    client.force_login(world.a.instructor)
+    url = reverse("assignments:attempt_detail", args=[attempt.pk])
+    page = client.get(url).content.decode()
+    assert "Stu DentA" in page and "<svg" in page and "over time" in page
+    assert "<code>coverage_ratio</code>" in page and "Change the grade" in page
+
+    override = reverse("assignments:attempt_override", args=[attempt.pk])
+    response = client.post(override, {"passed": "1", "reason": ""}, follow=True)
+    assert "The grade was not changed" in response.content.decode()
+    attempt.result.refresh_from_db()
+    assert not attempt.result.final_passed
+
+    response = client.post(override, {"passed": "1", "score": "85", "reason": "collision was a sensor glitch"},
+                           follow=True)
+    page = response.content.decode()
+    assert "Grade changed" in page and "collision was a sensor glitch" in page and "instructor_a" in page
+    attempt.result.refresh_from_db()
+    assert attempt.result.final_passed and attempt.result.final_score == 85
+
+    client.force_login(world.a.student)
+    page = client.get(url).content.decode()
+    assert "Passed" in page and "Grade changed by an instructor" in page
+
+
+def test_a_launched_attempt_says_where_to_go(client, world):
+    client.force_login(world.a.student)
+    response = client.post(reverse("courses:launch", args=[world.a.course.pk, world.a.assignment.pk]),
+                           {"station": world.a.station.pk}, follow=True)
+    page = response.content.decode()
+    assert "Attempt launched on Station A" in page and "go to Station A and begin" in page
