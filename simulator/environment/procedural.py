@@ -143,7 +143,7 @@ def _axis(chainage: np.ndarray, radius: float | None) -> tuple[np.ndarray, np.nd
     return point, tangent, across
 
 
-def _shell_faces(rings: int, per_ring: int) -> np.ndarray:
+def shell_faces(rings: int, per_ring: int) -> np.ndarray:
     """Triangles between consecutive staggered rings, normals towards the air. (m, 3) int64."""
     i = np.arange(per_ring)
     i1 = (i + 1) % per_ring
@@ -202,7 +202,7 @@ def relax(points: np.ndarray, faces: np.ndarray, fixed: np.ndarray, iterations: 
     return out
 
 
-def _face_disc(boundary: np.ndarray, fraction: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+def face_disc(boundary: np.ndarray, fraction: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
     """An evenly spaced disc filling a closed star-shaped loop in its plane.
 
     boundary : (nb, 2) float64, metres, loop points in order;  fraction : (nb,) ascending in
@@ -329,13 +329,13 @@ def tunnel(
     ring_index = np.repeat(np.arange(rings), per_ring)
     vertices = axis_point[ring_index] + across[:, None] * axis_across[ring_index]
     vertices[:, 2] += up
-    faces = _shell_faces(rings, per_ring)
+    faces = shell_faces(rings, per_ring)
 
     if face:
         last = slice((rings - 1) * per_ring, rings * per_ring)
         boundary = np.column_stack([across[last], up[last]])
         fraction = girth[last] / perimeter
-        inner, disc = _face_disc(boundary, fraction, spacing)
+        inner, disc = face_disc(boundary, fraction, spacing)
         rock = np.zeros(len(inner))
         if overbreak > 0.0:
             noise = fractal_noise(inner[:, 0], inner[:, 1], overbreak_scale, 2.0 * spacing, None,

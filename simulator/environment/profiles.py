@@ -262,13 +262,13 @@ def from_points(points: np.ndarray, smooth: int = 5) -> Profile:
     if area > 0:  # counter-clockwise: reverse to the clockwise convention
         pts = pts[::-1].copy()
     profile = Profile(np.ascontiguousarray(pts), "polyline", {})
-    start = _left_foot_index(profile)
+    start = left_foot_index(profile)
     points_out = np.roll(profile.points, -start, axis=0)
     params = {"points": int(len(points_out))}
     return Profile(np.ascontiguousarray(points_out), "polyline", params)
 
 
-def _left_foot_index(profile: Profile) -> int:
+def left_foot_index(profile: Profile) -> int:
     """Index of the loop point where the invert turns into the left wall (the girth origin)."""
     from simulator.environment import regions
 

@@ -9,8 +9,10 @@ of the profile's inward normal, so that rock roughness never makes a region ragg
 * ``left_wall`` / ``right_wall``: the rest, on the side whose normal points to +x / -x.
 
 The ``face`` is the end wall across the tunnel at the far chainage. Chainage ranges are not a
-region id of their own (a vertex has one id); they combine with regions in selectors such as
-``"left_wall&chainage:2-6"`` and are evaluated with :func:`chainage_mask`.
+region id of their own (a vertex has one id, and chainage is stored per vertex); they combine
+with regions in selectors such as ``"left_wall&chainage:2-6"``, which
+:meth:`simulator.environment.mesh.Environment.region_mask` evaluates. :func:`region_summary`
+lists each region's area and chainage extent, so users know which ranges to select.
 """
 
 from __future__ import annotations
@@ -40,29 +42,6 @@ def classify_profile(normals: np.ndarray) -> np.ndarray:
     return labels
 
 
-def chainage_mask(chainage: np.ndarray, spec: str) -> np.ndarray:
-    """Vertices within a chainage range.
-
-    chainage : (n,) float64, metres
-    spec     : "LO-HI" in metres (either end may be left out: "-6", "2-"), optionally
-               prefixed with "chainage:"
-    returns  : (n,) bool
-    """
-    text = spec.removeprefix("chainage:").strip()
-    lo_text, sep, hi_text = text.partition("-")
-    if not sep:
-        raise ValueError(f"chainage range {spec!r} must be LO-HI in metres, e.g. 2-6")
-    try:
-        lo = float(lo_text) if lo_text.strip() else -math.inf
-        hi = float(hi_text) if hi_text.strip() else math.inf
-    except ValueError:
-        raise ValueError(f"chainage range {spec!r} must be LO-HI in metres, e.g. 2-6") from None
-    if lo > hi:
-        raise ValueError(f"chainage range {spec!r} is empty (LO above HI)")
-    chainage = np.asarray(chainage)
-    return (chainage >= lo) & (chainage <= hi)
-
-
 def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """A third of the area of every triangle around each vertex (barycentric areas).
 
@@ -84,3 +63,24 @@ def region_areas(
     area = vertex_areas(vertices, faces)
     sums = np.bincount(region_id, weights=area, minlength=len(region_names))
     return {name: float(sums[i]) for i, name in enumerate(region_names)}
+
+
+def region_summary(
+    area: np.ndarray, region_id: np.ndarray, region_names: tuple[str, ...], chainage: np.ndarray
+) -> list[dict[str, float | int | str]]:
+    """Per region: vertex count, area (m²) and chainage extent (m), in region order.
+
+    area : (n,) float64, m² per vertex;  region_id : (n,) int;  chainage : (n,) float64, metres
+    """
+    rows = []
+    for index, name in enumerate(region_names):
+        mask = region_id == index
+        count = int(mask.sum())
+        rows.append({
+            "region": name,
+            "vertices": count,
+            "area_m2": float(area[mask].sum()),
+            "chainage_from_m": float(chainage[mask].min()) if count else float("nan"),
+            "chainage_to_m": float(chainage[mask].max()) if count else float("nan"),
+        })
+    return rows
