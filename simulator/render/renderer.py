@@ -1,0 +1,788 @@
+"""The deferred renderer: G-buffer, variance shadows, SSAO, lighting, HDR, AA, forward effects, HUD.
+
+One frame, per eye:
+
+1. **shadows** — each shadow-casting spot light renders distance moments of the surface and the
+   robot into its tile of a shadow atlas, blurred (variance shadow maps give soft edges). A tile
+   is re-rendered only when its light moved or geometry inside its cone changed.
+2. **G-buffer** — a geometry pass draws the visible segments (frustum-culled, coarser levels of
+   detail far away) and the robot's parts, writing normal + linear depth (RGBA16F) and a compact
+   material record (RGBA8: coat thickness, cover and region for the surface, paint for parts);
+   then a full-screen **material** pass resolves albedo + specular (RGBA8) and the shading
+   normal once per pixel: triplanar rock and concrete, bump relief, the thickness overlay.
+   (Texturing in the geometry pass would shade millions of tiny triangles many times over.)
+3. **SSAO** at half size, then a depth-aware blur.
+4. **lighting** — all spot lights with shadows, diffuse + specular, ambient times SSAO, dust
+   haze by depth, into an HDR (RGBA16F) target that shares the G-buffer's depth.
+5. **forward** — emissive overlays (path thread, targets, aim ring) and soft particles, depth
+   tested against the scene, blended on top.
+6. **post** — tone mapping (ACES) to display colours and FXAA, in one pass into the output
+   viewport.
+7. **HUD** panels on top.
+
+Stereo modes render two eyes (see :mod:`simulator.render.stereo`). The output is an offscreen
+RGBA8 framebuffer (headless) or, with ``Renderer.render(frame, screen=...)``, a window's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import moderngl
+import numpy as np
+
+from simulator.render import gl, overlays
+from simulator.render.camera import Camera, frustum_planes
+from simulator.render.hud import Hud, HudState
+from simulator.render.lights import SpotLight
+from simulator.render.particles import Particles
+from simulator.render.stereo import (
+    DEFAULT_EYE_SEPARATION_M,
+    DEFAULT_FOCAL_M,
+    StereoMode,
+    eye_viewports,
+)
+from simulator.render.surface_gpu import SurfaceBuffers
+from simulator.render.textures import (
+    CONCRETE_TILE_M,
+    ROCK_TILE_M,
+    concrete_texture,
+    rock_texture,
+)
+
+MAX_LIGHTS = 8
+MAX_SHADOWED = 4
+FULL_COVER_M = 0.01  # concrete thicker than 10 mm hides the rock texture completely
+
+
+@dataclass(frozen=True)
+class Part:
+    """A solid piece of the robot (or any prop) for the G-buffer and the shadows.
+
+    shape : "box" (unit cube centred on the origin) or "cylinder" (unit diameter and length,
+    along z, centred); model : (4, 4) world transform including the scale, metres;
+    colour : linear rgb albedo; specular : 0..1.
+    """
+
+    shape: str
+    model: np.ndarray
+    colour: tuple[float, float, float] = (0.8, 0.6, 0.1)
+    specular: float = 0.3
+
+
+@dataclass(frozen=True)
+class Target:
+    """A drill target (balloon): centre (3,) metres, radius metres, linear rgb."""
+
+    centre: tuple[float, float, float]
+    radius: float = 0.3
+    colour: tuple[float, float, float] = (0.9, 0.1, 0.1)
+
+
+@dataclass
+class Frame:
+    """What to draw in one frame.
+
+    path : (k, 3) nozzle positions, metres, oldest first (the thread), or None;
+    aim : (hit point (3,), surface normal (3,), potential adhesion 0..1) or None;
+    target_thickness_m / tolerance : the overlay's green band is target .. target*(1+tolerance).
+    """
+
+    camera: Camera
+    lights: Sequence[SpotLight] = ()
+    parts: Sequence[Part] = ()
+    path: np.ndarray | None = None
+    targets: Sequence[Target] = ()
+    aim: tuple[np.ndarray, np.ndarray, float] | None = None
+    particles: Particles | None = None
+    hud: HudState | None = None
+    overlay: bool = False
+    overlay_assessed_only: bool = True
+    target_thickness_m: float = 0.05
+    tolerance: float = 0.2
+    stereo: StereoMode = StereoMode.MONO
+    eye_separation_m: float = DEFAULT_EYE_SEPARATION_M
+    focal_m: float = DEFAULT_FOCAL_M
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """Quality switches. ``exposure`` scales HDR before tone mapping; haze is the dust in the air."""
+
+    shadows: bool = True
+    shadow_size: int = 512
+    ssao: bool = True
+    ssao_samples: int = 8
+    ssao_scale: float = 0.5  # occlusion is computed at this fraction of the eye's size
+    ssao_radius_m: float = 0.6
+    fxaa: bool = True
+    exposure: float = 1.6
+    ambient: tuple[float, float, float] = (0.035, 0.037, 0.04)
+    haze_colour: tuple[float, float, float] = (0.012, 0.012, 0.013)
+    haze_density: float = 0.02
+    overlay_strength: float = 0.75
+    lod_distances: tuple[float, float] = (30.0, 60.0)
+
+
+@dataclass
+class FrameStats:
+    """What the last frame drew (summed over the eyes)."""
+
+    triangles: int = 0
+    draw_calls: int = 0
+    segments_drawn: int = 0
+    vertices_uploaded: int = 0
+    shadow_tiles_rendered: int = 0
+    pass_ms: dict[str, float] = field(default_factory=dict)  # GL time per pass, when profiling
+
+
+@dataclass
+class _Targets:
+    """Per-eye-size render targets."""
+
+    size: tuple[int, int]
+    geometry_normal_depth: moderngl.Texture
+    material: moderngl.Texture
+    geometry: moderngl.Framebuffer
+    normal_depth: moderngl.Texture
+    albedo: moderngl.Texture
+    depth: moderngl.Texture
+    gbuffer: moderngl.Framebuffer
+    ao_raw: moderngl.Texture
+    ao: moderngl.Texture
+    ao_raw_fbo: moderngl.Framebuffer
+    ao_fbo: moderngl.Framebuffer
+    hdr: moderngl.Texture
+    hdr_fbo: moderngl.Framebuffer
+    eye_images: list[moderngl.Texture] = field(default_factory=list)
+    eye_fbos: list[moderngl.Framebuffer] = field(default_factory=list)
+
+
+def _mat(m: np.ndarray) -> bytes:
+    return np.asarray(m, dtype=np.float32).T.tobytes()  # GL wants column-major
+
+
+def _box() -> np.ndarray:
+    """Unit cube (36, 6): position and normal per vertex."""
+    rows = []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            n = np.zeros(3)
+            n[axis] = sign
+            u, v = np.roll(np.eye(3), -axis - 1, axis=0)[:2]
+            c = n * 0.5
+            quad = [c - u / 2 - v / 2, c + u / 2 - v / 2, c + u / 2 + v / 2, c - u / 2 + v / 2]
+            order = [0, 1, 2, 0, 2, 3] if sign > 0 else [0, 2, 1, 0, 3, 2]
+            rows += [np.concatenate([quad[i], n]) for i in order]
+    return np.array(rows, dtype=np.float32)
+
+
+def _cylinder(sides: int = 16) -> np.ndarray:
+    """Unit cylinder (diameter 1, length 1 along z, centred) (t, 6): position and normal."""
+    angle = np.linspace(0.0, 2 * math.pi, sides + 1)
+    ring = np.stack([np.cos(angle) * 0.5, np.sin(angle) * 0.5], axis=1)
+    rows = []
+    for i in range(sides):
+        (x0, y0), (x1, y1) = ring[i], ring[i + 1]
+        n0, n1 = np.array([x0, y0, 0.0]) * 2, np.array([x1, y1, 0.0]) * 2
+        a, b = np.array([x0, y0, -0.5]), np.array([x1, y1, -0.5])
+        c, d = np.array([x1, y1, 0.5]), np.array([x0, y0, 0.5])
+        rows += [np.r_[a, n0], np.r_[b, n1], np.r_[c, n1], np.r_[a, n0], np.r_[c, n1], np.r_[d, n0]]
+        top, bottom = np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -1.0])
+        rows += [np.r_[0, 0, 0.5, top], np.r_[d, top], np.r_[c, top]]
+        rows += [np.r_[0, 0, -0.5, bottom], np.r_[b, bottom], np.r_[a, bottom]]
+    return np.array(rows, dtype=np.float32)
+
+
+class Renderer:
+    """Draws :class:`Frame` objects of one environment (module docstring).
+
+    ctx : a moderngl context (headless from :func:`simulator.render.gl.headless_context` or a
+    window's); size : output (width, height) in pixels.
+    """
+
+    def __init__(self, ctx: moderngl.Context, size: tuple[int, int],
+                 settings: RenderSettings = RenderSettings()) -> None:
+        self.ctx = ctx
+        self.settings = settings
+        self.size = (int(size[0]), int(size[1]))
+        self.surface: SurfaceBuffers | None = None
+        self.stats = FrameStats()
+        self.profile = False  # set True to time each pass (GL timer queries) into stats.pass_ms
+        self.hud = Hud()
+        self._targets: dict[tuple[int, int], _Targets] = {}
+        self._panel_textures: dict[str, tuple[tuple, moderngl.Texture]] = {}
+        self._shadow_keys: list[tuple | None] = [None] * MAX_SHADOWED
+        self._build_programs()
+        self._build_textures()
+        self._build_shadow_atlas()
+        self._build_parts()
+        self.output_colour = ctx.texture(self.size, 4)
+        self.output_depth = ctx.depth_renderbuffer(self.size)
+        self.output = ctx.framebuffer([self.output_colour], self.output_depth)
+        self.output_right_colour = ctx.texture(self.size, 4)
+        self.output_right = ctx.framebuffer([self.output_right_colour])
+        self._dynamic = ctx.buffer(reserve=1 << 20, dynamic=True)
+        self._emissive_array = ctx.vertex_array(
+            self.programs["emissive"], [(self._dynamic, "3f 4f", "in_position", "in_colour")])
+        self._particle_buffer = ctx.buffer(reserve=1 << 20, dynamic=True)
+        self._particle_array = ctx.vertex_array(
+            self.programs["particle"],
+            [(self._particle_buffer, "3f 1f 4f", "in_position", "in_size", "in_colour")])
+        gl.check_errors(ctx, "renderer set-up")
+
+    # --- set-up -----------------------------------------------------------------------------
+    def _build_programs(self) -> None:
+        ctx, s = self.ctx, self.settings
+        fs = "fullscreen_vs.glsl"
+        self.programs = {
+            "surface": gl.program(ctx, "surface_vs.glsl", "surface_fs.glsl"),
+            "part": gl.program(ctx, "part_vs.glsl", "part_fs.glsl"),
+            "shadow": gl.program(ctx, "shadow_vs.glsl", "shadow_fs.glsl"),
+            "shadow_part": gl.program(ctx, "shadow_part_vs.glsl", "shadow_fs.glsl"),
+            "blur": gl.program(ctx, fs, "blur_fs.glsl"),
+            "ssao": gl.program(ctx, fs, "ssao_fs.glsl", {"SSAO_SAMPLES": s.ssao_samples}),
+            "ssao_blur": gl.program(ctx, fs, "ssao_blur_fs.glsl"),
+            "material": gl.program(ctx, fs, "material_fs.glsl"),
+            "lighting": gl.program(ctx, fs, "lighting_fs.glsl", {"MAX_LIGHTS": MAX_LIGHTS}),
+            "post": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": int(s.fxaa)}),
+            "anaglyph": gl.program(ctx, fs, "anaglyph_fs.glsl"),
+            "emissive": gl.program(ctx, "emissive_vs.glsl", "emissive_fs.glsl"),
+            "particle": gl.program(ctx, "particle_vs.glsl", "particle_fs.glsl"),
+            "overlay": gl.program(ctx, "overlay_vs.glsl", "overlay_fs.glsl"),
+            "bare": gl.program(ctx, "bare_vs.glsl", "bare_fs.glsl"),
+        }
+        self._fullscreen = {name: ctx.vertex_array(self.programs[name], [])
+                            for name in ("blur", "ssao", "ssao_blur", "material", "lighting", "post",
+                                         "anaglyph", "overlay")}
+        rng = np.random.default_rng(7)
+        kernel = rng.normal(size=(s.ssao_samples, 3))
+        kernel[:, 2] = np.abs(kernel[:, 2]) + 0.15  # keep samples off the tangent plane
+        kernel /= np.linalg.norm(kernel, axis=1, keepdims=True)
+        scale = np.linspace(0.15, 1.0, s.ssao_samples) ** 2  # denser near the centre
+        self._set("ssao", "kernel", (kernel * scale[:, None]).astype(np.float32))
+
+    def _build_textures(self) -> None:
+        for name, pixels in (("rock", rock_texture()), ("concrete", concrete_texture())):
+            texture = self.ctx.texture(pixels.shape[1::-1], 4, pixels.tobytes())
+            texture.build_mipmaps()
+            texture.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
+            texture.repeat_x = texture.repeat_y = True
+            setattr(self, f"{name}_texture", texture)
+
+    def _build_shadow_atlas(self) -> None:
+        size = self.settings.shadow_size
+        atlas = (2 * size, 2 * size)
+        self.shadow_atlas = self.ctx.texture(atlas, 2, dtype="f4")
+        self.shadow_atlas.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self.shadow_atlas.repeat_x = self.shadow_atlas.repeat_y = False
+        self._shadow_depth = self.ctx.depth_renderbuffer(atlas)
+        self._shadow_fbo = self.ctx.framebuffer([self.shadow_atlas], self._shadow_depth)
+        self._shadow_scratch = self.ctx.texture(atlas, 2, dtype="f4")
+        self._shadow_scratch.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self._shadow_scratch_fbo = self.ctx.framebuffer([self._shadow_scratch])
+        self._shadow_fbo.clear(1.0, 1.0, 0.0, 0.0)
+
+    def _build_parts(self) -> None:
+        # one instance buffer per shape: GL 3.3 draws cannot start at an instance offset
+        self._part_meshes = {}
+        self._instances = {}
+        for shape, rows in (("box", _box()), ("cylinder", _cylinder())):
+            self._part_meshes[shape] = (self.ctx.buffer(rows.tobytes()), len(rows))
+            self._instances[shape] = self.ctx.buffer(reserve=16 * 1024, dynamic=True)
+        self._part_arrays: dict[tuple[str, str], moderngl.VertexArray] = {}
+        self._part_counts = {}
+
+    def _part_array(self, program: str, shape: str) -> moderngl.VertexArray:
+        key = (program, shape)
+        if key not in self._part_arrays:
+            prog = self.programs[program]
+            mesh, _ = self._part_meshes[shape]
+            mesh_layout = (("3f 3f", "in_position", "in_normal") if "in_normal" in prog
+                           else ("3f 12x", "in_position"))
+            names = ["in_model0", "in_model1", "in_model2", "in_model3"]
+            if "in_colour" in prog:
+                instance_layout = "4f 4f 4f 4f 4f/i"
+                names.append("in_colour")
+            else:
+                instance_layout = "4f 4f 4f 4f 16x/i"
+            self._part_arrays[key] = self.ctx.vertex_array(
+                prog, [(mesh, *mesh_layout), (self._instances[shape], instance_layout, *names)])
+        return self._part_arrays[key]
+
+    def set_environment(self, env, assessed: np.ndarray | None = None) -> None:
+        """Draw ``env`` (an Environment) from now on; ``assessed`` (n,) bool limits the overlay."""
+        if self.surface is not None:
+            self.surface.release()
+        self.surface = SurfaceBuffers(self.ctx, env, assessed, self.settings.lod_distances)
+        self._shadow_keys = [None] * MAX_SHADOWED
+
+    def _set(self, program: str, name: str, value) -> None:
+        prog = self.programs[program]
+        if name not in prog:  # optimised out by the compiler
+            return
+        uniform = prog[name]
+        if isinstance(value, np.ndarray):
+            data = np.ascontiguousarray(value, dtype=np.float32)
+            if data.ndim == 2 and data.shape in ((4, 4), (3, 3)) and uniform.array_length == 1:
+                data = data.T
+            raw = data.tobytes()
+            needed = uniform.array_length * uniform.dimension * 4
+            uniform.write(raw[:needed] + b"\0" * (needed - len(raw[:needed])))
+        else:
+            uniform.value = value
+
+    def _targets_for(self, size: tuple[int, int]) -> _Targets:
+        if size in self._targets:
+            return self._targets[size]
+        ctx = self.ctx
+        scale = self.settings.ssao_scale
+        half = (max(1, round(size[0] * scale)), max(1, round(size[1] * scale)))
+        geometry_normal_depth = ctx.texture(size, 4, dtype="f2")
+        material = ctx.texture(size, 4)
+        normal_depth = ctx.texture(size, 4, dtype="f2")
+        albedo = ctx.texture(size, 4)
+        depth = ctx.depth_texture(size)
+        for texture in (geometry_normal_depth, material, normal_depth, albedo):
+            texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            texture.repeat_x = texture.repeat_y = False
+        ao_raw, ao = ctx.texture(half, 1), ctx.texture(half, 1)
+        hdr = ctx.texture(size, 4, dtype="f2")
+        for texture in (ao_raw, ao, hdr):
+            texture.repeat_x = texture.repeat_y = False
+        targets = _Targets(
+            size=size, geometry_normal_depth=geometry_normal_depth, material=material,
+            geometry=ctx.framebuffer([geometry_normal_depth, material], depth),
+            normal_depth=normal_depth, albedo=albedo, depth=depth,
+            gbuffer=ctx.framebuffer([normal_depth, albedo]),
+            ao_raw=ao_raw, ao=ao, ao_raw_fbo=ctx.framebuffer([ao_raw]), ao_fbo=ctx.framebuffer([ao]),
+            hdr=hdr, hdr_fbo=ctx.framebuffer([hdr], depth))
+        for _ in range(2):
+            image = ctx.texture(size, 4)
+            targets.eye_images.append(image)
+            targets.eye_fbos.append(ctx.framebuffer([image]))
+        self._targets[size] = targets
+        return targets
+
+    # --- one frame --------------------------------------------------------------------------
+    def render(self, frame: Frame, screen: moderngl.Framebuffer | None = None,
+               select_eye=None) -> FrameStats:
+        """Draw ``frame`` into the offscreen output (or ``screen``); returns what was drawn.
+
+        select_eye : for quad-buffer stereo into a window, a callable taking -1 / +1 that
+        selects the left / right back buffer before that eye is drawn.
+        """
+        self.stats = FrameStats()
+        if self.surface is not None:
+            self.stats.vertices_uploaded = self.surface.sync()
+        self._upload_parts(frame.parts)
+        lights = self._select_lights(frame)
+        if self.settings.shadows:
+            with self._timed("shadows"):
+                self._update_shadows(lights, frame.parts)
+        dest = screen if screen is not None else self.output
+        width, height = self.size
+        mode = frame.stereo
+        layout = eye_viewports(mode, width, height)
+        dest.use()
+        dest.clear(0.0, 0.0, 0.0, 1.0)
+        for index, (side, viewport) in enumerate(layout):
+            eye_size = (viewport[2], viewport[3])
+            targets = self._targets_for(eye_size)
+            cam = frame.camera
+            aspect = eye_size[0] / eye_size[1]
+            view, proj, eye_pos = cam.eye(side, frame.eye_separation_m, frame.focal_m, aspect)
+            self._render_eye(frame, lights, targets, view, proj, eye_pos)
+            if mode is StereoMode.ANAGLYPH:
+                self._finish(targets, targets.eye_fbos[index], (0, 0, *eye_size))
+                continue
+            if mode is StereoMode.QUAD_BUFFER:
+                if select_eye is not None:
+                    select_eye(side)
+                    out, port = dest, viewport
+                else:
+                    out, port = (self.output if side < 0 else self.output_right), viewport
+            else:
+                out, port = dest, viewport
+            with self._timed("post"):
+                self._finish(targets, out, port)
+            if frame.hud is not None:
+                with self._timed("hud"):
+                    self._draw_hud(frame.hud, out, port)
+        if mode is StereoMode.ANAGLYPH:
+            targets = self._targets_for(self.size)
+            dest.use()
+            dest.viewport = (0, 0, width, height)
+            self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
+            targets.eye_images[0].use(0)
+            targets.eye_images[1].use(1)
+            self._set("anaglyph", "left_eye", 0)
+            self._set("anaglyph", "right_eye", 1)
+            self._fullscreen["anaglyph"].render(moderngl.TRIANGLES, vertices=3)
+            if frame.hud is not None:
+                self._draw_hud(frame.hud, dest, (0, 0, width, height))
+        gl.check_errors(self.ctx, "frame")
+        return self.stats
+
+    @contextmanager
+    def _timed(self, name: str):
+        """Time the GL work inside the block into ``stats.pass_ms[name]`` when profiling."""
+        if not self.profile:
+            yield
+            return
+        query = self.ctx.query(time=True)
+        with query:
+            yield
+        self.stats.pass_ms[name] = self.stats.pass_ms.get(name, 0.0) + query.elapsed / 1e6
+
+    def _select_lights(self, frame: Frame) -> list[SpotLight]:
+        """Up to MAX_LIGHTS lights: shadow casters first, then the nearest to the camera."""
+        eye = np.asarray(frame.camera.position)
+        ordered = sorted(frame.lights, key=lambda light: (
+            not light.shadows, float(np.linalg.norm(np.asarray(light.position) - eye))))
+        return ordered[:MAX_LIGHTS]
+
+    def _upload_parts(self, parts: Sequence[Part]) -> None:
+        unknown = {p.shape for p in parts} - set(self._part_meshes)
+        if unknown:
+            raise ValueError(f"unknown part shapes {sorted(unknown)}; use 'box' or 'cylinder'")
+        self._part_counts: dict[str, int] = {}
+        for shape, buffer in self._instances.items():
+            rows = [np.concatenate([np.asarray(p.model, dtype=np.float64).T.ravel(),
+                                    [*p.colour, p.specular]]) for p in parts if p.shape == shape]
+            if rows:
+                self._write_dynamic(buffer, np.array(rows, dtype=np.float32))
+                self._part_counts[shape] = len(rows)
+
+    def _draw_parts(self, program: str) -> None:
+        for shape, count in self._part_counts.items():
+            _, vertices = self._part_meshes[shape]
+            self._part_array(program, shape).render(moderngl.TRIANGLES, vertices=vertices,
+                                                    instances=count)
+
+    def _update_shadows(self, lights: list[SpotLight], parts: Sequence[Part]) -> None:
+        casters = [light for light in lights if light.shadows][:MAX_SHADOWED]
+        self._shadow_tiles = {}
+        size = self.settings.shadow_size
+        parts_key = tuple(np.asarray(p.model).tobytes() for p in parts)
+        for tile, light in enumerate(casters):
+            self._shadow_tiles[id(light)] = tile
+            view_proj = light.view_proj()
+            planes = frustum_planes(view_proj)
+            segments = self.surface.visible(planes) if self.surface is not None else np.zeros(0, int)
+            versions = (self.surface.env.seg_version[segments].tobytes()
+                        if self.surface is not None else b"")
+            key = (light, segments.tobytes(), versions, parts_key)
+            if self._shadow_keys[tile] == key:
+                continue
+            self._shadow_keys[tile] = key
+            self.stats.shadow_tiles_rendered += 1
+            x, y = (tile % 2) * size, (tile // 2) * size
+            viewport = (x, y, size, size)
+            fbo = self._shadow_fbo
+            fbo.use()
+            fbo.viewport = viewport
+            fbo.scissor = viewport
+            fbo.clear(1.0, 1.0, 0.0, 0.0, depth=1.0)
+            fbo.scissor = None
+            self.ctx.enable(moderngl.DEPTH_TEST)
+            self.ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
+            for program in ("shadow", "shadow_part"):
+                self._set(program, "light_view_proj", view_proj)
+                self._set(program, "light_pos", tuple(map(float, light.position)))
+                self._set(program, "light_range", float(light.range_m))
+            if self.surface is not None:
+                self.surface.draw(self.programs["shadow"], planes, np.asarray(light.position))
+            self._draw_parts("shadow_part")
+            self._blur_tile(viewport)
+
+    def _blur_tile(self, viewport: tuple[int, int, int, int]) -> None:
+        self.ctx.disable(moderngl.DEPTH_TEST)
+        atlas_w, atlas_h = self.shadow_atlas.size
+        x, y, w, h = viewport
+        tile = ((x + 0.5) / atlas_w, (y + 0.5) / atlas_h, (x + w - 0.5) / atlas_w, (y + h - 0.5) / atlas_h)
+        self._set("blur", "tile", tile)
+        self._set("blur", "source", 0)
+        for source, target, step in ((self.shadow_atlas, self._shadow_scratch_fbo, (1.0 / atlas_w, 0.0)),
+                                     (self._shadow_scratch, self._shadow_fbo, (0.0, 1.0 / atlas_h))):
+            target.use()
+            target.viewport = viewport
+            source.use(0)
+            self._set("blur", "step_uv", step)
+            self._fullscreen["blur"].render(moderngl.TRIANGLES, vertices=3)
+
+    def _render_eye(self, frame: Frame, lights: list[SpotLight], t: _Targets, view: np.ndarray,
+                    proj: np.ndarray, eye: np.ndarray) -> None:
+        planes = frustum_planes(proj @ view)
+        proj_info = (float(proj[0, 0]), float(proj[1, 1]), float(proj[0, 2]), float(proj[1, 2]))
+
+        with self._timed("geometry"):
+            self._gbuffer(frame, t, view, proj, eye, planes)
+        with self._timed("material"):
+            self._material(frame, t, view, proj_info)
+        with self._timed("ssao"):
+            self._ssao(t, view, proj, proj_info)
+        with self._timed("lighting"):
+            self._lighting(lights, t, eye, view, proj_info)
+        with self._timed("forward"):
+            self._forward(frame, t, view, proj, eye)
+
+    def _gbuffer(self, frame: Frame, t: _Targets, view: np.ndarray, proj: np.ndarray,
+                 eye: np.ndarray, planes: np.ndarray) -> None:
+        ctx = self.ctx
+        width, height = t.size
+        t.geometry.use()
+        t.geometry.viewport = (0, 0, width, height)
+        t.geometry.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
+        if self.surface is not None:
+            self._set("surface", "view", view)
+            self._set("surface", "proj", proj)
+            self._set("surface", "full_cover_m", FULL_COVER_M)
+            self._set("surface", "target_m", float(max(frame.target_thickness_m, 1e-6)))
+            drawn = self.surface.draw(self.programs["surface"], planes, eye)
+            self.stats.triangles += drawn.triangles
+            self.stats.draw_calls += drawn.calls
+            self.stats.segments_drawn += drawn.segments_drawn
+        if self._part_counts:
+            self._set("part", "view", view)
+            self._set("part", "proj", proj)
+            self._draw_parts("part")
+        ctx.disable(moderngl.DEPTH_TEST)
+
+    def _material(self, frame: Frame, t: _Targets, view: np.ndarray,
+                  proj_info: tuple[float, float, float, float]) -> None:
+        s = self.settings
+        t.gbuffer.use()
+        t.gbuffer.viewport = (0, 0, *t.size)
+        t.geometry_normal_depth.use(0)
+        t.material.use(1)
+        self.rock_texture.use(2)
+        self.concrete_texture.use(3)
+        for name, unit in (("geometry_normal_depth", 0), ("material", 1), ("rock_tex", 2),
+                           ("concrete_tex", 3)):
+            self._set("material", name, unit)
+        self._set("material", "proj_info", proj_info)
+        self._set("material", "inv_view", np.linalg.inv(view))
+        self._set("material", "rock_scale", 1.0 / ROCK_TILE_M)
+        self._set("material", "concrete_scale", 1.0 / CONCRETE_TILE_M)
+        self._set("material", "tolerance", float(frame.tolerance))
+        self._set("material", "overlay_strength", s.overlay_strength if frame.overlay else 0.0)
+        self._set("material", "overlay_assessed_only", int(frame.overlay_assessed_only))
+        self._fullscreen["material"].render(moderngl.TRIANGLES, vertices=3)
+
+    def _ssao(self, t: _Targets, view: np.ndarray, proj: np.ndarray,
+              proj_info: tuple[float, float, float, float]) -> None:
+        s = self.settings
+        view_rotation = view[:3, :3]
+        if s.ssao:
+            t.ao_raw_fbo.use()
+            t.ao_raw_fbo.viewport = (0, 0, *t.ao_raw.size)
+            t.normal_depth.use(0)
+            self._set("ssao", "normal_depth", 0)
+            self._set("ssao", "proj_info", proj_info)
+            self._set("ssao", "proj", proj)
+            self._set("ssao", "view_rotation", view_rotation)
+            self._set("ssao", "radius", s.ssao_radius_m)
+            self._set("ssao", "max_depth", 40.0)
+            self._fullscreen["ssao"].render(moderngl.TRIANGLES, vertices=3)
+            t.ao_fbo.use()
+            t.ao_fbo.viewport = (0, 0, *t.ao.size)
+            t.ao_raw.use(0)
+            t.normal_depth.use(1)
+            self._set("ssao_blur", "ao", 0)
+            self._set("ssao_blur", "normal_depth", 1)
+            self._fullscreen["ssao_blur"].render(moderngl.TRIANGLES, vertices=3)
+        else:
+            t.ao_fbo.clear(1.0, 1.0, 1.0, 1.0)
+
+    def _lighting(self, lights: list[SpotLight], t: _Targets, eye: np.ndarray, view: np.ndarray,
+                  proj_info: tuple[float, float, float, float]) -> None:
+        width, height = t.size
+        t.hdr_fbo.use()
+        t.hdr_fbo.viewport = (0, 0, width, height)
+        t.normal_depth.use(0)
+        t.albedo.use(1)
+        t.ao.use(2)
+        self.shadow_atlas.use(3)
+        self._set_lights(lights, eye, view, proj_info)
+        self._fullscreen["lighting"].render(moderngl.TRIANGLES, vertices=3)
+
+    def _forward(self, frame: Frame, t: _Targets, view: np.ndarray, proj: np.ndarray,
+                 eye: np.ndarray) -> None:
+        ctx = self.ctx
+        ctx.enable(moderngl.DEPTH_TEST | moderngl.BLEND)
+        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        ctx.depth_mask = False
+        self._draw_emissive(frame, view, proj, eye)
+        self._draw_particles(frame, t, view, proj)
+        ctx.depth_mask = True
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
+
+    def _set_lights(self, lights: list[SpotLight], eye: np.ndarray, view: np.ndarray,
+                    proj_info: tuple[float, float, float, float]) -> None:
+        s = self.settings
+        count = len(lights)
+        pos = np.zeros((MAX_LIGHTS, 3), np.float32)
+        direction = np.zeros((MAX_LIGHTS, 3), np.float32)
+        colour = np.zeros((MAX_LIGHTS, 3), np.float32)
+        cone = np.zeros((MAX_LIGHTS, 4), np.float32)
+        shadow_view_proj = np.zeros((MAX_LIGHTS, 4, 4), np.float32)
+        rect = np.zeros((MAX_LIGHTS, 4), np.float32)
+        tiles = getattr(self, "_shadow_tiles", {}) if s.shadows else {}
+        for i, light in enumerate(lights):
+            pos[i] = light.position
+            d = np.asarray(light.direction, dtype=np.float64)
+            direction[i] = d / np.linalg.norm(d)
+            colour[i] = np.asarray(light.colour) * light.intensity
+            tile = tiles.get(id(light), -1)
+            cone[i] = (math.cos(math.radians(light.outer_deg)), math.cos(math.radians(light.inner_deg)),
+                       light.range_m, i if tile >= 0 else -1)
+            if tile >= 0:
+                shadow_view_proj[i] = light.view_proj().T
+                rect[i] = ((tile % 2) * 0.5, (tile // 2) * 0.5, 0.5, 0.5)
+        self._set("lighting", "normal_depth", 0)
+        self._set("lighting", "albedo_spec", 1)
+        self._set("lighting", "ao", 2)
+        self._set("lighting", "shadow_atlas", 3)
+        self._set("lighting", "proj_info", proj_info)
+        self._set("lighting", "inv_view", np.linalg.inv(view))
+        self._set("lighting", "eye", tuple(map(float, eye)))
+        self._set("lighting", "light_count", count)
+        self._set("lighting", "shadow_count", sum(1 for light in lights if id(light) in tiles))
+        self._set("lighting", "light_pos", pos)
+        self._set("lighting", "light_dir", direction)
+        self._set("lighting", "light_colour", colour)
+        self._set("lighting", "light_cone", cone)
+        prog = self.programs["lighting"]
+        if "shadow_view_proj" in prog:
+            prog["shadow_view_proj"].write(shadow_view_proj.tobytes())
+        self._set("lighting", "shadow_rect", rect)
+        self._set("lighting", "ambient", tuple(s.ambient))
+        self._set("lighting", "haze_colour", tuple(s.haze_colour))
+        self._set("lighting", "haze_density", s.haze_density)
+
+    def _draw_emissive(self, frame: Frame, view: np.ndarray, proj: np.ndarray, eye: np.ndarray
+                       ) -> None:
+        pieces = []
+        if frame.path is not None and len(frame.path) >= 2:
+            pieces.append(overlays.thread(frame.path, eye))
+        for target in frame.targets:
+            pieces.append(overlays.target(np.asarray(target.centre), target.radius, target.colour))
+        if frame.aim is not None:
+            point, normal, adhesion = frame.aim
+            pieces.append(overlays.aim_marker(point, normal, adhesion))
+        if not pieces:
+            return
+        data = np.concatenate(pieces).astype(np.float32)
+        self._write_dynamic(self._dynamic, data)
+        self._set("emissive", "view", view)
+        self._set("emissive", "proj", proj)
+        self._emissive_array.render(moderngl.TRIANGLES, vertices=len(data))
+
+    @staticmethod
+    def _write_dynamic(buffer: moderngl.Buffer, data: np.ndarray) -> None:
+        raw = data.tobytes()
+        if len(raw) > buffer.size:
+            buffer.orphan(len(raw) * 2)
+        buffer.write(raw)
+
+    def _draw_particles(self, frame: Frame, t: _Targets, view: np.ndarray, proj: np.ndarray) -> None:
+        if frame.particles is None:
+            return
+        position, size, colour = frame.particles.draw_arrays()
+        if len(position) == 0:
+            return
+        data = np.hstack([position, size[:, None], colour]).astype(np.float32)
+        self._write_dynamic(self._particle_buffer, data)
+        self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
+        t.normal_depth.use(0)
+        self._set("particle", "normal_depth", 0)
+        self._set("particle", "view", view)
+        self._set("particle", "proj", proj)
+        self._set("particle", "pixels_per_unit", float(proj[1, 1]) * t.size[1] / 2.0)
+        self._set("particle", "viewport_size", (float(t.size[0]), float(t.size[1])))
+        self._set("particle", "softness", 0.15)
+        self._particle_array.render(moderngl.POINTS, vertices=len(data))
+        self.ctx.disable(moderngl.PROGRAM_POINT_SIZE)
+
+    def _finish(self, t: _Targets, out: moderngl.Framebuffer, viewport: tuple[int, int, int, int]
+                ) -> None:
+        """Tone map and anti-alias the eye's HDR image into ``viewport`` of ``out``."""
+        out.use()
+        out.viewport = viewport
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
+        t.hdr.use(0)
+        self._set("post", "hdr", 0)
+        self._set("post", "exposure", self.settings.exposure)
+        self._fullscreen["post"].render(moderngl.TRIANGLES, vertices=3)
+
+    def _draw_hud(self, state: HudState, out: moderngl.Framebuffer,
+                  viewport: tuple[int, int, int, int]) -> None:
+        out.use()
+        out.viewport = viewport
+        self.ctx.enable(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+        self._set("overlay", "viewport_size", (float(viewport[2]), float(viewport[3])))
+        for panel in self.hud.panels(state, viewport[2], viewport[3]):
+            cached = self._panel_textures.get(panel.name)
+            if cached is None or cached[0] != panel.key:
+                if cached is not None:
+                    cached[1].release()
+                image = panel.image
+                texture = self.ctx.texture(image.size, 4, image.tobytes())
+                texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+                cached = (panel.key, texture)
+                self._panel_textures[panel.name] = cached
+            cached[1].use(0)
+            self._set("overlay", "panel", 0)
+            w, h = panel.image.size
+            self._set("overlay", "rect", (float(panel.x), float(panel.y), float(w), float(h)))
+            self._fullscreen["overlay"].render(moderngl.TRIANGLE_STRIP, vertices=4)
+        self.ctx.disable(moderngl.BLEND)
+
+    # --- the benchmark peer and read-back ------------------------------------------------------
+    def render_bare(self, camera: Camera) -> FrameStats:
+        """One bare forward pass of the same surface (same culling and LOD) into the output."""
+        stats = FrameStats()
+        if self.surface is not None:
+            stats.vertices_uploaded = self.surface.sync()
+        width, height = self.size
+        view, proj, eye = camera.eye(0, 0.0, 1.0, width / height)
+        self.output.use()
+        self.output.viewport = (0, 0, width, height)
+        self.output.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
+        if self.surface is not None:
+            self._set("bare", "view", view)
+            self._set("bare", "proj", proj)
+            self._set("bare", "light_dir", tuple(map(float, camera.forward)))
+            drawn = self.surface.draw(self.programs["bare"], frustum_planes(proj @ view), eye)
+            stats.triangles, stats.draw_calls, stats.segments_drawn = (
+                drawn.triangles, drawn.calls, drawn.segments_drawn)
+        gl.check_errors(self.ctx, "bare pass")
+        return stats
+
+    def image(self, eye: str = "left") -> np.ndarray:
+        """The last offscreen frame, (height, width, 3) uint8, top row first.
+
+        eye : "right" reads quad-buffer stereo's right-eye image; anything else the main output.
+        """
+        texture = self.output_right_colour if eye == "right" else self.output_colour
+        pixels = np.frombuffer(texture.read(), dtype=np.uint8).reshape(texture.height, texture.width, 4)
+        return np.ascontiguousarray(pixels[::-1, :, :3])
+
+    def read_texture(self, texture: moderngl.Texture, components: int, dtype=np.float32
+                     ) -> np.ndarray:
+        """Any render target as (height, width, components), top row first (for checks)."""
+        raw = np.frombuffer(texture.read(), dtype=dtype)
+        return raw.reshape(texture.height, texture.width, components)[::-1]
+
+    def targets(self, size: tuple[int, int] | None = None) -> _Targets:
+        """The intermediate targets of one eye size (the output size by default)."""
+        return self._targets_for(size or self.size)

@@ -1,0 +1,37 @@
+// Helpers shared by several passes (pasted in by #include).
+
+// Display encoding: gamma 2 (square and square root) stands in for sRGB's 2.2 curve. The
+// difference is invisible here and pow() is costly on a software rasteriser.
+vec3 srgb_to_linear(vec3 c) {
+    return c * c;
+}
+
+vec3 linear_to_srgb(vec3 c) {
+    return sqrt(clamp(c, 0.0, 1.0));
+}
+
+float luminance(vec3 c) {
+    return dot(c, vec3(0.2126, 0.7152, 0.0722));
+}
+
+// Overlay colour for thickness / target: blue when thin, green on target (up to the
+// tolerance above it), red when too thick.
+vec3 thickness_colour(float ratio, float tolerance) {
+    const vec3 thin = vec3(0.05, 0.25, 1.0);
+    const vec3 half_way = vec3(0.0, 0.75, 0.9);
+    const vec3 on_target = vec3(0.1, 0.9, 0.15);
+    const vec3 thick = vec3(1.0, 0.08, 0.05);
+    if (ratio < 0.5) return mix(thin, half_way, ratio / 0.5);
+    if (ratio < 1.0) return mix(half_way, on_target, (ratio - 0.5) / 0.5);
+    if (ratio <= 1.0 + tolerance) return on_target;
+    return mix(on_target, thick, clamp((ratio - 1.0 - tolerance) / 0.25, 0.0, 1.0));
+}
+
+// View-space position from a pixel's linear depth: proj_info = (P00, P11, P02, P12) of the
+// projection (asymmetric frusta of stereo eyes included).
+vec3 view_position(vec2 uv, float depth, vec4 proj_info) {
+    vec2 ndc = uv * 2.0 - 1.0;
+    return vec3(depth * (ndc.x + proj_info.z) / proj_info.x,
+                depth * (ndc.y + proj_info.w) / proj_info.y,
+                -depth);
+}
