@@ -106,6 +106,13 @@ WASTE_RATIO = _metric(
     "waste_ratio", "ratio",
     "Share of the sprayed concrete wasted: rebound, fall-out and overspray.", "lower", maximum=1.0,
 )
+PUMP_MEAN_M3H = _metric(
+    "pump_mean_m3h", "m3/h", "Mean concrete pump output while spraying.", "none", maximum=200.0,
+)
+ACCELERATOR_MEAN_PCT = _metric(
+    "accelerator_mean_pct", "pct", "Mean accelerator dosage while spraying, % of the cement mass.", "none",
+    maximum=100.0,
+)
 
 # --- thickness over the assessed region ----------------------------------------------------
 THICKNESS_MEAN_MM = _metric("thickness_mean_mm", "mm", "Area-weighted mean concrete thickness.", "none", per_region=True)
@@ -126,6 +133,15 @@ COVERAGE_RATIO = _metric(
 OVERTHICK_RATIO = _metric(
     "overthick_ratio", "ratio", "Share of the region's area thicker than the target plus its tolerance.",
     "lower", per_region=True, maximum=1.0,
+)
+WASHED_RATIO = _metric(
+    "washed_ratio", "ratio", "Share of the region's area washed with the water jet before spraying.",
+    "higher", per_region=True, maximum=1.0,
+)
+CORNER_COVERAGE_RATIO = _metric(
+    "corner_coverage_ratio", "ratio",
+    "Share of the region's corners (where walls meet the face and the invert) at or above the target thickness.",
+    "higher", per_region=True, maximum=1.0,
 )
 
 # --- technique ---------------------------------------------------------------------------
@@ -156,6 +172,16 @@ FALLOUT_EVENTS = _metric(
 BALLOONS_HIT = _metric(
     "balloons_hit", "count", "Targets popped with the nozzle tip (manoeuvring drills).", "higher",
     integer=True, monotone=True,
+)
+SEQUENCE_ERRORS = _metric(
+    "sequence_errors", "count",
+    "Switches out of order: air, accelerator and concrete start in that order and stop in reverse.",
+    "lower", integer=True, monotone=True,
+)
+PROCEDURE_CYCLES = _metric(
+    "procedure_cycles", "count",
+    "Complete start-up and shutdown cycles of air, accelerator and concrete made in the right order.",
+    "higher", integer=True, monotone=True,
 )
 
 METRICS: tuple[Metric, ...] = tuple(_REGISTRY.values())

@@ -1,0 +1,82 @@
+"""Washing coverage follows the water jet over the rock; corner strips lie where the walls meet
+the face and the invert, and their coverage counts only concrete at target."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from simulator import metrics
+from simulator.concrete.engine import ConcreteEngine
+from simulator.concrete.fill import CORNER_BAND_M, CornerGauge
+from simulator.concrete.washing import WASH_REACH_M, WashingTracker
+from simulator.environment.mesh import Environment
+from simulator.environment.panel import flat_panel
+from simulator.environment.procedural import horseshoe_tunnel
+
+
+@pytest.fixture(scope="module")
+def panel() -> Environment:
+    return Environment.from_surface(flat_panel(width=3.0, height=2.0, spacing=0.05))
+
+
+def tracker(env: Environment) -> WashingTracker:
+    return WashingTracker(env, ConcreteEngine(env, rays=16).cast)
+
+
+def test_the_jet_washes_the_patch_it_points_at_and_nothing_else(panel):
+    washing = tracker(panel)
+    nozzle, towards_wall = np.array([1.5, -1.0, 0.0]), np.array([-1.0, 0.0, 0.0])
+    assert washing.step(nozzle, towards_wall, water=False) == 0
+    assert washing.step(nozzle, towards_wall, water=True) > 0
+    washed = panel.rest_vertices[washing.washed]
+    radius = np.hypot(washed[:, 1] + 1.0, washed[:, 2])
+    assert radius.max() < 1.5 * np.tan(np.radians(10.0)) + 0.1
+    everything = np.ones(panel.n_vertices, dtype=bool)
+    assert 0.0 < washing.ratio(everything) < 0.1
+
+
+def test_a_sweep_washes_the_whole_panel(panel):
+    washing = tracker(panel)
+    everything = np.ones(panel.n_vertices, dtype=bool)
+    for y in np.arange(-1.5, 1.51, 0.1):
+        for z in np.arange(-1.0, 1.01, 0.2):
+            washing.step(np.array([1.2, y, z]), np.array([-1.0, 0.0, 0.0]), water=True)
+    stats = washing.stats(everything, "panel")
+    assert stats[metrics.qualified(metrics.WASHED_RATIO.name, "panel")] > 0.97
+
+
+def test_the_jet_does_not_wash_beyond_its_reach(panel):
+    washing = tracker(panel)
+    washing.step(np.array([WASH_REACH_M + 0.5, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0]), water=True)
+    assert not washing.washed.any()
+
+
+@pytest.fixture(scope="module")
+def drift() -> Environment:
+    return Environment.from_surface(horseshoe_tunnel(length=6.0, spacing=0.15, overbreak=0.0))
+
+
+def test_corners_lie_along_the_face_and_the_wall_feet(drift):
+    gauge = CornerGauge(drift)
+    corners = gauge.corners
+    face = drift.region_mask("face")
+    walls = drift.region_mask("left_wall+right_wall")
+    crown_middle = drift.region_mask("crown") & drift.region_mask("chainage:2-4")
+    assert corners[face].any() and corners[walls].any()
+    assert not corners[crown_middle].any()
+    wall_feet = drift.rest_vertices[corners & walls & drift.region_mask("chainage:2-4"), 2]
+    assert wall_feet.max() < 0.2 + 2 * CORNER_BAND_M
+
+
+def test_corner_coverage_counts_concrete_at_target_in_the_corners_only(drift):
+    gauge = CornerGauge(drift)
+    everything = np.ones(drift.n_vertices, dtype=bool)
+    assert gauge.coverage(everything, 0.05) == 0.0
+    thickness = np.where(gauge.corners, 0.06, 0.0)
+    drift.set_thickness(thickness)
+    assert gauge.coverage(everything, 0.05) == pytest.approx(1.0)
+    assert gauge.coverage(everything, 0.08) == 0.0
+    drift.set_thickness(np.where(gauge.corners, 0.0, 0.06))
+    assert gauge.coverage(everything, 0.05) == 0.0
+    drift.reset_concrete()
