@@ -32,9 +32,12 @@ DEFAULT_SEGMENT_SIZE_M = 2.0
 """Edge of the segment grid boxes, metres (a design choice: a few thousand to ~10,000 vertices
 per segment at 1-3 cm spacing, so a jet touches a handful of segments)."""
 
-CLUSTER_FACES = 32
-"""Triangles per culling cluster inside a segment (measured: 32 gave the fastest cone cast in
-bench/concrete.py among 16, 32, 64 and 128)."""
+CLUSTER_FACES = 16
+"""Triangles per culling cluster inside a segment (measured on the 1M-vertex benchmark tunnel:
+16 gave the fastest cone cast among 16, 32 and 64, by 5-10 %)."""
+
+BLOCK_CLUSTERS = 8
+"""Clusters per block, the level between segments and clusters in the culling hierarchy."""
 
 MAX_REPAIRED_FACE_SHARE = 0.10
 """A mesh that would lose more than this share of its triangles to repairs is refused."""
@@ -416,7 +419,10 @@ class Environment:
     positions or normals change; seg_lod_faces: list of (faces, ptr) coarser levels (faces
     index the same vertex array, ptr (k+1,) per segment).
 
-    Per cluster (c): cluster_face_ptr (c+1,) int64; cluster_lo, cluster_hi (c, 3) float64.
+    Per cluster (c, up to CLUSTER_FACES consecutive triangles of one segment): cluster_face_ptr
+    (c+1,) int64; cluster_block (c,) int32; cluster_lo, cluster_hi (c, 3) float64 current bounds.
+    Per block (b, up to BLOCK_CLUSTERS consecutive clusters of one segment): seg_block_ptr
+    (k+1,) int64; block_cluster_ptr (b+1,) int64; block_lo, block_hi (b, 3) float64.
 
     Adjacency: vf_ptr (n+1,) int64, vf_idx (3m,) int32 (triangles of each vertex);
     vv_ptr (n+1,) int64, vv_idx int32 (neighbouring vertices).
@@ -476,12 +482,21 @@ class Environment:
         self.face_cluster = np.repeat(
             np.arange(len(self.cluster_face_ptr) - 1, dtype=np.int32), np.diff(self.cluster_face_ptr)
         )
+        per_seg = -(-np.diff(self.seg_cluster_ptr) // BLOCK_CLUSTERS)
+        self.seg_block_ptr = np.r_[0, np.cumsum(per_seg)].astype(np.int64)
+        starts = [np.arange(self.seg_cluster_ptr[s], self.seg_cluster_ptr[s + 1], BLOCK_CLUSTERS) for s in range(k)]
+        self.block_cluster_ptr = np.r_[np.concatenate(starts) if starts else np.zeros(0),
+                                       self.n_clusters].astype(np.int64)
+        self.cluster_block = np.repeat(
+            np.arange(len(self.block_cluster_ptr) - 1, dtype=np.int32), np.diff(self.block_cluster_ptr)
+        )
         self.seg_lod_faces: list[tuple[np.ndarray, np.ndarray]] = []
 
         for name in ("rest_vertices", "faces", "region_id", "chainage", "girth", "seg_vertex_ptr",
                      "seg_face_ptr", "vertex_segment", "face_segment", "rest_normals", "vertex_area",
                      "vf_ptr", "vf_idx", "vv_ptr", "vv_idx", "seg_touch_ptr", "seg_touch_idx",
-                     "seg_cluster_ptr", "cluster_face_ptr", "face_cluster"):
+                     "seg_cluster_ptr", "cluster_face_ptr", "face_cluster", "seg_block_ptr",
+                     "block_cluster_ptr", "cluster_block"):
             getattr(self, name).flags.writeable = False
 
         self.seg_version = np.zeros(k, dtype=np.int64)
@@ -579,8 +594,8 @@ class Environment:
         """An Environment sharing this one's (read-only) geometry with its own concrete state."""
         other = _copy.copy(self)
         other.meta = _copy.deepcopy(self.meta)
-        for name in ("thickness", "vertices", "normals", "seg_lo", "seg_hi", "cluster_lo",
-                     "cluster_hi", "seg_version"):
+        for name in ("thickness", "vertices", "normals", "seg_lo", "seg_hi", "block_lo", "block_hi",
+                     "cluster_lo", "cluster_hi", "seg_version"):
             setattr(other, name, getattr(self, name).copy())
         return other
 
@@ -609,11 +624,13 @@ class Environment:
         self.set_thickness(0.0)
 
     def refresh_bounds(self) -> None:
-        """Recompute every cluster's and segment's bounds from the current vertices."""
+        """Recompute every cluster's, block's and segment's bounds from the current vertices."""
         corners = self.vertices[self.faces]
         face_lo, face_hi = corners.min(axis=1), corners.max(axis=1)
         self.cluster_lo = np.minimum.reduceat(face_lo, self.cluster_face_ptr[:-1], axis=0)
         self.cluster_hi = np.maximum.reduceat(face_hi, self.cluster_face_ptr[:-1], axis=0)
+        self.block_lo = np.minimum.reduceat(self.cluster_lo, self.block_cluster_ptr[:-1], axis=0)
+        self.block_hi = np.maximum.reduceat(self.cluster_hi, self.block_cluster_ptr[:-1], axis=0)
         vlo, vhi = _range_bounds(self.vertices, self.seg_vertex_ptr)
         flo, fhi = _range_bounds(face_lo, self.seg_face_ptr)
         self.seg_lo = np.minimum(vlo, flo)
@@ -636,6 +653,10 @@ class Environment:
     @property
     def n_clusters(self) -> int:
         return len(self.cluster_face_ptr) - 1
+
+    @property
+    def n_blocks(self) -> int:
+        return len(self.block_cluster_ptr) - 1
 
     @property
     def spacing(self) -> float:

@@ -1,0 +1,171 @@
+"""Benchmark of the concrete engine on a million-vertex tunnel, against Embree.
+
+A procedural horseshoe tunnel of at least 1,000,000 vertices; a 1024-ray jet about 1.5 m from
+the left wall, sweeping back and forth and rising while it sprays, timed per step over the whole
+run (ray cast, deposition with adhesion and sag, normals and bounds, the whole step). At evenly
+spread steps Embree (through embreex) takes the deformed mesh (a full scene rebuild: it has no
+cheaper way to accept moved vertices) and casts the same rays; both casters are timed on those
+rays and their hits compared. Prints its figures, then one JSON object as the last line.
+
+Run: ``python bench/concrete.py`` (``--help`` for sizes). The machine may be shared: figures
+are medians, and the load average is printed alongside.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from simulator.concrete.engine import ConcreteEngine  # noqa: E402
+from simulator.concrete.model import SpraySettings  # noqa: E402
+from simulator.environment import procedural  # noqa: E402
+from simulator.environment.mesh import Environment  # noqa: E402
+
+
+def nozzle_path(step: int, dt: float, wall_x: float) -> tuple[np.ndarray, np.ndarray]:
+    """A skilled-looking pass: 1.5 m off the wall, sweeping ±0.6 m along it, rising 0.2 m/s."""
+    t = step * dt
+    y = 14.0 + 0.6 * math.sin(2.0 * math.pi * t / 3.0)
+    z = 1.2 + 0.2 * t
+    nozzle = np.array([wall_x + 1.5, y, z])
+    jet = np.array([-1.0, 0.05 * math.cos(2.0 * math.pi * t / 3.0), -0.05])
+    return nozzle, jet / np.linalg.norm(jet)
+
+
+def embree_scene(vertices: np.ndarray, faces: np.ndarray):
+    """Build an Embree scene of the mesh and force its commit (one ray)."""
+    from embreex import mesh_construction, rtcore_scene
+
+    scene = rtcore_scene.EmbreeScene()
+    mesh_construction.TriangleMesh(scene, vertices.astype(np.float32), faces)
+    scene.run(np.zeros((1, 3), dtype=np.float32), np.array([[1.0, 0.0, 0.0]], dtype=np.float32))
+    return scene
+
+
+def ray_directions(axis: np.ndarray, ray_uv: np.ndarray) -> np.ndarray:
+    from simulator.concrete.jet import orthonormal_basis
+
+    e1, e2, axis = orthonormal_basis(axis)
+    dirs = axis + ray_uv[:, :1] * e1 + ray_uv[:, 1:] * e2
+    return dirs / np.linalg.norm(dirs, axis=1)[:, None]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--spacing", type=float, default=0.025, help="vertex spacing, m")
+    parser.add_argument("--length", type=float, default=28.0, help="tunnel length, m")
+    parser.add_argument("--steps", type=int, default=300, help="timed spray steps (>= 200)")
+    parser.add_argument("--rays", type=int, default=1024)
+    parser.add_argument("--samples", type=int, default=8, help="steps compared against Embree")
+    args = parser.parse_args()
+    dt = 1.0 / 60.0
+    settings = SpraySettings()
+
+    started = time.perf_counter()
+    surface = procedural.horseshoe_tunnel(length=args.length, spacing=args.spacing, seed=3)
+    built = time.perf_counter()
+    env = Environment.from_surface(surface)
+    ready = time.perf_counter()
+    print(f"tunnel: {env.n_vertices:,} vertices, {env.n_faces:,} triangles, {env.n_segments} segments, "
+          f"{env.n_clusters:,} clusters; built in {built - started:.1f} s, environment in {ready - built:.1f} s")
+    left = env.region_mask("left_wall") & (np.abs(env.rest_vertices[:, 1] - 14.0) < 1.0)
+    wall_x = float(np.median(env.rest_vertices[left, 0]))
+    target = 0.05
+
+    warm = ConcreteEngine(env.copy(), rays=args.rays, seed=1)
+    for step in range(5):
+        warm.step(*nozzle_path(step, dt, wall_x), settings, dt, True, target)
+        warm.cast(*warm.last_jet)
+
+    engine = ConcreteEngine(env, rays=args.rays, seed=0)
+    sample_every = max(1, args.steps // args.samples)
+    timings: dict[str, list[float]] = {"cast_ms": [], "deposit_ms": [], "update_ms": [], "step_ms": []}
+    ours_ms: list[float] = []
+    embree_ms: list[float] = []
+    update_ms: list[float] = []
+    agree = 0
+    compared = 0
+    first_version = env.seg_version.copy()
+    for step in range(args.steps):
+        nozzle, jet = nozzle_path(step, dt, wall_x)
+        engine.step(nozzle, jet, settings, dt, True, target)
+        for key in timings:
+            timings[key].append(engine.timings[key])
+        if step % sample_every != sample_every // 2:
+            continue
+        origin, axis, tan_half, ray_uv = engine.last_jet
+        ray_uv = ray_uv[:-1]
+        for _ in range(5):
+            begin = time.perf_counter()
+            tri, t, _, _, side = engine.cast(origin, axis, tan_half, ray_uv)
+            ours_ms.append((time.perf_counter() - begin) * 1e3)
+        begin = time.perf_counter()
+        scene = embree_scene(env.vertices, env.faces)
+        update_ms.append((time.perf_counter() - begin) * 1e3)
+        origins = np.repeat(origin[None].astype(np.float32), len(ray_uv), axis=0)
+        dirs = ray_directions(axis, ray_uv).astype(np.float32)
+        for _ in range(5):
+            begin = time.perf_counter()
+            result = scene.run(origins, dirs, output=1)
+            embree_ms.append((time.perf_counter() - begin) * 1e3)
+        prim = result["primID"]
+        same = (prim == tri) | ((prim >= 0) & (tri >= 0) & (np.abs(result["tfar"] - t) < 1e-4))
+        same |= (prim < 0) & (tri < 0)
+        agree += int(same.sum())
+        compared += len(same)
+
+    def median(values: list[float]) -> float:
+        return float(statistics.median(values))
+
+    cast = median(timings["cast_ms"])
+    embree_cast = median(embree_ms)
+    totals = engine.totals
+    changed = int((env.seg_version != first_version).sum())
+    report = {
+        "vertices": env.n_vertices,
+        "faces": env.n_faces,
+        "rays": args.rays,
+        "threads": 1,
+        "steps": args.steps,
+        "step_ms_median": median(timings["step_ms"]),
+        "step_ms_p90": float(np.percentile(timings["step_ms"], 90)),
+        "cast_ms_median": cast,
+        "deposit_ms_median": median(timings["deposit_ms"]),
+        "normals_bounds_ms_median": median(timings["update_ms"]),
+        "cast_mrays_per_s": args.rays / cast / 1e3,
+        "cast_kernel_ms_median": median(ours_ms),
+        "embree_cast_ms_median": embree_cast,
+        "embree_update_ms": median(update_ms),
+        "cast_ratio_vs_embree": cast / embree_cast,
+        "step_vs_embree_update": median(timings["step_ms"]) / median(update_ms),
+        "hit_agreement": agree / compared,
+        "segments_changed": changed,
+        "sprayed_m3": totals.sprayed_m3,
+        "adhesion_ratio": totals.adhered_m3 / totals.sprayed_m3,
+        "load_average": os.getloadavg()[0],
+    }
+    print(f"step   median {report['step_ms_median']:.3f} ms (p90 {report['step_ms_p90']:.3f}) over {args.steps} steps")
+    print(f"  cast {cast:.3f} ms ({report['cast_mrays_per_s']:.1f} Mrays/s), deposit "
+          f"{report['deposit_ms_median']:.3f} ms, normals and bounds {report['normals_bounds_ms_median']:.3f} ms")
+    print(f"embree cast {embree_cast:.3f} ms on the same rays (ours {report['cast_kernel_ms_median']:.3f} ms); "
+          f"ratio {report['cast_ratio_vs_embree']:.2f}; embree takes the deformed mesh in "
+          f"{report['embree_update_ms']:.0f} ms")
+    print(f"hits agree on {100 * report['hit_agreement']:.3f} % of {compared} rays; "
+          f"{changed} segments changed; adhesion {report['adhesion_ratio']:.3f}; load average "
+          f"{report['load_average']:.2f} (other work on the machine inflates every figure)")
+    print(json.dumps(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,378 @@
+"""The concrete engine: one spray step on an Environment, and the running material balance.
+
+Each step while spraying, the nozzle pumps ``Q * dt`` of concrete as a cone of rays
+(:mod:`simulator.concrete.jet`); every ray is cast against the current surface, its adhesion is
+evaluated (:mod:`simulator.concrete.model`), what sticks is spread over the vertices around the
+hit and what does not is rebound; fresh layers beyond the sag limit fall out; normals, bounds
+and segment versions of what moved are updated (:mod:`simulator.concrete.kernels`).
+
+The balance holds exactly on every step: ``sprayed = adhered + rebound + fallout`` where
+adhered is what stuck and stayed (net of this step's fall-out; it can be negative on a step
+where an earlier layer falls), and rays that hit nothing or hit the back of the surface (nozzle
+inside the rock) count as rebound and are reported separately. Overspray is the part of the
+adhered concrete lying outside the assessed region or above the target thickness; per step it
+is the change of that amount, so a fall of over-target concrete gives it back.
+
+Same environment, inputs and seed give bit-identical results.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from simulator.concrete import kernels
+from simulator.concrete.jet import jet_pattern, orthonormal_basis
+from simulator.concrete.model import AdhesionModel, SpraySettings
+from simulator.environment.mesh import Environment
+
+# Share of the jet's mass hitting the back of the surface above which the nozzle is reported
+# as inside the rock.
+BLOCKED_SHARE = 0.5
+# Bins per square root of candidate triangles in the caster's gnomonic grid (measured in
+# bench/concrete.py: 1.0-2.0 is flat; 1.5 chosen).
+GRID_SCALE = 1.5
+
+
+@dataclass(frozen=True)
+class FalloutEvent:
+    """A patch of fresh concrete that sagged and fell off.
+
+    time_s : engine time of the fall, s;  position : (3,) area-weighted centre at rest, m
+    volume_m3 : concrete that fell;  area_m2 : patch area;  vertices : vertices in the patch
+    """
+
+    time_s: float
+    position: tuple[float, float, float]
+    volume_m3: float
+    area_m2: float
+    vertices: int
+
+
+@dataclass(frozen=True)
+class StepSplit:
+    """Where one step's concrete went (m³), and what the jet saw.
+
+    sprayed_m3 = adhered_m3 + rebound_m3 + fallout_m3 (to rounding). overspray_m3 is part of
+    adhered (see the module docstring). hit_point is where the jet's axis meets the surface
+    (None when it hits nothing or the back of the surface); mean_distance_m and mean_angle_deg
+    are mass-weighted over the rays that hit the front of the surface (nan when none did).
+    missed_m3 (rays that hit nothing) and blocked_m3 (rays that hit the back of the surface)
+    are included in rebound_m3. nozzle_in_rock: most of the jet hit the back of the surface.
+    """
+
+    sprayed_m3: float = 0.0
+    adhered_m3: float = 0.0
+    rebound_m3: float = 0.0
+    overspray_m3: float = 0.0
+    fallout_m3: float = 0.0
+    hit_rays: int = 0
+    hit_point: np.ndarray | None = None
+    mean_distance_m: float = math.nan
+    mean_angle_deg: float = math.nan
+    fallout_events: list[FalloutEvent] = field(default_factory=list)
+    missed_rays: int = 0
+    blocked_rays: int = 0
+    missed_m3: float = 0.0
+    blocked_m3: float = 0.0
+    nozzle_in_rock: bool = False
+
+
+@dataclass
+class SprayTotals:
+    """The cumulative balance of an engine (m³ unless named otherwise)."""
+
+    sprayed_m3: float = 0.0
+    adhered_m3: float = 0.0
+    rebound_m3: float = 0.0
+    overspray_m3: float = 0.0
+    fallout_m3: float = 0.0
+    missed_m3: float = 0.0
+    blocked_m3: float = 0.0
+    steps: int = 0
+    spray_steps: int = 0
+    spray_time_s: float = 0.0
+    hit_rays: int = 0
+    missed_rays: int = 0
+    blocked_rays: int = 0
+    blocked_steps: int = 0
+    fallout_events: int = 0
+    distance_weight_m: float = 0.0
+    angle_weight_deg: float = 0.0
+    hit_weight: float = 0.0
+
+    @property
+    def mean_distance_m(self) -> float:
+        """Mean nozzle distance over all spraying, weighted by the concrete that hit, m."""
+        return self.distance_weight_m / self.hit_weight if self.hit_weight > 0 else math.nan
+
+    @property
+    def mean_angle_deg(self) -> float:
+        """Mean angle off perpendicular over all spraying, weighted likewise, degrees."""
+        return self.angle_weight_deg / self.hit_weight if self.hit_weight > 0 else math.nan
+
+
+def _vector(value: np.ndarray, name: str) -> np.ndarray:
+    array = np.asarray(value, dtype=np.float64)
+    if array.shape != (3,) or not np.isfinite(array).all():
+        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
+    return array
+
+
+def _direction(value: np.ndarray) -> np.ndarray:
+    array = _vector(value, "jet_dir")
+    length = float(np.linalg.norm(array))
+    if length < 1e-12:
+        raise ValueError("jet_dir must not be the zero vector")
+    return array / length
+
+
+class ConcreteEngine:
+    """Sprays concrete onto ``env`` (which it updates in place) and keeps the balance.
+
+    env   : the Environment to spray on (its thickness, vertices, normals, bounds and segment
+            versions change as concrete builds up)
+    model : the adhesion and sag model;  rays : rays per step;  seed : seeds the ray jitter
+    After each step ``timings`` holds the last step's phases in milliseconds: cast (ray
+    sampling and casting), deposit (adhesion, deposition, sag), update (normals, bounds,
+    fall-out patches) and step (all of it, with argument checks and bookkeeping); ``last_jet`` holds the last spraying step's
+    (nozzle (3,), unit axis (3,), tan of the half-angle, ray_uv (N+1, 2)); the last ray is the
+    jet's axis.
+    """
+
+    def __init__(self, env: Environment, model: AdhesionModel | None = None, rays: int = 1024,
+                 seed: int = 0) -> None:
+        if not isinstance(rays, int) or not 1 <= rays <= 1_000_000:
+            raise ValueError(f"rays must be a whole number between 1 and 1,000,000, got {rays!r}")
+        self.env = env
+        self.model = model if model is not None else AdhesionModel()
+        self.rays = rays
+        self.seed = seed
+        n = env.n_vertices
+        self.deposit_radius_m = max(self.model.deposit_radius_m, 1.5 * env.edge_length["mean"])
+        reach = (self.deposit_radius_m / max(env.edge_length["min"], 1e-6)) ** 2
+        self._queue = np.empty(int(min(8.0 * reach + 64, 1 << 16)), dtype=np.int32)
+        self._cluster_buf = np.empty(env.n_clusters, dtype=np.int32)
+        self._everything = np.ones(n, dtype=bool)
+        self._visit = np.zeros(n, dtype=np.int64)
+        self._touched_mark = np.zeros(n, dtype=np.int64)
+        self._touched = np.empty(n, dtype=np.int32)
+        self._delta = np.zeros(n)
+        self._removed = np.zeros(n)
+        self._cluster_mark = np.zeros(max(env.n_clusters, env.n_blocks), dtype=np.int64)
+        self._segment_mark = np.zeros(env.n_segments, dtype=np.int64)
+        self._tri = np.empty(rays + 1, dtype=np.int32)
+        self._t = np.empty(rays + 1)
+        self._bu = np.empty(rays + 1)
+        self._bv = np.empty(rays + 1)
+        self._side = np.empty(rays + 1, dtype=np.int8)
+        self._adhered = np.empty(rays + 1)
+        self._points = np.zeros((rays + 1, 3))
+        self._hit_normals = np.zeros((rays + 1, 3))
+        # the last ray is the jet's axis, carrying no concrete
+        self._ray_uv = np.zeros((rays + 1, 2))
+        self._shares = np.zeros(rays + 1)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the balance, the fresh-layer state and the clock (not the concrete on env)."""
+        self._rng = np.random.default_rng(self.seed)
+        self._stamp = 1
+        self.time_s = 0.0
+        self.fresh = np.zeros(self.env.n_vertices)
+        self.fresh_time = np.zeros(self.env.n_vertices)
+        self._totals = SprayTotals()
+        self.timings: dict[str, float] = {"cast_ms": 0.0, "deposit_ms": 0.0, "update_ms": 0.0, "step_ms": 0.0}
+        self.last_cast_stats = np.zeros(4, dtype=np.int64)
+        self.last_jet: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
+
+    @property
+    def totals(self) -> SprayTotals:
+        """A snapshot of the cumulative balance."""
+        return SprayTotals(**self._totals.__dict__)
+
+    def _next_stamp(self, count: int) -> int:
+        stamp = self._stamp
+        self._stamp += count
+        return stamp
+
+    def cast(self, nozzle: np.ndarray, axis: np.ndarray, tan_half: float, ray_uv: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Cast rays from ``nozzle`` (3,) m around the unit ``axis`` (3,) against the surface.
+
+        ray_uv : (N, 2) gnomonic coordinates within ``tan_half`` (the cone's tangent).
+        Returns (tri (N,) int32 or -1, t (N,) m, u (N,), v (N,) barycentrics, side (N,) int8:
+        0 miss, 1 front, 2 back), arrays owned by the caller.
+        """
+        env = self.env
+        e1, e2, axis = orthonormal_basis(axis)
+        count = len(ray_uv)
+        out = (np.empty(count, dtype=np.int32), np.empty(count), np.empty(count), np.empty(count),
+               np.empty(count, dtype=np.int8))
+        self.last_cast_stats = kernels.cast_cone(
+            nozzle, axis, e1, e2, tan_half, np.ascontiguousarray(ray_uv, dtype=np.float64),
+            env.vertices, env.faces, env.seg_lo, env.seg_hi, env.seg_block_ptr, env.block_lo,
+            env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi, env.cluster_face_ptr,
+            self._cluster_buf, GRID_SCALE, *out,
+        )
+        return out
+
+    def potential_adhesion(self, nozzle: np.ndarray, jet_dir: np.ndarray, settings: SpraySettings
+                           ) -> tuple[float, float, float]:
+        """The adhesion the jet's centre would get now, without spraying (the HUD gauge).
+
+        Returns (adhesion 0..1, distance m, angle off perpendicular in degrees); (0, nan, nan)
+        when the jet hits nothing or the back of the surface.
+        """
+        nozzle = _vector(nozzle, "nozzle")
+        axis = _direction(jet_dir)
+        tri, t, bu, bv, side = self.cast(nozzle, axis, 1e-9, np.zeros((1, 2)))
+        if side[0] != kernels.FRONT:
+            return 0.0, math.nan, math.nan
+        env = self.env
+        corners = env.faces[tri[0]]
+        weights = np.array([1.0 - bu[0] - bv[0], bu[0], bv[0]])
+        normal = weights @ env.normals[corners]
+        normal /= np.linalg.norm(normal)
+        cos_inc = float(-(axis @ normal))
+        layer = float(weights @ env.thickness[corners])
+        adhesion = self.model.adhesion(float(t[0]), cos_inc, float(normal[2]), layer, settings)
+        return adhesion, float(t[0]), math.degrees(math.acos(min(max(cos_inc, -1.0), 1.0)))
+
+    def step(self, nozzle: np.ndarray, jet_dir: np.ndarray, settings: SpraySettings, dt: float,
+             spraying: bool, target_thickness_m: float, assessed: np.ndarray | None = None) -> StepSplit:
+        """Advance ``dt`` seconds, spraying if ``spraying`` and the pump runs.
+
+        nozzle : (3,) m;  jet_dir : (3,) any length > 0;  settings : SpraySettings
+        dt : s;  target_thickness_m : m;  assessed : (n,) bool or None (everything assessed)
+        Bad arguments raise ValueError and change nothing.
+        """
+        start = time.perf_counter()
+        nozzle = _vector(nozzle, "nozzle")
+        axis = _direction(jet_dir)
+        if not (math.isfinite(dt) and dt >= 0.0):
+            raise ValueError(f"dt must be a finite, non-negative number of seconds, got {dt!r}")
+        if not (math.isfinite(target_thickness_m) and target_thickness_m >= 0.0):
+            raise ValueError(f"target_thickness_m must be finite and not negative, got {target_thickness_m!r}")
+        env = self.env
+        if assessed is None:
+            assessed = self._everything
+        elif assessed.shape != (env.n_vertices,) or assessed.dtype != np.bool_:
+            raise ValueError(f"assessed must be a ({env.n_vertices},) bool array")
+
+        self.time_s += dt
+        totals = self._totals
+        totals.steps += 1
+        volume = settings.flow_m3s * dt if spraying else 0.0
+        if volume <= 0.0:
+            self.timings = {"cast_ms": 0.0, "deposit_ms": 0.0, "update_ms": 0.0,
+                            "step_ms": (time.perf_counter() - start) * 1e3}
+            return StepSplit()
+
+        cast_start = time.perf_counter()
+        n_rays = self.rays
+        tan_half = math.tan(math.radians(settings.half_angle_deg))
+        ray_uv, shares = self._ray_uv, self._shares
+        jet_pattern(self._rng.random(n_rays + 1), settings.jet_sigma_ratio, tan_half, ray_uv, shares)
+        e1, e2, axis = orthonormal_basis(axis)
+        self.last_jet = (nozzle, axis, tan_half, ray_uv.copy())
+        tri, t, bu, bv, side = self._tri, self._t, self._bu, self._bv, self._side
+        self.last_cast_stats = kernels.cast_cone(
+            nozzle, axis, e1, e2, tan_half, ray_uv, env.vertices, env.faces, env.seg_lo, env.seg_hi,
+            env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo,
+            env.cluster_hi, env.cluster_face_ptr, self._cluster_buf, GRID_SCALE, tri, t, bu, bv, side,
+        )
+        cast_done = time.perf_counter()
+
+        params = self.model.ray_params(settings)
+        sums = kernels.shade(
+            nozzle, axis, e1, e2, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces,
+            env.vertices, env.normals, env.thickness, params, self._adhered, self._points,
+            self._hit_normals,
+        )
+        stuck, rebound, missed, blocked = float(sums[0]), float(sums[1]), float(sums[2]), float(sums[3])
+        stamp = self._next_stamp(n_rays + 3)
+        n_touched = kernels.deposit(
+            tri, self._adhered, self._points, self._hit_normals, env.faces, env.vertices,
+            env.rest_normals, env.vertex_area, env.vv_ptr, env.vv_idx, self.deposit_radius_m,
+            self._visit, stamp, self._queue, self._delta, self._touched_mark, self._touched,
+        )
+        touched = self._touched[:n_touched]
+        fell = np.empty(n_touched, dtype=np.int32)
+        model = self.model
+        fallout, overspray, n_fell = kernels.apply_layer(
+            touched, self._delta, env.thickness, self.fresh, self.fresh_time, self.time_s,
+            model.set_time(settings), env.rest_vertices, env.rest_normals, env.vertices,
+            env.vertex_area, assessed, float(target_thickness_m), model.sag_limit_wall_m,
+            model.sag_limit_overhead_m, model.sag_gain(settings), model.fallout_residual,
+            self._removed, fell,
+        )
+        deposit_done = time.perf_counter()
+
+        if n_touched:
+            kernels.refresh_geometry(
+                touched, env.faces, env.vf_ptr, env.vf_idx, env.vertices, env.normals,
+                env.face_cluster, env.cluster_face_ptr, env.cluster_lo, env.cluster_hi,
+                env.cluster_block, env.block_cluster_ptr, env.block_lo, env.block_hi,
+                env.vertex_segment, env.seg_block_ptr, env.seg_vertex_ptr, env.seg_lo, env.seg_hi,
+                env.seg_version, self._visit, self._cluster_mark, self._segment_mark,
+                self._next_stamp(2),
+            )
+        events = self._fallout_events(fell[:n_fell]) if n_fell else []
+
+        hit = side[:n_rays] == kernels.FRONT
+        hit_rays = int(np.count_nonzero(hit))
+        blocked_rays = int(np.count_nonzero(side[:n_rays] == kernels.BACK))
+        missed_rays = n_rays - hit_rays - blocked_rays
+        hit_share = float(sums[6])
+        axis_hit = self._points[n_rays].copy() if side[n_rays] == kernels.FRONT else None
+        in_rock = bool(side[n_rays] == kernels.BACK or blocked > BLOCKED_SHARE * volume)
+        split = StepSplit(
+            sprayed_m3=volume, adhered_m3=stuck - fallout, rebound_m3=rebound,
+            overspray_m3=overspray, fallout_m3=fallout, hit_rays=hit_rays, hit_point=axis_hit,
+            mean_distance_m=float(sums[4]) / hit_share if hit_share > 0 else math.nan,
+            mean_angle_deg=float(sums[5]) / hit_share if hit_share > 0 else math.nan,
+            fallout_events=events, missed_rays=missed_rays, blocked_rays=blocked_rays,
+            missed_m3=missed, blocked_m3=blocked, nozzle_in_rock=in_rock,
+        )
+        totals.spray_steps += 1
+        totals.spray_time_s += dt
+        totals.sprayed_m3 += split.sprayed_m3
+        totals.adhered_m3 += split.adhered_m3
+        totals.rebound_m3 += split.rebound_m3
+        totals.overspray_m3 += split.overspray_m3
+        totals.fallout_m3 += split.fallout_m3
+        totals.missed_m3 += missed
+        totals.blocked_m3 += blocked
+        totals.hit_rays += hit_rays
+        totals.missed_rays += missed_rays
+        totals.blocked_rays += blocked_rays
+        totals.blocked_steps += int(in_rock)
+        totals.fallout_events += len(events)
+        totals.distance_weight_m += float(sums[4])
+        totals.angle_weight_deg += float(sums[5])
+        totals.hit_weight += hit_share
+        end = time.perf_counter()
+        self.timings = {
+            "cast_ms": (cast_done - cast_start) * 1e3, "deposit_ms": (deposit_done - cast_done) * 1e3,
+            "update_ms": (end - deposit_done) * 1e3, "step_ms": (end - start) * 1e3,
+        }
+        return split
+
+    def _fallout_events(self, fell: np.ndarray) -> list[FalloutEvent]:
+        env = self.env
+        count = len(fell)
+        centre, volume = np.empty((count, 3)), np.empty(count)
+        area, size = np.empty(count), np.empty(count, dtype=np.int64)
+        n_patches = kernels.fallout_patches(
+            fell, env.vv_ptr, env.vv_idx, env.rest_vertices, env.vertex_area, self._removed,
+            self._visit, self._next_stamp(2), centre, volume, area, size,
+        )
+        return [
+            FalloutEvent(self.time_s, tuple(float(x) for x in centre[i]), float(volume[i]),
+                         float(area[i]), int(size[i]))
+            for i in range(n_patches)
+        ]

@@ -1,0 +1,572 @@
+"""The numba kernels of the spray: cone ray casting, deposition, fall-out, normals and bounds.
+
+The caster exploits what a spray is, a narrow cone from one point. It culls segments, then
+their clusters, by bounding sphere against the cone; projects the surviving triangles into the
+jet's gnomonic plane (where the cone is a disc and every ray is a point, and straight edges stay
+straight) and bins them into a small grid there; each ray then tests only the triangles of its
+bin with a float64 Möller–Trumbore test. Nothing is built per step beyond that grid, so a mesh
+that changes every step costs nothing extra, unlike a BVH rebuild.
+
+Deposition spreads each ray's adhered volume over the vertices within the deposit radius of its
+hit (found by a walk over vertex neighbours from the hit triangle), weighted by
+``(1 - (r / R)^2)^2``. The update kernels then move the touched vertices along their rest
+normals, drop fresh layers beyond the sag limit, recompute normals on the touched one-ring and
+refit only the clusters and segments that changed. All sums run in a fixed order so a step is
+bit-for-bit reproducible. The kernels run on one thread: on a two-core station the work of a
+step (a fraction of a millisecond) is smaller than the cost of waking a second thread that
+shares its core with the renderer (measured in bench/concrete.py: a parallel cast took a 19 ms
+median against 0.11 ms serial on a loaded two-core machine).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from simulator.concrete.model import ray_adhesion, sag_limit
+
+MISS = np.int8(0)
+FRONT = np.int8(1)
+BACK = np.int8(2)
+
+# Rays start this far past the nozzle, m (so a nozzle touching the surface still sees it).
+T_MIN = 1e-9
+# Triangle corners closer than this to the nozzle's plane are treated as straddling it, m.
+Z_NEAR = 1e-6
+
+
+@njit(cache=True, inline="always")
+def _sphere_in_cone(lo, hi, i, origin, axis, cos_h, sin_h) -> bool:
+    cx = 0.5 * (lo[i, 0] + hi[i, 0]) - origin[0]
+    cy = 0.5 * (lo[i, 1] + hi[i, 1]) - origin[1]
+    cz = 0.5 * (lo[i, 2] + hi[i, 2]) - origin[2]
+    rx, ry, rz = hi[i, 0] - lo[i, 0], hi[i, 1] - lo[i, 1], hi[i, 2] - lo[i, 2]
+    radius = 0.5 * math.sqrt(rx * rx + ry * ry + rz * rz)
+    dist2 = cx * cx + cy * cy + cz * cz
+    if dist2 <= radius * radius:
+        return True
+    along = cx * axis[0] + cy * axis[1] + cz * axis[2]
+    perp = math.sqrt(max(dist2 - along * along, 0.0))
+    # nearest point of the cone's generator in the (along, perp) half-plane lies behind the apex
+    if along * cos_h + perp * sin_h < 0.0:
+        return False
+    return perp * cos_h - along * sin_h <= radius
+
+
+@njit(cache=True)
+def cast_cone(origin, axis, e1, e2, tan_half, ray_uv, vertices, faces, seg_lo, seg_hi,
+              seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
+              cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side):
+    """Cast the rays of one jet against the current surface.
+
+    origin, axis, e1, e2 : (3,) nozzle position (m) and the jet's orthonormal basis
+    tan_half    : tangent of the cone's half-angle (rays must lie within it)
+    ray_uv      : (N, 2) ray directions in the gnomonic plane: dir = axis + u e1 + v e2, normalised
+    vertices (n, 3) float64 m, faces (m, 3) int32, segment, block and cluster ranges and bounds:
+    the Environment's arrays; cluster_buf : (c,) int32 workspace; grid_scale : bins per
+    square root of the triangles in the cone
+    out_tri (N,) int32 hit triangle or -1; out_t (N,) distance m (inf on a miss);
+    out_u, out_v (N,) barycentrics of corners 1 and 2; out_side (N,) int8 MISS, FRONT or BACK
+    Returns (4,) int64: candidate segments, clusters, triangles and bin entries (for benchmarks).
+    """
+    stats = np.zeros(4, dtype=np.int64)
+    cos_h = 1.0 / math.sqrt(1.0 + tan_half * tan_half)
+    sin_h = tan_half * cos_h
+    n_clusters = 0
+    n_faces = 0
+    for s in range(seg_lo.shape[0]):
+        if not _sphere_in_cone(seg_lo, seg_hi, s, origin, axis, cos_h, sin_h):
+            continue
+        stats[0] += 1
+        for b in range(seg_block_ptr[s], seg_block_ptr[s + 1]):
+            if not _sphere_in_cone(block_lo, block_hi, b, origin, axis, cos_h, sin_h):
+                continue
+            for c in range(block_cluster_ptr[b], block_cluster_ptr[b + 1]):
+                if _sphere_in_cone(cluster_lo, cluster_hi, c, origin, axis, cos_h, sin_h):
+                    cluster_buf[n_clusters] = c
+                    n_clusters += 1
+                    n_faces += cluster_face_ptr[c + 1] - cluster_face_ptr[c]
+    stats[1] = n_clusters
+
+    limit = tan_half * (1.0 + 1e-7) + 1e-12
+    face_id = np.empty(n_faces, dtype=np.int32)
+    box = np.empty((n_faces, 4))
+    straddle = np.empty(n_faces, dtype=np.int32)
+    n_in = 0
+    n_straddle = 0
+    for k in range(n_clusters):
+        c = cluster_buf[k]
+        for f in range(cluster_face_ptr[c], cluster_face_ptr[c + 1]):
+            umin = vmin = np.inf
+            umax = vmax = -np.inf
+            behind = 0
+            for j in range(3):
+                p = faces[f, j]
+                wx = vertices[p, 0] - origin[0]
+                wy = vertices[p, 1] - origin[1]
+                wz = vertices[p, 2] - origin[2]
+                z = wx * axis[0] + wy * axis[1] + wz * axis[2]
+                if z <= Z_NEAR:
+                    behind += 1
+                    continue
+                u = (wx * e1[0] + wy * e1[1] + wz * e1[2]) / z
+                v = (wx * e2[0] + wy * e2[1] + wz * e2[2]) / z
+                umin = min(umin, u)
+                umax = max(umax, u)
+                vmin = min(vmin, v)
+                vmax = max(vmax, v)
+            if behind == 3:
+                continue
+            if behind > 0:
+                straddle[n_straddle] = f
+                n_straddle += 1
+                continue
+            if umax < -limit or umin > limit or vmax < -limit or vmin > limit:
+                continue
+            nu = min(max(0.0, umin), umax) if umin > 0.0 or umax < 0.0 else 0.0
+            nv = min(max(0.0, vmin), vmax) if vmin > 0.0 or vmax < 0.0 else 0.0
+            if nu * nu + nv * nv > limit * limit:
+                continue
+            face_id[n_in] = f
+            box[n_in, 0] = umin
+            box[n_in, 1] = umax
+            box[n_in, 2] = vmin
+            box[n_in, 3] = vmax
+            n_in += 1
+    stats[2] = n_in + n_straddle
+
+    grid = min(max(int(grid_scale * math.sqrt(n_in + 1.0)), 1), 128)
+    cell = 2.0 * limit / grid
+    counts = np.zeros(grid * grid + 1, dtype=np.int64)
+    span = np.empty((n_in, 4), dtype=np.int32)
+    for k in range(n_in):
+        i0 = min(max(int((box[k, 0] + limit) / cell), 0), grid - 1)
+        i1 = min(max(int((box[k, 1] + limit) / cell), 0), grid - 1)
+        j0 = min(max(int((box[k, 2] + limit) / cell), 0), grid - 1)
+        j1 = min(max(int((box[k, 3] + limit) / cell), 0), grid - 1)
+        span[k, 0], span[k, 1], span[k, 2], span[k, 3] = i0, i1, j0, j1
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                counts[i * grid + j + 1] += 1
+    for b in range(grid * grid):
+        counts[b + 1] += counts[b]
+    entries = np.empty(counts[grid * grid], dtype=np.int32)
+    fill = counts[:-1].copy()
+    for k in range(n_in):
+        for i in range(span[k, 0], span[k, 1] + 1):
+            for j in range(span[k, 2], span[k, 3] + 1):
+                entries[fill[i * grid + j]] = face_id[k]
+                fill[i * grid + j] += 1
+    stats[3] = counts[grid * grid]
+
+    for r in range(ray_uv.shape[0]):
+        u0 = ray_uv[r, 0]
+        v0 = ray_uv[r, 1]
+        dx = axis[0] + u0 * e1[0] + v0 * e2[0]
+        dy = axis[1] + u0 * e1[1] + v0 * e2[1]
+        dz = axis[2] + u0 * e1[2] + v0 * e2[2]
+        norm = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx *= norm
+        dy *= norm
+        dz *= norm
+        i = min(max(int((u0 + limit) / cell), 0), grid - 1)
+        j = min(max(int((v0 + limit) / cell), 0), grid - 1)
+        b = i * grid + j
+        best_t = np.inf
+        best_f = -1
+        best_u = 0.0
+        best_v = 0.0
+        best_det = 0.0
+        total = counts[b + 1] - counts[b] + n_straddle
+        for q in range(total):
+            if q < n_straddle:
+                f = straddle[q]
+            else:
+                f = entries[counts[b] + q - n_straddle]
+            a0 = faces[f, 0]
+            a1 = faces[f, 1]
+            a2 = faces[f, 2]
+            ax, ay, az = vertices[a0, 0], vertices[a0, 1], vertices[a0, 2]
+            f1x, f1y, f1z = vertices[a1, 0] - ax, vertices[a1, 1] - ay, vertices[a1, 2] - az
+            f2x, f2y, f2z = vertices[a2, 0] - ax, vertices[a2, 1] - ay, vertices[a2, 2] - az
+            px = dy * f2z - dz * f2y
+            py = dz * f2x - dx * f2z
+            pz = dx * f2y - dy * f2x
+            det = f1x * px + f1y * py + f1z * pz
+            if det == 0.0:
+                continue
+            inv = 1.0 / det
+            sx, sy, sz = origin[0] - ax, origin[1] - ay, origin[2] - az
+            bu = (sx * px + sy * py + sz * pz) * inv
+            if bu < 0.0 or bu > 1.0:
+                continue
+            qx = sy * f1z - sz * f1y
+            qy = sz * f1x - sx * f1z
+            qz = sx * f1y - sy * f1x
+            bv = (dx * qx + dy * qy + dz * qz) * inv
+            if bv < 0.0 or bu + bv > 1.0:
+                continue
+            t = (f2x * qx + f2y * qy + f2z * qz) * inv
+            if t > T_MIN and (t < best_t or (t == best_t and f < best_f)):
+                best_t, best_f, best_u, best_v, best_det = t, f, bu, bv, det
+        out_tri[r] = best_f
+        out_t[r] = best_t
+        out_u[r] = best_u
+        out_v[r] = best_v
+        out_side[r] = MISS if best_f < 0 else (FRONT if best_det > 0.0 else BACK)
+    return stats
+
+
+@njit(cache=True)
+def shade(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, faces, vertices,
+          normals, thickness, params, out_adhered, out_point, out_normal):
+    """Adhesion of every ray at its hit.
+
+    ray_uv (N, 2), weights (N,) shares of ``volume`` (m³, this step's concrete); the cast's
+    outputs tri, t, bu, bv, side; the Environment's faces, vertices, normals, thickness; params
+    from AdhesionModel.ray_params. Writes out_adhered (N,) m³ stuck per ray, out_point (N, 3)
+    hit points and out_normal (N, 3) interpolated unit normals at the hits.
+    Returns (8,) float64: adhered, rebound, missed volume, blocked volume (back-face hits, m³),
+    mass-weighted distance sum (m * share), angle sum (deg * share), hit share, front hits.
+    """
+    totals = np.zeros(8)
+    for r in range(ray_uv.shape[0]):
+        share = weights[r]
+        ray_volume = volume * share
+        out_adhered[r] = 0.0
+        if side[r] == MISS:
+            totals[2] += ray_volume
+            totals[1] += ray_volume
+            continue
+        u0, v0 = ray_uv[r, 0], ray_uv[r, 1]
+        dx = axis[0] + u0 * e1[0] + v0 * e2[0]
+        dy = axis[1] + u0 * e1[1] + v0 * e2[1]
+        dz = axis[2] + u0 * e1[2] + v0 * e2[2]
+        norm = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx *= norm
+        dy *= norm
+        dz *= norm
+        out_point[r, 0] = origin[0] + t[r] * dx
+        out_point[r, 1] = origin[1] + t[r] * dy
+        out_point[r, 2] = origin[2] + t[r] * dz
+        f = tri[r]
+        w0 = 1.0 - bu[r] - bv[r]
+        a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        nx = w0 * normals[a0, 0] + bu[r] * normals[a1, 0] + bv[r] * normals[a2, 0]
+        ny = w0 * normals[a0, 1] + bu[r] * normals[a1, 1] + bv[r] * normals[a2, 1]
+        nz = w0 * normals[a0, 2] + bu[r] * normals[a1, 2] + bv[r] * normals[a2, 2]
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if length > 0.0:
+            nx, ny, nz = nx / length, ny / length, nz / length
+        out_normal[r, 0], out_normal[r, 1], out_normal[r, 2] = nx, ny, nz
+        if side[r] == BACK:
+            totals[3] += ray_volume
+            totals[1] += ray_volume
+            continue
+        cos_inc = -(dx * nx + dy * ny + dz * nz)
+        layer = w0 * thickness[a0] + bu[r] * thickness[a1] + bv[r] * thickness[a2]
+        a = ray_adhesion(params, t[r], cos_inc, nz, layer)
+        stuck = a * ray_volume
+        out_adhered[r] = stuck
+        totals[0] += stuck
+        totals[1] += ray_volume - stuck
+        totals[4] += t[r] * share
+        totals[5] += math.degrees(math.acos(min(max(cos_inc, -1.0), 1.0))) * share
+        totals[6] += share
+        totals[7] += 1.0
+    return totals
+
+
+@njit(cache=True)
+def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, vertex_area, vv_ptr,
+            vv_idx, radius, visit, stamp, queue, delta, touched_mark, touched):
+    """Spread each ray's adhered volume over the vertices near its hit.
+
+    tri (N,), adhered (N,) m³, points (N, 3), hit_normals (N, 3): from the cast and shade;
+    vertices, rest_normals, vertex_area, vv_ptr/vv_idx: the Environment's; radius: deposit
+    radius, m; visit (n,) int64 and stamp: per-ray visit marks (stamp + ray + 1 is this ray's);
+    queue (q,) int32 workspace (q bounds the vertices one ray can reach); delta (n,) float64
+    accumulates thickness, m (zero where untouched on entry); touched_mark (n,) int64 holds
+    ``stamp`` for vertices already in ``touched`` (the output list, (n,) int32 capacity).
+    Returns the number of touched vertices.
+    """
+    r2 = radius * radius
+    n_touched = 0
+    weight = np.empty(queue.shape[0])
+    for r in range(tri.shape[0]):
+        volume = adhered[r]
+        if volume <= 0.0:
+            continue
+        mark = stamp + r + 1
+        px, py, pz = points[r, 0], points[r, 1], points[r, 2]
+        hx, hy, hz = hit_normals[r, 0], hit_normals[r, 1], hit_normals[r, 2]
+        head = 0
+        size = 0
+        for j in range(3):
+            v = faces[tri[r], j]
+            if visit[v] != mark:
+                visit[v] = mark
+                queue[size] = v
+                size += 1
+        total = 0.0
+        while head < size:
+            v = queue[head]
+            dx = vertices[v, 0] - px
+            dy = vertices[v, 1] - py
+            dz = vertices[v, 2] - pz
+            d2 = dx * dx + dy * dy + dz * dz
+            facing = rest_normals[v, 0] * hx + rest_normals[v, 1] * hy + rest_normals[v, 2] * hz
+            w = 0.0
+            if d2 < r2 and facing > 0.0:
+                x = 1.0 - d2 / r2
+                w = x * x
+                for e in range(vv_ptr[v], vv_ptr[v + 1]):
+                    nb = vv_idx[e]
+                    if visit[nb] != mark and size < queue.shape[0]:
+                        visit[nb] = mark
+                        queue[size] = nb
+                        size += 1
+            weight[head] = w
+            total += w
+            head += 1
+        if total <= 0.0:
+            # no vertex within the radius: share by barycentric-free equal thirds of the triangle
+            for j in range(3):
+                weight[j] = 1.0 / 3.0
+            size = 3
+            total = 1.0
+        for k in range(size):
+            if weight[k] <= 0.0:
+                continue
+            v = queue[k]
+            delta[v] += volume * (weight[k] / total) / vertex_area[v]
+            if touched_mark[v] != stamp:
+                touched_mark[v] = stamp
+                touched[n_touched] = v
+                n_touched += 1
+    return n_touched
+
+
+@njit(cache=True)
+def apply_layer(touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
+                rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead,
+                sag_gain, residual, removed, fell):
+    """Add the step's concrete to the touched vertices; drop fresh layers beyond the sag limit.
+
+    touched (T,) int32; delta (n,) m of new concrete (reset to zero here); thickness (n,) m;
+    fresh (n,) m of not-yet-set concrete and fresh_time (n,) s when it was last brought up to
+    date (it sets exponentially with time constant ``set_time``, s); now, s; vertices (n, 3)
+    updated to rest + thickness * rest normal; assessed (n,) bool; target m; sag limits (m)
+    and gain as in model.sag_limit; residual: share of the limit left after a fall.
+    removed (n,) out: m³ lost by each vertex that fell; fell (T,) int32 out: those vertices.
+    Returns (fallout m³, change in overspray m³, vertices that fell).
+    """
+    fallout = 0.0
+    overspray = 0.0
+    n_fell = 0
+    for k in range(touched.shape[0]):
+        v = touched[k]
+        add = delta[v]
+        delta[v] = 0.0
+        before = thickness[v]
+        age = now - fresh_time[v]
+        layer = fresh[v] * math.exp(-age / set_time) if age > 0.0 else fresh[v]
+        layer += add
+        after = before + add
+        limit = sag_limit(rest_normals[v, 2], sag_wall, sag_overhead, sag_gain)
+        if layer > limit:
+            drop = min(layer - residual * limit, after)
+            after -= drop
+            layer -= drop
+            removed[v] = drop * vertex_area[v]
+            fallout += removed[v]
+            fell[n_fell] = v
+            n_fell += 1
+        fresh[v] = layer
+        fresh_time[v] = now
+        thickness[v] = after
+        if assessed[v]:
+            overspray += vertex_area[v] * (max(after - target, 0.0) - max(before - target, 0.0))
+        else:
+            overspray += vertex_area[v] * (after - before)
+        for a in range(3):
+            vertices[v, a] = rest_vertices[v, a] + after * rest_normals[v, a]
+    return fallout, overspray, n_fell
+
+
+@njit(cache=True)
+def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, normals, face_cluster,
+                     cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
+                     block_lo, block_hi, vertex_segment, seg_block_ptr, seg_vertex_ptr, seg_lo,
+                     seg_hi, seg_version, vertex_mark, cluster_mark, segment_mark, stamp):
+    """Bring normals, cluster and segment bounds and versions up to date after ``touched`` moved.
+
+    touched (T,) int32 vertices whose position changed; the Environment's arrays; vertex_mark
+    (n,), cluster_mark (c,), segment_mark (k,) int64 workspaces compared against ``stamp``
+    (use a new stamp per call). Normals are recomputed (area-weighted) on every corner of a
+    triangle with a touched corner (the one-ring); those triangles' clusters and their blocks
+    are refit; every segment holding a renormalised vertex gets its bounds recomputed exactly
+    (its blocks and its own vertices) and its version bumped. cluster_mark must be as long as
+    the larger of the cluster and block counts.
+    Returns (vertices renormalised, clusters refit, segments updated).
+    """
+    capacity = 0
+    for k in range(touched.shape[0]):
+        v = touched[k]
+        capacity += vf_ptr[v + 1] - vf_ptr[v]
+    ring = np.empty(3 * capacity, dtype=np.int32)
+    clusters = np.empty(capacity, dtype=np.int32)
+    n_ring = 0
+    n_clusters = 0
+    for k in range(touched.shape[0]):
+        v = touched[k]
+        for e in range(vf_ptr[v], vf_ptr[v + 1]):
+            f = vf_idx[e]
+            c = face_cluster[f]
+            if cluster_mark[c] != stamp:
+                cluster_mark[c] = stamp
+                clusters[n_clusters] = c
+                n_clusters += 1
+            for j in range(3):
+                w = faces[f, j]
+                if vertex_mark[w] != stamp:
+                    vertex_mark[w] = stamp
+                    ring[n_ring] = w
+                    n_ring += 1
+
+    segments = np.empty(n_ring, dtype=np.int32)
+    n_segments = 0
+    for k in range(n_ring):
+        w = ring[k]
+        nx = ny = nz = 0.0
+        for e in range(vf_ptr[w], vf_ptr[w + 1]):
+            f = vf_idx[e]
+            a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
+            ux = vertices[a1, 0] - vertices[a0, 0]
+            uy = vertices[a1, 1] - vertices[a0, 1]
+            uz = vertices[a1, 2] - vertices[a0, 2]
+            vx = vertices[a2, 0] - vertices[a0, 0]
+            vy = vertices[a2, 1] - vertices[a0, 1]
+            vz = vertices[a2, 2] - vertices[a0, 2]
+            nx += uy * vz - uz * vy
+            ny += uz * vx - ux * vz
+            nz += ux * vy - uy * vx
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if length > 0.0:
+            normals[w, 0], normals[w, 1], normals[w, 2] = nx / length, ny / length, nz / length
+        s = vertex_segment[w]
+        if segment_mark[s] != stamp:
+            segment_mark[s] = stamp
+            segments[n_segments] = s
+            n_segments += 1
+            seg_version[s] += 1
+
+    for k in range(n_clusters):
+        c = clusters[k]
+        lo0 = lo1 = lo2 = np.inf
+        hi0 = hi1 = hi2 = -np.inf
+        for f in range(cluster_face_ptr[c], cluster_face_ptr[c + 1]):
+            for j in range(3):
+                w = faces[f, j]
+                lo0 = min(lo0, vertices[w, 0])
+                lo1 = min(lo1, vertices[w, 1])
+                lo2 = min(lo2, vertices[w, 2])
+                hi0 = max(hi0, vertices[w, 0])
+                hi1 = max(hi1, vertices[w, 1])
+                hi2 = max(hi2, vertices[w, 2])
+        cluster_lo[c, 0], cluster_lo[c, 1], cluster_lo[c, 2] = lo0, lo1, lo2
+        cluster_hi[c, 0], cluster_hi[c, 1], cluster_hi[c, 2] = hi0, hi1, hi2
+
+    n_blocks = 0
+    for k in range(n_clusters):
+        b = cluster_block[clusters[k]]
+        if cluster_mark[b] != stamp + 1:
+            cluster_mark[b] = stamp + 1
+            clusters[n_blocks] = b
+            n_blocks += 1
+    for k in range(n_blocks):
+        b = clusters[k]
+        lo0 = lo1 = lo2 = np.inf
+        hi0 = hi1 = hi2 = -np.inf
+        for c in range(block_cluster_ptr[b], block_cluster_ptr[b + 1]):
+            lo0 = min(lo0, cluster_lo[c, 0])
+            lo1 = min(lo1, cluster_lo[c, 1])
+            lo2 = min(lo2, cluster_lo[c, 2])
+            hi0 = max(hi0, cluster_hi[c, 0])
+            hi1 = max(hi1, cluster_hi[c, 1])
+            hi2 = max(hi2, cluster_hi[c, 2])
+        block_lo[b, 0], block_lo[b, 1], block_lo[b, 2] = lo0, lo1, lo2
+        block_hi[b, 0], block_hi[b, 1], block_hi[b, 2] = hi0, hi1, hi2
+
+    for k in range(n_segments):
+        s = segments[k]
+        lo0 = lo1 = lo2 = np.inf
+        hi0 = hi1 = hi2 = -np.inf
+        for b in range(seg_block_ptr[s], seg_block_ptr[s + 1]):
+            lo0 = min(lo0, block_lo[b, 0])
+            lo1 = min(lo1, block_lo[b, 1])
+            lo2 = min(lo2, block_lo[b, 2])
+            hi0 = max(hi0, block_hi[b, 0])
+            hi1 = max(hi1, block_hi[b, 1])
+            hi2 = max(hi2, block_hi[b, 2])
+        for w in range(seg_vertex_ptr[s], seg_vertex_ptr[s + 1]):
+            lo0 = min(lo0, vertices[w, 0])
+            lo1 = min(lo1, vertices[w, 1])
+            lo2 = min(lo2, vertices[w, 2])
+            hi0 = max(hi0, vertices[w, 0])
+            hi1 = max(hi1, vertices[w, 1])
+            hi2 = max(hi2, vertices[w, 2])
+        seg_lo[s, 0], seg_lo[s, 1], seg_lo[s, 2] = lo0, lo1, lo2
+        seg_hi[s, 0], seg_hi[s, 1], seg_hi[s, 2] = hi0, hi1, hi2
+    return n_ring, n_clusters, n_segments
+
+
+@njit(cache=True)
+def fallout_patches(fell_vertices, vv_ptr, vv_idx, rest_vertices, vertex_area, removed, mark, stamp,
+                    out_centre, out_volume, out_area, out_count):
+    """Group the vertices that lost concrete this step into connected patches.
+
+    fell_vertices (F,) int32; removed (n,) m³ each lost (read at fell_vertices only); mark (n,)
+    int64 workspace: vertices in this step's list carry ``stamp``, visited ones ``stamp + 1``.
+    Writes per patch the area-weighted centre (m), volume (m³), area (m²) and vertex count.
+    Returns the number of patches.
+    """
+    for k in range(fell_vertices.shape[0]):
+        mark[fell_vertices[k]] = stamp
+    queue = np.empty(fell_vertices.shape[0], dtype=np.int32)
+    n_patches = 0
+    for k in range(fell_vertices.shape[0]):
+        seed = fell_vertices[k]
+        if mark[seed] != stamp:
+            continue
+        mark[seed] = stamp + 1
+        queue[0] = seed
+        head = 0
+        size = 1
+        cx = cy = cz = 0.0
+        volume = area = 0.0
+        while head < size:
+            v = queue[head]
+            head += 1
+            a = vertex_area[v]
+            cx += rest_vertices[v, 0] * a
+            cy += rest_vertices[v, 1] * a
+            cz += rest_vertices[v, 2] * a
+            area += a
+            volume += removed[v]
+            for e in range(vv_ptr[v], vv_ptr[v + 1]):
+                nb = vv_idx[e]
+                if mark[nb] == stamp:
+                    mark[nb] = stamp + 1
+                    queue[size] = nb
+                    size += 1
+        out_centre[n_patches, 0] = cx / area
+        out_centre[n_patches, 1] = cy / area
+        out_centre[n_patches, 2] = cz / area
+        out_volume[n_patches] = volume
+        out_area[n_patches] = area
+        out_count[n_patches] = size
+        n_patches += 1
+    return n_patches
