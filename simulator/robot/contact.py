@@ -5,8 +5,10 @@ at this step rather than a collision mesh baked once (which would go stale, and 
 could only hold split into many pieces). One numba kernel does it all: it places each shape
 (box, cylinder, sphere) from its link's pose, culls the environment's segments by their
 current bounds (``seg_lo``/``seg_hi``) against the shape's box grown by the search reach, and
-takes the exact signed distance from the shape to every surviving surface vertex (negative
-inside the shape). The surface is sampled at its vertices, so a shape face lying between
+takes the exact signed distance from the shape to the surviving surface vertices (negative
+inside the shape). Inside each segment, runs of consecutive vertices
+(:class:`VertexChunks`) are skipped whole when their bounding sphere is farther than the best
+distance found so far. The surface is sampled at its vertices, so a shape face lying between
 vertices reads up to about 0.6 mesh spacings too far; :func:`contact_margin` folds that into
 the touching threshold.
 """
@@ -62,23 +64,100 @@ class ContactShapes:
         return len(self.names)
 
 
+class VertexChunks:
+    """Runs of ``CHUNK`` consecutive vertices inside each segment, with bounding spheres.
+
+    Inside a segment the Environment keeps its vertices in Morton order, so a run of
+    consecutive vertices is a compact patch of surface. The spheres are refreshed for the
+    segments whose ``seg_version`` changed (concrete moved their vertices) before each query.
+
+    seg_chunk_ptr : (k+1,) int64, segment s owns chunks seg_chunk_ptr[s]:seg_chunk_ptr[s+1]
+    chunk_start   : (c+1,) int64, chunk c holds vertices chunk_start[c]:chunk_start[c+1]
+    center, radius : (c, 3) and (c,) float64, m
+    """
+
+    def __init__(self, env) -> None:
+        counts = np.diff(env.seg_vertex_ptr)
+        per_segment = -(-counts // CHUNK)
+        self.seg_chunk_ptr = np.r_[0, np.cumsum(per_segment)].astype(np.int64)
+        starts = [np.arange(env.seg_vertex_ptr[s], env.seg_vertex_ptr[s + 1], CHUNK) for s in range(len(counts))]
+        self.chunk_start = np.r_[np.concatenate(starts) if starts else np.zeros(0), env.seg_vertex_ptr[-1]]
+        self.chunk_start = self.chunk_start.astype(np.int64)
+        self.center = np.zeros((len(self.chunk_start) - 1, 3))
+        self.radius = np.zeros(len(self.chunk_start) - 1)
+        self._version = np.full(len(counts), -1, dtype=np.int64)
+
+    def refresh(self, env) -> None:
+        """Bring the spheres of changed segments up to date with ``env.vertices``."""
+        changed = np.flatnonzero(env.seg_version != self._version)
+        if len(changed):
+            _chunk_spheres(changed, self.seg_chunk_ptr, self.chunk_start, env.vertices, self.center, self.radius)
+            self._version[changed] = env.seg_version[changed]
+
+
+# vertices per culling chunk; measured on the 1M-vertex tunnel of bench/robot.py, median contact
+# check 0.31, 0.27, 0.30-0.32 and 0.38 ms for 16, 32, 64 and 128
+CHUNK = 32
+
+
+@njit(cache=True)
+def _chunk_spheres(segments, seg_chunk_ptr, chunk_start, vertices, center, radius):
+    for s in segments:
+        for c in range(seg_chunk_ptr[s], seg_chunk_ptr[s + 1]):
+            lo0 = lo1 = lo2 = np.inf
+            hi0 = hi1 = hi2 = -np.inf
+            for v in range(chunk_start[c], chunk_start[c + 1]):
+                lo0, hi0 = min(lo0, vertices[v, 0]), max(hi0, vertices[v, 0])
+                lo1, hi1 = min(lo1, vertices[v, 1]), max(hi1, vertices[v, 1])
+                lo2, hi2 = min(lo2, vertices[v, 2]), max(hi2, vertices[v, 2])
+            c0, c1, c2 = (lo0 + hi0) / 2, (lo1 + hi1) / 2, (lo2 + hi2) / 2
+            r2 = 0.0
+            for v in range(chunk_start[c], chunk_start[c + 1]):
+                d0, d1, d2 = vertices[v, 0] - c0, vertices[v, 1] - c1, vertices[v, 2] - c2
+                r2 = max(r2, d0 * d0 + d1 * d1 + d2 * d2)
+            center[c, 0], center[c, 1], center[c, 2] = c0, c1, c2
+            radius[c] = np.sqrt(r2)
+
+
+@njit(cache=True)
+def _distance(kind, rot, cx, cy, cz, h0, h1, h2, x, y, z):
+    """Signed distance from world point (x, y, z) to a shape centred at (cx, cy, cz) with
+    rotation ``rot`` (3, 3); h0..h2 its dims (see :class:`ContactShapes`)."""
+    px, py, pz = x - cx, y - cy, z - cz
+    q0 = rot[0, 0] * px + rot[1, 0] * py + rot[2, 0] * pz
+    q1 = rot[0, 1] * px + rot[1, 1] * py + rot[2, 1] * pz
+    q2 = rot[0, 2] * px + rot[1, 2] * py + rot[2, 2] * pz
+    if kind == 0:
+        e0, e1, e2 = abs(q0) - h0, abs(q1) - h1, abs(q2) - h2
+        outside = np.sqrt(max(e0, 0.0) ** 2 + max(e1, 0.0) ** 2 + max(e2, 0.0) ** 2)
+        return outside + min(max(e0, max(e1, e2)), 0.0)
+    if kind == 1:
+        radial = np.sqrt(q0 * q0 + q1 * q1) - h0
+        axial = abs(q2) - h1
+        outside = np.sqrt(max(radial, 0.0) ** 2 + max(axial, 0.0) ** 2)
+        return outside + min(max(radial, axial), 0.0)
+    return np.sqrt(q0 * q0 + q1 * q1 + q2 * q2) - h0
+
+
 @njit(cache=True)
 def shape_clearances(
     link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach,
-    seg_lo, seg_hi, seg_ptr, vertices, out_distance, out_vertex,
+    seg_lo, seg_hi, seg_chunk_ptr, chunk_start, chunk_center, chunk_radius, vertices,
+    out_distance, out_vertex,
 ):
     """Signed clearance of each shape to the nearest surface vertex, capped at ``reach``.
 
     link_pos  : (L, 3) float64 m, link_rot : (L, 3, 3) link frames in the world
     link_slot, kind, local_pos, local_rot, dims : see :class:`ContactShapes`
     reach     : float m, vertices farther than this are not looked at
-    seg_lo, seg_hi : (k, 3) float64 current segment bounds; seg_ptr : (k+1,) int64
+    seg_lo, seg_hi : (k, 3) float64 current segment bounds
+    seg_chunk_ptr, chunk_start, chunk_center, chunk_radius : see :class:`VertexChunks`
     vertices  : (n, 3) float64 m, the current surface
     out_distance : (s,) float64 written: clearance m (``reach`` when nothing is nearer)
     out_vertex   : (s,) int64 written: the nearest vertex (-1 when none within reach)
     """
     s_count = link_slot.shape[0]
-    k = seg_ptr.shape[0] - 1
+    k = seg_chunk_ptr.shape[0] - 1
     centers = np.empty((s_count, 3))
     rots = np.empty((s_count, 3, 3))
     lo = np.empty((s_count, 3))
@@ -111,43 +190,56 @@ def shape_clearances(
             all_hi[i] = max(all_hi[i], hi[s, i])
         out_distance[s] = reach
         out_vertex[s] = -1
+    # candidate segments of the whole robot, then per shape: chunks bounded by their sphere;
+    # the most promising chunk is scanned first so the bound prunes the rest hard
+    candidates = np.empty(k, dtype=np.int64)
+    count = 0
     for seg in range(k):
-        if (seg_lo[seg, 0] > all_hi[0] or seg_hi[seg, 0] < all_lo[0] or seg_lo[seg, 1] > all_hi[1]
+        if not (seg_lo[seg, 0] > all_hi[0] or seg_hi[seg, 0] < all_lo[0] or seg_lo[seg, 1] > all_hi[1]
                 or seg_hi[seg, 1] < all_lo[1] or seg_lo[seg, 2] > all_hi[2] or seg_hi[seg, 2] < all_lo[2]):
-            continue
-        for s in range(s_count):
-            if (seg_lo[seg, 0] > hi[s, 0] or seg_hi[seg, 0] < lo[s, 0] or seg_lo[seg, 1] > hi[s, 1]
-                    or seg_hi[seg, 1] < lo[s, 1] or seg_lo[seg, 2] > hi[s, 2] or seg_hi[seg, 2] < lo[s, 2]):
-                continue
-            cx, cy, cz = centers[s, 0], centers[s, 1], centers[s, 2]
-            best = out_distance[s]
-            best_vertex = out_vertex[s]
-            for v in range(seg_ptr[seg], seg_ptr[seg + 1]):
-                x, y, z = vertices[v, 0], vertices[v, 1], vertices[v, 2]
-                if x < lo[s, 0] or x > hi[s, 0] or y < lo[s, 1] or y > hi[s, 1] or z < lo[s, 2] or z > hi[s, 2]:
+            candidates[count] = seg
+            count += 1
+    for s in range(s_count):
+        kd, rot = kind[s], rots[s]
+        cx, cy, cz = centers[s, 0], centers[s, 1], centers[s, 2]
+        d0, d1, d2 = dims[s, 0], dims[s, 1], dims[s, 2]
+        best = reach
+        best_vertex = -1
+        first = -1
+        first_near = reach
+        for pass_ in range(2):
+            for i in range(count):
+                seg = candidates[i]
+                if (seg_lo[seg, 0] > hi[s, 0] or seg_hi[seg, 0] < lo[s, 0] or seg_lo[seg, 1] > hi[s, 1]
+                        or seg_hi[seg, 1] < lo[s, 1] or seg_lo[seg, 2] > hi[s, 2] or seg_hi[seg, 2] < lo[s, 2]):
                     continue
-                px, py, pz = x - cx, y - cy, z - cz
-                q0 = rots[s, 0, 0] * px + rots[s, 1, 0] * py + rots[s, 2, 0] * pz
-                q1 = rots[s, 0, 1] * px + rots[s, 1, 1] * py + rots[s, 2, 1] * pz
-                q2 = rots[s, 0, 2] * px + rots[s, 1, 2] * py + rots[s, 2, 2] * pz
-                if kind[s] == 0:
-                    e0 = abs(q0) - dims[s, 0]
-                    e1 = abs(q1) - dims[s, 1]
-                    e2 = abs(q2) - dims[s, 2]
-                    outside = np.sqrt(max(e0, 0.0) ** 2 + max(e1, 0.0) ** 2 + max(e2, 0.0) ** 2)
-                    d = outside + min(max(e0, max(e1, e2)), 0.0)
-                elif kind[s] == 1:
-                    radial = np.sqrt(q0 * q0 + q1 * q1) - dims[s, 0]
-                    axial = abs(q2) - dims[s, 1]
-                    outside = np.sqrt(max(radial, 0.0) ** 2 + max(axial, 0.0) ** 2)
-                    d = outside + min(max(radial, axial), 0.0)
-                else:
-                    d = np.sqrt(q0 * q0 + q1 * q1 + q2 * q2) - dims[s, 0]
-                if d < best:
-                    best = d
-                    best_vertex = v
-            out_distance[s] = best
-            out_vertex[s] = best_vertex
+                for chunk in range(seg_chunk_ptr[seg], seg_chunk_ptr[seg + 1]):
+                    if pass_ == 1 and chunk == first:
+                        continue
+                    # every vertex of the chunk is at least this far away (distances are 1-Lipschitz)
+                    near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, chunk_center[chunk, 0],
+                                     chunk_center[chunk, 1], chunk_center[chunk, 2]) - chunk_radius[chunk]
+                    if pass_ == 0:
+                        if near < first_near:
+                            first_near, first = near, chunk
+                        continue
+                    if near >= best:
+                        continue
+                    for v in range(chunk_start[chunk], chunk_start[chunk + 1]):
+                        d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, vertices[v, 0], vertices[v, 1], vertices[v, 2])
+                        if d < best:
+                            best = d
+                            best_vertex = v
+            if pass_ == 0:
+                if first < 0:
+                    break
+                for v in range(chunk_start[first], chunk_start[first + 1]):
+                    d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, vertices[v, 0], vertices[v, 1], vertices[v, 2])
+                    if d < best:
+                        best = d
+                        best_vertex = v
+        out_distance[s] = best
+        out_vertex[s] = best_vertex
 
 
 @njit(cache=True)

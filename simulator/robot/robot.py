@@ -27,6 +27,7 @@ import numpy as np
 from simulator.controls.state import ControlState
 from simulator.robot.contact import (
     ContactShapes,
+    VertexChunks,
     contact_margin,
     quaternions_to_matrices,
     shape_clearances,
@@ -149,6 +150,7 @@ class Robot:
         self._distance = np.full(len(self._shapes), self.spec.warning_m)
         self._nearest = np.full(len(self._shapes), -1, dtype=np.int64)
         self._floor = _FloorGrid(env)
+        self._chunks = VertexChunks(env) if env is not None else None
         if env is not None:
             self.margin_m = contact_margin(self.spec.contact_margin_m, env.edge_length["median"])
         else:
@@ -259,8 +261,9 @@ class Robot:
         return self._report(collision, tuple(blocked))
 
     def clearance(self) -> RobotStep:
-        """Re-measure the clearance where the robot stands (after the surface changed)."""
-        self._distance = self._pose_and_measure(self._q, self._carrier)
+        """Re-measure the clearance where the robot stands (after the surface changed); the
+        contact check of a step without the motion."""
+        self._distance = self._measure()
         return self._report(False, ())
 
     def _report(self, collision: bool, blocked: tuple[str, ...]) -> RobotStep:
@@ -325,6 +328,11 @@ class Robot:
 
     def _pose_and_measure(self, q: np.ndarray, carrier: np.ndarray) -> np.ndarray:
         """Pose the pybullet body; return each checked shape's clearance (m)."""
+        self._pose(q, carrier)
+        return self._measure()
+
+    def _pose(self, q: np.ndarray, carrier: np.ndarray) -> None:
+        """Pose the pybullet body and read back every link's frame."""
         p, client, body = self._p, self._client, self._body
         x, y, heading = carrier
         z = self._floor.height(x, y)
@@ -343,13 +351,18 @@ class Robot:
         self._link_pos = positions
         self._link_quat = quats
         self._link_rot = quaternions_to_matrices(quats)
+
+    def _measure(self) -> np.ndarray:
+        """Each checked shape's clearance (m) to the current surface, at the current pose."""
         distance = np.full(len(self._shapes), self.spec.warning_m)
         if self.env is not None and len(self._shapes):
-            env = self.env
+            env, chunks = self.env, self._chunks
+            chunks.refresh(env)
             shape_clearances(
-                positions, self._link_rot, self._shapes.link_slot, self._shapes.kind,
+                self._link_pos, self._link_rot, self._shapes.link_slot, self._shapes.kind,
                 self._shapes.local_pos, self._shapes.local_rot, self._shapes.dims, self.spec.warning_m,
-                env.seg_lo, env.seg_hi, env.seg_vertex_ptr, env.vertices, distance, self._nearest,
+                env.seg_lo, env.seg_hi, chunks.seg_chunk_ptr, chunks.chunk_start, chunks.center,
+                chunks.radius, env.vertices, distance, self._nearest,
             )
         return distance
 
