@@ -17,6 +17,8 @@ from collections.abc import Sequence
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "version": ("simulator.cli_version", "print the simulator version"),
+    "run": ("simulator.cli_run", "run a scenario headless with the autopilot, the sloppy operator or a script"),
+    "replay": ("simulator.cli_replay", "re-simulate a session log headless; --verify checks its statistics"),
     "controls": ("simulator.controls.command", "serial remote tools: learn a mapping, monitor live values"),
 }
 

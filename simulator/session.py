@@ -1,0 +1,571 @@
+"""The session: robot, controls, concrete and rules advanced together in fixed steps.
+
+:class:`Session` is the one core interface of a spraying attempt, as ``Env.step`` is in
+Gymnasium: ``step(controls) -> StepResult`` advances the simulation by ``dt`` (1/60 s by
+default, whatever the frame rate), and the HUD, the recorder, the LMS stream and the grader
+observe it without reaching inside. A session is a pure function of (scenario, seed, controls):
+nothing reads a clock or a global random state, so a session log (:mod:`simulator.sessionlog`)
+replays to bit-identical statistics. Each step drives the robot, pumps concrete through the
+concrete engine, accumulates the technique metrics of :mod:`simulator.metrics`, pops targets
+the nozzle tip touches and evaluates the rules of :mod:`assignments.rules`; what happened comes
+back as events. The statistics snapshot is available at any time, overall and per region.
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from assignments.rules import OPS, Evaluation, RequirementState
+from simulator import __version__, metrics
+from simulator.concrete.fill import CornerGauge
+from simulator.concrete.washing import WashingTracker
+from simulator.controls.state import AXES, BUTTONS, LAYOUT_VERSION, ControlState
+from simulator.procedures import ProcedureMonitor
+from simulator.scenario import Scenario, ScenarioError, validate_scenario
+from simulator.sessionlog import LogWriter
+
+# The thickness field is summarised for live rule evaluation every this many seconds of
+# simulated time (a design choice: the HUD panel refreshes at 2 Hz; the counters, which end
+# most attempts, are evaluated every step). Final statistics are always computed fresh.
+FIELD_REFRESH_S = 0.5
+
+# Metrics summarised from the thickness field, the costly part of a snapshot.
+_FIELD_METRICS = frozenset(m.name for m in metrics.METRICS if m.per_region) | {metrics.BOTTOM_UP_SCORE.name}
+
+# Spray settings the operator changes with the remote's buttons: (button, setting, step).
+# Steps follow the usual detents of a Meyco-class remote: 1 m³/h of pump output, 0.5 % of
+# accelerator, 0.5 bar of air (Normet Spraymec / Meyco Potenza operator manuals).
+_SETTING_BUTTONS = (
+    ("pump_up", "pump_m3h", +1.0), ("pump_down", "pump_m3h", -1.0),
+    ("accelerator_up", "accelerator_pct", +0.5), ("accelerator_down", "accelerator_pct", -0.5),
+    ("air_up", "air_pressure_bar", +0.5), ("air_down", "air_pressure_bar", -0.5),
+)
+
+OPERATOR_ENDED = "ended by the operator"
+
+
+class SessionError(ValueError):
+    """A session that cannot be built or continued (unknown environment, ended session, ...)."""
+
+
+# --- events ---------------------------------------------------------------------------------
+
+COLLISION = "collision"
+NEAR_ROCK = "near_rock"
+FALLOUT = "fallout"
+SEQUENCE_ERROR = "sequence_error"
+TARGET_POPPED = "target_popped"
+SETTING_CHANGED = "setting_changed"
+DEVICE_LOST = "device_lost"
+REQUIREMENT_MET = "requirement_met"
+REQUIREMENT_FAILED = "requirement_failed"
+ENDED = "ended"
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something a student should hear about: ``kind`` (one of the names above), when, what."""
+
+    kind: str
+    time_s: float
+    message: str
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one step did.
+
+    step, time_s : steps taken and simulated time after this step, seconds
+    events       : what happened during the step, in order
+    ended        : the session is over (see ``evaluation.terminated`` / ``truncated``)
+    evaluation   : the rules on the statistics after this step
+    split        : the concrete engine's volumes for this step (StepSplit)
+    robot        : the robot's report for this step (RobotStep)
+    nozzle       : (3,) float64 nozzle position, metres;  jet_dir : (3,) unit jet direction
+    """
+
+    step: int
+    time_s: float
+    events: tuple[Event, ...]
+    ended: bool
+    evaluation: Evaluation
+    split: Any
+    robot: Any
+    nozzle: np.ndarray
+    jet_dir: np.ndarray
+
+
+# --- the session ----------------------------------------------------------------------------
+
+
+def _build_environment(scenario: Scenario, environment: Any) -> Any:
+    """The scenario's environment, fresh (no concrete): the one given, or the built-in."""
+    if environment is not None:
+        if scenario.environment_is_hash and environment.content_hash != scenario.environment:
+            raise ScenarioError("environment", f"the scenario names environment {scenario.environment}, "
+                                               f"the one given is {environment.content_hash}")
+        env = environment.copy()
+        env.reset_concrete()
+        return env
+    if scenario.environment_is_hash:
+        raise ScenarioError("environment", f"environment {scenario.environment} is not built in; "
+                                           "pass the environment file (--environment ENV.npz)")
+    from simulator.environment import builtin
+
+    try:
+        return builtin.build(scenario.environment)
+    except KeyError as error:
+        raise ScenarioError("environment", error.args[0]) from None
+
+
+def _model_from_doc(cls: type, doc: dict[str, Any] | None) -> Any:
+    """Rebuild a parameter dataclass from its logged dict (JSON lists back to tuples)."""
+    if doc is None:
+        return cls()
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(doc) - names)
+    if unknown:
+        raise SessionError(f"the log's {cls.__name__} has parameters this simulator does not know: "
+                           f"{', '.join(unknown)}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc.items()})
+
+
+class Session:
+    """One spraying attempt, advanced by :meth:`step`; see the module docstring.
+
+    scenario       : the validated :class:`~simulator.scenario.Scenario`
+    seed           : seeds the concrete engine's ray sampling (the only randomness)
+    environment    : the Environment for a scenario that names a content hash (copied; its
+                     concrete is removed); None builds the built-in environment by name
+    model          : the concrete model's parameters (AdhesionModel; None: the defaults)
+    spray_settings : the starting SpraySettings (None: the model defaults with the
+                     scenario's concrete settings applied)
+    rays           : rays per step of the spray cone (None: the engine's default)
+    log_path       : record the session to this log file (see :mod:`simulator.sessionlog`)
+
+    Attributes: ``env``, ``robot``, ``engine``, ``dt`` (s), ``steps``, ``time_s``,
+    ``settings`` (current SpraySettings), ``evaluation`` (latest), ``ended``.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        seed: int = 0,
+        *,
+        environment: Any = None,
+        model: Any = None,
+        spray_settings: Any = None,
+        rays: int | None = None,
+        log_path: str | Path | None = None,
+        log_fsync: bool = False,
+    ) -> None:
+        from simulator.concrete.engine import ConcreteEngine
+        from simulator.concrete.model import AdhesionModel, SpraySettings
+        from simulator.robot.robot import Robot
+
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise SessionError(f"the seed must be a whole number >= 0, not {seed!r}")
+        self.scenario = scenario
+        self.seed = seed
+        self.dt = scenario.dt
+        self.env = _build_environment(scenario, environment)
+        self.assessed = self._mask(scenario.assessed_region, "assessed_region")
+        if not self.assessed.any():
+            raise ScenarioError("assessed_region", f"{scenario.assessed_region!r} selects no part of "
+                                                   f"environment {scenario.environment!r}")
+        self.rules = scenario.session_rules()
+        self._rule_regions = {}
+        for kind, items in (("requirements", scenario.rules.requirements),
+                            ("ending_conditions", scenario.rules.ending_conditions)):
+            for index, rule in enumerate(items):
+                if rule.region is not None and rule.region not in self._rule_regions:
+                    mask = self._mask(rule.region, f"{kind}[{index}].region")
+                    if not mask.any():
+                        raise ScenarioError(f"{kind}[{index}].region", f"{rule.region!r} selects no part "
+                                                                       f"of environment {scenario.environment!r}")
+                    self._rule_regions[rule.region] = mask
+
+        self.model = model if model is not None else AdhesionModel()
+        if spray_settings is None:
+            try:
+                spray_settings = SpraySettings(**scenario.concrete.overrides())
+            except (TypeError, ValueError) as error:
+                raise ScenarioError("concrete", str(error)) from None
+        self.settings = spray_settings
+        try:
+            self.robot = Robot(scenario.robot, self.env)
+        except (KeyError, FileNotFoundError) as error:
+            raise ScenarioError("robot", str(error.args[0] if error.args else error)) from None
+        engine_args = {} if rays is None else {"rays": rays}
+        self.engine = ConcreteEngine(self.env, self.model, seed=seed, **engine_args)
+        self.rays = self.engine.rays
+        self.procedure = ProcedureMonitor()
+        self.washing = WashingTracker(self.env, self.engine.cast)
+        self.corners = CornerGauge(self.env)
+
+        self.steps = 0
+        self.time_s = 0.0
+        self.ended = False
+        self._stopped: str | None = None
+        self._held: frozenset[str] = frozenset()
+        self._lost = False
+        self._colliding = False
+        self._near = False
+        self._good_time = 0.0
+        self._path_length = 0.0
+        self._collisions = 0
+        self._fallout_events = 0
+        self._targets = np.array([t.position for t in scenario.targets], dtype=np.float64).reshape(-1, 3)
+        self._target_radius = np.array([t.radius_m for t in scenario.targets], dtype=np.float64)
+        self._popped = np.zeros(len(scenario.targets), dtype=bool)
+        nozzle, _ = self.robot.nozzle_pose()
+        self._nozzle = np.array(nozzle, dtype=np.float64)
+        self._path: list[tuple[float, float, float, bool]] = [(*self._nozzle.tolist(), False)]
+        self._reach_time = np.full(self.env.n_vertices, np.nan)
+        self._seen_version = self.env.seg_version.copy()
+        self._refresh_steps = max(1, round(FIELD_REFRESH_S / self.dt))
+        self._field_keys = [k for k in self.rules.keys() if metrics.split_qualified(k)[0].name in _FIELD_METRICS]
+        self._field_cache: dict[str, float] = {}
+        self._checks = [(rule.key, OPS[rule.op], rule.value)
+                        for rule in self.rules.requirements + self.rules.ending_conditions]
+        self._refresh_field()
+        self.evaluation = self.rules.evaluate(self._rule_stats())
+        self._last_signature = self._signature(self._rule_stats())
+
+        self.log: LogWriter | None = None
+        if log_path is not None:
+            self.log = LogWriter(log_path, self.log_header(), fsync=log_fsync)
+
+    # --- construction from a log ------------------------------------------------------------
+
+    def log_header(self) -> dict[str, Any]:
+        """Everything besides the controls that the session depends on, for its log."""
+        import numba
+
+        return {
+            "scenario": self.scenario.to_dict(),
+            "seed": self.seed,
+            "dt": self.dt,
+            "rays": self.rays,
+            "environment_hash": self.env.content_hash,
+            "model": asdict(self.model),
+            "spray_settings": asdict(self.settings),
+            "controls": {"layout": LAYOUT_VERSION, "axes": list(AXES), "buttons": list(BUTTONS)},
+            "software": {"simulator": __version__, "python": platform.python_version(),
+                         "numpy": np.__version__, "numba": numba.__version__},
+        }
+
+    @classmethod
+    def from_log_header(cls, header: dict[str, Any], *, environment: Any = None) -> Session:
+        """A fresh session set up exactly as the logged one was (for replays)."""
+        from simulator.concrete.model import AdhesionModel, SpraySettings
+
+        controls = header.get("controls", {})
+        if controls.get("axes") != list(AXES) or controls.get("buttons") != list(BUTTONS):
+            raise SessionError("the log was recorded with a different control layout "
+                               f"(layout {controls.get('layout')!r}, this simulator has {LAYOUT_VERSION})")
+        try:
+            scenario = validate_scenario(header["scenario"])
+            seed = header["seed"]
+        except KeyError as error:
+            raise SessionError(f"the log header has no {error.args[0]!r}") from None
+        session = cls(
+            scenario, seed, environment=environment,
+            model=_model_from_doc(AdhesionModel, header.get("model")),
+            spray_settings=_model_from_doc(SpraySettings, header.get("spray_settings")),
+            rays=header.get("rays"),
+        )
+        if abs(session.dt - header.get("dt", session.dt)) > 1e-15:
+            raise SessionError(f"the log was recorded at dt {header.get('dt')!r} s, the scenario gives {session.dt!r}")
+        logged_hash = header.get("environment_hash")
+        if logged_hash is not None and logged_hash != session.env.content_hash:
+            raise SessionError(f"the log was recorded on environment {logged_hash}; "
+                               f"{scenario.environment!r} is now {session.env.content_hash}")
+        return session
+
+    # --- stepping ---------------------------------------------------------------------------
+
+    def step(self, controls: ControlState) -> StepResult:
+        """Advance the session by ``dt`` under ``controls``; see :class:`StepResult`."""
+        if self.ended:
+            raise SessionError("the session has ended; start a new one")
+        if self.log is not None:
+            self.log.append(controls)
+        events: list[Event] = []
+        time_s = (self.steps + 1) * self.dt
+        pressed = controls.buttons - self._held
+        self._held = controls.buttons
+
+        if controls.device_lost and not self._lost:
+            events.append(Event(DEVICE_LOST, time_s, "the control device was lost: spray stopped"))
+        self._lost = controls.device_lost
+        for button, name, step in _SETTING_BUTTONS:
+            if button in pressed:
+                events.extend(self._adjust(name, step, time_s))
+
+        robot_step = self.robot.step(controls, self.dt)
+        if robot_step.collision and not self._colliding:
+            self._collisions += 1
+            events.append(Event(COLLISION, time_s, "the boom hit the rock",
+                                {"min_clearance_m": robot_step.min_clearance_m}))
+        self._colliding = robot_step.collision
+        if robot_step.near_rock and not self._near and not robot_step.collision:
+            events.append(Event(NEAR_ROCK, time_s, "the boom is close to the rock",
+                                {"min_clearance_m": robot_step.min_clearance_m}))
+        self._near = robot_step.near_rock
+
+        nozzle, jet_dir = self.robot.nozzle_pose()
+        nozzle = np.asarray(nozzle, dtype=np.float64)
+        self._path_length += math.dist(nozzle, self._nozzle)
+        self._nozzle = nozzle
+
+        spraying = controls.button("spray")
+        split = self.engine.step(nozzle, jet_dir, self.settings, self.dt, spraying,
+                                 self.scenario.target_thickness_m, self.assessed)
+        if split.sprayed_m3 > 0:
+            distance, angle = split.mean_distance_m, split.mean_angle_deg
+            pose = self.scenario.good_pose
+            # nan (the jet hit nothing) compares false: spraying into the void is not good technique
+            if pose.distance_min_m <= distance <= pose.distance_max_m and angle <= pose.angle_max_deg:
+                self._good_time += self.dt
+        self._path.append((nozzle[0], nozzle[1], nozzle[2], split.sprayed_m3 > 0))
+        self.washing.step(nozzle, jet_dir, controls.button("water"))
+        settings = self.settings
+        for error in self.procedure.step(time_s=time_s, dt=self.dt, air_pressure_bar=settings.air_pressure_bar,
+                                         accelerator_pct=settings.accelerator_pct, pump_m3h=settings.pump_m3h,
+                                         concrete=split.sprayed_m3 > 0):
+            events.append(Event(SEQUENCE_ERROR, time_s, error.message))
+        for fallout in split.fallout_events:
+            self._fallout_events += 1
+            events.append(Event(FALLOUT, time_s, "a patch of concrete sagged and fell off",
+                                {"event": fallout}))
+        if len(self._targets):
+            inside = np.linalg.norm(self._targets - nozzle, axis=1) <= self._target_radius
+            for index in np.flatnonzero(inside & ~self._popped):
+                self._popped[index] = True
+                events.append(Event(TARGET_POPPED, time_s, f"target {index + 1} popped",
+                                    {"target": int(index)}))
+
+        self.steps += 1
+        self.time_s = time_s
+        if self.steps % self._refresh_steps == 0:
+            self._refresh_field()
+        stopped = OPERATOR_ENDED if "end" in pressed else None
+        events.extend(self._judge(stopped))
+        return StepResult(self.steps, self.time_s, tuple(events), self.ended, self.evaluation,
+                          split, robot_step, nozzle, np.asarray(jet_dir, dtype=np.float64))
+
+    def stop(self, reason: str = OPERATOR_ENDED) -> Evaluation:
+        """End the session from outside (the instructor, the station closing); the final evaluation."""
+        if not self.ended:
+            self._stopped = reason
+            self._judge(reason)
+        return self.evaluation
+
+    def close(self) -> None:
+        """Finish the session's log (its END record carries the final statistics)."""
+        if self.log is not None:
+            self.log.close(stopped=self._stopped, stats=self.snapshot())
+            self.log = None
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, kind, value, traceback) -> None:
+        if kind is None:
+            self.close()
+        elif self.log is not None:
+            self.log.abandon()
+            self.log = None
+
+    def _adjust(self, name: str, step: float, time_s: float) -> list[Event]:
+        low, high = self.robot.spec.setting_range(name)
+        old = getattr(self.settings, name)
+        new = min(high, max(low, old + step))
+        if new == old:
+            return []
+        self.settings = replace(self.settings, **{name: new})
+        return [Event(SETTING_CHANGED, time_s, f"{name} {old:g} -> {new:g}",
+                      {"setting": name, "old": old, "new": new})]
+
+    def _signature(self, stats: dict[str, float]) -> tuple[tuple[bool, bool] | None, ...]:
+        """What decides every rule's state, cheaply: for each rule whether it holds and whether
+        its value is above the threshold (None while not computed). A rule's state is a
+        function of these, so the full evaluation is redone only when they change."""
+        return tuple(None if (value := stats.get(key)) is None else (holds(value, threshold), value > threshold)
+                     for key, holds, threshold in self._checks)
+
+    def _judge(self, stopped: str | None) -> list[Event]:
+        """Evaluate the rules; on the step that ends the session, judge fresh statistics.
+
+        The full :class:`Evaluation` (with its current values and score) is rebuilt when a
+        rule changes state, when the session ends and every FIELD_REFRESH_S; in between only
+        the states are checked, so nothing that changes a state is ever missed or late.
+        """
+        before = self.evaluation
+        stats = self._rule_stats()
+        signature = self._signature(stats)
+        if stopped is None and signature == self._last_signature and self.steps % self._refresh_steps:
+            return []
+        self._last_signature = signature
+        evaluation = self.rules.evaluate(stats, stopped=stopped)
+        if evaluation.ended:
+            self._refresh_field()
+            evaluation = self.rules.evaluate(self._rule_stats(), stopped=stopped)
+        self.evaluation = evaluation
+        events = []
+        for old, new in zip(before.requirements, evaluation.requirements, strict=True):
+            if new.state is not old.state and new.state is not RequirementState.NOT_YET:
+                kind = REQUIREMENT_MET if new.state is RequirementState.MET else REQUIREMENT_FAILED
+                events.append(Event(kind, self.time_s, f"{new.requirement.describe()}: {new.state.value}",
+                                    {"key": new.requirement.key, "value": new.value}))
+        if evaluation.ended:
+            self.ended = True
+            events.append(Event(ENDED, self.time_s, evaluation.reason,
+                                {"terminated": evaluation.terminated, "truncated": evaluation.truncated,
+                                 "score": evaluation.score, "passed": evaluation.passed}))
+            self.close()
+        return events
+
+    # --- statistics -------------------------------------------------------------------------
+
+    def _mask(self, selector: str | None, field_path: str) -> np.ndarray:
+        from simulator.environment.mesh import SelectorError
+
+        try:
+            return self.env.region_mask(selector)
+        except SelectorError as error:
+            raise ScenarioError(field_path, str(error)) from None
+
+    def _counters(self) -> dict[str, float]:
+        """The running totals: cheap, exact at every step."""
+        totals = self.engine.totals
+        sprayed = totals.sprayed_m3
+        waste = totals.rebound_m3 + totals.fallout_m3 + totals.overspray_m3
+        distance, angle = totals.mean_distance_m, totals.mean_angle_deg
+        return {
+            metrics.TIME_S.name: self.time_s,
+            metrics.SPRAY_TIME_S.name: totals.spray_time_s,
+            metrics.SPRAYED_M3.name: sprayed,
+            metrics.ADHERED_M3.name: totals.adhered_m3,
+            metrics.REBOUND_M3.name: totals.rebound_m3,
+            metrics.OVERSPRAY_M3.name: totals.overspray_m3,
+            metrics.FALLOUT_M3.name: totals.fallout_m3,
+            metrics.ADHESION_RATIO.name: totals.adhered_m3 / sprayed if sprayed > 0 else 0.0,
+            metrics.WASTE_RATIO.name: min(1.0, waste / sprayed) if sprayed > 0 else 0.0,
+            metrics.MEAN_DISTANCE_M.name: distance if math.isfinite(distance) else 0.0,
+            metrics.MEAN_ANGLE_DEG.name: angle if math.isfinite(angle) else 0.0,
+            metrics.GOOD_POSE_RATIO.name: (min(1.0, self._good_time / totals.spray_time_s)
+                                           if totals.spray_time_s > 0 else 0.0),
+            metrics.PATH_LENGTH_M.name: self._path_length,
+            metrics.COLLISIONS.name: float(self._collisions),
+            metrics.FALLOUT_EVENTS.name: float(self._fallout_events),
+            metrics.BALLOONS_HIT.name: float(self._popped.sum()),
+            **self.procedure.stats(),
+        }
+
+    def _track_reach(self) -> None:
+        """Note when each assessed vertex first reached the target (segments that changed only)."""
+        changed = np.flatnonzero(self.env.seg_version != self._seen_version)
+        if not len(changed):
+            return
+        self._seen_version = self.env.seg_version.copy()
+        ptr, target = self.env.seg_vertex_ptr, self.scenario.target_thickness_m
+        for segment in changed:
+            span = slice(ptr[segment], ptr[segment + 1])
+            reach = self._reach_time[span]
+            new = self.assessed[span] & np.isnan(reach) & (self.env.thickness[span] >= target)
+            reach[new] = self.time_s
+
+    def _bottom_up(self) -> float:
+        """Rank correlation of height with the time each assessed vertex reached target, -1..1."""
+        from scipy.stats import rankdata
+
+        reached = np.flatnonzero(~np.isnan(self._reach_time))
+        if len(reached) < 2:
+            return 0.0
+        times = rankdata(self._reach_time[reached])
+        heights = rankdata(self.env.rest_vertices[reached, 2])
+        if times.std() == 0 or heights.std() == 0:
+            return 0.0
+        return float(np.clip(np.corrcoef(heights, times)[0, 1], -1.0, 1.0))
+
+    def _field(self, mask: np.ndarray, region: str | None) -> dict[str, float]:
+        """The thickness metrics over ``mask``, keyed for ``region`` (None: bare names)."""
+        from simulator.concrete.stats import thickness_stats
+
+        target = self.scenario.target_thickness_m
+        values = dict(thickness_stats(self.env, mask, target))
+        if region is not None:  # the bare adhered_m3 is the engine's running total
+            values[metrics.ADHERED_M3.name] = self.env.concrete_volume(mask)
+        stats = {metrics.qualified(name, region): float(value) for name, value in values.items()
+                 if metrics.get(name).per_region}
+        stats.update(self.washing.stats(mask, region))
+        stats.update(self.corners.stats(mask, target, region))
+        return stats
+
+    def _refresh_field(self) -> None:
+        """Bring the summary of the field the rules read up to date (every FIELD_REFRESH_S)."""
+        self._track_reach()
+        if not self._field_keys:
+            return
+        stats: dict[str, float] = {}
+        bare = [k for k in self._field_keys if metrics.REGION_SEPARATOR not in k]
+        if any(k != metrics.BOTTOM_UP_SCORE.name for k in bare):
+            stats.update(self._field(self.assessed, None))
+        if metrics.BOTTOM_UP_SCORE.name in bare:
+            stats[metrics.BOTTOM_UP_SCORE.name] = self._bottom_up()
+        for region, mask in self._rule_regions.items():
+            stats.update(self._field(mask, region))
+        self._field_cache = stats
+
+    def _rule_stats(self) -> dict[str, float]:
+        stats = self._counters()
+        stats.update(self._field_cache)
+        return stats
+
+    def stats(self, region: str | None = None) -> dict[str, float]:
+        """A statistics snapshot keyed by :mod:`simulator.metrics` names, computed now.
+
+        region : None for every metric (thickness ones over the assessed region); a region
+                 name or selector for the per-region metrics over it, keyed ``metric@region``.
+        """
+        self._track_reach()
+        if region is not None:
+            return self._field(self._mask(region, "region"), region)
+        stats = self._counters()
+        stats.update(self._field(self.assessed, None))
+        stats[metrics.BOTTOM_UP_SCORE.name] = self._bottom_up()
+        return stats
+
+    def snapshot(self) -> dict[str, float]:
+        """Every statistic: the overall ones plus the per-region ones of every region of the
+        environment and every region the rules name."""
+        stats = self.stats()
+        for region in dict.fromkeys((*self.env.region_names, *self._rule_regions)):
+            mask = self._mask(region, "region")
+            if mask.any():
+                stats.update(self._field(mask, region))
+        return stats
+
+    @property
+    def path(self) -> np.ndarray:
+        """(k, 3) float64 nozzle positions, metres: the start and after every step."""
+        return np.array([p[:3] for p in self._path], dtype=np.float64)
+
+    @property
+    def path_spraying(self) -> np.ndarray:
+        """(k,) bool: whether concrete left the nozzle on the step that ended at each path point."""
+        return np.array([p[3] for p in self._path], dtype=bool)
+
+    @property
+    def targets_popped(self) -> np.ndarray:
+        """(t,) bool per scenario target."""
+        return self._popped.copy()

@@ -1,0 +1,125 @@
+"""Session logs replay to the same statistics; `replay --verify` catches altered logs and stats."""
+
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from simulator import metrics
+from simulator.cli import main
+from simulator.controls.state import ControlState
+from simulator.session import Session
+from simulator.sessionlog import SIGNATURE, read_log, replay_log, verify_stats
+from tests.simulator.session_helpers import scenario_on, small_tunnel
+
+RULES = {
+    "target_thickness_mm": 20,
+    "assessed_region": "left_wall+crown",
+    "requirements": [{"metric": "adhesion_ratio", "op": ">=", "value": 0.6},
+                     {"metric": "coverage_ratio", "op": ">=", "value": 0.05}],
+    "ending_conditions": [{"metric": "sprayed_m3", "op": ">=", "value": 0.03}],
+}
+
+
+def _pattern(step: int) -> ControlState:
+    """A scripted operator: sweep left and right, creeping up, spraying, pumping up once."""
+    sweep = 0.3 if (step // 90) % 2 == 0 else -0.3
+    buttons = ["spray"] + (["pump_up"] if step == 40 else [])
+    return ControlState({"boom_slew": sweep, "boom_lift": 0.03, "nozzle_tilt": 0.01}, buttons)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """A real session recorded to a log, with its live statistics and thickness field."""
+    env = small_tunnel()
+    folder = tmp_path_factory.mktemp("replay")
+    log_path = folder / "session.soelog"
+    session = Session(scenario_on(env, **RULES), seed=11, environment=env, log_path=log_path)
+    while not session.ended:
+        session.step(_pattern(session.steps))
+    session.close()
+    stats = session.snapshot()
+    stats_path = folder / "stats.json"
+    stats_path.write_text(json.dumps({"stats": stats}))
+    env_path = env.save(folder / "tunnel.npz")
+    return {"log": log_path, "stats": stats, "stats_path": stats_path, "env_path": env_path,
+            "thickness": session.env.thickness.copy(), "evaluation": session.evaluation}
+
+
+def test_replay_is_bit_identical(recorded):
+    session, reader = replay_log(recorded["log"], environment=small_tunnel())
+    assert reader.complete
+    assert session.snapshot() == recorded["stats"]
+    assert np.array_equal(session.env.thickness, recorded["thickness"])
+    assert session.evaluation.to_dict() == recorded["evaluation"].to_dict()
+    assert reader.final_stats == recorded["stats"]
+    assert recorded["stats"][metrics.SPRAYED_M3.name] >= 0.03
+
+
+def test_the_log_header_holds_what_the_session_depends_on(recorded):
+    header, reader = read_log(recorded["log"])
+    assert header["seed"] == 11
+    assert header["dt"] == pytest.approx(1 / 60)
+    assert header["scenario"]["requirements"][0]["metric"] == "adhesion_ratio"
+    assert header["model"]["optimum_distance_m"] > 0
+    assert header["software"]["simulator"]
+    assert header["environment_hash"] == small_tunnel().content_hash
+    assert sum(1 for _ in reader) == round(recorded["stats"][metrics.TIME_S.name] * 60)
+
+
+def test_verify_passes_on_the_real_statistics(recorded, capsys):
+    status = main(["replay", str(recorded["log"]), "--verify", str(recorded["stats_path"]),
+                   "--environment", str(recorded["env_path"]), "--quiet"])
+    assert status == 0
+    assert "bit-identical" in capsys.readouterr().err
+
+
+def test_verify_names_the_tampered_metric(recorded, tmp_path, capsys):
+    stats = dict(recorded["stats"])
+    stats[metrics.ADHESION_RATIO.name] += 0.01
+    path = tmp_path / "tampered.json"
+    path.write_text(json.dumps({"stats": stats}))
+    status = main(["replay", str(recorded["log"]), "--verify", str(path),
+                   "--environment", str(recorded["env_path"]), "--quiet"])
+    assert status == 1
+    err = capsys.readouterr().err
+    assert "adhesion_ratio" in err and "coverage_ratio" not in err
+
+
+def test_verify_rejects_a_tampered_log(recorded, tmp_path, capsys):
+    data = bytearray(recorded["log"].read_bytes())
+    data[len(data) // 2] ^= 0x01
+    path = tmp_path / "tampered.soelog"
+    path.write_bytes(bytes(data))
+    status = main(["replay", str(path), "--verify", str(recorded["stats_path"]),
+                   "--environment", str(recorded["env_path"]), "--quiet"])
+    assert status == 2
+    assert "altered" in capsys.readouterr().err
+
+
+def test_a_log_with_other_controls_does_not_verify(recorded, tmp_path):
+    """A consistent log of different controls replays fine but does not reproduce the stats."""
+    env = small_tunnel()
+    path = tmp_path / "other.soelog"
+    session = Session(scenario_on(env, **RULES), seed=11, environment=env, log_path=path)
+    while not session.ended:
+        session.step(_pattern(session.steps + 45))
+    replayed, reader = replay_log(path, environment=env)
+    assert reader.complete
+    differences = verify_stats(recorded["stats"], replayed.snapshot())
+    assert any(line.startswith("adhered_m3:") for line in differences)
+
+
+def test_a_crashed_session_replays_up_to_its_last_block(recorded, tmp_path):
+    data = recorded["log"].read_bytes()
+    offsets, offset = [], len(SIGNATURE)
+    while offset < len(data):  # record starts: signature, then 16-byte frames and payloads
+        offsets.append(offset)
+        offset += 16 + struct.unpack_from("<I", data, offset + 8)[0]
+    path = tmp_path / "crashed.soelog"
+    path.write_bytes(data[: offsets[3] + 20])  # the header, two blocks, and a torn third
+    session, reader = replay_log(path, environment=small_tunnel())
+    assert not reader.complete and reader.problem
+    assert reader.steps == 120
+    assert session.time_s == pytest.approx(reader.steps / 60)
