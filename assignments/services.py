@@ -28,10 +28,12 @@ from assignments.models import (
     Attempt,
     AttemptStatus,
     GradeOverride,
+    Mix,
     Result,
 )
 from assignments.selectors import assignment_scenario
 from simulator import metrics
+from simulator.scenario import Scenario, ScenarioError, validate_scenario
 
 SEED_RANGE = 2**31
 
@@ -75,6 +77,50 @@ def assignment_unpublish(*, assignment: Assignment) -> Assignment:
     if assignment.published:
         assignment.published = False
         assignment.save(update_fields=["published", "updated_at"])
+    return assignment
+
+
+def _scenario_fields(scenario: Scenario) -> dict[str, Any]:
+    """The Assignment columns holding a validated scenario's settings."""
+    concrete = scenario.concrete
+    return {
+        "title": scenario.name, "goal": scenario.description, "environment": scenario.environment,
+        "robot": scenario.robot, "mix": concrete.mix or Mix.WET, "pump_m3h": concrete.pump_m3h,
+        "accelerator_pct": concrete.accelerator_pct, "air_pressure_bar": concrete.air_pressure_bar,
+        "target_thickness_mm": scenario.target_thickness_mm, "assessed_region": scenario.assessed_region or "",
+        "time_limit_s": scenario.time_limit_s, "step_hz": scenario.step_hz,
+        "targets": [{"position": list(t.position), "radius_m": t.radius_m} for t in scenario.targets],
+        "good_distance_min_m": scenario.good_pose.distance_min_m,
+        "good_distance_max_m": scenario.good_pose.distance_max_m,
+        "good_angle_max_deg": scenario.good_pose.angle_max_deg,
+    }
+
+
+@transaction.atomic
+def assignment_sync_from_document(*, key: str, document: Mapping[str, Any], organisation=None) -> Assignment:
+    """Create or update the assignment known by ``key`` from a scenario document, published.
+
+    Used for built-in courses: installing again changes nothing when the document is the same,
+    and a changed document becomes a new version (attempts keep the one they ran).
+    """
+    try:
+        scenario = validate_scenario(document)
+    except ScenarioError as error:
+        raise ValidationError(f"{key}: {error}") from None
+    assignment, _ = Assignment.objects.update_or_create(
+        builtin_key=key, defaults={**_scenario_fields(scenario), "organisation": organisation})
+    rows = [(r.metric, r.op, r.value, r.region or "", r.weight) for r in scenario.rules.requirements]
+    if rows != [(r.metric, r.op, r.value, r.region, r.weight) for r in assignment.requirements.all()]:
+        assignment.requirements.all().delete()
+        for position, (metric, op, value, region, weight) in enumerate(rows, 1):
+            assignment.requirements.create(position=position, metric=metric, op=op, value=value,
+                                           region=region, weight=weight)
+    rows = [(c.metric, c.op, c.value, c.region or "") for c in scenario.rules.ending_conditions]
+    if rows != [(c.metric, c.op, c.value, c.region) for c in assignment.ending_conditions.all()]:
+        assignment.ending_conditions.all().delete()
+        for position, (metric, op, value, region) in enumerate(rows, 1):
+            assignment.ending_conditions.create(position=position, metric=metric, op=op, value=value, region=region)
+    assignment_publish(assignment=assignment)
     return assignment
 
 

@@ -1,9 +1,11 @@
-"""Writes of courses: enrolment (one student, or a CSV file of them) and quiz submission."""
+"""Writes of courses: enrolment (one student, or a CSV file of them), quiz submission, and the
+installation of the built-in course."""
 
 from __future__ import annotations
 
 import csv
 import io
+import random
 import secrets
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -14,9 +16,19 @@ from django.core.exceptions import ValidationError
 from django.core.validators import validate_email
 from django.db import transaction
 
+from assignments import builtin_course, builtin_quiz
+from assignments.services import assignment_sync_from_document
 from lms.accounts.models import Membership, Organisation, Role
 from lms.accounts.services import user_create
-from lms.courses.models import Course, Enrollment, Quiz, QuizAttempt
+from lms.courses.models import (
+    Course,
+    CourseAssignment,
+    Enrollment,
+    Option,
+    Question,
+    Quiz,
+    QuizAttempt,
+)
 
 CSV_COLUMNS = ("username", "email", "first_name", "last_name")
 CSV_MAX_BYTES = 1_000_000
@@ -174,3 +186,51 @@ def quiz_submit(*, quiz: Quiz, student: AbstractBaseUser, answers: Mapping[int, 
         quiz=quiz, student=student, answers={str(q.pk): answers[q.pk] for q in questions},
         correct=correct, total=total, score_pct=score, passed=score >= quiz.pass_mark_pct,
     )
+
+
+def _builtin_quiz() -> Quiz:
+    """The built-in theory quiz, created or brought up to date (options in a fixed shuffled order,
+    so that the right answer is not always in the same place)."""
+    quiz, _ = Quiz.objects.update_or_create(
+        builtin_key=builtin_quiz.QUIZ_KEY,
+        defaults={"title": builtin_quiz.QUIZ_TITLE, "description": builtin_quiz.QUIZ_DESCRIPTION,
+                  "pass_mark_pct": builtin_quiz.PASS_MARK_PCT, "organisation": None})
+    wanted = []
+    for number, question in enumerate(builtin_quiz.QUESTIONS, 1):
+        order = list(range(len(question.options)))
+        random.Random(f"{builtin_quiz.QUIZ_KEY}:{number}").shuffle(order)
+        wanted.append((question.text, question.explanation,
+                       [(question.options[i], i == question.correct) for i in order]))
+    present = [(q.text, q.explanation, [(o.text, o.correct) for o in q.options.all()])
+               for q in quiz.questions.prefetch_related("options")]
+    if present != wanted:
+        quiz.questions.all().delete()
+        for number, (text, explanation, options) in enumerate(wanted, 1):
+            question = Question.objects.create(quiz=quiz, position=number, text=text, explanation=explanation)
+            Option.objects.bulk_create([Option(question=question, position=position, text=option, correct=correct)
+                                        for position, (option, correct) in enumerate(options, 1)])
+    return quiz
+
+
+@transaction.atomic
+def builtin_course_install() -> Course:
+    """Install "Shotcrete nozzleman — basic" (assignments, quiz, course) in the shared catalogue.
+
+    Idempotent: installing again changes nothing; a changed definition updates the rows and
+    freezes new assignment versions, while attempts keep the versions they ran.
+    """
+    quiz = _builtin_quiz()
+    course, _ = Course.objects.update_or_create(
+        builtin_key=builtin_course.COURSE_KEY,
+        defaults={"title": builtin_course.COURSE_TITLE, "description": builtin_course.COURSE_DESCRIPTION,
+                  "organisation": None, "quiz": quiz, "quiz_min_score_pct": None, "published": True,
+                  "certificate_validity_months": builtin_course.CERTIFICATE_VALIDITY_MONTHS})
+    keep = []
+    for position, spec in enumerate(builtin_course.ASSIGNMENTS, 1):
+        assignment = assignment_sync_from_document(key=spec.key, document=spec.document())
+        item, _ = CourseAssignment.objects.update_or_create(
+            course=course, assignment=assignment,
+            defaults={"position": position, "required": spec.required, "passes_required": spec.passes_required})
+        keep.append(item.pk)
+    course.items.exclude(pk__in=keep).delete()
+    return course
