@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("simulator.cli_run", "run a scenario headless with the autopilot, the sloppy operator or a script"),
     "replay": ("simulator.cli_replay", "re-simulate a session log headless; --verify checks its statistics"),
     "controls": ("simulator.controls.command", "serial remote tools: learn a mapping, monitor live values"),
+    "env": ("simulator.environment.command", "build, inspect and list tunnel environments"),
 }
 
 

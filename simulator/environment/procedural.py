@@ -29,6 +29,8 @@ from simulator.environment.surface import Surface
 # Invert roughness as a fraction of the wall overbreak: the floor is mucked out and levelled by
 # the loader, so it is much smoother than the blasted walls (site observation; a setting).
 INVERT_ROUGHNESS = 0.2
+# Girth over which the rock roughness changes from the wall's to the floor's, metres.
+INVERT_BLEND_M = 0.5
 # Rock-bolt bearing plates: 150-200 mm square is the usual size and the plate with its nut
 # stands about 40 mm proud of the rock (manufacturers' data, e.g. Sandvik/Epiroc plate sheets).
 BOLT_PLATE_HALF_M = 0.1
@@ -87,6 +89,13 @@ def fractal_noise(a: np.ndarray, b: np.ndarray, scale: float, finest: float,
         total += weight * _value_noise(a, b, scale / 2.0**octave, period, rng)
         weight_sum += weight
     return total / weight_sum
+
+
+def _circular_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """Running mean over a closed loop of samples (window: odd number of samples)."""
+    half = window // 2
+    padded = np.concatenate([values[-half:], values, values[:half]]) if half else values
+    return np.convolve(padded, np.ones(window) / window, mode="valid")
 
 
 def _lookout(chainage: np.ndarray, round_length: float, depth: float, ramp: float,
@@ -297,6 +306,11 @@ def tunnel(
     parity_pos = [profile.position(g) for g in parity_girth]
     parity_normal = [profile.inward_normal(g, normal_window) for g in parity_girth]
     parity_label = [regions.classify_profile(n) for n in parity_normal]
+    # Share of "floor" in the rock's roughness, blended over INVERT_BLEND_M around the wall
+    # foot so the wall's overbreak fades out instead of tearing the corner open.
+    blend = max(1, int(round(INVERT_BLEND_M / step))) | 1
+    parity_floor = [_circular_mean((label == regions.INVERT).astype(np.float64), blend)
+                    for label in parity_label]
 
     chainage_ring = np.linspace(0.0, length, rings)
     odd = (np.arange(rings) % 2).astype(bool)
@@ -309,17 +323,18 @@ def tunnel(
     pos = per_vertex(parity_pos).reshape(-1, 2)
     normal = per_vertex(parity_normal).reshape(-1, 2)
     label = per_vertex(parity_label).ravel().astype(np.int32)
+    floor = per_vertex(parity_floor).ravel()
     chainage = np.repeat(chainage_ring, per_ring)
 
     depth = np.zeros(len(girth))
     if overbreak > 0.0:
         noise = fractal_noise(chainage, girth, overbreak_scale, 2.0 * spacing, perimeter, seed)
         rough = overbreak * np.clip(0.5 + noise, 0.0, 1.0)
-        depth += np.where(label == regions.INVERT, INVERT_ROUGHNESS * rough, rough)
+        depth += rough * (1.0 - (1.0 - INVERT_ROUGHNESS) * floor)
     if lookout > 0.0:
         phase = float(np.random.default_rng(seed + 1).uniform(0.0, round_length))
         steps = _lookout(chainage, round_length, lookout, max(0.3, 2.0 * spacing), phase)
-        depth += np.where(label == regions.INVERT, 0.0, steps)
+        depth += steps * (1.0 - floor)
     if bolt_spacing is not None:
         depth -= _bolt_bumps(chainage, girth, pos[:, 1], label, bolt_spacing, length, spacing)
     across = pos[:, 0] - depth * normal[:, 0]

@@ -388,7 +388,7 @@ def estimate_axis(xy: np.ndarray, z: np.ndarray) -> Axis:
     for label, value in (("wide", width), ("high", height)):
         if value > profiles.MAX_SPAN_M:
             hint = " (the file looks like millimetres: use --units mm)" if value > 500 else " (wrong --units?)"
-            raise ScanError(f"the cloud is {value:,.0f} m {label}; no tunnel is{hint}")
+            raise ScanError(f"the points span {value:,.0f} m {label}, and no tunnel is that {label}{hint}")
         if value < profiles.MIN_SPAN_M:
             raise ScanError(f"the cloud is only {value:.2f} m {label}: not a tunnel scan (wrong --units?)")
     if length < width:

@@ -101,8 +101,10 @@ def test_overbreak_only_digs_into_the_rock_and_reaches_its_amplitude():
     walls = rough.region_id[shell] != regions.INVERT
     assert 0.15 < depth[walls].max() <= 0.2 + 1e-9
     assert 0.05 < depth[walls].mean() < 0.15
-    # The floor is mucked out and levelled: much smoother than the walls.
-    assert depth[~walls].max() < 0.5 * depth[walls].max()
+    # The floor is mucked out and levelled: much smoother than the walls (away from the foot,
+    # where the wall's overbreak fades out).
+    floor = ~walls & (np.abs(design.vertices[shell, 0]) < 2.0)
+    assert depth[floor].max() < 0.5 * depth[walls].max()
 
 
 def test_lookouts_step_out_at_every_blast_round():

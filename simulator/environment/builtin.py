@@ -1,0 +1,147 @@
+"""Built-in environments: made on first use from their recipes and cached on disk.
+
+Nothing large is committed: each built-in is a procedural recipe (a few numbers and a seed), so
+it is rebuilt identically anywhere. The first use builds it and saves the Environment under the
+cache folder (``$SOE_CACHE_DIR``, else ``~/.cache/soe``), named by the recipe's hash, so a
+changed recipe never picks up a stale file; later uses load it (the content hash is checked on
+load, and a damaged cache file is rebuilt).
+
+* ``drift``: a straight 6 x 5 m horseshoe drift, 20 m to the face, bolted, blasted rock;
+* ``curved``: the same profile on a 60 m radius curve, 30 m long, with a face;
+* ``cavern``: a 10 x 8 m horseshoe cavern section, 15 m long, with a face.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from simulator.environment import procedural, profiles, regions
+from simulator.environment.surface import Surface
+
+if TYPE_CHECKING:
+    from simulator.environment.mesh import Environment
+
+_COMMON: dict[str, Any] = {
+    "builder": "procedural",
+    "face": True,
+    "overbreak": 0.15,
+    "overbreak_scale": 1.5,
+    "round_length": 4.0,
+    "lookout": 0.1,
+}
+
+RECIPES: dict[str, dict[str, Any]] = {
+    "drift": {
+        **_COMMON,
+        "description": "straight 6 x 5 m horseshoe drift with a face",
+        "profile": "horseshoe", "profile_params": {"width": 6.0, "height": 5.0},
+        "length": 20.0, "spacing": 0.025, "radius": None, "bolt_spacing": 1.5, "seed": 1,
+    },
+    "curved": {
+        **_COMMON,
+        "description": "6 x 5 m horseshoe tunnel on a 60 m radius curve with a face",
+        "profile": "horseshoe", "profile_params": {"width": 6.0, "height": 5.0},
+        "length": 30.0, "spacing": 0.03, "radius": 60.0, "bolt_spacing": 1.5, "seed": 2,
+    },
+    "cavern": {
+        **_COMMON,
+        "description": "10 x 8 m horseshoe cavern section with a face",
+        "profile": "horseshoe", "profile_params": {"width": 10.0, "height": 8.0},
+        "length": 15.0, "spacing": 0.035, "radius": None, "bolt_spacing": 2.0, "seed": 3,
+        "overbreak": 0.2, "lookout": 0.15,
+    },
+}
+
+
+class BuiltinError(ValueError):
+    """A recipe that cannot be built (the message says why)."""
+
+
+class UnknownBuiltin(BuiltinError, KeyError):
+    """No built-in environment has that name (the message lists the names)."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def names() -> list[str]:
+    """The built-in environment names."""
+    return list(RECIPES)
+
+
+def recipe(name: str, **overrides: Any) -> dict[str, Any]:
+    """The recipe of a built-in, with ``overrides`` applied (for example a coarser spacing)."""
+    if name not in RECIPES:
+        raise UnknownBuiltin(f"no built-in environment {name!r} (built-ins: {', '.join(RECIPES)})")
+    return {**RECIPES[name], **overrides, "name": name}
+
+
+def from_recipe(spec: dict[str, Any]) -> Surface:
+    """Build the surface a procedural recipe describes (the ``meta["recipe"]`` of a build)."""
+    if spec.get("builder") != "procedural":
+        raise BuiltinError(f"only procedural recipes can be rebuilt, not {spec.get('builder')!r}")
+    shape = profiles.PROFILES.get(spec.get("profile", ""))
+    if shape is None:
+        raise BuiltinError(f"unknown profile {spec.get('profile')!r} (use {', '.join(profiles.PROFILES)})")
+    settings = {key: spec[key] for key in ("length", "spacing", "radius", "face", "overbreak",
+                                           "overbreak_scale", "round_length", "lookout",
+                                           "bolt_spacing", "seed") if key in spec}
+    surface = procedural.tunnel(shape(**spec.get("profile_params", {})), name=spec.get("name"), **settings)
+    if "name" in spec:
+        surface.meta["recipe"]["name"] = spec["name"]
+    return surface
+
+
+def recipe_hash(spec: dict[str, Any]) -> str:
+    """sha256 of a recipe's canonical JSON and of the builder code (names the cache file), hex.
+
+    The builder modules' source is part of the hash, so a change to how tunnels are generated
+    never serves a cache file made by the old code.
+    """
+    digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode())
+    for module in (procedural, profiles, regions):
+        digest.update(Path(module.__file__).read_bytes())
+    return digest.hexdigest()
+
+
+def cache_dir() -> Path:
+    """Where built environments are cached: ``$SOE_CACHE_DIR`` or ``~/.cache/soe``."""
+    configured = os.environ.get("SOE_CACHE_DIR")
+    return Path(configured) if configured else Path.home() / ".cache" / "soe"
+
+
+def cache_path(name: str, **overrides: Any) -> Path:
+    """The cache file of a built-in (whether or not it exists yet)."""
+    spec = recipe(name, **overrides)
+    return cache_dir() / "environments" / f"{name}-{recipe_hash(spec)[:16]}.npz"
+
+
+def environment(name: str, **overrides: Any) -> Environment:
+    """The built-in Environment ``name``: loaded from the cache, or built and cached first.
+
+    overrides : recipe fields to change (e.g. ``spacing=0.1`` for a light version); they are
+                part of the cache key
+    returns   : :class:`simulator.environment.mesh.Environment`
+    """
+    from simulator.environment.mesh import Environment, MeshError
+
+    path = cache_path(name, **overrides)
+    if path.is_file():
+        try:
+            return Environment.load(path)
+        except MeshError:
+            path.unlink(missing_ok=True)  # damaged cache file: rebuild below
+    env = Environment.from_surface(from_recipe(recipe(name, **overrides)))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")
+    env.save(partial)
+    os.replace(partial, path)
+    return env
+
+
+build = environment
+"""Alias of :func:`environment` (the name the session uses)."""
