@@ -2,7 +2,10 @@
 
 Each step while spraying, the nozzle pumps ``Q * dt`` of concrete as a cone of rays
 (:mod:`simulator.concrete.jet`); every ray is cast against the current surface, its adhesion is
-evaluated (:mod:`simulator.concrete.model`), what sticks is spread over the vertices around the
+evaluated (:mod:`simulator.concrete.model`) with the distance to the current surface, the
+concrete already there and the angle and orientation of the rock beneath (the rest normal: the
+angle an operator sets against the rock, not the centimetre-scale slope of the fresh heap the
+jet itself builds, which the plastic concrete does not keep), what sticks is spread over the vertices around the
 hit and what does not is rebound; fresh layers beyond the sag limit fall out; normals, bounds
 and segment versions of what moved are updated (:mod:`simulator.concrete.kernels`).
 
@@ -171,6 +174,8 @@ class ConcreteEngine:
         self._side = np.empty(rays + 1, dtype=np.int8)
         self._adhered = np.empty(rays + 1)
         self._points = np.zeros((rays + 1, 3))
+        # marks in the workspaces above compare against ever-growing stamps, never reset
+        self._stamp = 1
         self._hit_normals = np.zeros((rays + 1, 3))
         # the last ray is the jet's axis, carrying no concrete
         self._ray_uv = np.zeros((rays + 1, 2))
@@ -180,7 +185,6 @@ class ConcreteEngine:
     def reset(self) -> None:
         """Forget the balance, the fresh-layer state and the clock (not the concrete on env)."""
         self._rng = np.random.default_rng(self.seed)
-        self._stamp = 1
         self.time_s = 0.0
         self.fresh = np.zeros(self.env.n_vertices)
         self.fresh_time = np.zeros(self.env.n_vertices)
@@ -235,7 +239,7 @@ class ConcreteEngine:
         env = self.env
         corners = env.faces[tri[0]]
         weights = np.array([1.0 - bu[0] - bv[0], bu[0], bv[0]])
-        normal = weights @ env.normals[corners]
+        normal = weights @ env.rest_normals[corners]
         normal /= np.linalg.norm(normal)
         cos_inc = float(-(axis @ normal))
         layer = float(weights @ env.thickness[corners])
@@ -290,7 +294,7 @@ class ConcreteEngine:
         params = self.model.ray_params(settings)
         sums = kernels.shade(
             nozzle, axis, e1, e2, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces,
-            env.vertices, env.normals, env.thickness, params, self._adhered, self._points,
+            env.vertices, env.rest_normals, env.thickness, params, self._adhered, self._points,
             self._hit_normals,
         )
         stuck, rebound, missed, blocked = float(sums[0]), float(sums[1]), float(sums[2]), float(sums[3])

@@ -225,7 +225,8 @@ def shade(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, f
     """Adhesion of every ray at its hit.
 
     ray_uv (N, 2), weights (N,) shares of ``volume`` (m³, this step's concrete); the cast's
-    outputs tri, t, bu, bv, side; the Environment's faces, vertices, normals, thickness; params
+    outputs tri, t, bu, bv, side; the Environment's faces, vertices, thickness and the normals
+    that set the incidence angle and orientation (the engine passes the rest normals); params
     from AdhesionModel.ray_params. Writes out_adhered (N,) m³ stuck per ray, out_point (N, 3)
     hit points and out_normal (N, 3) interpolated unit normals at the hits.
     Returns (8,) float64: adhered, rebound, missed volume, blocked volume (back-face hits, m³),

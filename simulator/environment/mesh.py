@@ -632,7 +632,8 @@ class Environment:
         self.block_lo = np.minimum.reduceat(self.cluster_lo, self.block_cluster_ptr[:-1], axis=0)
         self.block_hi = np.maximum.reduceat(self.cluster_hi, self.block_cluster_ptr[:-1], axis=0)
         vlo, vhi = _range_bounds(self.vertices, self.seg_vertex_ptr)
-        flo, fhi = _range_bounds(face_lo, self.seg_face_ptr)
+        flo, _ = _range_bounds(face_lo, self.seg_face_ptr)
+        _, fhi = _range_bounds(face_hi, self.seg_face_ptr)
         self.seg_lo = np.minimum(vlo, flo)
         self.seg_hi = np.maximum(vhi, fhi)
 
