@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("simulator.cli_replay", "re-simulate a session log headless; --verify checks its statistics"),
     "controls": ("simulator.controls.command", "serial remote tools: learn a mapping, monitor live values"),
     "env": ("simulator.environment.command", "build, inspect and list tunnel environments"),
+    "probe": ("simulator.concrete.probe", "spray a test panel from a fixed nozzle and print the rebound split"),
 }
 
 
