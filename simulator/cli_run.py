@@ -32,6 +32,8 @@ from simulator.controls.state import ControlState
 
 # Simulated time after which a run without a time limit is stopped, seconds.
 DEFAULT_MAX_TIME_S = 3600.0
+# The path plot's side view spans the nozzle's chainage range plus this much either side, m.
+SIDE_WINDOW_M = 3.0
 
 Operator = Callable[[Any], ControlState | None]
 
@@ -107,11 +109,14 @@ def path_plot_png(session: Any, path: Path, size: tuple[int, int] = (1400, 640))
     margin, gap = 40, 40
     panel_w = (width - 2 * margin - gap) // 2
     panel_h = height - 2 * margin - 20
+    # the side view shows the stretch of tunnel the nozzle worked in, SIDE_WINDOW_M either side
+    y_lo, y_hi = points[:, 1].min() - SIDE_WINDOW_M, points[:, 1].max() + SIDE_WINDOW_M
     for panel, (axis, title) in enumerate(((0, "cross-section, looking at the face (x, z)"),
                                            (1, "side view, face to the right (chainage y, z)"))):
         left = margin + panel * (panel_w + gap)
         top = margin + 20
-        both = np.vstack([outline[:, [axis, 2]], points[:, [axis, 2]]])
+        shown = outline if axis == 0 else outline[(outline[:, 1] >= y_lo) & (outline[:, 1] <= y_hi)]
+        both = np.vstack([shown[:, [axis, 2]], points[:, [axis, 2]]])
         lo, hi = both.min(axis=0), both.max(axis=0)
         scale = min(panel_w / max(hi[0] - lo[0], 1e-6), panel_h / max(hi[1] - lo[1], 1e-6))
 
@@ -119,7 +124,7 @@ def path_plot_png(session: Any, path: Path, size: tuple[int, int] = (1400, 640))
             return np.column_stack([left + (xy[:, 0] - lo[0]) * scale,
                                     top + panel_h - (xy[:, 1] - lo[1]) * scale])
 
-        for x, y in to_px(outline[:, [axis, 2]]):
+        for x, y in to_px(shown[:, [axis, 2]]):
             draw.point((float(x), float(y)), fill=(205, 205, 205))
         pixels = to_px(points[:, [axis, 2]])
         count = len(pixels)

@@ -280,6 +280,12 @@ def validate_scenario(doc: Any) -> Scenario:
             "environment",
             f"{json.dumps(environment)} is neither a built-in name (lower case) nor a 64-hex content hash",
         )
+    if not _HASH.match(environment):
+        from simulator.environment import builtin
+
+        if environment not in builtin.names():
+            raise ScenarioError("environment", f"no built-in environment {json.dumps(environment)} "
+                                               f"(built-ins: {', '.join(builtin.names())}); or give a content hash")
     robot = _string(doc.get("robot", "potenza"), "robot", allow_empty=False)
     if not _NAME.match(robot):
         raise ScenarioError("robot", f"{json.dumps(robot)} is not a robot model name")

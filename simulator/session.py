@@ -120,9 +120,9 @@ def _build_environment(scenario: Scenario, environment: Any) -> Any:
     from simulator.environment import builtin
 
     try:
-        return builtin.build(scenario.environment)
-    except KeyError as error:
-        raise ScenarioError("environment", error.args[0]) from None
+        return builtin.environment(scenario.environment)
+    except builtin.BuiltinError as error:
+        raise ScenarioError("environment", str(error)) from None
 
 
 def _model_from_doc(cls: type, doc: dict[str, Any] | None) -> Any:

@@ -51,6 +51,7 @@ BAD_FIELDS = [
     ("environment", "", "environment"),
     ("environment", "Drift Tunnel!", "environment"),
     ("environment", 7, "environment"),
+    ("environment", "nonesuch", "environment"),
     ("robot", "", "robot"),
     ("concrete.mix", "damp", "concrete.mix"),
     ("concrete.pump_m3h", -3, "concrete.pump_m3h"),

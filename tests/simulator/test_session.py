@@ -206,3 +206,22 @@ def test_scenario_errors_found_on_the_environment_name_the_field(fields, field_p
     with pytest.raises(ScenarioError) as caught:
         Session(scenario_on(env, **fields), environment=env)
     assert caught.value.field_path == field_path
+
+
+@pytest.mark.parametrize(("order", "sign"), [("bottom_up", 1.0), ("top_down", -1.0)])
+def test_bottom_up_score_follows_the_order_the_wall_reached_target(order, sign):
+    env = small_tunnel()
+    session = Session(scenario_on(env, assessed_region="left_wall", target_thickness_mm=20), environment=env)
+    wall = session.env.region_mask("left_wall")
+    height = session.env.rest_vertices[:, 2]
+    bands = np.quantile(height[wall], [0.25, 0.5, 0.75, 1.0])
+    if order == "top_down":
+        bands = bands[::-1]
+    layer = np.zeros(env.n_vertices)
+    for edge in bands:
+        band = wall & ((height <= edge) if order == "bottom_up" else (height >= edge))
+        layer[band] = 0.03
+        session.env.set_thickness(layer)
+        _run(session, IDLE, 60)
+    score = session.stats()[metrics.BOTTOM_UP_SCORE.name]
+    assert score * sign > 0.8
