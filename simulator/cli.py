@@ -22,6 +22,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "controls": ("simulator.controls.command", "serial remote tools: learn a mapping, monitor live values"),
     "env": ("simulator.environment.command", "build, inspect and list tunnel environments"),
     "probe": ("simulator.concrete.probe", "spray a test panel from a fixed nozzle and print the rebound split"),
+    "practice": ("simulator.cli_practice", "practice in a window: a free session with the HUD and a results screen"),
+    "snapshot": ("simulator.cli_snapshot", "render one frame of a recorded session headless (PNG)"),
 }
 
 

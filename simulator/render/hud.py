@@ -59,6 +59,7 @@ class HudState:
     camera: str = ""
     paused: bool = False
     results: tuple[str, tuple[str, ...]] | None = None
+    results_image: str | None = None  # PNG shown under the results (the thickness map)
     extra: tuple[str, ...] = field(default_factory=tuple)
 
 
@@ -99,6 +100,20 @@ def _text_panel(lines: list[tuple[str, tuple[int, int, int, int]]], size: int, w
     for i, (text, colour) in enumerate(lines):
         draw.text((10, 7 + i * line_height), _printable(text, size), font=font(size), fill=colour)
     return image
+
+
+def _results_panel(lines: list[tuple[str, tuple[int, int, int, int]]], size: int, width: int,
+                   image_path: str | None, max_height: int) -> Image.Image:
+    text = _text_panel(lines, size, width)
+    if image_path is None:
+        return text
+    picture = Image.open(image_path).convert("RGBA")
+    scale = min((width - 20) / picture.width, max(40, max_height - text.height - 60) / picture.height)
+    picture = picture.resize((max(1, int(picture.width * scale)), max(1, int(picture.height * scale))))
+    panel = Image.new("RGBA", (width, text.height + picture.height + 10), BACKGROUND)
+    panel.paste(text, (0, 0))
+    panel.paste(picture, ((width - picture.width) // 2, text.height), picture)
+    return panel
 
 
 def gauge_colour(value: float) -> tuple[int, int, int, int]:
@@ -183,8 +198,9 @@ class Hud:
         if state.results is not None:
             title, lines = state.results
             body = [(title, TEXT)] + [(line, TEXT) for line in lines]
-            key, image = self._panel("results", (tuple(body), size),
-                                     lambda: _text_panel(body, size + 2, int(560 * s)))
+            key, image = self._panel("results", (tuple(body), size, state.results_image),
+                                     lambda: _results_panel(body, size + 2, int(560 * s),
+                                                            state.results_image, height))
             out.append(Panel("results", key, image, (width - image.width) // 2,
                              (height - image.height) // 2))
         elif state.paused:

@@ -70,13 +70,13 @@ def _sphere(subdivisions: int = 2) -> tuple[np.ndarray, np.ndarray]:
     return np.array(v), np.array(faces)
 
 
-_UNIT_SPHERE = _sphere()
+UNIT_SPHERE = _sphere()
 
 
 def target(centre: np.ndarray, radius: float, colour: tuple[float, float, float],
            intensity: float = 1.5) -> np.ndarray:
     """A shaded sphere (t, 7) float32: a drill target at ``centre`` (3,) of ``radius`` metres."""
-    verts, faces = _UNIT_SPHERE
+    verts, faces = UNIT_SPHERE
     shade = 0.45 + 0.55 * np.clip(verts[:, 2] * 0.6 + 0.4, 0.0, 1.0)
     rows = np.empty((len(verts), 7))
     rows[:, :3] = np.asarray(centre) + verts * radius

@@ -4,7 +4,8 @@ One frame, per eye:
 
 1. **shadows** — each shadow-casting spot light renders distance moments of the surface and the
    robot into its tile of a shadow atlas, blurred (variance shadow maps give soft edges). A tile
-   is re-rendered only when its light moved or geometry inside its cone changed.
+   is re-rendered when its light or the robot moved, and for concrete growing inside its cone
+   at most every ``shadow_refresh_frames`` frames.
 2. **G-buffer** — a geometry pass draws the visible segments (frustum-culled, coarser levels of
    detail far away) and the robot's parts, writing normal + linear depth (RGBA16F) and a compact
    material record (RGBA8: coat thickness, cover and region for the surface, paint for parts);
@@ -62,8 +63,8 @@ FULL_COVER_M = 0.01  # concrete thicker than 10 mm hides the rock texture comple
 class Part:
     """A solid piece of the robot (or any prop) for the G-buffer and the shadows.
 
-    shape : "box" (unit cube centred on the origin) or "cylinder" (unit diameter and length,
-    along z, centred); model : (4, 4) world transform including the scale, metres;
+    shape : "box" (unit cube centred on the origin), "cylinder" (unit diameter and length,
+    along z, centred) or "sphere" (unit diameter); model : (4, 4) world transform including the scale, metres;
     colour : linear rgb albedo; specular : 0..1.
     """
 
@@ -114,6 +115,9 @@ class RenderSettings:
 
     shadows: bool = True
     shadow_size: int = 512
+    # a shadow map whose light has not moved is redrawn for growing concrete at most this
+    # often (frames); concrete grows millimetres a second, the shadow does not visibly change
+    shadow_refresh_frames: int = 15
     ssao: bool = True
     ssao_samples: int = 8
     ssao_scale: float = 0.5  # occlusion is computed at this fraction of the eye's size
@@ -124,7 +128,7 @@ class RenderSettings:
     haze_colour: tuple[float, float, float] = (0.012, 0.012, 0.013)
     haze_density: float = 0.02
     overlay_strength: float = 0.75
-    lod_distances: tuple[float, float] = (30.0, 60.0)
+    lod_distances: tuple[float, float] = (8.0, 16.0)  # metres: LOD 1 beyond, LOD 2 beyond
 
 
 @dataclass
@@ -197,6 +201,13 @@ def _cylinder(sides: int = 16) -> np.ndarray:
     return np.array(rows, dtype=np.float32)
 
 
+def _ball() -> np.ndarray:
+    """Unit-diameter sphere (t, 6): position and normal per vertex."""
+    verts, faces = overlays.UNIT_SPHERE
+    corners = verts[faces.ravel()]
+    return np.hstack([corners * 0.5, corners]).astype(np.float32)
+
+
 class Renderer:
     """Draws :class:`Frame` objects of one environment (module docstring).
 
@@ -216,6 +227,7 @@ class Renderer:
         self._targets: dict[tuple[int, int], _Targets] = {}
         self._panel_textures: dict[str, tuple[tuple, moderngl.Texture]] = {}
         self._shadow_keys: list[tuple | None] = [None] * MAX_SHADOWED
+        self._frame = 0
         self._build_programs()
         self._build_textures()
         self._build_shadow_atlas()
@@ -290,7 +302,7 @@ class Renderer:
         # one instance buffer per shape: GL 3.3 draws cannot start at an instance offset
         self._part_meshes = {}
         self._instances = {}
-        for shape, rows in (("box", _box()), ("cylinder", _cylinder())):
+        for shape, rows in (("box", _box()), ("cylinder", _cylinder()), ("sphere", _ball())):
             self._part_meshes[shape] = (self.ctx.buffer(rows.tobytes()), len(rows))
             self._instances[shape] = self.ctx.buffer(reserve=16 * 1024, dynamic=True)
         self._part_arrays: dict[tuple[str, str], moderngl.VertexArray] = {}
@@ -376,6 +388,7 @@ class Renderer:
         selects the left / right back buffer before that eye is drawn.
         """
         self.stats = FrameStats()
+        self._frame += 1
         if self.surface is not None:
             self.stats.vertices_uploaded = self.surface.sync()
         self._upload_parts(frame.parts)
@@ -448,7 +461,7 @@ class Renderer:
     def _upload_parts(self, parts: Sequence[Part]) -> None:
         unknown = {p.shape for p in parts} - set(self._part_meshes)
         if unknown:
-            raise ValueError(f"unknown part shapes {sorted(unknown)}; use 'box' or 'cylinder'")
+            raise ValueError(f"unknown part shapes {sorted(unknown)}; use {', '.join(self._part_meshes)}")
         self._part_counts: dict[str, int] = {}
         for shape, buffer in self._instances.items():
             rows = [np.concatenate([np.asarray(p.model, dtype=np.float64).T.ravel(),
@@ -475,10 +488,12 @@ class Renderer:
             segments = self.surface.visible(planes) if self.surface is not None else np.zeros(0, int)
             versions = (self.surface.env.seg_version[segments].tobytes()
                         if self.surface is not None else b"")
-            key = (light, segments.tobytes(), versions, parts_key)
-            if self._shadow_keys[tile] == key:
+            pose, geometry = (light, parts_key), (segments.tobytes(), versions)
+            last = self._shadow_keys[tile]
+            if last is not None and last[0] == pose and (
+                    last[1] == geometry or self._frame - last[2] < self.settings.shadow_refresh_frames):
                 continue
-            self._shadow_keys[tile] = key
+            self._shadow_keys[tile] = (pose, geometry, self._frame)
             self.stats.shadow_tiles_rendered += 1
             x, y = (tile % 2) * size, (tile // 2) * size
             viewport = (x, y, size, size)

@@ -6,7 +6,9 @@ contiguous range and its triangles as one contiguous run of faces, and bumps
 vertex buffer (position, normal, thickness: 7 float32) and writes only the ranges of segments
 whose version changed since the last upload. Drawing culls segments against a frustum with their
 current bounds and picks a level of detail per segment by its distance from the eye; runs of
-consecutive segments at the same level are merged into one draw call.
+consecutive segments at the same level are merged into one draw call. When the environment
+carries no coarser levels (``seg_lod_faces`` empty), two are made here by vertex clustering
+(:func:`cluster_lod`): they index the same vertex buffer, so they follow the concrete too.
 """
 
 from __future__ import annotations
@@ -32,6 +34,26 @@ class DrawStats:
     calls: int
 
 
+def cluster_lod(vertices: np.ndarray, faces: np.ndarray, face_ptr: np.ndarray, cell: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """A coarser level of detail by vertex clustering on a grid of ``cell`` metres.
+
+    Every vertex is replaced by the first vertex of its grid cell; triangles that collapse are
+    dropped. The grid is global, so neighbouring segments collapse their shared edges alike.
+    vertices : (n, 3) float64 m; faces : (m, 3) int32 sorted by segment; face_ptr : (k+1,)
+    Returns (faces (m', 3) int32, ptr (k+1,) int64), still sorted by segment.
+    """
+    cells = np.floor((vertices - vertices.min(axis=0)) / cell).astype(np.int64)
+    _, first, inverse = np.unique(cells, axis=0, return_index=True, return_inverse=True)
+    representative = first[inverse.ravel()].astype(np.int32)
+    coarse = representative[faces]
+    keep = ((coarse[:, 0] != coarse[:, 1]) & (coarse[:, 1] != coarse[:, 2])
+            & (coarse[:, 0] != coarse[:, 2]))
+    segment = np.repeat(np.arange(len(face_ptr) - 1), np.diff(face_ptr))
+    ptr = np.searchsorted(segment[keep], np.arange(len(face_ptr)), side="left").astype(np.int64)
+    return np.ascontiguousarray(coarse[keep]), ptr
+
+
 def runs(indices: np.ndarray) -> list[tuple[int, int]]:
     """Split sorted integer ``indices`` (k,) into runs of consecutive values: [(start, stop)]."""
     if indices.size == 0:
@@ -51,8 +73,10 @@ class SurfaceBuffers:
     lod_distances : metres from the eye beyond which a segment draws at LOD 1, LOD 2
     """
 
+    LOD_CELLS = (2.0, 4.0)  # made levels: grid cells of this many times the median edge
+
     def __init__(self, ctx: moderngl.Context, env, assessed: np.ndarray | None = None,
-                 lod_distances: tuple[float, float] = (30.0, 60.0)) -> None:
+                 lod_distances: tuple[float, float] = (8.0, 16.0)) -> None:
         self.ctx = ctx
         self.env = env
         self.lod_distances = lod_distances
@@ -66,7 +90,13 @@ class SurfaceBuffers:
         self.levels: list[tuple[moderngl.Buffer, np.ndarray]] = [
             (ctx.buffer(np.ascontiguousarray(env.faces, dtype=np.int32).tobytes()),
              np.asarray(env.seg_face_ptr, dtype=np.int64))]
-        for faces, ptr in list(getattr(env, "seg_lod_faces", None) or [])[:2]:
+        levels = list(getattr(env, "seg_lod_faces", None) or [])[:2]
+        if not levels:
+            edge = float(np.median(np.linalg.norm(
+                env.rest_vertices[env.faces[:, 0]] - env.rest_vertices[env.faces[:, 1]], axis=1)))
+            levels = [cluster_lod(np.asarray(env.rest_vertices), np.asarray(env.faces),
+                                  self.levels[0][1], edge * factor) for factor in self.LOD_CELLS]
+        for faces, ptr in levels:
             self.levels.append((ctx.buffer(np.ascontiguousarray(faces, dtype=np.int32).tobytes()),
                                 np.asarray(ptr, dtype=np.int64)))
         self.uploaded_version = np.full(len(self.vertex_ptr) - 1, -1, dtype=np.int64)

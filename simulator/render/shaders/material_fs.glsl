@@ -69,7 +69,8 @@ void main() {
 
     if (overlay_strength > 0.0 && (overlay_assessed_only == 0 || m.b > 0.5)) {
         vec3 overlay = srgb_to_linear(thickness_colour(m.r * 2.0, tolerance));
-        albedo = mix(albedo, overlay, overlay_strength);
+        // bare rock gets a lighter wash so the rock stays readable; sprayed areas the full colour
+        albedo = mix(albedo, overlay, overlay_strength * (0.35 + 0.65 * clamp(m.r * 8.0, 0.0, 1.0)));
     }
     out_normal_depth = vec4(n, nd.w);
     out_albedo_spec = vec4(albedo, mix(0.06, 0.3, cover));  // fresh shotcrete is wet, shinier

@@ -1,0 +1,424 @@
+"""Practice mode: a free session in a real window, with the HUD, pause, reset and a results screen.
+
+The window is an SDL2 window through pygame (the library the keyboard and gamepad devices read
+their events from) with an OpenGL 3.3 core context that moderngl draws into. The session runs
+in fixed steps of ``session.dt`` whatever the frame rate: each frame takes the time that passed
+and runs as many steps as fit (at most ``MAX_STEPS_PER_FRAME``; a machine too slow for real
+time runs the simulation slower, never coarser). When the session ends — its own ending
+conditions, the remote's end button (Esc on the keyboard), ``--duration`` — the results screen
+shows the statistics and the thickness map until a key is pressed.
+
+Keys besides the device's own: P pause, F5 reset (a fresh session), F1 thickness overlay,
+F2 next stereo mode, Tab next fixed viewpoint; the device's camera button (C) cycles the
+camera modes. Hold the right mouse button to fly the free camera (mouse look, W A S D, Q / E
+down / up: those keys leave the machine alone meanwhile); in map mode drag to look and click
+the floor to walk there.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import json
+import os
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from simulator.controls.state import MACHINE_AXES, ControlState
+from simulator.render.cameras import CameraRig, ViewInput
+from simulator.render.gl import RenderError, check_errors
+from simulator.render.renderer import Renderer
+from simulator.render.scene import SessionView
+from simulator.render.stereo import StereoMode
+
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+MAX_STEPS_PER_FRAME = 4
+FLY_KEYS = {"w": (1, 0, 0), "s": (-1, 0, 0), "d": (0, 1, 0), "a": (0, -1, 0), "e": (0, 0, 1),
+            "q": (0, 0, -1)}
+CLICK_SLOP_PX = 4  # a press and release closer than this is a click, not a drag
+GL_BACK_LEFT, GL_BACK_RIGHT = 0x0402, 0x0403
+
+
+class PracticeError(RuntimeError):
+    """Practice mode cannot start (no display, no device, no OpenGL 3.3)."""
+
+
+@dataclass(frozen=True)
+class KeyPress:
+    """A scripted key hold: ``key`` (pygame name) down at ``start_s``, up at ``end_s`` (session time)."""
+
+    key: str
+    start_s: float
+    end_s: float
+
+    @classmethod
+    def parse(cls, text: str) -> KeyPress:
+        """``KEY@START:END`` (seconds), e.g. ``space@0.5:3``."""
+        try:
+            key, span = text.rsplit("@", 1)
+            start, end = (float(v) for v in span.split(":"))
+        except ValueError:
+            raise ValueError(f"bad key press {text!r}; write KEY@START:END, e.g. space@0.5:3") from None
+        if not key or not 0 <= start < end:
+            raise ValueError(f"bad key press {text!r}: needs a key and 0 <= START < END")
+        return cls(key, start, end)
+
+
+@dataclass
+class PracticeOptions:
+    """Window and session options of practice mode.
+
+    size : window (width, height) px; stereo : presentation mode; camera : starting camera mode;
+    duration_s : end the session after this much simulated time (None: its own conditions);
+    results_s : close the results screen by itself after this many seconds (None: wait for a
+    key); presses : scripted key holds (demos, tests); out_dir : where the results go
+    (results.json, thickness_map.png and results_screen.png, the window as the results screen
+    showed it; None: a temporary folder); seed : session seed.
+    """
+
+    size: tuple[int, int] = (1280, 720)
+    stereo: StereoMode = StereoMode.MONO
+    camera: str = "tracking"
+    duration_s: float | None = None
+    results_s: float | None = None
+    presses: tuple[KeyPress, ...] = ()
+    out_dir: Path | None = None
+    seed: int = 0
+    overlay: bool = True
+    eye_separation_m: float | None = None
+    focal_m: float | None = None
+    frames: int = field(default=0, init=False)  # frames drawn so far
+
+
+def _draw_buffer_function():
+    """glDrawBuffer from the system's libGL (for quad-buffer stereo), or None."""
+    name = ctypes.util.find_library("GL") or "libGL.so.1"
+    try:
+        function = ctypes.CDLL(name).glDrawBuffer
+    except (OSError, AttributeError):
+        return None
+    function.argtypes = [ctypes.c_uint]
+    return function
+
+
+class PracticeApp:
+    """Practice mode (module docstring). ``make_session()`` builds a fresh Session (reset)."""
+
+    def __init__(self, make_session, device_spec: str, options: PracticeOptions) -> None:
+        self.make_session = make_session
+        self.device_spec = device_spec
+        self.options = options
+        self.results: dict | None = None
+        self.shown_results = False
+
+    # --- set-up -------------------------------------------------------------------------------
+    def _open_window(self):
+        import pygame
+
+        try:
+            pygame.display.init()
+        except pygame.error as error:
+            raise PracticeError(f"no display for the practice window ({error}); set DISPLAY, "
+                                "or run under Xvfb") from None
+        pygame.display.set_caption("SOE practice")
+        for attribute, value in ((pygame.GL_CONTEXT_MAJOR_VERSION, 3), (pygame.GL_CONTEXT_MINOR_VERSION, 3),
+                                 (pygame.GL_CONTEXT_PROFILE_MASK, pygame.GL_CONTEXT_PROFILE_CORE),
+                                 (pygame.GL_DEPTH_SIZE, 24), (pygame.GL_DOUBLEBUFFER, 1)):
+            pygame.display.gl_set_attribute(attribute, value)
+        self.quad_buffer = False
+        flags = pygame.OPENGL | pygame.DOUBLEBUF
+        if self.options.stereo is StereoMode.QUAD_BUFFER:
+            pygame.display.gl_set_attribute(pygame.GL_STEREO, 1)
+            try:
+                pygame.display.set_mode(self.options.size, flags)
+                self.quad_buffer = bool(pygame.display.gl_get_attribute(pygame.GL_STEREO))
+            except pygame.error:
+                pygame.display.gl_set_attribute(pygame.GL_STEREO, 0)
+            if not self.quad_buffer:
+                print("quad-buffer stereo is not offered by this display driver; showing "
+                      "side-by-side instead")
+                self.options.stereo = StereoMode.SIDE_BY_SIDE
+        try:
+            if not pygame.display.get_surface():
+                pygame.display.set_mode(self.options.size, flags)
+        except pygame.error as error:
+            raise PracticeError(f"cannot open an OpenGL 3.3 window: {error}") from None
+        import moderngl
+
+        try:
+            self.ctx = moderngl.create_context(require=330)
+        except Exception as error:  # moderngl raises plain Exception for an old driver
+            raise PracticeError(f"the window has no OpenGL 3.3 core context: {error}") from None
+        self._draw_buffer = _draw_buffer_function() if self.quad_buffer else None
+        self.pygame = pygame
+
+    def _open_device(self):
+        spec = self.device_spec
+        if spec == "keyboard":
+            from simulator.controls.keyboard import Keyboard
+
+            return Keyboard()
+        if spec == "gamepad":
+            from simulator.controls.gamepad import Gamepad, GamepadError
+
+            try:
+                return Gamepad(pump_events=False)
+            except GamepadError as error:
+                raise PracticeError(str(error)) from None
+        if spec.startswith("serial:") and len(spec) > len("serial:"):
+            from simulator.controls.serial import SerialRemote
+
+            return SerialRemote(spec.split(":", 1)[1])
+        raise PracticeError(f"unknown device {spec!r}; use keyboard, gamepad or serial:PORT")
+
+    def _start_session(self) -> None:
+        self.session = self.make_session()
+        self.view = SessionView(self.session, particles_seed=self.options.seed)
+        self.renderer.set_environment(self.session.env, self.session.assessed)
+        self.rig = CameraRig(mode=self.options.camera)
+        self.rig.aspect = self.options.size[0] / self.options.size[1]
+        self.rig.settle(self.view.focus(), 2.0)
+        self.accumulated = 0.0
+        self.paused = False
+        self.ended = False
+        self.results = None
+        self._camera_held = False
+        self._captured = False
+        self._pending = sorted(
+            [(p.start_s, "down", p.key) for p in self.options.presses]
+            + [(p.end_s, "up", p.key) for p in self.options.presses])
+
+    # --- the loop -----------------------------------------------------------------------------
+    def run(self) -> int:
+        """Open the window, run until the results screen is closed; returns an exit status."""
+        self._open_window()
+        pygame = self.pygame
+        try:
+            self.device = self._open_device()
+            self.renderer = Renderer(self.ctx, self.options.size)
+            self._start_session()
+            self._stereo = self.options.stereo
+            self._fly = False
+            self._drag_start = None
+            results_shown_at = None
+            last = time.perf_counter()
+            running = True
+            while running:
+                now = time.perf_counter()
+                frame_dt, last = min(now - last, 0.25), now
+                look = [0.0, 0.0]
+                click = None
+                next_view = False
+                for event in pygame.event.get():
+                    if event.type == pygame.QUIT:
+                        running = False
+                    elif self.ended:
+                        if event.type == pygame.KEYDOWN:
+                            running = False
+                    elif event.type == pygame.KEYDOWN and self._app_key(event.key):
+                        next_view = next_view or event.key == pygame.K_TAB
+                    elif event.type == pygame.MOUSEMOTION:
+                        look[0] += event.rel[0]
+                        look[1] += event.rel[1]
+                    elif event.type == pygame.MOUSEBUTTONDOWN and event.button == 3:
+                        self._set_fly(True)
+                    elif event.type == pygame.MOUSEBUTTONUP and event.button == 3:
+                        self._set_fly(False)
+                    elif event.type == pygame.MOUSEBUTTONDOWN and event.button == 1:
+                        self._drag_start = event.pos
+                    elif event.type == pygame.MOUSEBUTTONUP and event.button == 1:
+                        if self._drag_start is not None and np.hypot(
+                                event.pos[0] - self._drag_start[0],
+                                event.pos[1] - self._drag_start[1]) < CLICK_SLOP_PX:
+                            w, h = self.options.size
+                            click = (event.pos[0] / w * 2 - 1, 1 - event.pos[1] / h * 2)
+                        self._drag_start = None
+                    elif not (self._fly and event.type in (pygame.KEYDOWN, pygame.KEYUP)
+                              and pygame.key.name(event.key) in FLY_KEYS):
+                        handler = getattr(self.device, "handle_pygame_event", None)
+                        if handler is not None:
+                            handler(event)
+                if not running:
+                    break
+                controls = None
+                if not self.ended and not self.paused:
+                    controls = self._advance(frame_dt)
+                if self.ended and results_shown_at is None:
+                    results_shown_at = now
+                    self._finish()
+                if (results_shown_at is not None and self.options.results_s is not None
+                        and now - results_shown_at >= self.options.results_s):
+                    running = False
+                self._draw(frame_dt, look, click, next_view, controls)
+                pygame.display.flip()
+                self.options.frames += 1
+            return 0
+        finally:
+            device = getattr(self, "device", None)
+            if device is not None:
+                device.close()
+            session = getattr(self, "session", None)
+            if session is not None:
+                session.close()
+            pygame.display.quit()
+
+    def _app_key(self, key: int) -> bool:
+        """Handle the app's own keys; True when ``key`` was one of them."""
+        pygame = self.pygame
+        if key == pygame.K_p:
+            self.paused = not self.paused
+        elif key == pygame.K_F5:
+            self.session.close()
+            self._start_session()
+        elif key == pygame.K_F1:
+            self.options.overlay = not self.options.overlay
+        elif key == pygame.K_F2:
+            modes = [StereoMode.MONO, StereoMode.SIDE_BY_SIDE, StereoMode.ANAGLYPH]
+            if self.quad_buffer:
+                modes.append(StereoMode.QUAD_BUFFER)
+            self._stereo = modes[(modes.index(self._stereo) + 1) % len(modes)] if self._stereo in modes \
+                else StereoMode.MONO
+        elif key == pygame.K_TAB:
+            self.rig.set_mode("fixed")
+        else:
+            return False
+        return True
+
+    def _set_fly(self, on: bool) -> None:
+        self._fly = on
+        if on:
+            self.rig.set_mode("free")
+            for name in FLY_KEYS:  # the boom must not keep moving on a key now used to fly
+                if hasattr(self.device, "key_up"):
+                    self.device.key_up(name)
+
+    def _post_scripted_keys(self) -> None:
+        pygame = self.pygame
+        while self._pending and self._pending[0][0] <= self.session.time_s + 1e-9:
+            _, kind, key = self._pending.pop(0)
+            code = pygame.key.key_code(key)
+            pygame.event.post(pygame.event.Event(pygame.KEYDOWN if kind == "down" else pygame.KEYUP,
+                                                 key=code, mod=0, unicode="", scancode=0))
+
+    def _advance(self, frame_dt: float) -> ControlState | None:
+        """Run the session steps that fit in ``frame_dt``; the last controls used."""
+        self._post_scripted_keys()
+        self.accumulated += frame_dt
+        controls = None
+        for _ in range(MAX_STEPS_PER_FRAME):
+            if self.accumulated < self.session.dt:
+                break
+            self.accumulated -= self.session.dt
+            controls = self.device.poll()
+            pressed = controls.button("camera") and not self._camera_held
+            self._camera_held = controls.button("camera")
+            if pressed:
+                self.rig.next_mode()
+            if self.rig.drives_camera:  # swap: the sticks belong to the camera
+                self._sticks = {name: controls.axis(name) for name in MACHINE_AXES}
+                controls = controls.replace(axes={name: value for name, value in controls.axes.items()
+                                                  if name not in MACHINE_AXES})
+            result = self.session.step(controls)
+            self.view.observe(result, controls.device_lost)
+            duration = self.options.duration_s
+            if result.ended or (duration is not None and self.session.time_s >= duration - 1e-9):
+                self.ended = True
+                break
+        self.accumulated = min(self.accumulated, self.session.dt)  # too slow: run slower, not skip
+        return controls
+
+    def _finish(self) -> None:
+        """End the session and prepare the results screen (and the results files)."""
+        from simulator.concrete.thickness_map import thickness_map_png
+
+        session = self.session
+        evaluation = session.evaluation if session.ended else session.stop()
+        stats = session.snapshot()
+        out = self.options.out_dir or Path(os.environ.get("TMPDIR", "/tmp")) / f"soe-practice-{os.getpid()}"
+        out.mkdir(parents=True, exist_ok=True)
+        map_path = thickness_map_png(session.env, out / "thickness_map.png",
+                                     session.scenario.target_thickness_mm / 1000.0, mask=None)
+        self.results = {"stats": stats, "evaluation": evaluation.to_dict(), "thickness_map": str(map_path)}
+        (out / "results.json").write_text(json.dumps(self.results, indent=2, default=float), encoding="utf-8")
+        self.results_lines = _results_lines(stats, evaluation)
+        self.map_path = str(map_path)
+        self.shown_results = True
+
+    def _draw(self, frame_dt: float, look, click, next_view: bool, controls: ControlState | None) -> None:
+        pygame = self.pygame
+        pan_tilt_zoom = (0.0, 0.0, 0.0)
+        if controls is not None:
+            pan_tilt_zoom = (controls.axis("camera_pan"), controls.axis("camera_tilt"),
+                             controls.axis("camera_zoom"))
+        held = pygame.key.get_pressed() if self._fly else None
+        move = np.zeros(3)
+        if held is not None:
+            for name, direction in FLY_KEYS.items():
+                if held[pygame.key.key_code(name)]:
+                    move += direction
+        view_input = ViewInput(
+            look=(look[0], look[1]) if (self._fly or self._drag_start is not None) else (0.0, 0.0),
+            move=tuple(move), camera_axes=pan_tilt_zoom, sticks=getattr(self, "_sticks", {}),
+            dragging=self._drag_start is not None, click=click, next_view=next_view)
+        camera = self.rig.update(frame_dt, view_input, self.view.focus())
+        options = {"stereo": self._stereo}
+        if self.options.eye_separation_m is not None:
+            options["eye_separation_m"] = self.options.eye_separation_m
+        if self.options.focal_m is not None:
+            options["focal_m"] = self.options.focal_m
+        results = None
+        if self.results is not None:
+            evaluation = self.results["evaluation"]
+            verdict = ""
+            if evaluation.get("requirements"):
+                verdict = " — passed" if evaluation.get("passed") else " — not passed"
+            results = ("Results" + verdict,
+                       tuple(self.results_lines) + ("press any key to close",))
+        frame = self.view.frame(camera, camera_mode=self.rig.mode, overlay=self.options.overlay,
+                                paused=self.paused, results=results, **options)
+        if results is not None and frame.hud is not None:
+            frame.hud = replace(frame.hud, results_image=self.map_path)
+        select = None
+        if self._stereo is StereoMode.QUAD_BUFFER and self._draw_buffer is not None:
+            def select(side: int) -> None:
+                self._draw_buffer(GL_BACK_LEFT if side < 0 else GL_BACK_RIGHT)
+        try:
+            self.renderer.render(frame, screen=self.ctx.screen, select_eye=select)
+        except RenderError:
+            check_errors(self.ctx, "practice frame")
+            raise
+        if results is not None and not self._captured:
+            # the same frame once more offscreen: the window's own buffer is not read back
+            from PIL import Image
+
+            self.renderer.render(frame)
+            Image.fromarray(self.renderer.image()).save(
+                Path(self.results["thickness_map"]).parent / "results_screen.png")
+            self._captured = True
+
+
+def _results_lines(stats: dict[str, float], evaluation) -> list[str]:
+    from simulator import metrics
+
+    def value(metric, scale: float = 1.0, digits: int = 1) -> str:
+        v = stats.get(metric.name)
+        return "--" if v is None or v != v else f"{v * scale:.{digits}f}"
+
+    lines = [
+        f"time            {value(metrics.TIME_S)} s",
+        f"concrete used   {value(metrics.SPRAYED_M3, 1.0, 3)} m³",
+        f"adhesion        {value(metrics.ADHESION_RATIO, 100, 0)} %",
+        f"waste           {value(metrics.WASTE_RATIO, 100, 0)} %",
+        f"thickness mean  {value(metrics.THICKNESS_MEAN_MM)} mm   min {value(metrics.THICKNESS_MIN_MM)} mm",
+        f"coverage        {value(metrics.COVERAGE_RATIO, 100, 0)} %",
+        f"collisions      {value(metrics.COLLISIONS, 1.0, 0)}",
+    ]
+    if evaluation.requirements:
+        lines.append(f"score           {evaluation.score:.0f} / 100")
+    if evaluation.reason:
+        lines.append(f"ended: {evaluation.reason}")
+    return lines

@@ -1,0 +1,235 @@
+"""From a running session to what the renderer draws: robot parts, lights, thread, HUD, particles.
+
+:class:`SessionView` observes a :class:`~simulator.session.Session` from outside, as the HUD
+and the recorder do: after each step it takes the step's result (nozzle, jet, split, robot
+report, events), keeps the nozzle path for the thread and feeds the particles; for each frame
+it builds a :class:`~simulator.render.renderer.Frame` with the robot's visual shapes at their
+link poses, the robot's lamps and the tunnel's work lights, the drill targets not yet popped,
+the aim ring with the potential adhesion, and the HUD state (statistics from the engine's
+running totals, the requirement panel from the latest evaluation, warnings).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from simulator import metrics
+from simulator.render.cameras import Focus
+from simulator.render.hud import HudState, RequirementLine
+from simulator.render.lights import BOOM_LIGHT_INTENSITY, WARM_WHITE, SpotLight, tunnel_lights
+from simulator.render.particles import Particles, SprayView
+from simulator.render.renderer import Frame, Part, Target
+
+REFERENCE_LUMEN = 10_000.0  # a lamp of this output gets BOOM_LIGHT_INTENSITY (sprayer boom LED)
+SHADOWED_LAMPS = 2  # the brightest lamps of the robot cast shadows (cost: one map each)
+PATH_POINTS = 3600  # thread length: the last minute at 60 Hz
+WARNING_TEXT = {"collision": "COLLISION: boom against the rock", "near_rock": "near the rock",
+                "device_lost": "remote lost: spray stopped"}
+
+
+def load_environment(source: str):
+    """An Environment from a ``.npz`` file path or a built-in name (``drift``, ``curved``, ...).
+
+    Raises ValueError with a clear message for an unknown name or an unreadable file.
+    """
+    from simulator.environment import builtin
+    from simulator.environment.mesh import Environment, MeshError
+
+    if source.endswith(".npz") or os.sep in source:
+        try:
+            return Environment.load(source)
+        except (OSError, MeshError) as error:
+            raise ValueError(f"cannot load environment {source}: {error}") from None
+    if source not in builtin.names():
+        raise ValueError(f"unknown environment {source!r}; built-in ones: {', '.join(builtin.names())}, "
+                         "or give an environment file (.npz)")
+    return builtin.environment(source)
+
+
+def quaternion_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation (3, 3) of a unit quaternion (4,) in x-y-z-w order."""
+    x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def robot_parts(robot) -> list[Part]:
+    """The robot's visual shapes (``robot.spec.visuals``) posed at its links, for drawing."""
+    poses = robot.link_poses()
+    parts = []
+    for shape in robot.spec.visuals:
+        position, quaternion = poses[shape.link]
+        link = np.eye(4)
+        link[:3, :3] = quaternion_matrix(quaternion)
+        link[:3, 3] = position
+        local = np.eye(4)
+        local[:3, :3] = shape.rotation()
+        local[:3, 3] = shape.xyz
+        if shape.kind == "box":
+            scale, kind = shape.size, "box"
+        elif shape.kind == "cylinder":
+            radius, length = shape.size[0], shape.size[1]
+            scale, kind = (2 * radius, 2 * radius, length), "cylinder"
+        else:
+            scale, kind = (2 * shape.size[0],) * 3, "sphere"
+        model = link @ local @ np.diag([*scale, 1.0])
+        rgb = tuple(float(c) ** 2 for c in shape.rgba[:3])  # URDF colours are display values
+        parts.append(Part(kind, model, rgb, 0.35))
+    return parts
+
+
+def robot_lights(robot) -> list[SpotLight]:
+    """The robot's lamps that are switched on; the brightest cast shadows."""
+    lamps = [lamp for lamp in robot.light_poses() if lamp.on]
+    brightest = sorted(range(len(lamps)), key=lambda i: -lamps[i].lumen)[:SHADOWED_LAMPS]
+    return [SpotLight(position=tuple(map(float, lamp.position)), direction=tuple(map(float, lamp.direction)),
+                      colour=WARM_WHITE, intensity=BOOM_LIGHT_INTENSITY * lamp.lumen / REFERENCE_LUMEN,
+                      inner_deg=lamp.cone_deg * 0.6, outer_deg=lamp.cone_deg, range_m=30.0,
+                      shadows=i in brightest)
+            for i, lamp in enumerate(lamps)]
+
+
+def _format(metric_name: str, value: float | None) -> str:
+    if value is None or value != value:
+        return ""
+    unit = metrics.get(metric_name).unit
+    if unit == "ratio":
+        return f"{value * 100:.0f} %"
+    if unit == "count":
+        return f"{value:.0f}"
+    return f"{value:.3g} {unit.replace('m3', 'm³')}"
+
+
+def requirement_lines(evaluation) -> tuple[RequirementLine, ...]:
+    """The requirement panel's lines from an :class:`assignments.rules.Evaluation`."""
+    states = {"met": "met", "not_yet": "pending", "failed": "failed"}
+    lines = []
+    for result in evaluation.requirements:
+        metric_name = metrics.split_qualified(result.requirement.key)[0].name
+        lines.append(RequirementLine(result.requirement.describe(), states.get(str(result.state), "pending"),
+                                     _format(metric_name, result.value)))
+    return tuple(lines)
+
+
+@dataclass
+class _Latest:
+    nozzle: np.ndarray
+    jet_dir: np.ndarray
+    hit: np.ndarray | None = None
+    spraying: bool = False
+    warnings: tuple[str, ...] = ()
+
+
+class SessionView:
+    """Builds frames of ``session`` (see the module docstring)."""
+
+    def __init__(self, session, particles_seed: int = 0) -> None:
+        self.session = session
+        self.particles = Particles(seed=particles_seed)
+        nozzle, jet_dir = session.robot.nozzle_pose()
+        self.latest = _Latest(np.asarray(nozzle, dtype=np.float64), np.asarray(jet_dir, dtype=np.float64))
+        self.path: deque[tuple[float, float, float]] = deque(maxlen=PATH_POINTS)
+        self.path.append(tuple(self.latest.nozzle))
+        self.tunnel_lights = tunnel_lights(session.env)
+        self.lo = np.asarray(session.env.seg_lo, dtype=np.float64).min(axis=0)
+        self.hi = np.asarray(session.env.seg_hi, dtype=np.float64).max(axis=0)
+        self.particles.floor_z = float(self.lo[2])
+        self.tolerance = self._tolerance()
+        self._aim_cache: tuple | None = None
+
+    @staticmethod
+    def _tolerance() -> float:
+        from simulator.concrete.stats import OVERTHICK_TOLERANCE_SHARE
+
+        return OVERTHICK_TOLERANCE_SHARE
+
+    def observe(self, result, device_lost: bool = False) -> None:
+        """Take in one step's :class:`~simulator.session.StepResult`."""
+        split = result.split
+        spraying = bool(split is not None and split.sprayed_m3 > 0)
+        self.latest = _Latest(np.asarray(result.nozzle, dtype=np.float64),
+                              np.asarray(result.jet_dir, dtype=np.float64),
+                              None if split is None or split.hit_point is None else np.asarray(split.hit_point),
+                              spraying)
+        self.path.append(tuple(self.latest.nozzle))
+        warnings = []
+        robot = result.robot
+        if robot is not None and robot.collision:
+            warnings.append(WARNING_TEXT["collision"])
+        elif robot is not None and robot.near_rock:
+            warnings.append(WARNING_TEXT["near_rock"])
+        if device_lost:
+            warnings.append(WARNING_TEXT["device_lost"])
+        self.latest.warnings = tuple(warnings)
+        rebound = split.rebound_m3 / split.sprayed_m3 if spraying else 0.0
+        pump_max = max(float(self.session.robot.spec.pump_range_m3h[1]), 1e-6)
+        self.particles.step(self.session.dt, SprayView(
+            nozzle=self.latest.nozzle, jet_dir=self.latest.jet_dir,
+            half_angle_deg=self.session.settings.half_angle_deg, spraying=spraying,
+            hit_point=self.latest.hit, hit_normal=None, rebound_fraction=rebound,
+            flow=min(1.0, self.session.settings.pump_m3h / pump_max)))
+
+    def aim(self) -> tuple[float, float, float, np.ndarray | None]:
+        """(potential adhesion 0..1, distance m, angle deg, aim point (3,) or None) for the jet now."""
+        key = (self.latest.nozzle.tobytes(), self.latest.jet_dir.tobytes(), int(self.session.env.seg_version.sum()))
+        if self._aim_cache is None or self._aim_cache[0] != key:
+            adhesion, distance, angle = self.session.engine.potential_adhesion(
+                self.latest.nozzle, self.latest.jet_dir, self.session.settings)
+            point = (self.latest.nozzle + self.latest.jet_dir * distance) if math.isfinite(distance) else None
+            self._aim_cache = (key, (adhesion, distance, angle, point))
+        return self._aim_cache[1]
+
+    def focus(self) -> Focus:
+        """What the cameras keep in view."""
+        lo, hi = self.lo, self.hi
+        x, y, heading = self.session.robot.carrier_pose
+        adhesion, distance, angle, point = self.aim()
+        hit = self.latest.hit if self.latest.hit is not None else point
+        return Focus(nozzle=self.latest.nozzle, jet_dir=self.latest.jet_dir, hit=hit,
+                     carrier=np.array([x, y, float(lo[2])]), heading=heading,
+                     lo=lo.copy(), hi=hi.copy(), floor_z=float(lo[2]))
+
+    def hud(self, camera_mode: str = "", paused: bool = False,
+            results: tuple[str, tuple[str, ...]] | None = None) -> HudState:
+        session = self.session
+        totals = session.engine.totals
+        sprayed = totals.sprayed_m3
+        waste = totals.rebound_m3 + totals.fallout_m3 + totals.overspray_m3
+        adhesion, distance, angle, point = self.aim()
+        settings = session.settings
+        return HudState(
+            time_s=session.time_s, time_limit_s=session.scenario.time_limit_s,
+            sprayed_m3=sprayed,
+            adhesion_ratio=totals.adhered_m3 / sprayed if sprayed > 0 else float("nan"),
+            waste_ratio=min(1.0, waste / sprayed) if sprayed > 0 else float("nan"),
+            pump_m3h=settings.pump_m3h, accelerator_pct=settings.accelerator_pct,
+            air_pressure_bar=settings.air_pressure_bar, spraying=self.latest.spraying,
+            potential_adhesion=adhesion if point is not None else None,
+            distance_m=distance, angle_deg=angle,
+            requirements=requirement_lines(session.evaluation),
+            warnings=self.latest.warnings, camera=camera_mode, paused=paused, results=results)
+
+    def frame(self, camera, *, camera_mode: str = "", overlay: bool = True, hud: bool = True,
+              paused: bool = False, results: tuple[str, tuple[str, ...]] | None = None, **options) -> Frame:
+        """A :class:`Frame` of the session now; ``options`` go to the Frame (stereo, ...)."""
+        session = self.session
+        adhesion, distance, angle, point = self.aim()
+        aim = None
+        if point is not None:
+            aim = (point, -self.latest.jet_dir, adhesion)
+        popped = session.targets_popped
+        targets = [Target(tuple(t.position), t.radius_m) for t, gone in
+                   zip(session.scenario.targets, popped, strict=True) if not gone]
+        return Frame(
+            camera=camera, lights=robot_lights(session.robot) + self.tunnel_lights,
+            parts=robot_parts(session.robot), path=np.array(self.path), targets=targets, aim=aim,
+            particles=self.particles,
+            hud=self.hud(camera_mode, paused, results) if hud else None, overlay=overlay,
+            target_thickness_m=session.scenario.target_thickness_mm / 1000.0,
+            tolerance=self.tolerance, **options)
