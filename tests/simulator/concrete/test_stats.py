@@ -1,0 +1,66 @@
+"""Area-weighted thickness statistics and the unwrapped thickness map."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from simulator import metrics
+from simulator.concrete.stats import thickness_stats, weighted_quantile
+from simulator.concrete.thickness_map import STOPS, thickness_map_png
+
+from .meshes import panel, tunnel
+
+
+def test_uniform_layer_gives_exact_figures():
+    env = panel()
+    env.set_thickness(0.04)
+    stats = thickness_stats(env, None, target_m=0.05)
+    assert set(stats) <= set(metrics.names())
+    assert stats[metrics.THICKNESS_MEAN_MM.name] == pytest.approx(40.0)
+    assert stats[metrics.THICKNESS_MIN_MM.name] == pytest.approx(40.0)
+    assert stats[metrics.THICKNESS_P10_MM.name] == pytest.approx(40.0)
+    assert stats[metrics.THICKNESS_CV.name] == pytest.approx(0.0, abs=1e-12)
+    assert stats[metrics.COVERAGE_RATIO.name] == 0.0
+    assert thickness_stats(env, None, target_m=0.04)[metrics.COVERAGE_RATIO.name] == 1.0
+
+
+def test_statistics_weigh_vertices_by_area_over_the_region():
+    env = panel()
+    y = env.rest_vertices[:, 1]
+    thickness = np.where(y < 0.0, 0.02, 0.10)  # left half thin, right half thick
+    env.set_thickness(thickness)
+    stats = thickness_stats(env, None, target_m=0.05)
+    thin_area = env.vertex_area[y < 0.0].sum() / env.total_area
+    assert stats[metrics.COVERAGE_RATIO.name] == pytest.approx(1.0 - thin_area)
+    assert stats[metrics.OVERTHICK_RATIO.name] == pytest.approx(1.0 - thin_area)  # 100 > 50 + 25 mm
+    assert stats[metrics.THICKNESS_MEAN_MM.name] == pytest.approx(20 * thin_area + 100 * (1 - thin_area))
+    assert stats[metrics.THICKNESS_P10_MM.name] == pytest.approx(20.0)
+    right = thickness_stats(env, y > 0.1, target_m=0.05)
+    assert right[metrics.THICKNESS_MIN_MM.name] == pytest.approx(100.0)
+    with pytest.raises(ValueError):
+        thickness_stats(env, np.zeros(env.n_vertices, dtype=bool), target_m=0.05)
+
+
+def test_weighted_quantile_counts_area_not_vertices():
+    values = np.array([1.0, 2.0, 3.0])
+    assert weighted_quantile(values, np.array([0.05, 0.05, 0.9]), 0.05) == 1.0
+    assert weighted_quantile(values, np.array([0.05, 0.05, 0.9]), 0.10) == 2.0
+    assert weighted_quantile(values, np.array([0.05, 0.05, 0.9]), 0.11) == 3.0
+    assert weighted_quantile(values, np.array([1.0, 1.0, 1.0]), 0.5) == 2.0
+
+
+def test_thickness_map_shows_thin_blue_on_target_green_and_thick_red(tmp_path):
+    env = tunnel()
+    chainage = env.chainage
+    env.set_thickness(np.select([chainage < 2.0, chainage < 4.0], [0.0, 0.05], 0.15))
+    path = thickness_map_png(env, tmp_path / "map.png", target_m=0.05, width=600)
+    image = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    assert image.shape[1] == 600
+    middle = image[image.shape[0] // 3]
+    blue, green, red = STOPS[0][1], STOPS[2][1], STOPS[-1][1]
+    for column, rgb in ((50, blue), (300, green), (550, red)):
+        assert np.abs(middle[column] - rgb).max() <= 2, (column, middle[column], rgb)
+    with pytest.raises(ValueError):
+        thickness_map_png(env, tmp_path / "x.png", target_m=0.0)

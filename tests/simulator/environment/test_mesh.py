@@ -1,0 +1,189 @@
+"""The Environment: segments, areas and normals, regions, files, repairs of broken meshes."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from simulator.environment import procedural
+from simulator.environment.mesh import Environment, MeshError, SelectorError
+from simulator.environment.panel import flat_panel
+from simulator.environment.surface import Surface
+
+
+@pytest.fixture(scope="module")
+def tunnel_env() -> Environment:
+    return Environment.from_surface(procedural.horseshoe_tunnel(length=5.0, spacing=0.15, seed=4),
+                                    segment_size=1.5)
+
+
+def test_segments_partition_vertices_and_triangles_into_contiguous_boxes(tunnel_env):
+    env = tunnel_env
+    vptr, fptr = env.seg_vertex_ptr, env.seg_face_ptr
+    assert vptr[0] == 0 and vptr[-1] == env.n_vertices and (np.diff(vptr) > 0).all()
+    assert fptr[0] == 0 and fptr[-1] == env.n_faces and (np.diff(fptr) >= 0).all()
+    lo = env.rest_vertices.min(axis=0)
+    for s in range(env.n_segments):
+        cells = np.floor((env.rest_vertices[vptr[s]:vptr[s + 1]] - lo) / env.segment_size)
+        assert (cells == cells[0]).all()  # one grid box per segment
+        drawn = env.faces[fptr[s]:fptr[s + 1]]
+        # a triangle is drawn by a segment that owns one of its corners
+        assert (env.vertex_segment[drawn] == s).any(axis=1).all()
+        touching = np.flatnonzero((env.vertex_segment[env.faces] == s).any(axis=1))
+        assert np.array_equal(np.sort(env.seg_touch_idx[env.seg_touch_ptr[s]:env.seg_touch_ptr[s + 1]]), touching)
+    assert np.array_equal(env.face_segment, np.repeat(np.arange(env.n_segments), np.diff(fptr)))
+    # clusters and blocks cut each segment's triangles into consecutive runs
+    assert env.cluster_face_ptr[-1] == env.n_faces and env.block_cluster_ptr[-1] == env.n_clusters
+    assert np.array_equal(env.face_segment[env.cluster_face_ptr[env.seg_cluster_ptr[:-1]]], np.arange(env.n_segments))
+
+
+def test_bounds_hold_every_vertex_and_drawn_triangle(tunnel_env):
+    env = tunnel_env
+    for s in range(env.n_segments):
+        own = env.vertices[env.seg_vertex_ptr[s]:env.seg_vertex_ptr[s + 1]]
+        drawn = env.vertices[env.faces[env.seg_face_ptr[s]:env.seg_face_ptr[s + 1]].ravel()]
+        points = np.vstack([own, drawn])
+        assert np.array_equal(env.seg_lo[s], points.min(axis=0))
+        assert np.array_equal(env.seg_hi[s], points.max(axis=0))
+
+
+def test_areas_add_up_to_the_surface_and_normals_point_into_the_tunnel(tunnel_env):
+    env = tunnel_env
+    p = env.rest_vertices[env.faces]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum()
+    assert env.total_area == pytest.approx(area, rel=1e-12)
+    assert (env.vertex_area > 0).all()
+    walls = env.region_mask("left_wall+right_wall")
+    # wall normals point from the rock towards the tunnel axis (x = 0)
+    assert (np.sign(env.rest_normals[walls, 0]) == -np.sign(env.rest_vertices[walls, 0])).mean() > 0.95
+    assert (env.rest_normals[env.region_mask("crown"), 2] < 0).mean() > 0.95
+    assert np.allclose(np.linalg.norm(env.rest_normals, axis=1), 1.0)
+
+
+def test_flat_panels_face_the_nozzle_as_a_wall_or_a_ceiling():
+    wall = Environment.from_surface(flat_panel(1.0, 0.5, 0.05, "wall"))
+    ceiling = Environment.from_surface(flat_panel(1.0, 0.5, 0.05, "overhead"))
+    assert np.allclose(wall.rest_normals, [1.0, 0.0, 0.0])
+    assert np.allclose(ceiling.rest_normals, [0.0, 0.0, -1.0])
+    assert wall.total_area == pytest.approx(0.5) and ceiling.total_area == pytest.approx(0.5)
+    with pytest.raises(ValueError):
+        flat_panel(1.0, 1.0, 0.05, "floor")
+
+
+def test_region_selectors_union_intersection_and_chainage(tunnel_env):
+    env = tunnel_env
+    left, crown = env.region_mask("left_wall"), env.region_mask("crown")
+    assert left.any() and crown.any() and not (left & crown).any()
+    assert np.array_equal(env.region_mask("left_wall+crown"), left | crown)
+    band = (env.chainage >= 1.0) & (env.chainage <= 3.0)
+    assert np.array_equal(env.region_mask("chainage:1-3"), band)
+    assert np.array_equal(env.region_mask("left_wall&chainage:1-3"), left & band)
+    assert np.array_equal(env.region_mask("crown+left_wall&chainage:1-3"), crown | (left & band))
+    assert env.region_mask(None).all() and env.region_mask("all").all()
+    with pytest.raises(SelectorError, match="left_wall"):
+        env.region_mask("left_wal")
+    with pytest.raises(SelectorError, match="reversed"):
+        env.region_mask("chainage:5-2")
+
+
+def test_save_and_load_round_trip_with_the_concrete(tunnel_env, tmp_path):
+    env = tunnel_env.copy()
+    env.set_thickness(np.linspace(0.0, 0.1, env.n_vertices))
+    path = env.save(tmp_path / "tunnel")
+    assert path.suffix == ".npz"
+    loaded = Environment.load(path)
+    assert loaded.content_hash == env.content_hash
+    for name in ("rest_vertices", "faces", "region_id", "chainage", "girth", "thickness", "vertices",
+                 "seg_vertex_ptr", "seg_face_ptr", "seg_lo", "seg_hi"):
+        assert np.array_equal(getattr(loaded, name), getattr(env, name)), name
+    assert loaded.region_names == env.region_names and loaded.meta == env.meta
+    # the hash is of the rock: concrete on it does not change it
+    assert loaded.content_hash == tunnel_env.content_hash
+
+
+def test_a_corrupted_or_foreign_file_is_refused(tunnel_env, tmp_path):
+    path = tunnel_env.save(tmp_path / "tunnel.npz")
+    with np.load(path) as data:
+        arrays = {key: data[key] for key in data.files}
+    arrays["rest_vertices"] = arrays["rest_vertices"].copy()
+    arrays["rest_vertices"][7, 2] += 0.01
+    edited = tmp_path / "edited.npz"
+    np.savez(edited, **arrays)
+    with pytest.raises(MeshError, match="content hash"):
+        Environment.load(edited)
+    header = json.loads(arrays["header"].tobytes())
+    header["version"] = 99
+    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    np.savez(edited, **arrays)
+    with pytest.raises(MeshError, match="version"):
+        Environment.load(edited)
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a zip file")
+    with pytest.raises(MeshError, match="not a readable"):
+        Environment.load(junk)
+    with zipfile.ZipFile(tmp_path / "other.npz", "w") as handle:
+        handle.writestr("x.npy", b"")
+    with pytest.raises(MeshError):
+        Environment.load(tmp_path / "other.npz")
+
+
+def _grid_surface(extra_vertices=(), extra_faces=(), flip=()):
+    """A 5 x 5 vertex wall with optional defects appended."""
+    base = flat_panel(0.4, 0.4, 0.1, "wall")
+    vertices = np.vstack([base.vertices, np.array(extra_vertices, dtype=float).reshape(-1, 3)])
+    faces = np.vstack([base.faces, np.array(extra_faces, dtype=np.int64).reshape(-1, 3)])
+    for f in flip:
+        faces[f] = faces[f][::-1]
+    n = len(vertices)
+    return Surface(vertices, faces, np.zeros(n, dtype=np.int32), ("panel",), np.zeros(n), np.zeros(n))
+
+
+@pytest.mark.parametrize("defect, words", [
+    (dict(extra_vertices=[[np.nan, 0, 0]], extra_faces=[[25, 0, 1]]), "NaN"),
+    (dict(extra_faces=[[0, 0, 1]]), "degenerate"),
+    (dict(extra_vertices=[[0.0, 0.5, 0.5], [0.0, 0.6, 0.6]], extra_faces=[[25, 26, 26]]), "degenerate"),
+    (dict(extra_faces=[[1, 6, 0]]), "duplicate"),
+    (dict(extra_vertices=[[5.0, 5.0, 5.0]]), "unreferenced"),
+    (dict(extra_vertices=[[0.3, 0.0, 0.1], [-0.3, 0.0, 0.1]], extra_faces=[[6, 7, 25], [7, 6, 26]]), "non-manifold"),
+    (dict(flip=[7]), "winding"),
+])
+def test_broken_meshes_load_with_a_report_of_the_repair(defect, words):
+    surface = _grid_surface(**defect)
+    env = Environment.from_surface(surface)
+    assert any(words in line for line in env.repairs), env.repairs
+    assert np.isfinite(env.rest_vertices).all()
+    assert np.allclose(env.rest_normals, [1.0, 0.0, 0.0])  # every triangle faces the same way again
+    assert env.total_area == pytest.approx(0.16)
+
+
+def test_a_clean_mesh_reports_no_repairs():
+    assert Environment.from_surface(_grid_surface()).repairs == []
+
+
+@pytest.mark.parametrize("surface, words", [
+    (_grid_surface(extra_faces=[[0, 1, 99]]), "only 25 vertices"),
+    (Surface(np.zeros((4, 2)), np.zeros((1, 3)), np.zeros(4), ("a",), np.zeros(4), np.zeros(4)), "shape"),
+    (Surface(np.zeros((3, 3)), np.zeros((0, 3)), np.zeros(3), ("a",), np.zeros(3), np.zeros(3)), "empty"),
+    (Surface(np.eye(3), [[0, 1, 2]], [0, 0, 5], ("a",), np.zeros(3), np.zeros(3)), "region id"),
+    (Surface(np.eye(3), [[0, 1, 1]], np.zeros(3), ("a",), np.zeros(3), np.zeros(3)), "too broken"),
+])
+def test_meshes_that_cannot_be_repaired_are_refused_clearly(surface, words):
+    with pytest.raises(MeshError, match=words):
+        Environment.from_surface(surface)
+
+
+def test_copies_have_their_own_concrete_and_reset_goes_back_to_rest():
+    env = Environment.from_surface(flat_panel(1.0, 1.0, 0.1, "wall"))
+    other = env.copy()
+    before = env.seg_version.copy()
+    other.set_thickness(0.05)
+    assert not env.thickness.any() and np.array_equal(env.vertices, env.rest_vertices)
+    assert np.allclose(other.vertices[:, 0], 0.05) and (other.seg_version > before).all()
+    assert other.concrete_volume() == pytest.approx(0.05)
+    other.reset_concrete()
+    assert np.array_equal(other.vertices, other.rest_vertices) and other.concrete_volume() == 0.0
+    with pytest.raises(ValueError):
+        other.set_thickness(-0.01)
