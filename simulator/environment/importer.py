@@ -115,13 +115,12 @@ def _holes(vertices: np.ndarray, faces: np.ndarray, sample: np.ndarray) -> list[
     """Holes of the model as (size across in metres, chainage in metres), biggest first.
 
     A boundary loop that goes (nearly) all the way round the tunnel axis is an open tunnel end;
-    any other is a hole.
+    any other is a hole. The axis is fitted to ``sample`` (points on the model), which also
+    refuses a model in the wrong units or one that is not a tunnel.
     """
-    loops = boundary_loops(faces, len(vertices))
-    if not loops:
-        return []
     centre = np.median(sample, axis=0)
     axis = scan.estimate_axis(sample[:, :2] - centre[:2], sample[:, 2] - centre[2])
+    loops = boundary_loops(faces, len(vertices))
     holes = []
     for loop in loops:
         p = vertices[loop]
@@ -159,12 +158,11 @@ def import_mesh(
     if not area > 0.0:
         raise MeshImportError(f"{path.name}: the triangles have no area")
     count = int(np.clip(SAMPLES_PER_VERTEX * area / (spacing * spacing * math.sqrt(3) / 2), 20_000, MAX_SAMPLES))
-    progress("sample", 0, 1)
-    points = sample_surface(vertices, faces, count)
-    progress("sample", 1, 1)
-    report.samples = count
     try:
-        holes = _holes(vertices, faces, points[:: max(1, count // 300_000)])
+        # A light sample first: wrong units, a non-tunnel or holes are refused before the
+        # dense sampling, which for a model in millimetres would be enormous.
+        preview = sample_surface(vertices, faces, min(count, 200_000), seed=1)
+        holes = _holes(vertices, faces, preview)
         report.holes_in = len(holes)
         if holes and not fill_holes:
             size, chainage = holes[0]
@@ -173,6 +171,10 @@ def import_mesh(
                 f"tunnel surface (the largest {size:.2f} m across, {chainage:.1f} m along the "
                 "tunnel); repair the model, or pass --fill-holes to fill them from the surface around"
             )
+        progress("sample", 0, 1)
+        points = sample_surface(vertices, faces, count)
+        progress("sample", 1, 1)
+        report.samples = count
         surface, scan_report = scan.reconstruct(points, spacing=spacing, name=name or path.stem,
                                                 source="import", progress=progress)
     except scan.ScanError as error:
