@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 import trimesh
+from numba import njit
 
 from simulator.environment.surface import Surface
 
@@ -181,11 +182,10 @@ def repair_surface(surface: Surface) -> tuple[Surface, list[str]]:
         )
         faces = faces[keep]
 
-    tri = trimesh.Trimesh(np.where(finite[:, None], vertices, 0.0), faces, process=False, validate=False)
-    edge_len = np.linalg.norm(np.diff(vertices[faces][:, [0, 1, 2, 0]], axis=1), axis=2)
-    scale = float(np.median(edge_len)) if len(faces) else 1.0
+    first_edge = np.linalg.norm(vertices[faces[:, 1]] - vertices[faces[:, 0]], axis=1)
+    scale = float(np.median(first_edge)) if len(faces) else 1.0
     repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
-    degenerate = repeated | (tri.area_faces <= 1e-10 * scale * scale)
+    degenerate = repeated | (_face_areas(vertices, faces) <= 1e-10 * scale * scale)
     if degenerate.any():
         repairs.append(
             f"removed {_plural(int(degenerate.sum()), 'degenerate triangle')} (zero area or a repeated corner)"
@@ -308,18 +308,35 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     vertices : (n, 3) float64, metres;  faces : (m, 3) int32
     Returns (n, 3) float64 unit vectors (0, 0, 1 where a vertex's triangles cancel out).
     """
-    p = vertices[faces]
-    cross = _cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    n = len(vertices)
-    flat = faces.ravel()
-    out = np.empty((n, 3))
-    for axis in range(3):
-        out[:, axis] = np.bincount(flat, weights=np.repeat(cross[:, axis], 3), minlength=n)
-    length = np.linalg.norm(out, axis=1)
-    bad = length <= 0.0
-    out[bad] = (0.0, 0.0, 1.0)
-    length[bad] = 1.0
-    return out / length[:, None]
+    return _vertex_normals(np.ascontiguousarray(vertices, dtype=np.float64),
+                           np.ascontiguousarray(faces, dtype=np.int32))
+
+
+@njit(cache=True)
+def _vertex_normals(vertices, faces):
+    out = np.zeros(vertices.shape)
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        ux = vertices[b, 0] - vertices[a, 0]
+        uy = vertices[b, 1] - vertices[a, 1]
+        uz = vertices[b, 2] - vertices[a, 2]
+        vx = vertices[c, 0] - vertices[a, 0]
+        vy = vertices[c, 1] - vertices[a, 1]
+        vz = vertices[c, 2] - vertices[a, 2]
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        for corner in (a, b, c):
+            out[corner, 0] += nx
+            out[corner, 1] += ny
+            out[corner, 2] += nz
+    for v in range(out.shape[0]):
+        length = math.sqrt(out[v, 0] ** 2 + out[v, 1] ** 2 + out[v, 2] ** 2)
+        if length > 0.0:
+            out[v, 0] /= length
+            out[v, 1] /= length
+            out[v, 2] /= length
+        else:
+            out[v, 0], out[v, 1], out[v, 2] = 0.0, 0.0, 1.0
+    return out
 
 
 def mixed_vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -330,42 +347,152 @@ def mixed_vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     corner its Voronoi share; an obtuse one gives half to the obtuse corner, a quarter to each
     of the others.
     """
-    p = vertices[faces]
-    e0, e1, e2 = p[:, 2] - p[:, 1], p[:, 0] - p[:, 2], p[:, 1] - p[:, 0]  # opposite each corner
-    area = 0.5 * np.linalg.norm(_cross(e1, e2), axis=1)
-    l0, l1, l2 = (np.einsum("ij,ij->i", e, e) for e in (e0, e1, e2))
-    double = np.maximum(2.0 * area, 1e-300)
-    cot0 = -np.einsum("ij,ij->i", e1, e2) / double
-    cot1 = -np.einsum("ij,ij->i", e2, e0) / double
-    cot2 = -np.einsum("ij,ij->i", e0, e1) / double
-    share = np.stack([(l1 * cot1 + l2 * cot2) / 8.0, (l0 * cot0 + l2 * cot2) / 8.0,
-                      (l0 * cot0 + l1 * cot1) / 8.0], axis=1)
-    obtuse = np.stack([cot0 < 0, cot1 < 0, cot2 < 0], axis=1)
-    any_obtuse = obtuse.any(axis=1)
-    share[any_obtuse] = np.where(obtuse[any_obtuse], 0.5, 0.25) * area[any_obtuse, None]
-    return np.bincount(faces.ravel(), weights=share.ravel(), minlength=len(vertices))
+    return _mixed_areas(np.ascontiguousarray(vertices, dtype=np.float64),
+                        np.ascontiguousarray(faces, dtype=np.int32))
 
 
-def _sorted_unique(values: np.ndarray) -> np.ndarray:
-    """The distinct values, ascending (sort-based; faster than hashing for large int arrays)."""
-    values = np.sort(values)
-    return values[np.r_[True, values[1:] != values[:-1]]] if len(values) else values
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (k, 3) arrays (plain arithmetic; faster than np.cross)."""
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+@njit(cache=True)
+def _mixed_areas(vertices, faces):
+    out = np.zeros(vertices.shape[0])
+    edge = np.empty((3, 3))
+    length2 = np.empty(3)
+    cot = np.empty(3)
+    for f in range(faces.shape[0]):
+        for i in range(3):  # edge i is opposite corner i
+            p, q = faces[f, (i + 1) % 3], faces[f, (i + 2) % 3]
+            for axis in range(3):
+                edge[i, axis] = vertices[q, axis] - vertices[p, axis]
+            length2[i] = edge[i, 0] ** 2 + edge[i, 1] ** 2 + edge[i, 2] ** 2
+        cx = edge[1, 1] * edge[2, 2] - edge[1, 2] * edge[2, 1]
+        cy = edge[1, 2] * edge[2, 0] - edge[1, 0] * edge[2, 2]
+        cz = edge[1, 0] * edge[2, 1] - edge[1, 1] * edge[2, 0]
+        double = math.sqrt(cx * cx + cy * cy + cz * cz)
+        area = 0.5 * double
+        obtuse = -1
+        for i in range(3):
+            j, k = (i + 1) % 3, (i + 2) % 3
+            dot = edge[j, 0] * edge[k, 0] + edge[j, 1] * edge[k, 1] + edge[j, 2] * edge[k, 2]
+            cot[i] = -dot / max(double, 1e-300)
+            if cot[i] < 0.0:
+                obtuse = i
+        for i in range(3):
+            j, k = (i + 1) % 3, (i + 2) % 3
+            if obtuse < 0:
+                share = (length2[j] * cot[j] + length2[k] * cot[k]) / 8.0
+            else:
+                share = area * (0.5 if obtuse == i else 0.25)
+            out[faces[f, i]] += share
     return out
 
 
-def _csr(rows: np.ndarray, cols: np.ndarray, n_rows: int) -> tuple[np.ndarray, np.ndarray]:
-    """CSR (ptr (n_rows+1,) int64, idx int32) of the pairs, rows ascending, cols in input order."""
-    order = np.argsort(rows, kind="stable")
-    ptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=n_rows))].astype(np.int64)
-    return ptr, cols[order].astype(np.int32)
+@njit(cache=True)
+def _face_areas(vertices, faces):
+    """Area of each triangle, m² (m,)."""
+    out = np.empty(faces.shape[0])
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        ux = vertices[b, 0] - vertices[a, 0]
+        uy = vertices[b, 1] - vertices[a, 1]
+        uz = vertices[b, 2] - vertices[a, 2]
+        vx = vertices[c, 0] - vertices[a, 0]
+        vy = vertices[c, 1] - vertices[a, 1]
+        vz = vertices[c, 2] - vertices[a, 2]
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        out[f] = 0.5 * math.sqrt(nx * nx + ny * ny + nz * nz)
+    return out
+
+
+@njit(cache=True)
+def _vertex_faces(faces, n):
+    """CSR of the triangles around each vertex, ascending: (ptr (n+1,) int64, idx (3m,) int32)."""
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for f in range(faces.shape[0]):
+        for j in range(3):
+            ptr[faces[f, j] + 1] += 1
+    for v in range(n):
+        ptr[v + 1] += ptr[v]
+    fill = ptr[:-1].copy()
+    idx = np.empty(ptr[n], dtype=np.int32)
+    for f in range(faces.shape[0]):
+        for j in range(3):
+            v = faces[f, j]
+            idx[fill[v]] = f
+            fill[v] += 1
+    return ptr, idx
+
+
+@njit(cache=True)
+def _vertex_neighbours(faces, vf_ptr, vf_idx):
+    """CSR of each vertex's neighbours over the triangle edges, ascending."""
+    n = vf_ptr.shape[0] - 1
+    mark = np.full(n, -1, dtype=np.int64)
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    for v in range(n):
+        count = 0
+        for e in range(vf_ptr[v], vf_ptr[v + 1]):
+            for j in range(3):
+                w = faces[vf_idx[e], j]
+                if w != v and mark[w] != v:
+                    mark[w] = v
+                    count += 1
+        ptr[v + 1] = ptr[v] + count
+    mark[:] = -1
+    idx = np.empty(ptr[n], dtype=np.int32)
+    for v in range(n):
+        at = ptr[v]
+        for e in range(vf_ptr[v], vf_ptr[v + 1]):
+            for j in range(3):
+                w = faces[vf_idx[e], j]
+                if w != v and mark[w] != v:
+                    mark[w] = v
+                    idx[at] = w
+                    at += 1
+        idx[ptr[v]:ptr[v + 1]].sort()
+    return ptr, idx
+
+
+@njit(cache=True)
+def _segment_touch(vf_ptr, vf_idx, seg_vertex_ptr, n_faces):
+    """CSR of the triangles touching each segment's vertices, ascending."""
+    k = seg_vertex_ptr.shape[0] - 1
+    mark = np.full(n_faces, -1, dtype=np.int64)
+    ptr = np.zeros(k + 1, dtype=np.int64)
+    for s in range(k):
+        count = 0
+        for v in range(seg_vertex_ptr[s], seg_vertex_ptr[s + 1]):
+            for e in range(vf_ptr[v], vf_ptr[v + 1]):
+                if mark[vf_idx[e]] != s:
+                    mark[vf_idx[e]] = s
+                    count += 1
+        ptr[s + 1] = ptr[s] + count
+    mark[:] = -1
+    idx = np.empty(ptr[k], dtype=np.int32)
+    for s in range(k):
+        at = ptr[s]
+        for v in range(seg_vertex_ptr[s], seg_vertex_ptr[s + 1]):
+            for e in range(vf_ptr[v], vf_ptr[v + 1]):
+                if mark[vf_idx[e]] != s:
+                    mark[vf_idx[e]] = s
+                    idx[at] = vf_idx[e]
+                    at += 1
+        idx[ptr[s]:ptr[s + 1]].sort()
+    return ptr, idx
+
+
+@njit(cache=True)
+def _cluster_bounds(vertices, faces, cluster_face_ptr):
+    """Current (lo, hi) (c, 3) of each cluster's triangles."""
+    c = cluster_face_ptr.shape[0] - 1
+    lo = np.full((c, 3), np.inf)
+    hi = np.full((c, 3), -np.inf)
+    for i in range(c):
+        for f in range(cluster_face_ptr[i], cluster_face_ptr[i + 1]):
+            for j in range(3):
+                v = faces[f, j]
+                for axis in range(3):
+                    lo[i, axis] = min(lo[i, axis], vertices[v, axis])
+                    hi[i, axis] = max(hi[i, axis], vertices[v, axis])
+    return lo, hi
 
 
 def _range_bounds(points: np.ndarray, ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -458,21 +585,16 @@ class Environment:
         self.rest_normals = vertex_normals(self.rest_vertices, self.faces)
         self.vertex_area = mixed_vertex_areas(self.rest_vertices, self.faces)
 
-        corner_face = np.repeat(np.arange(m, dtype=np.int32), 3)
-        self.vf_ptr, self.vf_idx = _csr(self.faces.ravel(), corner_face, n)
-        a = self.faces.astype(np.int64)
-        b = np.roll(a, -1, axis=1)
-        pairs = _sorted_unique(np.concatenate([(a * n + b).ravel(), (b * n + a).ravel()]))
-        self.vv_ptr, self.vv_idx = _csr(pairs // n, pairs % n, n)
-        edges = pairs[pairs // n < pairs % n]
-        lengths = np.linalg.norm(self.rest_vertices[edges // n] - self.rest_vertices[edges % n], axis=1)
+        self.vf_ptr, self.vf_idx = _vertex_faces(self.faces, n)
+        self.vv_ptr, self.vv_idx = _vertex_neighbours(self.faces, self.vf_ptr, self.vf_idx)
+        owner = np.repeat(np.arange(n), np.diff(self.vv_ptr))
+        forward = self.vv_idx > owner
+        lengths = np.linalg.norm(self.rest_vertices[owner[forward]] - self.rest_vertices[self.vv_idx[forward]], axis=1)
         self.edge_length = {
             "min": float(lengths.min()), "median": float(np.median(lengths)),
             "mean": float(lengths.mean()), "max": float(lengths.max()),
         }
-
-        touch = _sorted_unique((self.vertex_segment[self.faces].astype(np.int64) * m + corner_face.reshape(m, 3)).ravel())
-        self.seg_touch_ptr, self.seg_touch_idx = _csr(touch // m, touch % m, k)
+        self.seg_touch_ptr, self.seg_touch_idx = _segment_touch(self.vf_ptr, self.vf_idx, self.seg_vertex_ptr, m)
 
         sizes = np.diff(self.seg_face_ptr)
         per_seg = -(-sizes // CLUSTER_FACES)
@@ -625,17 +747,14 @@ class Environment:
 
     def refresh_bounds(self) -> None:
         """Recompute every cluster's, block's and segment's bounds from the current vertices."""
-        corners = self.vertices[self.faces]
-        face_lo, face_hi = corners.min(axis=1), corners.max(axis=1)
-        self.cluster_lo = np.minimum.reduceat(face_lo, self.cluster_face_ptr[:-1], axis=0)
-        self.cluster_hi = np.maximum.reduceat(face_hi, self.cluster_face_ptr[:-1], axis=0)
+        self.cluster_lo, self.cluster_hi = _cluster_bounds(self.vertices, self.faces, self.cluster_face_ptr)
         self.block_lo = np.minimum.reduceat(self.cluster_lo, self.block_cluster_ptr[:-1], axis=0)
         self.block_hi = np.maximum.reduceat(self.cluster_hi, self.block_cluster_ptr[:-1], axis=0)
         vlo, vhi = _range_bounds(self.vertices, self.seg_vertex_ptr)
-        flo, _ = _range_bounds(face_lo, self.seg_face_ptr)
-        _, fhi = _range_bounds(face_hi, self.seg_face_ptr)
-        self.seg_lo = np.minimum(vlo, flo)
-        self.seg_hi = np.maximum(vhi, fhi)
+        blo, _ = _range_bounds(self.block_lo, self.seg_block_ptr)
+        _, bhi = _range_bounds(self.block_hi, self.seg_block_ptr)
+        self.seg_lo = np.minimum(vlo, blo)
+        self.seg_hi = np.maximum(vhi, bhi)
 
     # --- queries --------------------------------------------------------------------------
 
