@@ -10,14 +10,15 @@ and, in swap mode, its machine sticks) and what the camera should keep an eye on
   jet's hit point are both in frame, smoothed so it never jerks; the camera axes orbit it.
 * **fixed** — a set of viewpoints around the robot (operator's stand, side, face, overview),
   the next-view key steps through them.
-* **swap** — the remote's sticks drive the camera instead of the boom (orbit around the hit
-  point, dolly in and out); the robot holds still meanwhile.
+* **swap** — the remote's sticks drive the camera instead of the boom (orbit around the work
+  between nozzle and hit point, dolly in and out); the robot holds still meanwhile.
 * **map** — drag with the mouse to look around, click the floor to walk there.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -37,7 +38,9 @@ MAX_PITCH = math.radians(85.0)
 @dataclass(frozen=True)
 class Focus:
     """What the cameras look at. All (3,) metres; ``hit`` None when the jet reaches nothing;
-    ``lo`` / ``hi`` the tunnel's bounds; ``heading`` the carrier's heading, radians."""
+    ``lo`` / ``hi`` the tunnel's bounds; ``heading`` the carrier's heading, radians;
+    ``clearance`` (k, 3) points -> (k,) signed distance to the rock, metres, positive inside
+    the tunnel (None: only the bounds keep the camera in)."""
 
     nozzle: np.ndarray
     jet_dir: np.ndarray
@@ -47,6 +50,7 @@ class Focus:
     lo: np.ndarray
     hi: np.ndarray
     floor_z: float = 0.0
+    clearance: Callable[[np.ndarray], np.ndarray] | None = None
 
 
 @dataclass
@@ -88,6 +92,25 @@ def _inside(point: np.ndarray, focus: Focus, margin: float = 0.5) -> np.ndarray:
     return np.clip(point, lo, np.maximum(hi, lo))
 
 
+CAMERA_CLEARANCE_M = 0.4
+
+
+def within_reach(target: np.ndarray, eye: np.ndarray, focus: Focus) -> np.ndarray:
+    """``eye`` (3,), or the furthest point towards it from ``target`` that stays in the tunnel,
+    at least CAMERA_CLEARANCE_M from the rock (the camera never ends up inside the rock)."""
+    eye = _inside(np.asarray(eye, dtype=np.float64), focus)
+    if focus.clearance is None:
+        return eye
+    target = np.asarray(target, dtype=np.float64)
+    steps = np.linspace(0.0, 1.0, 17)[1:]
+    points = target + steps[:, None] * (eye - target)
+    ok = focus.clearance(points) >= CAMERA_CLEARANCE_M
+    if ok.all():
+        return eye
+    first_bad = int(np.argmin(ok))
+    return points[first_bad - 1] if first_bad > 0 else target + 0.02 * (eye - target)
+
+
 def floor_point(camera: Camera, ndc: tuple[float, float], aspect: float, floor_z: float
                 ) -> np.ndarray | None:
     """Where the pixel at normalised device coordinates ``ndc`` meets the plane z = floor_z."""
@@ -123,7 +146,7 @@ class TrackingCamera:
         yaw = math.atan2(back[1], back[0]) + self.orbit
         offset = np.array([math.cos(yaw) * math.cos(self.height), math.sin(yaw) * math.cos(self.height),
                            math.sin(self.height)]) * distance
-        return _inside(target + offset, focus), target
+        return within_reach(target, target + offset, focus), target
 
     def update(self, camera: Camera, dt: float, view: ViewInput, focus: Focus) -> Camera:
         pan, tilt, zoom = view.camera_axes
@@ -167,7 +190,7 @@ class FixedCamera:
         else:
             eye = carrier - ahead * 8.0
             eye[2] = focus.hi[2] - 0.8
-        return _inside(eye, focus), work
+        return within_reach(work, eye, focus), work
 
     def update(self, camera: Camera, dt: float, view: ViewInput, focus: Focus) -> Camera:
         if view.next_view:
@@ -190,7 +213,8 @@ class FreeCamera:
 
 
 class SwapCamera:
-    """The remote's sticks orbit the camera around the hit point and dolly it in and out."""
+    """The remote's sticks orbit the camera around the work (between the nozzle and the hit
+    point) and dolly it in and out."""
 
     def __init__(self) -> None:
         self.yaw = None
@@ -199,10 +223,11 @@ class SwapCamera:
 
     def update(self, camera: Camera, dt: float, view: ViewInput, focus: Focus) -> Camera:
         sticks = view.sticks
-        centre = np.asarray(focus.hit if focus.hit is not None else focus.nozzle, dtype=np.float64)
+        nozzle = np.asarray(focus.nozzle, dtype=np.float64)
+        centre = nozzle if focus.hit is None else (nozzle + np.asarray(focus.hit)) / 2
         if self.yaw is None:  # take over from wherever the camera was
             offset = np.asarray(camera.position) - centre
-            self.distance = float(np.clip(np.linalg.norm(offset), 1.0, 25.0))
+            self.distance = float(np.clip(np.linalg.norm(offset), 2.5, 25.0))
             self.yaw = math.atan2(offset[1], offset[0])
             self.pitch = math.asin(float(np.clip(offset[2] / self.distance, -0.99, 0.99)))
         self.yaw += (sticks.get("boom_slew", 0.0) + view.camera_axes[0]) * STICK_RATE_RAD_S * dt
@@ -212,7 +237,7 @@ class SwapCamera:
         self.distance = float(np.clip(self.distance * math.exp(-dolly * dt), 1.0, 25.0))
         offset = np.array([math.cos(self.yaw) * math.cos(self.pitch),
                            math.sin(self.yaw) * math.cos(self.pitch), math.sin(self.pitch)])
-        eye = _inside(centre + offset * self.distance, focus)
+        eye = within_reach(centre, centre + offset * self.distance, focus)
         return camera.moved_to(eye).looking_at(centre)
 
     def reset(self) -> None:

@@ -151,8 +151,8 @@ class Hud:
 
     def panels(self, state: HudState, width: int, height: int) -> list[Panel]:
         """The panels to draw over a ``width`` x ``height`` pixel viewport."""
-        s = max(0.6, min(width / 1280.0, height / 720.0)) * self.scale
-        size = max(10, int(16 * s))
+        s = max(0.4, min(width / 1280.0, height / 720.0)) * self.scale
+        size = max(7, int(16 * s))
         out = []
 
         clock = _clock(state.time_s)

@@ -140,6 +140,7 @@ class SessionView:
         self.lo = np.asarray(session.env.seg_lo, dtype=np.float64).min(axis=0)
         self.hi = np.asarray(session.env.seg_hi, dtype=np.float64).max(axis=0)
         self.particles.floor_z = float(self.lo[2])
+        self._rock = None  # nearest-vertex lookup for the cameras' clearance, built on first use
         self.tolerance = self._tolerance()
         self._aim_cache: tuple | None = None
 
@@ -185,6 +186,19 @@ class SessionView:
             self._aim_cache = (key, (adhesion, distance, angle, point))
         return self._aim_cache[1]
 
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (k,) m of ``points`` (k, 3) to the rest surface, positive inside."""
+        if self._rock is None:
+            from scipy.spatial import cKDTree
+
+            env = self.session.env
+            step = max(1, env.n_vertices // 50_000)  # a sparse cloud is enough for a camera
+            vertices = np.asarray(env.rest_vertices)[::step]
+            self._rock = (cKDTree(vertices), vertices, np.asarray(env.rest_normals)[::step])
+        tree, vertices, normals = self._rock
+        _, nearest = tree.query(points)
+        return np.einsum("kj,kj->k", points - vertices[nearest], normals[nearest])
+
     def focus(self) -> Focus:
         """What the cameras keep in view."""
         lo, hi = self.lo, self.hi
@@ -193,7 +207,7 @@ class SessionView:
         hit = self.latest.hit if self.latest.hit is not None else point
         return Focus(nozzle=self.latest.nozzle, jet_dir=self.latest.jet_dir, hit=hit,
                      carrier=np.array([x, y, float(lo[2])]), heading=heading,
-                     lo=lo.copy(), hi=hi.copy(), floor_z=float(lo[2]))
+                     lo=lo.copy(), hi=hi.copy(), floor_z=float(lo[2]), clearance=self.clearance)
 
     def hud(self, camera_mode: str = "", paused: bool = False,
             results: tuple[str, tuple[str, ...]] | None = None) -> HudState:
