@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from simulator.concrete import kernels
-from simulator.concrete.jet import jet_pattern, orthonormal_basis
+from simulator.concrete.jet import golden_table, jet_pattern, orthonormal_basis
 from simulator.concrete.model import AdhesionModel, SpraySettings
 from simulator.environment.mesh import Environment
 
@@ -180,6 +180,7 @@ class ConcreteEngine:
         # the last ray is the jet's axis, carrying no concrete
         self._ray_uv = np.zeros((rays + 1, 2))
         self._shares = np.zeros(rays + 1)
+        self._golden = golden_table(rays)
         self.reset()
 
     def reset(self) -> None:
@@ -280,7 +281,8 @@ class ConcreteEngine:
         n_rays = self.rays
         tan_half = math.tan(math.radians(settings.half_angle_deg))
         ray_uv, shares = self._ray_uv, self._shares
-        jet_pattern(self._rng.random(n_rays + 1), settings.jet_sigma_ratio, tan_half, ray_uv, shares)
+        jet_pattern(self._rng.random(n_rays + 1), settings.jet_sigma_ratio, tan_half, self._golden,
+                    ray_uv, shares)
         e1, e2, axis = orthonormal_basis(axis)
         self.last_jet = (nozzle, axis, tan_half, ray_uv.copy())
         tri, t, bu, bv, side = self._tri, self._t, self._bu, self._bv, self._side

@@ -34,6 +34,12 @@ def orthonormal_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndar
     return e1, e2, np.array([x, y, z])
 
 
+def golden_table(count: int) -> np.ndarray:
+    """(count, 2) cos and sin of i times the golden angle: the fixed part of the pattern."""
+    angle = np.arange(count) * GOLDEN_ANGLE
+    return np.column_stack([np.cos(angle), np.sin(angle)])
+
+
 def sample_jet(count: int, rng: np.random.Generator, sigma_ratio: float) -> tuple[np.ndarray, np.ndarray]:
     """One step's ray pattern in the unit disc and each ray's share of the concrete.
 
@@ -44,28 +50,29 @@ def sample_jet(count: int, rng: np.random.Generator, sigma_ratio: float) -> tupl
     """
     uv = np.empty((count, 2))
     weights = np.empty(count)
-    jet_pattern(rng.random(count + 1), sigma_ratio, 1.0, uv, weights)
+    jet_pattern(rng.random(count + 1), sigma_ratio, 1.0, golden_table(count), uv, weights)
     return uv, weights
 
 
 @njit(cache=True)
-def jet_pattern(draws, sigma_ratio, scale, out_uv, out_weights):
+def jet_pattern(draws, sigma_ratio, scale, golden, out_uv, out_weights):
     """Fill the first len(draws) - 1 rows of out_uv and out_weights with a jet pattern.
 
     draws (N + 1,) uniform [0, 1): one jitter per ray, then the pattern's rotation;
-    scale multiplies the disc (pass tan(half-angle) for gnomonic coordinates).
-    Weights are normalised to add up to one over the N rays.
+    scale multiplies the disc (pass tan(half-angle) for gnomonic coordinates);
+    golden (N, 2) from :func:`golden_table`. Weights are normalised to add up to one.
     """
     count = draws.shape[0] - 1
     rotation = draws[count] * 2.0 * math.pi
+    cos_r, sin_r = math.cos(rotation), math.sin(rotation)
+    spread = -0.5 / (sigma_ratio * sigma_ratio * count)
     total = 0.0
     for i in range(count):
-        radius = math.sqrt((i + draws[i]) / count)
-        angle = i * GOLDEN_ANGLE + rotation
-        out_uv[i, 0] = scale * radius * math.cos(angle)
-        out_uv[i, 1] = scale * radius * math.sin(angle)
-        ratio = radius / sigma_ratio
-        out_weights[i] = math.exp(-0.5 * ratio * ratio)
+        area = i + draws[i]  # the ray's place among N equal-area rings, times N
+        radius = scale * math.sqrt(area / count)
+        out_uv[i, 0] = radius * (golden[i, 0] * cos_r - golden[i, 1] * sin_r)
+        out_uv[i, 1] = radius * (golden[i, 1] * cos_r + golden[i, 0] * sin_r)
+        out_weights[i] = math.exp(spread * area)
         total += out_weights[i]
     for i in range(count):
         out_weights[i] /= total

@@ -55,6 +55,34 @@ def _sphere_in_cone(lo, hi, i, origin, axis, cos_h, sin_h) -> bool:
     return perp * cos_h - along * sin_h <= radius
 
 
+@njit(cache=True, inline="always")
+def _box_in_disc(lo, hi, i, origin, axis, e1, e2, limit) -> bool:
+    """Whether box i, seen from ``origin``, may overlap the jet's disc in the gnomonic plane.
+
+    The box's corners are projected; their bounding rectangle holds the projection of the whole
+    box (a convex set in front of the nozzle), so a rectangle clear of the disc rules it out.
+    A box reaching behind the nozzle's plane is kept.
+    """
+    umin = vmin = np.inf
+    umax = vmax = -np.inf
+    for corner in range(8):
+        wx = (hi[i, 0] if corner & 1 else lo[i, 0]) - origin[0]
+        wy = (hi[i, 1] if corner & 2 else lo[i, 1]) - origin[1]
+        wz = (hi[i, 2] if corner & 4 else lo[i, 2]) - origin[2]
+        z = wx * axis[0] + wy * axis[1] + wz * axis[2]
+        if z <= Z_NEAR:
+            return True
+        u = (wx * e1[0] + wy * e1[1] + wz * e1[2]) / z
+        v = (wx * e2[0] + wy * e2[1] + wz * e2[2]) / z
+        umin = min(umin, u)
+        umax = max(umax, u)
+        vmin = min(vmin, v)
+        vmax = max(vmax, v)
+    nu = 0.0 if umin <= 0.0 <= umax else min(abs(umin), abs(umax))
+    nv = 0.0 if vmin <= 0.0 <= vmax else min(abs(vmin), abs(vmax))
+    return nu * nu + nv * nv <= limit * limit
+
+
 @njit(cache=True)
 def cast_cone(origin, axis, e1, e2, tan_half, ray_uv, vertices, faces, seg_lo, seg_hi,
               seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
@@ -74,6 +102,7 @@ def cast_cone(origin, axis, e1, e2, tan_half, ray_uv, vertices, faces, seg_lo, s
     stats = np.zeros(4, dtype=np.int64)
     cos_h = 1.0 / math.sqrt(1.0 + tan_half * tan_half)
     sin_h = tan_half * cos_h
+    limit = tan_half * (1.0 + 1e-7) + 1e-12
     n_clusters = 0
     n_faces = 0
     for s in range(seg_lo.shape[0]):
@@ -84,13 +113,13 @@ def cast_cone(origin, axis, e1, e2, tan_half, ray_uv, vertices, faces, seg_lo, s
             if not _sphere_in_cone(block_lo, block_hi, b, origin, axis, cos_h, sin_h):
                 continue
             for c in range(block_cluster_ptr[b], block_cluster_ptr[b + 1]):
-                if _sphere_in_cone(cluster_lo, cluster_hi, c, origin, axis, cos_h, sin_h):
+                if (_sphere_in_cone(cluster_lo, cluster_hi, c, origin, axis, cos_h, sin_h)
+                        and _box_in_disc(cluster_lo, cluster_hi, c, origin, axis, e1, e2, limit)):
                     cluster_buf[n_clusters] = c
                     n_clusters += 1
                     n_faces += cluster_face_ptr[c + 1] - cluster_face_ptr[c]
     stats[1] = n_clusters
 
-    limit = tan_half * (1.0 + 1e-7) + 1e-12
     face_id = np.empty(n_faces, dtype=np.int32)
     box = np.empty((n_faces, 4))
     straddle = np.empty(n_faces, dtype=np.int32)
