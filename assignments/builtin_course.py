@@ -37,8 +37,8 @@ WORKING = {"mix": "wet", "pump_m3h": 20.0, "accelerator_pct": 5.0, "air_pressure
 STEP_HZ = 30
 
 # A wall patch near the face where the carrier stands, and the areas built from it.
-SMALL_WALL = "left_wall&chainage:15-16.5"
-LARGE_WALL = "left_wall&chainage:13-17"
+SMALL_WALL = "left_wall&chainage:15-16"
+LARGE_WALL = "left_wall&chainage:14-16.5"
 
 
 def rule(metric: metrics.Metric, op: str, value: float, region: str | None = None) -> dict[str, Any]:
@@ -56,6 +56,7 @@ class BuiltinAssignment:
     passes_required: int = 1
     required: bool = True
     tags: tuple[str, ...] = field(default=())
+    burst_m3: float | None = None
 
     def document(self) -> dict[str, Any]:
         """The scenario document, with the title and goal as its name and description."""
@@ -80,15 +81,15 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
                concrete={"air_pressure_bar": 0.5, "accelerator_pct": 0.0},
                requirements=[rule(metrics.PROCEDURE_CYCLES, ">=", 1), rule(metrics.SEQUENCE_ERRORS, "<=", 0)],
                ending=[rule(metrics.PROCEDURE_CYCLES, ">=", 1)]),
-        tags=("procedure",),
+        tags=("procedure",), burst_m3=0.03,
     ),
     BuiltinAssignment(
         "manoeuvring", "2. Manoeuvring: pop the balloons",
         "Drive the boom and touch each of the four balloons with the nozzle tip, without touching the "
         "rock with the boom. No spraying.",
         {"time_limit_s": 240, "concrete": WORKING, "targets": [
-            {"position": [-1.8, 16.0, 2.0]}, {"position": [-1.0, 16.5, 3.8]},
-            {"position": [1.0, 16.5, 3.8]}, {"position": [1.8, 16.0, 2.0]}],
+            {"position": [-1.2, 17.0, 1.6]}, {"position": [-0.6, 17.5, 2.6]},
+            {"position": [0.6, 17.5, 2.6]}, {"position": [1.2, 17.0, 1.6]}],
          "requirements": [rule(metrics.BALLOONS_HIT, ">=", 4), rule(metrics.COLLISIONS, "<=", 0)],
          "ending_conditions": [rule(metrics.BALLOONS_HIT, ">=", 4)]},
     ),
@@ -193,3 +194,26 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
                ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.97), rule(metrics.SPRAYED_M3, ">=", 1.6)]),
     ),
 )
+
+
+def demonstrator(spec: BuiltinAssignment, session: Any, *, sloppy: bool = False) -> Any:
+    """The operator that shows ``spec`` done well (or, ``sloppy``, badly) in ``session``.
+
+    The autopilot of :mod:`simulator.controls.autopilot` sprays; the drills add what the
+    assignment asks beyond spraying: the balloon pilot for targets, the water jet for washing,
+    the start-up and shutdown sequence (and the working settings) for the machine drills.
+    Returns ``operator(session) -> ControlState | None``.
+    """
+    from simulator.concrete.washing import WaterOperator
+    from simulator.controls import autopilot
+    from simulator.drills import BalloonPilot
+    from simulator.procedures import SequencedOperator
+
+    if spec.scenario.get("targets"):
+        return BalloonPilot(session, careless=sloppy)
+    pilot = autopilot.for_session(session, sloppy=sloppy)
+    if "washing" in spec.tags:
+        return WaterOperator(pilot, careless=sloppy)
+    if "procedure" in spec.tags:
+        return SequencedOperator(pilot, WORKING, until_sprayed_m3=spec.burst_m3, careless=sloppy)
+    return pilot

@@ -77,3 +77,21 @@ class WashingTracker:
     def stats(self, mask: np.ndarray, region: str | None = None) -> dict[str, float]:
         """``washed_ratio`` over ``mask``, keyed for ``region`` (None: the bare name)."""
         return {metrics.qualified(metrics.WASHED_RATIO.name, region): self.ratio(mask)}
+
+
+class WaterOperator:
+    """Washes with another operator's passes: its spray button becomes the water button.
+
+    inner    : an operator that covers the region, ``inner(session) -> ControlState | None``
+    careless : the beginner's way: skip the washing and spray concrete at once
+    """
+
+    def __init__(self, inner, *, careless: bool = False) -> None:
+        self.inner = inner
+        self.careless = careless
+
+    def __call__(self, session):
+        controls = self.inner(session)
+        if controls is None or self.careless or not controls.button("spray"):
+            return controls
+        return controls.replace(buttons={"spray": False, "water": True})
