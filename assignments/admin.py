@@ -99,7 +99,7 @@ class AssignmentAdmin(ScopedAdmin):
         if not obj.environment:
             return "—"
         url = reverse("assignments:environment_preview", args=[obj.environment])
-        return format_html('<img src="{}" alt="Preview of environment {}" width="480" loading="lazy">',
+        return format_html('<img src="{}" alt="Preview of environment {}: the view down the tunnel and its regions" width="600" loading="lazy">',
                            url, obj.environment)
 
     @admin.display(description="rules")

@@ -164,3 +164,14 @@ def test_a_station_registered_in_the_admin_shows_its_key_once(client, world):
     assert station is not None and station.name == "Bay 3"
     assert key not in client.get(reverse("admin:stations_station_change", args=[station.pk])).content.decode()
     assert station.key_hash != key and key[-20:] not in station.key_hash
+
+
+def test_the_assignment_page_shows_the_environments_preview(client, world, settings):
+    client.force_login(world.a.instructor)
+    page = client.get(reverse("admin:assignments_assignment_change", args=[world.a.assignment.pk])).content.decode()
+    url = reverse("assignments:environment_preview", args=["drift"])
+    assert f'src="{url}"' in page
+    image = client.get(url)
+    assert image.status_code == 200 and image.content.startswith(b"\x89PNG")
+    assert (settings.MEDIA_ROOT / "environment-previews" / "drift.png").read_bytes() == image.content
+    assert client.get(reverse("assignments:environment_preview", args=["nowhere"])).status_code == 404
