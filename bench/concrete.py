@@ -5,7 +5,10 @@ the left wall, sweeping back and forth and rising while it sprays, timed per ste
 run (ray cast, deposition with adhesion and sag, normals and bounds, the whole step). At evenly
 spread steps Embree (through embreex) takes the deformed mesh (a full scene rebuild: it has no
 cheaper way to accept moved vertices) and casts the same rays; both casters are timed on those
-rays and their hits compared. Prints its figures, then one JSON object as the last line.
+rays the same way (five calls from Python, median) and their hits compared: that ratio is
+``cast_ratio_vs_embree``. ``cast_ms_median`` is the cast phase inside the engine's step (ray
+sampling included, caches cooled by the rest of the step); ``cast_ratio_in_step`` compares it
+with the same Embree figure. Prints its figures, then one JSON object as the last line.
 
 Run: ``python bench/concrete.py`` (``--help`` for sizes). The machine may be shared: figures
 are medians, and the load average is printed alongside.
@@ -146,7 +149,8 @@ def main() -> int:
         "cast_kernel_ms_median": median(ours_ms),
         "embree_cast_ms_median": embree_cast,
         "embree_update_ms": median(update_ms),
-        "cast_ratio_vs_embree": cast / embree_cast,
+        "cast_ratio_vs_embree": median(ours_ms) / embree_cast,
+        "cast_ratio_in_step": cast / embree_cast,
         "step_vs_embree_update": median(timings["step_ms"]) / median(update_ms),
         "hit_agreement": agree / compared,
         "segments_changed": changed,
@@ -157,8 +161,9 @@ def main() -> int:
     print(f"step   median {report['step_ms_median']:.3f} ms (p90 {report['step_ms_p90']:.3f}) over {args.steps} steps")
     print(f"  cast {cast:.3f} ms ({report['cast_mrays_per_s']:.1f} Mrays/s), deposit "
           f"{report['deposit_ms_median']:.3f} ms, normals and bounds {report['normals_bounds_ms_median']:.3f} ms")
-    print(f"embree cast {embree_cast:.3f} ms on the same rays (ours {report['cast_kernel_ms_median']:.3f} ms); "
-          f"ratio {report['cast_ratio_vs_embree']:.2f}; embree takes the deformed mesh in "
+    print(f"same rays, same mesh: embree {embree_cast:.3f} ms, ours {report['cast_kernel_ms_median']:.3f} ms "
+          f"(ratio {report['cast_ratio_vs_embree']:.2f}; in-step cast against it "
+          f"{report['cast_ratio_in_step']:.2f}); embree takes the deformed mesh in "
           f"{report['embree_update_ms']:.0f} ms")
     print(f"hits agree on {100 * report['hit_agreement']:.3f} % of {compared} rays; "
           f"{changed} segments changed; adhesion {report['adhesion_ratio']:.3f}; load average "

@@ -155,7 +155,7 @@ class ConcreteEngine:
         self.rays = rays
         self.seed = seed
         n = env.n_vertices
-        self.deposit_radius_m = max(self.model.deposit_radius_m, 1.5 * env.edge_length["mean"])
+        self.deposit_radius_m = max(self.model.deposit_radius_m, env.edge_length["mean"])
         reach = (self.deposit_radius_m / max(env.edge_length["min"], 1e-6)) ** 2
         self._queue = np.empty(int(min(8.0 * reach + 64, 1 << 16)), dtype=np.int32)
         self._cluster_buf = np.empty(env.n_clusters, dtype=np.int32)

@@ -139,7 +139,8 @@ class AdhesionModel:
     Deposition:
 
     deposit_radius_m     : radius each ray's concrete spreads over around its hit, m (the splash
-                           of a packet; a numerical choice, at least 1.5 mesh spacings are used)
+                           of a packet; a numerical choice; the engine uses at least the mean
+                           edge length of the mesh)
     """
 
     optimum_distance_m: float = 1.5
