@@ -14,4 +14,5 @@ urlpatterns = [
     path("admin/", admin.site.urls),
     path("", include("lms.courses.urls")),
     path("", include("assignments.urls")),
+    path("account/", include("lms.accounts.urls")),
 ]

@@ -4,7 +4,19 @@ from django.contrib import admin
 from django.contrib.auth import get_user_model
 from django.contrib.auth.admin import UserAdmin
 
-from lms.accounts.models import Membership, Organisation
+from lms.accounts.models import Membership, Organisation, Role
+from lms.accounts.services import membership_grant
+
+
+class MembershipFormsetMixin:
+    """Memberships saved in the admin go through the service (an instructor becomes staff)."""
+
+    def save_formset(self, request, form, formset, change: bool) -> None:
+        super().save_formset(request, form, formset, change)
+        if formset.model is Membership:
+            for membership in formset.new_objects + [obj for obj, _ in formset.changed_objects]:
+                if membership.role == Role.INSTRUCTOR:
+                    membership_grant(user=membership.user, organisation=membership.organisation, role=Role.INSTRUCTOR)
 
 
 class MembershipInline(admin.TabularInline):
@@ -14,7 +26,7 @@ class MembershipInline(admin.TabularInline):
 
 
 @admin.register(Organisation)
-class OrganisationAdmin(admin.ModelAdmin):
+class OrganisationAdmin(MembershipFormsetMixin, admin.ModelAdmin):
     list_display = ["name", "slug", "created_at"]
     search_fields = ["name", "slug"]
     prepopulated_fields = {"slug": ["name"]}
@@ -32,5 +44,5 @@ admin.site.unregister(User)
 
 
 @admin.register(User)
-class SoeUserAdmin(UserAdmin):
+class SoeUserAdmin(MembershipFormsetMixin, UserAdmin):
     inlines = [UserMembershipInline]

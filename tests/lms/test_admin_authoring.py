@@ -175,3 +175,20 @@ def test_the_assignment_page_shows_the_environments_preview(client, world, setti
     assert image.status_code == 200 and image.content.startswith(b"\x89PNG")
     assert (settings.MEDIA_ROOT / "environment-previews" / "drift.png").read_bytes() == image.content
     assert client.get(reverse("assignments:environment_preview", args=["nowhere"])).status_code == 404
+
+
+def test_an_instructor_membership_added_in_the_admin_makes_the_user_staff(client, world):
+    from django.contrib.auth import get_user_model
+
+    newcomer = get_user_model().objects.create_user("newteacher", password="x-long-password-1")
+    client.force_login(world.superuser)
+    organisation = world.a.organisation
+    members = list(organisation.memberships.all())
+    data = {"name": organisation.name, "slug": organisation.slug,
+            **inline("memberships", [{"id": m.pk, "organisation": organisation.pk, "user": m.user.pk, "role": m.role}
+                                     for m in members] + [{"organisation": organisation.pk, "user": newcomer.pk,
+                                                           "role": "instructor"}], initial=len(members))}
+    response = client.post(reverse("admin:accounts_organisation_change", args=[organisation.pk]), data)
+    assert response.status_code == 302, response.content.decode()[:2000]
+    newcomer.refresh_from_db()
+    assert newcomer.is_staff

@@ -159,3 +159,16 @@ def test_an_instructor_cannot_attach_another_companys_objects_through_the_admin(
                            {"name": "Sneaky", "organisation": world.b.organisation.pk})
     assert response.status_code == 200  # the form is shown again with the error
     assert not world.b.organisation.stations.filter(name="Sneaky").exists()
+
+
+def test_a_student_changes_the_initial_password(client, world):
+    from tests.lms.factories import PASSWORD
+
+    client.force_login(world.a.student)
+    response = client.post(reverse("accounts:password_change"), {
+        "old_password": PASSWORD, "new_password1": "a-new-long-passphrase-7", "new_password2": "a-new-long-passphrase-7"})
+    assert response.status_code == 302
+    world.a.student.refresh_from_db()
+    assert world.a.student.check_password("a-new-long-passphrase-7")
+    client.logout()
+    assert client.get(reverse("accounts:password_change")).status_code == 302
