@@ -304,6 +304,11 @@ class Axis:
         xy : (n, 2) float64, metres (centred);  z : (n,) float64, metres
         returns: c, u, v (n,) float64, metres
         """
+        if not self.curved:
+            offset = xy - self.plan[0]
+            c = offset @ self.tangent[0]
+            u = offset @ self.across[0]
+            return c, u, z - np.interp(c, self.chainage, self.centre_z)
         along = xy @ self.guide
         guide_along = self.plan @ self.guide
         index = np.clip(np.searchsorted(guide_along, along), 0, len(self.chainage) - 1)

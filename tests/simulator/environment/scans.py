@@ -35,9 +35,13 @@ def write(points: np.ndarray, path: Path) -> Path:
     """Write points (n, 3) as PLY, XYZ (with a header line), CSV, LAS or LAZ by suffix."""
     suffix = path.suffix.lower()
     if suffix == ".ply":
-        import trimesh
-
-        trimesh.PointCloud(points).export(path)
+        # Binary PLY with double coordinates: survey eastings need more than float32 holds.
+        header = ("ply\nformat binary_little_endian 1.0\n"
+                  f"element vertex {len(points)}\n"
+                  "property double x\nproperty double y\nproperty double z\nend_header\n")
+        with open(path, "wb") as handle:
+            handle.write(header.encode("ascii"))
+            handle.write(np.ascontiguousarray(points, dtype="<f8").tobytes())
     elif suffix in (".las", ".laz"):
         import laspy
 

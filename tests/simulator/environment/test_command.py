@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import io
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -152,3 +154,23 @@ def test_info_refuses_a_file_that_is_not_an_environment(tmp_path, capsys):
     path.write_bytes(b"PK\x03\x04 not really")
     code, _, err = run(capsys, "info", str(path))
     assert code == 2 and "not a readable environment" in err
+
+
+class Terminal(io.StringIO):
+    """Stands in for a terminal on stderr (progress bars only draw on one)."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+def test_each_step_of_a_scan_build_has_a_progress_bar(tmp_path, monkeypatch, capsys):
+    cloud = scans.write(scans.straight_scan().points[::2], tmp_path / "heading.ply")
+    terminal = Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    code = main(["env", "build", "--from", "scan", str(cloud), "--spacing", "0.2",
+                 "--out", str(tmp_path / "s.npz"), "--no-preview"])
+    assert code == 0
+    drawn = terminal.getvalue()
+    for step in ("read", "find axis", "unwrap", "filter noise", "fill holes", "triangulate", "segment", "save"):
+        assert f"{step}:" in drawn, step
+    assert "80.0k/80.0k" in drawn

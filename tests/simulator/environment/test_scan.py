@@ -105,13 +105,13 @@ def test_every_point_cloud_format_reads_the_same_points(tmp_path, suffix):
     path = scans.write(points, tmp_path / f"cloud{suffix}")
     loaded = scan.load_points(path)
     assert loaded.shape == points.shape
-    assert np.allclose(loaded, points, atol=0.002)
+    assert np.abs(loaded - points).max() < 0.002
 
 
 def test_units_scale_the_points(tmp_path):
     points = scans.straight_scan().points[:2000]
     path = scans.write(points * 1000.0, tmp_path / "cloud.csv")
-    assert np.allclose(scan.load_points(path, units="mm"), points, atol=1e-3)
+    assert np.abs(scan.load_points(path, units="mm") - points).max() < 1e-3
 
 
 def test_some_nan_points_are_dropped_and_counted():
