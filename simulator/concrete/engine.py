@@ -206,14 +206,15 @@ class ConcreteEngine:
 
     def cast(self, nozzle: np.ndarray, axis: np.ndarray, tan_half: float, ray_uv: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Cast rays from ``nozzle`` (3,) m around the unit ``axis`` (3,) against the surface.
+        """Cast rays from ``nozzle`` (3,) m around ``axis`` (3,) against the current surface.
 
         ray_uv : (N, 2) gnomonic coordinates within ``tan_half`` (the cone's tangent).
         Returns (tri (N,) int32 or -1, t (N,) m, u (N,), v (N,) barycentrics, side (N,) int8:
         0 miss, 1 front, 2 back), arrays owned by the caller.
         """
         env = self.env
-        e1, e2, axis = orthonormal_basis(axis)
+        e1, e2, axis = orthonormal_basis(_direction(axis))
+        nozzle = _vector(nozzle, "nozzle")
         count = len(ray_uv)
         out = (np.empty(count, dtype=np.int32), np.empty(count), np.empty(count), np.empty(count),
                np.empty(count, dtype=np.int8))
