@@ -47,15 +47,11 @@ from simulator.render.stereo import (
     eye_viewports,
 )
 from simulator.render.surface_gpu import SurfaceBuffers
-from simulator.render.textures import (
-    CONCRETE_TILE_M,
-    ROCK_TILE_M,
-    concrete_texture,
-    rock_texture,
-)
+from simulator.render.textures import CONCRETE_TINT, ROCK_TINT, TILE_M, material_texture
 
 MAX_LIGHTS = 8
 MAX_SHADOWED = 4
+SHADOW_MIN_LEVEL = 1  # finest level of detail drawn into the shadow maps
 FULL_COVER_M = 0.01  # concrete thicker than 10 mm hides the rock texture completely
 
 
@@ -201,6 +197,20 @@ def _cylinder(sides: int = 16) -> np.ndarray:
     return np.array(rows, dtype=np.float32)
 
 
+def _cone_in_view(light: SpotLight, planes: np.ndarray) -> bool:
+    """Whether the bounding sphere of ``light``'s cone touches the frustum ``planes`` (6, 4)."""
+    direction = np.asarray(light.direction, dtype=np.float64)
+    direction = direction / np.linalg.norm(direction)
+    angle = math.radians(min(light.outer_deg, 89.0))
+    if angle > math.pi / 4:
+        centre = np.asarray(light.position) + direction * light.range_m * math.cos(angle)
+        radius = light.range_m * math.sin(angle)
+    else:
+        half = light.range_m / (2 * math.cos(angle))
+        centre, radius = np.asarray(light.position) + direction * half, half
+    return bool(np.all(planes[:, :3] @ centre + planes[:, 3] >= -radius))
+
+
 def _ball() -> np.ndarray:
     """Unit-diameter sphere (t, 6): position and normal per vertex."""
     verts, faces = overlays.UNIT_SPHERE
@@ -278,12 +288,12 @@ class Renderer:
         self._set("ssao", "kernel", (kernel * scale[:, None]).astype(np.float32))
 
     def _build_textures(self) -> None:
-        for name, pixels in (("rock", rock_texture()), ("concrete", concrete_texture())):
-            texture = self.ctx.texture(pixels.shape[1::-1], 4, pixels.tobytes())
-            texture.build_mipmaps()
-            texture.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
-            texture.repeat_x = texture.repeat_y = True
-            setattr(self, f"{name}_texture", texture)
+        pixels = material_texture()
+        texture = self.ctx.texture(pixels.shape[1::-1], 4, pixels.tobytes())
+        texture.build_mipmaps()
+        texture.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
+        texture.repeat_x = texture.repeat_y = True
+        self.material_texture = texture
 
     def _build_shadow_atlas(self) -> None:
         size = self.settings.shadow_size
@@ -452,9 +462,13 @@ class Renderer:
         self.stats.pass_ms[name] = self.stats.pass_ms.get(name, 0.0) + query.elapsed / 1e6
 
     def _select_lights(self, frame: Frame) -> list[SpotLight]:
-        """Up to MAX_LIGHTS lights: shadow casters first, then the nearest to the camera."""
+        """Up to MAX_LIGHTS lights whose cones reach the view: shadow casters first, then the
+        nearest to the camera."""
         eye = np.asarray(frame.camera.position)
-        ordered = sorted(frame.lights, key=lambda light: (
+        aspect = self.size[0] / self.size[1]
+        planes = frustum_planes(frame.camera.projection(aspect) @ frame.camera.view())
+        seen = [light for light in frame.lights if _cone_in_view(light, planes)]
+        ordered = sorted(seen, key=lambda light: (
             not light.shadows, float(np.linalg.norm(np.asarray(light.position) - eye))))
         return ordered[:MAX_LIGHTS]
 
@@ -510,7 +524,9 @@ class Renderer:
                 self._set(program, "light_pos", tuple(map(float, light.position)))
                 self._set(program, "light_range", float(light.range_m))
             if self.surface is not None:
-                self.surface.draw(self.programs["shadow"], planes, np.asarray(light.position))
+                # a 512-texel map does not resolve the finest triangles: draw coarser ones
+                self.surface.draw(self.programs["shadow"], planes, np.asarray(light.position),
+                                  min_level=SHADOW_MIN_LEVEL)
             self._draw_parts("shadow_part")
             self._blur_tile(viewport)
 
@@ -576,15 +592,14 @@ class Renderer:
         t.gbuffer.viewport = (0, 0, *t.size)
         t.geometry_normal_depth.use(0)
         t.material.use(1)
-        self.rock_texture.use(2)
-        self.concrete_texture.use(3)
-        for name, unit in (("geometry_normal_depth", 0), ("material", 1), ("rock_tex", 2),
-                           ("concrete_tex", 3)):
+        self.material_texture.use(2)
+        for name, unit in (("geometry_normal_depth", 0), ("material", 1), ("material_tex", 2)):
             self._set("material", name, unit)
         self._set("material", "proj_info", proj_info)
         self._set("material", "inv_view", np.linalg.inv(view))
-        self._set("material", "rock_scale", 1.0 / ROCK_TILE_M)
-        self._set("material", "concrete_scale", 1.0 / CONCRETE_TILE_M)
+        self._set("material", "texture_scale", 1.0 / TILE_M)
+        self._set("material", "rock_tint", ROCK_TINT)
+        self._set("material", "concrete_tint", CONCRETE_TINT)
         self._set("material", "tolerance", float(frame.tolerance))
         self._set("material", "overlay_strength", s.overlay_strength if frame.overlay else 0.0)
         self._set("material", "overlay_assessed_only", int(frame.overlay_assessed_only))

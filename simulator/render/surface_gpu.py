@@ -153,11 +153,15 @@ class SurfaceBuffers:
             level[distance > limit] = i + 1
         return level
 
-    def draw(self, prog: moderngl.Program, planes: np.ndarray, eye: np.ndarray | None = None
-             ) -> DrawStats:
-        """Draw the visible segments with ``prog`` (its uniforms already set)."""
+    def draw(self, prog: moderngl.Program, planes: np.ndarray, eye: np.ndarray | None = None,
+             min_level: int = 0) -> DrawStats:
+        """Draw the visible segments with ``prog`` (its uniforms already set).
+
+        min_level : the finest level of detail to use (shadow maps draw at level 1 and coarser)
+        """
         segments = self.visible(planes)
-        levels = self.levels_for(segments, eye)
+        levels = np.clip(self.levels_for(segments, eye), min(min_level, len(self.levels) - 1),
+                         len(self.levels) - 1)
         triangles = calls = 0
         for level in np.unique(levels):
             array = self.vertex_array(prog, int(level))

@@ -1,7 +1,9 @@
 """Procedural rock and shotcrete textures, generated at start (no image assets).
 
-Both textures are tileable RGBA8 squares: RGB is the albedo (sRGB-encoded, decoded in the
-shader), A is a height used for bump shading. They are made from spectrally shaped noise: white
+Both textures are tileable squares of albedo (display-encoded) and a height used for bump
+shading. The renderer samples them through one packed RGBA8 texture (:func:`material_texture`:
+rock tone and height, concrete tone and height), so each triplanar plane costs one fetch for
+both materials. They are made from spectrally shaped noise: white
 noise filtered in the frequency domain by ``1 / f**beta`` is periodic by construction, so the
 texture repeats without seams, which triplanar mapping needs. Blasted rock gets coarse, ridged
 relief with darker joints; sprayed concrete gets a fine, even, lighter-grey speckle (the
@@ -12,9 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-TEXTURE_SIZE = 256  # texels per side; one repeat covers ROCK_TILE_M / CONCRETE_TILE_M metres
-ROCK_TILE_M = 1.6
-CONCRETE_TILE_M = 0.8
+TEXTURE_SIZE = 256  # texels per side
+TILE_M = 1.2  # metres of surface one repeat of the packed texture covers
 
 
 def spectral_noise(size: int, beta: float, rng: np.random.Generator, low_cut: float = 1.0
@@ -62,3 +63,21 @@ def concrete_texture(size: int = TEXTURE_SIZE, seed: int = 2) -> np.ndarray:
     tone = 0.55 + 0.08 * lumps + 0.06 * speckle - 0.10 * aggregate
     albedo = np.stack([tone, tone * 0.98, tone * 0.94], axis=-1)
     return _pack(np.clip(albedo, 0.0, 1.0), height)
+
+
+ROCK_TINT = (1.08, 1.0, 0.9)  # blasted rock: grey with a brown cast
+CONCRETE_TINT = (1.0, 0.98, 0.94)  # fresh shotcrete: a warm light grey
+
+
+def material_texture(size: int = TEXTURE_SIZE) -> np.ndarray:
+    """(size, size, 4) uint8: rock tone, rock height, concrete tone, concrete height.
+
+    The tones are the textures' albedo luminance; the shader multiplies them by ROCK_TINT
+    and CONCRETE_TINT. Both repeat every TILE_M metres.
+    """
+    rock = rock_texture(size).astype(np.float64)
+    concrete = concrete_texture(size).astype(np.float64)
+    weights = np.array([0.2126, 0.7152, 0.0722])
+    packed = np.stack([rock[..., :3] @ weights, rock[..., 3], concrete[..., :3] @ weights,
+                       concrete[..., 3]], axis=-1)
+    return np.clip(packed + 0.5, 0, 255).astype(np.uint8)

@@ -6,12 +6,12 @@
 
 uniform sampler2D geometry_normal_depth;
 uniform sampler2D material;
-uniform sampler2D rock_tex;
-uniform sampler2D concrete_tex;
+uniform sampler2D material_tex;  // rock tone, rock height, concrete tone, concrete height
+uniform vec3 rock_tint;
+uniform vec3 concrete_tint;
 uniform vec4 proj_info;
 uniform mat4 inv_view;
-uniform float rock_scale;        // texture repeats per metre
-uniform float concrete_scale;
+uniform float texture_scale;     // texture repeats per metre
 uniform float tolerance;         // fraction above target still counted as on target
 uniform float overlay_strength;  // 0 = no overlay, 1 = flat overlay colour
 uniform int overlay_assessed_only;
@@ -20,14 +20,11 @@ in vec2 v_uv;
 layout(location = 0) out vec4 out_normal_depth;
 layout(location = 1) out vec4 out_albedo_spec;
 
-// Planes with a negligible weight are skipped: most of a tunnel faces along one axis. Explicit
-// gradients keep the mip choice right inside the branches.
-vec4 triplanar(sampler2D tex, vec3 p, vec3 dx, vec3 dy, vec3 w) {
-    vec4 sum = vec4(0.0);
-    if (w.x > 0.0) sum += textureGrad(tex, p.yz, dx.yz, dy.yz) * w.x;
-    if (w.y > 0.0) sum += textureGrad(tex, p.xz, dx.xz, dy.xz) * w.y;
-    if (w.z > 0.0) sum += textureGrad(tex, p.xy, dx.xy, dy.xy) * w.z;
-    return sum;
+// Three planes, one fetch each (both materials are packed in one texture). No branches, so
+// the hardware's own derivatives choose the mip level.
+vec4 triplanar(vec3 p, vec3 w) {
+    return texture(material_tex, p.yz) * w.x + texture(material_tex, p.xz) * w.y
+         + texture(material_tex, p.xy) * w.z;
 }
 
 void main() {
@@ -42,16 +39,9 @@ void main() {
     vec3 w = abs(n);
     w = w * w;
     w *= w;
-    w *= w;
-    w = max(w - 0.02 * (w.x + w.y + w.z), 0.0);  // sharpen, so that weights below 2 % vanish
     w /= max(w.x + w.y + w.z, 1e-6);
-    vec4 tex = vec4(0.0);
-    if (surface && cover < 0.999)
-        tex = triplanar(rock_tex, world * rock_scale, dpdx * rock_scale, dpdy * rock_scale, w);
-    if (surface && cover > 0.001)
-        tex = mix(tex, triplanar(concrete_tex, world * concrete_scale, dpdx * concrete_scale,
-                                 dpdy * concrete_scale, w), cover);
-    float height = tex.a * mix(0.04, 0.012, cover);  // relief depth, metres
+    vec4 tex = triplanar(world * texture_scale, w);
+    float height = mix(tex.g * 0.04, tex.a * 0.012, cover);  // relief depth, metres
     vec2 dh = vec2(dFdx(height), dFdy(height));
     // across silhouettes the neighbouring pixel is another surface: keep the plain normal there
     bool smooth_here = abs(dFdx(nd.w)) + abs(dFdy(nd.w)) < 0.05 * nd.w;
@@ -60,7 +50,7 @@ void main() {
         out_albedo_spec = vec4(m.rgb, max((m.a - 0.5) * 2.0, 0.0));
         return;
     }
-    vec3 albedo = srgb_to_linear(tex.rgb);
+    vec3 albedo = srgb_to_linear(mix(tex.r * rock_tint, tex.b * concrete_tint, cover));
     vec3 r1 = cross(dpdy, n);
     vec3 r2 = cross(n, dpdx);
     float det = dot(dpdx, r1);
