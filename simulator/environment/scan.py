@@ -23,12 +23,13 @@ Reading: PLY (trimesh), XYZ/CSV/TXT/PTS text (x y z first, extra columns ignored
 6. **Frame**: the result is moved into the simulator frame (axis start at the origin, y along
    the tunnel, z up with the invert at 0); ``meta["to_source"]`` maps it back to the input.
 
-Ten million points take a few tens of seconds and about two gigabytes (bench/environment.py).
+Ten million points take well under a minute on two cores and under 3 GB (bench/environment.py).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -599,8 +600,6 @@ def _graph_spikes(values: np.ndarray, graph: sparse.csr_matrix) -> np.ndarray:
     rows = np.repeat(np.arange(len(values)), counts)
     slots = np.arange(len(near.indices)) - np.repeat(near.indptr[:-1], counts)
     table[rows, slots] = values[near.indices]
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         median = np.nanmedian(table, axis=1)
@@ -615,18 +614,15 @@ def _occluders(field: np.ndarray, spacing: float) -> np.ndarray:
     pad_g = (-per_ring) % block
     padded = np.pad(field, ((0, pad_r), (0, pad_g)), constant_values=np.nan)
     coarse = padded.reshape(padded.shape[0] // block, block, padded.shape[1] // block, block)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            coarse = np.nanmedian(coarse, axis=(1, 3))
-            window_c = max(1, int(round(1.0 / (block * spacing * math.sqrt(3) / 2)))) | 1
-            window_g = max(1, int(round(2.5 / (block * spacing)))) | 1
-            padded_c = np.pad(coarse, ((window_c // 2, window_c // 2), (0, 0)), mode="edge")
-            padded_c = np.pad(padded_c, ((0, 0), (window_g // 2, window_g // 2)), mode="wrap")
-            windows = np.lib.stride_tricks.sliding_window_view(padded_c, (window_c, window_g))
-            reference = np.nanmedian(windows.reshape(*windows.shape[:2], -1), axis=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks stay NaN
+        coarse = np.nanmedian(coarse, axis=(1, 3))
+        window_c = max(1, int(round(1.0 / (block * spacing * math.sqrt(3) / 2)))) | 1
+        window_g = max(1, int(round(2.5 / (block * spacing)))) | 1
+        padded_c = np.pad(coarse, ((window_c // 2, window_c // 2), (0, 0)), mode="edge")
+        padded_c = np.pad(padded_c, ((0, 0), (window_g // 2, window_g // 2)), mode="wrap")
+        windows = np.lib.stride_tricks.sliding_window_view(padded_c, (window_c, window_g))
+        reference = np.nanmedian(windows.reshape(*windows.shape[:2], -1), axis=2)
     reference = np.repeat(np.repeat(reference, block, axis=0), block, axis=1)[:rings, :per_ring]
     inside = field < reference - OCCLUDER_GAP_M
     # One cell more all round: the rim of a duct is scanned at grazing incidence.
