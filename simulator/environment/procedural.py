@@ -288,7 +288,9 @@ def tunnel(
                       holes, metres (0 = none)
     bolt_spacing    : rock-bolt pattern spacing, metres (None = no bolts)
     seed            : roughness seed (same seed, same tunnel)
-    returns         : a :class:`Surface` with regions invert, left_wall, crown, right_wall, face
+    returns         : a :class:`Surface` with regions invert, left_wall, crown, right_wall, face;
+                      on the face, chainage is the face's and girth is the across coordinate
+                      (metres from the axis, negative towards the left wall)
     """
     length, spacing = float(length), float(spacing)
     _check_settings(profile, length, spacing, radius, overbreak, overbreak_scale, round_length,

@@ -91,7 +91,7 @@ def test_curved_scan_finds_its_curve_and_rebuilds_it():
     scanned = scans.curved_scan()
     surface, report = scan.reconstruct(scanned.points, spacing=scans.SPACING)
     assert report.axis == "curved" and not report.face
-    assert abs(report.radius_m) == pytest.approx(40.0, rel=0.1)
+    assert report.radius_m == pytest.approx(40.0, rel=0.1)  # positive: it turns right
     assert len(boundary_loops(surface.faces)) == 2
     rebuilt = in_truth_frame(scanned, surface)
     distance = scans.surface_distances(rebuilt, surface.faces, scanned.truth.vertices, scanned.truth.faces)
