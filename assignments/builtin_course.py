@@ -73,7 +73,7 @@ def _spray(region: str, *, target_mm: float = 50.0, time_limit_s: float, concret
 
 ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
     BuiltinAssignment(
-        "startup-shutdown", "1. Start-up and shutdown",
+        "startup-shutdown", "Start-up and shutdown",
         "Start the machine in the right order — nozzle air to working pressure, then the accelerator, "
         "then the concrete — spray a short burst on the wall, and shut down in reverse: concrete, "
         "accelerator, air. The air and the accelerator start off.",
@@ -84,7 +84,7 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
         tags=("procedure",), burst_m3=0.03,
     ),
     BuiltinAssignment(
-        "manoeuvring", "2. Manoeuvring: pop the balloons",
+        "manoeuvring", "Manoeuvring: pop the balloons",
         "Drive the boom and touch each of the four balloons with the nozzle tip, without touching the "
         "rock with the boom. No spraying.",
         {"time_limit_s": 240, "concrete": WORKING, "targets": [
@@ -94,7 +94,7 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
          "ending_conditions": [rule(metrics.BALLOONS_HIT, ">=", 4)]},
     ),
     BuiltinAssignment(
-        "distance-angle", "3. Distance and angle",
+        "distance-angle", "Distance and angle",
         "Spray the wall patch holding the nozzle 1 to 2 m from the rock and within 20° of "
         "perpendicular for most of the time.",
         _spray(SMALL_WALL, time_limit_s=150,
@@ -103,14 +103,14 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
                ending=[rule(metrics.SPRAYED_M3, ">=", 0.15)]),
     ),
     BuiltinAssignment(
-        "adhesion-rebound", "4. Adhesion and rebound",
+        "adhesion-rebound", "Adhesion and rebound",
         "Spray the wall patch so that at least 80 % of the concrete stays on the rock.",
         _spray(SMALL_WALL, time_limit_s=150,
                requirements=[rule(metrics.ADHESION_RATIO, ">=", 0.8)],
                ending=[rule(metrics.SPRAYED_M3, ">=", 0.2)]),
     ),
     BuiltinAssignment(
-        "dosage", "5. Pump and accelerator dosage",
+        "dosage", "Pump and accelerator dosage",
         "The machine was left at a low pump output and almost no accelerator. Set the pump to about "
         "20 m³/h and the accelerator to 4–7 % before you spray the wall patch, and keep the layer "
         "from sagging off.",
@@ -121,7 +121,7 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
         tags=("procedure",),
     ),
     BuiltinAssignment(
-        "washing", "6. Washing the rock",
+        "washing", "Washing the rock",
         "Before any concrete, wash the wall patch with the water jet (the water button): cover at least "
         "90 % of it. Do not spray concrete.",
         {"concrete": WORKING, "assessed_region": SMALL_WALL, "time_limit_s": 150,
@@ -130,21 +130,21 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
         tags=("washing",),
     ),
     BuiltinAssignment(
-        "small-area", "7. A small area",
+        "small-area", "A small area",
         "Spray the wall patch to 50 mm: 90 % of it at target, with at least 75 % of the concrete staying on.",
         _spray(SMALL_WALL, time_limit_s=240,
                requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9), rule(metrics.ADHESION_RATIO, ">=", 0.75)],
                ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.97), rule(metrics.SPRAYED_M3, ">=", 0.6)]),
     ),
     BuiltinAssignment(
-        "large-area", "8. A large area",
+        "large-area", "A large area",
         "Spray four metres of the left wall to 50 mm: 90 % at target, adhesion at least 75 %.",
         _spray(LARGE_WALL, time_limit_s=420,
                requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9), rule(metrics.ADHESION_RATIO, ">=", 0.75)],
                ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.97), rule(metrics.SPRAYED_M3, ">=", 1.6)]),
     ),
     BuiltinAssignment(
-        "thickness-waste", "9. Thickness control and waste",
+        "thickness-waste", "Thickness control and waste",
         "Spray the wall patch to 50 mm evenly: 85 % at target, at most 20 % much thicker, waste at most "
         "30 %, and an even layer.",
         _spray(SMALL_WALL, time_limit_s=240,
@@ -153,7 +153,7 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
                ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.95), rule(metrics.SPRAYED_M3, ">=", 0.6)]),
     ),
     BuiltinAssignment(
-        "bottom-up", "10. Systematic bottom-up spraying",
+        "bottom-up", "Systematic bottom-up spraying",
         "Spray the wall patch in overlapping passes rising from the wall foot: the patch must reach "
         "target from the bottom up.",
         _spray(SMALL_WALL, time_limit_s=240,
@@ -161,14 +161,14 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
                ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.95), rule(metrics.SPRAYED_M3, ">=", 0.6)]),
     ),
     BuiltinAssignment(
-        "time-limited", "11. Spraying against the clock",
+        "time-limited", "Spraying against the clock",
         "Bring the wall patch to 50 mm (90 % at target) within 100 seconds.",
         _spray(SMALL_WALL, time_limit_s=100,
                requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9)],
                ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.95)]),
     ),
     BuiltinAssignment(
-        "corners", "12. Corners",
+        "corners", "Corners",
         "Spray the last two metres of the left wall, filling the corners first — where the wall meets "
         "the face and where it meets the invert: 85 % of the corner strips at 50 mm.",
         _spray("left_wall&chainage:18-20", time_limit_s=240,
@@ -176,7 +176,7 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
                ending=[rule(metrics.CORNER_COVERAGE_RATIO, ">=", 0.95), rule(metrics.SPRAYED_M3, ">=", 0.8)]),
     ),
     BuiltinAssignment(
-        "overbreak", "13. Filling over-break",
+        "overbreak", "Filling over-break",
         "This stretch of wall is deeply over-broken. Fill the hollows so that the whole patch reaches "
         "50 mm: nine tenths of the area at target, and no thin spots in the hollows.",
         _spray(SMALL_WALL, time_limit_s=240,
@@ -184,7 +184,7 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
                ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.97), rule(metrics.SPRAYED_M3, ">=", 0.7)]),
     ),
     BuiltinAssignment(
-        "final-test", "14. Final test",
+        "final-test", "Final test",
         "Spray four metres of the left wall to 50 mm as on the job: 90 % at target, adhesion at least "
         "75 %, good pose most of the time, bottom-up, no boom collision, no fall-out.",
         _spray(LARGE_WALL, time_limit_s=480,

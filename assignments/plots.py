@@ -63,10 +63,12 @@ def line_chart(metric_name: str, times: Sequence[float], values: Sequence[float]
     )
 
 
-def charts_for(series: dict[str, list[float]]) -> list[tuple[str, SafeString]]:
-    """One chart per metric in a result's series (``time_s`` is the x axis), in registry order."""
+def charts_for(series: dict[str, list[float]]) -> list[tuple[str, str, SafeString]]:
+    """One ``(name, title, chart)`` per metric in a result's series (``time_s`` is the x axis),
+    in registry order."""
     times = series.get(metrics.TIME_S.name) or []
     if len(times) < 2:
         return []
-    return [(name, line_chart(name, times, series[name]))
+    return [(name, f"{metric_title(name)} ({unit_label(metrics.get(name)) or metrics.get(name).unit})",
+             line_chart(name, times, series[name]))
             for name in metrics.names() if name != metrics.TIME_S.name and name in series]

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from simulator import metrics
 
-UNIT_LABELS = {"s": "s", "m3": "m³", "mm": "mm", "m": "m", "deg": "°", "ratio": "%",
-               "count": "", "score": ""}
+UNIT_LABELS = {"s": "s", "m3": "m³", "m3/h": "m³/h", "mm": "mm", "m": "m", "deg": "°", "ratio": "%",
+               "pct": "%", "count": "", "score": ""}
 
 _OP_WORDS = {">=": "at least", ">": "more than", "<=": "at most", "<": "less than", "==": "exactly"}
 _ENDING_WORDS = {">=": "reaches", ">": "passes", "<=": "falls to", "<": "falls below", "==": "equals"}
@@ -42,6 +42,8 @@ def format_value(metric_name: str, value: float | None) -> str:
     metric = metrics.get(metric_name)
     if metric.unit == "ratio":
         text = f"{value * 100:.4g} %"
+    elif metric.unit == "pct":
+        text = f"{value:.4g} %"
     elif metric.integer:
         text = f"{value:.0f}"
     else:
@@ -64,7 +66,10 @@ def _region_words(region: str | None) -> str:
 
 
 def requirement_sentence(metric_name: str, op: str, value: float, region: str | None = None) -> str:
-    """``"Share of the sprayed concrete that stayed on the surface: at least 70 %"``."""
+    """``"Share of the sprayed concrete that stayed on the surface: at least 70 %"``; a count
+    held at zero reads ``"...: none"``."""
+    if metrics.get(metric_name).integer and value == 0 and op in ("<=", "=="):
+        return f"{metric_title(metric_name)}{_region_words(region)}: none"
     return f"{metric_title(metric_name)}{_region_words(region)}: {_OP_WORDS[op]} {format_value(metric_name, value)}"
 
 

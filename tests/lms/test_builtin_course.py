@@ -61,7 +61,7 @@ def test_demo_data_creates_the_company_people_station_and_course(client):
     page = client.get(reverse("home")).content.decode()
     assert COURSE_TITLE in page and "Next:" in page
     page = client.get(reverse("courses:detail", args=[course.pk])).content.decode()
-    assert "1. Start-up and shutdown" in page and "14. Final test" in page
+    assert page.index("Start-up and shutdown") < page.index("Washing the rock") < page.index("Final test")
     assert student.enrollments.count() == 1
 
     client.logout()
