@@ -24,7 +24,7 @@ vec3 display(vec2 uv) {
 // display luma of a colour: the curve applied to its luminance (close enough to find edges)
 float luma_of(vec3 c) {
     float y = luminance(c) * exposure;
-    return pow(clamp((y * (2.51 * y + 0.03)) / (y * (2.43 * y + 0.59) + 0.14), 0.0, 1.0), 1.0 / 2.2);
+    return sqrt(clamp((y * (2.51 * y + 0.03)) / (y * (2.43 * y + 0.59) + 0.14), 0.0, 1.0));
 }
 
 float luma(vec2 uv) {
