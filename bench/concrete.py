@@ -106,20 +106,20 @@ def main() -> int:
             timings[key].append(engine.timings[key])
         if step % sample_every != sample_every // 2:
             continue
-        origin, axis, tan_half, ray_uv = engine.last_jet
-        ray_uv = ray_uv[:-1]
+        origin, axis, tan_half, ray_uv, reach = engine.last_jet
         for _ in range(5):
             begin = time.perf_counter()
-            tri, t, _, _, side = engine.cast(origin, axis, tan_half, ray_uv)
+            tri, t, _, _, side = engine.cast(origin, axis, tan_half, ray_uv, reach)
             ours_ms.append((time.perf_counter() - begin) * 1e3)
         begin = time.perf_counter()
         scene = embree_scene(env.vertices, env.faces)
         update_ms.append((time.perf_counter() - begin) * 1e3)
         origins = np.repeat(origin[None].astype(np.float32), len(ray_uv), axis=0)
         dirs = ray_directions(axis, ray_uv).astype(np.float32)
+        reach_array = np.full(len(dirs), reach, dtype=np.float32)
         for _ in range(5):
             begin = time.perf_counter()
-            result = scene.run(origins, dirs, output=1)
+            result = scene.run(origins, dirs, dists=reach_array, output=1)
             embree_ms.append((time.perf_counter() - begin) * 1e3)
         prim = result["primID"]
         same = (prim == tri) | ((prim >= 0) & (tri >= 0) & (np.abs(result["tfar"] - t) < 1e-4))

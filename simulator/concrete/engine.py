@@ -5,9 +5,14 @@ Each step while spraying, the nozzle pumps ``Q * dt`` of concrete as a cone of r
 evaluated (:mod:`simulator.concrete.model`) with the distance to the current surface, the
 concrete already there and the angle and orientation of the rock beneath (the rest normal: the
 angle an operator sets against the rock, not the centimetre-scale slope of the fresh heap the
-jet itself builds, which the plastic concrete does not keep), what sticks is spread over the vertices around the
-hit and what does not is rebound; fresh layers beyond the sag limit fall out; normals, bounds
-and segment versions of what moved are updated (:mod:`simulator.concrete.kernels`).
+jet itself builds, which the plastic concrete does not keep), what sticks is spread over the
+vertices around the hit and what does not is rebound; fresh layers beyond the sag limit fall
+out; normals, bounds and segment versions of what moved are updated
+(:mod:`simulator.concrete.kernels`). The jet's rays reach as far as anything can stick
+(``AdhesionModel.reach_m``); beyond, the concrete falls short and counts as missed, which also
+keeps a jet aimed down the tunnel as cheap as one aimed at the wall. The jet's axis is cast
+without that limit, for the hit point, the nozzle distance and angle and the nozzle-in-rock
+check.
 
 The balance holds exactly on every step: ``sprayed = adhered + rebound + fallout`` where
 adhered is what stuck and stayed (net of this step's fall-out; it can be negative on a step
@@ -61,10 +66,12 @@ class StepSplit:
 
     sprayed_m3 = adhered_m3 + rebound_m3 + fallout_m3 (to rounding). overspray_m3 is part of
     adhered (see the module docstring). hit_point is where the jet's axis meets the surface
-    (None when it hits nothing or the back of the surface); mean_distance_m and mean_angle_deg
-    are mass-weighted over the rays that hit the front of the surface (nan when none did).
-    missed_m3 (rays that hit nothing) and blocked_m3 (rays that hit the back of the surface)
-    are included in rebound_m3. nozzle_in_rock: most of the jet hit the back of the surface.
+    (None when it hits nothing or the back of the surface), axis_distance_m and axis_angle_deg
+    the nozzle's distance to it and the jet's angle off the rock's perpendicular there (nan
+    likewise); mean_distance_m and mean_angle_deg are mass-weighted over the rays that hit the
+    front of the surface within reach (nan when none did). missed_m3 (rays that hit nothing
+    within reach) and blocked_m3 (rays that hit the back of the surface) are included in
+    rebound_m3. nozzle_in_rock: the axis or most of the jet hit the back of the surface.
     """
 
     sprayed_m3: float = 0.0
@@ -82,11 +89,18 @@ class StepSplit:
     missed_m3: float = 0.0
     blocked_m3: float = 0.0
     nozzle_in_rock: bool = False
+    axis_distance_m: float = math.nan
+    axis_angle_deg: float = math.nan
 
 
 @dataclass
 class SprayTotals:
-    """The cumulative balance of an engine (m³ unless named otherwise)."""
+    """The cumulative balance of an engine (m³ unless named otherwise).
+
+    distance_weight_m, angle_weight_deg and hit_weight accumulate the jet axis's distance and
+    angle times the concrete sprayed, and that concrete, over the spraying steps whose axis
+    met the front of the surface.
+    """
 
     sprayed_m3: float = 0.0
     adhered_m3: float = 0.0
@@ -109,12 +123,12 @@ class SprayTotals:
 
     @property
     def mean_distance_m(self) -> float:
-        """Mean nozzle distance over all spraying, weighted by the concrete that hit, m."""
+        """Mean nozzle-to-surface distance along the jet while spraying, weighted by volume, m."""
         return self.distance_weight_m / self.hit_weight if self.hit_weight > 0 else math.nan
 
     @property
     def mean_angle_deg(self) -> float:
-        """Mean angle off perpendicular over all spraying, weighted likewise, degrees."""
+        """Mean jet angle off the rock's perpendicular while spraying, weighted likewise, deg."""
         return self.angle_weight_deg / self.hit_weight if self.hit_weight > 0 else math.nan
 
 
@@ -141,9 +155,9 @@ class ConcreteEngine:
     model : the adhesion and sag model;  rays : rays per step;  seed : seeds the ray jitter
     After each step ``timings`` holds the last step's phases in milliseconds: cast (ray
     sampling and casting), deposit (adhesion, deposition, sag), update (normals, bounds,
-    fall-out patches) and step (all of it, with argument checks and bookkeeping); ``last_jet`` holds the last spraying step's
-    (nozzle (3,), unit axis (3,), tan of the half-angle, ray_uv (N+1, 2)); the last ray is the
-    jet's axis.
+    fall-out patches) and step (all of it, with argument checks and bookkeeping).
+    ``last_jet`` holds the last spraying step's (nozzle (3,), unit axis (3,), tan of the
+    half-angle, ray_uv (N, 2), reach m): what :meth:`cast` takes to repeat that cast.
     """
 
     def __init__(self, env: Environment, model: AdhesionModel | None = None, rays: int = 1024,
@@ -167,20 +181,22 @@ class ConcreteEngine:
         self._removed = np.zeros(n)
         self._cluster_mark = np.zeros(max(env.n_clusters, env.n_blocks), dtype=np.int64)
         self._segment_mark = np.zeros(env.n_segments, dtype=np.int64)
-        self._tri = np.empty(rays + 1, dtype=np.int32)
-        self._t = np.empty(rays + 1)
-        self._bu = np.empty(rays + 1)
-        self._bv = np.empty(rays + 1)
-        self._side = np.empty(rays + 1, dtype=np.int8)
-        self._adhered = np.empty(rays + 1)
-        self._points = np.zeros((rays + 1, 3))
+        self._tri = np.empty(rays, dtype=np.int32)
+        self._t = np.empty(rays)
+        self._bu = np.empty(rays)
+        self._bv = np.empty(rays)
+        self._side = np.empty(rays, dtype=np.int8)
+        self._adhered = np.empty(rays)
+        self._points = np.zeros((rays, 3))
         # marks in the workspaces above compare against ever-growing stamps, never reset
         self._stamp = 1
-        self._hit_normals = np.zeros((rays + 1, 3))
-        # the last ray is the jet's axis, carrying no concrete
-        self._ray_uv = np.zeros((rays + 1, 2))
-        self._shares = np.zeros(rays + 1)
+        self._hit_normals = np.zeros((rays, 3))
+        self._ray_uv = np.zeros((rays, 2))
+        self._shares = np.zeros(rays)
         self._golden = golden_table(rays)
+        self._axis_uv = np.zeros((1, 2))
+        self._axis_out = (np.empty(1, dtype=np.int32), np.empty(1), np.empty(1), np.empty(1),
+                          np.empty(1, dtype=np.int8))
         self.reset()
 
     def reset(self) -> None:
@@ -192,7 +208,7 @@ class ConcreteEngine:
         self._totals = SprayTotals()
         self.timings: dict[str, float] = {"cast_ms": 0.0, "deposit_ms": 0.0, "update_ms": 0.0, "step_ms": 0.0}
         self.last_cast_stats = np.zeros(4, dtype=np.int64)
-        self.last_jet: tuple[np.ndarray, np.ndarray, float, np.ndarray] | None = None
+        self.last_jet: tuple[np.ndarray, np.ndarray, float, np.ndarray, float] | None = None
 
     @property
     def totals(self) -> SprayTotals:
@@ -204,11 +220,12 @@ class ConcreteEngine:
         self._stamp += count
         return stamp
 
-    def cast(self, nozzle: np.ndarray, axis: np.ndarray, tan_half: float, ray_uv: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def cast(self, nozzle: np.ndarray, axis: np.ndarray, tan_half: float, ray_uv: np.ndarray,
+             max_range: float = math.inf) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Cast rays from ``nozzle`` (3,) m around ``axis`` (3,) against the current surface.
 
-        ray_uv : (N, 2) gnomonic coordinates within ``tan_half`` (the cone's tangent).
+        ray_uv : (N, 2) gnomonic coordinates within ``tan_half`` (the cone's tangent);
+        max_range : hits farther than this are misses, m.
         Returns (tri (N,) int32 or -1, t (N,) m, u (N,), v (N,) barycentrics, side (N,) int8:
         0 miss, 1 front, 2 back), arrays owned by the caller.
         """
@@ -219,12 +236,35 @@ class ConcreteEngine:
         out = (np.empty(count, dtype=np.int32), np.empty(count), np.empty(count), np.empty(count),
                np.empty(count, dtype=np.int8))
         self.last_cast_stats = kernels.cast_cone(
-            nozzle, axis, e1, e2, tan_half, np.ascontiguousarray(ray_uv, dtype=np.float64),
+            nozzle, axis, e1, e2, tan_half, float(max_range), np.ascontiguousarray(ray_uv, dtype=np.float64),
             env.vertices, env.faces, env.seg_lo, env.seg_hi, env.seg_block_ptr, env.block_lo,
             env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi, env.cluster_face_ptr,
             self._cluster_buf, GRID_SCALE, *out,
         )
         return out
+
+    def _aim(self, nozzle: np.ndarray, axis: np.ndarray) -> tuple[int, float, np.ndarray, float, int, np.ndarray]:
+        """Cast the jet's axis, unit ``axis`` (3,), without a range limit.
+
+        Returns (side, distance m, hit point (3,), angle off the rock's perpendicular in
+        degrees, hit triangle, barycentric weights (3,)); nan and -1 where it misses.
+        """
+        env = self.env
+        e1, e2, axis = orthonormal_basis(axis)
+        tri, t, bu, bv, side = self._axis_out
+        kernels.cast_cone(
+            nozzle, axis, e1, e2, 1e-9, math.inf, self._axis_uv, env.vertices, env.faces, env.seg_lo,
+            env.seg_hi, env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr,
+            env.cluster_lo, env.cluster_hi, env.cluster_face_ptr, self._cluster_buf, GRID_SCALE,
+            tri, t, bu, bv, side,
+        )
+        weights = np.array([1.0 - bu[0] - bv[0], bu[0], bv[0]])
+        if side[0] == kernels.MISS:
+            return int(side[0]), math.nan, np.full(3, np.nan), math.nan, -1, weights
+        normal = weights @ env.rest_normals[env.faces[tri[0]]]
+        cos_inc = float(-(axis @ normal) / np.linalg.norm(normal))
+        angle = math.degrees(math.acos(min(max(cos_inc, -1.0), 1.0)))
+        return int(side[0]), float(t[0]), nozzle + t[0] * axis, angle, int(tri[0]), weights
 
     def potential_adhesion(self, nozzle: np.ndarray, jet_dir: np.ndarray, settings: SpraySettings
                            ) -> tuple[float, float, float]:
@@ -235,18 +275,15 @@ class ConcreteEngine:
         """
         nozzle = _vector(nozzle, "nozzle")
         axis = _direction(jet_dir)
-        tri, t, bu, bv, side = self.cast(nozzle, axis, 1e-9, np.zeros((1, 2)))
-        if side[0] != kernels.FRONT:
+        side, distance, _, angle, tri, weights = self._aim(nozzle, axis)
+        if side != kernels.FRONT:
             return 0.0, math.nan, math.nan
-        env = self.env
-        corners = env.faces[tri[0]]
-        weights = np.array([1.0 - bu[0] - bv[0], bu[0], bv[0]])
-        normal = weights @ env.rest_normals[corners]
-        normal /= np.linalg.norm(normal)
-        cos_inc = float(-(axis @ normal))
-        layer = float(weights @ env.thickness[corners])
-        adhesion = self.model.adhesion(float(t[0]), cos_inc, float(normal[2]), layer, settings)
-        return adhesion, float(t[0]), math.degrees(math.acos(min(max(cos_inc, -1.0), 1.0)))
+        corners = self.env.faces[tri]
+        normal = weights @ self.env.rest_normals[corners]
+        layer = float(weights @ self.env.thickness[corners])
+        normal_z = float(normal[2] / np.linalg.norm(normal))
+        adhesion = self.model.adhesion(distance, math.cos(math.radians(angle)), normal_z, layer, settings)
+        return adhesion, distance, angle
 
     def step(self, nozzle: np.ndarray, jet_dir: np.ndarray, settings: SpraySettings, dt: float,
              spraying: bool, target_thickness_m: float, assessed: np.ndarray | None = None) -> StepSplit:
@@ -284,11 +321,13 @@ class ConcreteEngine:
         ray_uv, shares = self._ray_uv, self._shares
         jet_pattern(self._rng.random(n_rays + 1), settings.jet_sigma_ratio, tan_half, self._golden,
                     ray_uv, shares)
+        axis_side, axis_distance, axis_point, axis_angle, _, _ = self._aim(nozzle, axis)
         e1, e2, axis = orthonormal_basis(axis)
-        self.last_jet = (nozzle, axis, tan_half, ray_uv.copy())
+        reach = self.model.reach_m
+        self.last_jet = (nozzle, axis, tan_half, ray_uv.copy(), reach)
         tri, t, bu, bv, side = self._tri, self._t, self._bu, self._bv, self._side
         self.last_cast_stats = kernels.cast_cone(
-            nozzle, axis, e1, e2, tan_half, ray_uv, env.vertices, env.faces, env.seg_lo, env.seg_hi,
+            nozzle, axis, e1, e2, tan_half, reach, ray_uv, env.vertices, env.faces, env.seg_lo, env.seg_hi,
             env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo,
             env.cluster_hi, env.cluster_face_ptr, self._cluster_buf, GRID_SCALE, tri, t, bu, bv, side,
         )
@@ -301,7 +340,7 @@ class ConcreteEngine:
             self._hit_normals,
         )
         stuck, rebound, missed, blocked = float(sums[0]), float(sums[1]), float(sums[2]), float(sums[3])
-        stamp = self._next_stamp(n_rays + 3)
+        stamp = self._next_stamp(n_rays + 2)
         n_touched = kernels.deposit(
             tri, self._adhered, self._points, self._hit_normals, env.faces, env.vertices,
             env.rest_normals, env.vertex_area, env.vv_ptr, env.vv_idx, self.deposit_radius_m,
@@ -330,20 +369,22 @@ class ConcreteEngine:
             )
         events = self._fallout_events(fell[:n_fell]) if n_fell else []
 
-        hit = side[:n_rays] == kernels.FRONT
-        hit_rays = int(np.count_nonzero(hit))
-        blocked_rays = int(np.count_nonzero(side[:n_rays] == kernels.BACK))
+        hit_rays = int(np.count_nonzero(side == kernels.FRONT))
+        blocked_rays = int(np.count_nonzero(side == kernels.BACK))
         missed_rays = n_rays - hit_rays - blocked_rays
         hit_share = float(sums[6])
-        axis_hit = self._points[n_rays].copy() if side[n_rays] == kernels.FRONT else None
-        in_rock = bool(side[n_rays] == kernels.BACK or blocked > BLOCKED_SHARE * volume)
+        front = axis_side == kernels.FRONT
+        in_rock = bool(axis_side == kernels.BACK or blocked > BLOCKED_SHARE * volume)
         split = StepSplit(
             sprayed_m3=volume, adhered_m3=stuck - fallout, rebound_m3=rebound,
-            overspray_m3=overspray, fallout_m3=fallout, hit_rays=hit_rays, hit_point=axis_hit,
+            overspray_m3=overspray, fallout_m3=fallout, hit_rays=hit_rays,
+            hit_point=axis_point if front else None,
             mean_distance_m=float(sums[4]) / hit_share if hit_share > 0 else math.nan,
             mean_angle_deg=float(sums[5]) / hit_share if hit_share > 0 else math.nan,
             fallout_events=events, missed_rays=missed_rays, blocked_rays=blocked_rays,
             missed_m3=missed, blocked_m3=blocked, nozzle_in_rock=in_rock,
+            axis_distance_m=axis_distance if front else math.nan,
+            axis_angle_deg=axis_angle if front else math.nan,
         )
         totals.spray_steps += 1
         totals.spray_time_s += dt
@@ -359,9 +400,10 @@ class ConcreteEngine:
         totals.blocked_rays += blocked_rays
         totals.blocked_steps += int(in_rock)
         totals.fallout_events += len(events)
-        totals.distance_weight_m += float(sums[4])
-        totals.angle_weight_deg += float(sums[5])
-        totals.hit_weight += hit_share
+        if front:
+            totals.distance_weight_m += axis_distance * volume
+            totals.angle_weight_deg += axis_angle * volume
+            totals.hit_weight += volume
         end = time.perf_counter()
         self.timings = {
             "cast_ms": (cast_done - cast_start) * 1e3, "deposit_ms": (deposit_done - cast_done) * 1e3,

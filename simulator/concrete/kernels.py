@@ -38,7 +38,7 @@ Z_NEAR = 1e-6
 
 
 @njit(cache=True, inline="always")
-def _sphere_in_cone(lo, hi, i, origin, axis, cos_h, sin_h) -> bool:
+def _sphere_in_cone(lo, hi, i, origin, axis, cos_h, sin_h, max_range) -> bool:
     cx = 0.5 * (lo[i, 0] + hi[i, 0]) - origin[0]
     cy = 0.5 * (lo[i, 1] + hi[i, 1]) - origin[1]
     cz = 0.5 * (lo[i, 2] + hi[i, 2]) - origin[2]
@@ -48,6 +48,8 @@ def _sphere_in_cone(lo, hi, i, origin, axis, cos_h, sin_h) -> bool:
     if dist2 <= radius * radius:
         return True
     along = cx * axis[0] + cy * axis[1] + cz * axis[2]
+    if along - radius > max_range:
+        return False
     perp = math.sqrt(max(dist2 - along * along, 0.0))
     # nearest point of the cone's generator in the (along, perp) half-plane lies behind the apex
     if along * cos_h + perp * sin_h < 0.0:
@@ -84,13 +86,14 @@ def _box_in_disc(lo, hi, i, origin, axis, e1, e2, limit) -> bool:
 
 
 @njit(cache=True)
-def cast_cone(origin, axis, e1, e2, tan_half, ray_uv, vertices, faces, seg_lo, seg_hi,
+def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo, seg_hi,
               seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
               cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side):
     """Cast the rays of one jet against the current surface.
 
     origin, axis, e1, e2 : (3,) nozzle position (m) and the jet's orthonormal basis
     tan_half    : tangent of the cone's half-angle (rays must lie within it)
+    max_range   : hits farther than this from the nozzle are misses, m (np.inf: no limit)
     ray_uv      : (N, 2) ray directions in the gnomonic plane: dir = axis + u e1 + v e2, normalised
     vertices (n, 3) float64 m, faces (m, 3) int32, segment, block and cluster ranges and bounds:
     the Environment's arrays; cluster_buf : (c,) int32 workspace; grid_scale : bins per
@@ -106,14 +109,14 @@ def cast_cone(origin, axis, e1, e2, tan_half, ray_uv, vertices, faces, seg_lo, s
     n_clusters = 0
     n_faces = 0
     for s in range(seg_lo.shape[0]):
-        if not _sphere_in_cone(seg_lo, seg_hi, s, origin, axis, cos_h, sin_h):
+        if not _sphere_in_cone(seg_lo, seg_hi, s, origin, axis, cos_h, sin_h, max_range):
             continue
         stats[0] += 1
         for b in range(seg_block_ptr[s], seg_block_ptr[s + 1]):
-            if not _sphere_in_cone(block_lo, block_hi, b, origin, axis, cos_h, sin_h):
+            if not _sphere_in_cone(block_lo, block_hi, b, origin, axis, cos_h, sin_h, max_range):
                 continue
             for c in range(block_cluster_ptr[b], block_cluster_ptr[b + 1]):
-                if (_sphere_in_cone(cluster_lo, cluster_hi, c, origin, axis, cos_h, sin_h)
+                if (_sphere_in_cone(cluster_lo, cluster_hi, c, origin, axis, cos_h, sin_h, max_range)
                         and _box_in_disc(cluster_lo, cluster_hi, c, origin, axis, e1, e2, limit)):
                     cluster_buf[n_clusters] = c
                     n_clusters += 1
@@ -238,7 +241,7 @@ def cast_cone(origin, axis, e1, e2, tan_half, ray_uv, vertices, faces, seg_lo, s
             if bv < 0.0 or bu + bv > 1.0:
                 continue
             t = (f2x * qx + f2y * qy + f2z * qz) * inv
-            if t > T_MIN and (t < best_t or (t == best_t and f < best_f)):
+            if T_MIN < t <= max_range and (t < best_t or (t == best_t and f < best_f)):
                 best_t, best_f, best_u, best_v, best_det = t, f, bu, bv, det
         out_tri[r] = best_f
         out_t[r] = best_t

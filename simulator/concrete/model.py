@@ -178,6 +178,11 @@ class AdhesionModel:
         if not 0.0 <= self.fallout_residual < 1.0:
             raise ValueError(f"fallout_residual must be in [0, 1), got {self.fallout_residual}")
 
+    @property
+    def reach_m(self) -> float:
+        """Distance beyond which nothing sticks (f(d) = 0), m: the jet's working range."""
+        return self.optimum_distance_m + self.distance_width_m
+
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
 

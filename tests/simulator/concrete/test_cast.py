@@ -56,7 +56,7 @@ def test_cone_cast_matches_embree_while_spraying():
         engine.step(nozzle, np.array([-1.0, 0.1, 0.05]), settings, 1 / 30, True, 0.05)
         if step % 10:
             continue
-        origin, axis, tan_half, ray_uv = engine.last_jet
+        origin, axis, tan_half, ray_uv, _ = engine.last_jet
         tri, t, _, _, _ = engine.cast(origin, axis, tan_half, ray_uv)
         scene = rtcore_scene.EmbreeScene()
         mesh_construction.TriangleMesh(scene, env.vertices.astype(np.float32), env.faces)
