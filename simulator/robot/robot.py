@@ -144,6 +144,13 @@ class Robot:
         # joint name (or "carrier") -> sign of the command that ran into the rock
         self._latched: dict[str, float] = {}
 
+        self._jet_origin = np.array(self.spec.nozzle.origin)
+        self._jet_axis = np.array(self.spec.nozzle.axis)
+        helper = np.array([1.0, 0.0, 0.0]) if abs(self._jet_axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        b1 = np.cross(self._jet_axis, helper)
+        b1 /= np.linalg.norm(b1)
+        self._jet_basis = (b1, np.cross(self._jet_axis, b1))  # the oscillation circle's plane
+
         self._shapes = ContactShapes(
             [s for s in self.spec.collisions if s.link in self.spec.contact_links], self._slots
         )
@@ -175,6 +182,18 @@ class Robot:
     def joint_velocities(self) -> dict[str, float]:
         """Joint speeds by name, rad/s or m/s."""
         return {joint.name: float(v) for joint, v in zip(self.spec.joints, self._v, strict=True)}
+
+    def floor_height(self, x: float, y: float) -> float:
+        """Height of the floor (the invert) under (x, y), m; 0 without an environment."""
+        return self._floor.height(x, y)
+
+    @property
+    def pivot_link(self) -> str:
+        """The link the boom slews on (the base of the boom)."""
+        for joint in self.spec.joints:
+            if joint.control == "boom_slew":
+                return joint.child
+        return self.spec.joints[0].child
 
     @property
     def carrier_pose(self) -> tuple[float, float, float]:
@@ -379,20 +398,18 @@ class Robot:
         return {name: (self._link_pos[slot].copy(), self._link_quat[slot].copy())
                 for name, slot in self._slots.items()}
 
-    def nozzle_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """(jet origin (3,) m, jet direction (3,) unit) in the world, oscillation included."""
+    def nozzle_pose(self, oscillation: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """(jet origin (3,) m, jet direction (3,) unit) in the world; with ``oscillation``
+        False, the nozzle's own axis without the oscillation's swirl."""
         nozzle = self.spec.nozzle
         position, rotation = self.link_pose(nozzle.link)
-        axis = np.array(nozzle.axis)
-        if self.oscillating and nozzle.oscillation_rad > 0:
-            helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-            b1 = np.cross(axis, helper)
-            b1 /= np.linalg.norm(b1)
-            b2 = np.cross(axis, b1)
+        axis = self._jet_axis
+        if oscillation and self.oscillating and nozzle.oscillation_rad > 0:
+            b1, b2 = self._jet_basis
             phase = 2.0 * math.pi * nozzle.oscillation_hz * self.time_s
             amplitude = nozzle.oscillation_rad
             axis = math.cos(amplitude) * axis + math.sin(amplitude) * (math.cos(phase) * b1 + math.sin(phase) * b2)
-        return position + rotation @ np.array(nozzle.origin), rotation @ axis
+        return position + rotation @ self._jet_origin, rotation @ axis
 
     def light_poses(self) -> list[LightPose]:
         """The lamps where they are now, and whether they are switched on."""
@@ -403,6 +420,20 @@ class Robot:
                                     rotation @ np.array(light.direction), light.cone_deg, light.lumen,
                                     self.lights_on))
         return lights
+
+    def near_contacts(self) -> list[tuple[str, tuple[float, float, float], float, np.ndarray]]:
+        """The checked shapes within the warning distance, nearest first: (link, the shape's
+        centre in the link frame (3,) m, clearance m, unit surface normal at the nearest
+        vertex (3,), pointing out of the rock)."""
+        contacts = []
+        if self.env is None:
+            return contacts
+        for s in np.argsort(self._distance):
+            if self._distance[s] >= self.spec.warning_m or self._nearest[s] < 0:
+                break
+            contacts.append((self._shapes.names[s], tuple(self._shapes.local_pos[s]), float(self._distance[s]),
+                             self.env.normals[self._nearest[s]].copy()))
+        return contacts
 
     def jacobian(self, link: str, point: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
         """(linear (3, j), angular (3, j)) Jacobian of a point fixed in ``link`` (link frame, m)

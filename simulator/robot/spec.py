@@ -68,6 +68,7 @@ class JointSpec:
     speed     : top speed, rad/s or m/s;  accel : acceleration, rad/s² or m/s²
     lower, upper : limits, rad or m (-inf / inf for a continuous joint)
     home      : starting position, rad or m
+    child     : the link the joint moves
     """
 
     name: str
@@ -78,6 +79,7 @@ class JointSpec:
     lower: float
     upper: float
     home: float
+    child: str
 
 
 @dataclass(frozen=True)
@@ -333,7 +335,7 @@ def _build(name: str, sidecar: Path, doc: dict) -> RobotSpec:
             raise RobotSpecError(f"{jwhere}: 'home' is outside the URDF limits")
         joints.append(JointSpec(
             joint_name, info["kind"], control, _number(table, "speed", jwhere) * scale,
-            _number(table, "accel", jwhere) * scale, info["lower"], info["upper"], home,
+            _number(table, "accel", jwhere) * scale, info["lower"], info["upper"], home, info["child"],
         ))
 
     carrier_doc = _table(doc, "carrier", where)

@@ -1,0 +1,601 @@
+"""The autopilot: a control device that sprays like a skilled operator, or a sloppy one.
+
+It drives the robot through the same :class:`ControlState` a student produces (so a session it
+drives logs and replays like any other), deciding each step from what an operator sees: where
+the nozzle is, the rock in front of it and how thick the concrete already is. The plan:
+
+1. **Position the carrier** on the tunnel axis, back from the region so the boom works in the
+   middle of its reach; a long region is cut into stations along the tunnel.
+2. **Passes**: the region's parts (walls first, then the crown, the face, the invert) are
+   charted in their unwrapped coordinates (chainage along the tunnel, girth around the
+   profile; across and up for the face) and covered with overlapping back-and-forth passes,
+   lowest first: from the wall foot up to the crown.
+3. **Technique**: the nozzle is held at the optimal distance from the current (sprayed)
+   surface and perpendicular to it (the surface normal smoothed over the rock's roughness),
+   oscillating; the sweep speed is set so one pass lays what is still missing, and the spray
+   is off where the concrete has reached the target.
+4. **Rounds** repeat the passes, spraying only what is still thin, until the region's coverage
+   reaches the goal; then it presses ``end``.
+
+Joint speeds come from damped least squares on the nozzle's Jacobian (position and jet
+direction, the redundant joints pulled gently to mid-range), scaled into the axes' [-1, 1].
+:class:`AutopilotParams` holds the technique and the deliberate faults (distance error, angle
+error, erratic path, top-down order) that make the demo student who fails.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from simulator.controls.state import ControlState
+from simulator.robot.robot import Robot, axis_point
+
+PART_ORDER = ("left_wall", "right_wall", "crown", "face", "invert")
+CELL_M = 0.25  # chart cell: surface point, normal and thickness are sampled per cell
+NORMAL_SMOOTH_CELLS = 2  # normals averaged over (2 * 2 + 1)^2 cells: about 1.25 m, above the roughness
+FLAT_CHAINAGE_M = 0.6  # a part spanning less chainage than this (the face) is charted across and up
+TRACK_TOLERANCE_M = 0.15  # the sweep waits while the nozzle is farther than this from its target
+TRACK_TOLERANCE_DEG = 8.0
+ARRIVED_M = 0.05  # a transit ends this close to the start of the pass
+TRANSIT_SPEED_M_S = 0.8  # nozzle speed between passes, spray off
+POSITION_GAIN = 2.5  # 1/s, task-space feedback on the nozzle position
+ORIENTATION_GAIN = 3.0  # 1/s, on the jet direction
+DAMPING = 0.05  # damped least squares
+POSTURE_GAIN = 1.0  # 1/s, null-space pull of the joints towards mid-range
+LIMIT_MARGIN = 0.15  # share of a joint's range near each limit where its use is faded out
+DRIVE_TOLERANCE_M = 0.05
+LOOK_STEP_M = 0.05  # the thickness along a pass is noted at this spacing before it is sprayed
+TOUCH_UP_SLACK = 0.03  # touch-ups leave spots this share under the target alone
+SWEEP_ACCEL_M_S2 = 1.0  # how fast the sweep picks up speed at the start of a pass
+EDGE_OVERRUN_M = 0.15  # passes run this far past the region's edges (about the jet's spot radius)
+KEEP_CLEAR_M = 0.45  # links (other than the nozzle) closer than this to the rock are pushed away
+KEEP_CLEAR_GAIN = 1.5  # m/s at contact, through the joints left free by the nozzle's task
+WRIST_AND_SLEW = ("boom_slew", "nozzle_rotate", "nozzle_tilt")  # no posture preference
+
+
+@dataclass(frozen=True)
+class AutopilotParams:
+    """Technique of the autopilot; the defaults are a skilled operator.
+
+    standoff_m        : nozzle-to-surface distance, m (None: the adhesion model's optimum)
+    pass_spacing_m    : distance between neighbouring passes, m (overlapping: about half the
+                        oscillating jet's spot at the optimum distance)
+    min_sweep_m_s, max_sweep_m_s : nozzle speed along a pass, m/s
+    max_touch_up_m_s  : top nozzle speed in the touch-up rounds, m/s
+    overfill          : aim this share above the target so the thin spots reach it
+    expected_adhesion : share of the concrete assumed to stick, for the sweep speed
+    coverage_goal     : stop once this share of the region's area has the target thickness
+    max_rounds        : rounds of passes at most
+    min_nozzle_height_m : the nozzle stays this high above the floor (at the wall foot it sprays
+                        slightly downwards rather than put the nozzle on the ground)
+    preferred_reach   : horizontal distance from the slew pivot to the work, share of the boom's
+                        reach, used to place the carrier
+    station_length_m  : longest stretch of tunnel sprayed from one carrier position, m
+    oscillate         : switch the nozzle oscillation on while spraying
+    distance_error_m  : sloppiness: added to the standoff, m
+    angle_error_deg   : sloppiness: the jet tilted this far off perpendicular
+    erratic           : sloppiness 0..1: the passes wander up and down and change speed
+    top_down          : sloppiness: passes from the top down
+    seed              : seeds the erratic wander
+    """
+
+    standoff_m: float | None = None
+    pass_spacing_m: float = 0.15
+    min_sweep_m_s: float = 0.15
+    max_sweep_m_s: float = 0.9
+    max_touch_up_m_s: float = 1.2
+    overfill: float = 0.15
+    expected_adhesion: float = 0.9
+    coverage_goal: float = 0.95
+    max_rounds: int = 4
+    min_nozzle_height_m: float = 0.45
+    preferred_reach: float = 0.65
+    station_length_m: float = 5.0
+    oscillate: bool = True
+    distance_error_m: float = 0.0
+    angle_error_deg: float = 0.0
+    erratic: float = 0.0
+    top_down: bool = False
+    seed: int = 0
+
+    @classmethod
+    def sloppy(cls, seed: int = 0) -> AutopilotParams:
+        """A beginner: too far away, off perpendicular, wandering, and spraying top-down."""
+        return cls(distance_error_m=0.7, angle_error_deg=20.0, erratic=0.6, top_down=True, seed=seed)
+
+
+class _Chart:
+    """One part of the region on a grid of its unwrapped coordinates (u along the passes,
+    w across them), with each cell's rest point, smoothed rest normal and vertices."""
+
+    def __init__(self, env, vertices: np.ndarray) -> None:
+        from scipy.ndimage import distance_transform_edt, uniform_filter
+
+        rest = env.rest_vertices[vertices]
+        chainage, girth = env.chainage[vertices], env.girth[vertices]
+        if np.ptp(chainage) >= FLAT_CHAINAGE_M:
+            u, w = chainage, girth
+        else:
+            u, w = girth, rest[:, 2]
+        self.u_lo, self.u_hi = float(u.min()), float(u.max())
+        self.w_lo, self.w_hi = float(w.min()), float(w.max())
+        # cell centres lie on the part's edges, so interpolation reaches every bit of it
+        self.nu = int(round((self.u_hi - self.u_lo) / CELL_M)) + 1
+        self.nw = int(round((self.w_hi - self.w_lo) / CELL_M)) + 1
+        self.du = (self.u_hi - self.u_lo) / max(self.nu - 1, 1)
+        self.dw = (self.w_hi - self.w_lo) / max(self.nw - 1, 1)
+        iu = np.rint((u - self.u_lo) / max(self.du, 1e-9)).astype(np.int64)
+        iw = np.rint((w - self.w_lo) / max(self.dw, 1e-9)).astype(np.int64)
+        key = iu * self.nw + iw
+        order = np.argsort(key, kind="stable")
+        self.members = vertices[order]
+        cells = self.nu * self.nw
+        counts = np.bincount(key, minlength=cells)
+        self.ptr = np.r_[0, np.cumsum(counts)].astype(np.int64)
+        filled = (counts > 0).reshape(self.nu, self.nw)
+        point = np.zeros((cells, 3))
+        normal = np.zeros((cells, 3))
+        for axis in range(3):
+            point[:, axis] = np.bincount(key, weights=rest[:, axis], minlength=cells)
+            normal[:, axis] = np.bincount(key, weights=env.rest_normals[vertices, axis], minlength=cells)
+        point = point.reshape(self.nu, self.nw, 3) / np.maximum(counts.reshape(self.nu, self.nw, 1), 1)
+        normal = normal.reshape(self.nu, self.nw, 3)
+        size = 2 * NORMAL_SMOOTH_CELLS + 1
+        normal = np.stack([uniform_filter(normal[..., a], size=size, mode="nearest") for a in range(3)], axis=-1)
+        # empty cells (holes in the chart) take their nearest filled cell's values
+        _, (near_u, near_w) = distance_transform_edt(~filled, return_indices=True)
+        self.point = point[near_u, near_w]
+        normal = normal[near_u, near_w]
+        self.normal = normal / np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
+        self._cell_of = np.stack([near_u, near_w], axis=-1)
+        self._u, self._w, self._z = u, w, rest[:, 2]
+
+    def levels(self, spacing: float) -> list[tuple[float, float, float, float]]:
+        """Pass lines: (w, u_from, u_to, mean height z m), the lowest first. The outer lines
+        follow the part's edges; each line runs ``EDGE_OVERRUN_M`` past the part's ends so the
+        ends get the full spot as well."""
+        lo, hi = self.w_lo, self.w_hi
+        count = max(2, math.ceil((hi - lo) / spacing) + 1)
+        levels = []
+        for w in np.linspace(lo, hi, count):
+            band = np.abs(self._w - min(max(w, self.w_lo), self.w_hi)) <= max(spacing / 2, CELL_M)
+            if band.any():
+                levels.append((float(w), float(self._u[band].min()) - EDGE_OVERRUN_M,
+                               float(self._u[band].max()) + EDGE_OVERRUN_M, float(self._z[band].mean())))
+        return sorted(levels, key=lambda level: level[3])
+
+    def _bilinear(self, u: float, w: float) -> tuple[list[tuple[int, int]], list[float]]:
+        fu = min(max((u - self.u_lo) / max(self.du, 1e-9), 0.0), self.nu - 1.0)
+        fw = min(max((w - self.w_lo) / max(self.dw, 1e-9), 0.0), self.nw - 1.0)
+        i0, j0 = int(fu), int(fw)
+        i1, j1 = min(i0 + 1, self.nu - 1), min(j0 + 1, self.nw - 1)
+        a, b = fu - i0, fw - j0
+        return [(i0, j0), (i1, j0), (i0, j1), (i1, j1)], [(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b]
+
+    def thin(self, thickness: np.ndarray, w: float, u_from: float, u_to: float, target_m: float) -> bool:
+        """Whether any stretch of the pass line at ``w`` has concrete below ``target_m``."""
+        lo, hi = sorted((u_from, u_to))
+        return any(self.thickness(thickness, u, w, thinnest=True) < target_m
+                   for u in np.arange(lo, hi + CELL_M / 2, CELL_M / 2))
+
+    def thickness(self, thickness: np.ndarray, u: float, w: float, thinnest: bool = False) -> float:
+        """Concrete thickness around (u, w), m, from the per-vertex ``thickness`` (n,): bilinear
+        over the cells' mean thickness, or over each cell's thinnest vertex with ``thinnest``."""
+        cells, weights = self._bilinear(u, w)
+        total = 0.0
+        for (i, j), weight in zip(cells, weights, strict=True):
+            ci, cj = self._cell_of[i, j]
+            c = ci * self.nw + cj
+            values = thickness[self.members[self.ptr[c]:self.ptr[c + 1]]]
+            total += weight * float(values.min() if thinnest else values.mean())
+        return total
+
+    def _rest(self, u: float, w: float) -> tuple[np.ndarray, np.ndarray]:
+        cells, weights = self._bilinear(u, w)
+        point = sum(weight * self.point[i, j] for (i, j), weight in zip(cells, weights, strict=True))
+        normal = sum(weight * self.normal[i, j] for (i, j), weight in zip(cells, weights, strict=True))
+        return point, normal / np.linalg.norm(normal)
+
+    def surface(self, env, u: float, w: float) -> tuple[np.ndarray, np.ndarray]:
+        """(current surface point (3,) m, smoothed unit normal (3,)) at (u, w); beyond the
+        part's edges the surface is continued along its edge slope."""
+        uc = min(max(u, self.u_lo), self.u_hi)
+        wc = min(max(w, self.w_lo), self.w_hi)
+        point, normal = self._rest(uc, wc)
+        for beyond, step, delta in ((u - uc, self.du, (1.0, 0.0)), (w - wc, self.dw, (0.0, 1.0))):
+            if beyond and step > 0:
+                inner, _ = self._rest(uc - math.copysign(step, beyond) * delta[0],
+                                      wc - math.copysign(step, beyond) * delta[1])
+                point = point + (point - inner) * (abs(beyond) / step)
+        return point + self.thickness(env.thickness, uc, wc) * normal, normal
+
+
+@dataclass
+class _Pass:
+    chart: _Chart
+    w: float
+    u_from: float
+    u_to: float
+
+
+class Autopilot:
+    """Sprays ``region`` of ``env`` to ``target_thickness_m`` with ``robot``; poll it each step.
+
+    robot    : the :class:`~simulator.robot.robot.Robot` it drives (it reads the robot's state)
+    env      : the Environment being sprayed
+    region   : region selector (``"left_wall"``, ``"left_wall&chainage:6-9"``, None = all)
+    target_thickness_m : m
+    pump_m3h : the pump rate the session sprays at (for the sweep speed), m³/h
+    params   : technique and sloppiness
+    model    : the adhesion model (its optimum distance is the standoff); the default model
+    dt       : the session's step, s
+
+    ``phase`` says what it is doing ("drive", "transit", "sweep", "done"); ``done`` is True
+    once it has finished and pressed ``end``.
+    """
+
+    def __init__(self, robot: Robot, env, region: str | None, target_thickness_m: float,
+                 pump_m3h: float = 20.0, params: AutopilotParams | None = None, model=None,
+                 dt: float = 1 / 60) -> None:
+        from simulator.concrete.model import AdhesionModel
+
+        self.robot = robot
+        self.env = env
+        self.params = params or AutopilotParams()
+        self.target_m = float(target_thickness_m)
+        self.flow_m3s = pump_m3h / 3600.0
+        self.dt = dt
+        model = model or AdhesionModel()
+        base = self.params.standoff_m if self.params.standoff_m is not None else model.optimum_distance_m
+        self.standoff_m = base + self.params.distance_error_m
+        self.mask = env.region_mask(region)
+        if not self.mask.any():
+            raise ValueError(f"region {region!r} selects no surface")
+        self._rng = np.random.default_rng(self.params.seed)
+        self._wander = self._rng.uniform(0, 2 * math.pi, size=(4,))
+        self._stations = self._plan_stations()
+        self._station = -1
+        self._round = 0
+        self._passes: list[_Pass] = []
+        self._pass = 0
+        self._u = 0.0
+        self._time = 0.0
+        self.phase = "drive"
+        self.done = False
+        self._ended = False
+        self._transit_from: np.ndarray | None = None
+        self._previous_target: np.ndarray | None = None
+        self._toggle_oscillation = False
+        self._next_station()
+
+    # --- planning -----------------------------------------------------------------------
+
+    def _plan_stations(self) -> list[tuple[np.ndarray, list[np.ndarray]]]:
+        """Carrier poses, each with the vertex sets of the parts sprayed from it."""
+        env, params = self.env, self.params
+        chainage = env.chainage[self.mask]
+        lo, hi = float(chainage.min()), float(chainage.max())
+        count = max(1, math.ceil((hi - lo) / params.station_length_m - 1e-9))
+        edges = np.linspace(lo, hi, count + 1)
+        names = list(env.region_names)
+        order = [names.index(n) for n in PART_ORDER if n in names] + [
+            i for i, n in enumerate(names) if n not in PART_ORDER
+        ]
+        stations = []
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            window = self.mask & (env.chainage >= a - 1e-9) & (env.chainage <= b + 1e-9)
+            parts = [np.flatnonzero(window & (env.region_id == r)) for r in order]
+            parts = [p for p in parts if len(p)]
+            if parts:
+                stations.append((self._carrier_pose((a + b) / 2, parts), parts))
+        return stations
+
+    def _carrier_pose(self, chainage: float, parts: list[np.ndarray]) -> np.ndarray:
+        """Where the carrier stands to spray around ``chainage``: on the axis, the slew pivot
+        ``preferred_reach`` of the boom's reach back from the work."""
+        env, robot = self.env, self.robot
+        centre = axis_point(env, chainage)
+        ahead = axis_point(env, chainage + 0.5) - axis_point(env, chainage - 0.5)
+        heading = math.atan2(-ahead[0], ahead[1]) if np.linalg.norm(ahead[:2]) > 1e-9 else 0.0
+        forward = np.array([-math.sin(heading), math.cos(heading), 0.0])
+        work = np.concatenate([env.rest_vertices[p] for p in parts])
+        lateral = float(np.median(np.abs((work - centre)[:, :2] @ np.array([forward[1], -forward[0]]))))
+        reach = self.params.preferred_reach * robot_reach(robot)
+        back = math.sqrt(max(reach**2 - max(lateral - self.standoff_m, 0.0) ** 2, 1.0))
+        pivot = pivot_offset(robot)
+        position = centre - forward * (back + pivot)
+        return np.array([position[0], position[1], heading])
+
+    def _next_station(self) -> None:
+        self._station += 1
+        self._round = 0
+        if self._station >= len(self._stations):
+            self.phase = "done"
+            return
+        self.phase = "drive"
+
+    def _start_round(self) -> None:
+        params = self.params
+        _, parts = self._stations[self._station]
+        passes: list[_Pass] = []
+        for vertices in parts:
+            chart = _Chart(self.env, vertices)
+            levels = chart.levels(params.pass_spacing_m)
+            if params.top_down:
+                levels = levels[::-1]
+            for w, u_lo, u_hi, _ in levels:
+                if self._round > 0 and not chart.thin(self.env.thickness, w, u_lo, u_hi, self.target_m):
+                    continue  # this line is done: a skilled operator does not go over it again
+                # back and forth: each pass starts at the end where the last one finished
+                u_from, u_to = (u_lo, u_hi) if len(passes) % 2 == 0 else (u_hi, u_lo)
+                passes.append(_Pass(chart, w, u_from, u_to))
+        self._passes = passes
+        self._pass = 0
+        self._round += 1
+        # a layer is planned on what was there before it: its own passes' overlap is part of it
+        self._before_round = self.env.thickness.copy()
+        if passes:
+            self._begin_transit()
+        else:
+            self._next_station()
+
+    def _begin_transit(self) -> None:
+        self.phase = "transit"
+        self._speed = 0.0
+        self._transit_from = self.robot.nozzle_pose(oscillation=False)[0]
+        self._transit_s = 0.0
+        current = self._passes[self._pass]
+        self._u = current.u_from
+
+    # --- the device ---------------------------------------------------------------------
+
+    def poll(self) -> ControlState:
+        """The controls for this step."""
+        self._time += self.dt
+        if self.phase == "done":
+            if not self._ended:
+                self._ended = True
+                self.done = True
+                return ControlState(buttons={"end"})
+            return ControlState()
+        if self.phase == "drive":
+            return self._drive()
+        buttons = set()
+        if self.params.oscillate and not self.robot.oscillating and not self._toggle_oscillation:
+            buttons.add("oscillation")
+            self._toggle_oscillation = True
+        else:
+            self._toggle_oscillation = False
+        current = self._passes[self._pass]
+        spray = False
+        if self.phase == "transit":
+            target_p, target_u = self._pose_at(current, self._u)
+            start = self._transit_from
+            length = float(np.linalg.norm(target_p - start))
+            self._transit_s = min(length, self._transit_s + TRANSIT_SPEED_M_S * self.dt)
+            carrot = start + (target_p - start) * (self._transit_s / length if length > 1e-9 else 1.0)
+            axes, error_m, error_deg = self._track(carrot, target_u)
+            if self._transit_s >= length and error_m < ARRIVED_M and error_deg < TRACK_TOLERANCE_DEG:
+                self.phase = "sweep"
+                self._look(current)
+        else:
+            # first round: lay the layer; later rounds: touch up quickly where any of it is thin
+            touch_up = self._round > 1
+            local = float(np.interp(self._u, self._seen_u, self._seen_thickness))
+            wanted = self.target_m * (1.0 if touch_up else 1.0 + self.params.overfill)
+            fastest = self.params.max_touch_up_m_s if touch_up else self.params.max_sweep_m_s
+            spray_here = local < self.target_m * (1.0 - TOUCH_UP_SLACK) if touch_up else local < wanted
+            speed = fastest
+            if spray_here:
+                speed = self.flow_m3s * self.params.expected_adhesion / (
+                    self.params.pass_spacing_m * max(wanted - local, 1e-6))
+                speed = min(fastest, max(self.params.min_sweep_m_s, speed))
+            speed *= self._erratic_speed()
+            # the nozzle speeds up smoothly at the start of each pass, as the boom can
+            self._speed = min(speed, self._speed + SWEEP_ACCEL_M_S2 * self.dt)
+            target_p, target_u = self._pose_at(current, self._u)
+            axes, error_m, error_deg = self._track(target_p, target_u)
+            on_track = error_m < TRACK_TOLERANCE_M and error_deg < TRACK_TOLERANCE_DEG
+            spray = on_track and spray_here
+            if on_track:
+                step = self._speed * self.dt
+                forward = current.u_to >= current.u_from
+                self._u = min(current.u_to, self._u + step) if forward else max(current.u_to, self._u - step)
+                if self._u == current.u_to:
+                    self._finish_pass()
+            else:
+                self._speed = 0.0
+        if spray:
+            buttons.add("spray")
+        return ControlState(axes, buttons)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def _look(self, current: _Pass) -> None:
+        """Note the thickness along the pass before spraying it, as the operator sees it ahead
+        of the jet: in the first round what was there before the layer, in touch-up rounds the
+        thinnest spots now. The sweep speed follows this, not the concrete it is laying."""
+        lo, hi = sorted((current.u_from, current.u_to))
+        touch_up = self._round > 1
+        seen = self.env.thickness if touch_up else self._before_round
+        self._seen_u = np.arange(lo, hi + LOOK_STEP_M, LOOK_STEP_M)
+        self._seen_thickness = np.array([
+            current.chart.thickness(seen, u, current.w, thinnest=touch_up) for u in self._seen_u
+        ])
+
+    def _finish_pass(self) -> None:
+        self._pass += 1
+        if self._pass < len(self._passes):
+            self._begin_transit()
+            return
+        if self._round < self.params.max_rounds and self.station_coverage() < self.params.coverage_goal:
+            self._start_round()
+        else:
+            self._next_station()
+
+    def station_coverage(self) -> float:
+        """Share of the current station's area at or above the target thickness."""
+        _, parts = self._stations[self._station]
+        vertices = np.concatenate(parts)
+        area = self.env.vertex_area[vertices]
+        covered = self.env.thickness[vertices] >= self.target_m
+        return float(area[covered].sum() / area.sum())
+
+    # --- geometry and control -----------------------------------------------------------
+
+    def _pose_at(self, current: _Pass, u: float) -> tuple[np.ndarray, np.ndarray]:
+        """Nozzle target position (3,) and jet direction (3,) for the pass at ``u``."""
+        params = self.params
+        w = current.w + self._erratic_offset()
+        point, normal = current.chart.surface(self.env, u, w)
+        nozzle = point + self.standoff_m * normal
+        jet = -normal
+        if params.angle_error_deg:
+            ahead, _ = current.chart.surface(self.env, u + 0.1, w)
+            tangent = ahead - point
+            tangent -= (tangent @ normal) * normal
+            norm = np.linalg.norm(tangent)
+            if norm > 1e-9:
+                jet = _rotate(jet, tangent / norm, math.radians(params.angle_error_deg))
+                nozzle = point - self.standoff_m * jet
+        floor = self.robot.floor_height(nozzle[0], nozzle[1]) + params.min_nozzle_height_m
+        if nozzle[2] < floor:
+            # at the wall foot: raise the nozzle and aim down at the same point
+            nozzle = nozzle.copy()
+            nozzle[2] = floor
+            jet = point - nozzle
+            jet /= np.linalg.norm(jet)
+            nozzle = point - self.standoff_m * jet
+            nozzle[2] = max(nozzle[2], floor)
+        return nozzle, jet
+
+    def _erratic_offset(self) -> float:
+        if not self.params.erratic:
+            return 0.0
+        t, phase = self._time, self._wander
+        wave = 0.6 * math.sin(0.9 * t + phase[0]) + 0.4 * math.sin(2.3 * t + phase[1])
+        return self.params.erratic * 2.0 * self.params.pass_spacing_m * wave
+
+    def _erratic_speed(self) -> float:
+        if not self.params.erratic:
+            return 1.0
+        t, phase = self._time, self._wander
+        wave = 0.6 * math.sin(0.7 * t + phase[2]) + 0.4 * math.sin(1.9 * t + phase[3])
+        return max(0.3, 1.0 + 0.7 * self.params.erratic * wave)
+
+    def _track(self, target_p: np.ndarray, target_u: np.ndarray) -> tuple[dict[str, float], float, float]:
+        """Axis values driving the nozzle towards the target pose; and the errors (m, deg)."""
+        robot = self.robot
+        nozzle = robot.spec.nozzle
+        position, direction = robot.nozzle_pose(oscillation=False)
+        feedforward = np.zeros(3)
+        if self._previous_target is not None:
+            feedforward = (target_p - self._previous_target) / self.dt
+            if np.linalg.norm(feedforward) > 2.0:  # a jump to a new target, not a motion
+                feedforward = np.zeros(3)
+        self._previous_target = target_p.copy()
+        error_p = target_p - position
+        error_u = _cross(direction, target_u)
+        angle = math.degrees(math.atan2(np.linalg.norm(error_u), float(direction @ target_u)))
+        velocity = feedforward + POSITION_GAIN * error_p
+        speed = np.linalg.norm(velocity)
+        if speed > 1.5:
+            velocity *= 1.5 / speed
+        omega = ORIENTATION_GAIN * error_u
+        if angle > 90.0:  # pointing away: turn at full rate about any perpendicular axis
+            omega = ORIENTATION_GAIN * _perpendicular(direction)
+        linear, angular = robot.jacobian(nozzle.link, nozzle.origin)
+        project = np.eye(3) - np.outer(direction, direction)
+        a = np.vstack([linear, project @ angular])
+        b = np.concatenate([velocity, omega])
+        joints = robot.spec.joints
+        q = list(robot.joint_positions.values())
+        fade = np.ones(len(joints))
+        posture = np.zeros(len(joints))
+        for i, joint in enumerate(joints):
+            if not math.isfinite(joint.lower):
+                continue
+            span = joint.upper - joint.lower
+            room = min(q[i] - joint.lower, joint.upper - q[i]) / (LIMIT_MARGIN * span)
+            fade[i] = min(1.0, max(0.05, room))
+            if joint.control not in WRIST_AND_SLEW:
+                # the boom keeps a compact, low posture: the transport pose, telescopes half out
+                rest = (joint.lower + joint.upper) / 2 if joint.kind == "prismatic" else joint.home
+                posture[i] = POSTURE_GAIN * (rest - q[i])
+        for link, point, clearance, away in robot.near_contacts():
+            if clearance < KEEP_CLEAR_M and link != nozzle.link:
+                # one more task row: move this link out along the rock's normal
+                link_linear, _ = robot.jacobian(link, point)
+                push = KEEP_CLEAR_GAIN * (KEEP_CLEAR_M - clearance) / KEEP_CLEAR_M
+                a = np.vstack([a, away @ link_linear])
+                b = np.append(b, push)
+        scaled = a * fade
+        rows = len(b)
+        inverse = scaled.T @ np.linalg.inv(scaled @ scaled.T + DAMPING**2 * np.eye(rows))
+        rates = fade * (inverse @ b + (np.eye(len(joints)) - inverse @ scaled) @ posture)
+        axes = {}
+        ratio = max(1.0, max(abs(r) / j.speed for r, j in zip(rates, joints, strict=True)))
+        for rate, joint in zip(rates, joints, strict=True):
+            axes[joint.control] = rate / joint.speed / ratio
+        return axes, float(np.linalg.norm(error_p)), angle
+
+    def _drive(self) -> ControlState:
+        """Drive the carrier to the station's pose; then start the first round there."""
+        robot = self.robot
+        target, _ = self._stations[self._station]
+        x, y, heading = robot.carrier_pose
+        forward = np.array([-math.sin(heading), math.cos(heading)])
+        offset = target[:2] - np.array([x, y])
+        along = float(offset @ forward)
+        lateral = float(offset @ np.array([-forward[1], forward[0]]))
+        carrier = robot.spec.carrier
+        if abs(along) < DRIVE_TOLERANCE_M and abs(robot.carrier_speed) < 0.05:
+            self._start_round()
+            return ControlState()
+        wanted = math.copysign(min(carrier.max_speed_m_s, math.sqrt(2 * carrier.accel_m_s2 * abs(along)) * 0.8),
+                               along)
+        drive = wanted / carrier.max_speed_m_s
+        heading_error = math.remainder(target[2] - heading, 2 * math.pi) + math.atan(0.5 * lateral) * (
+            1.0 if along >= 0 else -1.0)
+        steer = max(-1.0, min(1.0, 2.0 * heading_error / carrier.max_steer_rad))
+        return ControlState({"drive": drive, "steer": steer})
+
+
+def robot_reach(robot: Robot) -> float:
+    """Horizontal reach of the boom from its slew pivot with every telescope out, m."""
+    probe = Robot(robot.spec.name, models_dir=robot.spec.urdf_path.parent)
+    try:
+        positions = {j.name: (j.upper if j.kind == "prismatic" else 0.0) for j in probe.spec.joints}
+        probe.set_joint_positions(positions)
+        pivot = probe.link_pose(probe.pivot_link)[0]
+        return float(np.linalg.norm((probe.nozzle_pose(oscillation=False)[0] - pivot)[:2]))
+    finally:
+        probe.close()
+
+
+def pivot_offset(robot: Robot) -> float:
+    """How far ahead of the carrier's origin the slew pivot is, m."""
+    pivot, _ = robot.link_pose(robot.pivot_link)
+    base, rotation = robot.link_pose(robot.spec.base_link)
+    return float((rotation.T @ (pivot - base))[1])
+
+
+def _rotate(vector: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues rotation of ``vector`` about unit ``axis`` by ``angle`` rad."""
+    return (vector * math.cos(angle) + _cross(axis, vector) * math.sin(angle)
+            + axis * (axis @ vector) * (1 - math.cos(angle)))
+
+
+def _perpendicular(direction: np.ndarray) -> np.ndarray:
+    helper = np.array([0.0, 0.0, 1.0]) if abs(direction[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    axis = _cross(direction, helper)
+    return axis / np.linalg.norm(axis)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two (3,) vectors (numpy's is slow for single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

@@ -1,0 +1,140 @@
+"""The autopilot sprays a wall like a skilled operator; its sloppy settings spray measurably worse.
+
+The robot, the autopilot and the concrete engine run in a small fixed-step loop here (the
+session's loop, reduced to what these checks need), on a small tunnel.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import spearmanr
+
+from simulator import metrics
+from simulator.concrete.engine import ConcreteEngine
+from simulator.concrete.model import SpraySettings
+from simulator.concrete.stats import thickness_stats
+from simulator.controls.autopilot import Autopilot, AutopilotParams
+from simulator.controls.state import ControlState
+from simulator.environment.mesh import Environment
+from simulator.environment.procedural import horseshoe_tunnel
+from simulator.robot.robot import Robot
+
+DT = 1 / 60
+REGION = "left_wall&chainage:9-10.2"
+TARGET_M = 0.03
+PUMP_M3H = 12.0
+START = (0.0, 0.5, 0.0)  # the carrier starts near the tunnel mouth and drives in
+GOOD_DISTANCE_M = (1.0, 2.0)  # nozzle distance band and angle limit of good technique [EFNARC]
+GOOD_ANGLE_DEG = 15.0
+
+
+@pytest.fixture(scope="module")
+def tunnel() -> Environment:
+    return Environment.from_surface(horseshoe_tunnel(length=16.0, spacing=0.15, seed=2))
+
+
+def _spray(env: Environment, params: AutopilotParams, time_limit_s: float = 400.0) -> dict:
+    """Run robot + autopilot + concrete until the autopilot ends (or the time limit)."""
+    env.reset_concrete()
+    robot = Robot("potenza", env, base_pose=START)
+    engine = ConcreteEngine(env, rays=128, seed=0)
+    settings = SpraySettings(pump_m3h=PUMP_M3H)
+    autopilot = Autopilot(robot, env, REGION, TARGET_M, PUMP_M3H, params, dt=DT)
+    mask = env.region_mask(REGION)
+    reached = np.full(env.n_vertices, np.nan)
+    good = spraying = 0
+    controls = []
+    steps = 0
+    while steps * DT < time_limit_s and not autopilot.done:
+        state = autopilot.poll()
+        controls.append(state)
+        robot.step(state, DT)
+        nozzle, jet = robot.nozzle_pose()
+        split = engine.step(nozzle, jet, settings, DT, state.button("spray"), TARGET_M, mask)
+        steps += 1
+        if split.sprayed_m3 > 0:
+            spraying += 1
+            distance, angle = split.mean_distance_m, split.mean_angle_deg
+            good += (GOOD_DISTANCE_M[0] <= distance <= GOOD_DISTANCE_M[1]) and angle <= GOOD_ANGLE_DEG
+        if steps % 30 == 0:
+            new = mask & np.isnan(reached) & (env.thickness >= TARGET_M / 2)
+            reached[new] = steps * DT
+    totals = engine.totals
+    done = mask & ~np.isnan(reached)
+    bottom_up = spearmanr(env.rest_vertices[done, 2], reached[done]).statistic if done.sum() > 10 else 0.0
+    stats = thickness_stats(env, mask, TARGET_M)
+    result = {
+        "time_s": steps * DT,
+        "ended": autopilot.done,
+        "adhesion": totals.adhered_m3 / totals.sprayed_m3,
+        "coverage": stats[metrics.COVERAGE_RATIO.name],
+        "mean_mm": stats[metrics.THICKNESS_MEAN_MM.name],
+        "distance_error_m": abs(totals.mean_distance_m - 1.5),
+        "angle_deg": totals.mean_angle_deg,
+        "good_pose": good / max(spraying, 1),
+        "bottom_up": float(bottom_up),
+        "collisions": robot.collisions,
+        "controls": controls,
+    }
+    robot.close()
+    return result
+
+
+@pytest.mark.slow
+def test_autopilot_covers_a_wall_to_target_and_sloppy_settings_do_worse(tunnel):
+    env = tunnel.copy()
+    skilled = _spray(env, AutopilotParams())
+    assert skilled["ended"] and skilled["controls"][-1].button("end")
+    assert skilled["adhesion"] >= 0.85
+    assert skilled["coverage"] >= 0.95
+    assert TARGET_M * 1e3 <= skilled["mean_mm"] <= 1.6 * TARGET_M * 1e3
+    assert skilled["good_pose"] >= 0.9 and skilled["distance_error_m"] < 0.1 and skilled["angle_deg"] < 10
+    assert skilled["bottom_up"] > 0.5  # from the wall foot upwards
+    assert skilled["collisions"] == 0
+
+    # the same time at the wall, with a beginner's technique
+    sloppy = _spray(env, AutopilotParams.sloppy(), time_limit_s=skilled["time_s"])
+    assert sloppy["adhesion"] < skilled["adhesion"] - 0.1
+    assert sloppy["coverage"] < skilled["coverage"] - 0.3
+    assert sloppy["good_pose"] < 0.5 and sloppy["distance_error_m"] > 0.4 and sloppy["angle_deg"] > 15
+    assert sloppy["bottom_up"] < 0  # from the crown down
+
+
+def test_autopilot_controls_replay_to_the_same_concrete(tunnel):
+    live = tunnel.copy()
+    run = _spray(live, AutopilotParams(), time_limit_s=20.0)
+    records = [state.encode() for state in run["controls"]]
+    assert any(ControlState.decode(r).button("spray") for r in records)
+
+    replayed = tunnel.copy()
+    replayed.reset_concrete()
+    robot = Robot("potenza", replayed, base_pose=START)
+    engine = ConcreteEngine(replayed, rays=128, seed=0)
+    settings = SpraySettings(pump_m3h=PUMP_M3H)
+    mask = replayed.region_mask(REGION)
+    for record in records:
+        state = ControlState.decode(record)
+        robot.step(state, DT)
+        nozzle, jet = robot.nozzle_pose()
+        engine.step(nozzle, jet, settings, DT, state.button("spray"), TARGET_M, mask)
+    assert np.array_equal(replayed.thickness, live.thickness)
+    robot.close()
+
+
+def test_passes_rise_from_the_wall_foot_and_long_regions_get_several_set_ups(tunnel):
+    env = tunnel.copy()
+    robot = Robot("potenza", env, base_pose=START)
+    pilot = Autopilot(robot, env, "left_wall", TARGET_M, PUMP_M3H)
+    assert len(pilot._stations) == math.ceil(16.0 / pilot.params.station_length_m)
+    pilot._start_round()
+    heights = [np.mean([p.chart.surface(env, u, p.w)[0][2] for u in (p.u_from, p.u_to)]) for p in pilot._passes]
+    assert heights == sorted(heights) and heights[-1] - heights[0] > 3.0
+    down = Autopilot(robot, env, "left_wall", TARGET_M, PUMP_M3H, AutopilotParams(top_down=True))
+    down._start_round()
+    assert down._passes[0].chart.surface(env, down._passes[0].u_from, down._passes[0].w)[0][2] > 3.5
+    with pytest.raises(ValueError, match="selects no surface"):
+        Autopilot(robot, env, "left_wall&chainage:40-50", TARGET_M)
+    robot.close()
