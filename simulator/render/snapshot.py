@@ -48,8 +48,10 @@ def snapshot(scenario, log_path: str | Path, at_s: float, *, camera: str = "trac
 
     try:
         header, reader = read_log(log_path)
-    except (OSError, LogError) as error:
-        raise SnapshotError(f"cannot read the session log {log_path}: {error}") from None
+    except LogError as error:
+        raise SnapshotError(str(error)) from None
+    except OSError as error:
+        raise SnapshotError(f"cannot read the session log {log_path}: {error.strerror}") from None
     if header.get("scenario") != scenario.to_dict():
         raise SnapshotError(f"the log {log_path} was recorded on another scenario "
                             f"({header.get('scenario', {}).get('name', '?')!r})")
