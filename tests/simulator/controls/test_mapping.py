@@ -103,3 +103,15 @@ def test_shipped_defaults_cover_the_machine():
                 "nozzle_tilt"} <= set(mapping.axes)
         assert "spray" in mapping.buttons and "end" in mapping.buttons
     assert "spray" in default_mapping("gamepad").buttons
+
+
+def test_serial_channel_thresholds_and_bit_pairs():
+    mapping = parse_mapping({
+        "device": "serial",
+        "axes": {"boom_telescope": {"positive": "bit:4", "negative": "bit:5"}},
+        "buttons": {"spray": "channel:9>40000"},
+    })
+    channels = [0] * 10
+    channels[9] = 50000
+    state = mapping.apply(RawInput(channels=channels, bits=1 << 5))
+    assert state.button("spray") and state.axis("boom_telescope") == -1.0

@@ -161,3 +161,11 @@ def test_missing_port_reads_as_lost_without_raising(tmp_path):
     state = remote.poll()
     assert state.device_lost and not remote.status.connected
     assert "cannot open" in remote.status.message
+
+
+def test_checksum_is_crc16_ccitt_false_as_documented():
+    from simulator.controls.serial import crc16
+
+    assert crc16(b"123456789") == 0x29B1
+    frame = encode_frame([1, 2], 0b101, 7)
+    assert frame[:2] == b"\xa5\x5a" and frame[2] == 2 and frame[3] == 7 and len(frame) == 10 + 2 * 2
