@@ -12,7 +12,6 @@ import json
 import os
 import sys
 import time
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -278,8 +277,6 @@ def _info(args: argparse.Namespace) -> int:
         env = Environment.load(path)
     except MeshError as error:
         raise CommandError(str(error)) from None
-    except zipfile.BadZipFile as error:  # Environment.load lets this one through
-        raise CommandError(f"{path}: not a readable environment file ({error})") from None
     facts = describe(env)
     if args.json:
         print(json.dumps(facts, indent=2))

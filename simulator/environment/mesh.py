@@ -20,6 +20,7 @@ import hashlib
 import json
 import math
 import re
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -672,7 +673,7 @@ class Environment:
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {key: data[key] for key in data.files}
-        except (OSError, ValueError, EOFError) as error:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
             raise MeshError(f"{path}: not a readable environment file ({error})") from None
         needed = ("header", "rest_vertices", "faces", "region_id", "chainage", "girth",
                   "seg_vertex_ptr", "seg_face_ptr", "thickness")
