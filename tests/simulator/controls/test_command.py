@@ -33,7 +33,7 @@ class _Operator:
             return ""
         channels, bits = self.script.pop(0)
         self.remote.set({i: 32768 for i in range(12)} | channels, bits)
-        time.sleep(0.12)  # a few frames at 50 Hz
+        time.sleep(0.2)  # ten frames at 50 Hz
         return "\n"
 
 

@@ -78,16 +78,16 @@ def test_pty_link_carries_frames_at_device_rate_and_maps_them(emulated):
     remote = SerialRemote(emulated.port)
     emulated.start()
     state = _poll_until(remote, lambda s: not remote.status.lost)
-    first_frames, started = remote.parser.counters.frames, time.monotonic()
-    sent_before = emulated.sent
+    started, sent_before = time.monotonic(), emulated.sent
     while time.monotonic() - started < 1.0:
         state = remote.poll()
         time.sleep(0.01)
-    elapsed = time.monotonic() - started
-    received = remote.parser.counters.frames - first_frames
-    sent = emulated.sent - sent_before
-    assert abs(received - sent) <= 2  # nothing lost on the line
-    assert 0.8 * FRAME_RATE_HZ < received / elapsed < 1.2 * FRAME_RATE_HZ
+    rate = (emulated.sent - sent_before) / (time.monotonic() - started)
+    emulated.stop()
+    _poll_until(remote, lambda s: False, timeout_s=0.1)  # read what is still in the line
+    assert remote.parser.counters.frames == emulated.sent  # every frame sent came through
+    assert remote.parser.counters.dropped_frames == 0
+    assert 0.8 * FRAME_RATE_HZ < rate < 1.2 * FRAME_RATE_HZ
     assert state.axis("boom_lift") == 1.0
     assert state.axis("drive") == -1.0
     assert state.axis("boom_slew") == 0.0  # centred lever inside the dead zone
