@@ -28,7 +28,7 @@ RGBA8 framebuffer (headless) or, with ``Renderer.render(frame, screen=...)``, a 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -391,7 +391,7 @@ class Renderer:
 
     # --- one frame --------------------------------------------------------------------------
     def render(self, frame: Frame, screen: moderngl.Framebuffer | None = None,
-               select_eye=None) -> FrameStats:
+               select_eye: Callable[[int], None] | None = None) -> FrameStats:
         """Draw ``frame`` into the offscreen output (or ``screen``); returns what was drawn.
 
         select_eye : for quad-buffer stereo into a window, a callable taking -1 / +1 that
