@@ -1,14 +1,14 @@
 """Replay speed: a ten-minute autopilot session on the default tunnel, then its headless replay.
 
-Runs the shipped ``practice`` scenario (the default ``drift`` tunnel, 600 s) with the autopilot,
-recording its session log; then replays the log and checks that the replay reproduces the
+Runs the shipped ``practice`` scenario (the default ``drift`` tunnel) for 600 s with the
+autopilot spraying both walls near the face, recording its session log; then replays the log and checks that the replay reproduces the
 live statistics bit for bit. Prints the live and replay timings with the share of a replay
 step spent in the robot, the concrete engine and the session itself, and as its last line a
 JSON object with ``sim_seconds``, ``replay_wall_seconds`` (the whole replay: reading the log,
 building the environment and robot, every step) and ``realtime_factor``
 (sim_seconds / replay_wall_seconds; the design asks for at least 100).
 
-    python bench/replay.py [--seconds 600] [--scenario practice] [--seed 0]
+    python bench/replay.py [--seconds 600] [--scenario practice] [--region SELECTOR] [--seed 0]
 """
 
 from __future__ import annotations
@@ -22,10 +22,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from simulator.controls import autopilot  # noqa: E402
+from simulator.cli_run import autopilot_operator  # noqa: E402
 from simulator.scenario import load_scenario, validate_scenario  # noqa: E402
 from simulator.session import Session  # noqa: E402
 from simulator.sessionlog import LogReader, verify_stats  # noqa: E402
+
+# The stretch the autopilot sprays: five metres of both walls near the face, more than ten
+# minutes of work, from one carrier position.
+BENCH_REGION = "left_wall&chainage:13-18+right_wall&chainage:13-18"
 
 
 class _Timed:
@@ -48,11 +52,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=600.0, help="simulated session length, s")
     parser.add_argument("--scenario", default="practice", help="scenario file or shipped name")
+    parser.add_argument("--region", default=BENCH_REGION,
+                        help=f"region the autopilot sprays (default {BENCH_REGION!r})")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
     doc = load_scenario(args.scenario).to_dict()
-    doc["time_limit_s"] = args.seconds
+    doc.update(time_limit_s=args.seconds, assessed_region=args.region, requirements=[], ending_conditions=[])
     scenario = validate_scenario(doc)
 
     with tempfile.TemporaryDirectory() as folder:
@@ -60,7 +66,7 @@ def main() -> None:
         start = time.perf_counter()
         session = Session(scenario, args.seed, log_path=log_path)
         setup = time.perf_counter() - start
-        operator = autopilot.for_session(session)
+        operator = autopilot_operator(session)
         start = time.perf_counter()
         with session:
             while not session.ended:

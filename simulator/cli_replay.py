@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+from simulator import __version__
 from simulator.cli import CommandError
 from simulator.sessionlog import VERIFY_ATOL, VERIFY_RTOL, LogError, verify_stats
 
@@ -87,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
               f"({session.time_s / wall if wall > 0 else float('inf'):.0f}x real time)")
         if not reader.complete:
             print(f"warning: incomplete log: {reader.problem}")
+        recorded = reader.header.get("software", {}).get("simulator")
+        if recorded != __version__:
+            print(f"warning: the log was recorded by simulator {recorded}, this is {__version__}")
         for key in sorted(stats):
             print(f"  {key:34s} {stats[key]:.6g}")
         verdict = "passed" if evaluation.passed else "not passed"

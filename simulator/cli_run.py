@@ -81,13 +81,27 @@ class ScriptOperator:
         return self._holds[self._index][1]
 
 
+def autopilot_operator(session: Any, *, sloppy: bool = False, seed: int = 0) -> Operator:
+    """The autopilot driving ``session``'s robot over its assessed region: a skilled operator,
+    or with ``sloppy`` a careless one (too far, off perpendicular, wandering, top-down)."""
+    from simulator.controls.autopilot import Autopilot, AutopilotParams
+
+    scenario = session.scenario
+    try:
+        pilot = Autopilot(session.robot, session.env, scenario.assessed_region, scenario.target_thickness_m,
+                          pump_m3h=session.settings.pump_m3h,
+                          params=AutopilotParams.sloppy(seed) if sloppy else AutopilotParams(seed=seed),
+                          model=session.model, dt=session.dt)
+    except ValueError as error:
+        raise CommandError(f"the autopilot cannot spray this scenario: {error}") from None
+    return lambda _session: pilot.poll()
+
+
 def _make_operator(spec: str, session: Any) -> Operator:
     if spec.startswith("script:"):
         return ScriptOperator(Path(spec[len("script:"):]), session.dt)
     if spec in ("autopilot", "sloppy"):
-        from simulator.controls import autopilot
-
-        return autopilot.for_session(session, sloppy=(spec == "sloppy"))
+        return autopilot_operator(session, sloppy=(spec == "sloppy"))
     raise CommandError(f"unknown operator {spec!r}; use autopilot, sloppy or script:FILE")
 
 

@@ -169,6 +169,7 @@ class Session:
         from simulator.concrete.engine import ConcreteEngine
         from simulator.concrete.model import AdhesionModel, SpraySettings
         from simulator.robot.robot import Robot
+        from simulator.robot.spec import RobotSpecError, UnknownRobotError
 
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise SessionError(f"the seed must be a whole number >= 0, not {seed!r}")
@@ -181,7 +182,7 @@ class Session:
             raise ScenarioError("assessed_region", f"{scenario.assessed_region!r} selects no part of "
                                                    f"environment {scenario.environment!r}")
         self.rules = scenario.session_rules()
-        self._rule_regions = {}
+        self._rule_regions: dict[str, np.ndarray] = {}
         for kind, items in (("requirements", scenario.rules.requirements),
                             ("ending_conditions", scenario.rules.ending_conditions)):
             for index, rule in enumerate(items):
@@ -201,7 +202,7 @@ class Session:
         self.settings = spray_settings
         try:
             self.robot = Robot(scenario.robot, self.env)
-        except (KeyError, FileNotFoundError) as error:
+        except (UnknownRobotError, RobotSpecError) as error:
             raise ScenarioError("robot", str(error.args[0] if error.args else error)) from None
         engine_args = {} if rays is None else {"rays": rays}
         self.engine = ConcreteEngine(self.env, self.model, seed=seed, **engine_args)

@@ -8,6 +8,7 @@ import pytest
 
 from simulator import metrics
 from simulator.cli import main
+from simulator.cli_run import autopilot_operator
 from simulator.controls.state import ControlState
 from simulator.session import Session
 from simulator.sessionlog import SIGNATURE, read_log, replay_log, verify_stats
@@ -15,15 +16,15 @@ from tests.simulator.session_helpers import scenario_on, small_tunnel
 
 RULES = {
     "target_thickness_mm": 20,
-    "assessed_region": "left_wall+crown",
+    "assessed_region": "left_wall&chainage:15-16",
     "requirements": [{"metric": "adhesion_ratio", "op": ">=", "value": 0.6},
                      {"metric": "coverage_ratio", "op": ">=", "value": 0.05}],
-    "ending_conditions": [{"metric": "sprayed_m3", "op": ">=", "value": 0.03}],
+    "ending_conditions": [{"metric": "sprayed_m3", "op": ">=", "value": 0.05}],
 }
 
 
 def _pattern(step: int) -> ControlState:
-    """A scripted operator: sweep left and right, creeping up, spraying, pumping up once."""
+    """Another operator: sweep left and right, creeping up, spraying, pumping up once."""
     sweep = 0.3 if (step // 90) % 2 == 0 else -0.3
     buttons = ["spray"] + (["pump_up"] if step == 40 else [])
     return ControlState({"boom_slew": sweep, "boom_lift": 0.03, "nozzle_tilt": 0.01}, buttons)
@@ -31,13 +32,14 @@ def _pattern(step: int) -> ControlState:
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """A real session recorded to a log, with its live statistics and thickness field."""
+    """A real autopilot session recorded to a log, with its live statistics and thickness field."""
     env = small_tunnel()
     folder = tmp_path_factory.mktemp("replay")
     log_path = folder / "session.soelog"
     session = Session(scenario_on(env, **RULES), seed=11, environment=env, log_path=log_path)
+    operator = autopilot_operator(session)
     while not session.ended:
-        session.step(_pattern(session.steps))
+        session.step(operator(session))
     session.close()
     stats = session.snapshot()
     stats_path = folder / "stats.json"
@@ -54,7 +56,8 @@ def test_replay_is_bit_identical(recorded):
     assert np.array_equal(session.env.thickness, recorded["thickness"])
     assert session.evaluation.to_dict() == recorded["evaluation"].to_dict()
     assert reader.final_stats == recorded["stats"]
-    assert recorded["stats"][metrics.SPRAYED_M3.name] >= 0.03
+    assert recorded["stats"][metrics.SPRAYED_M3.name] >= 0.05
+    assert recorded["stats"][metrics.GOOD_POSE_RATIO.name] > 0.5  # the autopilot really sprayed
 
 
 def test_the_log_header_holds_what_the_session_depends_on(recorded):
