@@ -12,13 +12,14 @@ the nozzle is, the rock in front of it and how thick the concrete already is. Th
    lowest first: from the wall foot up to the crown.
 3. **Technique**: the nozzle is held at the optimal distance from the current (sprayed)
    surface and perpendicular to it (the surface normal smoothed over the rock's roughness),
-   oscillating; the sweep speed is set so one pass lays what is still missing, and the spray
-   is off where the concrete has reached the target.
+   oscillating; the sweep speed is set so one layer of passes lays what the area lacked
+   before it, and the spray is off where the concrete has reached the target.
 4. **Rounds** repeat the passes, spraying only what is still thin, until the region's coverage
    reaches the goal; then it presses ``end``.
 
 Joint speeds come from damped least squares on the nozzle's Jacobian (position and jet
-direction, the redundant joints pulled gently to mid-range), scaled into the axes' [-1, 1].
+direction; links near the rock pushed away from it; the redundant joints pulled towards a low,
+compact boom posture), scaled into the axes' [-1, 1].
 :class:`AutopilotParams` holds the technique and the deliberate faults (distance error, angle
 error, erratic path, top-down order) that make the demo student who fails.
 """
@@ -44,9 +45,9 @@ TRANSIT_SPEED_M_S = 0.8  # nozzle speed between passes, spray off
 POSITION_GAIN = 2.5  # 1/s, task-space feedback on the nozzle position
 ORIENTATION_GAIN = 3.0  # 1/s, on the jet direction
 DAMPING = 0.05  # damped least squares
-POSTURE_GAIN = 1.0  # 1/s, null-space pull of the joints towards mid-range
+POSTURE_GAIN = 1.0  # 1/s, null-space pull of the boom joints towards their posture
 LIMIT_MARGIN = 0.15  # share of a joint's range near each limit where its use is faded out
-DRIVE_TOLERANCE_M = 0.05
+DRIVE_TOLERANCE_M = 0.05  # the carrier has arrived this close to its set-up position
 LOOK_STEP_M = 0.05  # the thickness along a pass is noted at this spacing before it is sprayed
 TOUCH_UP_SLACK = 0.03  # touch-ups leave spots this share under the target alone
 SWEEP_ACCEL_M_S2 = 1.0  # how fast the sweep picks up speed at the start of a pass
