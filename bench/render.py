@@ -83,6 +83,8 @@ def main() -> int:
     raise_boom = ControlState(axes={"boom_lift": 0.6, "boom_telescope": 0.3})
     for _ in range(90):  # lift the boom towards the wall before spraying
         view.observe(session.step(raise_boom))
+    for _ in range(60):  # and let the joints come to rest
+        view.observe(session.step(ControlState()))
     ctx = headless_context()
     renderer = Renderer(ctx, (width, height))
     renderer.set_environment(session.env, session.assessed)
