@@ -132,60 +132,65 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
     BuiltinAssignment(
         "small-area", "A small area",
         "Spray the wall patch to 50 mm: 90 % of it at target, with at least 75 % of the concrete staying on.",
-        _spray(SMALL_WALL, time_limit_s=240,
+        _spray(SMALL_WALL, time_limit_s=300,
                requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9), rule(metrics.ADHESION_RATIO, ">=", 0.75)],
-               ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.97), rule(metrics.SPRAYED_M3, ">=", 0.6)]),
+               ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.97), rule(metrics.SPRAYED_M3, ">=", 0.8)]),
     ),
     BuiltinAssignment(
         "large-area", "A large area",
-        "Spray four metres of the left wall to 50 mm: 90 % at target, adhesion at least 75 %.",
+        "Spray two and a half metres of the left wall to 50 mm: 90 % at target, at least 75 % of the "
+        "concrete staying on.",
         _spray(LARGE_WALL, time_limit_s=420,
                requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9), rule(metrics.ADHESION_RATIO, ">=", 0.75)],
                ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.97), rule(metrics.SPRAYED_M3, ">=", 1.6)]),
     ),
     BuiltinAssignment(
         "thickness-waste", "Thickness control and waste",
-        "Spray the wall patch to 50 mm evenly: 85 % at target, at most 20 % much thicker, waste at most "
-        "30 %, and an even layer.",
-        _spray(SMALL_WALL, time_limit_s=240,
-               requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.85), rule(metrics.OVERTHICK_RATIO, "<=", 0.2),
-                             rule(metrics.WASTE_RATIO, "<=", 0.3), rule(metrics.THICKNESS_CV, "<=", 0.4)],
-               ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.95), rule(metrics.SPRAYED_M3, ">=", 0.6)]),
+        "Spray the wall patch to 50 mm with control: 90 % at target, no thin spots (nine tenths of the "
+        "area at 40 mm or more), no more than 100 mm on average, and at most 0.12 m³ of rebound.",
+        _spray(SMALL_WALL, time_limit_s=300,
+               requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9), rule(metrics.THICKNESS_P10_MM, ">=", 40),
+                             rule(metrics.THICKNESS_MEAN_MM, "<=", 100), rule(metrics.REBOUND_M3, "<=", 0.12)],
+               ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.95), rule(metrics.SPRAYED_M3, ">=", 0.8)]),
     ),
     BuiltinAssignment(
         "bottom-up", "Systematic bottom-up spraying",
         "Spray the wall patch in overlapping passes rising from the wall foot: the patch must reach "
         "target from the bottom up.",
-        _spray(SMALL_WALL, time_limit_s=240,
-               requirements=[rule(metrics.BOTTOM_UP_SCORE, ">=", 0.5), rule(metrics.COVERAGE_RATIO, ">=", 0.85)],
-               ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.95), rule(metrics.SPRAYED_M3, ">=", 0.6)]),
+        _spray(SMALL_WALL, time_limit_s=300,
+               requirements=[rule(metrics.BOTTOM_UP_SCORE, ">=", 0.4), rule(metrics.COVERAGE_RATIO, ">=", 0.85)],
+               ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.95), rule(metrics.SPRAYED_M3, ">=", 0.8)]),
     ),
     BuiltinAssignment(
         "time-limited", "Spraying against the clock",
-        "Bring the wall patch to 50 mm (90 % at target) within 100 seconds.",
-        _spray(SMALL_WALL, time_limit_s=100,
-               requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9)],
-               ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.95)]),
+        "Bring the wall patch to 50 mm (90 % at target) within 200 seconds, keeping at least 80 % of "
+        "the concrete on the rock: hurrying is no excuse for rebound.",
+        _spray(SMALL_WALL, time_limit_s=200,
+               requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9), rule(metrics.ADHESION_RATIO, ">=", 0.8)],
+               ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.9)]),
     ),
     BuiltinAssignment(
         "corners", "Corners",
-        "Spray the last two metres of the left wall, filling the corners first — where the wall meets "
-        "the face and where it meets the invert: 85 % of the corner strips at 50 mm.",
-        _spray("left_wall&chainage:18-20", time_limit_s=240,
-               requirements=[rule(metrics.CORNER_COVERAGE_RATIO, ">=", 0.85)],
-               ending=[rule(metrics.CORNER_COVERAGE_RATIO, ">=", 0.95), rule(metrics.SPRAYED_M3, ">=", 0.8)]),
+        "Fill the corner at the wall foot, where the wall meets the invert, square into it: 90 % of the "
+        "corner strip at 50 mm within three minutes.",
+        _spray(SMALL_WALL, time_limit_s=180,
+               requirements=[rule(metrics.CORNER_COVERAGE_RATIO, ">=", 0.9)],
+               ending=[rule(metrics.CORNER_COVERAGE_RATIO, ">=", 0.95)]),
     ),
     BuiltinAssignment(
         "overbreak", "Filling over-break",
-        "This stretch of wall is deeply over-broken. Fill the hollows so that the whole patch reaches "
-        "50 mm: nine tenths of the area at target, and no thin spots in the hollows.",
-        _spray(SMALL_WALL, time_limit_s=240,
-               requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9), rule(metrics.THICKNESS_P10_MM, ">=", 45)],
-               ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.97), rule(metrics.SPRAYED_M3, ">=", 0.7)]),
+        "The patch ends a blast round, where the look-out leaves the rock deepest. Fill the hollows "
+        "spraying square into them, so that the whole patch reaches 50 mm: 90 % at target, no thin "
+        "spots (nine tenths at 45 mm or more), the jet within 15° of perpendicular on average and at "
+        "least 75 % of the concrete staying on.",
+        _spray(SMALL_WALL, time_limit_s=300,
+               requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9), rule(metrics.THICKNESS_P10_MM, ">=", 45),
+                             rule(metrics.MEAN_ANGLE_DEG, "<=", 15), rule(metrics.ADHESION_RATIO, ">=", 0.75)],
+               ending=[rule(metrics.COVERAGE_RATIO, ">=", 0.97), rule(metrics.SPRAYED_M3, ">=", 0.8)]),
     ),
     BuiltinAssignment(
         "final-test", "Final test",
-        "Spray four metres of the left wall to 50 mm as on the job: 90 % at target, adhesion at least "
+        "Spray two and a half metres of the left wall to 50 mm as on the job: 90 % at target, adhesion at least "
         "75 %, good pose most of the time, bottom-up, no boom collision, no fall-out.",
         _spray(LARGE_WALL, time_limit_s=480,
                requirements=[rule(metrics.COVERAGE_RATIO, ">=", 0.9), rule(metrics.ADHESION_RATIO, ">=", 0.75),
@@ -196,24 +201,34 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
 )
 
 
-def demonstrator(spec: BuiltinAssignment, session: Any, *, sloppy: bool = False) -> Any:
+def demonstrator(spec: BuiltinAssignment, session: Any, *, sloppy: bool = False, seed: int = 0) -> Any:
     """The operator that shows ``spec`` done well (or, ``sloppy``, badly) in ``session``.
 
-    The autopilot of :mod:`simulator.controls.autopilot` sprays; the drills add what the
-    assignment asks beyond spraying: the balloon pilot for targets, the water jet for washing,
-    the start-up and shutdown sequence (and the working settings) for the machine drills.
-    Returns ``operator(session) -> ControlState | None``.
+    The autopilot of :mod:`simulator.controls.autopilot` sprays (its sloppy parameters for the
+    bad demonstration); the drills add what the assignment asks beyond spraying: the balloon
+    pilot for targets, the water jet for washing, the start-up and shutdown sequence with the
+    working settings for the machine drills. Returns ``operator(session) -> ControlState | None``.
     """
     from simulator.concrete.washing import WaterOperator
-    from simulator.controls import autopilot
+    from simulator.controls.autopilot import Autopilot, AutopilotParams
     from simulator.drills import BalloonPilot
     from simulator.procedures import SequencedOperator
 
     if spec.scenario.get("targets"):
         return BalloonPilot(session, careless=sloppy)
-    pilot = autopilot.for_session(session, sloppy=sloppy)
+    scenario = session.scenario
+    sequenced = "procedure" in spec.tags
+    # The sequence sets the pump before the autopilot sprays: its sweeps are paced for that rate.
+    pump = WORKING["pump_m3h"] if sequenced and not sloppy else session.settings.pump_m3h
+    pilot = Autopilot(session.robot, session.env, scenario.assessed_region, scenario.target_thickness_m,
+                      pump_m3h=pump, params=AutopilotParams.sloppy(seed) if sloppy else AutopilotParams(seed=seed),
+                      model=session.model, dt=session.dt)
+
+    def autopilot(_session: Any) -> Any:
+        return pilot.poll()
+
     if "washing" in spec.tags:
-        return WaterOperator(pilot, careless=sloppy)
-    if "procedure" in spec.tags:
-        return SequencedOperator(pilot, WORKING, until_sprayed_m3=spec.burst_m3, careless=sloppy)
-    return pilot
+        return WaterOperator(autopilot, careless=sloppy)
+    if sequenced:
+        return SequencedOperator(autopilot, WORKING, until_sprayed_m3=spec.burst_m3, careless=sloppy)
+    return autopilot
