@@ -17,7 +17,7 @@ from django.urls import reverse
 from django.utils.html import format_html, format_html_join
 
 from assignments import services
-from assignments.forms import AssignmentAdminForm
+from assignments.forms import AssignmentAdminForm, RuleRowFormSet
 from assignments.models import Assignment, Attempt, EndingCondition, GradeOverride, Requirement
 from assignments.selectors import assignments_of, attempts_of_students
 from assignments.wording import ending_sentence, requirement_sentence
@@ -27,12 +27,14 @@ from lms.accounts.selectors import organisations_taught_by, students_visible_to
 
 class RequirementInline(ScopedInlineMixin, admin.TabularInline):
     model = Requirement
+    formset = RuleRowFormSet
     extra = 1
     fields = ["position", "metric", "op", "value", "region", "weight"]
 
 
 class EndingConditionInline(ScopedInlineMixin, admin.TabularInline):
     model = EndingCondition
+    formset = RuleRowFormSet
     extra = 1
     fields = ["position", "metric", "op", "value", "region"]
 

@@ -2,12 +2,46 @@
 
 from __future__ import annotations
 
+import re
+
 from django import forms
 from django.core.exceptions import ValidationError
+from django.forms import BaseInlineFormSet
 
 from assignments.models import Assignment
 from assignments.selectors import assignment_scenario_document
+from simulator.environment import builtin
+from simulator.environment.regions import REGION_NAMES
 from simulator.scenario import ScenarioError, validate_scenario
+
+_HASH = re.compile(r"^[0-9a-f]{64}$")
+_CHAINAGE = re.compile(r"^chainage:\s*(-?\d+(?:\.\d*)?)\s*-\s*(-?\d+(?:\.\d*)?)$")
+
+
+def builtin_environment_error(environment: str) -> str | None:
+    """Why ``environment`` names no environment (None when it is a built-in or a content hash)."""
+    if _HASH.match(environment) or environment in builtin.names():
+        return None
+    return f"there is no built-in environment {environment!r}; built-ins: {', '.join(builtin.names())} (or give a content hash)"
+
+
+def selector_error(selector: str, environment: str) -> str | None:
+    """Why a region selector cannot select anything of a built-in environment (None when it can,
+    or when the environment is a content hash, whose regions the LMS cannot see)."""
+    if not selector or environment not in builtin.names():
+        return None
+    length = float(builtin.recipe(environment)["length"])
+    for term in selector.split("+"):
+        for factor in (f.strip() for f in term.split("&")):
+            if factor in REGION_NAMES or factor == "all":
+                continue
+            match = _CHAINAGE.match(factor)
+            if match is None:
+                return f"{factor!r} is not a region of {environment} ({', '.join(REGION_NAMES)}, all, chainage:A-B)"
+            low, high = float(match.group(1)), float(match.group(2))
+            if not 0 <= low <= high <= length:
+                return f"{factor!r}: {environment} runs from chainage 0 to {length:g} m (A <= B)"
+    return None
 
 # Where a scenario validation error lands in the admin form: the first part of its field path.
 _SCENARIO_FIELDS = {
@@ -36,8 +70,21 @@ class AssignmentAdminForm(forms.ModelForm):
         model = Assignment
         fields = "__all__"
 
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        if "environment" in self.fields:
+            self.fields["environment"].help_text = (
+                f"A built-in ({', '.join(builtin.names())}) or an environment's content hash.")
+
     def clean(self) -> dict:
         cleaned = super().clean()
+        if self.errors:
+            return cleaned
+        environment = cleaned.get("environment", "")
+        for field, problem in (("environment", builtin_environment_error(environment)),
+                               ("assessed_region", selector_error(cleaned.get("assessed_region", ""), environment))):
+            if problem:
+                self.add_error(field, problem)
         if self.errors:
             return cleaned
         instance = Assignment(**{name: cleaned.get(name) for name in _SCENARIO_FIELDS.values()
@@ -51,6 +98,20 @@ class AssignmentAdminForm(forms.ModelForm):
             else:
                 raise ValidationError(str(error)) from None
         return cleaned
+
+
+class RuleRowFormSet(BaseInlineFormSet):
+    """Requirement and ending-condition rows: a region must be one of the environment's."""
+
+    def clean(self) -> None:
+        super().clean()
+        environment = self.instance.environment or ""
+        if environment not in builtin.names():
+            return
+        for form in self.forms:
+            region = (form.cleaned_data or {}).get("region")
+            if region and not form.cleaned_data.get("DELETE") and region not in REGION_NAMES:
+                form.add_error("region", f"{environment} has no region {region!r}; regions: {', '.join(REGION_NAMES)}")
 
 
 class GradeOverrideForm(forms.Form):

@@ -108,10 +108,10 @@ def test_a_per_region_threshold_on_a_whole_session_metric_is_refused(client, wor
 def test_bad_scenario_fields_are_refused_on_the_field(client, world):
     client.force_login(world.a.instructor)
     response = client.post(reverse("admin:assignments_assignment_add"),
-                           assignment_form(world, environment="Not A Name", targets='[{"position": [1, 2]}]'))
+                           assignment_form(world, targets='[{"position": [1, 2]}]'))
     page = response.content.decode()
     assert response.status_code == 200
-    assert "is neither a built-in name" in page
+    assert "must be [x, y, z] in metres, not 2 numbers" in page
     assert not Assignment.objects.filter(title="Left wall to 60 mm").exists()
 
 
@@ -192,3 +192,16 @@ def test_an_instructor_membership_added_in_the_admin_makes_the_user_staff(client
     assert response.status_code == 302, response.content.decode()[:2000]
     newcomer.refresh_from_db()
     assert newcomer.is_staff
+
+
+@pytest.mark.parametrize(("changes", "message"), [
+    ({"environment": "tunnel9"}, "there is no built-in environment &#x27;tunnel9&#x27;"),
+    ({"assessed_region": "left_wal"}, "&#x27;left_wal&#x27; is not a region of drift"),
+    ({"assessed_region": "left_wall&chainage:15-30"}, "drift runs from chainage 0 to 20 m"),
+    ({"requirements-1-region": "roof"}, "drift has no region &#x27;roof&#x27;"),
+])
+def test_names_the_environment_does_not_have_are_refused(client, world, changes, message):
+    client.force_login(world.a.instructor)
+    response = client.post(reverse("admin:assignments_assignment_add"), {**assignment_form(world), **changes})
+    assert response.status_code == 200 and message in response.content.decode()
+    assert not Assignment.objects.filter(title="Left wall to 60 mm").exists()
