@@ -59,6 +59,8 @@ CASES = [
     Case("grade override", lambda w: reverse("assignments:attempt_override", args=[w.a.attempt.pk]),
          expect(404, student_a=403, admin_a=403, instructor_a=302, superuser=302), method="post",
          data=lambda w: {"passed": "0", "reason": "replay showed a boom collision"}),
+    Case("change password", lambda w: reverse("accounts:password_change"), expect(200)),
+    Case("health", lambda w: reverse("healthz"), {actor: 200 for actor in ACTORS}),
     Case("environment preview", lambda w: reverse("assignments:environment_preview", args=["drift"]),
          expect(403, instructor_a=200, instructor_b=200, superuser=200)),
     # --- the admin
@@ -77,6 +79,15 @@ CASES = [
     Case("admin CSV enrolment", lambda w: reverse("admin:courses_course_enrol_csv", args=[w.a.course.pk]),
          expect(200, instructor_b=404, **{**ADMIN_VIEW, "plain_staff": 404})),
     Case("admin enrolments", lambda w: reverse("admin:courses_enrollment_changelist"), expect(200, **ADMIN_VIEW)),
+    Case("admin enrolment add", lambda w: reverse("admin:courses_enrollment_add"), expect(200, **ADMIN_VIEW)),
+    Case("admin courses", lambda w: reverse("admin:courses_course_changelist"), expect(200, **ADMIN_VIEW)),
+    Case("admin course add", lambda w: reverse("admin:courses_course_add"), expect(200, **ADMIN_VIEW)),
+    Case("admin quizzes", lambda w: reverse("admin:courses_quiz_changelist"), expect(200, **ADMIN_VIEW)),
+    Case("admin stations", lambda w: reverse("admin:stations_station_changelist"), expect(200, **ADMIN_VIEW)),
+    Case("admin station add", lambda w: reverse("admin:stations_station_add"), expect(200, **ADMIN_VIEW)),
+    Case("admin attempts", lambda w: reverse("admin:assignments_attempt_changelist"), expect(200, **ADMIN_VIEW)),
+    Case("admin course delete", lambda w: reverse("admin:courses_course_delete", args=[w.a.course.pk]),
+         expect(200, instructor_b=404, **ADMIN_VIEW)),
     Case("admin quiz", lambda w: reverse("admin:courses_quiz_change", args=[w.a.quiz.pk]),
          expect(200, instructor_b=404, **ADMIN_VIEW)),
     Case("admin question", lambda w: reverse("admin:courses_question_change", args=[w.a.quiz.questions.first().pk]),
@@ -172,3 +183,22 @@ def test_a_student_changes_the_initial_password(client, world):
     assert world.a.student.check_password("a-new-long-passphrase-7")
     client.logout()
     assert client.get(reverse("accounts:password_change")).status_code == 302
+
+
+def test_a_shared_course_shows_each_instructor_only_their_own_students(client, world):
+    from lms.courses.services import enrollment_create
+    from tests.lms.factories import assignment, course, finished_attempt
+
+    shared = assignment("Shared wall", None)
+    catalogue = course("Shared course", None, [shared])
+    for company in (world.a, world.b):
+        enrollment_create(course=catalogue, student=company.student)
+    attempt_b = finished_attempt(world.b.student, shared)
+    client.force_login(world.a.instructor)
+    page = client.get(reverse("courses:roster", args=[catalogue.pk])).content.decode()
+    assert "DentA" in page and "DentB" not in page
+    assert client.get(reverse("assignments:attempt_detail", args=[attempt_b.pk])).status_code == 404
+    assert client.post(reverse("assignments:attempt_override", args=[attempt_b.pk]),
+                       {"passed": "1", "reason": "x"}).status_code == 404
+    page = client.get(reverse("admin:courses_course_change", args=[catalogue.pk])).content.decode()
+    assert 'name="title"' not in page  # the catalogue is read-only for instructors
