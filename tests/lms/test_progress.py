@@ -109,3 +109,15 @@ def test_the_roster_shows_each_students_progress(client, world, setup):
 
     page = client.get(reverse("courses:roster", args=[made.pk])).content.decode()
     assert "Stu DentA" in page and "1/2" in page and "0/1" in page
+
+
+def test_an_unpublished_assignment_is_listed_but_not_linked(client, world):
+    from django.urls import reverse
+
+    from assignments.services import assignment_unpublish
+
+    assignment_unpublish(assignment=world.a.assignment)
+    client.force_login(world.a.student)
+    page = client.get(reverse("courses:detail", args=[world.a.course.pk])).content.decode()
+    assert "Wall A" in page and "(not available yet)" in page
+    assert reverse("courses:assignment", args=[world.a.course.pk, world.a.assignment.pk]) not in page
