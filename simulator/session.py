@@ -301,8 +301,9 @@ class Session:
             self.log.append(controls)
         events: list[Event] = []
         time_s = (self.steps + 1) * self.dt
-        pressed = controls.buttons - self._held
-        self._held = controls.buttons
+        held = controls.buttons
+        pressed = held - self._held
+        self._held = held
 
         if controls.device_lost and not self._lost:
             events.append(Event(DEVICE_LOST, time_s, "the control device was lost: spray stopped"))
