@@ -11,8 +11,13 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from simulator.environment.mesh import Environment
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -29,6 +34,21 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 class CommandError(Exception):
     """An error the user can fix; printed as one clear message, exit status 2."""
+
+
+def load_environment_file(path: str | os.PathLike | None) -> Environment | None:
+    """The Environment saved at ``path`` (an ``--environment`` argument), or None when not given.
+
+    An unreadable or damaged file is a :class:`CommandError` naming what is wrong.
+    """
+    if path is None:
+        return None
+    from simulator.environment.mesh import Environment, MeshError
+
+    try:
+        return Environment.load(path)
+    except MeshError as error:
+        raise CommandError(str(error)) from None
 
 
 def build_parser() -> argparse.ArgumentParser:

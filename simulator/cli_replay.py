@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from simulator import __version__
-from simulator.cli import CommandError
+from simulator.cli import CommandError, load_environment_file
 from simulator.sessionlog import VERIFY_ATOL, VERIFY_RTOL, LogError, verify_stats
 
 
@@ -54,14 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from simulator.sessionlog import replay_log
 
     expected = _expected_stats(args.verify) if args.verify else None
-    environment = None
-    if args.environment is not None:
-        from simulator.environment.mesh import Environment, MeshError
-
-        try:
-            environment = Environment.load(args.environment)
-        except MeshError as error:
-            raise CommandError(str(error)) from None
+    environment = load_environment_file(args.environment)
 
     bar = None
     if not args.quiet:

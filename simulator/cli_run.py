@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from simulator.cli import CommandError
+from simulator.cli import CommandError, load_environment_file
 from simulator.controls.state import ControlState
 
 # Simulated time after which a run without a time limit is stopped, seconds.
@@ -183,14 +183,7 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
     except ScenarioError as error:
         raise CommandError(f"scenario {args.scenario}: {error}") from None
-    environment = None
-    if args.environment is not None:
-        from simulator.environment.mesh import Environment, MeshError
-
-        try:
-            environment = Environment.load(args.environment)
-        except MeshError as error:
-            raise CommandError(str(error)) from None
+    environment = load_environment_file(args.environment)
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
