@@ -141,22 +141,25 @@ class FrameStats:
 
 @dataclass
 class _Targets:
-    """Per-eye-size render targets."""
+    """Per-eye-size render targets.
+
+    gbuffer (RGBA16F): normal facing the eye, coat code; paint (RGBA8): parts' albedo and
+    specular; depth: the depth buffer, also read as linear depth; at reduced size, ao (RG16F):
+    ambient occlusion and linear depth, and visibility (RGBA8): shadow visibility of the four
+    shadow slots; colour (RGBA8): the shaded, tone-mapped image and its luma.
+    """
 
     size: tuple[int, int]
-    geometry_normal_depth: moderngl.Texture
-    material: moderngl.Texture
-    geometry: moderngl.Framebuffer
-    normal_depth: moderngl.Texture
-    albedo: moderngl.Texture
+    gbuffer: moderngl.Texture
+    paint: moderngl.Texture
     depth: moderngl.Texture
-    gbuffer: moderngl.Framebuffer
-    ao_raw: moderngl.Texture
+    surface_fbo: moderngl.Framebuffer
+    parts_fbo: moderngl.Framebuffer
     ao: moderngl.Texture
-    ao_raw_fbo: moderngl.Framebuffer
-    ao_fbo: moderngl.Framebuffer
-    hdr: moderngl.Texture
-    hdr_fbo: moderngl.Framebuffer
+    visibility: moderngl.Texture
+    occlusion_fbo: moderngl.Framebuffer
+    colour: moderngl.Texture
+    colour_fbo: moderngl.Framebuffer
     eye_images: list[moderngl.Texture] = field(default_factory=list)
     eye_fbos: list[moderngl.Framebuffer] = field(default_factory=list)
 
@@ -266,10 +269,9 @@ class Renderer:
             "shadow": gl.program(ctx, "shadow_vs.glsl", "shadow_fs.glsl"),
             "shadow_part": gl.program(ctx, "shadow_part_vs.glsl", "shadow_fs.glsl"),
             "blur": gl.program(ctx, fs, "blur_fs.glsl"),
-            "ssao": gl.program(ctx, fs, "ssao_fs.glsl", {"SSAO_SAMPLES": s.ssao_samples}),
-            "ssao_blur": gl.program(ctx, fs, "ssao_blur_fs.glsl"),
-            "material": gl.program(ctx, fs, "material_fs.glsl"),
-            "lighting": gl.program(ctx, fs, "lighting_fs.glsl", {"MAX_LIGHTS": MAX_LIGHTS}),
+            "occlusion": gl.program(ctx, fs, "occlusion_fs.glsl",
+                               {"SSAO_SAMPLES": s.ssao_samples if s.ssao else 0}),
+            "shade": gl.program(ctx, fs, "shade_fs.glsl"),  # MAX_LIGHTS unrolled there
             "post": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": int(s.fxaa)}),
             "anaglyph": gl.program(ctx, fs, "anaglyph_fs.glsl"),
             "emissive": gl.program(ctx, "emissive_vs.glsl", "emissive_fs.glsl"),
@@ -278,14 +280,16 @@ class Renderer:
             "bare": gl.program(ctx, "bare_vs.glsl", "bare_fs.glsl"),
         }
         self._fullscreen = {name: ctx.vertex_array(self.programs[name], [])
-                            for name in ("blur", "ssao", "ssao_blur", "material", "lighting", "post",
+                            for name in ("blur", "occlusion", "shade", "post",
                                          "anaglyph", "overlay")}
+        if not s.ssao:
+            return
         rng = np.random.default_rng(7)
         kernel = rng.normal(size=(s.ssao_samples, 3))
         kernel[:, 2] = np.abs(kernel[:, 2]) + 0.15  # keep samples off the tangent plane
         kernel /= np.linalg.norm(kernel, axis=1, keepdims=True)
         scale = np.linspace(0.15, 1.0, s.ssao_samples) ** 2  # denser near the centre
-        self._set("ssao", "kernel", (kernel * scale[:, None]).astype(np.float32))
+        self._set("occlusion", "kernel", (kernel * scale[:, None]).astype(np.float32))
 
     def _build_textures(self) -> None:
         pixels = material_texture()
@@ -363,25 +367,25 @@ class Renderer:
         ctx = self.ctx
         scale = self.settings.ssao_scale
         half = (max(1, round(size[0] * scale)), max(1, round(size[1] * scale)))
-        geometry_normal_depth = ctx.texture(size, 4, dtype="f2")
-        material = ctx.texture(size, 4)
-        normal_depth = ctx.texture(size, 4, dtype="f2")
-        albedo = ctx.texture(size, 4)
+        gbuffer = ctx.texture(size, 4, dtype="f2")
+        paint = ctx.texture(size, 4)
         depth = ctx.depth_texture(size)
-        for texture in (geometry_normal_depth, material, normal_depth, albedo):
+        depth.compare_func = ""  # read as a plain value, not a shadow comparison
+        for texture in (gbuffer, paint, depth):
             texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             texture.repeat_x = texture.repeat_y = False
-        ao_raw, ao = ctx.texture(half, 1), ctx.texture(half, 1)
-        hdr = ctx.texture(size, 4, dtype="f2")
-        for texture in (ao_raw, ao, hdr):
+        ao = ctx.texture(half, 2, dtype="f2")
+        visibility = ctx.texture(half, 4)
+        colour = ctx.texture(size, 4)
+        for texture in (ao, visibility, colour):
             texture.repeat_x = texture.repeat_y = False
         targets = _Targets(
-            size=size, geometry_normal_depth=geometry_normal_depth, material=material,
-            geometry=ctx.framebuffer([geometry_normal_depth, material], depth),
-            normal_depth=normal_depth, albedo=albedo, depth=depth,
-            gbuffer=ctx.framebuffer([normal_depth, albedo]),
-            ao_raw=ao_raw, ao=ao, ao_raw_fbo=ctx.framebuffer([ao_raw]), ao_fbo=ctx.framebuffer([ao]),
-            hdr=hdr, hdr_fbo=ctx.framebuffer([hdr], depth))
+            size=size, gbuffer=gbuffer, paint=paint, depth=depth,
+            surface_fbo=ctx.framebuffer([gbuffer], depth),
+            parts_fbo=ctx.framebuffer([gbuffer, paint], depth),
+            ao=ao, visibility=visibility, occlusion_fbo=ctx.framebuffer([ao, visibility]),
+            colour=colour,
+            colour_fbo=ctx.framebuffer([colour], depth))
         for _ in range(2):
             image = ctx.texture(size, 4)
             targets.eye_images.append(image)
@@ -549,15 +553,14 @@ class Renderer:
                     proj: np.ndarray, eye: np.ndarray) -> None:
         planes = frustum_planes(proj @ view)
         proj_info = (float(proj[0, 0]), float(proj[1, 1]), float(proj[0, 2]), float(proj[1, 2]))
+        depth_info = (float(proj[2, 2]), float(proj[2, 3]))
 
         with self._timed("geometry"):
             self._gbuffer(frame, t, view, proj, eye, planes)
-        with self._timed("material"):
-            self._material(frame, t, view, proj_info)
-        with self._timed("ssao"):
-            self._ssao(t, view, proj, proj_info)
-        with self._timed("lighting"):
-            self._lighting(lights, t, eye, view, proj_info)
+        with self._timed("occlusion"):
+            self._occlusion(lights, t, view, proj, proj_info, depth_info)
+        with self._timed("shade"):
+            self._shade(frame, lights, t, eye, view, proj_info, depth_info)
         with self._timed("forward"):
             self._forward(frame, t, view, proj, eye)
 
@@ -565,88 +568,99 @@ class Renderer:
                  eye: np.ndarray, planes: np.ndarray) -> None:
         ctx = self.ctx
         width, height = t.size
-        t.geometry.use()
-        t.geometry.viewport = (0, 0, width, height)
-        t.geometry.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        t.surface_fbo.use()
+        t.surface_fbo.viewport = (0, 0, width, height)
+        t.surface_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
+        if self._part_counts:
+            # parts first: they stand in front of the rock and hide some of it from the depth test
+            t.parts_fbo.use()
+            t.parts_fbo.viewport = (0, 0, width, height)
+            self._set("part", "view", view)
+            self._set("part", "proj", proj)
+            self._draw_parts("part")
+            t.surface_fbo.use()
         if self.surface is not None:
             self._set("surface", "view", view)
             self._set("surface", "proj", proj)
-            self._set("surface", "full_cover_m", FULL_COVER_M)
-            self._set("surface", "target_m", float(max(frame.target_thickness_m, 1e-6)))
             drawn = self.surface.draw(self.programs["surface"], planes, eye)
             self.stats.triangles += drawn.triangles
             self.stats.draw_calls += drawn.calls
             self.stats.segments_drawn += drawn.segments_drawn
-        if self._part_counts:
-            self._set("part", "view", view)
-            self._set("part", "proj", proj)
-            self._draw_parts("part")
         ctx.disable(moderngl.DEPTH_TEST)
 
-    def _material(self, frame: Frame, t: _Targets, view: np.ndarray,
-                  proj_info: tuple[float, float, float, float]) -> None:
+    def _occlusion(self, lights: list[SpotLight], t: _Targets, view: np.ndarray, proj: np.ndarray,
+                   proj_info: tuple[float, float, float, float], depth_info: tuple[float, float]
+                   ) -> None:
+        """At reduced size: ambient occlusion (unless SSAO is off), linear depth and the shadow
+        visibility of each shadow-casting light."""
         s = self.settings
-        t.gbuffer.use()
-        t.gbuffer.viewport = (0, 0, *t.size)
-        t.geometry_normal_depth.use(0)
-        t.material.use(1)
-        self.material_texture.use(2)
-        for name, unit in (("geometry_normal_depth", 0), ("material", 1), ("material_tex", 2)):
-            self._set("material", name, unit)
-        self._set("material", "proj_info", proj_info)
-        self._set("material", "inv_view", np.linalg.inv(view))
-        self._set("material", "texture_scale", 1.0 / TILE_M)
-        self._set("material", "rock_tint", ROCK_TINT)
-        self._set("material", "concrete_tint", CONCRETE_TINT)
-        self._set("material", "tolerance", float(frame.tolerance))
-        self._set("material", "overlay_strength", s.overlay_strength if frame.overlay else 0.0)
-        self._set("material", "overlay_assessed_only", int(frame.overlay_assessed_only))
-        self._fullscreen["material"].render(moderngl.TRIANGLES, vertices=3)
+        t.occlusion_fbo.use()
+        t.occlusion_fbo.viewport = (0, 0, *t.ao.size)
+        for unit, (name, texture) in enumerate((("gbuffer", t.gbuffer), ("depth", t.depth),
+                                                ("shadow_atlas", self.shadow_atlas))):
+            texture.use(unit)
+            self._set("occlusion", name, unit)
+        self._set("occlusion", "proj_info", proj_info)
+        self._set("occlusion", "depth_info", depth_info)
+        self._set("occlusion", "proj", proj)
+        self._set("occlusion", "inv_view", np.linalg.inv(view))
+        self._set("occlusion", "view_rotation", view[:3, :3])
+        self._set("occlusion", "radius", s.ssao_radius_m)
+        self._set("occlusion", "max_depth", 40.0)
+        tiles = getattr(self, "_shadow_tiles", {}) if s.shadows else {}
+        # shadow casters lead ``lights`` (see _select_lights), so light i has shadow slot i
+        casters = [light for light in lights if id(light) in tiles]
+        position = np.zeros((MAX_SHADOWED, 3), np.float32)
+        reach = np.zeros(MAX_SHADOWED, np.float32)
+        view_proj = np.zeros((MAX_SHADOWED, 4, 4), np.float32)
+        rect = np.zeros((MAX_SHADOWED, 4), np.float32)
+        for slot, light in enumerate(casters):
+            tile = tiles[id(light)]
+            position[slot], reach[slot] = light.position, light.range_m
+            view_proj[slot] = light.view_proj().T
+            rect[slot] = ((tile % 2) * 0.5, (tile // 2) * 0.5, 0.5, 0.5)
+        self._set("occlusion", "shadow_count", len(casters))
+        self._set("occlusion", "shadow_light_pos", position)
+        self._set("occlusion", "shadow_range", reach)
+        prog = self.programs["occlusion"]
+        if "shadow_view_proj" in prog:
+            prog["shadow_view_proj"].write(view_proj.tobytes())
+        self._set("occlusion", "shadow_rect", rect)
+        self._fullscreen["occlusion"].render(moderngl.TRIANGLES, vertices=3)
 
-    def _ssao(self, t: _Targets, view: np.ndarray, proj: np.ndarray,
-              proj_info: tuple[float, float, float, float]) -> None:
+    def _shade(self, frame: Frame, lights: list[SpotLight], t: _Targets, eye: np.ndarray,
+               view: np.ndarray, proj_info: tuple[float, float, float, float],
+               depth_info: tuple[float, float]) -> None:
         s = self.settings
-        view_rotation = view[:3, :3]
-        if s.ssao:
-            t.ao_raw_fbo.use()
-            t.ao_raw_fbo.viewport = (0, 0, *t.ao_raw.size)
-            t.normal_depth.use(0)
-            self._set("ssao", "normal_depth", 0)
-            self._set("ssao", "proj_info", proj_info)
-            self._set("ssao", "proj", proj)
-            self._set("ssao", "view_rotation", view_rotation)
-            self._set("ssao", "radius", s.ssao_radius_m)
-            self._set("ssao", "max_depth", 40.0)
-            self._fullscreen["ssao"].render(moderngl.TRIANGLES, vertices=3)
-            t.ao_fbo.use()
-            t.ao_fbo.viewport = (0, 0, *t.ao.size)
-            t.ao_raw.use(0)
-            t.normal_depth.use(1)
-            self._set("ssao_blur", "ao", 0)
-            self._set("ssao_blur", "normal_depth", 1)
-            self._fullscreen["ssao_blur"].render(moderngl.TRIANGLES, vertices=3)
-        else:
-            t.ao_fbo.clear(1.0, 1.0, 1.0, 1.0)
-
-    def _lighting(self, lights: list[SpotLight], t: _Targets, eye: np.ndarray, view: np.ndarray,
-                  proj_info: tuple[float, float, float, float]) -> None:
         width, height = t.size
-        t.hdr_fbo.use()
-        t.hdr_fbo.viewport = (0, 0, width, height)
-        t.normal_depth.use(0)
-        t.albedo.use(1)
-        t.ao.use(2)
-        self.shadow_atlas.use(3)
+        t.colour_fbo.use()
+        t.colour_fbo.viewport = (0, 0, width, height)
+        units = {"gbuffer": t.gbuffer, "depth": t.depth, "paint": t.paint, "ao": t.ao,
+                 "visibility": t.visibility, "material_tex": self.material_texture}
+        for unit, (name, texture) in enumerate(units.items()):
+            texture.use(unit)
+            self._set("shade", name, unit)
+        self._set("shade", "depth_info", depth_info)
+        self._set("shade", "exposure", s.exposure)
+        self._set("shade", "texture_scale", 1.0 / TILE_M)
+        self._set("shade", "rock_tint", ROCK_TINT)
+        self._set("shade", "concrete_tint", CONCRETE_TINT)
+        self._set("shade", "full_cover_m", FULL_COVER_M)
+        self._set("shade", "target_m", float(max(frame.target_thickness_m, 1e-6)))
+        self._set("shade", "tolerance", float(frame.tolerance))
+        self._set("shade", "overlay_strength", s.overlay_strength if frame.overlay else 0.0)
+        self._set("shade", "overlay_assessed_only", int(frame.overlay_assessed_only))
         self._set_lights(lights, eye, view, proj_info)
-        self._fullscreen["lighting"].render(moderngl.TRIANGLES, vertices=3)
+        self._fullscreen["shade"].render(moderngl.TRIANGLES, vertices=3)
 
     def _forward(self, frame: Frame, t: _Targets, view: np.ndarray, proj: np.ndarray,
                  eye: np.ndarray) -> None:
         ctx = self.ctx
         ctx.enable(moderngl.DEPTH_TEST | moderngl.BLEND)
-        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        # premultiplied colour; alpha (the display luma the AA pass reads) stays the scene's
+        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ZERO, moderngl.ONE
         ctx.depth_mask = False
         self._draw_emissive(frame, view, proj, eye)
         self._draw_particles(frame, t, view, proj)
@@ -660,41 +674,27 @@ class Renderer:
         pos = np.zeros((MAX_LIGHTS, 3), np.float32)
         direction = np.zeros((MAX_LIGHTS, 3), np.float32)
         colour = np.zeros((MAX_LIGHTS, 3), np.float32)
-        cone = np.zeros((MAX_LIGHTS, 4), np.float32)
-        shadow_view_proj = np.zeros((MAX_LIGHTS, 4, 4), np.float32)
-        rect = np.zeros((MAX_LIGHTS, 4), np.float32)
+        cone = np.zeros((MAX_LIGHTS, 3), np.float32)
         tiles = getattr(self, "_shadow_tiles", {}) if s.shadows else {}
         for i, light in enumerate(lights):
             pos[i] = light.position
             d = np.asarray(light.direction, dtype=np.float64)
             direction[i] = d / np.linalg.norm(d)
             colour[i] = np.asarray(light.colour) * light.intensity
-            tile = tiles.get(id(light), -1)
             cone[i] = (math.cos(math.radians(light.outer_deg)), math.cos(math.radians(light.inner_deg)),
-                       light.range_m, i if tile >= 0 else -1)
-            if tile >= 0:
-                shadow_view_proj[i] = light.view_proj().T
-                rect[i] = ((tile % 2) * 0.5, (tile // 2) * 0.5, 0.5, 0.5)
-        self._set("lighting", "normal_depth", 0)
-        self._set("lighting", "albedo_spec", 1)
-        self._set("lighting", "ao", 2)
-        self._set("lighting", "shadow_atlas", 3)
-        self._set("lighting", "proj_info", proj_info)
-        self._set("lighting", "inv_view", np.linalg.inv(view))
-        self._set("lighting", "eye", tuple(map(float, eye)))
-        self._set("lighting", "light_count", count)
-        self._set("lighting", "shadow_count", sum(1 for light in lights if id(light) in tiles))
-        self._set("lighting", "light_pos", pos)
-        self._set("lighting", "light_dir", direction)
-        self._set("lighting", "light_colour", colour)
-        self._set("lighting", "light_cone", cone)
-        prog = self.programs["lighting"]
-        if "shadow_view_proj" in prog:
-            prog["shadow_view_proj"].write(shadow_view_proj.tobytes())
-        self._set("lighting", "shadow_rect", rect)
-        self._set("lighting", "ambient", tuple(s.ambient))
-        self._set("lighting", "haze_colour", tuple(s.haze_colour))
-        self._set("lighting", "haze_density", s.haze_density)
+                       light.range_m)
+        self._set("shade", "proj_info", proj_info)
+        self._set("shade", "inv_view", np.linalg.inv(view))
+        self._set("shade", "eye", tuple(map(float, eye)))
+        self._set("shade", "light_count", count)
+        self._set("shade", "shadow_count", sum(1 for light in lights if id(light) in tiles))
+        self._set("shade", "light_pos", pos)
+        self._set("shade", "light_dir", direction)
+        self._set("shade", "light_colour", colour)
+        self._set("shade", "light_cone", cone)
+        self._set("shade", "ambient", tuple(s.ambient))
+        self._set("shade", "haze_colour", tuple(s.haze_colour))
+        self._set("shade", "haze_density", s.haze_density)
 
     def _draw_emissive(self, frame: Frame, view: np.ndarray, proj: np.ndarray, eye: np.ndarray
                        ) -> None:
@@ -710,6 +710,7 @@ class Renderer:
             return
         data = np.concatenate(pieces).astype(np.float32)
         self._write_dynamic(self._dynamic, data)
+        self._set("emissive", "exposure", self.settings.exposure)
         self._set("emissive", "view", view)
         self._set("emissive", "proj", proj)
         self._emissive_array.render(moderngl.TRIANGLES, vertices=len(data))
@@ -730,8 +731,9 @@ class Renderer:
         data = np.hstack([position, size[:, None], colour]).astype(np.float32)
         self._write_dynamic(self._particle_buffer, data)
         self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
-        t.normal_depth.use(0)
-        self._set("particle", "normal_depth", 0)
+        t.ao.use(0)
+        self._set("particle", "ao", 0)
+        self._set("particle", "exposure", self.settings.exposure)
         self._set("particle", "view", view)
         self._set("particle", "proj", proj)
         self._set("particle", "pixels_per_unit", float(proj[1, 1]) * t.size[1] / 2.0)
@@ -742,13 +744,12 @@ class Renderer:
 
     def _finish(self, t: _Targets, out: moderngl.Framebuffer, viewport: tuple[int, int, int, int]
                 ) -> None:
-        """Tone map and anti-alias the eye's HDR image into ``viewport`` of ``out``."""
+        """Anti-alias the eye's tone-mapped image into ``viewport`` of ``out``."""
         out.use()
         out.viewport = viewport
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
-        t.hdr.use(0)
-        self._set("post", "hdr", 0)
-        self._set("post", "exposure", self.settings.exposure)
+        t.colour.use(0)
+        self._set("post", "image", 0)
         self._fullscreen["post"].render(moderngl.TRIANGLES, vertices=3)
 
     def _draw_hud(self, state: HudState, out: moderngl.Framebuffer,

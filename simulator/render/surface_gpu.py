@@ -3,8 +3,10 @@
 An :class:`~simulator.environment.mesh.Environment` stores each segment's vertices as one
 contiguous range and its triangles as one contiguous run of faces, and bumps
 ``seg_version[s]`` whenever segment ``s`` moves. :class:`SurfaceBuffers` keeps one interleaved
-vertex buffer (position, normal, thickness: 7 float32) and writes only the ranges of segments
-whose version changed since the last upload. Drawing culls segments against a frustum with their
+vertex buffer (position, normal, coat code: 7 float32) and writes only the ranges of segments
+whose version changed since the last upload. The seventh float is the *coat code*: the
+thickness (m) for a vertex inside the assessed region, ``-1 - thickness`` outside it, so the
+overlay's region needs no vertex stream of its own. Drawing culls segments against a frustum with their
 current bounds and picks a level of detail per segment by its distance from the eye; runs of
 consecutive segments at the same level are merged into one draw call. When the environment
 carries no coarser levels (``seg_lod_faces`` empty), two are made here by vertex clustering
@@ -21,7 +23,7 @@ import numpy as np
 from simulator.render.camera import boxes_visible
 
 VERTEX_FORMAT = "3f 3f 1f"
-VERTEX_ATTRIBUTES = ("in_position", "in_normal", "in_thickness")
+VERTEX_ATTRIBUTES = ("in_position", "in_normal", "in_coat")
 FLOATS_PER_VERTEX = 7
 
 
@@ -85,7 +87,7 @@ class SurfaceBuffers:
         mask = np.ones(n, dtype=np.float32) if assessed is None else np.asarray(assessed, np.float32)
         if mask.shape != (n,):
             raise ValueError(f"assessed mask has shape {mask.shape}, expected ({n},)")
-        self.assessed_buffer = ctx.buffer(mask.tobytes())
+        self.assessed = mask > 0.5
         self.vertex_ptr = np.asarray(env.seg_vertex_ptr, dtype=np.int64)
         self.levels: list[tuple[moderngl.Buffer, np.ndarray]] = [
             (ctx.buffer(np.ascontiguousarray(env.faces, dtype=np.int32).tobytes()),
@@ -117,7 +119,8 @@ class SurfaceBuffers:
             block = np.empty((stop - start, FLOATS_PER_VERTEX), dtype=np.float32)
             block[:, 0:3] = self.env.vertices[start:stop]
             block[:, 3:6] = self.env.normals[start:stop]
-            block[:, 6] = self.env.thickness[start:stop]
+            thickness = self.env.thickness[start:stop]
+            block[:, 6] = np.where(self.assessed[start:stop], thickness, -1.0 - thickness)
             self.vertex_buffer.write(block.tobytes(), offset=start * FLOATS_PER_VERTEX * 4)
             sent += stop - start
         self.uploaded_version[changed] = version[changed]
@@ -131,10 +134,8 @@ class SurfaceBuffers:
             # attributes the program does not read are skipped as padding ("3x4" = 12 bytes)
             layout = " ".join(fmt if name in prog else f"{fmt[:-1]}x4"
                               for name, fmt in zip(VERTEX_ATTRIBUTES, VERTEX_FORMAT.split(), strict=True))
-            content = [(self.vertex_buffer, layout, *names)]
-            if "in_assessed" in prog:
-                content.append((self.assessed_buffer, "1f", "in_assessed"))
-            self._arrays[key] = self.ctx.vertex_array(prog, content, self.levels[level][0])
+            self._arrays[key] = self.ctx.vertex_array(
+                prog, [(self.vertex_buffer, layout, *names)], self.levels[level][0])
         return self._arrays[key]
 
     def visible(self, planes: np.ndarray) -> np.ndarray:
@@ -180,4 +181,3 @@ class SurfaceBuffers:
         for buffer, _ in self.levels:
             buffer.release()
         self.vertex_buffer.release()
-        self.assessed_buffer.release()

@@ -35,3 +35,20 @@ vec3 view_position(vec2 uv, float depth, vec4 proj_info) {
                 depth * (ndc.y + proj_info.w) / proj_info.y,
                 -depth);
 }
+
+// The G-buffer's coat code of a part's pixel; a surface pixel's code is a thickness (m) or
+// -1 - thickness, always well below this.
+const float PART_CODE = 100.0;
+
+// Linear (view) depth in metres of a depth-buffer value d (0..1); depth_info = (P22, P23) of
+// the projection. The cleared depth (1.0) reads as the far plane: test d < 1.0 for geometry.
+float linear_depth(float d, vec2 depth_info) {
+    return depth_info.y / (d * 2.0 - 1.0 + depth_info.x);
+}
+
+// HDR -> display colour: exposure and the ACES filmic curve (Narkowicz 2015 fit), then the
+// display encoding.
+vec3 tone_map(vec3 hdr, float exposure) {
+    vec3 x = hdr * exposure;
+    return linear_to_srgb(clamp((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0));
+}

@@ -1,13 +1,16 @@
-// Geometry pass of solid parts: flat painted material. Material target: albedo (rgb) and
-// a = 0.5 + specular / 2, which tells the material pass this pixel is not the tunnel surface.
+// Geometry pass of solid parts: the G-buffer's normal with the coat code PART_CODE (not the
+// tunnel surface), and the paint target: albedo (rgb) and specular (a). The paint target is
+// attached only while parts are drawn; the shading pass reads it where the code says part.
+#include "common.glsl"
+
 in vec3 v_normal;
 in vec4 v_colour;
 
-layout(location = 0) out vec4 out_normal_depth;
-layout(location = 1) out vec4 out_material;
+layout(location = 0) out vec4 out_gbuffer;
+layout(location = 1) out vec4 out_paint;
 
 void main() {
     vec3 n = normalize(v_normal);
-    out_normal_depth = vec4(gl_FrontFacing ? n : -n, 1.0 / gl_FragCoord.w);  // 1/w = view depth
-    out_material = vec4(v_colour.rgb, 0.5 + 0.5 * v_colour.a);
+    out_gbuffer = vec4(gl_FrontFacing ? n : -n, PART_CODE);
+    out_paint = v_colour;
 }

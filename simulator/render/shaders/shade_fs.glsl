@@ -1,0 +1,166 @@
+// Shading pass (full screen, once per pixel): the material and the lighting in one, into the
+// HDR target. Tunnel surface: triplanar rock blended into sprayed concrete by cover, bump relief
+// from the textures' height channel (screen-space derivatives, no tangents) and the thickness
+// overlay; parts take their paint. Then the spot lights (boom and tunnel lights) with variance
+// shadows, diffuse + Blinn-Phong specular, ambient times the occlusion (blurred and upsampled
+// here, depth-aware) and dust haze with depth, accumulated in HDR and tone-mapped to display
+// colour (RGBA8); alpha is the display luma, for the AA pass.
+#include "common.glsl"
+
+#define MAX_LIGHTS 8  // renderer.MAX_LIGHTS; the unrolled LIGHT(k) lines below match it
+
+uniform sampler2D gbuffer;       // normal (xyz), coat code (w)
+uniform sampler2D depth;
+uniform sampler2D paint;         // parts: albedo (rgb), specular (a)
+uniform sampler2D ao;            // ambient occlusion (r), linear depth (g), reduced size
+uniform sampler2D visibility;    // shadow visibility of shadow slots 0..3, reduced size
+uniform sampler2D material_tex;  // rock tone, rock height, concrete tone, concrete height
+uniform vec4 proj_info;
+uniform vec2 depth_info;
+uniform mat4 inv_view;
+uniform vec3 eye;
+uniform float exposure;
+
+uniform vec3 rock_tint;
+uniform vec3 concrete_tint;
+uniform float texture_scale;     // texture repeats per metre
+uniform float full_cover_m;      // thickness at which the rock no longer shows through
+uniform float target_m;          // target thickness (overlay green)
+uniform float tolerance;         // fraction above target still counted as on target
+uniform float overlay_strength;  // 0 = no overlay, 1 = flat overlay colour
+uniform int overlay_assessed_only;
+
+uniform int light_count;
+uniform int shadow_count;             // lights 0 .. shadow_count-1 cast shadows
+uniform vec3 light_pos[MAX_LIGHTS];
+uniform vec3 light_dir[MAX_LIGHTS];
+uniform vec3 light_colour[MAX_LIGHTS];    // linear rgb times intensity
+uniform vec3 light_cone[MAX_LIGHTS];      // cos outer, cos inner, range (m)
+
+uniform vec3 ambient;
+uniform vec3 haze_colour;
+uniform float haze_density;  // 1/m
+
+in vec2 v_uv;
+out vec4 out_colour;
+
+// Planes whose weight is negligible are not sampled (most of a tunnel faces one or two axes);
+// the gradients come from outside the branches so every plane keeps its mip level.
+vec4 triplanar(vec3 p, vec3 w) {
+    vec3 px = dFdx(p);
+    vec3 py = dFdy(p);
+    vec4 sum = vec4(0.0);
+    if (w.x > 0.0) sum += textureGrad(material_tex, p.yz, px.yz, py.yz) * w.x;
+    if (w.y > 0.0) sum += textureGrad(material_tex, p.xz, px.xz, py.xz) * w.y;
+    if (w.z > 0.0) sum += textureGrad(material_tex, p.xy, px.xy, py.xy) * w.z;
+    return sum;
+}
+
+// Pixels outside a light's cone or range (whole blocks of the screen for most lights) skip the
+// specular term. visibility : the light's shadow factor (1 for lights without shadows).
+vec3 shade(int i, vec3 world, vec3 n, vec3 to_eye, vec4 as, float visibility) {
+    vec3 to_light = light_pos[i] - world;
+    float dist2 = dot(to_light, to_light);
+    vec3 cone = light_cone[i];
+    float r2 = dist2 / (cone.z * cone.z);
+    float window = max(1.0 - r2 * r2, 0.0);
+    vec3 l = to_light * inversesqrt(dist2);
+    float spot = smoothstep(cone.x, cone.y, dot(-l, light_dir[i]));
+    float amount = spot * max(dot(n, l), 0.0) * window * window / (dist2 + 1.0);
+    if (amount <= 0.0) return vec3(0.0);
+    amount *= visibility;
+    vec3 h = normalize(l + to_eye);
+    float c = max(dot(n, h), 0.0);  // Blinn-Phong exponent 40 by squaring: c^32 * c^8
+    float c2 = c * c;
+    float c8 = c2 * c2;
+    c8 *= c8;
+    float c32 = c8 * c8;
+    c32 *= c32;
+    float specular = as.a * c32 * c8;
+    return (as.rgb + specular) * light_colour[i] * amount;
+}
+
+// The reduced-size occlusion over 4x4 of its texels (four bilinear taps, each a 2x2 average),
+// which removes the kernel-rotation noise; taps from a much nearer or farther surface are
+// dropped so neither occlusion nor shadow smears across depth edges. Returns the ambient
+// occlusion; ``shadow`` gets the visibility of shadow slots 0..3.
+float occlusion(float z, out vec4 shadow) {
+    vec2 texel = 1.0 / vec2(textureSize(ao, 0));
+    float sum = 0.0;
+    vec4 shadow_sum = vec4(0.0);
+    float weight = 1e-4;
+    for (int i = 0; i < 4; ++i) {
+        vec2 uv = v_uv + (vec2(i & 1, i >> 1) * 2.0 - 1.0) * texel;
+        vec2 s = texture(ao, uv).rg;
+        float w = abs(s.g - z) < 0.1 * z ? 1.0 : 0.0;
+        sum += s.r * w;
+        shadow_sum += texture(visibility, uv) * w;
+        weight += w;
+    }
+    if (weight < 0.5) {
+        shadow = texture(visibility, v_uv);
+        return texture(ao, v_uv).r;
+    }
+    shadow = shadow_sum / weight;
+    return sum / weight;
+}
+
+void main() {
+    float d = texture(depth, v_uv).r;
+    if (d >= 1.0) {
+        vec3 sky = tone_map(haze_colour, exposure);
+        out_colour = vec4(sky, luminance(sky));
+        return;
+    }
+    float z = linear_depth(d, depth_info);
+    vec4 g = texture(gbuffer, v_uv);
+    vec3 n = normalize(g.xyz);
+    vec3 world = (inv_view * vec4(view_position(v_uv, z, proj_info), 1.0)).xyz;
+    // the surface's material is worked out for every pixel (its screen-space derivatives need
+    // the neighbours); a part's pixel then takes its paint instead
+    bool assessed = g.w >= -0.5;
+    float thickness = assessed ? g.w : -1.0 - g.w;
+    float cover = smoothstep(0.0, full_cover_m, thickness);
+    vec3 w = abs(n);
+    w = w * w;
+    w *= w;
+    w = max(w / (w.x + w.y + w.z) - 0.02, 0.0);  // planes under 2 % are not sampled
+    w /= w.x + w.y + w.z;
+    vec4 tex = triplanar(world * texture_scale, w);
+    float height = mix(tex.g * 0.04, tex.a * 0.012, cover);  // relief depth, metres
+    vec2 dh = vec2(dFdx(height), dFdy(height));
+    vec3 dpdx = dFdx(world);
+    vec3 dpdy = dFdy(world);
+    // across silhouettes the neighbouring pixel is another surface: keep the plain normal there
+    bool smooth_here = abs(dFdx(z)) + abs(dFdy(z)) < 0.05 * z;
+    vec4 as;
+    if (g.w >= PART_CODE) {
+        as = texture(paint, v_uv);
+    } else {
+        vec3 albedo = srgb_to_linear(mix(tex.r * rock_tint, tex.b * concrete_tint, cover));
+        vec3 r1 = cross(dpdy, n);
+        vec3 r2 = cross(n, dpdx);
+        float det = dot(dpdx, r1);
+        vec3 bumped = abs(det) * n - sign(det) * (dh.x * r1 + dh.y * r2);
+        n = (smooth_here && dot(bumped, bumped) > 1e-20) ? normalize(bumped) : n;
+        if (overlay_strength > 0.0 && (overlay_assessed_only == 0 || assessed)) {
+            float ratio = clamp(thickness / (2.0 * target_m), 0.0, 1.0);
+            vec3 overlay = srgb_to_linear(thickness_colour(ratio * 2.0, tolerance));
+            // bare rock gets a lighter wash so the rock stays readable; sprayed areas the full colour
+            albedo = mix(albedo, overlay, overlay_strength * (0.35 + 0.65 * clamp(ratio * 8.0, 0.0, 1.0)));
+        }
+        as = vec4(albedo, mix(0.06, 0.3, cover));  // fresh shotcrete is wet, shinier
+    }
+    vec3 to_eye = normalize(eye - world);
+    vec4 shadow;
+    vec3 colour = as.rgb * ambient * occlusion(z, shadow);
+    // Shadow casters come first, light i in shadow slot i. The lights are unrolled: with
+    // constant indices a software rasteriser loads each uniform once instead of per pixel.
+    float slot[MAX_LIGHTS] = float[MAX_LIGHTS](shadow.x, shadow.y, shadow.z, shadow.w, 1.0, 1.0, 1.0, 1.0);
+#define LIGHT(k) if (k < light_count) colour += shade(k, world, n, to_eye, as, k < shadow_count ? slot[k] : 1.0);
+    LIGHT(0) LIGHT(1) LIGHT(2) LIGHT(3) LIGHT(4) LIGHT(5) LIGHT(6) LIGHT(7)
+    float haze = 1.0 - exp(-haze_density * z);
+    colour = mix(colour, haze_colour, haze);
+    vec3 shown = tone_map(colour, exposure);
+    out_colour = vec4(shown, luminance(shown));
+}
