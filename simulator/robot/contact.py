@@ -140,6 +140,84 @@ def _distance(kind, rot, cx, cy, cz, h0, h1, h2, x, y, z):
 
 
 @njit(cache=True)
+def _place_shapes(link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach, centers, rots, lo, hi):
+    """World centre (s, 3), rotation (s, 3, 3) and search box lo/hi (s, 3) of every shape:
+    its bounding box grown by ``reach`` (m)."""
+    for s in range(link_slot.shape[0]):
+        slot = link_slot[s]
+        for i in range(3):
+            c = link_pos[slot, i]
+            for j in range(3):
+                c += link_rot[slot, i, j] * local_pos[s, j]
+            centers[s, i] = c
+            for j in range(3):
+                r = 0.0
+                for m in range(3):
+                    r += link_rot[slot, i, m] * local_rot[s, m, j]
+                rots[s, i, j] = r
+        if kind[s] == 0:
+            h0, h1, h2 = dims[s, 0], dims[s, 1], dims[s, 2]
+        elif kind[s] == 1:
+            h0, h1, h2 = dims[s, 0], dims[s, 0], dims[s, 1]
+        else:
+            h0, h1, h2 = dims[s, 0], dims[s, 0], dims[s, 0]
+        for i in range(3):
+            half = abs(rots[s, i, 0]) * h0 + abs(rots[s, i, 1]) * h1 + abs(rots[s, i, 2]) * h2 + reach
+            lo[s, i] = centers[s, i] - half
+            hi[s, i] = centers[s, i] + half
+
+
+@njit(cache=True)
+def _overlaps(seg_lo, seg_hi, seg, lo, hi):
+    """Whether segment ``seg``'s current bounds overlap the box lo/hi (3,)."""
+    return not (seg_lo[seg, 0] > hi[0] or seg_hi[seg, 0] < lo[0] or seg_lo[seg, 1] > hi[1]
+                or seg_hi[seg, 1] < lo[1] or seg_lo[seg, 2] > hi[2] or seg_hi[seg, 2] < lo[2])
+
+
+@njit(cache=True)
+def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, count,
+                seg_lo, seg_hi, seg_chunk_ptr, chunk_start, chunk_center, chunk_radius, vertices):
+    """(clearance m capped at ``reach``, nearest vertex or -1) of one placed shape, over the
+    segments ``candidates[:count]`` that overlap its search box lo/hi (3,); the most
+    promising chunk is scanned first so the bound prunes the rest hard."""
+    best = reach
+    best_vertex = -1
+    first = -1
+    first_near = reach
+    for pass_ in range(2):
+        for i in range(count):
+            seg = candidates[i]
+            if not _overlaps(seg_lo, seg_hi, seg, lo, hi):
+                continue
+            for chunk in range(seg_chunk_ptr[seg], seg_chunk_ptr[seg + 1]):
+                if pass_ == 1 and chunk == first:
+                    continue
+                # every vertex of the chunk is at least this far away (distances are 1-Lipschitz)
+                near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, chunk_center[chunk, 0],
+                                 chunk_center[chunk, 1], chunk_center[chunk, 2]) - chunk_radius[chunk]
+                if pass_ == 0:
+                    if near < first_near:
+                        first_near, first = near, chunk
+                    continue
+                if near >= best:
+                    continue
+                for v in range(chunk_start[chunk], chunk_start[chunk + 1]):
+                    d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, vertices[v, 0], vertices[v, 1], vertices[v, 2])
+                    if d < best:
+                        best = d
+                        best_vertex = v
+        if pass_ == 0:
+            if first < 0:
+                break
+            for v in range(chunk_start[first], chunk_start[first + 1]):
+                d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, vertices[v, 0], vertices[v, 1], vertices[v, 2])
+                if d < best:
+                    best = d
+                    best_vertex = v
+    return best, best_vertex
+
+
+@njit(cache=True)
 def shape_clearances(
     link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach,
     seg_lo, seg_hi, seg_chunk_ptr, chunk_start, chunk_center, chunk_radius, vertices,
@@ -162,84 +240,82 @@ def shape_clearances(
     rots = np.empty((s_count, 3, 3))
     lo = np.empty((s_count, 3))
     hi = np.empty((s_count, 3))
-    all_lo = np.full(3, np.inf)
-    all_hi = np.full(3, -np.inf)
+    _place_shapes(link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach, centers, rots, lo, hi)
+    candidates = np.arange(k)
     for s in range(s_count):
-        slot = link_slot[s]
-        for i in range(3):
-            c = link_pos[slot, i]
-            for j in range(3):
-                c += link_rot[slot, i, j] * local_pos[s, j]
-            centers[s, i] = c
-            for j in range(3):
-                r = 0.0
-                for m in range(3):
-                    r += link_rot[slot, i, m] * local_rot[s, m, j]
-                rots[s, i, j] = r
-        if kind[s] == 0:
-            h0, h1, h2 = dims[s, 0], dims[s, 1], dims[s, 2]
-        elif kind[s] == 1:
-            h0, h1, h2 = dims[s, 0], dims[s, 0], dims[s, 1]
-        else:
-            h0, h1, h2 = dims[s, 0], dims[s, 0], dims[s, 0]
-        for i in range(3):
-            half = abs(rots[s, i, 0]) * h0 + abs(rots[s, i, 1]) * h1 + abs(rots[s, i, 2]) * h2 + reach
-            lo[s, i] = centers[s, i] - half
-            hi[s, i] = centers[s, i] + half
-            all_lo[i] = min(all_lo[i], lo[s, i])
-            all_hi[i] = max(all_hi[i], hi[s, i])
-        out_distance[s] = reach
-        out_vertex[s] = -1
-    # candidate segments of the whole robot, then per shape: chunks bounded by their sphere;
-    # the most promising chunk is scanned first so the bound prunes the rest hard
+        out_distance[s], out_vertex[s] = _scan_shape(
+            kind[s], rots[s], centers[s, 0], centers[s, 1], centers[s, 2], dims[s, 0], dims[s, 1], dims[s, 2],
+            lo[s], hi[s], reach, candidates, k, seg_lo, seg_hi, seg_chunk_ptr, chunk_start, chunk_center,
+            chunk_radius, vertices,
+        )
+
+
+@njit(cache=True)
+def cached_clearances(
+    link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach,
+    seg_lo, seg_hi, seg_version, seg_chunk_ptr, chunk_start, chunk_center, chunk_radius, vertices,
+    memo_center, memo_rot, memo_version, memo_overlap, memo_valid, out_distance, out_vertex,
+):
+    """:func:`shape_clearances` that re-scans only the shapes whose answer can have changed.
+
+    A shape's answer is a function of its world pose and of the segments its search box
+    overlaps (their bounds, chunk spheres and vertices, which change only together with the
+    segment's ``seg_version``). A shape keeps its last answer (``out_distance[s]``,
+    ``out_vertex[s]``) when its centre and rotation are bit for bit those of the last scan and
+    no segment that overlapped its box then, or overlaps it now, has a new version: the scan
+    would repeat exactly, so the answer is exact, not a bound.
+
+    seg_version : (k,) int64 the environment's segment versions
+    memo_center (s, 3), memo_rot (s, 3, 3) float64, memo_version (s, k) int64, memo_overlap
+    (s, k) bool, memo_valid (s,) bool: each shape's last scan (updated here)
+    out_distance, out_vertex : as :func:`shape_clearances`; hold the last answers on entry
+    Returns the number of shapes scanned.
+    """
+    s_count = link_slot.shape[0]
+    k = seg_chunk_ptr.shape[0] - 1
+    centers = np.empty((s_count, 3))
+    rots = np.empty((s_count, 3, 3))
+    lo = np.empty((s_count, 3))
+    hi = np.empty((s_count, 3))
+    _place_shapes(link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach, centers, rots, lo, hi)
     candidates = np.empty(k, dtype=np.int64)
-    count = 0
-    for seg in range(k):
-        if not (seg_lo[seg, 0] > all_hi[0] or seg_hi[seg, 0] < all_lo[0] or seg_lo[seg, 1] > all_hi[1]
-                or seg_hi[seg, 1] < all_lo[1] or seg_lo[seg, 2] > all_hi[2] or seg_hi[seg, 2] < all_lo[2]):
-            candidates[count] = seg
-            count += 1
+    scanned = 0
     for s in range(s_count):
-        kd, rot = kind[s], rots[s]
-        cx, cy, cz = centers[s, 0], centers[s, 1], centers[s, 2]
-        d0, d1, d2 = dims[s, 0], dims[s, 1], dims[s, 2]
-        best = reach
-        best_vertex = -1
-        first = -1
-        first_near = reach
-        for pass_ in range(2):
-            for i in range(count):
-                seg = candidates[i]
-                if (seg_lo[seg, 0] > hi[s, 0] or seg_hi[seg, 0] < lo[s, 0] or seg_lo[seg, 1] > hi[s, 1]
-                        or seg_hi[seg, 1] < lo[s, 1] or seg_lo[seg, 2] > hi[s, 2] or seg_hi[seg, 2] < lo[s, 2]):
-                    continue
-                for chunk in range(seg_chunk_ptr[seg], seg_chunk_ptr[seg + 1]):
-                    if pass_ == 1 and chunk == first:
-                        continue
-                    # every vertex of the chunk is at least this far away (distances are 1-Lipschitz)
-                    near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, chunk_center[chunk, 0],
-                                     chunk_center[chunk, 1], chunk_center[chunk, 2]) - chunk_radius[chunk]
-                    if pass_ == 0:
-                        if near < first_near:
-                            first_near, first = near, chunk
-                        continue
-                    if near >= best:
-                        continue
-                    for v in range(chunk_start[chunk], chunk_start[chunk + 1]):
-                        d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, vertices[v, 0], vertices[v, 1], vertices[v, 2])
-                        if d < best:
-                            best = d
-                            best_vertex = v
-            if pass_ == 0:
-                if first < 0:
+        same = memo_valid[s]
+        for i in range(3):
+            if not same:
+                break
+            if centers[s, i] != memo_center[s, i]:
+                same = False
+            for j in range(3):
+                if rots[s, i, j] != memo_rot[s, i, j]:
+                    same = False
+        if same:
+            for seg in range(k):
+                if seg_version[seg] != memo_version[s, seg] and (
+                        memo_overlap[s, seg] or _overlaps(seg_lo, seg_hi, seg, lo[s], hi[s])):
+                    same = False
                     break
-                for v in range(chunk_start[first], chunk_start[first + 1]):
-                    d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, vertices[v, 0], vertices[v, 1], vertices[v, 2])
-                    if d < best:
-                        best = d
-                        best_vertex = v
-        out_distance[s] = best
-        out_vertex[s] = best_vertex
+        if same:
+            continue
+        count = 0
+        for seg in range(k):
+            inside = _overlaps(seg_lo, seg_hi, seg, lo[s], hi[s])
+            memo_overlap[s, seg] = inside
+            memo_version[s, seg] = seg_version[seg]
+            if inside:
+                candidates[count] = seg
+                count += 1
+        out_distance[s], out_vertex[s] = _scan_shape(
+            kind[s], rots[s], centers[s, 0], centers[s, 1], centers[s, 2], dims[s, 0], dims[s, 1], dims[s, 2],
+            lo[s], hi[s], reach, candidates, count, seg_lo, seg_hi, seg_chunk_ptr, chunk_start, chunk_center,
+            chunk_radius, vertices,
+        )
+        memo_center[s] = centers[s]
+        memo_rot[s] = rots[s]
+        memo_valid[s] = True
+        scanned += 1
+    return scanned
 
 
 @njit(cache=True)

@@ -28,9 +28,9 @@ from simulator.controls.state import ControlState
 from simulator.robot.contact import (
     ContactShapes,
     VertexChunks,
+    cached_clearances,
     contact_margin,
     quaternions_to_matrices,
-    shape_clearances,
 )
 from simulator.robot.spec import MODELS_DIR, RobotSpec, load_spec
 
@@ -156,6 +156,16 @@ class Robot:
         )
         self._distance = np.full(len(self._shapes), self.spec.warning_m)
         self._nearest = np.full(len(self._shapes), -1, dtype=np.int64)
+        # the last scan of each shape, kept by cached_clearances; a shape that has not moved,
+        # near a surface that has not changed, keeps its answer without a new scan
+        n_shapes, n_segments = len(self._shapes), (env.n_segments if env is not None else 0)
+        self._memo_distance = np.full(n_shapes, self.spec.warning_m)
+        self._memo_center = np.zeros((n_shapes, 3))
+        self._memo_rot = np.zeros((n_shapes, 3, 3))
+        self._memo_version = np.zeros((n_shapes, n_segments), dtype=np.int64)
+        self._memo_overlap = np.zeros((n_shapes, n_segments), dtype=bool)
+        self._memo_valid = np.zeros(n_shapes, dtype=bool)
+        self._posed: tuple[np.ndarray, np.ndarray] | None = None
         self._floor = _FloorGrid(env)
         self._chunks = VertexChunks(env) if env is not None else None
         if env is not None:
@@ -351,7 +361,11 @@ class Robot:
         return self._measure()
 
     def _pose(self, q: np.ndarray, carrier: np.ndarray) -> None:
-        """Pose the pybullet body and read back every link's frame."""
+        """Pose the pybullet body and read back every link's frame (nothing to do when the
+        joints and the carrier are where they were last posed: the frames would not change)."""
+        if self._posed is not None and (q == self._posed[0]).all() and (carrier == self._posed[1]).all():
+            return
+        self._posed = (q.copy(), carrier.copy())
         p, client, body = self._p, self._client, self._body
         x, y, heading = carrier
         z = self._floor.height(x, y)
@@ -373,17 +387,17 @@ class Robot:
 
     def _measure(self) -> np.ndarray:
         """Each checked shape's clearance (m) to the current surface, at the current pose."""
-        distance = np.full(len(self._shapes), self.spec.warning_m)
         if self.env is not None and len(self._shapes):
             env, chunks = self.env, self._chunks
             chunks.refresh(env)
-            shape_clearances(
+            cached_clearances(
                 self._link_pos, self._link_rot, self._shapes.link_slot, self._shapes.kind,
                 self._shapes.local_pos, self._shapes.local_rot, self._shapes.dims, self.spec.warning_m,
-                env.seg_lo, env.seg_hi, chunks.seg_chunk_ptr, chunks.chunk_start, chunks.center,
-                chunks.radius, env.vertices, distance, self._nearest,
+                env.seg_lo, env.seg_hi, env.seg_version, chunks.seg_chunk_ptr, chunks.chunk_start,
+                chunks.center, chunks.radius, env.vertices, self._memo_center, self._memo_rot,
+                self._memo_version, self._memo_overlap, self._memo_valid, self._memo_distance, self._nearest,
             )
-        return distance
+        return self._memo_distance.copy()
 
     # --- poses --------------------------------------------------------------------------
 

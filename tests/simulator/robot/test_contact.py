@@ -110,3 +110,41 @@ def test_driving_the_carrier_into_the_face_is_blocked(fresh_tunnel):
     nozzle = robot.nozzle_pose()[0]
     assert nozzle[1] < fresh_tunnel.rest_vertices[:, 1].max()
     robot.close()
+
+
+def _same_contacts(a: Robot, b: Robot) -> bool:
+    ours, theirs = a.near_contacts(), b.near_contacts()
+    return len(ours) == len(theirs) and all(
+        x[0] == y[0] and x[1] == y[1] and x[2] == y[2] and np.array_equal(x[3], y[3])
+        for x, y in zip(ours, theirs, strict=True))
+
+
+def test_clearances_kept_between_steps_equal_a_fresh_check_while_concrete_builds(fresh_tunnel):
+    """A still link keeps its last answer until the surface near it changes; whatever the
+    boom and the concrete do, the robot reports exactly what a new robot measuring from
+    scratch at the same pose reports."""
+    from simulator.concrete.engine import ConcreteEngine
+    from simulator.concrete.model import SpraySettings
+
+    env = fresh_tunnel
+    robot = Robot("potenza", env, base_pose=START)
+    _slew_until_blocked(robot)
+    engine = ConcreteEngine(env, rays=256)
+    settings = SpraySettings()
+    moves = [ControlState(), ControlState({"boom_lift": 0.3}), ControlState(), ControlState({"boom_slew": -0.5})]
+    changed = 0
+    for step in range(240):
+        robot.step(moves[step // 60], DT)
+        nozzle = robot.nozzle_pose()[0]
+        before = robot.clearance()
+        # spray the rock right beside the boom, where the nearest link is
+        engine.step(nozzle, -robot.near_contacts()[0][3], settings, DT, True, 0.1)
+        if step % 10 == 9:
+            fresh = Robot("potenza", env, base_pose=robot.carrier_pose, joints=robot.joint_positions)
+            reference = fresh.clearance()
+            assert robot.clearance() == reference
+            assert _same_contacts(robot, fresh)
+            changed += reference != before
+            fresh.close()
+    assert changed  # the concrete did come closer to a link while it stood still
+    robot.close()
