@@ -144,9 +144,9 @@ class _Targets:
     """Per-eye-size render targets.
 
     gbuffer (RGBA16F): normal facing the eye, coat code; paint (RGBA8): parts' albedo and
-    specular; depth: the depth buffer, also read as linear depth; at reduced size, ao (RG16F):
-    ambient occlusion and linear depth, and visibility (RGBA8): shadow visibility of the four
-    shadow slots; colour (RGBA8): the shaded, tone-mapped image and its luma.
+    specular; depth: the depth buffer, also read as linear depth; at reduced size, occlusion
+    (RGBA16F): ambient occlusion, linear depth and the shadow visibility of slots 0 and 1, and
+    more_shadow (RG8): slots 2 and 3; colour (RGBA8): the shaded, tone-mapped image and its luma.
     """
 
     size: tuple[int, int]
@@ -155,8 +155,8 @@ class _Targets:
     depth: moderngl.Texture
     surface_fbo: moderngl.Framebuffer
     parts_fbo: moderngl.Framebuffer
-    ao: moderngl.Texture
-    visibility: moderngl.Texture
+    occlusion: moderngl.Texture
+    more_shadow: moderngl.Texture
     occlusion_fbo: moderngl.Framebuffer
     colour: moderngl.Texture
     colour_fbo: moderngl.Framebuffer
@@ -374,16 +374,17 @@ class Renderer:
         for texture in (gbuffer, paint, depth):
             texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             texture.repeat_x = texture.repeat_y = False
-        ao = ctx.texture(half, 2, dtype="f2")
-        visibility = ctx.texture(half, 4)
+        occlusion = ctx.texture(half, 4, dtype="f2")
+        more_shadow = ctx.texture(half, 2)
         colour = ctx.texture(size, 4)
-        for texture in (ao, visibility, colour):
+        for texture in (occlusion, more_shadow, colour):
             texture.repeat_x = texture.repeat_y = False
         targets = _Targets(
             size=size, gbuffer=gbuffer, paint=paint, depth=depth,
             surface_fbo=ctx.framebuffer([gbuffer], depth),
             parts_fbo=ctx.framebuffer([gbuffer, paint], depth),
-            ao=ao, visibility=visibility, occlusion_fbo=ctx.framebuffer([ao, visibility]),
+            occlusion=occlusion, more_shadow=more_shadow,
+            occlusion_fbo=ctx.framebuffer([occlusion, more_shadow]),
             colour=colour,
             colour_fbo=ctx.framebuffer([colour], depth))
         for _ in range(2):
@@ -597,7 +598,7 @@ class Renderer:
         visibility of each shadow-casting light."""
         s = self.settings
         t.occlusion_fbo.use()
-        t.occlusion_fbo.viewport = (0, 0, *t.ao.size)
+        t.occlusion_fbo.viewport = (0, 0, *t.occlusion.size)
         for unit, (name, texture) in enumerate((("gbuffer", t.gbuffer), ("depth", t.depth),
                                                 ("shadow_atlas", self.shadow_atlas))):
             texture.use(unit)
@@ -637,8 +638,9 @@ class Renderer:
         width, height = t.size
         t.colour_fbo.use()
         t.colour_fbo.viewport = (0, 0, width, height)
-        units = {"gbuffer": t.gbuffer, "depth": t.depth, "paint": t.paint, "ao": t.ao,
-                 "visibility": t.visibility, "material_tex": self.material_texture}
+        units = {"gbuffer": t.gbuffer, "depth": t.depth, "paint": t.paint,
+                 "occlusion_tex": t.occlusion, "more_shadow": t.more_shadow,
+                 "material_tex": self.material_texture}
         for unit, (name, texture) in enumerate(units.items()):
             texture.use(unit)
             self._set("shade", name, unit)
@@ -681,8 +683,8 @@ class Renderer:
             d = np.asarray(light.direction, dtype=np.float64)
             direction[i] = d / np.linalg.norm(d)
             colour[i] = np.asarray(light.colour) * light.intensity
-            cone[i] = (math.cos(math.radians(light.outer_deg)), math.cos(math.radians(light.inner_deg)),
-                       light.range_m)
+            outer, inner = math.cos(math.radians(light.outer_deg)), math.cos(math.radians(light.inner_deg))
+            cone[i] = (outer, 1.0 / max(inner - outer, 1e-4), 1.0 / light.range_m ** 2)
         self._set("shade", "proj_info", proj_info)
         self._set("shade", "inv_view", np.linalg.inv(view))
         self._set("shade", "eye", tuple(map(float, eye)))
@@ -731,8 +733,8 @@ class Renderer:
         data = np.hstack([position, size[:, None], colour]).astype(np.float32)
         self._write_dynamic(self._particle_buffer, data)
         self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
-        t.ao.use(0)
-        self._set("particle", "ao", 0)
+        t.occlusion.use(0)
+        self._set("particle", "occlusion_tex", 0)
         self._set("particle", "exposure", self.settings.exposure)
         self._set("particle", "view", view)
         self._set("particle", "proj", proj)

@@ -1,9 +1,10 @@
 // Occlusion at reduced size: screen-space ambient occlusion (hemisphere samples around the
 // normal) and the variance-shadow visibility of each shadow-casting light. The first target
-// keeps the ambient occlusion (r) and the linear depth of the pixel it was computed for (g): the
-// shading pass blurs and upsamples both targets with it, depth-aware, and soft particles read
-// it. The second keeps the visibility of shadow slots 0..3 (rgba). Soft shadows and occlusion
-// vary slowly across the screen, so a quarter of the pixels carry them.
+// (RGBA16F) keeps the ambient occlusion (r), the linear depth of the pixel it was computed for
+// (g) and the visibility of shadow slots 0 and 1 (b, a); the second (RG8) that of slots 2 and 3.
+// The shading pass blurs and upsamples them with that depth, depth-aware, and soft particles
+// read it. Soft shadows and occlusion vary slowly across the screen, so a quarter of the pixels
+// carry them.
 // SSAO_SAMPLES = 0 (SSAO switched off) skips the ambient occlusion.
 #include "common.glsl"
 
@@ -33,8 +34,8 @@ uniform float radius;                // metres
 uniform float max_depth;             // beyond this the occlusion fades out (m)
 
 in vec2 v_uv;
-layout(location = 0) out vec2 out_ao_depth;
-layout(location = 1) out vec4 out_visibility;
+layout(location = 0) out vec4 out_occlusion;
+layout(location = 1) out vec2 out_more_shadow;
 
 // Variance-shadow visibility (0..1) of world point ``world`` for shadow slot ``slot``.
 float visibility(int slot, vec3 world) {
@@ -92,6 +93,6 @@ void main() {
         if (shadow_count > 3) shadow.w = visibility(3, world);
         if (z < max_depth) ao = ambient_occlusion(p, texture(gbuffer, v_uv).xyz);
     }
-    out_ao_depth = vec2(ao, d < 1.0 ? z : 0.0);
-    out_visibility = shadow;
+    out_occlusion = vec4(ao, d < 1.0 ? z : 0.0, shadow.xy);
+    out_more_shadow = shadow.zw;
 }

@@ -12,8 +12,8 @@
 uniform sampler2D gbuffer;       // normal (xyz), coat code (w)
 uniform sampler2D depth;
 uniform sampler2D paint;         // parts: albedo (rgb), specular (a)
-uniform sampler2D ao;            // ambient occlusion (r), linear depth (g), reduced size
-uniform sampler2D visibility;    // shadow visibility of shadow slots 0..3, reduced size
+uniform sampler2D occlusion_tex; // reduced size: ambient occlusion, linear depth, shadow slots 0, 1
+uniform sampler2D more_shadow;   // reduced size: shadow slots 2, 3
 uniform sampler2D material_tex;  // rock tone, rock height, concrete tone, concrete height
 uniform vec4 proj_info;
 uniform vec2 depth_info;
@@ -35,7 +35,7 @@ uniform int shadow_count;             // lights 0 .. shadow_count-1 cast shadows
 uniform vec3 light_pos[MAX_LIGHTS];
 uniform vec3 light_dir[MAX_LIGHTS];
 uniform vec3 light_colour[MAX_LIGHTS];    // linear rgb times intensity
-uniform vec3 light_cone[MAX_LIGHTS];      // cos outer, cos inner, range (m)
+uniform vec3 light_cone[MAX_LIGHTS];      // cos outer, 1 / (cos inner - cos outer), 1 / range² (1/m²)
 
 uniform vec3 ambient;
 uniform vec3 haze_colour;
@@ -44,33 +44,31 @@ uniform float haze_density;  // 1/m
 in vec2 v_uv;
 out vec4 out_colour;
 
-// Planes whose weight is negligible are not sampled (most of a tunnel faces one or two axes);
-// the gradients come from outside the branches so every plane keeps its mip level.
+// Three planes, one fetch each (both materials are packed in one texture). No branches, so
+// the hardware's own derivatives choose the mip level (explicit gradients cost far more).
 vec4 triplanar(vec3 p, vec3 w) {
-    vec3 px = dFdx(p);
-    vec3 py = dFdy(p);
-    vec4 sum = vec4(0.0);
-    if (w.x > 0.0) sum += textureGrad(material_tex, p.yz, px.yz, py.yz) * w.x;
-    if (w.y > 0.0) sum += textureGrad(material_tex, p.xz, px.xz, py.xz) * w.y;
-    if (w.z > 0.0) sum += textureGrad(material_tex, p.xy, px.xy, py.xy) * w.z;
-    return sum;
+    return texture(material_tex, p.yz) * w.x + texture(material_tex, p.xz) * w.y
+         + texture(material_tex, p.xy) * w.z;
 }
 
 // Pixels outside a light's cone or range (whole blocks of the screen for most lights) skip the
-// specular term. visibility : the light's shadow factor (1 for lights without shadows).
+// specular term. visibility : the light's shadow factor (1 for lights without shadows). The
+// cone's constants come ready-made so a light costs one division per pixel.
 vec3 shade(int i, vec3 world, vec3 n, vec3 to_eye, vec4 as, float visibility) {
     vec3 to_light = light_pos[i] - world;
     float dist2 = dot(to_light, to_light);
     vec3 cone = light_cone[i];
-    float r2 = dist2 / (cone.z * cone.z);
+    float r2 = dist2 * cone.z;
     float window = max(1.0 - r2 * r2, 0.0);
     vec3 l = to_light * inversesqrt(dist2);
-    float spot = smoothstep(cone.x, cone.y, dot(-l, light_dir[i]));
+    float t = clamp((dot(-l, light_dir[i]) - cone.x) * cone.y, 0.0, 1.0);
+    float spot = t * t * (3.0 - 2.0 * t);  // smoothstep from the outer to the inner edge
     float amount = spot * max(dot(n, l), 0.0) * window * window / (dist2 + 1.0);
     if (amount <= 0.0) return vec3(0.0);
     amount *= visibility;
-    vec3 h = normalize(l + to_eye);
-    float c = max(dot(n, h), 0.0);  // Blinn-Phong exponent 40 by squaring: c^32 * c^8
+    vec3 h = l + to_eye;
+    // Blinn-Phong exponent 40 by squaring: c^32 * c^8
+    float c = max(dot(n, h), 0.0) * inversesqrt(max(dot(h, h), 1e-8));
     float c2 = c * c;
     float c8 = c2 * c2;
     c8 *= c8;
@@ -83,26 +81,28 @@ vec3 shade(int i, vec3 world, vec3 n, vec3 to_eye, vec4 as, float visibility) {
 // The reduced-size occlusion over 4x4 of its texels (four bilinear taps, each a 2x2 average),
 // which removes the kernel-rotation noise; taps from a much nearer or farther surface are
 // dropped so neither occlusion nor shadow smears across depth edges. Returns the ambient
-// occlusion; ``shadow`` gets the visibility of shadow slots 0..3.
+// occlusion; ``shadow`` gets the visibility of shadow slots 0..3 (slots 2 and 3 are read only
+// when in use).
 float occlusion(float z, out vec4 shadow) {
-    vec2 texel = 1.0 / vec2(textureSize(ao, 0));
-    float sum = 0.0;
-    vec4 shadow_sum = vec4(0.0);
+    vec2 texel = 1.0 / vec2(textureSize(occlusion_tex, 0));
+    vec4 sum = vec4(0.0);
+    vec2 more = vec2(0.0);
     float weight = 1e-4;
     for (int i = 0; i < 4; ++i) {
         vec2 uv = v_uv + (vec2(i & 1, i >> 1) * 2.0 - 1.0) * texel;
-        vec2 s = texture(ao, uv).rg;
+        vec4 s = texture(occlusion_tex, uv);
         float w = abs(s.g - z) < 0.1 * z ? 1.0 : 0.0;
-        sum += s.r * w;
-        shadow_sum += texture(visibility, uv) * w;
+        sum += s * w;
+        if (shadow_count > 2) more += texture(more_shadow, uv).rg * w;
         weight += w;
     }
     if (weight < 0.5) {
-        shadow = texture(visibility, v_uv);
-        return texture(ao, v_uv).r;
+        sum = texture(occlusion_tex, v_uv);
+        more = shadow_count > 2 ? texture(more_shadow, v_uv).rg : vec2(1.0);
+        weight = 1.0;
     }
-    shadow = shadow_sum / weight;
-    return sum / weight;
+    shadow = vec4(sum.ba, more) / weight;
+    return sum.r / weight;
 }
 
 void main() {
@@ -124,7 +124,6 @@ void main() {
     vec3 w = abs(n);
     w = w * w;
     w *= w;
-    w = max(w / (w.x + w.y + w.z) - 0.02, 0.0);  // planes under 2 % are not sampled
     w /= w.x + w.y + w.z;
     vec4 tex = triplanar(world * texture_scale, w);
     float height = mix(tex.g * 0.04, tex.a * 0.012, cover);  // relief depth, metres
