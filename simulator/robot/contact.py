@@ -87,12 +87,15 @@ class VertexChunks:
         self.radius = np.zeros(len(self.chunk_start) - 1)
         self._version = np.full(len(counts), -1, dtype=np.int64)
 
-    def refresh(self, env) -> None:
-        """Bring the spheres of changed segments up to date with ``env.vertices``."""
+    def refresh(self, env) -> bool:
+        """Bring the spheres of changed segments up to date with ``env.vertices``; whether any
+        segment had changed since the last refresh."""
+        if np.array_equal(env.seg_version, self._version):
+            return False
         changed = np.flatnonzero(env.seg_version != self._version)
-        if len(changed):
-            _chunk_spheres(changed, self.seg_chunk_ptr, self.chunk_start, env.vertices, self.center, self.radius)
-            self._version[changed] = env.seg_version[changed]
+        _chunk_spheres(changed, self.seg_chunk_ptr, self.chunk_start, env.vertices, self.center, self.radius)
+        self._version[changed] = env.seg_version[changed]
+        return True
 
 
 # vertices per culling chunk; measured on the 1M-vertex tunnel of bench/robot.py, median contact

@@ -166,6 +166,9 @@ class Robot:
         self._memo_overlap = np.zeros((n_shapes, n_segments), dtype=bool)
         self._memo_valid = np.zeros(n_shapes, dtype=bool)
         self._posed: tuple[np.ndarray, np.ndarray] | None = None
+        self._reposed = True  # the link frames changed since the last contact check
+        # the last joint update: its inputs and what it gave (a robot at rest repeats it)
+        self._joint_memo: tuple[tuple, np.ndarray, np.ndarray] | None = None
         self._floor = _FloorGrid(env)
         self._chunks = VertexChunks(env) if env is not None else None
         if env is not None:
@@ -234,8 +237,9 @@ class Robot:
 
     def step(self, controls: ControlState, dt: float) -> RobotStep:
         """Move the robot for ``dt`` seconds under ``controls``; see :class:`RobotStep`."""
-        pressed = controls.buttons - self._held
-        self._held = controls.buttons
+        held = controls.buttons
+        pressed = held - self._held
+        self._held = held
         if "oscillation" in pressed:
             self.oscillating = not self.oscillating
         if "lights" in pressed:
@@ -313,6 +317,16 @@ class Robot:
         return controls.axis("drive" if name == "carrier" else self.spec.joint(name).control)
 
     def _advance_joints(self, controls: ControlState, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        key = (self._q.tobytes(), self._v.tobytes(), dt, tuple(self._latched),
+               tuple(controls.axis(joint.control) for joint in self.spec.joints))
+        memo = self._joint_memo
+        if memo is not None and memo[0] == key:
+            return memo[1].copy(), memo[2].copy()
+        q, v = self._advance_joints_from(controls, dt)
+        self._joint_memo = (key, q.copy(), v.copy())
+        return q, v
+
+    def _advance_joints_from(self, controls: ControlState, dt: float) -> tuple[np.ndarray, np.ndarray]:
         q = self._q.copy()
         v = self._v.copy()
         for i, joint in enumerate(self.spec.joints):
@@ -366,6 +380,7 @@ class Robot:
         if self._posed is not None and (q == self._posed[0]).all() and (carrier == self._posed[1]).all():
             return
         self._posed = (q.copy(), carrier.copy())
+        self._reposed = True
         p, client, body = self._p, self._client, self._body
         x, y, heading = carrier
         z = self._floor.height(x, y)
@@ -389,7 +404,9 @@ class Robot:
         """Each checked shape's clearance (m) to the current surface, at the current pose."""
         if self.env is not None and len(self._shapes):
             env, chunks = self.env, self._chunks
-            chunks.refresh(env)
+            if not chunks.refresh(env) and not self._reposed:
+                return self._memo_distance.copy()  # the same frames on the same surface
+            self._reposed = False
             cached_clearances(
                 self._link_pos, self._link_rot, self._shapes.link_slot, self._shapes.kind,
                 self._shapes.local_pos, self._shapes.local_rot, self._shapes.dims, self.spec.warning_m,
