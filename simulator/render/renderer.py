@@ -146,7 +146,8 @@ class _Targets:
     gbuffer (RGBA16F): normal facing the eye, coat code; paint (RGBA8): parts' albedo and
     specular; depth: the depth buffer, also read as linear depth; at reduced size, occlusion
     (RGBA16F): ambient occlusion, linear depth and the shadow visibility of slots 0 and 1, and
-    more_shadow (RG8): slots 2 and 3; colour (RGBA8): the shaded, tone-mapped image and its luma.
+    more_shadow (RG8): slots 2 and 3 (each as computed, ``*_raw``, and blurred); colour (RGBA8):
+    the shaded, tone-mapped image and its luma.
     """
 
     size: tuple[int, int]
@@ -155,6 +156,9 @@ class _Targets:
     depth: moderngl.Texture
     surface_fbo: moderngl.Framebuffer
     parts_fbo: moderngl.Framebuffer
+    occlusion_raw: moderngl.Texture
+    more_shadow_raw: moderngl.Texture
+    occlusion_raw_fbo: moderngl.Framebuffer
     occlusion: moderngl.Texture
     more_shadow: moderngl.Texture
     occlusion_fbo: moderngl.Framebuffer
@@ -271,6 +275,7 @@ class Renderer:
             "blur": gl.program(ctx, fs, "blur_fs.glsl"),
             "occlusion": gl.program(ctx, fs, "occlusion_fs.glsl",
                                {"SSAO_SAMPLES": s.ssao_samples if s.ssao else 0}),
+            "occlusion_blur": gl.program(ctx, fs, "occlusion_blur_fs.glsl"),
             "shade": gl.program(ctx, fs, "shade_fs.glsl"),  # MAX_LIGHTS unrolled there
             "post": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": int(s.fxaa)}),
             "anaglyph": gl.program(ctx, fs, "anaglyph_fs.glsl"),
@@ -280,7 +285,7 @@ class Renderer:
             "bare": gl.program(ctx, "bare_vs.glsl", "bare_fs.glsl"),
         }
         self._fullscreen = {name: ctx.vertex_array(self.programs[name], [])
-                            for name in ("blur", "occlusion", "shade", "post",
+                            for name in ("blur", "occlusion", "occlusion_blur", "shade", "post",
                                          "anaglyph", "overlay")}
         if not s.ssao:
             return
@@ -374,15 +379,17 @@ class Renderer:
         for texture in (gbuffer, paint, depth):
             texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             texture.repeat_x = texture.repeat_y = False
-        occlusion = ctx.texture(half, 4, dtype="f2")
-        more_shadow = ctx.texture(half, 2)
+        occlusion_raw, occlusion = ctx.texture(half, 4, dtype="f2"), ctx.texture(half, 4, dtype="f2")
+        more_shadow_raw, more_shadow = ctx.texture(half, 2), ctx.texture(half, 2)
         colour = ctx.texture(size, 4)
-        for texture in (occlusion, more_shadow, colour):
+        for texture in (occlusion_raw, occlusion, more_shadow_raw, more_shadow, colour):
             texture.repeat_x = texture.repeat_y = False
         targets = _Targets(
             size=size, gbuffer=gbuffer, paint=paint, depth=depth,
             surface_fbo=ctx.framebuffer([gbuffer], depth),
             parts_fbo=ctx.framebuffer([gbuffer, paint], depth),
+            occlusion_raw=occlusion_raw, more_shadow_raw=more_shadow_raw,
+            occlusion_raw_fbo=ctx.framebuffer([occlusion_raw, more_shadow_raw]),
             occlusion=occlusion, more_shadow=more_shadow,
             occlusion_fbo=ctx.framebuffer([occlusion, more_shadow]),
             colour=colour,
@@ -559,7 +566,7 @@ class Renderer:
         with self._timed("geometry"):
             self._gbuffer(frame, t, view, proj, eye, planes)
         with self._timed("occlusion"):
-            self._occlusion(lights, t, view, proj, proj_info, depth_info)
+            self._occlusion(lights, t, view, proj_info, depth_info)
         with self._timed("shade"):
             self._shade(frame, lights, t, eye, view, proj_info, depth_info)
         with self._timed("forward"):
@@ -591,21 +598,20 @@ class Renderer:
             self.stats.segments_drawn += drawn.segments_drawn
         ctx.disable(moderngl.DEPTH_TEST)
 
-    def _occlusion(self, lights: list[SpotLight], t: _Targets, view: np.ndarray, proj: np.ndarray,
+    def _occlusion(self, lights: list[SpotLight], t: _Targets, view: np.ndarray,
                    proj_info: tuple[float, float, float, float], depth_info: tuple[float, float]
                    ) -> None:
         """At reduced size: ambient occlusion (unless SSAO is off), linear depth and the shadow
         visibility of each shadow-casting light."""
         s = self.settings
-        t.occlusion_fbo.use()
-        t.occlusion_fbo.viewport = (0, 0, *t.occlusion.size)
+        t.occlusion_raw_fbo.use()
+        t.occlusion_raw_fbo.viewport = (0, 0, *t.occlusion.size)
         for unit, (name, texture) in enumerate((("gbuffer", t.gbuffer), ("depth", t.depth),
                                                 ("shadow_atlas", self.shadow_atlas))):
             texture.use(unit)
             self._set("occlusion", name, unit)
         self._set("occlusion", "proj_info", proj_info)
         self._set("occlusion", "depth_info", depth_info)
-        self._set("occlusion", "proj", proj)
         self._set("occlusion", "inv_view", np.linalg.inv(view))
         self._set("occlusion", "view_rotation", view[:3, :3])
         self._set("occlusion", "radius", s.ssao_radius_m)
@@ -630,6 +636,14 @@ class Renderer:
             prog["shadow_view_proj"].write(view_proj.tobytes())
         self._set("occlusion", "shadow_rect", rect)
         self._fullscreen["occlusion"].render(moderngl.TRIANGLES, vertices=3)
+        t.occlusion_fbo.use()
+        t.occlusion_fbo.viewport = (0, 0, *t.occlusion.size)
+        t.occlusion_raw.use(0)
+        t.more_shadow_raw.use(1)
+        self._set("occlusion_blur", "occlusion_tex", 0)
+        self._set("occlusion_blur", "more_shadow", 1)
+        self._set("occlusion_blur", "shadow_count", len(casters))
+        self._fullscreen["occlusion_blur"].render(moderngl.TRIANGLES, vertices=3)
 
     def _shade(self, frame: Frame, lights: list[SpotLight], t: _Targets, eye: np.ndarray,
                view: np.ndarray, proj_info: tuple[float, float, float, float],

@@ -25,7 +25,6 @@ uniform mat4 shadow_view_proj[MAX_SHADOWED];
 uniform vec4 shadow_rect[MAX_SHADOWED];       // atlas uv offset (xy) and size (zw)
 uniform vec4 proj_info;
 uniform vec2 depth_info;
-uniform mat4 proj;
 uniform mat3 view_rotation;          // world -> view, for normals
 #if SSAO_SAMPLES > 0
 uniform vec3 kernel[SSAO_SAMPLES];   // hemisphere offsets (z up), length <= 1
@@ -63,13 +62,13 @@ float ambient_occlusion(vec3 p, vec3 world_normal) {
     mat3 tbn = mat3(t, b, n);
     float occlusion = 0.0;
     for (int i = 0; i < SSAO_SAMPLES; ++i) {
-        vec3 s = p + tbn * kernel[i] * radius;
-        vec4 clip = proj * vec4(s, 1.0);
-        vec2 suv = clip.xy / clip.w * 0.5 + 0.5;
+        vec3 s = p + tbn * (kernel[i] * radius);
+        // the inverse of view_position(): a perspective projection needs no full matrix
+        vec2 suv = (s.xy * proj_info.xy / -s.z - proj_info.zw) * 0.5 + 0.5;
         float sd = texture(depth, suv).r;
         float scene = linear_depth(sd, depth_info);
-        float range = smoothstep(0.0, 1.0, radius / max(abs(-s.z - scene), 1e-4));
-        occlusion += (sd < 1.0 && scene < -s.z - 0.02 * radius) ? range : 0.0;
+        float range = clamp(radius / max(abs(-s.z - scene), 1e-4), 0.0, 1.0);
+        occlusion += (sd < 1.0 && scene < -s.z - 0.02 * radius) ? range * range * (3.0 - 2.0 * range) : 0.0;
     }
     float fade = smoothstep(max_depth, max_depth * 0.7, -p.z);
     return 1.0 - fade * occlusion / float(SSAO_SAMPLES);

@@ -78,31 +78,31 @@ vec3 shade(int i, vec3 world, vec3 n, vec3 to_eye, vec4 as, float visibility) {
     return (as.rgb + specular) * light_colour[i] * amount;
 }
 
-// The reduced-size occlusion over 4x4 of its texels (four bilinear taps, each a 2x2 average),
-// which removes the kernel-rotation noise; taps from a much nearer or farther surface are
-// dropped so neither occlusion nor shadow smears across depth edges. Returns the ambient
-// occlusion; ``shadow`` gets the visibility of shadow slots 0..3 (slots 2 and 3 are read only
-// when in use).
+// The reduced-size occlusion (blurred already) upsampled depth-aware: one bilinear tap where
+// its depth agrees with this pixel's (all but the pixels along depth edges, skipped in blocks);
+// along an edge, the nearest of the four reduced texels around whose depth is closest. Returns
+// the ambient occlusion; ``shadow`` gets the visibility of shadow slots 0..3 (slots 2 and 3 are
+// read only while in use).
 float occlusion(float z, out vec4 shadow) {
-    vec2 texel = 1.0 / vec2(textureSize(occlusion_tex, 0));
-    vec4 sum = vec4(0.0);
-    vec2 more = vec2(0.0);
-    float weight = 1e-4;
-    for (int i = 0; i < 4; ++i) {
-        vec2 uv = v_uv + (vec2(i & 1, i >> 1) * 2.0 - 1.0) * texel;
-        vec4 s = texture(occlusion_tex, uv);
-        float w = abs(s.g - z) < 0.1 * z ? 1.0 : 0.0;
-        sum += s * w;
-        if (shadow_count > 2) more += texture(more_shadow, uv).rg * w;
-        weight += w;
+    vec4 o = texture(occlusion_tex, v_uv);
+    vec2 uv = v_uv;
+    if (abs(o.g - z) > 0.05 * z) {
+        vec2 size = vec2(textureSize(occlusion_tex, 0));
+        vec2 base = (floor(v_uv * size - 0.5) + 0.5) / size;
+        float best = 1e9;
+        for (int i = 0; i < 4; ++i) {
+            vec2 tap = base + vec2(i & 1, i >> 1) / size;
+            vec4 s = textureLod(occlusion_tex, tap, 0.0);
+            float miss = abs(s.g - z);
+            if (miss < best) {
+                best = miss;
+                o = s;
+                uv = tap;
+            }
+        }
     }
-    if (weight < 0.5) {
-        sum = texture(occlusion_tex, v_uv);
-        more = shadow_count > 2 ? texture(more_shadow, v_uv).rg : vec2(1.0);
-        weight = 1.0;
-    }
-    shadow = vec4(sum.ba, more) / weight;
-    return sum.r / weight;
+    shadow = vec4(o.ba, shadow_count > 2 ? texture(more_shadow, uv).rg : vec2(1.0));
+    return o.r;
 }
 
 void main() {
