@@ -134,17 +134,22 @@ class SprayTotals:
 
 def _vector(value: np.ndarray, name: str) -> np.ndarray:
     array = np.asarray(value, dtype=np.float64)
-    if array.shape != (3,) or not np.isfinite(array).all():
+    if array.shape != (3,) or not all(map(math.isfinite, array.tolist())):
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
     return array
 
 
-def _direction(value: np.ndarray) -> np.ndarray:
+def _checked_direction(value: np.ndarray) -> np.ndarray:
+    """``value`` as a (3,) float64 array, checked to be a usable direction (not normalised)."""
     array = _vector(value, "jet_dir")
-    length = float(np.linalg.norm(array))
-    if length < 1e-12:
+    if math.hypot(*array.tolist()) < 1e-12:
         raise ValueError("jet_dir must not be the zero vector")
-    return array / length
+    return array
+
+
+def _direction(value: np.ndarray) -> np.ndarray:
+    array = _checked_direction(value)
+    return array / float(np.linalg.norm(array))
 
 
 class ConcreteEngine:
@@ -214,6 +219,12 @@ class ConcreteEngine:
     def totals(self) -> SprayTotals:
         """A snapshot of the cumulative balance."""
         return SprayTotals(**self._totals.__dict__)
+
+    @property
+    def running_totals(self) -> SprayTotals:
+        """The cumulative balance itself, kept current by :meth:`step` (read it, never change
+        it; :attr:`totals` gives a copy to keep)."""
+        return self._totals
 
     def _next_stamp(self, count: int) -> int:
         stamp = self._stamp
@@ -295,7 +306,7 @@ class ConcreteEngine:
         """
         start = time.perf_counter()
         nozzle = _vector(nozzle, "nozzle")
-        axis = _direction(jet_dir)
+        direction = _checked_direction(jet_dir)
         if not (math.isfinite(dt) and dt >= 0.0):
             raise ValueError(f"dt must be a finite, non-negative number of seconds, got {dt!r}")
         if not (math.isfinite(target_thickness_m) and target_thickness_m >= 0.0):
@@ -316,6 +327,7 @@ class ConcreteEngine:
             return StepSplit()
 
         cast_start = time.perf_counter()
+        axis = direction / float(np.linalg.norm(direction))
         n_rays = self.rays
         tan_half = math.tan(math.radians(settings.half_angle_deg))
         ray_uv, shares = self._ray_uv, self._shares
