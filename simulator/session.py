@@ -226,6 +226,7 @@ class Session:
         self._targets = np.array([t.position for t in scenario.targets], dtype=np.float64).reshape(-1, 3)
         self._target_radius = np.array([t.radius_m for t in scenario.targets], dtype=np.float64)
         self._popped = np.zeros(len(scenario.targets), dtype=bool)
+        self._popped_count = 0
         nozzle, _ = self.robot.nozzle_pose()
         self._nozzle = np.array(nozzle, dtype=np.float64)
         self._path: list[tuple[float, float, float, bool]] = [(*self._nozzle.tolist(), False)]
@@ -352,6 +353,7 @@ class Session:
             inside = np.linalg.norm(self._targets - nozzle, axis=1) <= self._target_radius
             for index in np.flatnonzero(inside & ~self._popped):
                 self._popped[index] = True
+                self._popped_count += 1
                 events.append(Event(TARGET_POPPED, time_s, f"target {index + 1} popped",
                                     {"target": int(index)}))
 
@@ -448,7 +450,7 @@ class Session:
 
     def _counters(self) -> dict[str, float]:
         """The running totals: cheap, exact at every step."""
-        totals = self.engine.totals
+        totals = self.engine.running_totals
         sprayed = totals.sprayed_m3
         waste = totals.rebound_m3 + totals.fallout_m3 + totals.overspray_m3
         distance, angle = totals.mean_distance_m, totals.mean_angle_deg
@@ -469,7 +471,7 @@ class Session:
             metrics.PATH_LENGTH_M.name: self._path_length,
             metrics.COLLISIONS.name: float(self._collisions),
             metrics.FALLOUT_EVENTS.name: float(self._fallout_events),
-            metrics.BALLOONS_HIT.name: float(self._popped.sum()),
+            metrics.BALLOONS_HIT.name: float(self._popped_count),
             **self.procedure.stats(),
         }
 

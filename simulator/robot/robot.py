@@ -167,6 +167,8 @@ class Robot:
         self._memo_valid = np.zeros(n_shapes, dtype=bool)
         self._posed: tuple[np.ndarray, np.ndarray] | None = None
         self._reposed = True  # the link frames changed since the last contact check
+        self._pose_id = 0  # counts the times the link frames changed
+        self._nozzle_memo: tuple[tuple, np.ndarray, np.ndarray] | None = None
         # the last joint update: its inputs and what it gave (a robot at rest repeats it)
         self._joint_memo: tuple[tuple, np.ndarray, np.ndarray] | None = None
         self._floor = _FloorGrid(env)
@@ -381,6 +383,7 @@ class Robot:
             return
         self._posed = (q.copy(), carrier.copy())
         self._reposed = True
+        self._pose_id += 1
         p, client, body = self._p, self._client, self._body
         x, y, heading = carrier
         z = self._floor.height(x, y)
@@ -433,14 +436,21 @@ class Robot:
         """(jet origin (3,) m, jet direction (3,) unit) in the world; with ``oscillation``
         False, the nozzle's own axis without the oscillation's swirl."""
         nozzle = self.spec.nozzle
+        swirl = oscillation and self.oscillating and nozzle.oscillation_rad > 0
+        key = (self._pose_id, swirl, self.time_s if swirl else 0.0)
+        memo = self._nozzle_memo
+        if memo is not None and memo[0] == key:
+            return memo[1].copy(), memo[2].copy()
         position, rotation = self.link_pose(nozzle.link)
         axis = self._jet_axis
-        if oscillation and self.oscillating and nozzle.oscillation_rad > 0:
+        if swirl:
             b1, b2 = self._jet_basis
             phase = 2.0 * math.pi * nozzle.oscillation_hz * self.time_s
             amplitude = nozzle.oscillation_rad
             axis = math.cos(amplitude) * axis + math.sin(amplitude) * (math.cos(phase) * b1 + math.sin(phase) * b2)
-        return position + rotation @ self._jet_origin, rotation @ axis
+        origin, direction = position + rotation @ self._jet_origin, rotation @ axis
+        self._nozzle_memo = (key, origin, direction)
+        return origin.copy(), direction.copy()
 
     def light_poses(self) -> list[LightPose]:
         """The lamps where they are now, and whether they are switched on."""
