@@ -51,22 +51,24 @@ vec4 triplanar(vec3 p, vec3 w) {
          + texture(material_tex, p.xy) * w.z;
 }
 
-// Pixels outside a light's cone or range (whole blocks of the screen for most lights) skip the
-// specular term. visibility : the light's shadow factor (1 for lights without shadows). The
-// cone's constants come ready-made so a light costs one division per pixel.
+// Pixels out of a light's range, outside its cone or facing away (whole blocks of the screen
+// for most lights) stop after a few multiplications. visibility : the light's shadow factor (1
+// for lights without shadows). The cone's constants come ready-made: one division per light.
 vec3 shade(int i, vec3 world, vec3 n, vec3 to_eye, vec4 as, float visibility) {
     vec3 to_light = light_pos[i] - world;
     float dist2 = dot(to_light, to_light);
     vec3 cone = light_cone[i];
     float r2 = dist2 * cone.z;
-    float window = max(1.0 - r2 * r2, 0.0);
-    vec3 l = to_light * inversesqrt(dist2);
-    float t = clamp((dot(-l, light_dir[i]) - cone.x) * cone.y, 0.0, 1.0);
+    float along = -dot(to_light, light_dir[i]);  // distance from the light along its axis, m
+    float facing = dot(n, to_light);
+    if (r2 >= 1.0 || along <= 0.0 || facing <= 0.0) return vec3(0.0);
+    float inv = inversesqrt(dist2);
+    float t = clamp((along * inv - cone.x) * cone.y, 0.0, 1.0);
+    if (t <= 0.0) return vec3(0.0);
     float spot = t * t * (3.0 - 2.0 * t);  // smoothstep from the outer to the inner edge
-    float amount = spot * max(dot(n, l), 0.0) * window * window / (dist2 + 1.0);
-    if (amount <= 0.0) return vec3(0.0);
-    amount *= visibility;
-    vec3 h = l + to_eye;
+    float window = 1.0 - r2 * r2;
+    float amount = spot * facing * inv * window * window / (dist2 + 1.0) * visibility;
+    vec3 h = to_light * inv + to_eye;
     // Blinn-Phong exponent 40 by squaring: c^32 * c^8
     float c = max(dot(n, h), 0.0) * inversesqrt(max(dot(h, h), 1e-8));
     float c2 = c * c;
