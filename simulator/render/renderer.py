@@ -143,7 +143,7 @@ class FrameStats:
 class _Targets:
     """Per-eye-size render targets.
 
-    gbuffer (RGBA16F): normal facing the eye, coat code; paint (RGBA8): parts' albedo and
+    gbuffer (RGBA8): normal facing the eye, coat code (see common.glsl); paint (RGBA8): parts' albedo and
     specular; depth: the depth buffer, also read as linear depth; at reduced size, occlusion
     (RGBA16F): ambient occlusion, linear depth and the shadow visibility of slots 0 and 1, and
     more_shadow (RG8): slots 2 and 3 (each as computed, ``*_raw``, and blurred); colour (RGBA8):
@@ -372,7 +372,7 @@ class Renderer:
         ctx = self.ctx
         scale = self.settings.ssao_scale
         half = (max(1, round(size[0] * scale)), max(1, round(size[1] * scale)))
-        gbuffer = ctx.texture(size, 4, dtype="f2")
+        gbuffer = ctx.texture(size, 4)
         paint = ctx.texture(size, 4)
         depth = ctx.depth_texture(size)
         depth.compare_func = ""  # read as a plain value, not a shadow comparison

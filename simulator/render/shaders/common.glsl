@@ -36,9 +36,38 @@ vec3 view_position(vec2 uv, float depth, vec4 proj_info) {
                 -depth);
 }
 
-// The G-buffer's coat code of a part's pixel; a surface pixel's code is a thickness (m) or
-// -1 - thickness, always well below this.
-const float PART_CODE = 100.0;
+// The G-buffer is one RGBA8 target: the normal octahedron-encoded in rg (Cigolle et al. 2014,
+// "A survey of efficient representations for independent unit vectors", JCGT 3(2); 8 + 8 bits
+// keep it within about half a degree) and a 16-bit coat code in ba: bit 15 = inside the
+// assessed region, bits 0-14 = thickness in steps of COAT_MAX_M / 32766; PART_CODE marks a part.
+const float COAT_MAX_M = 1.0;
+const float PART_CODE = 32767.0;
+
+vec2 octahedron_encode(vec3 n) {
+    n /= abs(n.x) + abs(n.y) + abs(n.z);
+    vec2 e = n.xy;
+    if (n.z < 0.0) e = (1.0 - abs(n.yx)) * vec2(n.x >= 0.0 ? 1.0 : -1.0, n.y >= 0.0 ? 1.0 : -1.0);
+    return e * 0.5 + 0.5;
+}
+
+vec3 octahedron_decode(vec2 e) {
+    e = e * 2.0 - 1.0;
+    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
+    float t = max(-n.z, 0.0);
+    n.xy += vec2(n.x >= 0.0 ? -t : t, n.y >= 0.0 ? -t : t);
+    return normalize(n);
+}
+
+// coat code (a whole number 0..65535) <-> two unsigned-normalised bytes
+vec2 code_encode(float code) {
+    float high = floor(code / 256.0);
+    return vec2(high, code - high * 256.0) / 255.0;
+}
+
+float code_decode(vec2 bytes) {
+    vec2 b = floor(bytes * 255.0 + 0.5);
+    return b.x * 256.0 + b.y;
+}
 
 // Linear (view) depth in metres of a depth-buffer value d (0..1); depth_info = (P22, P23) of
 // the projection. The cleared depth (1.0) reads as the far plane: test d < 1.0 for geometry.

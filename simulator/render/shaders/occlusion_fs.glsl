@@ -90,7 +90,7 @@ void main() {
         if (shadow_count > 1) shadow.y = visibility(1, world);
         if (shadow_count > 2) shadow.z = visibility(2, world);
         if (shadow_count > 3) shadow.w = visibility(3, world);
-        if (z < max_depth) ao = ambient_occlusion(p, texture(gbuffer, v_uv).xyz);
+        if (z < max_depth) ao = ambient_occlusion(p, octahedron_decode(texture(gbuffer, v_uv).xy));
     }
     out_occlusion = vec4(ao, d < 1.0 ? z : 0.0, shadow.xy);
     out_more_shadow = shadow.zw;

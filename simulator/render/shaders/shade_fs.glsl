@@ -9,7 +9,7 @@
 
 #define MAX_LIGHTS 8  // renderer.MAX_LIGHTS; the unrolled LIGHT(k) lines below match it
 
-uniform sampler2D gbuffer;       // normal (xyz), coat code (w)
+uniform sampler2D gbuffer;       // encoded normal (rg), coat code (ba): see common.glsl
 uniform sampler2D depth;
 uniform sampler2D paint;         // parts: albedo (rgb), specular (a)
 uniform sampler2D occlusion_tex; // reduced size: ambient occlusion, linear depth, shadow slots 0, 1
@@ -116,12 +116,13 @@ void main() {
     }
     float z = linear_depth(d, depth_info);
     vec4 g = texture(gbuffer, v_uv);
-    vec3 n = normalize(g.xyz);
+    vec3 n = octahedron_decode(g.xy);
+    float code = code_decode(g.zw);
     vec3 world = (inv_view * vec4(view_position(v_uv, z, proj_info), 1.0)).xyz;
     // the surface's material is worked out for every pixel (its screen-space derivatives need
     // the neighbours); a part's pixel then takes its paint instead
-    bool assessed = g.w >= -0.5;
-    float thickness = assessed ? g.w : -1.0 - g.w;
+    bool assessed = code >= 32768.0;
+    float thickness = (assessed ? code - 32768.0 : code) * (COAT_MAX_M / 32766.0);
     float cover = smoothstep(0.0, full_cover_m, thickness);
     vec3 w = abs(n);
     w = w * w;
@@ -135,7 +136,7 @@ void main() {
     // across silhouettes the neighbouring pixel is another surface: keep the plain normal there
     bool smooth_here = abs(dFdx(z)) + abs(dFdy(z)) < 0.05 * z;
     vec4 as;
-    if (g.w >= PART_CODE) {
+    if (code == PART_CODE) {
         as = texture(paint, v_uv);
     } else {
         vec3 albedo = srgb_to_linear(mix(tex.r * rock_tint, tex.b * concrete_tint, cover));

@@ -1,14 +1,19 @@
 // Geometry pass of the tunnel surface: only what the shading pass needs, per pixel. On a
 // software rasteriser millions of small triangles shade many pixels more than once, so the
 // texturing is left to the full-screen shading pass, which shades each pixel exactly once.
-// G-buffer (RGBA16F): the normal facing the eye (xyz) and the coat code (w): thickness (m)
-// inside the assessed region, -1 - thickness outside it. Parts write PART_CODE there instead
-// (part_fs.glsl). Linear depth comes from the depth buffer.
-in vec4 v_normal_coat;
+// Writes the RGBA8 G-buffer (common.glsl): the normal facing the eye and the coat code.
+// Linear depth comes from the depth buffer.
+#include "common.glsl"
+
+in vec4 v_normal_coat;   // normal, then thickness (m) inside the assessed region, -1 - thickness outside
 
 out vec4 out_gbuffer;
 
 void main() {
-    vec3 n = v_normal_coat.xyz;
-    out_gbuffer = vec4(gl_FrontFacing ? n : -n, v_normal_coat.w);
+    vec3 n = normalize(v_normal_coat.xyz);
+    float coat = v_normal_coat.w;
+    bool assessed = coat >= -0.5;
+    float thickness = assessed ? coat : -1.0 - coat;
+    float code = (assessed ? 32768.0 : 0.0) + floor(clamp(thickness / COAT_MAX_M, 0.0, 1.0) * 32766.0 + 0.5);
+    out_gbuffer = vec4(octahedron_encode(gl_FrontFacing ? n : -n), code_encode(code));
 }
