@@ -117,7 +117,7 @@ def main() -> int:
     print(f"  boom moving: full {statistics.median(full_moving):.1f} ms, bare "
           f"{statistics.median(bare_moving):.1f} ms, ratio {moving_ratio:.2f} (shadow maps every frame)")
     pass_ms = {name: round(statistics.median(values), 1) for name, values in passes.items()}
-    print("  pass times (GL timer queries, ms):", ", ".join(f"{k} {v}" for k, v in pass_ms.items()))
+    print("  pass times (ms, GL drained around each pass):", ", ".join(f"{k} {v}" for k, v in pass_ms.items()))
     print(json.dumps({
         "full_ms_median": round(full_ms, 2),
         "bare_ms_median": round(bare_ms, 2),

@@ -6,19 +6,21 @@ One frame, per eye:
    robot into its tile of a shadow atlas, blurred (variance shadow maps give soft edges). A tile
    is re-rendered when its light or the robot moved, and for concrete growing inside its cone
    at most every ``shadow_refresh_frames`` frames.
-2. **G-buffer** — a geometry pass draws the visible segments (frustum-culled, coarser levels of
-   detail far away) and the robot's parts, writing normal + linear depth (RGBA16F) and a compact
-   material record (RGBA8: coat thickness, cover and region for the surface, paint for parts);
-   then a full-screen **material** pass resolves albedo + specular (RGBA8) and the shading
-   normal once per pixel: triplanar rock and concrete, bump relief, the thickness overlay.
-   (Texturing in the geometry pass would shade millions of tiny triangles many times over.)
-3. **SSAO** at half size, then a depth-aware blur.
-4. **lighting** — all spot lights with shadows, diffuse + specular, ambient times SSAO, dust
-   haze by depth, into an HDR (RGBA16F) target that shares the G-buffer's depth.
+2. **geometry** — the visible segments (frustum-culled, coarser levels of detail far away) and
+   the robot's parts into a one-target G-buffer (RGBA8: octahedral normal and a 16-bit coat
+   code — thickness and assessed region, or "part") and the depth buffer, which later passes
+   read as linear depth; parts also write their paint (RGBA8). Texturing is left to the
+   shading pass, which shades each pixel once (millions of tiny triangles would shade pixels
+   many times over), so this pass costs about what a bare forward pass does.
+3. **occlusion** at half size: SSAO and the shadow visibility of every shadow-casting light
+   (shadow slots 0..3), then a depth-aware blur, also at half size.
+4. **shade** — one full-screen pass: material (triplanar rock and concrete, bump relief, the
+   thickness overlay; parts' paint), all spot lights diffuse + specular with their shadow
+   visibility, ambient times SSAO (both upsampled depth-aware), dust haze by depth, accumulated
+   in HDR and tone-mapped (ACES) to display colours, with the luma in alpha.
 5. **forward** — emissive overlays (path thread, targets, aim ring) and soft particles, depth
-   tested against the scene, blended on top.
-6. **post** — tone mapping (ACES) to display colours and FXAA, in one pass into the output
-   viewport.
+   tested against the scene, tone-mapped like it and blended on top.
+6. **post** — FXAA (edge-detect anti-aliasing) into the output viewport.
 7. **HUD** panels on top.
 
 Stereo modes render two eyes (see :mod:`simulator.render.stereo`). The output is an offscreen
@@ -28,6 +30,7 @@ RGBA8 framebuffer (headless) or, with ``Renderer.render(frame, screen=...)``, a 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -136,7 +139,7 @@ class FrameStats:
     segments_drawn: int = 0
     vertices_uploaded: int = 0
     shadow_tiles_rendered: int = 0
-    pass_ms: dict[str, float] = field(default_factory=dict)  # GL time per pass, when profiling
+    pass_ms: dict[str, float] = field(default_factory=dict)  # ms per pass, when profiling
 
 
 @dataclass
@@ -239,7 +242,7 @@ class Renderer:
         self.size = (int(size[0]), int(size[1]))
         self.surface: SurfaceBuffers | None = None
         self.stats = FrameStats()
-        self.profile = False  # set True to time each pass (GL timer queries) into stats.pass_ms
+        self.profile = False  # set True to time each pass (see _timed) into stats.pass_ms
         self.hud = Hud()
         self._targets: dict[tuple[int, int], _Targets] = {}
         self._panel_textures: dict[str, tuple[tuple, moderngl.Texture]] = {}
@@ -464,14 +467,18 @@ class Renderer:
 
     @contextmanager
     def _timed(self, name: str):
-        """Time the GL work inside the block into ``stats.pass_ms[name]`` when profiling."""
+        """Time the block into ``stats.pass_ms[name]`` when profiling: wall time from a drained
+        GL queue to a drained GL queue, CPU work included (GL timer queries do not measure a
+        software rasteriser's deferred work reliably)."""
         if not self.profile:
             yield
             return
-        query = self.ctx.query(time=True)
-        with query:
-            yield
-        self.stats.pass_ms[name] = self.stats.pass_ms.get(name, 0.0) + query.elapsed / 1e6
+        self.ctx.finish()
+        start = time.perf_counter()
+        yield
+        self.ctx.finish()
+        elapsed = (time.perf_counter() - start) * 1000.0
+        self.stats.pass_ms[name] = self.stats.pass_ms.get(name, 0.0) + elapsed
 
     def _select_lights(self, frame: Frame) -> list[SpotLight]:
         """Up to MAX_LIGHTS lights whose cones reach the view: shadow casters first, then the
