@@ -6,8 +6,9 @@ A practice session on the built-in ``drift`` (the default tunnel, about 750,000 
 the boom raised and sprays, so concrete changes segments every step. Each measured frame first
 runs one simulation step (not timed), then renders, in turn and in the same process:
 
-* the **full pipeline**: shadows, geometry + material passes, SSAO, lighting, particles, the
-  path thread, tone mapping + FXAA and the HUD, from the tracking camera;
+* the **full pipeline**: shadows, the geometry pass, SSAO + shadow visibility at half size, the
+  shading pass (material, lighting, tone mapping), particles, the path thread, FXAA and the
+  HUD, from the tracking camera;
 * a **bare forward pass**: the same culled, same-LOD surface geometry in one pass with one
   head light, no textures, shadows or post-processing.
 
@@ -15,7 +16,8 @@ Both wait for the GPU (``ctx.finish()``). The boom is held still while spraying 
 lights' shadow maps are then refreshed for the growing concrete every few frames); a second
 run moves the boom every step, so the shadow maps are redrawn every frame. The last line is a
 JSON object: full_ms_median, bare_ms_median, ratio, triangles_drawn, renderer, and the extra
-figures (moving boom, pass times).
+figures (moving boom; pass times of three still-boom frames, each pass timed from a drained GL
+queue to a drained one).
 """
 
 from __future__ import annotations
@@ -95,8 +97,7 @@ def main() -> int:
     measure(session, view, renderer, rig, ctx, 3, spray)  # warm-up: shaders, uploads, caches
 
     full, bare, triangles = measure(session, view, renderer, rig, ctx, args.frames, spray)
-    moving = ControlState(axes={"boom_slew": 0.3}, buttons={"spray"})
-    full_moving, bare_moving, _ = measure(session, view, renderer, rig, ctx, max(4, args.frames // 2), moving)
+    # the pass times come from three more still-boom frames, the view the ratio was measured on
     renderer.profile = True
     passes: dict[str, list[float]] = {}
     for _ in range(3):
@@ -106,6 +107,8 @@ def main() -> int:
         for name, ms in stats.pass_ms.items():
             passes.setdefault(name, []).append(ms)
     renderer.profile = False
+    moving = ControlState(axes={"boom_slew": 0.3}, buttons={"spray"})
+    full_moving, bare_moving, _ = measure(session, view, renderer, rig, ctx, max(4, args.frames // 2), moving)
     session.close()
 
     full_ms, bare_ms = statistics.median(full), statistics.median(bare)

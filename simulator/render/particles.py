@@ -2,7 +2,7 @@
 
 These are for the eye only; the mass balance is the concrete engine's. The system is a fixed
 pool of particles simulated on the CPU with numpy (a few thousand live at most) and drawn as
-soft point sprites after the lighting pass. Emission follows what the session reports each
+soft point sprites after the shading pass. Emission follows what the session reports each
 step: while spraying, drops leave the nozzle in the jet cone at the exit speed and stop at the
 hit distance; a share of them, the step's rebound fraction, bounce back off the surface and fall
 under gravity to the invert; dust and mist puff up around the impact and drift slowly.

@@ -146,8 +146,8 @@ class FrameStats:
 class _Targets:
     """Per-eye-size render targets.
 
-    gbuffer (RGBA8): normal facing the eye, coat code (see common.glsl); paint (RGBA8): parts' albedo and
-    specular; depth: the depth buffer, also read as linear depth; at reduced size, occlusion
+    gbuffer (RGBA8): normal facing the eye, coat code (see common.glsl); paint (RGBA8): parts'
+    albedo and specular; depth: the depth buffer, also read as linear depth; at reduced size, occlusion
     (RGBA16F): ambient occlusion, linear depth and the shadow visibility of slots 0 and 1, and
     more_shadow (RG8): slots 2 and 3 (each as computed, ``*_raw``, and blurred); colour (RGBA8):
     the shaded, tone-mapped image and its luma.

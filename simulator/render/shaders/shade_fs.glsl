@@ -1,9 +1,9 @@
-// Shading pass (full screen, once per pixel): the material and the lighting in one, into the
-// HDR target. Tunnel surface: triplanar rock blended into sprayed concrete by cover, bump relief
+// Shading pass (full screen, once per pixel): the material and the lighting in one. Tunnel
+// surface: triplanar rock blended into sprayed concrete by cover, bump relief
 // from the textures' height channel (screen-space derivatives, no tangents) and the thickness
 // overlay; parts take their paint. Then the spot lights (boom and tunnel lights) with variance
-// shadows, diffuse + Blinn-Phong specular, ambient times the occlusion (blurred and upsampled
-// here, depth-aware) and dust haze with depth, accumulated in HDR and tone-mapped to display
+// shadows, diffuse + Blinn-Phong specular, ambient times the occlusion (both blurred at reduced
+// size, upsampled here depth-aware) and dust haze with depth, accumulated in HDR and tone-mapped to display
 // colour (RGBA8); alpha is the display luma, for the AA pass.
 #include "common.glsl"
 
