@@ -82,25 +82,19 @@ vec3 shade(int i, vec3 world, vec3 n, vec3 to_eye, vec4 as, float visibility) {
 
 // The reduced-size occlusion (blurred already) upsampled depth-aware: one bilinear tap where
 // its depth agrees with this pixel's (all but the pixels along depth edges, skipped in blocks);
-// along an edge, the nearest of the four reduced texels around whose depth is closest. Returns
-// the ambient occlusion; ``shadow`` gets the visibility of shadow slots 0..3 (slots 2 and 3 are
+// along an edge, the nearest reduced texel instead when its depth is closer. Returns the
+// ambient occlusion; ``shadow`` gets the visibility of shadow slots 0..3 (slots 2 and 3 are
 // read only while in use).
 float occlusion(float z, out vec4 shadow) {
     vec4 o = texture(occlusion_tex, v_uv);
     vec2 uv = v_uv;
     if (abs(o.g - z) > 0.05 * z) {
         vec2 size = vec2(textureSize(occlusion_tex, 0));
-        vec2 base = (floor(v_uv * size - 0.5) + 0.5) / size;
-        float best = 1e9;
-        for (int i = 0; i < 4; ++i) {
-            vec2 tap = base + vec2(i & 1, i >> 1) / size;
-            vec4 s = textureLod(occlusion_tex, tap, 0.0);
-            float miss = abs(s.g - z);
-            if (miss < best) {
-                best = miss;
-                o = s;
-                uv = tap;
-            }
+        vec2 nearest = (floor(v_uv * size) + 0.5) / size;
+        vec4 n = textureLod(occlusion_tex, nearest, 0.0);
+        if (abs(n.g - z) < abs(o.g - z)) {
+            o = n;
+            uv = nearest;
         }
     }
     shadow = vec4(o.ba, shadow_count > 2 ? texture(more_shadow, uv).rg : vec2(1.0));
