@@ -9,5 +9,5 @@ out vec3 v_normal;
 
 void main() {
     v_normal = in_normal;
-    gl_Position = proj * view * vec4(in_position, 1.0);
+    gl_Position = proj * (view * vec4(in_position, 1.0));  // as the G-buffer pass does it
 }

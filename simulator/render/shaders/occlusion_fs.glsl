@@ -12,7 +12,7 @@
 #define SSAO_SAMPLES 12
 #endif
 
-#define MAX_SHADOWED 4
+#define MAX_SHADOWED 4  // renderer.MAX_SHADOWED
 
 uniform sampler2D gbuffer;
 uniform sampler2D depth;
