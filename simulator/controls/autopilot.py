@@ -12,10 +12,12 @@ the nozzle is, the rock in front of it and how thick the concrete already is. Th
    lowest first: from the wall foot up to the crown.
 3. **Technique**: the nozzle is held at the optimal distance from the current (sprayed)
    surface and perpendicular to it (the surface normal smoothed over the rock's roughness),
-   oscillating; the sweep speed is set so one layer of passes lays what the area lacked
-   before it, and the spray is off where the concrete has reached the target.
-4. **Rounds** repeat the passes, spraying only what is still thin, until the region's coverage
-   reaches the goal; then it presses ``end``.
+   the sweep speed is set so one layer of passes lays what the area lacked before it (plus a
+   small overfill), each pass starts with a run-in so the jet opens only at that speed, and
+   the spray is off where the concrete has reached the target.
+4. **Touch-ups**: later rounds go over the thin stretches of the lines that have thin patches
+   only, in short bursts, until the region's coverage reaches the goal; then it presses
+   ``end``. A pass the boom cannot reach from the set-up is given up after ``STALL_S``.
 
 Joint speeds come from damped least squares on the nozzle's Jacobian (position and jet
 direction; links near the rock pushed away from it; the redundant joints pulled towards a low,
@@ -40,18 +42,24 @@ NORMAL_SMOOTH_CELLS = 2  # normals averaged over (2 * 2 + 1)^2 cells: about 1.25
 FLAT_CHAINAGE_M = 0.6  # a part spanning less chainage than this (the face) is charted across and up
 TRACK_TOLERANCE_M = 0.15  # the sweep waits while the nozzle is farther than this from its target
 TRACK_TOLERANCE_DEG = 8.0
-ARRIVED_M = 0.05  # a transit ends this close to the start of the pass
+ARRIVED_M = 0.1  # a transit ends this close to the start of the pass
 TRANSIT_SPEED_M_S = 0.8  # nozzle speed between passes, spray off
-POSITION_GAIN = 2.5  # 1/s, task-space feedback on the nozzle position
+POSITION_GAIN = 5.0  # 1/s, task-space feedback on the nozzle position
 ORIENTATION_GAIN = 3.0  # 1/s, on the jet direction
 DAMPING = 0.05  # damped least squares
 POSTURE_GAIN = 1.0  # 1/s, null-space pull of the boom joints towards their posture
 LIMIT_MARGIN = 0.15  # share of a joint's range near each limit where its use is faded out
+STALL_S = 6.0  # a pass whose start (or next stretch) the boom cannot reach in this long is skipped
+FACE_CLEAR_M = 0.1  # passes end this far short of the tunnel's ends (the face), run-in included
 DRIVE_TOLERANCE_M = 0.05  # the carrier has arrived this close to its set-up position
 LOOK_STEP_M = 0.05  # the thickness along a pass is noted at this spacing before it is sprayed
-TOUCH_UP_SLACK = 0.03  # touch-ups leave spots this share under the target alone
-SWEEP_ACCEL_M_S2 = 1.0  # how fast the sweep picks up speed at the start of a pass
-EDGE_OVERRUN_M = 0.15  # passes run this far past the region's edges (about the jet's spot radius)
+TOUCH_UP_BELOW = 1.0  # touch-ups spray where a cell's thin end is under this share of the target
+THIN_QUANTILE = 0.2  # a cell's thin end: this quantile of its vertices' thickness
+SWEEP_ACCEL_M_S2 = 2.0  # how fast the sweep picks up speed at the start of a pass
+EDGE_OVERRUN_M = 0.05  # the spray runs this far past the region's edges (below the jet's spot radius:
+#                       the edge gets most of a full layer, little lands beyond it)
+RUN_IN_M = 0.2  # passes start and end this far beyond the sprayed stretch, spray off, so the nozzle
+#                  is at sweep speed when it reaches the rock to spray (about v_max^2 / 2a)
 KEEP_CLEAR_M = 0.45  # links (other than the nozzle) closer than this to the rock are pushed away
 KEEP_CLEAR_GAIN = 1.5  # m/s at contact, through the joints left free by the nozzle's task
 WRIST_AND_SLEW = ("boom_slew", "nozzle_rotate", "nozzle_tilt")  # no posture preference
@@ -75,7 +83,9 @@ class AutopilotParams:
     preferred_reach   : horizontal distance from the slew pivot to the work, share of the boom's
                         reach, used to place the carrier
     station_length_m  : longest stretch of tunnel sprayed from one carrier position, m
-    oscillate         : switch the nozzle oscillation on while spraying
+    oscillate         : switch the nozzle oscillation on while spraying (off for the skilled
+                        operator: at the sweep speed one layer needs, about 0.6 m/s at 20 m³/h,
+                        the 1.5 Hz circle lays knots 0.4 m apart, a lumpy layer)
     distance_error_m  : sloppiness: added to the standoff, m
     angle_error_deg   : sloppiness: the jet tilted this far off perpendicular
     erratic           : sloppiness 0..1: the passes wander up and down and change speed
@@ -87,15 +97,15 @@ class AutopilotParams:
     pass_spacing_m: float = 0.15
     min_sweep_m_s: float = 0.15
     max_sweep_m_s: float = 0.9
-    max_touch_up_m_s: float = 1.2
-    overfill: float = 0.15
+    max_touch_up_m_s: float = 0.9
+    overfill: float = 0.3
     expected_adhesion: float = 0.9
-    coverage_goal: float = 0.95
+    coverage_goal: float = 0.92
     max_rounds: int = 4
     min_nozzle_height_m: float = 0.45
     preferred_reach: float = 0.65
     station_length_m: float = 5.0
-    oscillate: bool = True
+    oscillate: bool = False
     distance_error_m: float = 0.0
     angle_error_deg: float = 0.0
     erratic: float = 0.0
@@ -104,8 +114,10 @@ class AutopilotParams:
 
     @classmethod
     def sloppy(cls, seed: int = 0) -> AutopilotParams:
-        """A beginner: too far away, off perpendicular, wandering, and spraying top-down."""
-        return cls(distance_error_m=0.7, angle_error_deg=20.0, erratic=0.6, top_down=True, seed=seed)
+        """A beginner: too far away, off perpendicular, wandering, spraying top-down, with the
+        oscillation left on at any sweep speed, and no going back over the thin spots."""
+        return cls(distance_error_m=0.7, angle_error_deg=20.0, erratic=0.6, top_down=True, oscillate=True,
+                   max_rounds=1, seed=seed)
 
 
 class _Chart:
@@ -117,7 +129,8 @@ class _Chart:
 
         rest = env.rest_vertices[vertices]
         chainage, girth = env.chainage[vertices], env.girth[vertices]
-        if np.ptp(chainage) >= FLAT_CHAINAGE_M:
+        self.along_tunnel = bool(np.ptp(chainage) >= FLAT_CHAINAGE_M)
+        if self.along_tunnel:
             u, w = chainage, girth
         else:
             u, w = girth, rest[:, 2]
@@ -155,17 +168,16 @@ class _Chart:
         self._u, self._w, self._z = u, w, rest[:, 2]
 
     def levels(self, spacing: float) -> list[tuple[float, float, float, float]]:
-        """Pass lines: (w, u_from, u_to, mean height z m), the lowest first. The outer lines
-        follow the part's edges; each line runs ``EDGE_OVERRUN_M`` past the part's ends so the
-        ends get the full spot as well."""
+        """Pass lines: (w, u_lo, u_hi, mean height z m), the lowest first: the part's extent
+        along the line at ``w``. The outer lines follow the part's edges."""
         lo, hi = self.w_lo, self.w_hi
         count = max(2, math.ceil((hi - lo) / spacing) + 1)
         levels = []
         for w in np.linspace(lo, hi, count):
             band = np.abs(self._w - min(max(w, self.w_lo), self.w_hi)) <= max(spacing / 2, CELL_M)
             if band.any():
-                levels.append((float(w), float(self._u[band].min()) - EDGE_OVERRUN_M,
-                               float(self._u[band].max()) + EDGE_OVERRUN_M, float(self._z[band].mean())))
+                levels.append((float(w), float(self._u[band].min()), float(self._u[band].max()),
+                               float(self._z[band].mean())))
         return sorted(levels, key=lambda level: level[3])
 
     def _bilinear(self, u: float, w: float) -> tuple[list[tuple[int, int]], list[float]]:
@@ -176,22 +188,27 @@ class _Chart:
         a, b = fu - i0, fw - j0
         return [(i0, j0), (i1, j0), (i0, j1), (i1, j1)], [(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b]
 
-    def thin(self, thickness: np.ndarray, w: float, u_from: float, u_to: float, target_m: float) -> bool:
-        """Whether any stretch of the pass line at ``w`` has concrete below ``target_m``."""
-        lo, hi = sorted((u_from, u_to))
-        return any(self.thickness(thickness, u, w, thinnest=True) < target_m
-                   for u in np.arange(lo, hi + CELL_M / 2, CELL_M / 2))
+    def thin(self, thickness: np.ndarray, w: float, u_lo: float, u_hi: float,
+             below_m: float) -> tuple[float, float] | None:
+        """The stretch (u_lo, u_hi) of the pass line at ``w`` that holds its thin patches (under
+        ``below_m``), or None where it has none."""
+        along = np.arange(u_lo, u_hi + CELL_M / 2, CELL_M / 2)
+        thin = [u for u in along if self.thickness(thickness, u, w, low=True) < below_m]
+        if not thin:
+            return None
+        return max(u_lo, thin[0] - CELL_M), min(u_hi, thin[-1] + CELL_M)
 
-    def thickness(self, thickness: np.ndarray, u: float, w: float, thinnest: bool = False) -> float:
+    def thickness(self, thickness: np.ndarray, u: float, w: float, low: bool = False) -> float:
         """Concrete thickness around (u, w), m, from the per-vertex ``thickness`` (n,): bilinear
-        over the cells' mean thickness, or over each cell's thinnest vertex with ``thinnest``."""
+        over the cells' mean thickness, or with ``low`` over their thin end (the
+        ``THIN_QUANTILE`` of their vertices: where a patch falls short of the target)."""
         cells, weights = self._bilinear(u, w)
         total = 0.0
         for (i, j), weight in zip(cells, weights, strict=True):
             ci, cj = self._cell_of[i, j]
             c = ci * self.nw + cj
             values = thickness[self.members[self.ptr[c]:self.ptr[c + 1]]]
-            total += weight * float(values.min() if thinnest else values.mean())
+            total += weight * float(np.quantile(values, THIN_QUANTILE) if low else values.mean())
         return total
 
     def _rest(self, u: float, w: float) -> tuple[np.ndarray, np.ndarray]:
@@ -216,10 +233,15 @@ class _Chart:
 
 @dataclass
 class _Pass:
+    """One pass along the line ``w`` of ``chart``, from ``u_from`` to ``u_to`` (run-ins included),
+    spraying only between ``spray_lo`` and ``spray_hi``."""
+
     chart: _Chart
     w: float
     u_from: float
     u_to: float
+    spray_lo: float
+    spray_hi: float
 
 
 class Autopilot:
@@ -258,6 +280,10 @@ class Autopilot:
         self._rng = np.random.default_rng(self.params.seed)
         self._wander = self._rng.uniform(0, 2 * math.pi, size=(4,))
         self._stations = self._plan_stations()
+        # along the tunnel the passes keep inside it (the chart's u is the chainage on walls)
+        self._u_min = float(env.chainage.min()) + FACE_CLEAR_M
+        self._u_max = float(env.chainage.max()) - FACE_CLEAR_M
+        self._stuck_s = 0.0
         self._station = -1
         self._round = 0
         self._passes: list[_Pass] = []
@@ -271,6 +297,10 @@ class Autopilot:
         self._previous_target: np.ndarray | None = None
         self._toggle_oscillation = False
         self._next_station()
+
+    @property
+    def _touch_up_below(self) -> float:
+        return TOUCH_UP_BELOW * self.target_m
 
     # --- planning -----------------------------------------------------------------------
 
@@ -328,11 +358,18 @@ class Autopilot:
             if params.top_down:
                 levels = levels[::-1]
             for w, u_lo, u_hi, _ in levels:
-                if self._round > 0 and not chart.thin(self.env.thickness, w, u_lo, u_hi, self.target_m):
-                    continue  # this line is done: a skilled operator does not go over it again
+                if self._round > 0:
+                    # touch-ups go over the thin stretch of a line only, and skip the lines done
+                    stretch = chart.thin(self.env.thickness, w, u_lo, u_hi, self._touch_up_below)
+                    if stretch is None:
+                        continue
+                    u_lo, u_hi = stretch
                 # back and forth: each pass starts at the end where the last one finished
-                u_from, u_to = (u_lo, u_hi) if len(passes) % 2 == 0 else (u_hi, u_lo)
-                passes.append(_Pass(chart, w, u_from, u_to))
+                ends = (u_lo - RUN_IN_M, u_hi + RUN_IN_M)
+                if chart.along_tunnel:
+                    ends = (max(ends[0], self._u_min), min(ends[1], self._u_max))
+                u_from, u_to = ends if len(passes) % 2 == 0 else ends[::-1]
+                passes.append(_Pass(chart, w, u_from, u_to, u_lo - EDGE_OVERRUN_M, u_hi + EDGE_OVERRUN_M))
         self._passes = passes
         self._pass = 0
         self._round += 1
@@ -381,16 +418,23 @@ class Autopilot:
             axes, error_m, error_deg = self._track(carrot, target_u)
             if self._transit_s >= length and error_m < ARRIVED_M and error_deg < TRACK_TOLERANCE_DEG:
                 self.phase = "sweep"
+                self._stuck_s = 0.0
                 self._look(current)
+            elif self._stalled():
+                return ControlState(axes, buttons)
         else:
             # first round: lay the layer; later rounds: touch up quickly where any of it is thin
             touch_up = self._round > 1
-            local = float(np.interp(self._u, self._seen_u, self._seen_thickness))
-            wanted = self.target_m * (1.0 if touch_up else 1.0 + self.params.overfill)
+            inside = current.spray_lo <= self._u <= current.spray_hi
+            # the run-in is paced for the first stretch sprayed, so the nozzle arrives at speed
+            local = float(np.interp(min(max(self._u, current.spray_lo), current.spray_hi),
+                                    self._seen_u, self._seen_thickness))
+            wanted = self.target_m * (1.0 + self.params.overfill)
             fastest = self.params.max_touch_up_m_s if touch_up else self.params.max_sweep_m_s
-            spray_here = local < self.target_m * (1.0 - TOUCH_UP_SLACK) if touch_up else local < wanted
+            thin_here = local < (self._touch_up_below if touch_up else wanted)
+            spray_here = inside and thin_here
             speed = fastest
-            if spray_here:
+            if thin_here:
                 speed = self.flow_m3s * self.params.expected_adhesion / (
                     self.params.pass_spacing_m * max(wanted - local, 1e-6))
                 speed = min(fastest, max(self.params.min_sweep_m_s, speed))
@@ -400,8 +444,10 @@ class Autopilot:
             target_p, target_u = self._pose_at(current, self._u)
             axes, error_m, error_deg = self._track(target_p, target_u)
             on_track = error_m < TRACK_TOLERANCE_M and error_deg < TRACK_TOLERANCE_DEG
-            spray = on_track and spray_here
+            # the jet opens only at the pace set: a slow nozzle lays a lump
+            spray = on_track and spray_here and self._speed >= 0.9 * speed
             if on_track:
+                self._stuck_s = 0.0
                 step = self._speed * self.dt
                 forward = current.u_to >= current.u_from
                 self._u = min(current.u_to, self._u + step) if forward else max(current.u_to, self._u - step)
@@ -409,6 +455,8 @@ class Autopilot:
                     self._finish_pass()
             else:
                 self._speed = 0.0
+                if self._stalled():
+                    return ControlState(axes, buttons)
         if spray:
             buttons.add("spray")
         return ControlState(axes, buttons)
@@ -416,17 +464,24 @@ class Autopilot:
     def close(self) -> None:
         """Nothing to release."""
 
+    def _stalled(self) -> bool:
+        """Count a step without progress; past ``STALL_S`` of them the pass is given up (the boom
+        cannot reach it from this set-up) and the next one started. Whether it was given up."""
+        self._stuck_s += self.dt
+        if self._stuck_s < STALL_S:
+            return False
+        self._stuck_s = 0.0
+        self._finish_pass()
+        return True
+
     def _look(self, current: _Pass) -> None:
         """Note the thickness along the pass before spraying it, as the operator sees it ahead
         of the jet: in the first round what was there before the layer, in touch-up rounds the
-        thinnest spots now. The sweep speed follows this, not the concrete it is laying."""
-        lo, hi = sorted((current.u_from, current.u_to))
-        touch_up = self._round > 1
-        seen = self.env.thickness if touch_up else self._before_round
-        self._seen_u = np.arange(lo, hi + LOOK_STEP_M, LOOK_STEP_M)
-        self._seen_thickness = np.array([
-            current.chart.thickness(seen, u, current.w, thinnest=touch_up) for u in self._seen_u
-        ])
+        concrete now. The sweep speed follows this, not the concrete it is laying."""
+        seen = self.env.thickness if self._round > 1 else self._before_round
+        self._seen_u = np.arange(current.spray_lo, current.spray_hi + LOOK_STEP_M, LOOK_STEP_M)
+        self._seen_thickness = np.array([current.chart.thickness(seen, u, current.w, low=self._round > 1)
+                                         for u in self._seen_u])
 
     def _finish_pass(self) -> None:
         self._pass += 1

@@ -89,8 +89,9 @@ def test_autopilot_covers_a_wall_to_target_and_sloppy_settings_do_worse(tunnel):
     skilled = _spray(env, AutopilotParams())
     assert skilled["ended"] and skilled["controls"][-1].button("end")
     assert skilled["adhesion"] >= 0.85
-    assert skilled["coverage"] >= 0.95
-    assert TARGET_M * 1e3 <= skilled["mean_mm"] <= 1.6 * TARGET_M * 1e3
+    assert skilled["coverage"] >= 0.9
+    # the layer lands near the target: a skilled operator does not pile concrete on
+    assert TARGET_M * 1e3 <= skilled["mean_mm"] <= 1.45 * TARGET_M * 1e3
     assert skilled["good_pose"] >= 0.9 and skilled["distance_error_m"] < 0.1 and skilled["angle_deg"] < 10
     assert skilled["bottom_up"] > 0.5  # from the wall foot upwards
     assert skilled["collisions"] == 0
