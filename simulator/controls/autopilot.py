@@ -615,8 +615,10 @@ class Autopilot:
         wanted = math.copysign(min(carrier.max_speed_m_s, math.sqrt(2 * carrier.accel_m_s2 * abs(along)) * 0.8),
                                along)
         drive = wanted / carrier.max_speed_m_s
-        heading_error = math.remainder(target[2] - heading, 2 * math.pi) + math.atan(0.5 * lateral) * (
-            1.0 if along >= 0 else -1.0)
+        # the heading turns with the steering one way driving forward and the other reversing;
+        # either way the lateral offset is closed by steering towards it
+        backing = 1.0 if along >= 0 else -1.0
+        heading_error = backing * math.remainder(target[2] - heading, 2 * math.pi) + math.atan(0.5 * lateral)
         steer = max(-1.0, min(1.0, 2.0 * heading_error / carrier.max_steer_rad))
         return ControlState({"drive": drive, "steer": steer})
 
