@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from simulator.concrete.model import ray_adhesion, sag_limit
+from simulator.environment.mesh import face_cross
 
 MISS = np.int8(0)
 FRONT = np.int8(1)
@@ -476,16 +477,10 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, normals, face_clu
         nx = ny = nz = 0.0
         for e in range(vf_ptr[w], vf_ptr[w + 1]):
             f = vf_idx[e]
-            a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
-            ux = vertices[a1, 0] - vertices[a0, 0]
-            uy = vertices[a1, 1] - vertices[a0, 1]
-            uz = vertices[a1, 2] - vertices[a0, 2]
-            vx = vertices[a2, 0] - vertices[a0, 0]
-            vy = vertices[a2, 1] - vertices[a0, 1]
-            vz = vertices[a2, 2] - vertices[a0, 2]
-            nx += uy * vz - uz * vy
-            ny += uz * vx - ux * vz
-            nz += ux * vy - uy * vx
+            fx, fy, fz = face_cross(vertices, faces[f, 0], faces[f, 1], faces[f, 2])
+            nx += fx
+            ny += fy
+            nz += fz
         length = math.sqrt(nx * nx + ny * ny + nz * nz)
         if length > 0.0:
             normals[w, 0], normals[w, 1], normals[w, 2] = nx / length, ny / length, nz / length

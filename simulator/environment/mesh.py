@@ -303,6 +303,21 @@ def _segment_and_order(surface: Surface, segment_size: float) -> tuple[Surface, 
 # geometry helpers (whole-mesh, numpy; the concrete engine updates incrementally in numba)
 
 
+@njit(cache=True)
+def face_cross(vertices, a, b, c):
+    """(b − a) × (c − a) of one triangle: its normal scaled by twice its area, m².
+
+    vertices : (n, 3) float64 m;  a, b, c : vertex indices, counter-clockwise
+    """
+    ux = vertices[b, 0] - vertices[a, 0]
+    uy = vertices[b, 1] - vertices[a, 1]
+    uz = vertices[b, 2] - vertices[a, 2]
+    vx = vertices[c, 0] - vertices[a, 0]
+    vy = vertices[c, 1] - vertices[a, 1]
+    vz = vertices[c, 2] - vertices[a, 2]
+    return uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+
+
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals.
 
@@ -318,13 +333,7 @@ def _vertex_normals(vertices, faces):
     out = np.zeros(vertices.shape)
     for f in range(faces.shape[0]):
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        ux = vertices[b, 0] - vertices[a, 0]
-        uy = vertices[b, 1] - vertices[a, 1]
-        uz = vertices[b, 2] - vertices[a, 2]
-        vx = vertices[c, 0] - vertices[a, 0]
-        vy = vertices[c, 1] - vertices[a, 1]
-        vz = vertices[c, 2] - vertices[a, 2]
-        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        nx, ny, nz = face_cross(vertices, a, b, c)
         for corner in (a, b, c):
             out[corner, 0] += nx
             out[corner, 1] += ny
@@ -392,13 +401,7 @@ def _face_areas(vertices, faces):
     out = np.empty(faces.shape[0])
     for f in range(faces.shape[0]):
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        ux = vertices[b, 0] - vertices[a, 0]
-        uy = vertices[b, 1] - vertices[a, 1]
-        uz = vertices[b, 2] - vertices[a, 2]
-        vx = vertices[c, 0] - vertices[a, 0]
-        vy = vertices[c, 1] - vertices[a, 1]
-        vz = vertices[c, 2] - vertices[a, 2]
-        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        nx, ny, nz = face_cross(vertices, a, b, c)
         out[f] = 0.5 * math.sqrt(nx * nx + ny * ny + nz * nz)
     return out
 
