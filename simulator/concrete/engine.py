@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from simulator.concrete import kernels
-from simulator.concrete.jet import golden_table, jet_pattern, orthonormal_basis
+from simulator.concrete.jet import golden_table, orthonormal_basis
 from simulator.concrete.model import AdhesionModel, SpraySettings
 from simulator.environment.mesh import Environment
 
@@ -186,19 +186,28 @@ class ConcreteEngine:
         self._removed = np.zeros(n)
         self._cluster_mark = np.zeros(max(env.n_clusters, env.n_blocks), dtype=np.int64)
         self._segment_mark = np.zeros(env.n_segments, dtype=np.int64)
-        self._tri = np.empty(rays, dtype=np.int32)
-        self._t = np.empty(rays)
-        self._bu = np.empty(rays)
-        self._bv = np.empty(rays)
-        self._side = np.empty(rays, dtype=np.int8)
+        self._tri = np.empty(rays + 1, dtype=np.int32)
+        self._t = np.empty(rays + 1)
+        self._bu = np.empty(rays + 1)
+        self._bv = np.empty(rays + 1)
+        self._side = np.empty(rays + 1, dtype=np.int8)
         self._adhered = np.empty(rays)
         self._points = np.zeros((rays, 3))
         # marks in the workspaces above compare against ever-growing stamps, never reset
         self._stamp = 1
         self._hit_normals = np.zeros((rays, 3))
-        self._ray_uv = np.zeros((rays, 2))
+        # one row more than the jet: the cast phase casts the jet's axis as row ``rays``
+        self._ray_uv = np.zeros((rays + 1, 2))
         self._shares = np.zeros(rays)
         self._golden = golden_table(rays)
+        self._draws = np.empty(rays + 1)
+        self._basis = np.zeros((2, 3))
+        self._aim_out = np.zeros(5)
+        self._sums = np.zeros(11)
+        self._fell = np.empty(n, dtype=np.int32)
+        self._settings: SpraySettings | None = None
+        self._params = np.zeros(9)
+        self._set_time = self._sag_gain = 0.0
         self._axis_uv = np.zeros((1, 2))
         self._axis_out = (np.empty(1, dtype=np.int32), np.empty(1), np.empty(1), np.empty(1),
                           np.empty(1, dtype=np.int8))
@@ -330,67 +339,65 @@ class ConcreteEngine:
         axis = direction / float(np.linalg.norm(direction))
         n_rays = self.rays
         tan_half = math.tan(math.radians(settings.half_angle_deg))
-        ray_uv, shares = self._ray_uv, self._shares
-        jet_pattern(self._rng.random(n_rays + 1), settings.jet_sigma_ratio, tan_half, self._golden,
-                    ray_uv, shares)
-        axis_side, axis_distance, axis_point, axis_angle, _, _ = self._aim(nozzle, axis)
-        e1, e2, axis = orthonormal_basis(axis)
+        ray_uv, shares, aim = self._ray_uv, self._shares, self._aim_out
         reach = self.model.reach_m
-        self.last_jet = (nozzle, axis, tan_half, ray_uv.copy(), reach)
         tri, t, bu, bv, side = self._tri, self._t, self._bu, self._bv, self._side
-        self.last_cast_stats = kernels.cast_cone(
-            nozzle, axis, e1, e2, tan_half, reach, ray_uv, env.vertices, env.faces, env.seg_lo, env.seg_hi,
-            env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo,
-            env.cluster_hi, env.cluster_face_ptr, self._cluster_buf, GRID_SCALE, tri, t, bu, bv, side,
+        self._rng.random(out=self._draws)
+        self.last_cast_stats = kernels.spray_cast(
+            self._draws, settings.jet_sigma_ratio, tan_half, self._golden, nozzle, axis, reach,
+            env.vertices, env.faces, env.rest_normals, env.seg_lo, env.seg_hi, env.seg_block_ptr,
+            env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi,
+            env.cluster_face_ptr, self._cluster_buf, GRID_SCALE, ray_uv, shares, self._basis, tri, t,
+            bu, bv, side, aim,
         )
+        self.last_jet = (nozzle, axis, tan_half, ray_uv[:n_rays].copy(), reach)
         cast_done = time.perf_counter()
 
-        params = self.model.ray_params(settings)
-        sums = kernels.shade(
-            nozzle, axis, e1, e2, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces,
-            env.vertices, env.rest_normals, env.thickness, params, self._adhered, self._points,
-            self._hit_normals,
+        model = self.model
+        if settings is not self._settings:
+            self._settings = settings
+            self._params = model.ray_params(settings)
+            self._set_time = model.set_time(settings)
+            self._sag_gain = model.sag_gain(settings)
+        sums = self._sums
+        stamp = self._next_stamp(n_rays + 2)
+        n_touched, n_fell = kernels.spray_deposit(
+            nozzle, axis, self._basis, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces,
+            env.vertices, env.rest_normals, env.thickness, self._params, self._adhered, self._points,
+            self._hit_normals, env.vertex_area, env.vv_ptr, env.vv_idx, self.deposit_radius_m,
+            self._visit, stamp, self._queue, self._delta, self._touched_mark, self._touched, self.fresh,
+            self.fresh_time, self.time_s, self._set_time, env.rest_vertices, assessed,
+            float(target_thickness_m), model.sag_limit_wall_m, model.sag_limit_overhead_m,
+            self._sag_gain, model.fallout_residual, self._removed, self._fell, sums,
         )
         stuck, rebound, missed, blocked = float(sums[0]), float(sums[1]), float(sums[2]), float(sums[3])
-        stamp = self._next_stamp(n_rays + 2)
-        n_touched = kernels.deposit(
-            tri, self._adhered, self._points, self._hit_normals, env.faces, env.vertices,
-            env.rest_normals, env.vertex_area, env.vv_ptr, env.vv_idx, self.deposit_radius_m,
-            self._visit, stamp, self._queue, self._delta, self._touched_mark, self._touched,
-        )
-        touched = self._touched[:n_touched]
-        fell = np.empty(n_touched, dtype=np.int32)
-        model = self.model
-        fallout, overspray, n_fell = kernels.apply_layer(
-            touched, self._delta, env.thickness, self.fresh, self.fresh_time, self.time_s,
-            model.set_time(settings), env.rest_vertices, env.rest_normals, env.vertices,
-            env.vertex_area, assessed, float(target_thickness_m), model.sag_limit_wall_m,
-            model.sag_limit_overhead_m, model.sag_gain(settings), model.fallout_residual,
-            self._removed, fell,
-        )
+        fallout, overspray = float(sums[8]), float(sums[9])
         deposit_done = time.perf_counter()
 
         if n_touched:
             kernels.refresh_geometry(
-                touched, env.faces, env.vf_ptr, env.vf_idx, env.vertices, env.normals,
+                self._touched[:n_touched], env.faces, env.vf_ptr, env.vf_idx, env.vertices, env.normals,
                 env.face_cluster, env.cluster_face_ptr, env.cluster_lo, env.cluster_hi,
                 env.cluster_block, env.block_cluster_ptr, env.block_lo, env.block_hi,
                 env.vertex_segment, env.seg_block_ptr, env.seg_vertex_ptr, env.seg_lo, env.seg_hi,
                 env.seg_version, self._visit, self._cluster_mark, self._segment_mark,
                 self._next_stamp(2),
             )
-        events = self._fallout_events(fell[:n_fell]) if n_fell else []
+        events = self._fallout_events(self._fell[:n_fell]) if n_fell else []
 
-        hit_rays = int(np.count_nonzero(side == kernels.FRONT))
-        blocked_rays = int(np.count_nonzero(side == kernels.BACK))
+        hit_rays = int(sums[7])
+        blocked_rays = int(sums[10])
         missed_rays = n_rays - hit_rays - blocked_rays
         hit_share = float(sums[6])
+        axis_side = int(aim[0])
         front = axis_side == kernels.FRONT
+        axis_distance, axis_angle = float(aim[1]), float(aim[3])
+        axis_point = nozzle + axis_distance * axis if front else None
         in_rock = bool(axis_side == kernels.BACK or blocked > BLOCKED_SHARE * volume)
         split = StepSplit(
             sprayed_m3=volume, adhered_m3=stuck - fallout, rebound_m3=rebound,
             overspray_m3=overspray, fallout_m3=fallout, hit_rays=hit_rays,
-            hit_point=axis_point if front else None,
+            hit_point=axis_point,
             mean_distance_m=float(sums[4]) / hit_share if hit_share > 0 else math.nan,
             mean_angle_deg=float(sums[5]) / hit_share if hit_share > 0 else math.nan,
             fallout_events=events, missed_rays=missed_rays, blocked_rays=blocked_rays,

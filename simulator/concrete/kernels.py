@@ -25,6 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
+from simulator.concrete.jet import jet_pattern
 from simulator.concrete.model import ray_adhesion, sag_limit
 from simulator.environment.mesh import face_cross
 
@@ -170,6 +171,32 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
             n_in += 1
     stats[2] = n_in + n_straddle
 
+    # per-triangle parts of the Möller–Trumbore test that do not depend on the ray (the corner,
+    # the edges, origin - corner, its cross product with the first edge and the t numerator):
+    # computed once here instead of once per ray and bin entry, with the same arithmetic.
+    # Triangles in the disc come first (local index k), then the straddling ones.
+    n_local = n_in + n_straddle
+    local = np.empty((n_local, 13))
+    local_face = np.empty(n_local, dtype=np.int32)
+    for k in range(n_local):
+        f = face_id[k] if k < n_in else straddle[k - n_in]
+        local_face[k] = f
+        a0 = faces[f, 0]
+        a1 = faces[f, 1]
+        a2 = faces[f, 2]
+        ax, ay, az = vertices[a0, 0], vertices[a0, 1], vertices[a0, 2]
+        f1x, f1y, f1z = vertices[a1, 0] - ax, vertices[a1, 1] - ay, vertices[a1, 2] - az
+        f2x, f2y, f2z = vertices[a2, 0] - ax, vertices[a2, 1] - ay, vertices[a2, 2] - az
+        sx, sy, sz = origin[0] - ax, origin[1] - ay, origin[2] - az
+        qx = sy * f1z - sz * f1y
+        qy = sz * f1x - sx * f1z
+        qz = sx * f1y - sy * f1x
+        local[k, 0], local[k, 1], local[k, 2] = f1x, f1y, f1z
+        local[k, 3], local[k, 4], local[k, 5] = f2x, f2y, f2z
+        local[k, 6], local[k, 7], local[k, 8] = sx, sy, sz
+        local[k, 9], local[k, 10], local[k, 11] = qx, qy, qz
+        local[k, 12] = f2x * qx + f2y * qy + f2z * qz
+
     grid = min(max(int(grid_scale * math.sqrt(n_in + 1.0)), 1), 128)
     cell = 2.0 * limit / grid
     counts = np.zeros(grid * grid + 1, dtype=np.int64)
@@ -190,7 +217,7 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
     for k in range(n_in):
         for i in range(span[k, 0], span[k, 1] + 1):
             for j in range(span[k, 2], span[k, 3] + 1):
-                entries[fill[i * grid + j]] = face_id[k]
+                entries[fill[i * grid + j]] = k
                 fill[i * grid + j] += 1
     stats[3] = counts[grid * grid]
 
@@ -214,34 +241,23 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
         best_det = 0.0
         total = counts[b + 1] - counts[b] + n_straddle
         for q in range(total):
-            if q < n_straddle:
-                f = straddle[q]
-            else:
-                f = entries[counts[b] + q - n_straddle]
-            a0 = faces[f, 0]
-            a1 = faces[f, 1]
-            a2 = faces[f, 2]
-            ax, ay, az = vertices[a0, 0], vertices[a0, 1], vertices[a0, 2]
-            f1x, f1y, f1z = vertices[a1, 0] - ax, vertices[a1, 1] - ay, vertices[a1, 2] - az
-            f2x, f2y, f2z = vertices[a2, 0] - ax, vertices[a2, 1] - ay, vertices[a2, 2] - az
+            k = n_in + q if q < n_straddle else entries[counts[b] + q - n_straddle]
+            f2x, f2y, f2z = local[k, 3], local[k, 4], local[k, 5]
             px = dy * f2z - dz * f2y
             py = dz * f2x - dx * f2z
             pz = dx * f2y - dy * f2x
-            det = f1x * px + f1y * py + f1z * pz
+            det = local[k, 0] * px + local[k, 1] * py + local[k, 2] * pz
             if det == 0.0:
                 continue
             inv = 1.0 / det
-            sx, sy, sz = origin[0] - ax, origin[1] - ay, origin[2] - az
-            bu = (sx * px + sy * py + sz * pz) * inv
+            bu = (local[k, 6] * px + local[k, 7] * py + local[k, 8] * pz) * inv
             if bu < 0.0 or bu > 1.0:
                 continue
-            qx = sy * f1z - sz * f1y
-            qy = sz * f1x - sx * f1z
-            qz = sx * f1y - sy * f1x
-            bv = (dx * qx + dy * qy + dz * qz) * inv
+            bv = (dx * local[k, 9] + dy * local[k, 10] + dz * local[k, 11]) * inv
             if bv < 0.0 or bu + bv > 1.0:
                 continue
-            t = (f2x * qx + f2y * qy + f2z * qz) * inv
+            t = local[k, 12] * inv
+            f = local_face[k]
             if T_MIN < t <= max_range and (t < best_t or (t == best_t and f < best_f)):
                 best_t, best_f, best_u, best_v, best_det = t, f, bu, bv, det
         out_tri[r] = best_f
@@ -598,3 +614,107 @@ def fallout_patches(fell_vertices, vv_ptr, vv_idx, rest_vertices, vertex_area, r
         out_count[n_patches] = size
         n_patches += 1
     return n_patches
+
+
+@njit(cache=True, inline="always")
+def _basis(axis):
+    """(e1, e2) completing the unit ``axis`` to a right-handed basis: the arithmetic of
+    :func:`simulator.concrete.jet.orthonormal_basis`, term for term."""
+    x, y, z = axis[0], axis[1], axis[2]
+    sign = math.copysign(1.0, z)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    return (1.0 + sign * x * x * a, sign * b, -sign * x), (b, sign + y * y * a, -y)
+
+
+@njit(cache=True)
+def spray_cast(draws, sigma_ratio, tan_half, golden, origin, axis, max_range, vertices, faces,
+               rest_normals, seg_lo, seg_hi, seg_block_ptr, block_lo, block_hi, block_cluster_ptr,
+               cluster_lo, cluster_hi, cluster_face_ptr, cluster_buf, grid_scale, ray_uv, shares,
+               basis, out_tri, out_t, out_u, out_v, out_side, aim):
+    """The cast phase of one spray step in one call: the jet pattern, the cone and the axis.
+
+    draws (N + 1,) uniform [0, 1) (see :func:`simulator.concrete.jet.jet_pattern`);
+    sigma_ratio, tan_half, golden: the jet's profile, tangent of its half-angle and golden
+    table; origin (3,) nozzle m, axis (3,) unit jet axis; max_range the jet's reach, m; the
+    Environment's arrays; cluster_buf as for :func:`cast_cone`. Writes ray_uv (N + 1, 2) and
+    shares (N,) (row N of ray_uv is the axis, u = v = 0), basis (2, 3) the jet's e1 and e2,
+    out_tri ... out_side (N + 1,) the cast of every row (row N: the axis, without a range
+    limit), aim (5,) float64: the axis's side, distance m, triangle, angle off the rock's
+    perpendicular (deg; nan on a miss) and hit flag.
+    The axis ray lies inside the cone, so where it hits within reach the cone's cast already
+    holds its nearest hit (the nearest overall); only where it does not is it cast alone,
+    without the range limit.
+    Returns the cone cast's (4,) int64 statistics.
+    """
+    n = draws.shape[0] - 1
+    jet_pattern(draws, sigma_ratio, tan_half, golden, ray_uv, shares)
+    ray_uv[n, 0] = 0.0
+    ray_uv[n, 1] = 0.0
+    (b10, b11, b12), (b20, b21, b22) = _basis(axis)
+    basis[0, 0], basis[0, 1], basis[0, 2] = b10, b11, b12
+    basis[1, 0], basis[1, 1], basis[1, 2] = b20, b21, b22
+    e1 = basis[0]
+    e2 = basis[1]
+    stats = cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo,
+                      seg_hi, seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo,
+                      cluster_hi, cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u,
+                      out_v, out_side)
+    if out_side[n] == MISS:
+        cast_cone(origin, axis, e1, e2, 1e-9, np.inf, ray_uv[n:], vertices, faces, seg_lo, seg_hi,
+                  seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
+                  cluster_face_ptr, cluster_buf, grid_scale, out_tri[n:], out_t[n:], out_u[n:],
+                  out_v[n:], out_side[n:])
+    aim[0] = out_side[n]
+    aim[2] = out_tri[n]
+    if out_side[n] == MISS:
+        aim[1] = np.nan
+        aim[3] = np.nan
+        return stats
+    f = out_tri[n]
+    w1, w2 = out_u[n], out_v[n]
+    w0 = 1.0 - w1 - w2
+    a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
+    nx = w0 * rest_normals[a0, 0] + w1 * rest_normals[a1, 0] + w2 * rest_normals[a2, 0]
+    ny = w0 * rest_normals[a0, 1] + w1 * rest_normals[a1, 1] + w2 * rest_normals[a2, 1]
+    nz = w0 * rest_normals[a0, 2] + w1 * rest_normals[a1, 2] + w2 * rest_normals[a2, 2]
+    cos_inc = -(axis[0] * nx + axis[1] * ny + axis[2] * nz) / math.sqrt(nx * nx + ny * ny + nz * nz)
+    aim[1] = out_t[n]
+    aim[3] = math.degrees(math.acos(min(max(cos_inc, -1.0), 1.0)))
+    return stats
+
+
+@njit(cache=True)
+def spray_deposit(origin, axis, basis, ray_uv, shares, volume, tri, t, bu, bv, side, faces,
+                  vertices, rest_normals, thickness, params, adhered, points, hit_normals,
+                  vertex_area, vv_ptr, vv_idx, radius, visit, stamp, queue, delta, touched_mark,
+                  touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target,
+                  sag_wall, sag_overhead, sag_gain, residual, removed, fell, sums):
+    """The deposit phase of one spray step in one call: :func:`shade`, :func:`deposit` and
+    :func:`apply_layer` on the first N = len(shares) rays of the cast.
+
+    Writes sums (11,) float64: shade's eight sums, then fall-out m³, change in overspray m³
+    and back-face hits. Returns (touched vertices, vertices that fell); ``touched[:T]`` and
+    ``fell[:F]`` hold them.
+    """
+    n = shares.shape[0]
+    shaded = shade(origin, axis, basis[0], basis[1], ray_uv[:n], shares, volume, tri[:n], t[:n], bu[:n],
+                   bv[:n], side[:n], faces, vertices, rest_normals, thickness, params, adhered,
+                   points, hit_normals)
+    blocked = 0
+    for r in range(n):
+        if side[r] == BACK:
+            blocked += 1
+    for k in range(8):
+        sums[k] = shaded[k]
+    n_touched = deposit(tri[:n], adhered, points, hit_normals, faces, vertices, rest_normals,
+                        vertex_area, vv_ptr, vv_idx, radius, visit, stamp, queue, delta,
+                        touched_mark, touched)
+    fallout, overspray, n_fell = apply_layer(
+        touched[:n_touched], delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
+        rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain,
+        residual, removed, fell)
+    sums[8] = fallout
+    sums[9] = overspray
+    sums[10] = blocked
+    return n_touched, n_fell
