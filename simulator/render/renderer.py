@@ -148,9 +148,10 @@ class _Targets:
 
     gbuffer (RGBA8): normal facing the eye, coat code (see common.glsl); paint (RGBA8): parts'
     albedo and specular; depth: the depth buffer, also read as linear depth; at reduced size, occlusion
-    (RGBA16F): ambient occlusion, linear depth and the shadow visibility of slots 0 and 1, and
-    more_shadow (RG8): slots 2 and 3 (each as computed, ``*_raw``, and blurred); colour (RGBA8):
-    the shaded, tone-mapped image and its luma.
+    (RGBA16F): ambient occlusion, linear depth and the shadow visibility of slots 0 and 1,
+    more_shadow (RG8): slots 2 and 3, light (RGBA16F): the diffuse light and the linear depth,
+    specular (RGBA16F): the specular light; colour (RGBA8): the shaded, tone-mapped image and
+    its luma.
     """
 
     size: tuple[int, int]
@@ -159,12 +160,12 @@ class _Targets:
     depth: moderngl.Texture
     surface_fbo: moderngl.Framebuffer
     parts_fbo: moderngl.Framebuffer
-    occlusion_raw: moderngl.Texture
-    more_shadow_raw: moderngl.Texture
-    occlusion_raw_fbo: moderngl.Framebuffer
     occlusion: moderngl.Texture
     more_shadow: moderngl.Texture
     occlusion_fbo: moderngl.Framebuffer
+    light: moderngl.Texture
+    specular: moderngl.Texture
+    light_fbo: moderngl.Framebuffer
     colour: moderngl.Texture
     colour_fbo: moderngl.Framebuffer
     eye_images: list[moderngl.Texture] = field(default_factory=list)
@@ -219,6 +220,12 @@ def _cone_in_view(light: SpotLight, planes: np.ndarray) -> bool:
         half = light.range_m / (2 * math.cos(angle))
         centre, radius = np.asarray(light.position) + direction * half, half
     return bool(np.all(planes[:, :3] @ centre + planes[:, 3] >= -radius))
+
+
+def _tone_map(hdr: np.ndarray, exposure: float) -> np.ndarray:
+    """common.glsl's tone_map on the CPU (display colour of an HDR linear rgb)."""
+    x = hdr * exposure
+    return np.sqrt(np.clip((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0))
 
 
 def _ball() -> np.ndarray:
@@ -278,8 +285,7 @@ class Renderer:
             "blur": gl.program(ctx, fs, "blur_fs.glsl"),
             "occlusion": gl.program(ctx, fs, "occlusion_fs.glsl",
                                {"SSAO_SAMPLES": s.ssao_samples if s.ssao else 0}),
-            "occlusion_blur": gl.program(ctx, fs, "occlusion_blur_fs.glsl"),
-            "shade": gl.program(ctx, fs, "shade_fs.glsl"),  # MAX_LIGHTS unrolled there
+            "shade": gl.program(ctx, fs, "shade_fs.glsl"),
             "post": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": int(s.fxaa)}),
             "anaglyph": gl.program(ctx, fs, "anaglyph_fs.glsl"),
             "emissive": gl.program(ctx, "emissive_vs.glsl", "emissive_fs.glsl"),
@@ -288,7 +294,7 @@ class Renderer:
             "bare": gl.program(ctx, "bare_vs.glsl", "bare_fs.glsl"),
         }
         self._fullscreen = {name: ctx.vertex_array(self.programs[name], [])
-                            for name in ("blur", "occlusion", "occlusion_blur", "shade", "post",
+                            for name in ("blur", "occlusion", "shade", "post",
                                          "anaglyph", "overlay")}
         if not s.ssao:
             return
@@ -382,19 +388,18 @@ class Renderer:
         for texture in (gbuffer, paint, depth):
             texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             texture.repeat_x = texture.repeat_y = False
-        occlusion_raw, occlusion = ctx.texture(half, 4, dtype="f2"), ctx.texture(half, 4, dtype="f2")
-        more_shadow_raw, more_shadow = ctx.texture(half, 2), ctx.texture(half, 2)
+        occlusion, more_shadow = ctx.texture(half, 4, dtype="f2"), ctx.texture(half, 2)
+        light, specular = ctx.texture(half, 4, dtype="f2"), ctx.texture(half, 4, dtype="f2")
         colour = ctx.texture(size, 4)
-        for texture in (occlusion_raw, occlusion, more_shadow_raw, more_shadow, colour):
+        for texture in (occlusion, more_shadow, light, specular, colour):
             texture.repeat_x = texture.repeat_y = False
         targets = _Targets(
             size=size, gbuffer=gbuffer, paint=paint, depth=depth,
             surface_fbo=ctx.framebuffer([gbuffer], depth),
             parts_fbo=ctx.framebuffer([gbuffer, paint], depth),
-            occlusion_raw=occlusion_raw, more_shadow_raw=more_shadow_raw,
-            occlusion_raw_fbo=ctx.framebuffer([occlusion_raw, more_shadow_raw]),
             occlusion=occlusion, more_shadow=more_shadow,
             occlusion_fbo=ctx.framebuffer([occlusion, more_shadow]),
+            light=light, specular=specular, light_fbo=ctx.framebuffer([light, specular]),
             colour=colour,
             colour_fbo=ctx.framebuffer([colour], depth))
         for _ in range(2):
@@ -573,7 +578,9 @@ class Renderer:
         with self._timed("geometry"):
             self._gbuffer(frame, t, view, proj, eye, planes)
         with self._timed("occlusion"):
-            self._occlusion(lights, t, view, proj_info, depth_info)
+            casters = self._occlusion(lights, t, view, proj_info, depth_info)
+        with self._timed("light"):
+            self._light(lights, casters, t, eye, view, proj_info)
         with self._timed("shade"):
             self._shade(frame, lights, t, eye, view, proj_info, depth_info)
         with self._timed("forward"):
@@ -607,12 +614,12 @@ class Renderer:
 
     def _occlusion(self, lights: list[SpotLight], t: _Targets, view: np.ndarray,
                    proj_info: tuple[float, float, float, float], depth_info: tuple[float, float]
-                   ) -> None:
+                   ) -> int:
         """At reduced size: ambient occlusion (unless SSAO is off), linear depth and the shadow
-        visibility of each shadow-casting light."""
+        visibility of each shadow-casting light; returns how many lights cast shadows."""
         s = self.settings
-        t.occlusion_raw_fbo.use()
-        t.occlusion_raw_fbo.viewport = (0, 0, *t.occlusion.size)
+        t.occlusion_fbo.use()
+        t.occlusion_fbo.viewport = (0, 0, *t.occlusion.size)
         for unit, (name, texture) in enumerate((("gbuffer", t.gbuffer), ("depth", t.depth),
                                                 ("shadow_atlas", self.shadow_atlas))):
             texture.use(unit)
@@ -643,14 +650,31 @@ class Renderer:
             prog["shadow_view_proj"].write(view_proj.tobytes())
         self._set("occlusion", "shadow_rect", rect)
         self._fullscreen["occlusion"].render(moderngl.TRIANGLES, vertices=3)
-        t.occlusion_fbo.use()
-        t.occlusion_fbo.viewport = (0, 0, *t.occlusion.size)
-        t.occlusion_raw.use(0)
-        t.more_shadow_raw.use(1)
-        self._set("occlusion_blur", "occlusion_tex", 0)
-        self._set("occlusion_blur", "more_shadow", 1)
-        self._set("occlusion_blur", "shadow_count", len(casters))
-        self._fullscreen["occlusion_blur"].render(moderngl.TRIANGLES, vertices=3)
+        return len(casters)
+
+    def _light_program(self, lights: int, shadows: int) -> str:
+        """The name of the lighting program for ``lights`` lights, the first ``shadows`` of them
+        with shadows (built the first time it is needed)."""
+        name = f"light_{lights}_{shadows}"
+        if name not in self.programs:
+            self.programs[name] = gl.program(self.ctx, "fullscreen_vs.glsl", "light_fs.glsl",
+                                             {"LIGHTS": lights, "SHADOWS": shadows})
+            self._fullscreen[name] = self.ctx.vertex_array(self.programs[name], [])
+        return name
+
+    def _light(self, lights: list[SpotLight], shadows: int, t: _Targets, eye: np.ndarray,
+               view: np.ndarray, proj_info: tuple[float, float, float, float]) -> None:
+        """At reduced size: blur the occlusion, then sum the diffuse and specular light."""
+        name = self._light_program(len(lights), shadows)
+        t.light_fbo.use()
+        t.light_fbo.viewport = (0, 0, *t.light.size)
+        for unit, (uniform, texture) in enumerate((("occlusion_tex", t.occlusion),
+                                                   ("more_shadow", t.more_shadow),
+                                                   ("gbuffer", t.gbuffer))):
+            texture.use(unit)
+            self._set(name, uniform, unit)
+        self._set_lights(name, lights, eye, view, proj_info)
+        self._fullscreen[name].render(moderngl.TRIANGLES, vertices=3)
 
     def _shade(self, frame: Frame, lights: list[SpotLight], t: _Targets, eye: np.ndarray,
                view: np.ndarray, proj_info: tuple[float, float, float, float],
@@ -660,7 +684,7 @@ class Renderer:
         t.colour_fbo.use()
         t.colour_fbo.viewport = (0, 0, width, height)
         units = {"gbuffer": t.gbuffer, "depth": t.depth, "paint": t.paint,
-                 "occlusion_tex": t.occlusion, "more_shadow": t.more_shadow,
+                 "light_tex": t.light, "specular_tex": t.specular,
                  "material_tex": self.material_texture}
         for unit, (name, texture) in enumerate(units.items()):
             texture.use(unit)
@@ -675,7 +699,17 @@ class Renderer:
         self._set("shade", "tolerance", float(frame.tolerance))
         self._set("shade", "overlay_strength", s.overlay_strength if frame.overlay else 0.0)
         self._set("shade", "overlay_assessed_only", int(frame.overlay_assessed_only))
-        self._set_lights(lights, eye, view, proj_info)
+        self._set("shade", "light_size", tuple(float(v) for v in t.light.size))
+        self._set("shade", "proj_info", proj_info)
+        self._set("shade", "inv_view", np.linalg.inv(view))
+        # the relief is shaded from the brightest light (the boom's, in practice)
+        key = max(lights, key=lambda light: light.intensity, default=None)
+        self._set("shade", "key_light", tuple(map(float, key.position)) if key is not None
+                  else tuple(map(float, eye)))
+        sky = _tone_map(np.asarray(s.haze_colour, dtype=np.float64), s.exposure)
+        self._set("shade", "sky", (*map(float, sky), float(sky @ (0.2126, 0.7152, 0.0722))))
+        self._set("shade", "haze_colour", tuple(s.haze_colour))
+        self._set("shade", "haze_density", s.haze_density)
         self._fullscreen["shade"].render(moderngl.TRIANGLES, vertices=3)
 
     def _forward(self, frame: Frame, t: _Targets, view: np.ndarray, proj: np.ndarray,
@@ -690,15 +724,14 @@ class Renderer:
         ctx.depth_mask = True
         ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
 
-    def _set_lights(self, lights: list[SpotLight], eye: np.ndarray, view: np.ndarray,
-                    proj_info: tuple[float, float, float, float]) -> None:
+    def _set_lights(self, program: str, lights: list[SpotLight], eye: np.ndarray,
+                    view: np.ndarray, proj_info: tuple[float, float, float, float]) -> None:
         s = self.settings
         count = len(lights)
         pos = np.zeros((MAX_LIGHTS, 3), np.float32)
         direction = np.zeros((MAX_LIGHTS, 3), np.float32)
         colour = np.zeros((MAX_LIGHTS, 3), np.float32)
         cone = np.zeros((MAX_LIGHTS, 3), np.float32)
-        tiles = getattr(self, "_shadow_tiles", {}) if s.shadows else {}
         for i, light in enumerate(lights):
             pos[i] = light.position
             d = np.asarray(light.direction, dtype=np.float64)
@@ -706,18 +739,15 @@ class Renderer:
             colour[i] = np.asarray(light.colour) * light.intensity
             outer, inner = math.cos(math.radians(light.outer_deg)), math.cos(math.radians(light.inner_deg))
             cone[i] = (outer, 1.0 / max(inner - outer, 1e-4), 1.0 / light.range_m ** 2)
-        self._set("shade", "proj_info", proj_info)
-        self._set("shade", "inv_view", np.linalg.inv(view))
-        self._set("shade", "eye", tuple(map(float, eye)))
-        self._set("shade", "light_count", count)
-        self._set("shade", "shadow_count", sum(1 for light in lights if id(light) in tiles))
-        self._set("shade", "light_pos", pos)
-        self._set("shade", "light_dir", direction)
-        self._set("shade", "light_colour", colour)
-        self._set("shade", "light_cone", cone)
-        self._set("shade", "ambient", tuple(s.ambient))
-        self._set("shade", "haze_colour", tuple(s.haze_colour))
-        self._set("shade", "haze_density", s.haze_density)
+        self._set(program, "proj_info", proj_info)
+        self._set(program, "inv_view", np.linalg.inv(view))
+        self._set(program, "eye", tuple(map(float, eye)))
+        if count:
+            self._set(program, "light_pos", pos)
+            self._set(program, "light_dir", direction)
+            self._set(program, "light_colour", colour)
+            self._set(program, "light_cone", cone)
+        self._set(program, "ambient", tuple(s.ambient))
 
     def _draw_emissive(self, frame: Frame, view: np.ndarray, proj: np.ndarray, eye: np.ndarray
                        ) -> None:
@@ -754,8 +784,8 @@ class Renderer:
         data = np.hstack([position, size[:, None], colour]).astype(np.float32)
         self._write_dynamic(self._particle_buffer, data)
         self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
-        t.occlusion.use(0)
-        self._set("particle", "occlusion_tex", 0)
+        t.light.use(0)
+        self._set("particle", "depth_tex", 0)
         self._set("particle", "exposure", self.settings.exposure)
         self._set("particle", "view", view)
         self._set("particle", "proj", proj)

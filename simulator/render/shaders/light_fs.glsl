@@ -1,0 +1,104 @@
+// Lighting at reduced size (a quarter of the pixels): the depth-aware blur of the occlusion
+// targets (4x4 texels in four bilinear taps, which removes the SSAO kernel-rotation noise; taps
+// from a much nearer or farther surface are dropped), then the spot lights (boom and tunnel
+// lights) with their blurred variance-shadow visibility, diffuse + Blinn-Phong specular, on the
+// G-buffer's geometric normal. The light does not depend on the material, so it is summed
+// without it: the shading pass multiplies the diffuse sum by the albedo and the specular sum
+// by the specular strength of each full-size pixel, upsampling depth-aware.
+// Targets (RGBA16F): diffuse light (rgb; ambient times occlusion included) and the linear depth
+// of this texel (a; 0 = sky), and the specular light (rgb).
+// LIGHTS and SHADOWS (compile-time, one program per pair): lights 0 .. LIGHTS-1 are evaluated,
+// the first SHADOWS of them with shadow slots 0 .. SHADOWS-1. A software rasteriser evaluates
+// both sides of every branch, so lights that are not there must not be in the program at all.
+#include "common.glsl"
+
+#ifndef LIGHTS
+#define LIGHTS 0
+#endif
+#ifndef SHADOWS
+#define SHADOWS 0
+#endif
+#define MAX_LIGHTS 8  // renderer.MAX_LIGHTS
+
+uniform sampler2D occlusion_tex;  // ambient occlusion, linear depth, shadow slots 0, 1
+uniform sampler2D more_shadow;    // shadow slots 2, 3
+uniform sampler2D gbuffer;        // full size: encoded normal (rg)
+uniform vec4 proj_info;
+uniform mat4 inv_view;
+uniform vec3 eye;
+uniform vec3 ambient;
+uniform vec3 light_pos[MAX_LIGHTS];
+uniform vec3 light_dir[MAX_LIGHTS];
+uniform vec3 light_colour[MAX_LIGHTS];    // linear rgb times intensity
+uniform vec3 light_cone[MAX_LIGHTS];      // cos outer, 1 / (cos inner - cos outer), 1 / range² (1/m²)
+
+in vec2 v_uv;
+layout(location = 0) out vec4 out_diffuse;
+layout(location = 1) out vec4 out_specular;
+
+// Light i at world point ``world`` with normal n: adds its diffuse and specular light.
+// visibility : its shadow factor (1 for lights without shadows). The cone's constants come
+// ready-made: one division per light.
+void shade(int i, vec3 world, vec3 n, vec3 to_eye, float visibility, inout vec3 diffuse,
+           inout vec3 specular) {
+    vec3 to_light = light_pos[i] - world;
+    float dist2 = dot(to_light, to_light);
+    vec3 cone = light_cone[i];
+    float r2 = min(dist2 * cone.z, 1.0);
+    float along = -dot(to_light, light_dir[i]);  // distance from the light along its axis, m
+    float facing = max(dot(n, to_light), 0.0);
+    float inv = inversesqrt(dist2);
+    float t = along > 0.0 ? clamp((along * inv - cone.x) * cone.y, 0.0, 1.0) : 0.0;
+    float spot = t * t * (3.0 - 2.0 * t);  // smoothstep from the outer to the inner edge
+    float window = 1.0 - r2 * r2;
+    vec3 light = light_colour[i] * (spot * facing * inv * window * window / (dist2 + 1.0) * visibility);
+    vec3 h = to_light * inv + to_eye;
+    // Blinn-Phong exponent 40 by squaring: c^32 * c^8
+    float c = max(dot(n, h), 0.0) * inversesqrt(max(dot(h, h), 1e-8));
+    float c2 = c * c;
+    float c8 = c2 * c2;
+    c8 *= c8;
+    float c32 = c8 * c8;
+    c32 *= c32;
+    diffuse += light;
+    specular += light * (c32 * c8);
+}
+
+void main() {
+    vec2 texel = 1.0 / vec2(textureSize(occlusion_tex, 0));
+    vec4 centre = texture(occlusion_tex, v_uv);
+    float z = centre.g;
+    vec4 sum = vec4(0.0);
+    vec2 more = vec2(0.0);
+    float weight = 1e-4;
+    for (int i = 0; i < 4; ++i) {
+        vec2 uv = v_uv + (vec2(i & 1, i >> 1) * 2.0 - 1.0) * texel;
+        vec4 s = texture(occlusion_tex, uv);
+        float w = abs(s.g - z) < 0.1 * z ? 1.0 : 0.0;
+        sum += s * w;
+#if SHADOWS > 2
+        more += texture(more_shadow, uv).rg * w;
+#endif
+        weight += w;
+    }
+    // no neighbour on the same surface: keep this texel's own values
+    vec4 o = weight < 0.5 ? centre : sum / weight;
+#if SHADOWS > 2
+    vec2 m = weight < 0.5 ? texture(more_shadow, v_uv).rg : more / weight;
+#else
+    vec2 m = vec2(1.0);
+#endif
+    vec3 n = octahedron_decode(texture(gbuffer, v_uv).xy);
+    vec3 world = (inv_view * vec4(view_position(v_uv, z, proj_info), 1.0)).xyz;
+    vec3 to_eye = normalize(eye - world);
+    vec3 diffuse = ambient * o.r;
+    vec3 specular = vec3(0.0);
+    // Shadow casters come first, light i in shadow slot i. The lights are unrolled: with
+    // constant indices a software rasteriser loads each uniform once instead of per pixel.
+    float slot[4] = float[4](o.b, o.a, m.x, m.y);
+#define LIGHT(k) if (k < LIGHTS) shade(k, world, n, to_eye, k < SHADOWS ? slot[min(k, 3)] : 1.0, diffuse, specular);
+    LIGHT(0) LIGHT(1) LIGHT(2) LIGHT(3) LIGHT(4) LIGHT(5) LIGHT(6) LIGHT(7)
+    bool sky = z <= 0.0;
+    out_diffuse = sky ? vec4(0.0) : vec4(diffuse, z);
+    out_specular = sky ? vec4(0.0) : vec4(specular, 1.0);
+}
