@@ -283,8 +283,6 @@ class Renderer:
             "shadow": gl.program(ctx, "shadow_vs.glsl", "shadow_fs.glsl"),
             "shadow_part": gl.program(ctx, "shadow_part_vs.glsl", "shadow_fs.glsl"),
             "blur": gl.program(ctx, fs, "blur_fs.glsl"),
-            "occlusion": gl.program(ctx, fs, "occlusion_fs.glsl",
-                               {"SSAO_SAMPLES": s.ssao_samples if s.ssao else 0}),
             "shade": gl.program(ctx, fs, "shade_fs.glsl"),
             "post": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": int(s.fxaa)}),
             "anaglyph": gl.program(ctx, fs, "anaglyph_fs.glsl"),
@@ -294,7 +292,7 @@ class Renderer:
             "bare": gl.program(ctx, "bare_vs.glsl", "bare_fs.glsl"),
         }
         self._fullscreen = {name: ctx.vertex_array(self.programs[name], [])
-                            for name in ("blur", "occlusion", "shade", "post",
+                            for name in ("blur", "shade", "post",
                                          "anaglyph", "overlay")}
         if not s.ssao:
             return
@@ -303,7 +301,7 @@ class Renderer:
         kernel[:, 2] = np.abs(kernel[:, 2]) + 0.15  # keep samples off the tangent plane
         kernel /= np.linalg.norm(kernel, axis=1, keepdims=True)
         scale = np.linspace(0.15, 1.0, s.ssao_samples) ** 2  # denser near the centre
-        self._set("occlusion", "kernel", (kernel * scale[:, None]).astype(np.float32))
+        self._ssao_kernel = (kernel * scale[:, None]).astype(np.float32)
 
     def _build_textures(self) -> None:
         pixels = material_texture()
@@ -618,21 +616,25 @@ class Renderer:
         """At reduced size: ambient occlusion (unless SSAO is off), linear depth and the shadow
         visibility of each shadow-casting light; returns how many lights cast shadows."""
         s = self.settings
+        tiles = getattr(self, "_shadow_tiles", {}) if s.shadows else {}
+        # shadow casters lead ``lights`` (see _select_lights), so light i has shadow slot i
+        casters = [light for light in lights if id(light) in tiles]
+        program = self._variant("occlusion", "occlusion_fs.glsl",
+                                SSAO_SAMPLES=s.ssao_samples if s.ssao else 0, SHADOWS=len(casters))
         t.occlusion_fbo.use()
         t.occlusion_fbo.viewport = (0, 0, *t.occlusion.size)
         for unit, (name, texture) in enumerate((("gbuffer", t.gbuffer), ("depth", t.depth),
                                                 ("shadow_atlas", self.shadow_atlas))):
             texture.use(unit)
-            self._set("occlusion", name, unit)
-        self._set("occlusion", "proj_info", proj_info)
-        self._set("occlusion", "depth_info", depth_info)
-        self._set("occlusion", "inv_view", np.linalg.inv(view))
-        self._set("occlusion", "view_rotation", view[:3, :3])
-        self._set("occlusion", "radius", s.ssao_radius_m)
-        self._set("occlusion", "max_depth", 40.0)
-        tiles = getattr(self, "_shadow_tiles", {}) if s.shadows else {}
-        # shadow casters lead ``lights`` (see _select_lights), so light i has shadow slot i
-        casters = [light for light in lights if id(light) in tiles]
+            self._set(program, name, unit)
+        if s.ssao:
+            self._set(program, "kernel", self._ssao_kernel)
+        self._set(program, "proj_info", proj_info)
+        self._set(program, "depth_info", depth_info)
+        self._set(program, "inv_view", np.linalg.inv(view))
+        self._set(program, "view_rotation", view[:3, :3])
+        self._set(program, "radius", s.ssao_radius_m)
+        self._set(program, "max_depth", 40.0)
         position = np.zeros((MAX_SHADOWED, 3), np.float32)
         reach = np.zeros(MAX_SHADOWED, np.float32)
         view_proj = np.zeros((MAX_SHADOWED, 4, 4), np.float32)
@@ -642,30 +644,29 @@ class Renderer:
             position[slot], reach[slot] = light.position, light.range_m
             view_proj[slot] = light.view_proj().T
             rect[slot] = ((tile % 2) * 0.5, (tile // 2) * 0.5, 0.5, 0.5)
-        self._set("occlusion", "shadow_count", len(casters))
-        self._set("occlusion", "shadow_light_pos", position)
-        self._set("occlusion", "shadow_range", reach)
-        prog = self.programs["occlusion"]
-        if "shadow_view_proj" in prog:
-            prog["shadow_view_proj"].write(view_proj.tobytes())
-        self._set("occlusion", "shadow_rect", rect)
-        self._fullscreen["occlusion"].render(moderngl.TRIANGLES, vertices=3)
+        if casters:  # the slots in use only (the compiler trims the arrays to them)
+            used = len(casters)
+            self._set(program, "shadow_light_pos", position[:used])
+            self._set(program, "shadow_range", reach[:used])
+            self._set(program, "shadow_view_proj", view_proj[:used])
+            self._set(program, "shadow_rect", rect[:used])
+        self._fullscreen[program].render(moderngl.TRIANGLES, vertices=3)
         return len(casters)
 
-    def _light_program(self, lights: int, shadows: int) -> str:
-        """The name of the lighting program for ``lights`` lights, the first ``shadows`` of them
-        with shadows (built the first time it is needed)."""
-        name = f"light_{lights}_{shadows}"
+    def _variant(self, base: str, fragment: str, **defines: int) -> str:
+        """The name of the full-screen program ``fragment`` built with ``defines`` (the first
+        time it is needed). A software rasteriser runs both sides of every branch, so counts
+        (lights, shadow slots) are compiled in rather than tested per pixel."""
+        name = base + "".join(f"_{key.lower()}{value}" for key, value in defines.items())
         if name not in self.programs:
-            self.programs[name] = gl.program(self.ctx, "fullscreen_vs.glsl", "light_fs.glsl",
-                                             {"LIGHTS": lights, "SHADOWS": shadows})
+            self.programs[name] = gl.program(self.ctx, "fullscreen_vs.glsl", fragment, defines)
             self._fullscreen[name] = self.ctx.vertex_array(self.programs[name], [])
         return name
 
     def _light(self, lights: list[SpotLight], shadows: int, t: _Targets, eye: np.ndarray,
                view: np.ndarray, proj_info: tuple[float, float, float, float]) -> None:
         """At reduced size: blur the occlusion, then sum the diffuse and specular light."""
-        name = self._light_program(len(lights), shadows)
+        name = self._variant("light", "light_fs.glsl", LIGHTS=len(lights), SHADOWS=shadows)
         t.light_fbo.use()
         t.light_fbo.viewport = (0, 0, *t.light.size)
         for unit, (uniform, texture) in enumerate((("occlusion_tex", t.occlusion),

@@ -5,20 +5,23 @@
 // The shading pass blurs and upsamples them with that depth, depth-aware, and soft particles
 // read it. Soft shadows and occlusion vary slowly across the screen, so a quarter of the pixels
 // carry them.
-// SSAO_SAMPLES = 0 (SSAO switched off) skips the ambient occlusion.
+// SSAO_SAMPLES = 0 (SSAO switched off) skips the ambient occlusion; SHADOWS (compile-time, one
+// program per count) is the number of shadow slots in use.
 #include "common.glsl"
 
 #ifndef SSAO_SAMPLES
 #define SSAO_SAMPLES 12
 #endif
 
+#ifndef SHADOWS
+#define SHADOWS 0
+#endif
 #define MAX_SHADOWED 4  // renderer.MAX_SHADOWED
 
 uniform sampler2D gbuffer;
 uniform sampler2D depth;
 uniform sampler2D shadow_atlas;
 uniform mat4 inv_view;
-uniform int shadow_count;
 uniform vec3 shadow_light_pos[MAX_SHADOWED];
 uniform float shadow_range[MAX_SHADOWED];     // m
 uniform mat4 shadow_view_proj[MAX_SHADOWED];
@@ -86,10 +89,18 @@ void main() {
         vec3 p = view_position(v_uv, z, proj_info);
         vec3 world = (inv_view * vec4(p, 1.0)).xyz;
         // one slot at a time: an output indexed in a loop is mis-compiled by some drivers
-        if (shadow_count > 0) shadow.x = visibility(0, world);
-        if (shadow_count > 1) shadow.y = visibility(1, world);
-        if (shadow_count > 2) shadow.z = visibility(2, world);
-        if (shadow_count > 3) shadow.w = visibility(3, world);
+#if SHADOWS > 0
+        shadow.x = visibility(0, world);
+#endif
+#if SHADOWS > 1
+        shadow.y = visibility(1, world);
+#endif
+#if SHADOWS > 2
+        shadow.z = visibility(2, world);
+#endif
+#if SHADOWS > 3
+        shadow.w = visibility(3, world);
+#endif
         if (z < max_depth) ao = ambient_occlusion(p, octahedron_decode(texture(gbuffer, v_uv).xy));
     }
     out_occlusion = vec4(ao, d < 1.0 ? z : 0.0, shadow.xy);
