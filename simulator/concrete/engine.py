@@ -175,8 +175,14 @@ class ConcreteEngine:
         self.seed = seed
         n = env.n_vertices
         self.deposit_radius_m = max(self.model.deposit_radius_m, env.edge_length["mean"])
-        reach = (self.deposit_radius_m / max(env.edge_length["min"], 1e-6)) ** 2
-        self._queue = np.empty(int(min(8.0 * reach + 64, 1 << 16)), dtype=np.int32)
+        # deposit candidates of one triangle: its corners and their one-ring
+        valence = int(np.diff(env.vv_ptr).max()) if n else 0
+        self._pool = np.empty(rays * (3 + 3 * valence), dtype=np.int32)
+        self._pool_ptr = np.zeros(rays + 1, dtype=np.int64)
+        self._face_mark = np.zeros(env.n_faces, dtype=np.int64)
+        self._face_slot = np.zeros(env.n_faces, dtype=np.int32)
+        self._loose_ptr, self._loose = kernels.loose_vertices(env.faces, env.vertex_segment, env.face_segment,
+                                                              env.seg_vertex_ptr)
         self._cluster_buf = np.empty(env.n_clusters, dtype=np.int32)
         self._everything = np.ones(n, dtype=bool)
         self._visit = np.zeros(n, dtype=np.int64)
@@ -365,8 +371,8 @@ class ConcreteEngine:
             nozzle, axis, self._basis, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces,
             env.vertices, env.rest_normals, env.thickness, self._params, self._adhered, self._points,
             self._hit_normals, env.vertex_area, env.vv_ptr, env.vv_idx, self.deposit_radius_m,
-            self._visit, stamp, self._queue, self._delta, self._touched_mark, self._touched, self.fresh,
-            self.fresh_time, self.time_s, self._set_time, env.rest_vertices, assessed,
+            self._visit, stamp, self._face_mark, self._face_slot, self._pool_ptr, self._pool,
+            self._delta, self._touched_mark, self._touched, self.fresh, self.fresh_time, self.time_s, self._set_time, env.rest_vertices, assessed,
             float(target_thickness_m), model.sag_limit_wall_m, model.sag_limit_overhead_m,
             self._sag_gain, model.fallout_residual, self._removed, self._fell, sums,
         )
@@ -379,7 +385,7 @@ class ConcreteEngine:
                 self._touched[:n_touched], env.faces, env.vf_ptr, env.vf_idx, env.vertices, env.normals,
                 env.face_cluster, env.cluster_face_ptr, env.cluster_lo, env.cluster_hi,
                 env.cluster_block, env.block_cluster_ptr, env.block_lo, env.block_hi,
-                env.vertex_segment, env.seg_block_ptr, env.seg_vertex_ptr, env.seg_lo, env.seg_hi,
+                env.vertex_segment, env.seg_block_ptr, self._loose_ptr, self._loose, env.seg_lo, env.seg_hi,
                 env.seg_version, self._visit, self._cluster_mark, self._segment_mark,
                 self._next_stamp(2),
             )

@@ -35,6 +35,9 @@ BACK = np.int8(2)
 
 # Rays start this far past the nozzle, m (so a nozzle touching the surface still sees it).
 T_MIN = 1e-9
+# Relative margin of the caster's early refusal of rays outside a triangle (far above the
+# rounding of the barycentric numerators, far below any real distance from an edge).
+MT_MARGIN = 1e-9
 # Triangle corners closer than this to the nozzle's plane are treated as straddling it, m.
 Z_NEAR = 1e-6
 
@@ -239,8 +242,7 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
         best_u = 0.0
         best_v = 0.0
         best_det = 0.0
-        total = counts[b + 1] - counts[b] + n_straddle
-        for q in range(total):
+        for q in range(n_straddle + counts[b + 1] - counts[b]):
             k = n_in + q if q < n_straddle else entries[counts[b] + q - n_straddle]
             f2x, f2y, f2z = local[k, 3], local[k, 4], local[k, 5]
             px = dy * f2z - dz * f2y
@@ -248,6 +250,16 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
             pz = dx * f2y - dy * f2x
             det = local[k, 0] * px + local[k, 1] * py + local[k, 2] * pz
             if det == 0.0:
+                continue
+            nu = local[k, 6] * px + local[k, 7] * py + local[k, 8] * pz
+            nv = dx * local[k, 9] + dy * local[k, 10] + dz * local[k, 11]
+            # rays clearly outside the triangle are refused before the division; the margin
+            # leaves everything near an edge to the exact test below, which decides as before
+            size = abs(det)
+            if det < 0.0:
+                nu, nv = -nu, -nv
+            if (nu < -MT_MARGIN * size or nu > (1.0 + MT_MARGIN) * size or nv < -MT_MARGIN * size
+                    or nu + nv > (1.0 + MT_MARGIN) * size):
                 continue
             inv = 1.0 / det
             bu = (local[k, 6] * px + local[k, 7] * py + local[k, 8] * pz) * inv
@@ -331,67 +343,87 @@ def shade(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, f
 
 @njit(cache=True)
 def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, vertex_area, vv_ptr,
-            vv_idx, radius, visit, stamp, queue, delta, touched_mark, touched):
+            vv_idx, radius, visit, stamp, face_mark, face_slot, pool_ptr, pool, delta, touched_mark,
+            touched):
     """Spread each ray's adhered volume over the vertices near its hit.
+
+    The candidates of a ray are the corners of its hit triangle and their one-ring (gathered
+    once per hit triangle and step); each facing the hit (rest normal against the hit normal)
+    and within ``radius`` of the hit gets weight ``(1 - (r / R)^2)^2``, and the ray's volume is
+    shared in proportion. At the meshes' resolution (the radius about one edge) that is every
+    vertex within the radius: a vertex two rings out lies farther than the radius from any
+    point of the triangle, all but on slivers, where its weight would be near zero anyway.
+    A ray with no candidate within the radius shares its volume in equal thirds between the
+    triangle's corners.
 
     tri (N,), adhered (N,) m³, points (N, 3), hit_normals (N, 3): from the cast and shade;
     vertices, rest_normals, vertex_area, vv_ptr/vv_idx: the Environment's; radius: deposit
-    radius, m; visit (n,) int64 and stamp: per-ray visit marks (stamp + ray + 1 is this ray's);
-    queue (q,) int32 workspace (q bounds the vertices one ray can reach); delta (n,) float64
+    radius, m; visit (n,) int64 and stamp: vertex marks (stamp + slot + 1 marks the gathering
+    of one triangle's candidates; slots < N); face_mark (m,) int64 (faces gathered this step
+    carry ``stamp``) and face_slot (m,) int32 workspaces; pool_ptr (N + 1,) int64 and pool
+    int32 workspaces (pool holds N times the largest candidate count); delta (n,) float64
     accumulates thickness, m (zero where untouched on entry); touched_mark (n,) int64 holds
     ``stamp`` for vertices already in ``touched`` (the output list, (n,) int32 capacity).
     Returns the number of touched vertices.
     """
     r2 = radius * radius
     n_touched = 0
-    weight = np.empty(queue.shape[0])
+    n_slots = 0
+    pool_ptr[0] = 0
+    weight = np.empty(pool.shape[0] // max(tri.shape[0], 1) + 3)
     for r in range(tri.shape[0]):
         volume = adhered[r]
         if volume <= 0.0:
             continue
-        mark = stamp + r + 1
+        f = tri[r]
+        if face_mark[f] != stamp:
+            face_mark[f] = stamp
+            face_slot[f] = n_slots
+            mark = stamp + n_slots + 1
+            size = pool_ptr[n_slots]
+            for j in range(3):
+                v = faces[f, j]
+                visit[v] = mark
+                pool[size] = v
+                size += 1
+            for j in range(3):
+                c = faces[f, j]
+                for e in range(vv_ptr[c], vv_ptr[c + 1]):
+                    nb = vv_idx[e]
+                    if visit[nb] != mark:
+                        visit[nb] = mark
+                        pool[size] = nb
+                        size += 1
+            n_slots += 1
+            pool_ptr[n_slots] = size
+        slot = face_slot[f]
+        first, last = pool_ptr[slot], pool_ptr[slot + 1]
         px, py, pz = points[r, 0], points[r, 1], points[r, 2]
         hx, hy, hz = hit_normals[r, 0], hit_normals[r, 1], hit_normals[r, 2]
-        head = 0
-        size = 0
-        for j in range(3):
-            v = faces[tri[r], j]
-            if visit[v] != mark:
-                visit[v] = mark
-                queue[size] = v
-                size += 1
         total = 0.0
-        while head < size:
-            v = queue[head]
+        for k in range(first, last):
+            v = pool[k]
             dx = vertices[v, 0] - px
             dy = vertices[v, 1] - py
             dz = vertices[v, 2] - pz
             d2 = dx * dx + dy * dy + dz * dz
             facing = rest_normals[v, 0] * hx + rest_normals[v, 1] * hy + rest_normals[v, 2] * hz
-            w = 0.0
-            if d2 < r2 and facing > 0.0:
-                x = 1.0 - d2 / r2
-                w = x * x
-                for e in range(vv_ptr[v], vv_ptr[v + 1]):
-                    nb = vv_idx[e]
-                    if visit[nb] != mark and size < queue.shape[0]:
-                        visit[nb] = mark
-                        queue[size] = nb
-                        size += 1
-            weight[head] = w
+            x = 1.0 - d2 / r2
+            w = x * x if d2 < r2 and facing > 0.0 else 0.0
+            weight[k - first] = w
             total += w
-            head += 1
         if total <= 0.0:
-            # no vertex within the radius: share by barycentric-free equal thirds of the triangle
+            # no vertex within the radius: equal thirds between the triangle's corners
             for j in range(3):
                 weight[j] = 1.0 / 3.0
-            size = 3
+            last = first + 3
             total = 1.0
-        for k in range(size):
-            if weight[k] <= 0.0:
+        for k in range(first, last):
+            w = weight[k - first]
+            if w <= 0.0:
                 continue
-            v = queue[k]
-            delta[v] += volume * (weight[k] / total) / vertex_area[v]
+            v = pool[k]
+            delta[v] += volume * (w / total) / vertex_area[v]
             if touched_mark[v] != stamp:
                 touched_mark[v] = stamp
                 touched[n_touched] = v
@@ -449,8 +481,8 @@ def apply_layer(touched, delta, thickness, fresh, fresh_time, now, set_time, res
 @njit(cache=True)
 def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, normals, face_cluster,
                      cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
-                     block_lo, block_hi, vertex_segment, seg_block_ptr, seg_vertex_ptr, seg_lo,
-                     seg_hi, seg_version, vertex_mark, cluster_mark, segment_mark, stamp):
+                     block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
+                     seg_lo, seg_hi, seg_version, vertex_mark, cluster_mark, segment_mark, stamp):
     """Bring normals, cluster and segment bounds and versions up to date after ``touched`` moved.
 
     touched (T,) int32 vertices whose position changed; the Environment's arrays; vertex_mark
@@ -458,8 +490,10 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, normals, face_clu
     (use a new stamp per call). Normals are recomputed (area-weighted) on every corner of a
     triangle with a touched corner (the one-ring); those triangles' clusters and their blocks
     are refit; every segment holding a renormalised vertex gets its bounds recomputed exactly
-    (its blocks and its own vertices) and its version bumped. cluster_mark must be as long as
-    the larger of the cluster and block counts.
+    (its blocks, which hold the triangles it draws, and the vertices it owns that none of those
+    triangles uses: ``seg_loose[seg_loose_ptr[s]:seg_loose_ptr[s + 1]]``, see
+    :func:`loose_vertices`) and its version bumped. cluster_mark must be as long as the larger
+    of the cluster and block counts.
     Returns (vertices renormalised, clusters refit, segments updated).
     """
     capacity = 0
@@ -555,7 +589,8 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, normals, face_clu
             hi0 = max(hi0, block_hi[b, 0])
             hi1 = max(hi1, block_hi[b, 1])
             hi2 = max(hi2, block_hi[b, 2])
-        for w in range(seg_vertex_ptr[s], seg_vertex_ptr[s + 1]):
+        for e in range(seg_loose_ptr[s], seg_loose_ptr[s + 1]):
+            w = seg_loose[e]
             lo0 = min(lo0, vertices[w, 0])
             lo1 = min(lo1, vertices[w, 1])
             lo2 = min(lo2, vertices[w, 2])
@@ -565,6 +600,21 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, normals, face_clu
         seg_lo[s, 0], seg_lo[s, 1], seg_lo[s, 2] = lo0, lo1, lo2
         seg_hi[s, 0], seg_hi[s, 1], seg_hi[s, 2] = hi0, hi1, hi2
     return n_ring, n_clusters, n_segments
+
+
+def loose_vertices(faces: np.ndarray, vertex_segment: np.ndarray, face_segment: np.ndarray,
+                   seg_vertex_ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices of each segment that none of the triangles it draws uses (on its border).
+
+    A segment's bounds are those of its blocks (its triangles) and of these vertices, so a
+    refit visits them rather than every vertex of the segment. Returns (ptr (k+1,) int64,
+    vertices int32), the segment's in ``vertices[ptr[s]:ptr[s + 1]]``.
+    """
+    own = vertex_segment[faces] == face_segment[:, None]
+    used = np.zeros(len(vertex_segment), dtype=bool)
+    used[faces[own]] = True
+    loose = np.flatnonzero(~used).astype(np.int32)
+    return np.searchsorted(loose, seg_vertex_ptr).astype(np.int64), loose
 
 
 @njit(cache=True)
@@ -687,8 +737,8 @@ def spray_cast(draws, sigma_ratio, tan_half, golden, origin, axis, max_range, ve
 @njit(cache=True)
 def spray_deposit(origin, axis, basis, ray_uv, shares, volume, tri, t, bu, bv, side, faces,
                   vertices, rest_normals, thickness, params, adhered, points, hit_normals,
-                  vertex_area, vv_ptr, vv_idx, radius, visit, stamp, queue, delta, touched_mark,
-                  touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target,
+                  vertex_area, vv_ptr, vv_idx, radius, visit, stamp, face_mark, face_slot, pool_ptr,
+                  pool, delta, touched_mark, touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target,
                   sag_wall, sag_overhead, sag_gain, residual, removed, fell, sums):
     """The deposit phase of one spray step in one call: :func:`shade`, :func:`deposit` and
     :func:`apply_layer` on the first N = len(shares) rays of the cast.
@@ -708,8 +758,8 @@ def spray_deposit(origin, axis, basis, ray_uv, shares, volume, tri, t, bu, bv, s
     for k in range(8):
         sums[k] = shaded[k]
     n_touched = deposit(tri[:n], adhered, points, hit_normals, faces, vertices, rest_normals,
-                        vertex_area, vv_ptr, vv_idx, radius, visit, stamp, queue, delta,
-                        touched_mark, touched)
+                        vertex_area, vv_ptr, vv_idx, radius, visit, stamp, face_mark, face_slot,
+                        pool_ptr, pool, delta, touched_mark, touched)
     fallout, overspray, n_fell = apply_layer(
         touched[:n_touched], delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
         rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain,

@@ -224,7 +224,29 @@ class AdhesionModel:
         return ray_adhesion(self.ray_params(settings), distance_m, cos_incidence, normal_z, thickness_m)
 
 
-@njit(cache=True)
+# Largest exponent :func:`power` takes by repeated multiplication; beyond, the general pow.
+POWER_BY_PRODUCTS = 16
+
+
+@njit(cache=True, inline="always")
+def power(x: float, p: float) -> float:
+    """``x ** p`` for x >= 0, by repeated multiplication (times a square root for a half) when p
+    is a whole or half number up to POWER_BY_PRODUCTS: the model's exponents are (C = 2,
+    k = 2.5), and the products are several times cheaper than the general pow and agree with it
+    to a few units in the last place."""
+    twice = 2.0 * p
+    if 0.0 <= p <= POWER_BY_PRODUCTS and twice == math.floor(twice):
+        whole = int(p)
+        result = 1.0
+        for _ in range(whole):
+            result *= x
+        if twice - 2.0 * whole == 1.0:
+            result *= math.sqrt(x)
+        return result
+    return x ** p
+
+
+@njit(cache=True, inline="always")
 def ray_adhesion(params: np.ndarray, distance: float, cos_incidence: float, normal_z: float,
                  thickness: float) -> float:
     """Share of a ray's concrete that sticks, 0..1.
@@ -237,10 +259,10 @@ def ray_adhesion(params: np.ndarray, distance: float, cos_incidence: float, norm
     if cos_incidence <= 0.0:
         return 0.0
     off = abs(distance - params[0]) / params[1]
-    f = 1.0 - off ** params[2]
+    f = 1.0 - power(off, params[2])
     if f <= 0.0:
         return 0.0
-    g = min(cos_incidence, 1.0) ** params[3]
+    g = power(min(cos_incidence, 1.0), params[3])
     if normal_z < 0.0:
         orient = 1.0 + (params[4] - 1.0) * min(-normal_z, 1.0)
     else:
