@@ -119,7 +119,11 @@ class RenderSettings:
     shadow_refresh_frames: int = 15
     ssao: bool = True
     ssao_samples: int = 8
-    ssao_scale: float = 0.5  # occlusion is computed at this fraction of the eye's size
+    # SSAO and the light are computed at these fractions of the eye's width and height: the
+    # ambient term SSAO darkens is small next to the lamps, and soft shadows and spot cones
+    # change slowly across the screen (the shading pass upsamples them depth-aware)
+    ssao_scale: float = 0.25
+    light_scale: float = 0.5
     ssao_radius_m: float = 0.6
     fxaa: bool = True
     exposure: float = 1.6
@@ -147,11 +151,10 @@ class _Targets:
     """Per-eye-size render targets.
 
     gbuffer (RGBA8): normal facing the eye, coat code (see common.glsl); paint (RGBA8): parts'
-    albedo and specular; depth: the depth buffer, also read as linear depth; at reduced size, occlusion
-    (RGBA16F): ambient occlusion, linear depth and the shadow visibility of slots 0 and 1,
-    more_shadow (RG8): slots 2 and 3, light (RGBA16F): the diffuse light and the linear depth,
-    specular (RGBA16F): the specular light; colour (RGBA8): the shaded, tone-mapped image and
-    its luma.
+    albedo and specular; depth: the depth buffer, also read as linear depth; at reduced sizes,
+    occlusion (RG16F): ambient occlusion and linear depth, light (RGBA16F): the diffuse light
+    and the linear depth, specular (RGBA16F): the specular light; colour (RGBA8): the shaded,
+    tone-mapped image and its luma.
     """
 
     size: tuple[int, int]
@@ -161,7 +164,6 @@ class _Targets:
     surface_fbo: moderngl.Framebuffer
     parts_fbo: moderngl.Framebuffer
     occlusion: moderngl.Texture
-    more_shadow: moderngl.Texture
     occlusion_fbo: moderngl.Framebuffer
     light: moderngl.Texture
     specular: moderngl.Texture
@@ -377,8 +379,9 @@ class Renderer:
         if size in self._targets:
             return self._targets[size]
         ctx = self.ctx
-        scale = self.settings.ssao_scale
-        half = (max(1, round(size[0] * scale)), max(1, round(size[1] * scale)))
+        def reduced(scale: float) -> tuple[int, int]:
+            return max(1, round(size[0] * scale)), max(1, round(size[1] * scale))
+
         gbuffer = ctx.texture(size, 4)
         paint = ctx.texture(size, 4)
         depth = ctx.depth_texture(size)
@@ -386,17 +389,17 @@ class Renderer:
         for texture in (gbuffer, paint, depth):
             texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             texture.repeat_x = texture.repeat_y = False
-        occlusion, more_shadow = ctx.texture(half, 4, dtype="f2"), ctx.texture(half, 2)
+        occlusion = ctx.texture(reduced(self.settings.ssao_scale), 2, dtype="f2")
+        half = reduced(self.settings.light_scale)
         light, specular = ctx.texture(half, 4, dtype="f2"), ctx.texture(half, 4, dtype="f2")
         colour = ctx.texture(size, 4)
-        for texture in (occlusion, more_shadow, light, specular, colour):
+        for texture in (occlusion, light, specular, colour):
             texture.repeat_x = texture.repeat_y = False
         targets = _Targets(
             size=size, gbuffer=gbuffer, paint=paint, depth=depth,
             surface_fbo=ctx.framebuffer([gbuffer], depth),
             parts_fbo=ctx.framebuffer([gbuffer, paint], depth),
-            occlusion=occlusion, more_shadow=more_shadow,
-            occlusion_fbo=ctx.framebuffer([occlusion, more_shadow]),
+            occlusion=occlusion, occlusion_fbo=ctx.framebuffer([occlusion]),
             light=light, specular=specular, light_fbo=ctx.framebuffer([light, specular]),
             colour=colour,
             colour_fbo=ctx.framebuffer([colour], depth))
@@ -576,9 +579,9 @@ class Renderer:
         with self._timed("geometry"):
             self._gbuffer(frame, t, view, proj, eye, planes)
         with self._timed("occlusion"):
-            casters = self._occlusion(lights, t, view, proj_info, depth_info)
+            self._occlusion(t, view, proj_info, depth_info)
         with self._timed("light"):
-            self._light(lights, casters, t, eye, view, proj_info)
+            self._light(lights, t, eye, view, proj_info, depth_info)
         with self._timed("shade"):
             self._shade(frame, lights, t, eye, view, proj_info, depth_info)
         with self._timed("forward"):
@@ -610,48 +613,25 @@ class Renderer:
             self.stats.segments_drawn += drawn.segments_drawn
         ctx.disable(moderngl.DEPTH_TEST)
 
-    def _occlusion(self, lights: list[SpotLight], t: _Targets, view: np.ndarray,
-                   proj_info: tuple[float, float, float, float], depth_info: tuple[float, float]
-                   ) -> int:
-        """At reduced size: ambient occlusion (unless SSAO is off), linear depth and the shadow
-        visibility of each shadow-casting light; returns how many lights cast shadows."""
+    def _occlusion(self, t: _Targets, view: np.ndarray, proj_info: tuple[float, float, float, float],
+                   depth_info: tuple[float, float]) -> None:
+        """At reduced size: ambient occlusion (unless SSAO is off) and linear depth."""
         s = self.settings
-        tiles = getattr(self, "_shadow_tiles", {}) if s.shadows else {}
-        # shadow casters lead ``lights`` (see _select_lights), so light i has shadow slot i
-        casters = [light for light in lights if id(light) in tiles]
         program = self._variant("occlusion", "occlusion_fs.glsl",
-                                SSAO_SAMPLES=s.ssao_samples if s.ssao else 0, SHADOWS=len(casters))
+                                SSAO_SAMPLES=s.ssao_samples if s.ssao else 0)
         t.occlusion_fbo.use()
         t.occlusion_fbo.viewport = (0, 0, *t.occlusion.size)
-        for unit, (name, texture) in enumerate((("gbuffer", t.gbuffer), ("depth", t.depth),
-                                                ("shadow_atlas", self.shadow_atlas))):
+        for unit, (name, texture) in enumerate((("gbuffer", t.gbuffer), ("depth", t.depth))):
             texture.use(unit)
             self._set(program, name, unit)
         if s.ssao:
             self._set(program, "kernel", self._ssao_kernel)
         self._set(program, "proj_info", proj_info)
         self._set(program, "depth_info", depth_info)
-        self._set(program, "inv_view", np.linalg.inv(view))
         self._set(program, "view_rotation", view[:3, :3])
         self._set(program, "radius", s.ssao_radius_m)
         self._set(program, "max_depth", 40.0)
-        position = np.zeros((MAX_SHADOWED, 3), np.float32)
-        reach = np.zeros(MAX_SHADOWED, np.float32)
-        view_proj = np.zeros((MAX_SHADOWED, 4, 4), np.float32)
-        rect = np.zeros((MAX_SHADOWED, 4), np.float32)
-        for slot, light in enumerate(casters):
-            tile = tiles[id(light)]
-            position[slot], reach[slot] = light.position, light.range_m
-            view_proj[slot] = light.view_proj().T
-            rect[slot] = ((tile % 2) * 0.5, (tile // 2) * 0.5, 0.5, 0.5)
-        if casters:  # the slots in use only (the compiler trims the arrays to them)
-            used = len(casters)
-            self._set(program, "shadow_light_pos", position[:used])
-            self._set(program, "shadow_range", reach[:used])
-            self._set(program, "shadow_view_proj", view_proj[:used])
-            self._set(program, "shadow_rect", rect[:used])
         self._fullscreen[program].render(moderngl.TRIANGLES, vertices=3)
-        return len(casters)
 
     def _variant(self, base: str, fragment: str, **defines: int) -> str:
         """The name of the full-screen program ``fragment`` built with ``defines`` (the first
@@ -663,17 +643,32 @@ class Renderer:
             self._fullscreen[name] = self.ctx.vertex_array(self.programs[name], [])
         return name
 
-    def _light(self, lights: list[SpotLight], shadows: int, t: _Targets, eye: np.ndarray,
-               view: np.ndarray, proj_info: tuple[float, float, float, float]) -> None:
-        """At reduced size: blur the occlusion, then sum the diffuse and specular light."""
-        name = self._variant("light", "light_fs.glsl", LIGHTS=len(lights), SHADOWS=shadows)
+    def _light(self, lights: list[SpotLight], t: _Targets, eye: np.ndarray, view: np.ndarray,
+               proj_info: tuple[float, float, float, float], depth_info: tuple[float, float]
+               ) -> None:
+        """At reduced size: the diffuse and specular light of ``lights`` with the shadow
+        visibility of the casters among them, and the ambient light times the blurred SSAO."""
+        tiles = getattr(self, "_shadow_tiles", {}) if self.settings.shadows else {}
+        # shadow casters lead ``lights`` (see _select_lights), so light i has shadow slot i
+        casters = [light for light in lights if id(light) in tiles]
+        name = self._variant("light", "light_fs.glsl", LIGHTS=len(lights), SHADOWS=len(casters))
         t.light_fbo.use()
         t.light_fbo.viewport = (0, 0, *t.light.size)
         for unit, (uniform, texture) in enumerate((("occlusion_tex", t.occlusion),
-                                                   ("more_shadow", t.more_shadow),
-                                                   ("gbuffer", t.gbuffer))):
+                                                   ("depth", t.depth), ("gbuffer", t.gbuffer),
+                                                   ("shadow_atlas", self.shadow_atlas))):
             texture.use(unit)
             self._set(name, uniform, unit)
+        self._set(name, "depth_info", depth_info)
+        if casters:  # the slots in use only (the compiler trims the arrays to them)
+            used = len(casters)
+            self._set(name, "shadow_light_pos", np.array([c.position for c in casters], np.float32))
+            self._set(name, "shadow_range", np.array([c.range_m for c in casters], np.float32))
+            self._set(name, "shadow_view_proj",
+                      np.array([c.view_proj().T for c in casters], np.float32))
+            self._set(name, "shadow_rect", np.array(
+                [((tiles[id(c)] % 2) * 0.5, (tiles[id(c)] // 2) * 0.5, 0.5, 0.5) for c in casters],
+                np.float32).reshape(used, 4))
         self._set_lights(name, lights, eye, view, proj_info)
         self._fullscreen[name].render(moderngl.TRIANGLES, vertices=3)
 

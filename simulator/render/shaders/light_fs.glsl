@@ -1,10 +1,11 @@
-// Lighting at reduced size (a quarter of the pixels): the depth-aware blur of the occlusion
-// targets (4x4 texels in four bilinear taps, which removes the SSAO kernel-rotation noise; taps
-// from a much nearer or farther surface are dropped), then the spot lights (boom and tunnel
-// lights) with their blurred variance-shadow visibility, diffuse + Blinn-Phong specular, on the
-// G-buffer's geometric normal. The light does not depend on the material, so it is summed
-// without it: the shading pass multiplies the diffuse sum by the albedo and the specular sum
-// by the specular strength of each full-size pixel, upsampling depth-aware.
+// Lighting at reduced size (a quarter of the pixels): the spot lights (boom and tunnel lights)
+// with the variance-shadow visibility of the shadow casters, diffuse + Blinn-Phong specular, on
+// the G-buffer's geometric normal, and the ambient light times the ambient occlusion, blurred
+// here depth-aware (four bilinear taps over 4x4 occlusion texels, which evens out the SSAO
+// kernel rotation; taps from a much nearer or farther surface are dropped). The light does not
+// depend on the material, so it is summed without it: the shading pass multiplies the diffuse
+// sum by the albedo and the specular sum by the specular strength of each full-size pixel,
+// upsampling depth-aware. Soft shadows and spot cones change slowly across the screen.
 // Targets (RGBA16F): diffuse light (rgb; ambient times occlusion included) and the linear depth
 // of this texel (a; 0 = sky), and the specular light (rgb).
 // LIGHTS and SHADOWS (compile-time, one program per pair): lights 0 .. LIGHTS-1 are evaluated,
@@ -19,11 +20,18 @@
 #define SHADOWS 0
 #endif
 #define MAX_LIGHTS 8  // renderer.MAX_LIGHTS
+#define MAX_SHADOWED 4  // renderer.MAX_SHADOWED
 
-uniform sampler2D occlusion_tex;  // ambient occlusion, linear depth, shadow slots 0, 1
-uniform sampler2D more_shadow;    // shadow slots 2, 3
-uniform sampler2D gbuffer;        // full size: encoded normal (rg)
+uniform sampler2D occlusion_tex;  // reduced size: ambient occlusion (r), linear depth (g)
+uniform sampler2D depth;
+uniform sampler2D gbuffer;        // encoded normal (rg)
+uniform sampler2D shadow_atlas;   // variance shadow maps: distance and its square
+uniform vec3 shadow_light_pos[MAX_SHADOWED];
+uniform float shadow_range[MAX_SHADOWED];     // m
+uniform mat4 shadow_view_proj[MAX_SHADOWED];
+uniform vec4 shadow_rect[MAX_SHADOWED];       // atlas uv offset (xy) and size (zw)
 uniform vec4 proj_info;
+uniform vec2 depth_info;
 uniform mat4 inv_view;
 uniform vec3 eye;
 uniform vec3 ambient;
@@ -35,6 +43,21 @@ uniform vec3 light_cone[MAX_LIGHTS];      // cos outer, 1 / (cos inner - cos out
 in vec2 v_uv;
 layout(location = 0) out vec4 out_diffuse;
 layout(location = 1) out vec4 out_specular;
+
+// Variance-shadow visibility (0..1) of world point ``world`` for shadow slot ``slot``.
+float visibility(int slot, vec3 world) {
+    vec4 clip = shadow_view_proj[slot] * vec4(world, 1.0);
+    vec2 uv = clip.xy / clip.w * 0.5 + 0.5;
+    if (clip.w <= 0.0 || any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 1.0;
+    vec2 moments = texture(shadow_atlas, shadow_rect[slot].xy + uv * shadow_rect[slot].zw).xy;
+    float d = length(world - shadow_light_pos[slot]) / shadow_range[slot] - 0.002;
+    if (d <= moments.x) return 1.0;
+    float variance = max(moments.y - moments.x * moments.x, 2e-6);
+    float delta = d - moments.x;
+    float p = variance / (variance + delta * delta);
+    return smoothstep(0.25, 1.0, p);  // cut the light-bleeding tail of Chebyshev's bound
+}
+
 
 // Light i at world point ``world`` with normal n: adds its diffuse and specular light.
 // visibility : its shadow factor (1 for lights without shadows). The cone's constants come
@@ -65,40 +88,29 @@ void shade(int i, vec3 world, vec3 n, vec3 to_eye, float visibility, inout vec3 
 }
 
 void main() {
+    float d = texture(depth, v_uv).r;
+    float z = linear_depth(d, depth_info);
     vec2 texel = 1.0 / vec2(textureSize(occlusion_tex, 0));
-    vec4 centre = texture(occlusion_tex, v_uv);
-    float z = centre.g;
-    vec4 sum = vec4(0.0);
-    vec2 more = vec2(0.0);
+    float ao = 0.0;
     float weight = 1e-4;
     for (int i = 0; i < 4; ++i) {
-        vec2 uv = v_uv + (vec2(i & 1, i >> 1) * 2.0 - 1.0) * texel;
-        vec4 s = texture(occlusion_tex, uv);
+        vec2 s = texture(occlusion_tex, v_uv + (vec2(i & 1, i >> 1) * 2.0 - 1.0) * texel).rg;
         float w = abs(s.g - z) < 0.1 * z ? 1.0 : 0.0;
-        sum += s * w;
-#if SHADOWS > 2
-        more += texture(more_shadow, uv).rg * w;
-#endif
+        ao += s.r * w;
         weight += w;
     }
-    // no neighbour on the same surface: keep this texel's own values
-    vec4 o = weight < 0.5 ? centre : sum / weight;
-#if SHADOWS > 2
-    vec2 m = weight < 0.5 ? texture(more_shadow, v_uv).rg : more / weight;
-#else
-    vec2 m = vec2(1.0);
-#endif
+    // no tap on the same surface (a thin sliver): leave it open
+    ao = weight < 0.5 ? 1.0 : ao / weight;
     vec3 n = octahedron_decode(texture(gbuffer, v_uv).xy);
     vec3 world = (inv_view * vec4(view_position(v_uv, z, proj_info), 1.0)).xyz;
     vec3 to_eye = normalize(eye - world);
-    vec3 diffuse = ambient * o.r;
+    vec3 diffuse = ambient * ao;
     vec3 specular = vec3(0.0);
     // Shadow casters come first, light i in shadow slot i. The lights are unrolled: with
     // constant indices a software rasteriser loads each uniform once instead of per pixel.
-    float slot[4] = float[4](o.b, o.a, m.x, m.y);
-#define LIGHT(k) if (k < LIGHTS) shade(k, world, n, to_eye, k < SHADOWS ? slot[min(k, 3)] : 1.0, diffuse, specular);
+#define LIGHT(k) if (k < LIGHTS) shade(k, world, n, to_eye, k < SHADOWS ? visibility(min(k, MAX_SHADOWED - 1), world) : 1.0, diffuse, specular);
     LIGHT(0) LIGHT(1) LIGHT(2) LIGHT(3) LIGHT(4) LIGHT(5) LIGHT(6) LIGHT(7)
-    bool sky = z <= 0.0;
+    bool sky = d >= 1.0;
     out_diffuse = sky ? vec4(0.0) : vec4(diffuse, z);
     out_specular = sky ? vec4(0.0) : vec4(specular, 1.0);
 }

@@ -36,11 +36,20 @@ uniform float haze_density;  // 1/m
 in vec2 v_uv;
 out vec4 out_colour;
 
-// Three planes, one fetch each (both materials are packed in one texture). No branches, so
-// the hardware's own derivatives choose the mip level (explicit gradients cost far more).
+// Triplanar mapping on the two planes that face the normal most, one fetch each (both
+// materials are packed in one texture): with weights to the fourth power the third plane adds
+// at most a few per cent, only where three planes meet. No branches, so the hardware's own
+// derivatives choose the mip level (explicit gradients cost far more); where the dropped plane
+// changes, the second fetch's derivatives jump, but its weight there is small.
 vec4 triplanar(vec3 p, vec3 w) {
-    return texture(material_tex, p.yz) * w.x + texture(material_tex, p.xz) * w.y
-         + texture(material_tex, p.xy) * w.z;
+    bool drop_x = w.x <= w.y && w.x <= w.z;
+    bool drop_y = !drop_x && w.y <= w.z;
+    bool keep_z = drop_x || drop_y;
+    vec2 first = drop_x ? p.xz : p.yz;
+    vec2 second = keep_z ? p.xy : p.xz;
+    float w1 = drop_x ? w.y : w.x;
+    float w2 = keep_z ? w.z : w.y;
+    return (texture(material_tex, first) * w1 + texture(material_tex, second) * w2) / (w1 + w2);
 }
 
 void main() {
@@ -58,7 +67,6 @@ void main() {
     vec3 w = abs(n);
     w = w * w;
     w *= w;
-    w /= w.x + w.y + w.z;
     vec4 tex = triplanar(world * texture_scale, w);
     float height = mix(tex.g * 0.04, tex.a * 0.012, cover);  // relief depth, metres
     vec2 dh = vec2(dFdx(height), dFdy(height));
