@@ -88,7 +88,8 @@ void main() {
         vec3 to_key = key_light - world;
         float plain = dot(n, to_key);
         float tilted = dot(bumped, to_key) * inversesqrt(max(dot(bumped, bumped), 1e-20));
-        relief = smooth_here && plain > 0.0 ? clamp(tilted / plain, 0.0, 2.0) : 1.0;
+        // (held within half and one and a half: the other lights come from elsewhere)
+        relief = smooth_here && plain > 0.0 ? clamp(tilted / plain, 0.5, 1.5) : 1.0;
         if (overlay_strength > 0.0 && (overlay_assessed_only == 0 || assessed)) {
             float ratio = clamp(thickness / (2.0 * target_m), 0.0, 1.0);
             vec3 overlay = srgb_to_linear(thickness_colour(ratio * 2.0, tolerance));
