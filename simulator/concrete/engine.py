@@ -41,8 +41,8 @@ from simulator.environment.mesh import Environment
 # as inside the rock.
 BLOCKED_SHARE = 0.5
 # Bins per square root of candidate triangles in the caster's gnomonic grid (measured in
-# bench/concrete.py: 1.0-2.0 is flat; 1.5 chosen).
-GRID_SCALE = 1.5
+# bench/concrete.py: 2.0-3.0 is flat; 2.0 chosen).
+GRID_SCALE = 2.0
 
 
 @dataclass(frozen=True)
@@ -134,7 +134,10 @@ class SprayTotals:
 
 def _vector(value: np.ndarray, name: str) -> np.ndarray:
     array = np.asarray(value, dtype=np.float64)
-    if array.shape != (3,) or not all(map(math.isfinite, array.tolist())):
+    if array.shape != (3,):
+        raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
+    x, y, z = array.tolist()
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
     return array
 
@@ -179,6 +182,7 @@ class ConcreteEngine:
         valence = int(np.diff(env.vv_ptr).max()) if n else 0
         self._pool = np.empty(rays * (3 + 3 * valence), dtype=np.int32)
         self._pool_ptr = np.zeros(rays + 1, dtype=np.int64)
+        self._pool_xyz = np.zeros((len(self._pool), 6))
         self._face_mark = np.zeros(env.n_faces, dtype=np.int64)
         self._face_slot = np.zeros(env.n_faces, dtype=np.int32)
         self._loose_ptr, self._loose = kernels.loose_vertices(env.faces, env.vertex_segment, env.face_segment,
@@ -207,7 +211,7 @@ class ConcreteEngine:
         self._shares = np.zeros(rays)
         self._golden = golden_table(rays)
         self._draws = np.empty(rays + 1)
-        self._basis = np.zeros((2, 3))
+        self._basis = np.zeros((3, 3))
         self._aim_out = np.zeros(5)
         self._sums = np.zeros(11)
         self._fell = np.empty(n, dtype=np.int32)
@@ -342,20 +346,20 @@ class ConcreteEngine:
             return StepSplit()
 
         cast_start = time.perf_counter()
-        axis = direction / float(np.linalg.norm(direction))
         n_rays = self.rays
         tan_half = math.tan(math.radians(settings.half_angle_deg))
-        ray_uv, shares, aim = self._ray_uv, self._shares, self._aim_out
+        ray_uv, shares, aim, basis = self._ray_uv, self._shares, self._aim_out, self._basis
         reach = self.model.reach_m
         tri, t, bu, bv, side = self._tri, self._t, self._bu, self._bv, self._side
         self._rng.random(out=self._draws)
         self.last_cast_stats = kernels.spray_cast(
-            self._draws, settings.jet_sigma_ratio, tan_half, self._golden, nozzle, axis, reach,
+            self._draws, settings.jet_sigma_ratio, tan_half, self._golden, nozzle, direction, reach,
             env.vertices, env.faces, env.rest_normals, env.seg_lo, env.seg_hi, env.seg_block_ptr,
             env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi,
-            env.cluster_face_ptr, self._cluster_buf, GRID_SCALE, ray_uv, shares, self._basis, tri, t,
+            env.cluster_face_ptr, self._cluster_buf, GRID_SCALE, ray_uv, shares, basis, tri, t,
             bu, bv, side, aim,
         )
+        axis = basis[2].copy()
         self.last_jet = (nozzle, axis, tan_half, ray_uv[:n_rays].copy(), reach)
         cast_done = time.perf_counter()
 
@@ -368,16 +372,16 @@ class ConcreteEngine:
         sums = self._sums
         stamp = self._next_stamp(n_rays + 2)
         n_touched, n_fell = kernels.spray_deposit(
-            nozzle, axis, self._basis, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces,
+            nozzle, basis, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces,
             env.vertices, env.rest_normals, env.thickness, self._params, self._adhered, self._points,
             self._hit_normals, env.vertex_area, env.vv_ptr, env.vv_idx, self.deposit_radius_m,
             self._visit, stamp, self._face_mark, self._face_slot, self._pool_ptr, self._pool,
-            self._delta, self._touched_mark, self._touched, self.fresh, self.fresh_time, self.time_s, self._set_time, env.rest_vertices, assessed,
+            self._pool_xyz, self._delta, self._touched_mark, self._touched, self.fresh, self.fresh_time, self.time_s, self._set_time, env.rest_vertices, assessed,
             float(target_thickness_m), model.sag_limit_wall_m, model.sag_limit_overhead_m,
             self._sag_gain, model.fallout_residual, self._removed, self._fell, sums,
         )
-        stuck, rebound, missed, blocked = float(sums[0]), float(sums[1]), float(sums[2]), float(sums[3])
-        fallout, overspray = float(sums[8]), float(sums[9])
+        stuck, rebound, missed, blocked, distance_sum, angle_sum, hit_share, hit_rays, fallout, overspray, \
+            blocked_rays = sums.tolist()
         deposit_done = time.perf_counter()
 
         if n_touched:
@@ -391,21 +395,18 @@ class ConcreteEngine:
             )
         events = self._fallout_events(self._fell[:n_fell]) if n_fell else []
 
-        hit_rays = int(sums[7])
-        blocked_rays = int(sums[10])
+        hit_rays, blocked_rays = int(hit_rays), int(blocked_rays)
         missed_rays = n_rays - hit_rays - blocked_rays
-        hit_share = float(sums[6])
-        axis_side = int(aim[0])
+        axis_side, axis_distance, _, axis_angle, _ = aim.tolist()
         front = axis_side == kernels.FRONT
-        axis_distance, axis_angle = float(aim[1]), float(aim[3])
         axis_point = nozzle + axis_distance * axis if front else None
         in_rock = bool(axis_side == kernels.BACK or blocked > BLOCKED_SHARE * volume)
         split = StepSplit(
             sprayed_m3=volume, adhered_m3=stuck - fallout, rebound_m3=rebound,
             overspray_m3=overspray, fallout_m3=fallout, hit_rays=hit_rays,
             hit_point=axis_point,
-            mean_distance_m=float(sums[4]) / hit_share if hit_share > 0 else math.nan,
-            mean_angle_deg=float(sums[5]) / hit_share if hit_share > 0 else math.nan,
+            mean_distance_m=distance_sum / hit_share if hit_share > 0 else math.nan,
+            mean_angle_deg=angle_sum / hit_share if hit_share > 0 else math.nan,
             fallout_events=events, missed_rays=missed_rays, blocked_rays=blocked_rays,
             missed_m3=missed, blocked_m3=blocked, nozzle_in_rock=in_rock,
             axis_distance_m=axis_distance if front else math.nan,

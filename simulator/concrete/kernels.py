@@ -343,8 +343,8 @@ def shade(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, f
 
 @njit(cache=True)
 def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, vertex_area, vv_ptr,
-            vv_idx, radius, visit, stamp, face_mark, face_slot, pool_ptr, pool, delta, touched_mark,
-            touched):
+            vv_idx, radius, visit, stamp, face_mark, face_slot, pool_ptr, pool, pool_xyz, delta,
+            touched_mark, touched):
     """Spread each ray's adhered volume over the vertices near its hit.
 
     The candidates of a ray are the corners of its hit triangle and their one-ring (gathered
@@ -361,7 +361,8 @@ def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, ve
     radius, m; visit (n,) int64 and stamp: vertex marks (stamp + slot + 1 marks the gathering
     of one triangle's candidates; slots < N); face_mark (m,) int64 (faces gathered this step
     carry ``stamp``) and face_slot (m,) int32 workspaces; pool_ptr (N + 1,) int64 and pool
-    int32 workspaces (pool holds N times the largest candidate count); delta (n,) float64
+    int32 workspaces (pool holds N times the largest candidate count), pool_xyz (len(pool), 6)
+    float64 workspace (their positions and rest normals); delta (n,) float64
     accumulates thickness, m (zero where untouched on entry); touched_mark (n,) int64 holds
     ``stamp`` for vertices already in ``touched`` (the output list, (n,) int32 capacity).
     Returns the number of touched vertices.
@@ -394,6 +395,13 @@ def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, ve
                         visit[nb] = mark
                         pool[size] = nb
                         size += 1
+            # the candidates' positions and rest normals side by side, for the rays to stream
+            for k in range(pool_ptr[n_slots], size):
+                v = pool[k]
+                pool_xyz[k, 0], pool_xyz[k, 1], pool_xyz[k, 2] = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+                pool_xyz[k, 3] = rest_normals[v, 0]
+                pool_xyz[k, 4] = rest_normals[v, 1]
+                pool_xyz[k, 5] = rest_normals[v, 2]
             n_slots += 1
             pool_ptr[n_slots] = size
         slot = face_slot[f]
@@ -402,14 +410,13 @@ def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, ve
         hx, hy, hz = hit_normals[r, 0], hit_normals[r, 1], hit_normals[r, 2]
         total = 0.0
         for k in range(first, last):
-            v = pool[k]
-            dx = vertices[v, 0] - px
-            dy = vertices[v, 1] - py
-            dz = vertices[v, 2] - pz
+            dx = pool_xyz[k, 0] - px
+            dy = pool_xyz[k, 1] - py
+            dz = pool_xyz[k, 2] - pz
             d2 = dx * dx + dy * dy + dz * dz
-            facing = rest_normals[v, 0] * hx + rest_normals[v, 1] * hy + rest_normals[v, 2] * hz
+            facing = pool_xyz[k, 3] * hx + pool_xyz[k, 4] * hy + pool_xyz[k, 5] * hz
             x = 1.0 - d2 / r2
-            w = x * x if d2 < r2 and facing > 0.0 else 0.0
+            w = x * x if (d2 < r2) & (facing > 0.0) else 0.0
             weight[k - first] = w
             total += w
         if total <= 0.0:
@@ -678,7 +685,7 @@ def _basis(axis):
 
 
 @njit(cache=True)
-def spray_cast(draws, sigma_ratio, tan_half, golden, origin, axis, max_range, vertices, faces,
+def spray_cast(draws, sigma_ratio, tan_half, golden, origin, direction, max_range, vertices, faces,
                rest_normals, seg_lo, seg_hi, seg_block_ptr, block_lo, block_hi, block_cluster_ptr,
                cluster_lo, cluster_hi, cluster_face_ptr, cluster_buf, grid_scale, ray_uv, shares,
                basis, out_tri, out_t, out_u, out_v, out_side, aim):
@@ -686,9 +693,10 @@ def spray_cast(draws, sigma_ratio, tan_half, golden, origin, axis, max_range, ve
 
     draws (N + 1,) uniform [0, 1) (see :func:`simulator.concrete.jet.jet_pattern`);
     sigma_ratio, tan_half, golden: the jet's profile, tangent of its half-angle and golden
-    table; origin (3,) nozzle m, axis (3,) unit jet axis; max_range the jet's reach, m; the
-    Environment's arrays; cluster_buf as for :func:`cast_cone`. Writes ray_uv (N + 1, 2) and
-    shares (N,) (row N of ray_uv is the axis, u = v = 0), basis (2, 3) the jet's e1 and e2,
+    table; origin (3,) nozzle m, direction (3,) the jet's axis (any length > 0); max_range the
+    jet's reach, m; the Environment's arrays; cluster_buf as for :func:`cast_cone`. Writes
+    ray_uv (N + 1, 2) and shares (N,) (row N of ray_uv is the axis, u = v = 0), basis (3, 3)
+    the jet's e1, e2 and unit axis,
     out_tri ... out_side (N + 1,) the cast of every row (row N: the axis, without a range
     limit), aim (5,) float64: the axis's side, distance m, triangle, angle off the rock's
     perpendicular (deg; nan on a miss) and hit flag.
@@ -701,6 +709,10 @@ def spray_cast(draws, sigma_ratio, tan_half, golden, origin, axis, max_range, ve
     jet_pattern(draws, sigma_ratio, tan_half, golden, ray_uv, shares)
     ray_uv[n, 0] = 0.0
     ray_uv[n, 1] = 0.0
+    length = math.sqrt(direction[0] * direction[0] + direction[1] * direction[1] + direction[2] * direction[2])
+    for j in range(3):
+        basis[2, j] = direction[j] / length
+    axis = basis[2]
     (b10, b11, b12), (b20, b21, b22) = _basis(axis)
     basis[0, 0], basis[0, 1], basis[0, 2] = b10, b11, b12
     basis[1, 0], basis[1, 1], basis[1, 2] = b20, b21, b22
@@ -735,20 +747,21 @@ def spray_cast(draws, sigma_ratio, tan_half, golden, origin, axis, max_range, ve
 
 
 @njit(cache=True)
-def spray_deposit(origin, axis, basis, ray_uv, shares, volume, tri, t, bu, bv, side, faces,
+def spray_deposit(origin, basis, ray_uv, shares, volume, tri, t, bu, bv, side, faces,
                   vertices, rest_normals, thickness, params, adhered, points, hit_normals,
                   vertex_area, vv_ptr, vv_idx, radius, visit, stamp, face_mark, face_slot, pool_ptr,
-                  pool, delta, touched_mark, touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target,
+                  pool, pool_xyz, delta, touched_mark, touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target,
                   sag_wall, sag_overhead, sag_gain, residual, removed, fell, sums):
     """The deposit phase of one spray step in one call: :func:`shade`, :func:`deposit` and
-    :func:`apply_layer` on the first N = len(shares) rays of the cast.
+    :func:`apply_layer` on the first N = len(shares) rays of the cast (basis (3, 3): the jet's
+    e1, e2 and axis from :func:`spray_cast`).
 
     Writes sums (11,) float64: shade's eight sums, then fall-out m³, change in overspray m³
     and back-face hits. Returns (touched vertices, vertices that fell); ``touched[:T]`` and
     ``fell[:F]`` hold them.
     """
     n = shares.shape[0]
-    shaded = shade(origin, axis, basis[0], basis[1], ray_uv[:n], shares, volume, tri[:n], t[:n], bu[:n],
+    shaded = shade(origin, basis[2], basis[0], basis[1], ray_uv[:n], shares, volume, tri[:n], t[:n], bu[:n],
                    bv[:n], side[:n], faces, vertices, rest_normals, thickness, params, adhered,
                    points, hit_normals)
     blocked = 0
@@ -759,7 +772,7 @@ def spray_deposit(origin, axis, basis, ray_uv, shares, volume, tri, t, bu, bv, s
         sums[k] = shaded[k]
     n_touched = deposit(tri[:n], adhered, points, hit_normals, faces, vertices, rest_normals,
                         vertex_area, vv_ptr, vv_idx, radius, visit, stamp, face_mark, face_slot,
-                        pool_ptr, pool, delta, touched_mark, touched)
+                        pool_ptr, pool, pool_xyz, delta, touched_mark, touched)
     fallout, overspray, n_fell = apply_layer(
         touched[:n_touched], delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
         rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain,
