@@ -12,16 +12,18 @@ One frame, per eye:
    read as linear depth; parts also write their paint (RGBA8). Texturing is left to the
    shading pass, which shades each pixel once (millions of tiny triangles would shade pixels
    many times over), so this pass costs about what a bare forward pass does.
-3. **occlusion** at half size: SSAO and the shadow visibility of every shadow-casting light
-   (shadow slots 0..3), then a depth-aware blur, also at half size.
-4. **shade** — one full-screen pass: material (triplanar rock and concrete, bump relief, the
-   thickness overlay; parts' paint), all spot lights diffuse + specular with their shadow
-   visibility, ambient times SSAO (both upsampled depth-aware), dust haze by depth, accumulated
-   in HDR and tone-mapped (ACES) to display colours, with the luma in alpha.
-5. **forward** — emissive overlays (path thread, targets, aim ring) and soft particles, depth
+3. **occlusion** at a quarter of the width and height: SSAO and its linear depth.
+4. **light** at half size: all spot lights diffuse + specular on the G-buffer's normal with the
+   shadow visibility of the casters, and ambient times the SSAO (blurred depth-aware), summed
+   without the material (a diffuse and a specular sum); one program per count of lights and
+   shadow casters.
+5. **shade** — one full-screen pass: material (triplanar rock and concrete on two planes, bump
+   relief, the thickness overlay; parts' paint) times the light upsampled depth-aware, dust
+   haze by depth, in HDR, tone-mapped (ACES) to display colours, with the luma in alpha.
+6. **forward** — emissive overlays (path thread, targets, aim ring) and soft particles, depth
    tested against the scene, tone-mapped like it and blended on top.
-6. **post** — FXAA (edge-detect anti-aliasing) into the output viewport.
-7. **HUD** panels on top.
+7. **post** — FXAA-style edge-detect anti-aliasing into the output viewport.
+8. **HUD** panels on top.
 
 Stereo modes render two eyes (see :mod:`simulator.render.stereo`). The output is an offscreen
 RGBA8 framebuffer (headless) or, with ``Renderer.render(frame, screen=...)``, a window's.
