@@ -138,7 +138,7 @@ def environment(name: str, **overrides: Any) -> Environment:
     env = Environment.from_surface(from_recipe(recipe(name, **overrides)))
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")
-    env.save(partial)
+    env.save(partial, compress=False)  # loaded on every session start: read speed over size
     os.replace(partial, path)
     return env
 

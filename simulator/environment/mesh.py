@@ -255,7 +255,7 @@ def _part1by2(x: np.ndarray) -> np.ndarray:
     return x
 
 
-def _morton(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def morton_codes(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """63-bit Morton codes of ``points`` (k, 3) quantised over the box lo..hi."""
     span = np.maximum(hi - lo, 1e-12)
     q = np.clip(((points - lo) / span * 2097151.0).astype(np.int64), 0, 2097151)
@@ -275,7 +275,7 @@ def _segment_and_order(surface: Surface, segment_size: float) -> tuple[Surface, 
     dims = cell.max(axis=0) + 1
     key = (cell[:, 1] * dims[0] + cell[:, 0]) * dims[2] + cell[:, 2]
     cells, vertex_segment = np.unique(key, return_inverse=True)
-    morton = _morton(v, lo, hi)
+    morton = morton_codes(v, lo, hi)
     vorder = np.lexsort((morton, vertex_segment))
     new_index = np.empty(len(v), dtype=np.int64)
     new_index[vorder] = np.arange(len(v))
@@ -287,7 +287,7 @@ def _segment_and_order(surface: Surface, segment_size: float) -> tuple[Surface, 
         np.where(s[:, 1] == s[:, 2], s[:, 1], s.min(axis=1)),
     )
     vs = v[vorder]
-    fmorton = _morton(vs[faces].mean(axis=1), lo, hi)
+    fmorton = morton_codes(vs[faces].mean(axis=1), lo, hi)
     forder = np.lexsort((fmorton, face_segment))
     k = len(cells)
     seg_vertex_ptr = np.r_[0, np.cumsum(np.bincount(vseg, minlength=k))].astype(np.int64)
@@ -451,8 +451,38 @@ def _vertex_neighbours(faces, vf_ptr, vf_idx):
                     mark[w] = v
                     idx[at] = w
                     at += 1
-        idx[ptr[v]:ptr[v + 1]].sort()
+        _insertion_sort(idx, ptr[v], ptr[v + 1])
     return ptr, idx
+
+
+@njit(cache=True, inline="always")
+def _insertion_sort(values, start, stop):
+    """Sort values[start:stop] in place; for the few neighbours of one vertex, where it beats
+    a general sort's set-up many times over."""
+    for i in range(start + 1, stop):
+        value = values[i]
+        j = i - 1
+        while j >= start and values[j] > value:
+            values[j + 1] = values[j]
+            j -= 1
+        values[j + 1] = value
+
+
+@njit(cache=True)
+def _edge_lengths(vertices, vv_ptr, vv_idx):
+    """Length of every edge once (from its lower-numbered end), m."""
+    out = np.empty(vv_idx.shape[0] // 2 + 1)
+    count = 0
+    for v in range(vv_ptr.shape[0] - 1):
+        for e in range(vv_ptr[v], vv_ptr[v + 1]):
+            w = vv_idx[e]
+            if w > v:
+                dx = vertices[w, 0] - vertices[v, 0]
+                dy = vertices[w, 1] - vertices[v, 1]
+                dz = vertices[w, 2] - vertices[v, 2]
+                out[count] = math.sqrt(dx * dx + dy * dy + dz * dz)
+                count += 1
+    return out[:count]
 
 
 @njit(cache=True)
@@ -566,10 +596,12 @@ class Environment:
         seg_face_ptr: np.ndarray,
         segment_size: float,
         thickness: np.ndarray | None = None,
+        content_hash: str | None = None,
     ) -> None:
         """Build the derived structures of an already repaired and ordered surface.
 
-        Use :meth:`from_surface` or :meth:`load`; this constructor trusts its input.
+        Use :meth:`from_surface` or :meth:`load`; this constructor trusts its input (and
+        ``content_hash``, the geometry's hash when the caller has just checked it).
         """
         self.segment_size = float(segment_size)
         self.region_names: tuple[str, ...] = tuple(surface.region_names)
@@ -581,7 +613,7 @@ class Environment:
         self.girth = surface.girth
         self.seg_vertex_ptr = np.ascontiguousarray(seg_vertex_ptr, dtype=np.int64)
         self.seg_face_ptr = np.ascontiguousarray(seg_face_ptr, dtype=np.int64)
-        self.content_hash = _hash_geometry(surface)
+        self.content_hash = content_hash if content_hash is not None else _hash_geometry(surface)
         n, m, k = self.n_vertices, self.n_faces, self.n_segments
 
         self.vertex_segment = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.seg_vertex_ptr))
@@ -591,9 +623,7 @@ class Environment:
 
         self.vf_ptr, self.vf_idx = _vertex_faces(self.faces, n)
         self.vv_ptr, self.vv_idx = _vertex_neighbours(self.faces, self.vf_ptr, self.vf_idx)
-        owner = np.repeat(np.arange(n), np.diff(self.vv_ptr))
-        forward = self.vv_idx > owner
-        lengths = np.linalg.norm(self.rest_vertices[owner[forward]] - self.rest_vertices[self.vv_idx[forward]], axis=1)
+        lengths = _edge_lengths(self.rest_vertices, self.vv_ptr, self.vv_idx)
         self.edge_length = {
             "min": float(lengths.min()), "median": float(np.median(lengths)),
             "mean": float(lengths.mean()), "max": float(lengths.max()),
@@ -646,11 +676,13 @@ class Environment:
         ordered.meta = {**ordered.meta, "repairs": repairs}
         return cls(ordered, seg_vertex_ptr, seg_face_ptr, segment_size)
 
-    def save(self, path: str | Path) -> Path:
+    def save(self, path: str | Path, compress: bool = True) -> Path:
         """Write the environment (geometry, regions, segments, current thickness) to ``path``.
 
         One ``.npz`` (the suffix is added when missing) holding the arrays and a JSON header
-        with the metadata and the content hash. Returns the path written.
+        with the metadata and the content hash; ``compress`` False stores the arrays as they are
+        (about twice the size, read several times faster: for caches that are loaded often).
+        Returns the path written.
         """
         path = Path(path)
         if path.suffix != ".npz":
@@ -660,7 +692,7 @@ class Environment:
             "region_names": list(self.region_names), "segment_size": self.segment_size, "meta": self.meta,
         }
         with open(path, "wb") as handle:
-            np.savez_compressed(
+            (np.savez_compressed if compress else np.savez)(
                 handle,
                 header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
                 rest_vertices=self.rest_vertices, faces=self.faces, region_id=self.region_id,
@@ -714,7 +746,7 @@ class Environment:
             raise MeshError(f"{path}: seg_vertex_ptr and seg_face_ptr disagree on the segment count")
         if thickness.shape != (n,) or not np.isfinite(thickness).all():
             raise MeshError(f"{path}: thickness must be {n} finite values")
-        return cls(surface, vptr, fptr, segment_size, thickness=thickness)
+        return cls(surface, vptr, fptr, segment_size, thickness=thickness, content_hash=actual)
 
     def copy(self) -> Environment:
         """An Environment sharing this one's (read-only) geometry with its own concrete state."""
