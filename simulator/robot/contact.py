@@ -6,9 +6,9 @@ could only hold split into many pieces). One numba kernel does it all: it places
 (box, cylinder, sphere) from its link's pose, culls the environment's segments by their
 current bounds (``seg_lo``/``seg_hi``) against the shape's box grown by the search reach, and
 takes the exact signed distance from the shape to the surviving surface vertices (negative
-inside the shape). Inside each segment, runs of consecutive vertices
-(:class:`VertexChunks`) are skipped whole when their bounding sphere is farther than the best
-distance found so far. The surface is sampled at its vertices, so a shape face lying between
+inside the shape). Inside each segment, groups of runs of consecutive vertices
+(:class:`VertexChunks`) are taken nearest first and skipped whole, group or run, when their
+bounding sphere is farther than the best distance found so far. The surface is sampled at its vertices, so a shape face lying between
 vertices reads up to about 0.6 mesh spacings too far; :func:`contact_margin` folds that into
 the touching threshold.
 """
@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from simulator.environment.mesh import morton_codes
 from simulator.robot.spec import Shape
 
 KIND = {"box": 0, "cylinder": 1, "sphere": 2}
@@ -34,7 +35,7 @@ def contact_margin(spec_margin_m: float, median_edge_m: float) -> float:
 
 
 class ContactShapes:
-    """The collision shapes of the checked links, packed for :func:`shape_clearances`.
+    """The collision shapes of the checked links, packed for :func:`cached_clearances`.
 
     link_slot : (s,) int64 index of each shape's link in the pose arrays
     kind      : (s,) int64 (0 box, 1 cylinder, 2 sphere)
@@ -65,61 +66,168 @@ class ContactShapes:
 
 
 class VertexChunks:
-    """Runs of ``CHUNK`` consecutive vertices inside each segment, with bounding spheres.
+    """Compact patches of the surface's vertices, at two sizes, with bounding spheres.
 
-    Inside a segment the Environment keeps its vertices in Morton order, so a run of
-    consecutive vertices is a compact patch of surface. The spheres are refreshed for the
-    segments whose ``seg_version`` changed (concrete moved their vertices) before each query.
+    Inside a segment the Environment keeps its vertices in Morton order, so the vertices under
+    one node of the octree of those codes are a consecutive run and lie in that node's cell.
+    Each segment's run is cut along the octree into **groups** of at most ``GROUP`` vertices,
+    and each group into **chunks** of at most ``CHUNK``: cells, so compact patches, where a
+    cut by count alone would often join two distant parts of the curve. Before each query, the
+    groups of the segments whose ``seg_version`` changed are compared with the vertex positions
+    they were last seen at; a group with a vertex that moved gets its spheres refitted and is
+    logged, so a contact answer is renewed when one of the few groups near a shape moved rather
+    than whenever its segments changed.
 
-    seg_chunk_ptr : (k+1,) int64, segment s owns chunks seg_chunk_ptr[s]:seg_chunk_ptr[s+1]
+    seg_group_ptr : (k+1,) int64, segment s owns groups seg_group_ptr[s]:seg_group_ptr[s+1]
+    group_chunk_ptr : (g+1,) int64, group i holds chunks group_chunk_ptr[i]:group_chunk_ptr[i+1]
     chunk_start   : (c+1,) int64, chunk c holds vertices chunk_start[c]:chunk_start[c+1]
-    center, radius : (c, 3) and (c,) float64, m
+    center, radius : (c, 3) and (c,) float64, m: the chunks' spheres
+    group_center, group_radius : (g, 3) and (g,) float64, m: the groups' spheres (each holds
+                    its chunks' spheres)
+    moved_log[:moved_count] : int64, the groups a vertex of which moved, in the order they did
     """
 
     def __init__(self, env) -> None:
-        counts = np.diff(env.seg_vertex_ptr)
-        per_segment = -(-counts // CHUNK)
-        self.seg_chunk_ptr = np.r_[0, np.cumsum(per_segment)].astype(np.int64)
-        starts = [np.arange(env.seg_vertex_ptr[s], env.seg_vertex_ptr[s + 1], CHUNK) for s in range(len(counts))]
-        self.chunk_start = np.r_[np.concatenate(starts) if starts else np.zeros(0), env.seg_vertex_ptr[-1]]
-        self.chunk_start = self.chunk_start.astype(np.int64)
+        rest = env.rest_vertices
+        codes = morton_codes(rest, rest.min(axis=0), rest.max(axis=0)).astype(np.int64)
+        group_start = _octree_runs(codes, env.seg_vertex_ptr, GROUP)
+        self.chunk_start = _octree_runs(codes, group_start, CHUNK)
+        self.seg_group_ptr = np.searchsorted(group_start[:-1], env.seg_vertex_ptr).astype(np.int64)
+        self.group_chunk_ptr = np.searchsorted(self.chunk_start[:-1], group_start).astype(np.int64)
         self.center = np.zeros((len(self.chunk_start) - 1, 3))
         self.radius = np.zeros(len(self.chunk_start) - 1)
-        self._version = np.full(len(counts), -1, dtype=np.int64)
+        self.group_center = np.zeros((len(group_start) - 1, 3))
+        self.group_radius = np.zeros(len(group_start) - 1)
+        # the groups whose vertices moved, in order (moved_log[:moved_count]); a shape's memo
+        # remembers how far into it it has looked
+        self.moved_log = np.zeros(1024, dtype=np.int64)
+        self.moved_count = 0
+        self._moved = np.empty(len(group_start) - 1, dtype=np.int64)
+        self._version = np.full(env.n_segments, -1, dtype=np.int64)
+        self._seen = np.full((env.n_vertices, 3), np.nan)  # NaN: every group is new at first
 
     def refresh(self, env) -> bool:
-        """Bring the spheres of changed segments up to date with ``env.vertices``; whether any
-        segment had changed since the last refresh."""
+        """Bring the spheres of the groups whose vertices moved up to date with
+        ``env.vertices``; whether any group had changed since the last refresh."""
         if np.array_equal(env.seg_version, self._version):
             return False
         changed = np.flatnonzero(env.seg_version != self._version)
-        _chunk_spheres(changed, self.seg_chunk_ptr, self.chunk_start, env.vertices, self.center, self.radius)
+        moved = _refresh_groups(changed, self.seg_group_ptr, self.group_chunk_ptr, self.chunk_start,
+                                env.vertices, self._seen, self.center, self.radius, self.group_center,
+                                self.group_radius, self._moved)
         self._version[changed] = env.seg_version[changed]
-        return True
+        if self.moved_count + len(moved) > len(self.moved_log):
+            self.moved_log = np.resize(self.moved_log, 2 * (self.moved_count + len(moved)))
+        self.moved_log[self.moved_count:self.moved_count + len(moved)] = moved
+        self.moved_count += len(moved)
+        return len(moved) > 0
 
 
-# vertices per culling chunk; measured on the 1M-vertex tunnel of bench/robot.py, median contact
-# check 0.31, 0.27, 0.30-0.32 and 0.38 ms for 16, 32, 64 and 128
+# most vertices per chunk and per group (octree cells of the Morton order); a segment's few
+# dozen groups are culled first, so a shape far from the surface costs a few dozen sphere tests
+# per segment instead of some hundreds
 CHUNK = 32
+GROUP = 512
 
 
 @njit(cache=True)
-def _chunk_spheres(segments, seg_chunk_ptr, chunk_start, vertices, center, radius):
+def _octree_runs(codes, ptr, limit):
+    """Cut each range ptr[i]:ptr[i+1] of ``codes`` (int64 Morton codes, ascending inside each
+    range) along their octree into runs of at most ``limit`` vertices (fewer where a cell holds
+    fewer); returns the runs' starts and the end, (r+1,) int64, ascending. A node is cut into
+    the runs of equal child octant, so unsorted codes still give valid (if less compact) runs."""
+    n = codes.shape[0]
+    out = np.empty(n + ptr.shape[0], dtype=np.int64)
+    count = 0
+    stack_a = np.empty(n + 64, dtype=np.int64)
+    stack_b = np.empty(n + 64, dtype=np.int64)
+    stack_shift = np.empty(n + 64, dtype=np.int64)
+    kids_a = np.empty(n + 64, dtype=np.int64)
+    kids_b = np.empty(n + 64, dtype=np.int64)
+    for r in range(ptr.shape[0] - 1):
+        if ptr[r + 1] <= ptr[r]:
+            continue
+        top = 0
+        stack_a[0], stack_b[0], stack_shift[0] = ptr[r], ptr[r + 1], 60
+        top = 1
+        while top > 0:
+            top -= 1
+            a, b, shift = stack_a[top], stack_b[top], stack_shift[top]
+            if b - a <= limit or shift < 0:
+                out[count] = a
+                count += 1
+                continue
+            kids = 0
+            i = a
+            while i < b:
+                octant = (codes[i] >> shift) & 7
+                j = i + 1
+                while j < b and (codes[j] >> shift) & 7 == octant:
+                    j += 1
+                kids_a[kids], kids_b[kids] = i, j
+                kids += 1
+                i = j
+            for q in range(kids - 1, -1, -1):  # pushed last to first: popped in order
+                stack_a[top], stack_b[top], stack_shift[top] = kids_a[q], kids_b[q], shift - 3
+                top += 1
+    out[count] = ptr[ptr.shape[0] - 1]
+    return out[:count + 1]
+
+
+@njit(cache=True)
+def _refresh_groups(segments, seg_group_ptr, group_chunk_ptr, chunk_start, vertices, seen, center, radius,
+                    group_center, group_radius, moved):
+    """Refit the spheres of every group of ``segments`` with a vertex that moved since ``seen``
+    (updated); returns those groups (a view of the workspace ``moved``), in order."""
+    count = 0
     for s in segments:
-        for c in range(seg_chunk_ptr[s], seg_chunk_ptr[s + 1]):
-            lo0 = lo1 = lo2 = np.inf
-            hi0 = hi1 = hi2 = -np.inf
-            for v in range(chunk_start[c], chunk_start[c + 1]):
-                lo0, hi0 = min(lo0, vertices[v, 0]), max(hi0, vertices[v, 0])
-                lo1, hi1 = min(lo1, vertices[v, 1]), max(hi1, vertices[v, 1])
-                lo2, hi2 = min(lo2, vertices[v, 2]), max(hi2, vertices[v, 2])
-            c0, c1, c2 = (lo0 + hi0) / 2, (lo1 + hi1) / 2, (lo2 + hi2) / 2
-            r2 = 0.0
-            for v in range(chunk_start[c], chunk_start[c + 1]):
-                d0, d1, d2 = vertices[v, 0] - c0, vertices[v, 1] - c1, vertices[v, 2] - c2
-                r2 = max(r2, d0 * d0 + d1 * d1 + d2 * d2)
-            center[c, 0], center[c, 1], center[c, 2] = c0, c1, c2
-            radius[c] = np.sqrt(r2)
+        for g in range(seg_group_ptr[s], seg_group_ptr[s + 1]):
+            first, last = chunk_start[group_chunk_ptr[g]], chunk_start[group_chunk_ptr[g + 1]]
+            same = True
+            for v in range(first, last):
+                if not (vertices[v, 0] == seen[v, 0] and vertices[v, 1] == seen[v, 1]
+                        and vertices[v, 2] == seen[v, 2]):
+                    same = False
+                    break
+            if same:
+                continue
+            for v in range(first, last):
+                seen[v, 0], seen[v, 1], seen[v, 2] = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+            _group_spheres(g, group_chunk_ptr, chunk_start, vertices, center, radius, group_center, group_radius)
+            moved[count] = g
+            count += 1
+    return moved[:count]
+
+
+@njit(cache=True)
+def _group_spheres(g, group_chunk_ptr, chunk_start, vertices, center, radius, group_center, group_radius):
+    """Fit the bounding spheres of group g's chunks and of the group (around its chunks' spheres)."""
+    glo0 = glo1 = glo2 = np.inf
+    ghi0 = ghi1 = ghi2 = -np.inf
+    for c in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
+        lo0 = lo1 = lo2 = np.inf
+        hi0 = hi1 = hi2 = -np.inf
+        for v in range(chunk_start[c], chunk_start[c + 1]):
+            lo0, hi0 = min(lo0, vertices[v, 0]), max(hi0, vertices[v, 0])
+            lo1, hi1 = min(lo1, vertices[v, 1]), max(hi1, vertices[v, 1])
+            lo2, hi2 = min(lo2, vertices[v, 2]), max(hi2, vertices[v, 2])
+        glo0, ghi0 = min(glo0, lo0), max(ghi0, hi0)
+        glo1, ghi1 = min(glo1, lo1), max(ghi1, hi1)
+        glo2, ghi2 = min(glo2, lo2), max(ghi2, hi2)
+        c0, c1, c2 = (lo0 + hi0) / 2, (lo1 + hi1) / 2, (lo2 + hi2) / 2
+        r2 = 0.0
+        for v in range(chunk_start[c], chunk_start[c + 1]):
+            d0, d1, d2 = vertices[v, 0] - c0, vertices[v, 1] - c1, vertices[v, 2] - c2
+            r2 = max(r2, d0 * d0 + d1 * d1 + d2 * d2)
+        center[c, 0], center[c, 1], center[c, 2] = c0, c1, c2
+        radius[c] = np.sqrt(r2)
+    g0, g1, g2 = (glo0 + ghi0) / 2, (glo1 + ghi1) / 2, (glo2 + ghi2) / 2
+    reach = 0.0
+    for c in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
+        d0, d1, d2 = center[c, 0] - g0, center[c, 1] - g1, center[c, 2] - g2
+        reach = max(reach, np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) + radius[c])
+    group_center[g, 0], group_center[g, 1], group_center[g, 2] = g0, g1, g2
+    group_radius[g] = reach
 
 
 @njit(cache=True)
@@ -178,104 +286,95 @@ def _overlaps(seg_lo, seg_hi, seg, lo, hi):
 
 
 @njit(cache=True)
-def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, count,
-                seg_lo, seg_hi, seg_chunk_ptr, chunk_start, chunk_center, chunk_radius, vertices):
-    """(clearance m capped at ``reach``, nearest vertex or -1) of one placed shape, over the
-    segments ``candidates[:count]`` that overlap its search box lo/hi (3,); the most
-    promising chunk is scanned first so the bound prunes the rest hard."""
+def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, count, seg_lo, seg_hi,
+                seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start, chunk_center,
+                chunk_radius, vertices, order, order_near):
+    """(clearance m capped at ``reach``, nearest vertex or -1, n) of one placed shape, over
+    the segments ``candidates[:count]`` that overlap its search box lo/hi (3,); the n groups
+    whose spheres come within reach are left in ``order[:n]``, nearest first.
+
+    Distances are 1-Lipschitz, so a sphere's centre distance less its radius bounds every
+    vertex inside it from below. The groups within reach are sorted by that bound and scanned
+    nearest first; once a group's bound is no better than the best vertex found, the rest
+    cannot be either. Inside a group, chunks whose bound is no better are skipped.
+    order (g,) int64 and order_near (g,) float64: workspaces.
+    """
     best = reach
     best_vertex = -1
-    first = -1
-    first_near = reach
-    for pass_ in range(2):
-        for i in range(count):
-            seg = candidates[i]
-            if not _overlaps(seg_lo, seg_hi, seg, lo, hi):
+    n = 0
+    for i in range(count):
+        seg = candidates[i]
+        if not _overlaps(seg_lo, seg_hi, seg, lo, hi):
+            continue
+        for g in range(seg_group_ptr[seg], seg_group_ptr[seg + 1]):
+            near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, group_center[g, 0], group_center[g, 1],
+                             group_center[g, 2]) - group_radius[g]
+            if near >= reach:
                 continue
-            for chunk in range(seg_chunk_ptr[seg], seg_chunk_ptr[seg + 1]):
-                if pass_ == 1 and chunk == first:
-                    continue
-                # every vertex of the chunk is at least this far away (distances are 1-Lipschitz)
-                near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, chunk_center[chunk, 0],
-                                 chunk_center[chunk, 1], chunk_center[chunk, 2]) - chunk_radius[chunk]
-                if pass_ == 0:
-                    if near < first_near:
-                        first_near, first = near, chunk
-                    continue
-                if near >= best:
-                    continue
-                for v in range(chunk_start[chunk], chunk_start[chunk + 1]):
-                    d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, vertices[v, 0], vertices[v, 1], vertices[v, 2])
-                    if d < best:
-                        best = d
-                        best_vertex = v
-        if pass_ == 0:
-            if first < 0:
-                break
-            for v in range(chunk_start[first], chunk_start[first + 1]):
+            # insertion into the sorted list (ties keep the segment and group order)
+            j = n
+            while j > 0 and order_near[j - 1] > near:
+                order[j] = order[j - 1]
+                order_near[j] = order_near[j - 1]
+                j -= 1
+            order[j] = g
+            order_near[j] = near
+            n += 1
+    for i in range(n):
+        if order_near[i] >= best:
+            break
+        g = order[i]
+        for chunk in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
+            near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, chunk_center[chunk, 0],
+                             chunk_center[chunk, 1], chunk_center[chunk, 2]) - chunk_radius[chunk]
+            if near >= best:
+                continue
+            for v in range(chunk_start[chunk], chunk_start[chunk + 1]):
                 d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, vertices[v, 0], vertices[v, 1], vertices[v, 2])
                 if d < best:
                     best = d
                     best_vertex = v
-    return best, best_vertex
-
-
-@njit(cache=True)
-def shape_clearances(
-    link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach,
-    seg_lo, seg_hi, seg_chunk_ptr, chunk_start, chunk_center, chunk_radius, vertices,
-    out_distance, out_vertex,
-):
-    """Signed clearance of each shape to the nearest surface vertex, capped at ``reach``.
-
-    link_pos  : (L, 3) float64 m, link_rot : (L, 3, 3) link frames in the world
-    link_slot, kind, local_pos, local_rot, dims : see :class:`ContactShapes`
-    reach     : float m, vertices farther than this are not looked at
-    seg_lo, seg_hi : (k, 3) float64 current segment bounds
-    seg_chunk_ptr, chunk_start, chunk_center, chunk_radius : see :class:`VertexChunks`
-    vertices  : (n, 3) float64 m, the current surface
-    out_distance : (s,) float64 written: clearance m (``reach`` when nothing is nearer)
-    out_vertex   : (s,) int64 written: the nearest vertex (-1 when none within reach)
-    """
-    s_count = link_slot.shape[0]
-    k = seg_chunk_ptr.shape[0] - 1
-    centers = np.empty((s_count, 3))
-    rots = np.empty((s_count, 3, 3))
-    lo = np.empty((s_count, 3))
-    hi = np.empty((s_count, 3))
-    _place_shapes(link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach, centers, rots, lo, hi)
-    candidates = np.arange(k)
-    for s in range(s_count):
-        out_distance[s], out_vertex[s] = _scan_shape(
-            kind[s], rots[s], centers[s, 0], centers[s, 1], centers[s, 2], dims[s, 0], dims[s, 1], dims[s, 2],
-            lo[s], hi[s], reach, candidates, k, seg_lo, seg_hi, seg_chunk_ptr, chunk_start, chunk_center,
-            chunk_radius, vertices,
-        )
+    return best, best_vertex, n
 
 
 @njit(cache=True)
 def cached_clearances(
     link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach,
-    seg_lo, seg_hi, seg_version, seg_chunk_ptr, chunk_start, chunk_center, chunk_radius, vertices,
-    memo_center, memo_rot, memo_version, memo_overlap, memo_valid, out_distance, out_vertex,
+    seg_lo, seg_hi, seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start,
+    chunk_center, chunk_radius, vertices, moved_log, moved_count,
+    memo_center, memo_rot, memo_seen, memo_candidate, memo_valid, out_distance, out_vertex,
 ):
-    """:func:`shape_clearances` that re-scans only the shapes whose answer can have changed.
+    """Signed clearance of each shape to the nearest surface vertex, capped at ``reach``,
+    re-scanning only the shapes whose answer can have changed.
 
-    A shape's answer is a function of its world pose and of the segments its search box
-    overlaps (their bounds, chunk spheres and vertices, which change only together with the
-    segment's ``seg_version``). A shape keeps its last answer (``out_distance[s]``,
-    ``out_vertex[s]``) when its centre and rotation are bit for bit those of the last scan and
-    no segment that overlapped its box then, or overlaps it now, has a new version: the scan
+    link_pos  : (L, 3) float64 m, link_rot : (L, 3, 3) link frames in the world
+    link_slot, kind, local_pos, local_rot, dims : see :class:`ContactShapes`
+    reach     : float m, vertices farther than this are not looked at
+    seg_lo, seg_hi : (k, 3) float64 current segment bounds
+    seg_group_ptr ... chunk_radius : see :class:`VertexChunks`
+    vertices  : (n, 3) float64 m, the current surface
+    moved_log[:moved_count] : (int64) the groups whose vertices moved, in the order they did
+                (:attr:`VertexChunks.moved_log`)
+
+    A shape's answer is a function of its world pose and of the vertices of the groups whose
+    sphere comes within ``reach`` of it (the others cannot hold a vertex that near, and the
+    scan's order depends only on those groups' spheres). A shape keeps its last answer
+    (``out_distance[s]``, ``out_vertex[s]``) when its centre and rotation are bit for bit those
+    of the last scan and no group that moved since was within reach then or is now: the scan
     would repeat exactly, so the answer is exact, not a bound.
 
-    seg_version : (k,) int64 the environment's segment versions
-    memo_center (s, 3), memo_rot (s, 3, 3) float64, memo_version (s, k) int64, memo_overlap
-    (s, k) bool, memo_valid (s,) bool: each shape's last scan (updated here)
-    out_distance, out_vertex : as :func:`shape_clearances`; hold the last answers on entry
+    memo_center (s, 3), memo_rot (s, 3, 3) float64, memo_seen (s,) int64 (how much of the log
+    the shape has taken in), memo_candidate (s, g) bool (the groups within reach at its last
+    scan), memo_valid (s,) bool: each shape's last scan (updated here)
+    out_distance : (s,) float64 clearance m (``reach`` when nothing is nearer), out_vertex : (s,)
+    int64 the nearest vertex (-1 when none within reach): written, and holding the last answers
+    on entry
     Returns the number of shapes scanned.
     """
     s_count = link_slot.shape[0]
-    k = seg_chunk_ptr.shape[0] - 1
+    k = seg_group_ptr.shape[0] - 1
+    order = np.empty(group_radius.shape[0], dtype=np.int64)
+    order_near = np.empty(group_radius.shape[0])
     centers = np.empty((s_count, 3))
     rots = np.empty((s_count, 3, 3))
     lo = np.empty((s_count, 3))
@@ -284,6 +383,10 @@ def cached_clearances(
     candidates = np.empty(k, dtype=np.int64)
     scanned = 0
     for s in range(s_count):
+        kd, d0, d1, d2 = kind[s], dims[s, 0], dims[s, 1], dims[s, 2]
+        cx, cy, cz = centers[s, 0], centers[s, 1], centers[s, 2]
+        # views taken once: a view made inside a loop costs a reference count each time
+        rot, box_lo, box_hi = rots[s], lo[s], hi[s]
         same = memo_valid[s]
         for i in range(3):
             if not same:
@@ -294,26 +397,28 @@ def cached_clearances(
                 if rots[s, i, j] != memo_rot[s, i, j]:
                     same = False
         if same:
-            for seg in range(k):
-                if seg_version[seg] != memo_version[s, seg] and (
-                        memo_overlap[s, seg] or _overlaps(seg_lo, seg_hi, seg, lo[s], hi[s])):
+            for e in range(memo_seen[s], moved_count):
+                g = moved_log[e]
+                if memo_candidate[s, g] or _distance(kd, rot, cx, cy, cz, d0, d1, d2, group_center[g, 0],
+                                                     group_center[g, 1], group_center[g, 2]) - group_radius[g] < reach:
                     same = False
                     break
+        memo_seen[s] = moved_count
         if same:
             continue
         count = 0
         for seg in range(k):
-            inside = _overlaps(seg_lo, seg_hi, seg, lo[s], hi[s])
-            memo_overlap[s, seg] = inside
-            memo_version[s, seg] = seg_version[seg]
-            if inside:
+            if _overlaps(seg_lo, seg_hi, seg, box_lo, box_hi):
                 candidates[count] = seg
                 count += 1
-        out_distance[s], out_vertex[s] = _scan_shape(
-            kind[s], rots[s], centers[s, 0], centers[s, 1], centers[s, 2], dims[s, 0], dims[s, 1], dims[s, 2],
-            lo[s], hi[s], reach, candidates, count, seg_lo, seg_hi, seg_chunk_ptr, chunk_start, chunk_center,
-            chunk_radius, vertices,
+        out_distance[s], out_vertex[s], n_near = _scan_shape(
+            kd, rot, cx, cy, cz, d0, d1, d2, box_lo, box_hi, reach, candidates, count, seg_lo, seg_hi,
+            seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start, chunk_center,
+            chunk_radius, vertices, order, order_near,
         )
+        memo_candidate[s, :] = False
+        for i in range(n_near):
+            memo_candidate[s, order[i]] = True
         memo_center[s] = centers[s]
         memo_rot[s] = rots[s]
         memo_valid[s] = True

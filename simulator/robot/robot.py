@@ -158,12 +158,14 @@ class Robot:
         self._nearest = np.full(len(self._shapes), -1, dtype=np.int64)
         # the last scan of each shape, kept by cached_clearances; a shape that has not moved,
         # near a surface that has not changed, keeps its answer without a new scan
-        n_shapes, n_segments = len(self._shapes), (env.n_segments if env is not None else 0)
+        n_shapes = len(self._shapes)
         self._memo_distance = np.full(n_shapes, self.spec.warning_m)
         self._memo_center = np.zeros((n_shapes, 3))
         self._memo_rot = np.zeros((n_shapes, 3, 3))
-        self._memo_version = np.zeros((n_shapes, n_segments), dtype=np.int64)
-        self._memo_overlap = np.zeros((n_shapes, n_segments), dtype=bool)
+        self._chunks = VertexChunks(env) if env is not None else None
+        n_groups = len(self._chunks.group_radius) if env is not None else 0
+        self._memo_seen = np.zeros(n_shapes, dtype=np.int64)
+        self._memo_candidate = np.zeros((n_shapes, n_groups), dtype=bool)
         self._memo_valid = np.zeros(n_shapes, dtype=bool)
         self._posed: tuple[np.ndarray, np.ndarray] | None = None
         self._reposed = True  # the link frames changed since the last contact check
@@ -172,7 +174,6 @@ class Robot:
         # the last joint update: its inputs and what it gave (a robot at rest repeats it)
         self._joint_memo: tuple[tuple, np.ndarray, np.ndarray] | None = None
         self._floor = _FloorGrid(env)
-        self._chunks = VertexChunks(env) if env is not None else None
         if env is not None:
             self.margin_m = contact_margin(self.spec.contact_margin_m, env.edge_length["median"])
         else:
@@ -413,9 +414,10 @@ class Robot:
             cached_clearances(
                 self._link_pos, self._link_rot, self._shapes.link_slot, self._shapes.kind,
                 self._shapes.local_pos, self._shapes.local_rot, self._shapes.dims, self.spec.warning_m,
-                env.seg_lo, env.seg_hi, env.seg_version, chunks.seg_chunk_ptr, chunks.chunk_start,
-                chunks.center, chunks.radius, env.vertices, self._memo_center, self._memo_rot,
-                self._memo_version, self._memo_overlap, self._memo_valid, self._memo_distance, self._nearest,
+                env.seg_lo, env.seg_hi, chunks.seg_group_ptr, chunks.group_chunk_ptr, chunks.group_center,
+                chunks.group_radius, chunks.chunk_start, chunks.center, chunks.radius, env.vertices,
+                chunks.moved_log, chunks.moved_count, self._memo_center, self._memo_rot, self._memo_seen,
+                self._memo_candidate, self._memo_valid, self._memo_distance, self._nearest,
             )
         return self._memo_distance.copy()
 
@@ -530,10 +532,15 @@ class _FloorGrid:
         points = env.rest_vertices[mask]
         if not len(points):
             return
-        keys = np.floor(points[:, :2] / FLOOR_CELL_M).astype(np.int64)
-        unique, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-        sums = np.bincount(inverse.ravel(), weights=points[:, 2], minlength=len(unique))
-        self._cells = {(int(i), int(j)): float(s / c) for (i, j), s, c in zip(unique, sums, counts, strict=True)}
+        cells = np.floor(points[:, :2] / FLOOR_CELL_M).astype(np.int64)
+        low = cells.min(axis=0)
+        width = int(cells[:, 1].max() - low[1]) + 1
+        # one integer per cell, in the same (i, j) order (a 1-D unique is far faster than rows)
+        keys = (cells[:, 0] - low[0]) * width + (cells[:, 1] - low[1])
+        unique, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+        sums = np.bincount(inverse, weights=points[:, 2], minlength=len(unique))
+        self._cells = {(int(low[0] + key // width), int(low[1] + key % width)): float(s / c)
+                       for key, s, c in zip(unique, sums, counts, strict=True)}
 
     def height(self, x: float, y: float) -> float:
         """Floor z (m) at (x, y): the mean of the cells around it; 0 where there is no invert."""

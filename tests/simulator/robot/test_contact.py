@@ -148,3 +148,37 @@ def test_clearances_kept_between_steps_equal_a_fresh_check_while_concrete_builds
             fresh.close()
     assert changed  # the concrete did come closer to a link while it stood still
     robot.close()
+
+
+def test_the_culled_check_finds_the_same_nearest_vertex_as_a_scan_of_every_vertex(fresh_tunnel):
+    """Groups and runs of vertices are skipped by bounding spheres; whatever is skipped, each
+    link's clearance and nearest vertex are those of a brute-force scan of the whole surface."""
+    from simulator.robot.contact import _distance
+
+    env = fresh_tunnel
+    env.set_thickness(np.random.default_rng(5).uniform(0.0, 0.08, env.n_vertices))
+    robot = Robot("potenza", env, base_pose=START)
+    rng = np.random.default_rng(11)
+    warning = robot.spec.warning_m
+    compared = near = 0
+    for trial in range(12):
+        joints = {joint.name: rng.uniform(max(joint.lower, -2.0), min(joint.upper, 2.0)) for joint in robot.spec.joints}
+        robot.set_joint_positions(joints)
+        robot.clearance()
+        shapes, pos, rot = robot._shapes, robot._link_pos, robot._link_rot
+        for s in range(len(shapes)):
+            slot = shapes.link_slot[s]
+            centre = pos[slot] + rot[slot] @ shapes.local_pos[s]
+            frame = rot[slot] @ shapes.local_rot[s]
+            d = np.array([_distance(shapes.kind[s], frame, *centre, *shapes.dims[s], *p) for p in env.vertices])
+            best = int(np.argmin(d))
+            if d[best] < warning:
+                near += 1
+                # (the shape is placed here with numpy, in the kernel without it: last-bit differences)
+                assert robot._distance[s] == pytest.approx(d[best], abs=1e-12)
+                assert d[robot._nearest[s]] == pytest.approx(d[best], abs=1e-12)
+            else:
+                assert robot._distance[s] == warning and robot._nearest[s] == -1
+            compared += 1
+    assert compared == 12 * len(robot._shapes) and near >= 5
+    robot.close()
