@@ -183,6 +183,7 @@ class ConcreteEngine:
         self._pool = np.empty(rays * (3 + 3 * valence), dtype=np.int32)
         self._pool_ptr = np.zeros(rays + 1, dtype=np.int64)
         self._pool_xyz = np.zeros((len(self._pool), 6))
+        self._pool_volume = np.zeros(len(self._pool))
         self._face_mark = np.zeros(env.n_faces, dtype=np.int64)
         self._face_slot = np.zeros(env.n_faces, dtype=np.int32)
         self._loose_ptr, self._loose = kernels.loose_vertices(env.faces, env.vertex_segment, env.face_segment,
@@ -376,7 +377,7 @@ class ConcreteEngine:
             env.vertices, env.rest_normals, env.thickness, self._params, self._adhered, self._points,
             self._hit_normals, env.vertex_area, env.vv_ptr, env.vv_idx, self.deposit_radius_m,
             self._visit, stamp, self._face_mark, self._face_slot, self._pool_ptr, self._pool,
-            self._pool_xyz, self._delta, self._touched_mark, self._touched, self.fresh, self.fresh_time, self.time_s, self._set_time, env.rest_vertices, assessed,
+            self._pool_xyz, self._pool_volume, self._delta, self._touched_mark, self._touched, self.fresh, self.fresh_time, self.time_s, self._set_time, env.rest_vertices, assessed,
             float(target_thickness_m), model.sag_limit_wall_m, model.sag_limit_overhead_m,
             self._sag_gain, model.fallout_residual, self._removed, self._fell, sums,
         )

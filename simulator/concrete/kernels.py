@@ -79,8 +79,9 @@ def _box_in_disc(lo, hi, i, origin, axis, e1, e2, limit) -> bool:
         z = wx * axis[0] + wy * axis[1] + wz * axis[2]
         if z <= Z_NEAR:
             return True
-        u = (wx * e1[0] + wy * e1[1] + wz * e1[2]) / z
-        v = (wx * e2[0] + wy * e2[1] + wz * e2[2]) / z
+        iz = 1.0 / z
+        u = (wx * e1[0] + wy * e1[1] + wz * e1[2]) * iz
+        v = (wx * e2[0] + wy * e2[1] + wz * e2[2]) * iz
         umin = min(umin, u)
         umax = max(umax, u)
         vmin = min(vmin, v)
@@ -148,8 +149,9 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
                 if z <= Z_NEAR:
                     behind += 1
                     continue
-                u = (wx * e1[0] + wy * e1[1] + wz * e1[2]) / z
-                v = (wx * e2[0] + wy * e2[1] + wz * e2[2]) / z
+                iz = 1.0 / z
+                u = (wx * e1[0] + wy * e1[1] + wz * e1[2]) * iz
+                v = (wx * e2[0] + wy * e2[1] + wz * e2[2]) * iz
                 umin = min(umin, u)
                 umax = max(umax, u)
                 vmin = min(vmin, v)
@@ -343,8 +345,8 @@ def shade(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, f
 
 @njit(cache=True)
 def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, vertex_area, vv_ptr,
-            vv_idx, radius, visit, stamp, face_mark, face_slot, pool_ptr, pool, pool_xyz, delta,
-            touched_mark, touched):
+            vv_idx, radius, visit, stamp, face_mark, face_slot, pool_ptr, pool, pool_xyz,
+            pool_volume, delta, touched_mark, touched):
     """Spread each ray's adhered volume over the vertices near its hit.
 
     The candidates of a ray are the corners of its hit triangle and their one-ring (gathered
@@ -362,12 +364,14 @@ def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, ve
     of one triangle's candidates; slots < N); face_mark (m,) int64 (faces gathered this step
     carry ``stamp``) and face_slot (m,) int32 workspaces; pool_ptr (N + 1,) int64 and pool
     int32 workspaces (pool holds N times the largest candidate count), pool_xyz (len(pool), 6)
-    float64 workspace (their positions and rest normals); delta (n,) float64
+    float64 workspace (their positions and rest normals), pool_volume (len(pool),) float64
+    workspace (the concrete each candidate gets, m³); delta (n,) float64
     accumulates thickness, m (zero where untouched on entry); touched_mark (n,) int64 holds
     ``stamp`` for vertices already in ``touched`` (the output list, (n,) int32 capacity).
     Returns the number of touched vertices.
     """
     r2 = radius * radius
+    inv_r2 = 1.0 / r2
     n_touched = 0
     n_slots = 0
     pool_ptr[0] = 0
@@ -398,6 +402,7 @@ def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, ve
             # the candidates' positions and rest normals side by side, for the rays to stream
             for k in range(pool_ptr[n_slots], size):
                 v = pool[k]
+                pool_volume[k] = 0.0
                 pool_xyz[k, 0], pool_xyz[k, 1], pool_xyz[k, 2] = vertices[v, 0], vertices[v, 1], vertices[v, 2]
                 pool_xyz[k, 3] = rest_normals[v, 0]
                 pool_xyz[k, 4] = rest_normals[v, 1]
@@ -415,26 +420,28 @@ def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, ve
             dz = pool_xyz[k, 2] - pz
             d2 = dx * dx + dy * dy + dz * dz
             facing = pool_xyz[k, 3] * hx + pool_xyz[k, 4] * hy + pool_xyz[k, 5] * hz
-            x = 1.0 - d2 / r2
+            x = 1.0 - d2 * inv_r2
             w = x * x if (d2 < r2) & (facing > 0.0) else 0.0
             weight[k - first] = w
             total += w
         if total <= 0.0:
             # no vertex within the radius: equal thirds between the triangle's corners
             for j in range(3):
-                weight[j] = 1.0 / 3.0
-            last = first + 3
-            total = 1.0
+                pool_volume[first + j] += volume / 3.0
+            continue
+        scale = volume / total
         for k in range(first, last):
-            w = weight[k - first]
-            if w <= 0.0:
-                continue
-            v = pool[k]
-            delta[v] += volume * (w / total) / vertex_area[v]
-            if touched_mark[v] != stamp:
-                touched_mark[v] = stamp
-                touched[n_touched] = v
-                n_touched += 1
+            pool_volume[k] += weight[k - first] * scale
+    # then each candidate's concrete onto its vertex, triangle by triangle in order of first hit
+    for k in range(pool_ptr[n_slots]):
+        if pool_volume[k] <= 0.0:
+            continue
+        v = pool[k]
+        delta[v] += pool_volume[k] / vertex_area[v]
+        if touched_mark[v] != stamp:
+            touched_mark[v] = stamp
+            touched[n_touched] = v
+            n_touched += 1
     return n_touched
 
 
@@ -750,7 +757,7 @@ def spray_cast(draws, sigma_ratio, tan_half, golden, origin, direction, max_rang
 def spray_deposit(origin, basis, ray_uv, shares, volume, tri, t, bu, bv, side, faces,
                   vertices, rest_normals, thickness, params, adhered, points, hit_normals,
                   vertex_area, vv_ptr, vv_idx, radius, visit, stamp, face_mark, face_slot, pool_ptr,
-                  pool, pool_xyz, delta, touched_mark, touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target,
+                  pool, pool_xyz, pool_volume, delta, touched_mark, touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target,
                   sag_wall, sag_overhead, sag_gain, residual, removed, fell, sums):
     """The deposit phase of one spray step in one call: :func:`shade`, :func:`deposit` and
     :func:`apply_layer` on the first N = len(shares) rays of the cast (basis (3, 3): the jet's
@@ -772,7 +779,7 @@ def spray_deposit(origin, basis, ray_uv, shares, volume, tri, t, bu, bv, side, f
         sums[k] = shaded[k]
     n_touched = deposit(tri[:n], adhered, points, hit_normals, faces, vertices, rest_normals,
                         vertex_area, vv_ptr, vv_idx, radius, visit, stamp, face_mark, face_slot,
-                        pool_ptr, pool, pool_xyz, delta, touched_mark, touched)
+                        pool_ptr, pool, pool_xyz, pool_volume, delta, touched_mark, touched)
     fallout, overspray, n_fell = apply_layer(
         touched[:n_touched], delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
         rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain,

@@ -206,11 +206,14 @@ class AdhesionModel:
                                   / self.optimum_accelerator_pct)
 
     def ray_params(self, settings: SpraySettings) -> np.ndarray:
-        """The numbers :func:`ray_adhesion` needs, packed in its argument order, (9,) float64."""
+        """The numbers :func:`ray_adhesion` needs, (9,) float64: the model's in its argument
+        order, with the distance width and the cushion thickness as reciprocals (1/m; 0 for no
+        cushion), so a ray multiplies rather than divides."""
+        cushion = self.cushion_thickness_m
         return np.array([
-            self.optimum_distance_m, self.distance_width_m, float(self.distance_exponent),
+            self.optimum_distance_m, 1.0 / self.distance_width_m, float(self.distance_exponent),
             self.angle_exponent, self.overhead_factor, self.floor_factor,
-            self.bare_rock_factor, self.cushion_thickness_m, self.settings_factor(settings),
+            self.bare_rock_factor, 1.0 / cushion if cushion > 0.0 else 0.0, self.settings_factor(settings),
         ])
 
     def sag_limit(self, normal_z: float | np.ndarray, settings: SpraySettings) -> float | np.ndarray:
@@ -258,7 +261,7 @@ def ray_adhesion(params: np.ndarray, distance: float, cos_incidence: float, norm
     """
     if cos_incidence <= 0.0:
         return 0.0
-    off = abs(distance - params[0]) / params[1]
+    off = abs(distance - params[0]) * params[1]
     f = 1.0 - power(off, params[2])
     if f <= 0.0:
         return 0.0
@@ -267,7 +270,7 @@ def ray_adhesion(params: np.ndarray, distance: float, cos_incidence: float, norm
         orient = 1.0 + (params[4] - 1.0) * min(-normal_z, 1.0)
     else:
         orient = 1.0 + (params[5] - 1.0) * min(normal_z, 1.0)
-    cushion = 1.0 - (1.0 - params[6]) * np.exp(-max(thickness, 0.0) / params[7]) if params[7] > 0.0 else 1.0
+    cushion = 1.0 - (1.0 - params[6]) * math.exp(-max(thickness, 0.0) * params[7]) if params[7] > 0.0 else 1.0
     a = f * g * orient * cushion * params[8]
     return min(max(a, 0.0), 1.0)
 
