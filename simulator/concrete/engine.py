@@ -202,11 +202,8 @@ class ConcreteEngine:
         self._bu = np.empty(rays + 1)
         self._bv = np.empty(rays + 1)
         self._side = np.empty(rays + 1, dtype=np.int8)
-        self._adhered = np.empty(rays)
-        self._points = np.zeros((rays, 3))
         # marks in the workspaces above compare against ever-growing stamps, never reset
         self._stamp = 1
-        self._hit_normals = np.zeros((rays, 3))
         # one row more than the jet: the cast phase casts the jet's axis as row ``rays``
         self._ray_uv = np.zeros((rays + 1, 2))
         self._shares = np.zeros(rays)
@@ -373,12 +370,12 @@ class ConcreteEngine:
         sums = self._sums
         stamp = self._next_stamp(n_rays + 2)
         n_touched, n_fell = kernels.spray_deposit(
-            nozzle, basis, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces,
-            env.vertices, env.rest_normals, env.thickness, self._params, self._adhered, self._points,
-            self._hit_normals, env.vertex_area, env.vv_ptr, env.vv_idx, self.deposit_radius_m,
-            self._visit, stamp, self._face_mark, self._face_slot, self._pool_ptr, self._pool,
-            self._pool_xyz, self._pool_volume, self._delta, self._touched_mark, self._touched, self.fresh, self.fresh_time, self.time_s, self._set_time, env.rest_vertices, assessed,
-            float(target_thickness_m), model.sag_limit_wall_m, model.sag_limit_overhead_m,
+            nozzle, basis, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces, env.vertices,
+            env.rest_normals, env.thickness, self._params, env.vertex_area, env.vv_ptr, env.vv_idx,
+            self.deposit_radius_m, self._visit, stamp, self._face_mark, self._face_slot, self._pool_ptr,
+            self._pool, self._pool_xyz, self._pool_volume, self._delta, self._touched_mark,
+            self._touched, self.fresh, self.fresh_time, self.time_s, self._set_time, env.rest_vertices,
+            assessed, float(target_thickness_m), model.sag_limit_wall_m, model.sag_limit_overhead_m,
             self._sag_gain, model.fallout_residual, self._removed, self._fell, sums,
         )
         stuck, rebound, missed, blocked, distance_sum, angle_sum, hit_share, hit_rays, fallout, overspray, \

@@ -283,25 +283,54 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
 
 
 @njit(cache=True)
-def shade(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, faces, vertices,
-          normals, thickness, params, out_adhered, out_point, out_normal):
-    """Adhesion of every ray at its hit.
+def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, faces,
+                  vertices, normals, thickness, params, radius, visit, stamp, face_mark, face_slot,
+                  pool_ptr, pool, pool_xyz, pool_volume, vertex_area, vv_ptr, vv_idx, delta,
+                  touched_mark, touched, totals):
+    """Adhesion of every ray at its hit, and the spreading of what sticks over the vertices near it.
 
     ray_uv (N, 2), weights (N,) shares of ``volume`` (m³, this step's concrete); the cast's
     outputs tri, t, bu, bv, side; the Environment's faces, vertices, thickness and the normals
     that set the incidence angle and orientation (the engine passes the rest normals); params
-    from AdhesionModel.ray_params. Writes out_adhered (N,) m³ stuck per ray, out_point (N, 3)
-    hit points and out_normal (N, 3) interpolated unit normals at the hits.
-    Returns (8,) float64: adhered, rebound, missed volume, blocked volume (back-face hits, m³),
-    mass-weighted distance sum (m * share), angle sum (deg * share), hit share, front hits.
+    from AdhesionModel.ray_params.
+
+    Deposition: the candidates of a ray are the corners of its hit triangle and their one-ring
+    (gathered once per hit triangle and step); each facing the hit (its normal against the
+    interpolated normal at the hit) and within ``radius`` of the hit gets weight
+    ``(1 - (r / R)^2)^2``, and the ray's concrete is shared in proportion. At the meshes'
+    resolution (the radius about one edge) that is every vertex within the radius: a vertex two
+    rings out lies farther than the radius from any point of the triangle, all but on small or
+    sliver triangles, where its weight is near zero anyway. A ray with no candidate within the
+    radius shares its concrete in equal thirds between the triangle's corners. Each candidate's
+    concrete is added to ``delta`` (thickness, m, zero where untouched on entry) once, after
+    all rays, triangle by triangle in order of first hit.
+
+    Workspaces: visit (n,) int64 vertex marks (stamp + slot + 1 marks the gathering of one
+    triangle's candidates; slots < N); face_mark (m,) int64 (triangles gathered this step carry
+    ``stamp``) and face_slot (m,) int32; pool_ptr (N + 1,) int64, pool int32 (N times the
+    largest candidate count), pool_xyz (len(pool), 6) and pool_volume (len(pool),) float64;
+    touched_mark (n,) int64 holds ``stamp`` for vertices already in ``touched`` (the output
+    list, (n,) int32 capacity).
+    Writes totals (8,) float64: adhered, rebound, missed volume, blocked volume (back-face
+    hits, m³), mass-weighted distance sum (m * share), angle sum (deg * share), hit share,
+    front hits. Returns the number of touched vertices.
     """
-    totals = np.zeros(8)
+    for k in range(8):
+        totals[k] = 0.0
+    r2 = radius * radius
+    inv_r2 = 1.0 / r2
+    n_slots = 0
+    pool_ptr[0] = 0
+    weight = np.empty(pool.shape[0] // max(tri.shape[0], 1) + 3)
     for r in range(ray_uv.shape[0]):
         share = weights[r]
         ray_volume = volume * share
-        out_adhered[r] = 0.0
         if side[r] == MISS:
             totals[2] += ray_volume
+            totals[1] += ray_volume
+            continue
+        if side[r] == BACK:
+            totals[3] += ray_volume
             totals[1] += ray_volume
             continue
         u0, v0 = ray_uv[r, 0], ray_uv[r, 1]
@@ -312,9 +341,6 @@ def shade(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, f
         dx *= norm
         dy *= norm
         dz *= norm
-        out_point[r, 0] = origin[0] + t[r] * dx
-        out_point[r, 1] = origin[1] + t[r] * dy
-        out_point[r, 2] = origin[2] + t[r] * dz
         f = tri[r]
         w0 = 1.0 - bu[r] - bv[r]
         a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
@@ -324,63 +350,19 @@ def shade(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, f
         length = math.sqrt(nx * nx + ny * ny + nz * nz)
         if length > 0.0:
             nx, ny, nz = nx / length, ny / length, nz / length
-        out_normal[r, 0], out_normal[r, 1], out_normal[r, 2] = nx, ny, nz
-        if side[r] == BACK:
-            totals[3] += ray_volume
-            totals[1] += ray_volume
-            continue
         cos_inc = -(dx * nx + dy * ny + dz * nz)
         layer = w0 * thickness[a0] + bu[r] * thickness[a1] + bv[r] * thickness[a2]
         a = ray_adhesion(params, t[r], cos_inc, nz, layer)
         stuck = a * ray_volume
-        out_adhered[r] = stuck
         totals[0] += stuck
         totals[1] += ray_volume - stuck
         totals[4] += t[r] * share
         totals[5] += math.degrees(math.acos(min(max(cos_inc, -1.0), 1.0))) * share
         totals[6] += share
         totals[7] += 1.0
-    return totals
-
-
-@njit(cache=True)
-def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, vertex_area, vv_ptr,
-            vv_idx, radius, visit, stamp, face_mark, face_slot, pool_ptr, pool, pool_xyz,
-            pool_volume, delta, touched_mark, touched):
-    """Spread each ray's adhered volume over the vertices near its hit.
-
-    The candidates of a ray are the corners of its hit triangle and their one-ring (gathered
-    once per hit triangle and step); each facing the hit (rest normal against the hit normal)
-    and within ``radius`` of the hit gets weight ``(1 - (r / R)^2)^2``, and the ray's volume is
-    shared in proportion. At the meshes' resolution (the radius about one edge) that is every
-    vertex within the radius: a vertex two rings out lies farther than the radius from any
-    point of the triangle, all but on slivers, where its weight would be near zero anyway.
-    A ray with no candidate within the radius shares its volume in equal thirds between the
-    triangle's corners.
-
-    tri (N,), adhered (N,) m³, points (N, 3), hit_normals (N, 3): from the cast and shade;
-    vertices, rest_normals, vertex_area, vv_ptr/vv_idx: the Environment's; radius: deposit
-    radius, m; visit (n,) int64 and stamp: vertex marks (stamp + slot + 1 marks the gathering
-    of one triangle's candidates; slots < N); face_mark (m,) int64 (faces gathered this step
-    carry ``stamp``) and face_slot (m,) int32 workspaces; pool_ptr (N + 1,) int64 and pool
-    int32 workspaces (pool holds N times the largest candidate count), pool_xyz (len(pool), 6)
-    float64 workspace (their positions and rest normals), pool_volume (len(pool),) float64
-    workspace (the concrete each candidate gets, m³); delta (n,) float64
-    accumulates thickness, m (zero where untouched on entry); touched_mark (n,) int64 holds
-    ``stamp`` for vertices already in ``touched`` (the output list, (n,) int32 capacity).
-    Returns the number of touched vertices.
-    """
-    r2 = radius * radius
-    inv_r2 = 1.0 / r2
-    n_touched = 0
-    n_slots = 0
-    pool_ptr[0] = 0
-    weight = np.empty(pool.shape[0] // max(tri.shape[0], 1) + 3)
-    for r in range(tri.shape[0]):
-        volume = adhered[r]
-        if volume <= 0.0:
+        if stuck <= 0.0:
             continue
-        f = tri[r]
+
         if face_mark[f] != stamp:
             face_mark[f] = stamp
             face_slot[f] = n_slots
@@ -399,27 +381,26 @@ def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, ve
                         visit[nb] = mark
                         pool[size] = nb
                         size += 1
-            # the candidates' positions and rest normals side by side, for the rays to stream
+            # the candidates' positions and normals side by side, for the rays to stream
             for k in range(pool_ptr[n_slots], size):
                 v = pool[k]
                 pool_volume[k] = 0.0
                 pool_xyz[k, 0], pool_xyz[k, 1], pool_xyz[k, 2] = vertices[v, 0], vertices[v, 1], vertices[v, 2]
-                pool_xyz[k, 3] = rest_normals[v, 0]
-                pool_xyz[k, 4] = rest_normals[v, 1]
-                pool_xyz[k, 5] = rest_normals[v, 2]
+                pool_xyz[k, 3], pool_xyz[k, 4], pool_xyz[k, 5] = normals[v, 0], normals[v, 1], normals[v, 2]
             n_slots += 1
             pool_ptr[n_slots] = size
         slot = face_slot[f]
         first, last = pool_ptr[slot], pool_ptr[slot + 1]
-        px, py, pz = points[r, 0], points[r, 1], points[r, 2]
-        hx, hy, hz = hit_normals[r, 0], hit_normals[r, 1], hit_normals[r, 2]
+        px = origin[0] + t[r] * dx
+        py = origin[1] + t[r] * dy
+        pz = origin[2] + t[r] * dz
         total = 0.0
         for k in range(first, last):
-            dx = pool_xyz[k, 0] - px
-            dy = pool_xyz[k, 1] - py
-            dz = pool_xyz[k, 2] - pz
-            d2 = dx * dx + dy * dy + dz * dz
-            facing = pool_xyz[k, 3] * hx + pool_xyz[k, 4] * hy + pool_xyz[k, 5] * hz
+            ex = pool_xyz[k, 0] - px
+            ey = pool_xyz[k, 1] - py
+            ez = pool_xyz[k, 2] - pz
+            d2 = ex * ex + ey * ey + ez * ez
+            facing = pool_xyz[k, 3] * nx + pool_xyz[k, 4] * ny + pool_xyz[k, 5] * nz
             x = 1.0 - d2 * inv_r2
             w = x * x if (d2 < r2) & (facing > 0.0) else 0.0
             weight[k - first] = w
@@ -427,12 +408,14 @@ def deposit(tri, adhered, points, hit_normals, faces, vertices, rest_normals, ve
         if total <= 0.0:
             # no vertex within the radius: equal thirds between the triangle's corners
             for j in range(3):
-                pool_volume[first + j] += volume / 3.0
+                pool_volume[first + j] += stuck / 3.0
             continue
-        scale = volume / total
+        scale = stuck / total
         for k in range(first, last):
             pool_volume[k] += weight[k - first] * scale
+
     # then each candidate's concrete onto its vertex, triangle by triangle in order of first hit
+    n_touched = 0
     for k in range(pool_ptr[n_slots]):
         if pool_volume[k] <= 0.0:
             continue
@@ -754,32 +737,29 @@ def spray_cast(draws, sigma_ratio, tan_half, golden, origin, direction, max_rang
 
 
 @njit(cache=True)
-def spray_deposit(origin, basis, ray_uv, shares, volume, tri, t, bu, bv, side, faces,
-                  vertices, rest_normals, thickness, params, adhered, points, hit_normals,
-                  vertex_area, vv_ptr, vv_idx, radius, visit, stamp, face_mark, face_slot, pool_ptr,
-                  pool, pool_xyz, pool_volume, delta, touched_mark, touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target,
-                  sag_wall, sag_overhead, sag_gain, residual, removed, fell, sums):
-    """The deposit phase of one spray step in one call: :func:`shade`, :func:`deposit` and
-    :func:`apply_layer` on the first N = len(shares) rays of the cast (basis (3, 3): the jet's
-    e1, e2 and axis from :func:`spray_cast`).
+def spray_deposit(origin, basis, ray_uv, shares, volume, tri, t, bu, bv, side, faces, vertices,
+                  rest_normals, thickness, params, vertex_area, vv_ptr, vv_idx, radius, visit, stamp,
+                  face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, delta, touched_mark,
+                  touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target, sag_wall,
+                  sag_overhead, sag_gain, residual, removed, fell, sums):
+    """The deposit phase of one spray step in one call: :func:`shade_deposit` (with the rest
+    normals) and :func:`apply_layer` on the first N = len(shares) rays of the cast (basis
+    (3, 3): the jet's e1, e2 and axis from :func:`spray_cast`).
 
-    Writes sums (11,) float64: shade's eight sums, then fall-out m³, change in overspray m³
-    and back-face hits. Returns (touched vertices, vertices that fell); ``touched[:T]`` and
-    ``fell[:F]`` hold them.
+    Writes sums (11,) float64: shade_deposit's eight totals, then fall-out m³, change in
+    overspray m³ and back-face hits. Returns (touched vertices, vertices that fell);
+    ``touched[:T]`` and ``fell[:F]`` hold them.
     """
     n = shares.shape[0]
-    shaded = shade(origin, basis[2], basis[0], basis[1], ray_uv[:n], shares, volume, tri[:n], t[:n], bu[:n],
-                   bv[:n], side[:n], faces, vertices, rest_normals, thickness, params, adhered,
-                   points, hit_normals)
+    n_touched = shade_deposit(
+        origin, basis[2], basis[0], basis[1], ray_uv[:n], shares, volume, tri[:n], t[:n], bu[:n],
+        bv[:n], side[:n], faces, vertices, rest_normals, thickness, params, radius, visit, stamp,
+        face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, vertex_area, vv_ptr, vv_idx,
+        delta, touched_mark, touched, sums)
     blocked = 0
     for r in range(n):
         if side[r] == BACK:
             blocked += 1
-    for k in range(8):
-        sums[k] = shaded[k]
-    n_touched = deposit(tri[:n], adhered, points, hit_normals, faces, vertices, rest_normals,
-                        vertex_area, vv_ptr, vv_idx, radius, visit, stamp, face_mark, face_slot,
-                        pool_ptr, pool, pool_xyz, pool_volume, delta, touched_mark, touched)
     fallout, overspray, n_fell = apply_layer(
         touched[:n_touched], delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
         rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain,
