@@ -90,6 +90,7 @@ def pybullet_peer(robot: Robot, env: Environment):
     print(f"pybullet peer: {len(bodies)} static mesh bodies built in {time.perf_counter() - started:.1f} s")
 
     def closest(warning: float) -> float:
+        robot.sync_pybullet()
         link_pos = robot._link_pos
         lo = link_pos.min(axis=0) - 6.0  # the longest link reaches about 5 m from its frame
         hi = link_pos.max(axis=0) + 6.0

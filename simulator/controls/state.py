@@ -70,6 +70,16 @@ def _quantise(value: float) -> int:
     return int(round(max(-1.0, min(1.0, float(value))) * _QUANTUM))
 
 
+# the frozenset of each button bitfield seen, built once (there are few distinct ones)
+_HELD: dict[int, frozenset[str]] = {}
+
+
+def axis_indices(names: Iterable[str]) -> tuple[int, ...]:
+    """The positions of axes ``names`` in :data:`AXES`, for :meth:`ControlState.axis_values`;
+    ValueError for an unknown name."""
+    return tuple(_axis_index(name) for name in names)
+
+
 class ControlState:
     """One immutable sample of the controls.
 
@@ -130,7 +140,20 @@ class ControlState:
     @property
     def buttons(self) -> frozenset[str]:
         """The names of the buttons held."""
-        return frozenset(name for i, name in enumerate(BUTTONS) if self._buttons >> i & 1)
+        held = _HELD.get(self._buttons)
+        if held is None:
+            held = _HELD[self._buttons] = frozenset(name for i, name in enumerate(BUTTONS) if self._buttons >> i & 1)
+        return held
+
+    @property
+    def button_bits(self) -> int:
+        """The buttons held as bits (bit i: :data:`BUTTONS` [i]), for cheap comparisons."""
+        return self._buttons
+
+    def axis_values(self, indices: tuple[int, ...]) -> list[float]:
+        """The values of the axes at ``indices`` into :data:`AXES` (see :func:`axis_indices`)."""
+        axes = self._axes
+        return [axes[i] / _QUANTUM for i in indices]
 
     def replace(
         self,

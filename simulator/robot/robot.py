@@ -23,15 +23,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
-from simulator.controls.state import ControlState
+from simulator.controls.state import ControlState, axis_indices
 from simulator.robot.contact import (
+    SCAN_SLACK_M,
     ContactShapes,
     VertexChunks,
     cached_clearances,
     contact_margin,
-    quaternions_to_matrices,
 )
+from simulator.robot.kinematics import Chain, matrices_to_quaternions
 from simulator.robot.spec import MODELS_DIR, RobotSpec, load_spec
 
 DEFAULT_MODEL = "potenza"
@@ -129,8 +131,22 @@ class Robot:
             self._link_names.append(info[12].decode())
         self._joint_index = [names[joint.name] for joint in self.spec.joints]
         self._link_indices = list(range(len(self._link_names) - 1))
+        self._chain = Chain(self.spec.urdf_path, self._link_names, [joint.name for joint in self.spec.joints])
+        self._link_pos = np.zeros((len(self._link_names), 3))
+        self._link_rot = np.zeros((len(self._link_names), 3, 3))
+        self._bullet_posed = False
+        self._floor_at: tuple[float, float, np.ndarray] | None = None
         self._slots = {name: slot for slot, name in enumerate(self._link_names)}
         self._q = np.array([joint.home for joint in self.spec.joints])
+        joints_ = self.spec.joints
+        self._joint_slot = {joint.name: i for i, joint in enumerate(joints_)}
+        self._joint_axes = axis_indices(joint.control for joint in joints_)
+        self._joint_speed = np.array([joint.speed for joint in joints_], dtype=np.float64)
+        self._joint_accel = np.array([joint.accel for joint in joints_], dtype=np.float64)
+        self._joint_lower = np.array([joint.lower for joint in joints_], dtype=np.float64)
+        self._joint_upper = np.array([joint.upper for joint in joints_], dtype=np.float64)
+        self._joint_continuous = np.array([joint.kind == "continuous" for joint in joints_])
+        self._latched_mask = np.zeros(len(joints_), dtype=bool)
         self._v = np.zeros(len(self.spec.joints))
         self._speed = 0.0
         self._steer = 0.0
@@ -139,6 +155,7 @@ class Robot:
         self.lights_on = True
         self.collisions = 0
         self._held: frozenset[str] = frozenset()
+        self._held_bits = 0
         self._was_blocked = False
         # blocked motions stay blocked while the operator keeps pushing that way:
         # joint name (or "carrier") -> sign of the command that ran into the rock
@@ -164,6 +181,8 @@ class Robot:
         self._memo_rot = np.zeros((n_shapes, 3, 3))
         self._chunks = VertexChunks(env) if env is not None else None
         n_groups = len(self._chunks.group_radius) if env is not None else 0
+        self._memo_bound = np.zeros(n_shapes)
+        self.last_scanned = 0  # shapes the last contact check scanned (the others kept their answer)
         self._memo_seen = np.zeros(n_shapes, dtype=np.int64)
         self._memo_candidate = np.zeros((n_shapes, n_groups), dtype=bool)
         self._memo_valid = np.zeros(n_shapes, dtype=bool)
@@ -171,8 +190,6 @@ class Robot:
         self._reposed = True  # the link frames changed since the last contact check
         self._pose_id = 0  # counts the times the link frames changed
         self._nozzle_memo: tuple[tuple, np.ndarray, np.ndarray] | None = None
-        # the last joint update: its inputs and what it gave (a robot at rest repeats it)
-        self._joint_memo: tuple[tuple, np.ndarray, np.ndarray] | None = None
         self._floor = _FloorGrid(env)
         if env is not None:
             self.margin_m = contact_margin(self.spec.contact_margin_m, env.edge_length["median"])
@@ -240,13 +257,14 @@ class Robot:
 
     def step(self, controls: ControlState, dt: float) -> RobotStep:
         """Move the robot for ``dt`` seconds under ``controls``; see :class:`RobotStep`."""
-        held = controls.buttons
-        pressed = held - self._held
-        self._held = held
-        if "oscillation" in pressed:
-            self.oscillating = not self.oscillating
-        if "lights" in pressed:
-            self.lights_on = not self.lights_on
+        if controls.button_bits != self._held_bits:
+            held = controls.buttons
+            pressed = held - self._held
+            self._held, self._held_bits = held, controls.button_bits
+            if "oscillation" in pressed:
+                self.oscillating = not self.oscillating
+            if "lights" in pressed:
+                self.lights_on = not self.lights_on
         self.time_s += dt
         for name, sign in list(self._latched.items()):
             if self._command(controls, name) * sign <= 0:
@@ -320,38 +338,16 @@ class Robot:
         return controls.axis("drive" if name == "carrier" else self.spec.joint(name).control)
 
     def _advance_joints(self, controls: ControlState, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        key = (self._q.tobytes(), self._v.tobytes(), dt, tuple(self._latched),
-               tuple(controls.axis(joint.control) for joint in self.spec.joints))
-        memo = self._joint_memo
-        if memo is not None and memo[0] == key:
-            return memo[1].copy(), memo[2].copy()
-        q, v = self._advance_joints_from(controls, dt)
-        self._joint_memo = (key, q.copy(), v.copy())
-        return q, v
-
-    def _advance_joints_from(self, controls: ControlState, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        q = self._q.copy()
-        v = self._v.copy()
-        for i, joint in enumerate(self.spec.joints):
-            if joint.name in self._latched:
-                v[i] = 0.0
-                continue
-            target = controls.axis(joint.control) * joint.speed
-            step = joint.accel * dt
-            speed = v[i] + min(step, max(-step, target - v[i]))
-            # brake in time: never faster than the speed that can still stop at the limit
-            if speed > 0 and math.isfinite(joint.upper):
-                speed = min(speed, _braking_speed(joint.upper - q[i], joint.accel, dt))
-            elif speed < 0 and math.isfinite(joint.lower):
-                speed = max(speed, -_braking_speed(q[i] - joint.lower, joint.accel, dt))
-            position = q[i] + speed * dt
-            if position >= joint.upper - LIMIT_SNAP:
-                position, speed = joint.upper, (joint.upper - q[i]) / dt
-            elif position <= joint.lower + LIMIT_SNAP:
-                position, speed = joint.lower, (joint.lower - q[i]) / dt
-            if joint.kind == "continuous":
-                position = math.remainder(position, 2.0 * math.pi)
-            q[i], v[i] = position, speed
+        """Joint positions and speeds after ``dt`` under ``controls`` (new arrays)."""
+        latched = self._latched_mask
+        latched[:] = False
+        for name in self._latched:
+            if name != "carrier":
+                latched[self._joint_slot[name]] = True
+        q, v = self._q.copy(), self._v.copy()
+        joint_motion(q, v, np.array(controls.axis_values(self._joint_axes)), self._joint_speed,
+                     self._joint_accel, self._joint_lower, self._joint_upper, self._joint_continuous,
+                     latched, dt)
         return q, v
 
     def _advance_carrier(self, controls: ControlState, dt: float) -> np.ndarray:
@@ -378,45 +374,47 @@ class Robot:
         return self._measure()
 
     def _pose(self, q: np.ndarray, carrier: np.ndarray) -> None:
-        """Pose the pybullet body and read back every link's frame (nothing to do when the
-        joints and the carrier are where they were last posed: the frames would not change)."""
+        """Compute every link's frame for joints ``q`` and ``carrier`` (nothing to do when they
+        are where they were last posed: the frames would not change)."""
         if self._posed is not None and (q == self._posed[0]).all() and (carrier == self._posed[1]).all():
             return
         self._posed = (q.copy(), carrier.copy())
         self._reposed = True
+        self._bullet_posed = False
         self._pose_id += 1
-        p, client, body = self._p, self._client, self._body
         x, y, heading = carrier
-        z = self._floor.height(x, y)
+        if self._floor_at is None or self._floor_at[0] != x or self._floor_at[1] != y:
+            self._floor_at = (x, y, np.array([x, y, self._floor.height(x, y)]))
+        self._chain.pose(q, self._floor_at[2], heading, self._link_pos, self._link_rot)
+
+    def sync_pybullet(self) -> None:
+        """Pose the pybullet body where the robot is (its link frames are computed without
+        it; the Jacobian and comparisons against pybullet need the body in place)."""
+        if self._bullet_posed:
+            return
+        p, client, body = self._p, self._client, self._body
+        x, y, heading = self._posed[1]
         base_quat = (0.0, 0.0, math.sin(heading / 2.0), math.cos(heading / 2.0))
-        p.resetBasePositionAndOrientation(body, (x, y, z), base_quat, physicsClientId=client)
-        for index, value in zip(self._joint_index, q, strict=True):
+        p.resetBasePositionAndOrientation(body, tuple(self._link_pos[0]), base_quat, physicsClientId=client)
+        for index, value in zip(self._joint_index, self._posed[0], strict=True):
             p.resetJointState(body, index, float(value), physicsClientId=client)
-        states = p.getLinkStates(body, self._link_indices, computeForwardKinematics=1, physicsClientId=client)
-        positions = np.empty((len(self._link_names), 3))
-        quats = np.empty((len(self._link_names), 4))
-        positions[0] = (x, y, z)
-        quats[0] = base_quat
-        for slot, state in enumerate(states, start=1):
-            positions[slot] = state[4]
-            quats[slot] = state[5]
-        self._link_pos = positions
-        self._link_quat = quats
-        self._link_rot = quaternions_to_matrices(quats)
+        self._bullet_posed = True
 
     def _measure(self) -> np.ndarray:
         """Each checked shape's clearance (m) to the current surface, at the current pose."""
         if self.env is not None and len(self._shapes):
             env, chunks = self.env, self._chunks
             if not chunks.refresh(env) and not self._reposed:
+                self.last_scanned = 0
                 return self._memo_distance.copy()  # the same frames on the same surface
             self._reposed = False
-            cached_clearances(
+            self.last_scanned = cached_clearances(
                 self._link_pos, self._link_rot, self._shapes.link_slot, self._shapes.kind,
                 self._shapes.local_pos, self._shapes.local_rot, self._shapes.dims, self.spec.warning_m,
-                env.seg_lo, env.seg_hi, chunks.seg_group_ptr, chunks.group_chunk_ptr, chunks.group_center,
+                SCAN_SLACK_M, env.seg_lo, env.seg_hi, chunks.seg_group_ptr, chunks.group_chunk_ptr, chunks.group_center,
                 chunks.group_radius, chunks.chunk_start, chunks.center, chunks.radius, env.vertices,
-                chunks.moved_log, chunks.moved_count, self._memo_center, self._memo_rot, self._memo_seen,
+                chunks.moved_log, chunks.moved_count, self._memo_center, self._memo_rot, self._memo_bound,
+                self._memo_seen,
                 self._memo_candidate, self._memo_valid, self._memo_distance, self._nearest,
             )
         return self._memo_distance.copy()
@@ -431,8 +429,8 @@ class Robot:
     def link_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Every link's (position (3,) m, quaternion (4,) x-y-z-w) in the world, for rendering
         (the shapes to draw are ``spec.visuals``, in link frames)."""
-        return {name: (self._link_pos[slot].copy(), self._link_quat[slot].copy())
-                for name, slot in self._slots.items()}
+        quats = matrices_to_quaternions(self._link_rot)
+        return {name: (self._link_pos[slot].copy(), quats[slot]) for name, slot in self._slots.items()}
 
     def nozzle_pose(self, oscillation: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(jet origin (3,) m, jet direction (3,) unit) in the world; with ``oscillation``
@@ -483,6 +481,7 @@ class Robot:
         with respect to the joints in ``spec.joints`` order, in the world frame, at the current
         pose (the carrier held still)."""
         # pybullet wants the moving joints in its own index order and answers in that order
+        self.sync_pybullet()
         order = sorted(range(len(self._joint_index)), key=self._joint_index.__getitem__)
         q = [float(self._q[i]) for i in order]
         zeros = [0.0] * len(q)
@@ -511,6 +510,7 @@ class Robot:
             pass
 
 
+@njit(cache=True)
 def _braking_speed(room: float, accel: float, dt: float) -> float:
     """The highest speed (per s) from which a joint ``room`` short of its limit can still stop
     there, braking at ``accel`` after moving for one more step of ``dt`` seconds."""
@@ -519,6 +519,37 @@ def _braking_speed(room: float, accel: float, dt: float) -> float:
     if room <= accel * dt * dt:
         return room / dt
     return -accel * dt + math.sqrt((accel * dt) ** 2 + 2.0 * accel * room)
+
+
+@njit(cache=True)
+def joint_motion(q, v, command, top_speed, accel, lower, upper, continuous, latched, dt):
+    """Move every joint for ``dt`` s, in place: each speed goes towards ``command`` (-1..1)
+    times its top speed within its acceleration, brakes in time for its limits and never
+    passes them; a latched joint stops; a continuous joint's angle stays in [-pi, pi].
+
+    q, v (j,) float64 positions (rad or m) and speeds; command, top_speed, accel, lower,
+    upper (j,) float64; continuous, latched (j,) bool.
+    """
+    for i in range(q.shape[0]):
+        if latched[i]:
+            v[i] = 0.0
+            continue
+        target = command[i] * top_speed[i]
+        step = accel[i] * dt
+        speed = v[i] + min(step, max(-step, target - v[i]))
+        if speed > 0 and math.isfinite(upper[i]):
+            speed = min(speed, _braking_speed(upper[i] - q[i], accel[i], dt))
+        elif speed < 0 and math.isfinite(lower[i]):
+            speed = max(speed, -_braking_speed(q[i] - lower[i], accel[i], dt))
+        position = q[i] + speed * dt
+        if position >= upper[i] - LIMIT_SNAP:
+            position, speed = upper[i], (upper[i] - q[i]) / dt
+        elif position <= lower[i] + LIMIT_SNAP:
+            position, speed = lower[i], (lower[i] - q[i]) / dt
+        if continuous[i]:
+            turns = round(position / (2.0 * math.pi))  # IEEE remainder: the nearest whole turn
+            position = position - turns * (2.0 * math.pi)
+        q[i], v[i] = position, speed
 
 
 class _FloorGrid:

@@ -194,7 +194,9 @@ def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
     ])
 
 
-def _floats(text: str | None, count: int, where: str) -> tuple[float, ...]:
+def urdf_floats(text: str | None, count: int, where: str) -> tuple[float, ...]:
+    """``count`` finite numbers from a URDF attribute (zeros when it is absent); RobotSpecError
+    naming ``where`` otherwise."""
     if text is None:
         return (0.0,) * count
     try:
@@ -216,7 +218,7 @@ def _read_urdf(path: Path) -> tuple[str, list[str], dict[str, dict], list[Shape]
     for material in root.findall("material"):
         color = material.find("color")
         if color is not None:
-            materials[material.get("name")] = _floats(color.get("rgba"), 4, f"{path}: material")
+            materials[material.get("name")] = urdf_floats(color.get("rgba"), 4, f"{path}: material")
     links = [link.get("name") for link in root.findall("link")]
     children = set()
     joints: dict[str, dict] = {}
@@ -248,14 +250,14 @@ def _read_urdf(path: Path) -> tuple[str, list[str], dict[str, dict], list[Shape]
 
 def _shape(link: str, element, materials: dict, where: str) -> Shape:
     origin = element.find("origin")
-    xyz = _floats(origin.get("xyz") if origin is not None else None, 3, where)
-    rpy = _floats(origin.get("rpy") if origin is not None else None, 3, where)
+    xyz = urdf_floats(origin.get("xyz") if origin is not None else None, 3, where)
+    rpy = urdf_floats(origin.get("rpy") if origin is not None else None, 3, where)
     geometry = element.find("geometry")
     if geometry is None or len(geometry) != 1:
         raise RobotSpecError(f"{where}: a shape needs one geometry")
     g = geometry[0]
     if g.tag == "box":
-        size = _floats(g.get("size"), 3, where)
+        size = urdf_floats(g.get("size"), 3, where)
     elif g.tag == "cylinder":
         size = (float(g.get("radius")), float(g.get("length")), 0.0)
     elif g.tag == "sphere":
@@ -266,7 +268,7 @@ def _shape(link: str, element, materials: dict, where: str) -> Shape:
     material = element.find("material")
     if material is not None:
         color = material.find("color")
-        rgba = _floats(color.get("rgba"), 4, where) if color is not None else materials.get(material.get("name"), rgba)
+        rgba = urdf_floats(color.get("rgba"), 4, where) if color is not None else materials.get(material.get("name"), rgba)
     return Shape(link, g.tag, size, xyz, rpy, rgba)
 
 
