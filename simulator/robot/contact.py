@@ -104,7 +104,7 @@ class VertexChunks:
         self.moved_count = 0
         self._moved = np.empty(len(group_start) - 1, dtype=np.int64)
         self._version = np.full(env.n_segments, -1, dtype=np.int64)
-        self._seen = np.full((env.n_vertices, 3), np.nan)  # NaN: every group is new at first
+        self._seen = np.full(env.n_vertices, np.nan)  # thickness last seen; NaN: every group is new
 
     def refresh(self, env) -> bool:
         """Bring the spheres of the groups whose vertices moved up to date with
@@ -113,7 +113,7 @@ class VertexChunks:
             return False
         changed = np.flatnonzero(env.seg_version != self._version)
         moved = _refresh_groups(changed, self.seg_group_ptr, self.group_chunk_ptr, self.chunk_start,
-                                env.vertices, self._seen, self.center, self.radius, self.group_center,
+                                env.vertices, env.thickness, self._seen, self.center, self.radius, self.group_center,
                                 self.group_radius, self._moved)
         self._version[changed] = env.seg_version[changed]
         if self.moved_count + len(moved) > len(self.moved_log):
@@ -122,6 +122,13 @@ class VertexChunks:
         self.moved_count += len(moved)
         return len(moved) > 0
 
+
+# a moving shape skips its scan only with this much of its bound to spare, m (far above the
+# rounding of the distances, about 1e-15 m here)
+CERTAIN_M = 1e-9
+# how much farther than the warning distance a scan looks, m, so that a link moving a few
+# millimetres a step can skip the next scans (measured on bench/replay.py: ...)
+SCAN_SLACK_M = 0.25
 
 # most vertices per chunk and per group (octree cells of the Morton order); a segment's few
 # dozen groups are culled first, so a shape far from the surface costs a few dozen sphere tests
@@ -175,24 +182,25 @@ def _octree_runs(codes, ptr, limit):
 
 
 @njit(cache=True)
-def _refresh_groups(segments, seg_group_ptr, group_chunk_ptr, chunk_start, vertices, seen, center, radius,
-                    group_center, group_radius, moved):
+def _refresh_groups(segments, seg_group_ptr, group_chunk_ptr, chunk_start, vertices, thickness, seen, center,
+                    radius, group_center, group_radius, moved):
     """Refit the spheres of every group of ``segments`` with a vertex that moved since ``seen``
-    (updated); returns those groups (a view of the workspace ``moved``), in order."""
+    (updated); returns those groups (a view of the workspace ``moved``), in order. A vertex
+    sits at its rest position plus its thickness along its rest normal, so it moved exactly
+    when its thickness changed: one number to compare instead of three."""
     count = 0
     for s in segments:
         for g in range(seg_group_ptr[s], seg_group_ptr[s + 1]):
             first, last = chunk_start[group_chunk_ptr[g]], chunk_start[group_chunk_ptr[g + 1]]
             same = True
             for v in range(first, last):
-                if not (vertices[v, 0] == seen[v, 0] and vertices[v, 1] == seen[v, 1]
-                        and vertices[v, 2] == seen[v, 2]):
+                if thickness[v] != seen[v]:
                     same = False
                     break
             if same:
                 continue
             for v in range(first, last):
-                seen[v, 0], seen[v, 1], seen[v, 2] = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+                seen[v] = thickness[v]
             _group_spheres(g, group_chunk_ptr, chunk_start, vertices, center, radius, group_center, group_radius)
             moved[count] = g
             count += 1
@@ -339,10 +347,10 @@ def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, coun
 
 @njit(cache=True)
 def cached_clearances(
-    link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach,
+    link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach, slack,
     seg_lo, seg_hi, seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start,
     chunk_center, chunk_radius, vertices, moved_log, moved_count,
-    memo_center, memo_rot, memo_seen, memo_candidate, memo_valid, out_distance, out_vertex,
+    memo_center, memo_rot, memo_bound, memo_seen, memo_candidate, memo_valid, out_distance, out_vertex,
 ):
     """Signed clearance of each shape to the nearest surface vertex, capped at ``reach``,
     re-scanning only the shapes whose answer can have changed.
@@ -350,22 +358,31 @@ def cached_clearances(
     link_pos  : (L, 3) float64 m, link_rot : (L, 3, 3) link frames in the world
     link_slot, kind, local_pos, local_rot, dims : see :class:`ContactShapes`
     reach     : float m, vertices farther than this are not looked at
+    slack     : float m, how much farther a scan looks, to let a moving shape skip scans
     seg_lo, seg_hi : (k, 3) float64 current segment bounds
     seg_group_ptr ... chunk_radius : see :class:`VertexChunks`
     vertices  : (n, 3) float64 m, the current surface
     moved_log[:moved_count] : (int64) the groups whose vertices moved, in the order they did
                 (:attr:`VertexChunks.moved_log`)
 
-    A shape's answer is a function of its world pose and of the vertices of the groups whose
-    sphere comes within ``reach`` of it (the others cannot hold a vertex that near, and the
-    scan's order depends only on those groups' spheres). A shape keeps its last answer
-    (``out_distance[s]``, ``out_vertex[s]``) when its centre and rotation are bit for bit those
-    of the last scan and no group that moved since was within reach then or is now: the scan
-    would repeat exactly, so the answer is exact, not a bound.
+    A scan looks ``reach + slack`` far and keeps the distance B of the nearest vertex it saw
+    (or reach + slack): every vertex is at least B from the shape as it was then. The answer it
+    gives is the nearest vertex if nearer than ``reach`` (the same vertex and distance a scan
+    limited to ``reach`` finds: the groups beyond reach come after all nearer ones in its
+    order and can only hold farther vertices), and (``reach``, -1) otherwise. A shape keeps
+    its answer without a scan, exactly, when
 
-    memo_center (s, 3), memo_rot (s, 3, 3) float64, memo_seen (s,) int64 (how much of the log
-    the shape has taken in), memo_candidate (s, g) bool (the groups within reach at its last
-    scan), memo_valid (s,) bool: each shape's last scan (updated here)
+    * its centre and rotation are bit for bit those of its last scan and no group that moved
+      since was within reach + slack of it then or is now: the scan would repeat exactly; or
+    * it has moved, but by so little that B less the most any point of it has moved
+      (``|dc| + |dR|_F * rho``, rho the shape's radius about its centre; distances are
+      1-Lipschitz) is still at least ``reach``, and every group that moved since the scan is
+      at least B from the shape as it was then: the answer is (``reach``, -1).
+
+    memo_center (s, 3), memo_rot (s, 3, 3) float64 the pose of the last scan, memo_bound (s,)
+    its B, memo_seen (s,) int64 (how much of the log the shape has taken in), memo_candidate
+    (s, g) bool (the groups within reach + slack at its last scan), memo_valid (s,) bool: each
+    shape's last scan (updated here)
     out_distance : (s,) float64 clearance m (``reach`` when nothing is nearer), out_vertex : (s,)
     int64 the nearest vertex (-1 when none within reach): written, and holding the last answers
     on entry
@@ -373,49 +390,74 @@ def cached_clearances(
     """
     s_count = link_slot.shape[0]
     k = seg_group_ptr.shape[0] - 1
+    far = reach + slack
     order = np.empty(group_radius.shape[0], dtype=np.int64)
     order_near = np.empty(group_radius.shape[0])
     centers = np.empty((s_count, 3))
     rots = np.empty((s_count, 3, 3))
     lo = np.empty((s_count, 3))
     hi = np.empty((s_count, 3))
-    _place_shapes(link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, reach, centers, rots, lo, hi)
+    _place_shapes(link_pos, link_rot, link_slot, kind, local_pos, local_rot, dims, far, centers, rots, lo, hi)
     candidates = np.empty(k, dtype=np.int64)
     scanned = 0
     for s in range(s_count):
         kd, d0, d1, d2 = kind[s], dims[s, 0], dims[s, 1], dims[s, 2]
         cx, cy, cz = centers[s, 0], centers[s, 1], centers[s, 2]
         # views taken once: a view made inside a loop costs a reference count each time
-        rot, box_lo, box_hi = rots[s], lo[s], hi[s]
-        same = memo_valid[s]
-        for i in range(3):
-            if not same:
-                break
-            if centers[s, i] != memo_center[s, i]:
-                same = False
-            for j in range(3):
-                if rots[s, i, j] != memo_rot[s, i, j]:
-                    same = False
-        if same:
-            for e in range(memo_seen[s], moved_count):
-                g = moved_log[e]
-                if memo_candidate[s, g] or _distance(kd, rot, cx, cy, cz, d0, d1, d2, group_center[g, 0],
-                                                     group_center[g, 1], group_center[g, 2]) - group_radius[g] < reach:
-                    same = False
-                    break
+        rot, box_lo, box_hi, then_rot = rots[s], lo[s], hi[s], memo_rot[s]
+        keep = memo_valid[s]
+        if keep:
+            moved2 = 0.0
+            turned2 = 0.0
+            for i in range(3):
+                moved2 += (centers[s, i] - memo_center[s, i]) ** 2
+                for j in range(3):
+                    turned2 += (rots[s, i, j] - memo_rot[s, i, j]) ** 2
+            if moved2 == 0.0 and turned2 == 0.0:
+                for e in range(memo_seen[s], moved_count):
+                    g = moved_log[e]
+                    if memo_candidate[s, g] or _distance(kd, rot, cx, cy, cz, d0, d1, d2, group_center[g, 0],
+                                                         group_center[g, 1], group_center[g, 2]) - group_radius[g] < far:
+                        keep = False
+                        break
+            else:
+                if kd == 0:
+                    rho = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                elif kd == 1:
+                    rho = np.sqrt(d0 * d0 + d1 * d1)
+                else:
+                    rho = 0.0
+                travel = np.sqrt(moved2) + np.sqrt(turned2) * rho
+                bound = memo_bound[s]
+                keep = bound - travel - CERTAIN_M >= reach
+                if keep:
+                    mx, my, mz = memo_center[s, 0], memo_center[s, 1], memo_center[s, 2]
+                    for e in range(memo_seen[s], moved_count):
+                        g = moved_log[e]
+                        if _distance(kd, then_rot, mx, my, mz, d0, d1, d2, group_center[g, 0], group_center[g, 1],
+                                     group_center[g, 2]) - group_radius[g] < bound:
+                            keep = False
+                            break
+                if keep:
+                    out_distance[s], out_vertex[s] = reach, -1
         memo_seen[s] = moved_count
-        if same:
+        if keep:
             continue
         count = 0
         for seg in range(k):
             if _overlaps(seg_lo, seg_hi, seg, box_lo, box_hi):
                 candidates[count] = seg
                 count += 1
-        out_distance[s], out_vertex[s], n_near = _scan_shape(
-            kd, rot, cx, cy, cz, d0, d1, d2, box_lo, box_hi, reach, candidates, count, seg_lo, seg_hi,
+        best, vertex, n_near = _scan_shape(
+            kd, rot, cx, cy, cz, d0, d1, d2, box_lo, box_hi, far, candidates, count, seg_lo, seg_hi,
             seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start, chunk_center,
             chunk_radius, vertices, order, order_near,
         )
+        memo_bound[s] = best
+        if best < reach:
+            out_distance[s], out_vertex[s] = best, vertex
+        else:
+            out_distance[s], out_vertex[s] = reach, -1
         memo_candidate[s, :] = False
         for i in range(n_near):
             memo_candidate[s, order[i]] = True
@@ -424,21 +466,3 @@ def cached_clearances(
         memo_valid[s] = True
         scanned += 1
     return scanned
-
-
-@njit(cache=True)
-def quaternions_to_matrices(quats):
-    """(L, 4) unit quaternions (x, y, z, w) -> (L, 3, 3) rotation matrices."""
-    out = np.empty((quats.shape[0], 3, 3))
-    for i in range(quats.shape[0]):
-        x, y, z, w = quats[i, 0], quats[i, 1], quats[i, 2], quats[i, 3]
-        out[i, 0, 0] = 1 - 2 * (y * y + z * z)
-        out[i, 0, 1] = 2 * (x * y - z * w)
-        out[i, 0, 2] = 2 * (x * z + y * w)
-        out[i, 1, 0] = 2 * (x * y + z * w)
-        out[i, 1, 1] = 1 - 2 * (x * x + z * z)
-        out[i, 1, 2] = 2 * (y * z - x * w)
-        out[i, 2, 0] = 2 * (x * z - y * w)
-        out[i, 2, 1] = 2 * (y * z + x * w)
-        out[i, 2, 2] = 1 - 2 * (x * x + y * y)
-    return out

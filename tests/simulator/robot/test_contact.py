@@ -161,7 +161,7 @@ def test_the_culled_check_finds_the_same_nearest_vertex_as_a_scan_of_every_verte
     rng = np.random.default_rng(11)
     warning = robot.spec.warning_m
     compared = near = 0
-    for trial in range(12):
+    for _trial in range(12):
         joints = {joint.name: rng.uniform(max(joint.lower, -2.0), min(joint.upper, 2.0)) for joint in robot.spec.joints}
         robot.set_joint_positions(joints)
         robot.clearance()
@@ -182,3 +182,40 @@ def test_the_culled_check_finds_the_same_nearest_vertex_as_a_scan_of_every_verte
             compared += 1
     assert compared == 12 * len(robot._shapes) and near >= 5
     robot.close()
+
+
+def test_a_moving_link_that_skips_its_scan_reports_what_a_scan_would(fresh_tunnel):
+    """A link moving a little per step keeps '(nothing within warning)' by the bound of its
+    last, farther-reaching scan; at every step of a slow sweep past the wall, with concrete
+    landing beside it, the answers equal those of a robot that scans everything afresh at the
+    same pose, and most scans were in fact skipped."""
+    from simulator.concrete.engine import ConcreteEngine
+    from simulator.concrete.model import SpraySettings
+
+    env = fresh_tunnel
+    robot = Robot("potenza", env, base_pose=START)
+    _slew_until_blocked(robot)  # the boom against the left wall
+    reference = Robot("potenza", env, base_pose=START)
+    engine = ConcreteEngine(env, rays=128)
+    settings = SpraySettings()
+    sweep = [ControlState({"boom_slew": -0.15}), ControlState({"boom_lift": 0.2, "boom_slew": 0.1})]
+    scanned = near = 0
+    for step in range(360):
+        robot.step(sweep[step // 180], DT)
+        scanned += robot.last_scanned
+        origin, direction = robot.nozzle_pose()
+        engine.step(origin, direction, settings, DT, step % 3 == 0, 0.1)
+        robot.clearance()
+        scanned += robot.last_scanned
+        reference.set_carrier_pose(*robot.carrier_pose)
+        reference.set_joint_positions(robot.joint_positions)
+        reference._memo_valid[:] = False
+        reference._reposed = True
+        reference.clearance()
+        np.testing.assert_array_equal(robot._distance, reference._distance)
+        np.testing.assert_array_equal(robot._nearest, reference._nearest)
+        near += int((robot._distance < robot.spec.warning_m).sum())
+    assert near  # some links did come within warning of the rock
+    assert scanned < 0.5 * 2 * 360 * len(robot._shapes)
+    robot.close()
+    reference.close()
