@@ -43,6 +43,9 @@ BLOCKED_SHARE = 0.5
 # Bins per square root of candidate triangles in the caster's gnomonic grid (measured in
 # bench/concrete.py: 2.0-3.0 is flat; 2.0 chosen).
 GRID_SCALE = 2.0
+# Triangles whose deposit candidates the engine gathers before it flushes them onto the layer
+# (a 1024-ray jet hits a few hundred; more only bounds the workspace for very large jets).
+POOL_TRIANGLES = 4096
 
 
 @dataclass(frozen=True)
@@ -178,10 +181,13 @@ class ConcreteEngine:
         self.seed = seed
         n = env.n_vertices
         self.deposit_radius_m = max(self.model.deposit_radius_m, env.edge_length["mean"])
-        # deposit candidates of one triangle: its corners and their one-ring
+        # deposit candidates of the triangles hit in a step: each one's corners and their
+        # one-ring, for up to POOL_TRIANGLES triangles at a time
         valence = int(np.diff(env.vv_ptr).max()) if n else 0
-        self._pool = np.empty(rays * (3 + 3 * valence), dtype=np.int32)
-        self._pool_ptr = np.zeros(rays + 1, dtype=np.int64)
+        self._max_candidates = 3 + 3 * valence
+        slots = min(rays, POOL_TRIANGLES)
+        self._pool = np.empty(max(slots * 16, self._max_candidates), dtype=np.int32)
+        self._pool_ptr = np.zeros(slots + 1, dtype=np.int64)
         self._pool_xyz = np.zeros((len(self._pool), 6))
         self._pool_volume = np.zeros(len(self._pool))
         self._face_mark = np.zeros(env.n_faces, dtype=np.int64)
@@ -373,7 +379,8 @@ class ConcreteEngine:
             nozzle, basis, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces, env.vertices,
             env.rest_normals, env.thickness, self._params, env.vertex_area, env.vv_ptr, env.vv_idx,
             self.deposit_radius_m, self._visit, stamp, self._face_mark, self._face_slot, self._pool_ptr,
-            self._pool, self._pool_xyz, self._pool_volume, self._delta, self._touched_mark,
+            self._pool, self._pool_xyz, self._pool_volume, self._max_candidates, self._delta,
+            self._touched_mark,
             self._touched, self.fresh, self.fresh_time, self.time_s, self._set_time, env.rest_vertices,
             assessed, float(target_thickness_m), model.sag_limit_wall_m, model.sag_limit_overhead_m,
             self._sag_gain, model.fallout_residual, self._removed, self._fell, sums,

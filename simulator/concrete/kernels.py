@@ -282,11 +282,27 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
     return stats
 
 
+@njit(cache=True, inline="always")
+def _flush_pool(pool, pool_volume, count, vertex_area, delta, touched_mark, touched, n_touched, stamp):
+    """Each gathered candidate's concrete onto its vertex, in gathering order; returns the new
+    number of touched vertices."""
+    for k in range(count):
+        if pool_volume[k] <= 0.0:
+            continue
+        v = pool[k]
+        delta[v] += pool_volume[k] / vertex_area[v]
+        if touched_mark[v] != stamp:
+            touched_mark[v] = stamp
+            touched[n_touched] = v
+            n_touched += 1
+    return n_touched
+
+
 @njit(cache=True)
 def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, faces,
                   vertices, normals, thickness, params, radius, visit, stamp, face_mark, face_slot,
-                  pool_ptr, pool, pool_xyz, pool_volume, vertex_area, vv_ptr, vv_idx, delta,
-                  touched_mark, touched, totals):
+                  pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area, vv_ptr,
+                  vv_idx, delta, touched_mark, touched, totals):
     """Adhesion of every ray at its hit, and the spreading of what sticks over the vertices near it.
 
     ray_uv (N, 2), weights (N,) shares of ``volume`` (m³, this step's concrete); the cast's
@@ -305,12 +321,15 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
     concrete is added to ``delta`` (thickness, m, zero where untouched on entry) once, after
     all rays, triangle by triangle in order of first hit.
 
-    Workspaces: visit (n,) int64 vertex marks (stamp + slot + 1 marks the gathering of one
-    triangle's candidates; slots < N); face_mark (m,) int64 (triangles gathered this step carry
-    ``stamp``) and face_slot (m,) int32; pool_ptr (N + 1,) int64, pool int32 (N times the
-    largest candidate count), pool_xyz (len(pool), 6) and pool_volume (len(pool),) float64;
-    touched_mark (n,) int64 holds ``stamp`` for vertices already in ``touched`` (the output
-    list, (n,) int32 capacity).
+    Workspaces: visit (n,) int64 vertex marks (stamp + g + 1 marks the g-th gathering of a
+    triangle's candidates, g < N); face_mark (m,) int64 and face_slot (m,) int32 (triangles
+    gathered since the last flush carry ``stamp + flushes``); pool int32, pool_xyz (len(pool),
+    6) and pool_volume (len(pool),) float64 hold the gathered candidates, pool_ptr (S + 1,)
+    int64 where each triangle's start, for up to S triangles at a time (len(pool) at least
+    ``max_candidates``, the most a triangle can have: three plus its corners' valences); when
+    either is full, what was gathered goes onto ``delta`` and the gathering starts over (on a
+    jet of a thousand rays it never is); touched_mark (n,) int64 holds ``stamp`` for vertices
+    already in ``touched`` (the output list, (n,) int32 capacity).
     Writes totals (8,) float64: adhered, rebound, missed volume, blocked volume (back-face
     hits, m³), mass-weighted distance sum (m * share), angle sum (deg * share), hit share,
     front hits. Returns the number of touched vertices.
@@ -320,8 +339,11 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
     r2 = radius * radius
     inv_r2 = 1.0 / r2
     n_slots = 0
+    n_gathered = 0
+    flushes = 0
+    n_touched = 0
     pool_ptr[0] = 0
-    weight = np.empty(pool.shape[0] // max(tri.shape[0], 1) + 3)
+    weight = np.empty(max_candidates)
     for r in range(ray_uv.shape[0]):
         share = weights[r]
         ray_volume = volume * share
@@ -363,10 +385,16 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
         if stuck <= 0.0:
             continue
 
-        if face_mark[f] != stamp:
-            face_mark[f] = stamp
+        if face_mark[f] != stamp + flushes:
+            if n_slots + 1 >= pool_ptr.shape[0] or pool_ptr[n_slots] + max_candidates > pool.shape[0]:
+                n_touched = _flush_pool(pool, pool_volume, pool_ptr[n_slots], vertex_area, delta,
+                                        touched_mark, touched, n_touched, stamp)
+                flushes += 1
+                n_slots = 0
+            face_mark[f] = stamp + flushes
             face_slot[f] = n_slots
-            mark = stamp + n_slots + 1
+            mark = stamp + n_gathered + 1
+            n_gathered += 1
             size = pool_ptr[n_slots]
             for j in range(3):
                 v = faces[f, j]
@@ -415,17 +443,8 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
             pool_volume[k] += weight[k - first] * scale
 
     # then each candidate's concrete onto its vertex, triangle by triangle in order of first hit
-    n_touched = 0
-    for k in range(pool_ptr[n_slots]):
-        if pool_volume[k] <= 0.0:
-            continue
-        v = pool[k]
-        delta[v] += pool_volume[k] / vertex_area[v]
-        if touched_mark[v] != stamp:
-            touched_mark[v] = stamp
-            touched[n_touched] = v
-            n_touched += 1
-    return n_touched
+    return _flush_pool(pool, pool_volume, pool_ptr[n_slots], vertex_area, delta, touched_mark,
+                       touched, n_touched, stamp)
 
 
 @njit(cache=True)
@@ -739,8 +758,8 @@ def spray_cast(draws, sigma_ratio, tan_half, golden, origin, direction, max_rang
 @njit(cache=True)
 def spray_deposit(origin, basis, ray_uv, shares, volume, tri, t, bu, bv, side, faces, vertices,
                   rest_normals, thickness, params, vertex_area, vv_ptr, vv_idx, radius, visit, stamp,
-                  face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, delta, touched_mark,
-                  touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target, sag_wall,
+                  face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, delta,
+                  touched_mark, touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target, sag_wall,
                   sag_overhead, sag_gain, residual, removed, fell, sums):
     """The deposit phase of one spray step in one call: :func:`shade_deposit` (with the rest
     normals) and :func:`apply_layer` on the first N = len(shares) rays of the cast (basis
@@ -754,8 +773,8 @@ def spray_deposit(origin, basis, ray_uv, shares, volume, tri, t, bu, bv, side, f
     n_touched = shade_deposit(
         origin, basis[2], basis[0], basis[1], ray_uv[:n], shares, volume, tri[:n], t[:n], bu[:n],
         bv[:n], side[:n], faces, vertices, rest_normals, thickness, params, radius, visit, stamp,
-        face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, vertex_area, vv_ptr, vv_idx,
-        delta, touched_mark, touched, sums)
+        face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area,
+        vv_ptr, vv_idx, delta, touched_mark, touched, sums)
     blocked = 0
     for r in range(n):
         if side[r] == BACK:

@@ -245,3 +245,25 @@ def test_split_reports_the_hit_point_distance_and_angle():
     np.testing.assert_allclose(split.hit_point, [0.0, 0.0, 0.0], atol=1e-9)
     assert split.mean_distance_m == pytest.approx(1.5, rel=0.01)
     assert 0.0 < split.mean_angle_deg < SpraySettings().half_angle_deg
+
+
+def test_a_jet_hitting_more_triangles_than_the_deposit_workspace_holds_deposits_the_same(monkeypatch):
+    import simulator.concrete.engine as engine_module
+
+    def spray(pool_triangles):
+        monkeypatch.setattr(engine_module, "POOL_TRIANGLES", pool_triangles)
+        env = panel()
+        engine = ConcreteEngine(env, seed=4)
+        splits = [engine.step(WALL_NOZZLE + np.array([0.0, 0.01 * i, 0.0]), TOWARDS_WALL, SpraySettings(),
+                              1 / 60, True, 0.03) for i in range(5)]
+        return env, engine, splits
+
+    full = engine_module.POOL_TRIANGLES
+    small_env, small, small_splits = spray(3)
+    env, engine, splits = spray(full)
+    assert small._pool_ptr.shape[0] == 4 and engine._pool_ptr.shape[0] > 4
+    for a, b in zip(small_splits, splits, strict=True):
+        assert a.adhered_m3 == pytest.approx(b.adhered_m3, rel=1e-12)
+        assert _relative(a.sprayed_m3, a.adhered_m3 + a.rebound_m3 + a.fallout_m3) <= 1e-9
+    np.testing.assert_allclose(small_env.thickness, env.thickness, rtol=1e-12, atol=1e-18)
+    assert env.concrete_volume() == pytest.approx(engine.totals.adhered_m3, rel=1e-9)
