@@ -41,6 +41,7 @@ _FIELD_METRICS = frozenset(m.name for m in metrics.METRICS if m.per_region) | {m
 # Spray settings the operator changes with the remote's buttons: (button, setting, step).
 # Steps follow the usual detents of a Meyco-class remote: 1 m³/h of pump output, 0.5 % of
 # accelerator, 0.5 bar of air (Normet Spraymec / Meyco Potenza operator manuals).
+_NOTHING: frozenset[str] = frozenset()
 _SETTING_BUTTONS = (
     ("pump_up", "pump_m3h", +1.0), ("pump_down", "pump_m3h", -1.0),
     ("accelerator_up", "accelerator_pct", +0.5), ("accelerator_down", "accelerator_pct", -0.5),
@@ -216,6 +217,7 @@ class Session:
         self.ended = False
         self._stopped: str | None = None
         self._held: frozenset[str] = frozenset()
+        self._held_bits = 0
         self._lost = False
         self._colliding = False
         self._near = False
@@ -302,16 +304,20 @@ class Session:
             self.log.append(controls)
         events: list[Event] = []
         time_s = (self.steps + 1) * self.dt
-        held = controls.buttons
-        pressed = held - self._held
-        self._held = held
+        if controls.button_bits != self._held_bits:
+            held = controls.buttons
+            pressed = held - self._held
+            self._held, self._held_bits = held, controls.button_bits
+        else:
+            pressed = _NOTHING
 
         if controls.device_lost and not self._lost:
             events.append(Event(DEVICE_LOST, time_s, "the control device was lost: spray stopped"))
         self._lost = controls.device_lost
-        for button, name, step in _SETTING_BUTTONS:
-            if button in pressed:
-                events.extend(self._adjust(name, step, time_s))
+        if pressed:
+            for button, name, step in _SETTING_BUTTONS:
+                if button in pressed:
+                    events.extend(self._adjust(name, step, time_s))
 
         robot_step = self.robot.step(controls, self.dt)
         if robot_step.collision and not self._colliding:

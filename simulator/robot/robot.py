@@ -183,6 +183,7 @@ class Robot:
         n_groups = len(self._chunks.group_radius) if env is not None else 0
         self._memo_bound = np.zeros(n_shapes)
         self.last_scanned = 0  # shapes the last contact check scanned (the others kept their answer)
+        self._clear_step = RobotStep(False, False, self.spec.warning_m, None, ())
         self._memo_seen = np.zeros(n_shapes, dtype=np.int64)
         self._memo_candidate = np.zeros((n_shapes, n_groups), dtype=bool)
         self._memo_valid = np.zeros(n_shapes, dtype=bool)
@@ -323,14 +324,18 @@ class Robot:
     def _report(self, collision: bool, blocked: tuple[str, ...]) -> RobotStep:
         if len(self._distance) == 0 or self.env is None:
             return RobotStep(collision, False, self.spec.warning_m, None, blocked)
-        s = int(np.argmin(self._distance))
+        s = int(self._distance.argmin())
         clearance = float(max(self._distance[s], 0.0))
         near = clearance < self.spec.warning_m
+        if not (near or collision or blocked):
+            return self._clear_step  # the common answer, made once
         return RobotStep(collision, near, min(clearance, self.spec.warning_m),
                          self._shapes.names[s] if near else None, blocked)
 
     def _violates(self, distance: np.ndarray) -> bool:
         """Whether a pose brings a link into contact while getting closer than it was."""
+        if distance.min() >= self.margin_m:
+            return False
         return bool(((distance < self.margin_m) & (distance < self._distance - CLOSER_TOLERANCE_M)).any())
 
     def _command(self, controls: ControlState, name: str) -> float:
