@@ -102,25 +102,24 @@ class VertexChunks:
         # remembers how far into it it has looked
         self.moved_log = np.zeros(1024, dtype=np.int64)
         self.moved_count = 0
-        self._moved = np.empty(len(group_start) - 1, dtype=np.int64)
         self._version = np.full(env.n_segments, -1, dtype=np.int64)
         self._seen = np.full(env.n_vertices, np.nan)  # thickness last seen; NaN: every group is new
 
     def refresh(self, env) -> bool:
         """Bring the spheres of the groups whose vertices moved up to date with
         ``env.vertices``; whether any group had changed since the last refresh."""
-        if np.array_equal(env.seg_version, self._version):
-            return False
-        changed = np.flatnonzero(env.seg_version != self._version)
-        moved = _refresh_groups(changed, self.seg_group_ptr, self.group_chunk_ptr, self.chunk_start,
-                                env.vertices, env.thickness, self._seen, self.center, self.radius, self.group_center,
-                                self.group_radius, self._moved)
-        self._version[changed] = env.seg_version[changed]
-        if self.moved_count + len(moved) > len(self.moved_log):
-            self.moved_log = np.resize(self.moved_log, 2 * (self.moved_count + len(moved)))
-        self.moved_log[self.moved_count:self.moved_count + len(moved)] = moved
-        self.moved_count += len(moved)
-        return len(moved) > 0
+        while True:
+            count = _refresh_groups(env.seg_version, self._version, self.seg_group_ptr, self.group_chunk_ptr,
+                                    self.chunk_start, env.vertices, env.thickness, self._seen, self.center,
+                                    self.radius, self.group_center, self.group_radius, self.moved_log,
+                                    self.moved_count)
+            if count >= 0:
+                break
+            # the log is full: nothing was changed; make room and go again
+            self.moved_log = np.resize(self.moved_log, 2 * len(self.moved_log) + len(self.group_radius))
+        moved = count > self.moved_count
+        self.moved_count = count
+        return moved
 
 
 # a moving shape skips its scan only with this much of its bound to spare, m (far above the
@@ -182,14 +181,27 @@ def _octree_runs(codes, ptr, limit):
 
 
 @njit(cache=True)
-def _refresh_groups(segments, seg_group_ptr, group_chunk_ptr, chunk_start, vertices, thickness, seen, center,
-                    radius, group_center, group_radius, moved):
-    """Refit the spheres of every group of ``segments`` with a vertex that moved since ``seen``
-    (updated); returns those groups (a view of the workspace ``moved``), in order. A vertex
-    sits at its rest position plus its thickness along its rest normal, so it moved exactly
-    when its thickness changed: one number to compare instead of three."""
-    count = 0
-    for s in segments:
+def _refresh_groups(seg_version, seen_version, seg_group_ptr, group_chunk_ptr, chunk_start, vertices, thickness,
+                    seen, center, radius, group_center, group_radius, moved_log, moved_count):
+    """Refit the spheres of every group with a vertex that moved since ``seen`` (the
+    thicknesses last seen, updated), looking only in the segments whose version differs from
+    ``seen_version`` (updated); the groups are appended to ``moved_log`` after
+    ``moved_count``. A vertex sits at its rest position plus its thickness along its rest
+    normal, so it moved exactly when its thickness changed: one number to compare instead of
+    three. Returns the new count, or -1 (changing nothing) when the log could overflow."""
+    k = seg_version.shape[0]
+    changed = 0
+    for s in range(k):
+        if seg_version[s] != seen_version[s]:
+            changed += seg_group_ptr[s + 1] - seg_group_ptr[s]
+    if changed == 0:
+        return moved_count
+    if moved_count + changed > moved_log.shape[0]:
+        return -1
+    for s in range(k):
+        if seg_version[s] == seen_version[s]:
+            continue
+        seen_version[s] = seg_version[s]
         for g in range(seg_group_ptr[s], seg_group_ptr[s + 1]):
             first, last = chunk_start[group_chunk_ptr[g]], chunk_start[group_chunk_ptr[g + 1]]
             same = True
@@ -202,9 +214,9 @@ def _refresh_groups(segments, seg_group_ptr, group_chunk_ptr, chunk_start, verti
             for v in range(first, last):
                 seen[v] = thickness[v]
             _group_spheres(g, group_chunk_ptr, chunk_start, vertices, center, radius, group_center, group_radius)
-            moved[count] = g
-            count += 1
-    return moved[:count]
+            moved_log[moved_count] = g
+            moved_count += 1
+    return moved_count
 
 
 @njit(cache=True)

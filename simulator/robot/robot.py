@@ -41,6 +41,7 @@ LIMIT_SNAP = 1e-9  # a joint this close to its limit (rad or m) is at it
 CLOSER_TOLERANCE_M = 1e-4  # a link in contact may move by this much closer (numerical noise)
 FLOOR_CELL_M = 1.0  # floor height grid under the carrier, from the invert's vertices
 FACE_CLEARANCE_M = 3.0  # default carrier position: the home nozzle this far from the far end
+LOG_COMPACT_AT = 1 << 16  # entries of the moved-groups log kept before the part all shapes read is dropped
 
 
 @dataclass(frozen=True)
@@ -413,6 +414,12 @@ class Robot:
                 self.last_scanned = 0
                 return self._memo_distance.copy()  # the same frames on the same surface
             self._reposed = False
+            if chunks.moved_count > LOG_COMPACT_AT:
+                # every shape has taken in the log up to its least memo_seen: drop that part
+                done = int(self._memo_seen.min())
+                chunks.moved_log[:chunks.moved_count - done] = chunks.moved_log[done:chunks.moved_count].copy()
+                chunks.moved_count -= done
+                self._memo_seen -= done
             self.last_scanned = cached_clearances(
                 self._link_pos, self._link_rot, self._shapes.link_slot, self._shapes.kind,
                 self._shapes.local_pos, self._shapes.local_rot, self._shapes.dims, self.spec.warning_m,

@@ -184,14 +184,19 @@ def test_the_culled_check_finds_the_same_nearest_vertex_as_a_scan_of_every_verte
     robot.close()
 
 
-def test_a_moving_link_that_skips_its_scan_reports_what_a_scan_would(fresh_tunnel):
+@pytest.mark.parametrize("compact_at", [None, 8])
+def test_a_moving_link_that_skips_its_scan_reports_what_a_scan_would(fresh_tunnel, monkeypatch, compact_at):
     """A link moving a little per step keeps '(nothing within warning)' by the bound of its
     last, farther-reaching scan; at every step of a slow sweep past the wall, with concrete
     landing beside it, the answers equal those of a robot that scans everything afresh at the
-    same pose, and most scans were in fact skipped."""
+    same pose, and most scans were in fact skipped (also when the log of moved patches is
+    compacted all the time)."""
     from simulator.concrete.engine import ConcreteEngine
     from simulator.concrete.model import SpraySettings
+    from simulator.robot import robot as robot_module
 
+    if compact_at is not None:
+        monkeypatch.setattr(robot_module, "LOG_COMPACT_AT", compact_at)
     env = fresh_tunnel
     robot = Robot("potenza", env, base_pose=START)
     _slew_until_blocked(robot)  # the boom against the left wall
@@ -217,5 +222,7 @@ def test_a_moving_link_that_skips_its_scan_reports_what_a_scan_would(fresh_tunne
         near += int((robot._distance < robot.spec.warning_m).sum())
     assert near  # some links did come within warning of the rock
     assert scanned < 0.5 * 2 * 360 * len(robot._shapes)
+    if compact_at is not None:
+        assert robot._chunks.moved_count <= compact_at + len(robot._chunks.group_radius)
     robot.close()
     reference.close()
