@@ -40,8 +40,8 @@ from simulator.environment.mesh import Environment
 # Share of the jet's mass hitting the back of the surface above which the nozzle is reported
 # as inside the rock.
 BLOCKED_SHARE = 0.5
-# Bins per square root of candidate triangles in the caster's gnomonic grid (measured in
-# bench/concrete.py: 2.0-3.0 is flat; 2.0 chosen).
+# Bins per square root of candidate triangles in the caster's gnomonic grid (measured on the
+# replay of a 10-minute drift session: 2.0-3.0 is flat, 1.5 8 % and 1.0 20 % slower; 2.0 chosen).
 GRID_SCALE = 2.0
 # Triangles whose deposit candidates the engine gathers before it flushes them onto the layer
 # (a 1024-ray jet hits a few hundred; more only bounds the workspace for very large jets).

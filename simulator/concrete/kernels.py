@@ -8,8 +8,9 @@ bin with a float64 Möller–Trumbore test. Nothing is built per step beyond tha
 that changes every step costs nothing extra, unlike a BVH rebuild.
 
 Deposition spreads each ray's adhered volume over the vertices within the deposit radius of its
-hit (found by a walk over vertex neighbours from the hit triangle), weighted by
-``(1 - (r / R)^2)^2``. The update kernels then move the touched vertices along their rest
+hit (the hit triangle's corners and their one-ring), weighted by ``(1 - (r / R)^2)^2``. A spray
+step makes two calls: :func:`spray_cast` (jet pattern, cone and axis) and :func:`spray_deposit`
+(adhesion, deposition and the new layer), then :func:`refresh_geometry`. The update kernels then move the touched vertices along their rest
 normals, drop fresh layers beyond the sag limit, recompute normals on the touched one-ring and
 refit only the clusters and segments that changed. All sums run in a fixed order so a step is
 bit-for-bit reproducible. The kernels run on one thread: on a two-core station the work of a
