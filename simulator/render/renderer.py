@@ -155,8 +155,8 @@ class _Targets:
     gbuffer (RGBA8): normal facing the eye, coat code (see common.glsl); paint (RGBA8): parts'
     albedo and specular; depth: the depth buffer, also read as linear depth; at reduced sizes,
     occlusion (RG16F): ambient occlusion and linear depth, light (RGBA16F): the diffuse light
-    and the linear depth, specular (RGBA16F): the specular light; colour (RGBA8): the shaded,
-    tone-mapped image and its luma.
+    and the specular light's luminance; colour (RGBA8): the shaded, tone-mapped image and its
+    luma.
     """
 
     size: tuple[int, int]
@@ -168,7 +168,6 @@ class _Targets:
     occlusion: moderngl.Texture
     occlusion_fbo: moderngl.Framebuffer
     light: moderngl.Texture
-    specular: moderngl.Texture
     light_fbo: moderngl.Framebuffer
     colour: moderngl.Texture
     colour_fbo: moderngl.Framebuffer
@@ -393,16 +392,16 @@ class Renderer:
             texture.repeat_x = texture.repeat_y = False
         occlusion = ctx.texture(reduced(self.settings.ssao_scale), 2, dtype="f2")
         half = reduced(self.settings.light_scale)
-        light, specular = ctx.texture(half, 4, dtype="f2"), ctx.texture(half, 4, dtype="f2")
+        light = ctx.texture(half, 4, dtype="f2")
         colour = ctx.texture(size, 4)
-        for texture in (occlusion, light, specular, colour):
+        for texture in (occlusion, light, colour):
             texture.repeat_x = texture.repeat_y = False
         targets = _Targets(
             size=size, gbuffer=gbuffer, paint=paint, depth=depth,
             surface_fbo=ctx.framebuffer([gbuffer], depth),
             parts_fbo=ctx.framebuffer([gbuffer, paint], depth),
             occlusion=occlusion, occlusion_fbo=ctx.framebuffer([occlusion]),
-            light=light, specular=specular, light_fbo=ctx.framebuffer([light, specular]),
+            light=light, light_fbo=ctx.framebuffer([light]),
             colour=colour,
             colour_fbo=ctx.framebuffer([colour], depth))
         for _ in range(2):
@@ -682,7 +681,7 @@ class Renderer:
         t.colour_fbo.use()
         t.colour_fbo.viewport = (0, 0, width, height)
         units = {"gbuffer": t.gbuffer, "depth": t.depth, "paint": t.paint,
-                 "light_tex": t.light, "specular_tex": t.specular,
+                 "light_tex": t.light,
                  "material_tex": self.material_texture}
         for unit, (name, texture) in enumerate(units.items()):
             texture.use(unit)
@@ -697,7 +696,6 @@ class Renderer:
         self._set("shade", "tolerance", float(frame.tolerance))
         self._set("shade", "overlay_strength", s.overlay_strength if frame.overlay else 0.0)
         self._set("shade", "overlay_assessed_only", int(frame.overlay_assessed_only))
-        self._set("shade", "light_size", tuple(float(v) for v in t.light.size))
         self._set("shade", "proj_info", proj_info)
         self._set("shade", "inv_view", np.linalg.inv(view))
         # the relief is shaded from the brightest light (the boom's, in practice)
@@ -782,7 +780,7 @@ class Renderer:
         data = np.hstack([position, size[:, None], colour]).astype(np.float32)
         self._write_dynamic(self._particle_buffer, data)
         self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
-        t.light.use(0)
+        t.occlusion.use(0)
         self._set("particle", "depth_tex", 0)
         self._set("particle", "exposure", self.settings.exposure)
         self._set("particle", "view", view)

@@ -6,8 +6,9 @@
 // depend on the material, so it is summed without it: the shading pass multiplies the diffuse
 // sum by the albedo and the specular sum by the specular strength of each full-size pixel,
 // upsampling depth-aware. Soft shadows and spot cones change slowly across the screen.
-// Targets (RGBA16F): diffuse light (rgb; ambient times occlusion included) and the linear depth
-// of this texel (a; 0 = sky), and the specular light (rgb).
+// Target (RGBA16F): diffuse light (rgb; ambient times occlusion included) and the specular
+// light's luminance (a): one texture for the shading pass to read, which tints the specular
+// with the diffuse light's colour (the same lamps, so nearly the same colour).
 // LIGHTS and SHADOWS (compile-time, one program per pair): lights 0 .. LIGHTS-1 are evaluated,
 // the first SHADOWS of them with shadow slots 0 .. SHADOWS-1. A software rasteriser evaluates
 // both sides of every branch, so lights that are not there must not be in the program at all.
@@ -41,8 +42,7 @@ uniform vec3 light_colour[MAX_LIGHTS];    // linear rgb times intensity
 uniform vec3 light_cone[MAX_LIGHTS];      // cos outer, 1 / (cos inner - cos outer), 1 / range² (1/m²)
 
 in vec2 v_uv;
-layout(location = 0) out vec4 out_diffuse;
-layout(location = 1) out vec4 out_specular;
+out vec4 out_light;
 
 // Variance-shadow visibility (0..1) of world point ``world`` for shadow slot ``slot``.
 float visibility(int slot, vec3 world) {
@@ -111,6 +111,5 @@ void main() {
 #define LIGHT(k) if (k < LIGHTS) shade(k, world, n, to_eye, k < SHADOWS ? visibility(min(k, MAX_SHADOWED - 1), world) : 1.0, diffuse, specular);
     LIGHT(0) LIGHT(1) LIGHT(2) LIGHT(3) LIGHT(4) LIGHT(5) LIGHT(6) LIGHT(7)
     bool sky = d >= 1.0;
-    out_diffuse = sky ? vec4(0.0) : vec4(diffuse, z);
-    out_specular = sky ? vec4(0.0) : vec4(specular, 1.0);
+    out_light = sky ? vec4(0.0) : vec4(diffuse, luminance(specular));
 }

@@ -98,13 +98,9 @@ void main() {
         }
         as = vec4(albedo, mix(0.06, 0.3, cover));  // fresh shotcrete is wet, shinier
     }
-    // depth-aware upsample of the light: one bilinear tap where its depth agrees with this
-    // pixel's; along depth edges the nearest reduced texel instead when its depth is closer
+    // the light upsampled by one bilinear tap; the specular takes the diffuse light's colour
     vec4 light = texture(light_tex, v_uv);
-    vec4 nearest = texelFetch(light_tex, ivec2(v_uv * light_size), 0);
-    float off = abs(light.a - z);
-    light = off > 0.05 * z && abs(nearest.a - z) < off ? nearest : light;
-    vec3 specular = texture(specular_tex, v_uv).rgb;
+    vec3 specular = light.rgb * (light.a / max(luminance(light.rgb), 1e-6));
     vec3 colour = as.rgb * light.rgb * relief + as.a * specular;
     float haze = 1.0 - exp(-haze_density * z);
     colour = mix(colour, haze_colour, haze);
