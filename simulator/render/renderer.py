@@ -58,6 +58,13 @@ MAX_LIGHTS = 8
 MAX_SHADOWED = 4
 SHADOW_MIN_LEVEL = 1  # finest level of detail drawn into the shadow maps
 FULL_COVER_M = 0.01  # concrete thicker than 10 mm hides the rock texture completely
+# geometric edges for the anti-aliasing: where the inverse depth's second difference between
+# quarter-size texels (4 pixels apart) exceeds this fraction of it; zero across any plane, so
+# only silhouettes and creases pass (5 % flags about 2 % of the texels of the drift's view)
+EDGE_CURVATURE = 0.05
+# pixels around a marked texel that the anti-aliasing works on, in quarter-size texels a
+# side: 3 reaches one texel past it each way, as far as a bilinear tap of the marks would
+EDGE_MARK_POINT = 3.0
 
 
 @dataclass(frozen=True)
@@ -154,7 +161,7 @@ class _Targets:
 
     gbuffer (RGBA8): normal facing the eye, coat code (see common.glsl); paint (RGBA8): parts'
     albedo and specular; depth: the depth buffer, also read as linear depth; at reduced sizes,
-    occlusion (RG16F): ambient occlusion and linear depth, light (RGBA16F): the diffuse light
+    occlusion (RGB16F): ambient occlusion, linear depth and geometric edge marks, light (RGBA16F): the diffuse light
     and the specular light's luminance; colour (RGBA8): the shaded, tone-mapped image and its
     luma.
     """
@@ -171,6 +178,7 @@ class _Targets:
     light_fbo: moderngl.Framebuffer
     colour: moderngl.Texture
     colour_fbo: moderngl.Framebuffer
+    colour_only_fbo: moderngl.Framebuffer
     eye_images: list[moderngl.Texture] = field(default_factory=list)
     eye_fbos: list[moderngl.Framebuffer] = field(default_factory=list)
 
@@ -266,7 +274,8 @@ class Renderer:
         self.output_depth = ctx.depth_renderbuffer(self.size)
         self.output = ctx.framebuffer([self.output_colour], self.output_depth)
         self.output_right_colour = ctx.texture(self.size, 4)
-        self.output_right = ctx.framebuffer([self.output_right_colour])
+        self.output_right = ctx.framebuffer([self.output_right_colour],
+                                            ctx.depth_renderbuffer(self.size))
         self._dynamic = ctx.buffer(reserve=1 << 20, dynamic=True)
         self._emissive_array = ctx.vertex_array(
             self.programs["emissive"], [(self._dynamic, "3f 4f", "in_position", "in_colour")])
@@ -287,16 +296,18 @@ class Renderer:
             "shadow_part": gl.program(ctx, "shadow_part_vs.glsl", "shadow_fs.glsl"),
             "blur": gl.program(ctx, fs, "blur_fs.glsl"),
             "shade": gl.program(ctx, fs, "shade_fs.glsl"),
-            "post": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": int(s.fxaa)}),
+            "post": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": 1}),
+            "copy": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": 0}),
             "anaglyph": gl.program(ctx, fs, "anaglyph_fs.glsl"),
             "emissive": gl.program(ctx, "emissive_vs.glsl", "emissive_fs.glsl"),
             "particle": gl.program(ctx, "particle_vs.glsl", "particle_fs.glsl"),
             "overlay": gl.program(ctx, "overlay_vs.glsl", "overlay_fs.glsl"),
             "bare": gl.program(ctx, "bare_vs.glsl", "bare_fs.glsl"),
+            "edge_mark": gl.program(ctx, "edge_mark_vs.glsl", "edge_mark_fs.glsl"),
         }
         self._fullscreen = {name: ctx.vertex_array(self.programs[name], [])
-                            for name in ("blur", "shade", "post",
-                                         "anaglyph", "overlay")}
+                            for name in ("blur", "shade", "post", "copy",
+                                         "anaglyph", "overlay", "edge_mark")}
         if not s.ssao:
             return
         rng = np.random.default_rng(7)
@@ -390,7 +401,7 @@ class Renderer:
         for texture in (gbuffer, paint, depth):
             texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             texture.repeat_x = texture.repeat_y = False
-        occlusion = ctx.texture(reduced(self.settings.ssao_scale), 2, dtype="f2")
+        occlusion = ctx.texture(reduced(self.settings.ssao_scale), 3, dtype="f2")
         half = reduced(self.settings.light_scale)
         light = ctx.texture(half, 4, dtype="f2")
         colour = ctx.texture(size, 4)
@@ -403,11 +414,12 @@ class Renderer:
             occlusion=occlusion, occlusion_fbo=ctx.framebuffer([occlusion]),
             light=light, light_fbo=ctx.framebuffer([light]),
             colour=colour,
-            colour_fbo=ctx.framebuffer([colour], depth))
+            colour_fbo=ctx.framebuffer([colour], depth),
+            colour_only_fbo=ctx.framebuffer([colour]))
         for _ in range(2):
             image = ctx.texture(size, 4)
             targets.eye_images.append(image)
-            targets.eye_fbos.append(ctx.framebuffer([image]))
+            targets.eye_fbos.append(ctx.framebuffer([image], ctx.depth_renderbuffer(size)))
         self._targets[size] = targets
         return targets
 
@@ -632,6 +644,8 @@ class Renderer:
         self._set(program, "view_rotation", view[:3, :3])
         self._set(program, "radius", s.ssao_radius_m)
         self._set(program, "max_depth", 40.0)
+        self._set(program, "edge_curvature", EDGE_CURVATURE)
+        self._set(program, "target_texel", (1.0 / t.occlusion.size[0], 1.0 / t.occlusion.size[1]))
         self._fullscreen[program].render(moderngl.TRIANGLES, vertices=3)
 
     def _variant(self, base: str, fragment: str, **defines: int) -> str:
@@ -793,13 +807,52 @@ class Renderer:
 
     def _finish(self, t: _Targets, out: moderngl.Framebuffer, viewport: tuple[int, int, int, int]
                 ) -> None:
-        """Anti-alias the eye's tone-mapped image into ``viewport`` of ``out``."""
-        out.use()
-        out.viewport = viewport
-        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
+        """Anti-alias the eye's tone-mapped image into ``viewport`` of ``out``: a copy, then the
+        edge pass on the pixels near geometric edges only (see post_fs.glsl); into a window's
+        framebuffer the edge pass runs on every pixel."""
+        ctx = self.ctx
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
+        ours = out is self.output or out is self.output_right or out in t.eye_fbos
+        if not ours or not self.settings.fxaa:
+            out.use()
+            out.viewport = viewport
+            t.colour.use(0)
+            name = "post" if self.settings.fxaa else "copy"
+            self._set(name, "image", 0)
+            self._fullscreen[name].render(moderngl.TRIANGLES, vertices=3)
+            return
+        if tuple(viewport) == (0, 0, *t.size):
+            ctx.copy_framebuffer(out, t.colour_only_fbo)  # a blit: far cheaper than a drawn copy
+            out.use()
+            out.viewport = viewport
+        else:  # an eye beside another: a drawn copy into its viewport
+            out.use()
+            out.viewport = viewport
+            t.colour.use(0)
+            self._set("copy", "image", 0)
+            self._fullscreen["copy"].render(moderngl.TRIANGLES, vertices=3)
+        # mark the pixels near edges in the depth buffer (0 there, 1 elsewhere) ...
+        out.scissor = viewport
+        out.color_mask = (False, False, False, False)
+        out.clear(depth=1.0)
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = "1"
+        t.occlusion.use(0)
+        self._set("edge_mark", "edges_tex", 0)
+        ctx.point_size = EDGE_MARK_POINT * t.size[0] / t.occlusion.size[0]
+        width, height = t.occlusion.size
+        self._fullscreen["edge_mark"].render(moderngl.POINTS, vertices=width * height)
+        out.color_mask = (True, True, True, True)
+        out.scissor = None
+        # ... and anti-alias those: the full-screen triangle (depth 0.5) passes only there
+        ctx.depth_func = ">"
+        ctx.depth_mask = False
         t.colour.use(0)
         self._set("post", "image", 0)
         self._fullscreen["post"].render(moderngl.TRIANGLES, vertices=3)
+        ctx.depth_mask = True
+        ctx.depth_func = "<"
+        ctx.disable(moderngl.DEPTH_TEST)
 
     def _draw_hud(self, state: HudState, out: moderngl.Framebuffer,
                   viewport: tuple[int, int, int, int]) -> None:

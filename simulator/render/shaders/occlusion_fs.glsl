@@ -1,8 +1,11 @@
 // Screen-space ambient occlusion (hemisphere samples around the normal) at reduced size (a
 // sixteenth of the pixels by default): the ambient term it darkens is small next to the lamps
-// and changes slowly across the screen. The target (RG16F) keeps the occlusion (r, 1 = open)
-// and the linear depth of the pixel it was computed for (g, 0 = sky); the lighting pass blurs
-// it depth-aware, which also evens out the per-pixel kernel rotation.
+// and changes slowly across the screen. The target (RGB16F) keeps the occlusion (r, 1 = open),
+// the linear depth of the pixel it was computed for (g, 0 = sky) and whether a geometric edge
+// (a silhouette or a crease) runs through this texel (b, 1 = edge): the second difference of
+// the inverse depth to the four neighbouring texels, which is zero across any plane, tells
+// (the anti-aliasing pass works on those edges only). The lighting pass blurs the occlusion
+// depth-aware, which also evens out the per-pixel kernel rotation.
 // SSAO_SAMPLES = 0 (SSAO switched off) leaves it open everywhere.
 #include "common.glsl"
 
@@ -12,6 +15,7 @@
 
 uniform sampler2D gbuffer;
 uniform sampler2D depth;
+uniform vec2 target_texel;           // 1 / this target's size
 uniform vec4 proj_info;
 uniform vec2 depth_info;
 uniform mat3 view_rotation;          // world -> view, for normals
@@ -20,9 +24,10 @@ uniform vec3 kernel[SSAO_SAMPLES];   // hemisphere offsets (z up), length <= 1
 #endif
 uniform float radius;                // metres
 uniform float max_depth;             // beyond this the occlusion fades out (m)
+uniform float edge_curvature;        // relative second difference of 1 / depth that makes an edge
 
 in vec2 v_uv;
-out vec2 out_occlusion;
+out vec3 out_occlusion;
 
 // Ambient occlusion (1 = open) at view-space point p (m) with world normal world_normal.
 float ambient_occlusion(vec3 p, vec3 world_normal) {
@@ -59,5 +64,15 @@ void main() {
         vec3 p = view_position(v_uv, z, proj_info);
         ao = ambient_occlusion(p, octahedron_decode(texture(gbuffer, v_uv).xy));
     }
-    out_occlusion = vec2(ao, d < 1.0 ? z : 0.0);
+    // geometric edge: inverse depth (linear in screen space across a plane) bends; the far
+    // plane (sky) reads as an inverse depth of about zero, so silhouettes on it count too
+    vec2 texel = target_texel;
+    float inv = 1.0 / z;
+    float left = 1.0 / linear_depth(texture(depth, v_uv - vec2(texel.x, 0.0)).r, depth_info);
+    float right = 1.0 / linear_depth(texture(depth, v_uv + vec2(texel.x, 0.0)).r, depth_info);
+    float down = 1.0 / linear_depth(texture(depth, v_uv - vec2(0.0, texel.y)).r, depth_info);
+    float up = 1.0 / linear_depth(texture(depth, v_uv + vec2(0.0, texel.y)).r, depth_info);
+    float bend = max(abs(left + right - 2.0 * inv), abs(down + up - 2.0 * inv));
+    float edge = bend > edge_curvature * inv ? 1.0 : 0.0;
+    out_occlusion = vec3(ao, d < 1.0 ? z : 0.0, edge);
 }

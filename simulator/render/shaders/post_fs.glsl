@@ -1,10 +1,15 @@
-// Edge-detect anti-aliasing (FXAA-style) of the tone-mapped image into the output: the luma
-// contrast of the four diagonal neighbours finds edges, and a pixel on one is blended along
-// the edge with two bilinear taps across it (FXAA's inner pair). The luma comes from the image's
-// alpha (the shading pass writes it). The centre and its neighbours are read unfiltered
-// (texelFetch), which on a software rasteriser costs a third of a filtered tap; a software
-// rasteriser runs both sides of a branch, so the edge taps are taken everywhere and the result
-// chosen per pixel.
+// Edge-detect anti-aliasing (FXAA-style) of the tone-mapped image into the output, drawn over
+// a plain copy of the image and only near geometric edges: the occlusion pass marks the
+// quarter-size texels a silhouette or a crease runs through, edge_mark_vs.glsl marks the pixels
+// around them in the output's depth buffer, and this pass's early depth test leaves out the
+// rest (the copy keeps them). The textures are mip-mapped and the light is smooth, so the
+// aliasing is at those edges; a software rasteriser runs both sides of every branch and does
+// not stop at a discard, but it skips a block of pixels that all fail the early depth test.
+// Where no depth buffer can be used (a window's), it runs on every pixel. Near an edge, the luma contrast of the
+// four diagonal neighbours finds it, and a pixel on it is blended along it with two bilinear
+// taps across it (FXAA's inner pair). The luma comes from the image's alpha (the shading pass
+// writes it). The centre and its neighbours are read unfiltered (texelFetch), which on a
+// software rasteriser costs a third of a filtered tap.
 #include "common.glsl"
 
 uniform sampler2D image;   // display colour (rgb), display luma (a); bilinear filtering

@@ -1,0 +1,3 @@
+// Depth only (see edge_mark_vs.glsl).
+void main() {
+}
