@@ -295,7 +295,6 @@ class Renderer:
             "shadow": gl.program(ctx, "shadow_vs.glsl", "shadow_fs.glsl"),
             "shadow_part": gl.program(ctx, "shadow_part_vs.glsl", "shadow_fs.glsl"),
             "blur": gl.program(ctx, fs, "blur_fs.glsl"),
-            "shade": gl.program(ctx, fs, "shade_fs.glsl"),
             "post": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": 1}),
             "copy": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": 0}),
             "anaglyph": gl.program(ctx, fs, "anaglyph_fs.glsl"),
@@ -306,7 +305,7 @@ class Renderer:
             "edge_mark": gl.program(ctx, "edge_mark_vs.glsl", "edge_mark_fs.glsl"),
         }
         self._fullscreen = {name: ctx.vertex_array(self.programs[name], [])
-                            for name in ("blur", "shade", "post", "copy",
+                            for name in ("blur", "post", "copy",
                                          "anaglyph", "overlay", "edge_mark")}
         if not s.ssao:
             return
@@ -691,36 +690,38 @@ class Renderer:
                view: np.ndarray, proj_info: tuple[float, float, float, float],
                depth_info: tuple[float, float]) -> None:
         s = self.settings
+        overlay = frame.overlay and s.overlay_strength > 0.0
+        name = self._variant("shade", "shade_fs.glsl", OVERLAY=int(overlay),
+                             ASSESSED_ONLY=int(frame.overlay_assessed_only))
         width, height = t.size
         t.colour_fbo.use()
         t.colour_fbo.viewport = (0, 0, width, height)
         units = {"gbuffer": t.gbuffer, "depth": t.depth, "paint": t.paint,
                  "light_tex": t.light,
                  "material_tex": self.material_texture}
-        for unit, (name, texture) in enumerate(units.items()):
+        for unit, (uniform, texture) in enumerate(units.items()):
             texture.use(unit)
-            self._set("shade", name, unit)
-        self._set("shade", "depth_info", depth_info)
-        self._set("shade", "exposure", s.exposure)
-        self._set("shade", "texture_scale", 1.0 / TILE_M)
-        self._set("shade", "rock_tint", ROCK_TINT)
-        self._set("shade", "concrete_tint", CONCRETE_TINT)
-        self._set("shade", "full_cover_m", FULL_COVER_M)
-        self._set("shade", "target_m", float(max(frame.target_thickness_m, 1e-6)))
-        self._set("shade", "tolerance", float(frame.tolerance))
-        self._set("shade", "overlay_strength", s.overlay_strength if frame.overlay else 0.0)
-        self._set("shade", "overlay_assessed_only", int(frame.overlay_assessed_only))
-        self._set("shade", "proj_info", proj_info)
-        self._set("shade", "inv_view", np.linalg.inv(view))
+            self._set(name, uniform, unit)
+        self._set(name, "depth_info", depth_info)
+        self._set(name, "exposure", s.exposure)
+        self._set(name, "texture_scale", 1.0 / TILE_M)
+        self._set(name, "rock_tint", ROCK_TINT)
+        self._set(name, "concrete_tint", CONCRETE_TINT)
+        self._set(name, "full_cover_m", FULL_COVER_M)
+        self._set(name, "target_m", float(max(frame.target_thickness_m, 1e-6)))
+        self._set(name, "tolerance", float(frame.tolerance))
+        self._set(name, "overlay_strength", s.overlay_strength)
+        self._set(name, "proj_info", proj_info)
+        self._set(name, "inv_view", np.linalg.inv(view))
         # the relief is shaded from the brightest light (the boom's, in practice)
         key = max(lights, key=lambda light: light.intensity, default=None)
-        self._set("shade", "key_light", tuple(map(float, key.position)) if key is not None
+        self._set(name, "key_light", tuple(map(float, key.position)) if key is not None
                   else tuple(map(float, eye)))
         sky = _tone_map(np.asarray(s.haze_colour, dtype=np.float64), s.exposure)
-        self._set("shade", "sky", (*map(float, sky), float(sky @ (0.2126, 0.7152, 0.0722))))
-        self._set("shade", "haze_colour", tuple(s.haze_colour))
-        self._set("shade", "haze_density", s.haze_density)
-        self._fullscreen["shade"].render(moderngl.TRIANGLES, vertices=3)
+        self._set(name, "sky", (*map(float, sky), float(sky @ (0.2126, 0.7152, 0.0722))))
+        self._set(name, "haze_colour", tuple(s.haze_colour))
+        self._set(name, "haze_density", s.haze_density)
+        self._fullscreen[name].render(moderngl.TRIANGLES, vertices=3)
 
     def _forward(self, frame: Frame, t: _Targets, view: np.ndarray, proj: np.ndarray,
                  eye: np.ndarray) -> None:

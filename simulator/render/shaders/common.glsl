@@ -15,16 +15,16 @@ float luminance(vec3 c) {
 }
 
 // Overlay colour for thickness / target: blue when thin, green on target (up to the
-// tolerance above it), red when too thick.
+// tolerance above it), red when too thick. Piecewise linear, written as a sum of clamped ramps
+// (the same colours as a chain of tests, which a software rasteriser would run every branch of).
 vec3 thickness_colour(float ratio, float tolerance) {
     const vec3 thin = vec3(0.05, 0.25, 1.0);
     const vec3 half_way = vec3(0.0, 0.75, 0.9);
     const vec3 on_target = vec3(0.1, 0.9, 0.15);
     const vec3 thick = vec3(1.0, 0.08, 0.05);
-    if (ratio < 0.5) return mix(thin, half_way, ratio / 0.5);
-    if (ratio < 1.0) return mix(half_way, on_target, (ratio - 0.5) / 0.5);
-    if (ratio <= 1.0 + tolerance) return on_target;
-    return mix(on_target, thick, clamp((ratio - 1.0 - tolerance) / 0.25, 0.0, 1.0));
+    return thin + (half_way - thin) * clamp(ratio * 2.0, 0.0, 1.0)
+           + (on_target - half_way) * clamp(ratio * 2.0 - 1.0, 0.0, 1.0)
+           + (thick - on_target) * clamp((ratio - 1.0 - tolerance) * 4.0, 0.0, 1.0);
 }
 
 // View-space position from a pixel's linear depth: proj_info = (P00, P11, P02, P12) of the

@@ -28,7 +28,14 @@ uniform float full_cover_m;      // thickness at which the rock no longer shows 
 uniform float target_m;          // target thickness (overlay green)
 uniform float tolerance;         // fraction above target still counted as on target
 uniform float overlay_strength;  // 0 = no overlay, 1 = flat overlay colour
-uniform int overlay_assessed_only;
+// OVERLAY (compile-time): the thickness overlay is drawn; ASSESSED_ONLY: only over the
+// assessed region (a software rasteriser runs both sides of a branch: one program each)
+#ifndef OVERLAY
+#define OVERLAY 0
+#endif
+#ifndef ASSESSED_ONLY
+#define ASSESSED_ONLY 1
+#endif
 
 uniform vec3 haze_colour;
 uniform float haze_density;  // 1/m
@@ -90,12 +97,16 @@ void main() {
         float tilted = dot(bumped, to_key) * inversesqrt(max(dot(bumped, bumped), 1e-20));
         // (held within half and one and a half: the other lights come from elsewhere)
         relief = smooth_here && plain > 0.0 ? clamp(tilted / plain, 0.5, 1.5) : 1.0;
-        if (overlay_strength > 0.0 && (overlay_assessed_only == 0 || assessed)) {
-            float ratio = clamp(thickness / (2.0 * target_m), 0.0, 1.0);
-            vec3 overlay = srgb_to_linear(thickness_colour(ratio * 2.0, tolerance));
-            // bare rock gets a lighter wash so the rock stays readable; sprayed areas the full colour
-            albedo = mix(albedo, overlay, overlay_strength * (0.35 + 0.65 * clamp(ratio * 8.0, 0.0, 1.0)));
-        }
+#if OVERLAY
+        float ratio = clamp(thickness / (2.0 * target_m), 0.0, 1.0);
+        vec3 overlay = srgb_to_linear(thickness_colour(ratio * 2.0, tolerance));
+        // bare rock gets a lighter wash so the rock stays readable; sprayed areas the full colour
+        float wash = overlay_strength * (0.35 + 0.65 * clamp(ratio * 8.0, 0.0, 1.0));
+#if ASSESSED_ONLY
+        wash = assessed ? wash : 0.0;
+#endif
+        albedo = mix(albedo, overlay, wash);
+#endif
         as = vec4(albedo, mix(0.06, 0.3, cover));  // fresh shotcrete is wet, shinier
     }
     // the light upsampled by one bilinear tap; the specular takes the diffuse light's colour
