@@ -43,6 +43,7 @@ vec3 view_position(vec2 uv, float depth, vec4 proj_info) {
 const float COAT_MAX_M = 1.0;
 const float PART_CODE = 32767.0;
 
+// (octahedron_encode takes any length of n: it divides by the sum of the absolute components)
 vec2 octahedron_encode(vec3 n) {
     n /= abs(n.x) + abs(n.y) + abs(n.z);
     vec2 e = n.xy;

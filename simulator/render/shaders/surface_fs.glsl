@@ -10,7 +10,7 @@ in vec4 v_normal_coat;   // normal, then thickness (m) inside the assessed regio
 out vec4 out_gbuffer;
 
 void main() {
-    vec3 n = normalize(v_normal_coat.xyz);
+    vec3 n = v_normal_coat.xyz;  // not normalised: the octahedral encoding divides by |n|₁ anyway
     float coat = v_normal_coat.w;
     bool assessed = coat >= -0.5;
     float thickness = assessed ? coat : -1.0 - coat;
