@@ -239,6 +239,8 @@ class Session:
         self._field_cache: dict[str, float] = {}
         self._checks = [(rule.key, OPS[rule.op], rule.value)
                         for rule in self.rules.requirements + self.rules.ending_conditions]
+        counters = self._counter_values()
+        self._rule_counters = [(key, counters[key]) for key in self.rules.keys() if key in counters]
         self._refresh_field()
         self.evaluation = self.rules.evaluate(self._rule_stats())
         self._last_signature = self._signature(self._rule_stats())
@@ -456,30 +458,42 @@ class Session:
 
     def _counters(self) -> dict[str, float]:
         """The running totals: cheap, exact at every step."""
-        totals = self.engine.running_totals
-        sprayed = totals.sprayed_m3
-        waste = totals.rebound_m3 + totals.fallout_m3 + totals.overspray_m3
-        distance, angle = totals.mean_distance_m, totals.mean_angle_deg
-        return {
-            metrics.TIME_S.name: self.time_s,
-            metrics.SPRAY_TIME_S.name: totals.spray_time_s,
-            metrics.SPRAYED_M3.name: sprayed,
-            metrics.ADHERED_M3.name: totals.adhered_m3,
-            metrics.REBOUND_M3.name: totals.rebound_m3,
-            metrics.OVERSPRAY_M3.name: totals.overspray_m3,
-            metrics.FALLOUT_M3.name: totals.fallout_m3,
-            metrics.ADHESION_RATIO.name: totals.adhered_m3 / sprayed if sprayed > 0 else 0.0,
-            metrics.WASTE_RATIO.name: min(1.0, waste / sprayed) if sprayed > 0 else 0.0,
-            metrics.MEAN_DISTANCE_M.name: distance if math.isfinite(distance) else 0.0,
-            metrics.MEAN_ANGLE_DEG.name: angle if math.isfinite(angle) else 0.0,
-            metrics.GOOD_POSE_RATIO.name: (min(1.0, self._good_time / totals.spray_time_s)
-                                           if totals.spray_time_s > 0 else 0.0),
-            metrics.PATH_LENGTH_M.name: self._path_length,
-            metrics.COLLISIONS.name: float(self._collisions),
-            metrics.FALLOUT_EVENTS.name: float(self._fallout_events),
-            metrics.BALLOONS_HIT.name: float(self._popped_count),
-            **self.procedure.stats(),
+        return {name: value() for name, value in self._counter_values().items()}
+
+    def _counter_values(self) -> dict[str, Any]:
+        """Each running total's name and a function giving its value now."""
+        totals = self.engine.running_totals  # the engine keeps it current (a session never resets it)
+
+        def ratio(part: float, whole: float) -> float:
+            return min(1.0, part / whole) if whole > 0 else 0.0
+
+        def finite(value: float) -> float:
+            return value if math.isfinite(value) else 0.0
+
+        procedure = self.procedure
+        values = {
+            metrics.TIME_S.name: lambda: self.time_s,
+            metrics.SPRAY_TIME_S.name: lambda: totals.spray_time_s,
+            metrics.SPRAYED_M3.name: lambda: totals.sprayed_m3,
+            metrics.ADHERED_M3.name: lambda: totals.adhered_m3,
+            metrics.REBOUND_M3.name: lambda: totals.rebound_m3,
+            metrics.OVERSPRAY_M3.name: lambda: totals.overspray_m3,
+            metrics.FALLOUT_M3.name: lambda: totals.fallout_m3,
+            metrics.ADHESION_RATIO.name: lambda: (totals.adhered_m3 / totals.sprayed_m3
+                                                  if totals.sprayed_m3 > 0 else 0.0),
+            metrics.WASTE_RATIO.name: lambda: ratio(totals.rebound_m3 + totals.fallout_m3 + totals.overspray_m3,
+                                                    totals.sprayed_m3),
+            metrics.MEAN_DISTANCE_M.name: lambda: finite(totals.mean_distance_m),
+            metrics.MEAN_ANGLE_DEG.name: lambda: finite(totals.mean_angle_deg),
+            metrics.GOOD_POSE_RATIO.name: lambda: ratio(self._good_time, totals.spray_time_s),
+            metrics.PATH_LENGTH_M.name: lambda: self._path_length,
+            metrics.COLLISIONS.name: lambda: float(self._collisions),
+            metrics.FALLOUT_EVENTS.name: lambda: float(self._fallout_events),
+            metrics.BALLOONS_HIT.name: lambda: float(self._popped_count),
         }
+        for name in procedure.stats():
+            values[name] = lambda name=name: procedure.stats()[name]
+        return values
 
     def _track_reach(self) -> None:
         """Note when each assessed vertex first reached the target (segments that changed only)."""
@@ -537,7 +551,8 @@ class Session:
         self._field_cache = stats
 
     def _rule_stats(self) -> dict[str, float]:
-        stats = self._counters()
+        """What the rules read: the running totals they name and the field summary."""
+        stats = {name: value() for name, value in self._rule_counters}
         stats.update(self._field_cache)
         return stats
 
