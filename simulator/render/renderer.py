@@ -65,6 +65,9 @@ EDGE_CURVATURE = 0.05
 # pixels around a marked texel that the anti-aliasing works on, in quarter-size texels a
 # side: 3 reaches one texel past it each way, as far as a bilinear tap of the marks would
 EDGE_MARK_POINT = 3.0
+# shadow slots whose visibility the occlusion pass computes at a quarter of the size (the
+# variance shadows are soft; its target has room for two), the others the lighting pass
+QUARTER_SHADOWS = 2
 
 
 @dataclass(frozen=True)
@@ -161,7 +164,8 @@ class _Targets:
 
     gbuffer (RGBA8): normal facing the eye, coat code (see common.glsl); paint (RGBA8): parts'
     albedo and specular; depth: the depth buffer, also read as linear depth; at reduced sizes,
-    occlusion (RGB16F): ambient occlusion, linear depth and geometric edge marks, light (RGBA16F): the diffuse light
+    occlusion (RGBA16F): ambient occlusion, linear depth and the visibility of two shadow slots,
+    edges (R8): geometric edge marks, light (RGBA16F): the diffuse light
     and the specular light's luminance; colour (RGBA8): the shaded, tone-mapped image and its
     luma.
     """
@@ -173,6 +177,7 @@ class _Targets:
     surface_fbo: moderngl.Framebuffer
     parts_fbo: moderngl.Framebuffer
     occlusion: moderngl.Texture
+    edges: moderngl.Texture
     occlusion_fbo: moderngl.Framebuffer
     light: moderngl.Texture
     light_fbo: moderngl.Framebuffer
@@ -400,7 +405,9 @@ class Renderer:
         for texture in (gbuffer, paint, depth):
             texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             texture.repeat_x = texture.repeat_y = False
-        occlusion = ctx.texture(reduced(self.settings.ssao_scale), 3, dtype="f2")
+        occlusion = ctx.texture(reduced(self.settings.ssao_scale), 4, dtype="f2")
+        edges = ctx.texture(occlusion.size, 1)
+        edges.filter = (moderngl.NEAREST, moderngl.NEAREST)
         half = reduced(self.settings.light_scale)
         light = ctx.texture(half, 4, dtype="f2")
         colour = ctx.texture(size, 4)
@@ -410,7 +417,7 @@ class Renderer:
             size=size, gbuffer=gbuffer, paint=paint, depth=depth,
             surface_fbo=ctx.framebuffer([gbuffer], depth),
             parts_fbo=ctx.framebuffer([gbuffer, paint], depth),
-            occlusion=occlusion, occlusion_fbo=ctx.framebuffer([occlusion]),
+            occlusion=occlusion, edges=edges, occlusion_fbo=ctx.framebuffer([occlusion, edges]),
             light=light, light_fbo=ctx.framebuffer([light]),
             colour=colour,
             colour_fbo=ctx.framebuffer([colour], depth),
@@ -591,7 +598,7 @@ class Renderer:
         with self._timed("geometry"):
             self._gbuffer(frame, t, view, proj, eye, planes)
         with self._timed("occlusion"):
-            self._occlusion(t, view, proj_info, depth_info)
+            self._occlusion(lights, t, view, proj_info, depth_info)
         with self._timed("light"):
             self._light(lights, t, eye, view, proj_info, depth_info)
         with self._timed("shade"):
@@ -625,15 +632,20 @@ class Renderer:
             self.stats.segments_drawn += drawn.segments_drawn
         ctx.disable(moderngl.DEPTH_TEST)
 
-    def _occlusion(self, t: _Targets, view: np.ndarray, proj_info: tuple[float, float, float, float],
+    def _occlusion(self, lights: list[SpotLight], t: _Targets, view: np.ndarray,
+                   proj_info: tuple[float, float, float, float],
                    depth_info: tuple[float, float]) -> None:
-        """At reduced size: ambient occlusion (unless SSAO is off) and linear depth."""
+        """At reduced size: ambient occlusion (unless SSAO is off), linear depth, the shadow
+        visibility of the first two shadow casters, and the geometric edge marks."""
         s = self.settings
+        casters = self._casters(lights)
         program = self._variant("occlusion", "occlusion_fs.glsl",
-                                SSAO_SAMPLES=s.ssao_samples if s.ssao else 0)
+                                SSAO_SAMPLES=s.ssao_samples if s.ssao else 0,
+                                QUARTER_SHADOWS=min(len(casters), QUARTER_SHADOWS))
         t.occlusion_fbo.use()
         t.occlusion_fbo.viewport = (0, 0, *t.occlusion.size)
-        for unit, (name, texture) in enumerate((("gbuffer", t.gbuffer), ("depth", t.depth))):
+        for unit, (name, texture) in enumerate((("gbuffer", t.gbuffer), ("depth", t.depth),
+                                                ("shadow_atlas", self.shadow_atlas))):
             texture.use(unit)
             self._set(program, name, unit)
         if s.ssao:
@@ -641,11 +653,32 @@ class Renderer:
         self._set(program, "proj_info", proj_info)
         self._set(program, "depth_info", depth_info)
         self._set(program, "view_rotation", view[:3, :3])
+        self._set(program, "inv_view", np.linalg.inv(view))
         self._set(program, "radius", s.ssao_radius_m)
         self._set(program, "max_depth", 40.0)
         self._set(program, "edge_curvature", EDGE_CURVATURE)
         self._set(program, "target_texel", (1.0 / t.occlusion.size[0], 1.0 / t.occlusion.size[1]))
+        self._set_shadows(program, casters)
         self._fullscreen[program].render(moderngl.TRIANGLES, vertices=3)
+
+    def _casters(self, lights: list[SpotLight]) -> list[SpotLight]:
+        """The shadow casters among ``lights`` (they lead it, see _select_lights): light i has
+        shadow slot i."""
+        tiles = getattr(self, "_shadow_tiles", {}) if self.settings.shadows else {}
+        return [light for light in lights if id(light) in tiles]
+
+    def _set_shadows(self, name: str, casters: list[SpotLight]) -> None:
+        """The shadow-slot uniforms of program ``name`` (the slots in use only: the compiler
+        trims the arrays to them)."""
+        if not casters:
+            return
+        tiles = self._shadow_tiles
+        self._set(name, "shadow_light_pos", np.array([c.position for c in casters], np.float32))
+        self._set(name, "shadow_range", np.array([c.range_m for c in casters], np.float32))
+        self._set(name, "shadow_view_proj", np.array([c.view_proj().T for c in casters], np.float32))
+        self._set(name, "shadow_rect", np.array(
+            [((tiles[id(c)] % 2) * 0.5, (tiles[id(c)] // 2) * 0.5, 0.5, 0.5) for c in casters],
+            np.float32).reshape(len(casters), 4))
 
     def _variant(self, base: str, fragment: str, **defines: int) -> str:
         """The name of the full-screen program ``fragment`` built with ``defines`` (the first
@@ -661,11 +694,11 @@ class Renderer:
                proj_info: tuple[float, float, float, float], depth_info: tuple[float, float]
                ) -> None:
         """At reduced size: the diffuse and specular light of ``lights`` with the shadow
-        visibility of the casters among them, and the ambient light times the blurred SSAO."""
-        tiles = getattr(self, "_shadow_tiles", {}) if self.settings.shadows else {}
-        # shadow casters lead ``lights`` (see _select_lights), so light i has shadow slot i
-        casters = [light for light in lights if id(light) in tiles]
-        name = self._variant("light", "light_fs.glsl", LIGHTS=len(lights), SHADOWS=len(casters))
+        visibility of the casters among them (the first two's from the occlusion pass), and
+        the ambient light times the SSAO, both blurred from the occlusion target."""
+        casters = self._casters(lights)
+        name = self._variant("light", "light_fs.glsl", LIGHTS=len(lights), SHADOWS=len(casters),
+                             QUARTER_SHADOWS=min(len(casters), QUARTER_SHADOWS))
         t.light_fbo.use()
         t.light_fbo.viewport = (0, 0, *t.light.size)
         for unit, (uniform, texture) in enumerate((("occlusion_tex", t.occlusion),
@@ -674,15 +707,7 @@ class Renderer:
             texture.use(unit)
             self._set(name, uniform, unit)
         self._set(name, "depth_info", depth_info)
-        if casters:  # the slots in use only (the compiler trims the arrays to them)
-            used = len(casters)
-            self._set(name, "shadow_light_pos", np.array([c.position for c in casters], np.float32))
-            self._set(name, "shadow_range", np.array([c.range_m for c in casters], np.float32))
-            self._set(name, "shadow_view_proj",
-                      np.array([c.view_proj().T for c in casters], np.float32))
-            self._set(name, "shadow_rect", np.array(
-                [((tiles[id(c)] % 2) * 0.5, (tiles[id(c)] // 2) * 0.5, 0.5, 0.5) for c in casters],
-                np.float32).reshape(used, 4))
+        self._set_shadows(name, casters)
         self._set_lights(name, lights, eye, view, proj_info)
         self._fullscreen[name].render(moderngl.TRIANGLES, vertices=3)
 
@@ -838,7 +863,7 @@ class Renderer:
         out.clear(depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "1"
-        t.occlusion.use(0)
+        t.edges.use(0)
         self._set("edge_mark", "edges_tex", 0)
         ctx.point_size = EDGE_MARK_POINT * t.size[0] / t.occlusion.size[0]
         width, height = t.occlusion.size

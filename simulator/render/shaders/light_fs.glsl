@@ -22,15 +22,15 @@
 #endif
 #define MAX_LIGHTS 8  // renderer.MAX_LIGHTS
 #define MAX_SHADOWED 4  // renderer.MAX_SHADOWED
+#ifndef QUARTER_SHADOWS
+#define QUARTER_SHADOWS 0
+#endif
+#include "shadow.glsl"
 
-uniform sampler2D occlusion_tex;  // reduced size: ambient occlusion (r), linear depth (g)
+uniform sampler2D occlusion_tex;  // reduced size: ambient occlusion (r), linear depth (g),
+                                  // visibility of shadow slots 0 and 1 (b, a)
 uniform sampler2D depth;
 uniform sampler2D gbuffer;        // encoded normal (rg)
-uniform sampler2D shadow_atlas;   // variance shadow maps: distance and its square
-uniform vec3 shadow_light_pos[MAX_SHADOWED];
-uniform float shadow_range[MAX_SHADOWED];     // m
-uniform mat4 shadow_view_proj[MAX_SHADOWED];
-uniform vec4 shadow_rect[MAX_SHADOWED];       // atlas uv offset (xy) and size (zw)
 uniform vec4 proj_info;
 uniform vec2 depth_info;
 uniform mat4 inv_view;
@@ -43,21 +43,6 @@ uniform vec3 light_cone[MAX_LIGHTS];      // cos outer, 1 / (cos inner - cos out
 
 in vec2 v_uv;
 out vec4 out_light;
-
-// Variance-shadow visibility (0..1) of world point ``world`` for shadow slot ``slot``.
-float visibility(int slot, vec3 world) {
-    vec4 clip = shadow_view_proj[slot] * vec4(world, 1.0);
-    vec2 uv = clip.xy / clip.w * 0.5 + 0.5;
-    if (clip.w <= 0.0 || any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 1.0;
-    vec2 moments = texture(shadow_atlas, shadow_rect[slot].xy + uv * shadow_rect[slot].zw).xy;
-    float d = length(world - shadow_light_pos[slot]) / shadow_range[slot] - 0.002;
-    if (d <= moments.x) return 1.0;
-    float variance = max(moments.y - moments.x * moments.x, 2e-6);
-    float delta = d - moments.x;
-    float p = variance / (variance + delta * delta);
-    return smoothstep(0.25, 1.0, p);  // cut the light-bleeding tail of Chebyshev's bound
-}
-
 
 // Light i at world point ``world`` with normal n: adds its diffuse and specular light.
 // visibility : its shadow factor (1 for lights without shadows). The cone's constants come
@@ -92,15 +77,20 @@ void main() {
     float z = linear_depth(d, depth_info);
     vec2 texel = 1.0 / vec2(textureSize(occlusion_tex, 0));
     float ao = 0.0;
+    vec2 shadowed = vec2(0.0);  // the quarter-size shadow visibility, blurred the same way
+    vec2 any_shadowed = vec2(0.0);
     float weight = 1e-4;
     for (int i = 0; i < 4; ++i) {
-        vec2 s = texture(occlusion_tex, v_uv + (vec2(i & 1, i >> 1) * 2.0 - 1.0) * texel).rg;
+        vec4 s = texture(occlusion_tex, v_uv + (vec2(i & 1, i >> 1) * 2.0 - 1.0) * texel);
         float w = abs(s.g - z) < 0.1 * z ? 1.0 : 0.0;
         ao += s.r * w;
+        shadowed += s.ba * w;
+        any_shadowed += s.ba;
         weight += w;
     }
-    // no tap on the same surface (a thin sliver): leave it open
+    // no tap on the same surface (a thin sliver): leave it open, and take the taps' mean shadow
     ao = weight < 0.5 ? 1.0 : ao / weight;
+    shadowed = weight < 0.5 ? any_shadowed * 0.25 : shadowed / weight;
     vec3 n = octahedron_decode(texture(gbuffer, v_uv).xy);
     vec3 world = (inv_view * vec4(view_position(v_uv, z, proj_info), 1.0)).xyz;
     vec3 to_eye = normalize(eye - world);
@@ -108,7 +98,9 @@ void main() {
     vec3 specular = vec3(0.0);
     // Shadow casters come first, light i in shadow slot i. The lights are unrolled: with
     // constant indices a software rasteriser loads each uniform once instead of per pixel.
-#define LIGHT(k) if (k < LIGHTS) shade(k, world, n, to_eye, k < SHADOWS ? visibility(min(k, MAX_SHADOWED - 1), world) : 1.0, diffuse, specular);
+    // (slots below QUARTER_SHADOWS come from the occlusion pass, the others are looked up here)
+#define SHADOW(k) (k < QUARTER_SHADOWS ? shadowed[min(k, 1)] : k < SHADOWS ? visibility(min(k, MAX_SHADOWED - 1), world) : 1.0)
+#define LIGHT(k) if (k < LIGHTS) shade(k, world, n, to_eye, SHADOW(k), diffuse, specular);
     LIGHT(0) LIGHT(1) LIGHT(2) LIGHT(3) LIGHT(4) LIGHT(5) LIGHT(6) LIGHT(7)
     bool sky = d >= 1.0;
     out_light = sky ? vec4(0.0) : vec4(diffuse, luminance(specular));

@@ -1,17 +1,24 @@
 // Screen-space ambient occlusion (hemisphere samples around the normal) at reduced size (a
 // sixteenth of the pixels by default): the ambient term it darkens is small next to the lamps
-// and changes slowly across the screen. The target (RGB16F) keeps the occlusion (r, 1 = open),
-// the linear depth of the pixel it was computed for (g, 0 = sky) and whether a geometric edge
-// (a silhouette or a crease) runs through this texel (b, 1 = edge): the second difference of
-// the inverse depth to the four neighbouring texels, which is zero across any plane, tells
-// (the anti-aliasing pass works on those edges only). The lighting pass blurs the occlusion
-// depth-aware, which also evens out the per-pixel kernel rotation.
+// and changes slowly across the screen. The target (RGBA16F) keeps the occlusion (r, 1 = open),
+// the linear depth of the pixel it was computed for (g, 0 = sky) and the variance-shadow
+// visibility of the first two shadow slots (b, a; QUARTER_SHADOWS of them, soft enough for a
+// quarter size); a second target (R8) whether a geometric edge (a silhouette or a crease) runs
+// through this texel (1 = edge): the second difference of the inverse depth to the four
+// neighbouring texels, which is zero across any plane, tells (the anti-aliasing pass works on
+// those edges only). The lighting pass blurs occlusion and shadows depth-aware, which also
+// evens out the per-pixel kernel rotation.
 // SSAO_SAMPLES = 0 (SSAO switched off) leaves it open everywhere.
 #include "common.glsl"
 
 #ifndef SSAO_SAMPLES
 #define SSAO_SAMPLES 12
 #endif
+#ifndef QUARTER_SHADOWS
+#define QUARTER_SHADOWS 0
+#endif
+#define MAX_SHADOWED 4  // renderer.MAX_SHADOWED
+#include "shadow.glsl"
 
 uniform sampler2D gbuffer;
 uniform sampler2D depth;
@@ -19,6 +26,7 @@ uniform vec2 target_texel;           // 1 / this target's size
 uniform vec4 proj_info;
 uniform vec2 depth_info;
 uniform mat3 view_rotation;          // world -> view, for normals
+uniform mat4 inv_view;
 #if SSAO_SAMPLES > 0
 uniform vec3 kernel[SSAO_SAMPLES];   // hemisphere offsets (z up), length <= 1
 #endif
@@ -27,7 +35,8 @@ uniform float max_depth;             // beyond this the occlusion fades out (m)
 uniform float edge_curvature;        // relative second difference of 1 / depth that makes an edge
 
 in vec2 v_uv;
-out vec3 out_occlusion;
+layout(location = 0) out vec4 out_occlusion;
+layout(location = 1) out float out_edge;
 
 // Ambient occlusion (1 = open) at view-space point p (m) with world normal world_normal.
 float ambient_occlusion(vec3 p, vec3 world_normal) {
@@ -74,5 +83,16 @@ void main() {
     float up = 1.0 / linear_depth(texture(depth, v_uv + vec2(0.0, texel.y)).r, depth_info);
     float bend = max(abs(left + right - 2.0 * inv), abs(down + up - 2.0 * inv));
     float edge = bend > edge_curvature * inv ? 1.0 : 0.0;
-    out_occlusion = vec3(ao, d < 1.0 ? z : 0.0, edge);
+    // the visibility of the first (at most two) shadow slots: soft, so a quarter size will do;
+    // the lighting pass blurs it with the occlusion
+    vec3 world = (inv_view * vec4(view_position(v_uv, z, proj_info), 1.0)).xyz;
+    vec2 shadowed = vec2(1.0);
+#if QUARTER_SHADOWS > 0
+    shadowed.x = visibility(0, world);
+#endif
+#if QUARTER_SHADOWS > 1
+    shadowed.y = visibility(1, world);
+#endif
+    out_occlusion = vec4(ao, d < 1.0 ? z : 0.0, shadowed);
+    out_edge = edge;
 }
