@@ -116,8 +116,18 @@ def _build_environment(scenario: Scenario, environment: Any) -> Any:
         env.reset_concrete()
         return env
     if scenario.environment_is_hash:
-        raise ScenarioError("environment", f"environment {scenario.environment} is not built in; "
-                                           "pass the environment file (--environment ENV.npz)")
+        from simulator.environment import store
+        from simulator.environment.mesh import MeshError
+
+        try:
+            found = store.find(scenario.environment)
+        except MeshError as error:
+            raise ScenarioError("environment", f"the stored file is unusable: {error}") from None
+        if found is None:
+            raise ScenarioError("environment", f"environment {scenario.environment} is not on this station; "
+                                               "add its file (python -m simulator env add ENV.npz) or pass it "
+                                               "(--environment ENV.npz)")
+        return found
     from simulator.environment import builtin
 
     try:

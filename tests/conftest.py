@@ -11,3 +11,16 @@ import pytest
 def expected_backends() -> str:
     """Which backends this run must use: "embedded" (SQLite + in-memory) or "services"."""
     return os.environ.get("SOE_EXPECT_BACKENDS", "embedded")
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _own_environment_store(tmp_path_factory):
+    """Environments the tests build and store go to a folder of this run, not the station's
+    store (the built-in cache is shared: building the tunnels again would cost minutes)."""
+    previous = os.environ.get("SOE_STORE_DIR")
+    os.environ["SOE_STORE_DIR"] = str(tmp_path_factory.mktemp("environment-store"))
+    yield
+    if previous is None:
+        os.environ.pop("SOE_STORE_DIR", None)
+    else:
+        os.environ["SOE_STORE_DIR"] = previous

@@ -132,15 +132,29 @@ def environment(name: str, **overrides: Any) -> Environment:
     path = cache_path(name, **overrides)
     if path.is_file():
         try:
-            return Environment.load(path)
+            env = Environment.load(path)
         except MeshError:
             path.unlink(missing_ok=True)  # damaged cache file: rebuild below
+        else:
+            _into_store(path, env)
+            return env
     env = Environment.from_surface(from_recipe(recipe(name, **overrides)))
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")
     env.save(partial, compress=False)  # loaded on every session start: read speed over size
     os.replace(partial, path)
+    _into_store(path, env)
     return env
+
+
+def _into_store(path: Path, env: Environment) -> None:
+    """Make a built-in findable by its content hash too (a link, once)."""
+    from simulator.environment import store
+
+    try:
+        store.add(path, env)
+    except OSError:
+        pass  # a read-only cache: the built-in still works by name
 
 
 build = environment

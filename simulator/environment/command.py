@@ -21,7 +21,7 @@ from simulator.cli import CommandError
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    """The build, info and list subcommands."""
+    """The build, info, list and add subcommands."""
     sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
 
     build = sub.add_parser("build", help="build an environment file",
@@ -62,6 +62,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     info.add_argument("--json", action="store_true", help="print JSON instead of text")
 
     sub.add_parser("list", help="list the built-in environments")
+
+    add = sub.add_parser("add", help="keep an environment file on this station, found by its content hash",
+                         description="Check an environment file and keep it in the station's store, where "
+                                     "a scenario naming its content hash finds it.")
+    add.add_argument("file", help="environment file (.npz)")
 
 
 class Progress:
@@ -198,6 +203,12 @@ def _build(args: argparse.Namespace) -> int:
         partial.unlink(missing_ok=True)
         raise CommandError(f"cannot write {out}: {error.strerror}") from None
     progress("save", 1, 1)
+    from simulator.environment import store
+
+    try:
+        store.add(out, env)
+    except OSError as error:
+        print(f"warning: not kept in the station's store {store.store_dir()} ({error.strerror})", file=sys.stderr)
     preview_path = None
     if not args.no_preview:
         preview_path = Path(args.preview) if args.preview else out.with_suffix(".png")
@@ -313,9 +324,25 @@ def _list() -> int:
     return 0
 
 
+def _add(args: argparse.Namespace) -> int:
+    from simulator.environment import store
+    from simulator.environment.mesh import MeshError
+
+    try:
+        content_hash = store.add(Path(args.file))
+    except MeshError as error:
+        raise CommandError(str(error)) from None
+    except OSError as error:
+        raise CommandError(f"cannot write the store {store.store_dir()}: {error.strerror}") from None
+    print(f"{args.file}: stored as environment {content_hash}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     if args.action == "build":
         return _build(args)
     if args.action == "info":
         return _info(args)
+    if args.action == "add":
+        return _add(args)
     return _list()
