@@ -43,12 +43,12 @@ vec3 view_position(vec2 uv, float depth, vec4 proj_info) {
 const float COAT_MAX_M = 1.0;
 const float PART_CODE = 32767.0;
 
-// (octahedron_encode takes any length of n: it divides by the sum of the absolute components)
+// (octahedron_encode takes any length of n: it scales by the sum of the absolute components,
+// with one reciprocal; n.z is only tested for its sign)
 vec2 octahedron_encode(vec3 n) {
-    n /= abs(n.x) + abs(n.y) + abs(n.z);
-    vec2 e = n.xy;
-    if (n.z < 0.0) e = (1.0 - abs(n.yx)) * vec2(n.x >= 0.0 ? 1.0 : -1.0, n.y >= 0.0 ? 1.0 : -1.0);
-    return e * 0.5 + 0.5;
+    vec2 p = n.xy * (1.0 / (abs(n.x) + abs(n.y) + abs(n.z)));
+    vec2 fold = (1.0 - abs(p.yx)) * vec2(p.x >= 0.0 ? 1.0 : -1.0, p.y >= 0.0 ? 1.0 : -1.0);
+    return (n.z < 0.0 ? fold : p) * 0.5 + 0.5;
 }
 
 vec3 octahedron_decode(vec2 e) {
