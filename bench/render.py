@@ -6,9 +6,10 @@ A practice session on the built-in ``drift`` (the default tunnel, about 750,000 
 the boom raised and sprays, so concrete changes segments every step. Each measured frame first
 runs one simulation step (not timed), then renders, in turn and in the same process:
 
-* the **full pipeline**: shadows, the geometry pass, SSAO at a quarter size, the lights with
-  their shadows at half size, the shading pass (material times the light, tone mapping),
-  particles, the path thread, FXAA and the HUD, from the tracking camera;
+* the **full pipeline**: shadows, the geometry pass, SSAO, shadow visibility and edge marks at
+  a quarter size, the lights at half size, the shading pass (material times the light, tone
+  mapping), particles, the path thread, FXAA near the edges and the HUD, from the tracking
+  camera;
 * a **bare forward pass**: the same culled, same-LOD surface geometry in one pass with one
   head light, no textures, shadows or post-processing.
 

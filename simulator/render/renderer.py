@@ -12,17 +12,19 @@ One frame, per eye:
    read as linear depth; parts also write their paint (RGBA8). Texturing is left to the
    shading pass, which shades each pixel once (millions of tiny triangles would shade pixels
    many times over), so this pass costs about what a bare forward pass does.
-3. **occlusion** at a quarter of the width and height: SSAO and its linear depth.
+3. **occlusion** at a quarter of the width and height: SSAO, its linear depth, the shadow
+   visibility of the first two shadow casters, and (a second target) the geometric edges.
 4. **light** at half size: all spot lights diffuse + specular on the G-buffer's normal with the
-   shadow visibility of the casters, and ambient times the SSAO (blurred depth-aware), summed
-   without the material (a diffuse and a specular sum); one program per count of lights and
-   shadow casters.
+   shadow visibility, and ambient times the SSAO (occlusion and shadows blurred depth-aware),
+   summed without the material into one target (the diffuse sum and the specular sum's
+   luminance); one program per count of lights and shadow casters.
 5. **shade** — one full-screen pass: material (triplanar rock and concrete on two planes, bump
-   relief, the thickness overlay; parts' paint) times the light upsampled depth-aware, dust
-   haze by depth, in HDR, tone-mapped (ACES) to display colours, with the luma in alpha.
+   relief, the thickness overlay when shown; parts' paint) times the light (one bilinear tap),
+   dust haze by depth, in HDR, tone-mapped (ACES) to display colours, with the luma in alpha.
 6. **forward** — emissive overlays (path thread, targets, aim ring) and soft particles, depth
    tested against the scene, tone-mapped like it and blended on top.
-7. **post** — FXAA-style edge-detect anti-aliasing into the output viewport.
+7. **post** — the image copied into the output viewport, then FXAA-style edge-detect
+   anti-aliasing on the pixels near geometric edges (marked in the output's depth buffer).
 8. **HUD** panels on top.
 
 Stereo modes render two eyes (see :mod:`simulator.render.stereo`). The output is an offscreen
