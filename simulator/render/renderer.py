@@ -58,7 +58,7 @@ from simulator.render.textures import CONCRETE_TINT, ROCK_TINT, TILE_M, material
 
 MAX_LIGHTS = 8
 MAX_SHADOWED = 4
-SHADOW_MIN_LEVEL = 1  # finest level of detail drawn into the shadow maps
+SHADOW_MIN_LEVEL = 2  # finest level of detail drawn into the shadow maps
 FULL_COVER_M = 0.01  # concrete thicker than 10 mm hides the rock texture completely
 # geometric edges for the anti-aliasing: where the inverse depth's second difference between
 # quarter-size texels (4 pixels apart) exceeds this fraction of it; zero across any plane, so
@@ -127,7 +127,7 @@ class RenderSettings:
     """Quality switches. ``exposure`` scales HDR before tone mapping; haze is the dust in the air."""
 
     shadows: bool = True
-    shadow_size: int = 512
+    shadow_size: int = 384
     # a shadow map whose light has not moved is redrawn for growing concrete at most this
     # often (frames); concrete grows millimetres a second, the shadow does not visibly change
     shadow_refresh_frames: int = 15
@@ -570,7 +570,7 @@ class Renderer:
                 self._set(program, "light_pos", tuple(map(float, light.position)))
                 self._set(program, "light_range", float(light.range_m))
             if self.surface is not None:
-                # a 512-texel map does not resolve the finest triangles: draw coarser ones
+                # a 384-texel map of a lamp's cone does not resolve fine triangles: draw coarse ones
                 self.surface.draw(self.programs["shadow"], planes, np.asarray(light.position),
                                   min_level=SHADOW_MIN_LEVEL)
             self._draw_parts("shadow_part")
