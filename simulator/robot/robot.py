@@ -3,8 +3,9 @@
 Each :meth:`Robot.step` turns the control axes into joint speed commands, moves every joint
 towards its commanded speed within its acceleration, brakes in time for its limits and never
 passes them (kinematic motion, no constraint solver: the original found a solved chain
-unstable), drives the carrier with a bicycle model, and poses the pybullet body. Then the
-checked links are measured against the **current** tunnel surface (``env.vertices``, which
+unstable), drives the carrier with a bicycle model, and computes the link frames from the
+URDF chain (:mod:`simulator.robot.kinematics`; the pybullet body, which answers the Jacobian,
+is posed only when that is asked for). Then the checked links are measured against the **current** tunnel surface (``env.vertices``, which
 move as concrete builds; :mod:`simulator.robot.contact`). A motion that would bring a link
 into contact while getting closer is blocked: that joint (or the carrier) stays where it was
 and stops, the step reports a collision, and the other joints keep moving. Coming within the
@@ -335,7 +336,7 @@ class Robot:
 
     def _violates(self, distance: np.ndarray) -> bool:
         """Whether a pose brings a link into contact while getting closer than it was."""
-        if distance.min() >= self.margin_m:
+        if not len(distance) or distance.min() >= self.margin_m:
             return False
         return bool(((distance < self.margin_m) & (distance < self._distance - CLOSER_TOLERANCE_M)).any())
 
@@ -375,7 +376,7 @@ class Robot:
         return np.array([x, y, heading])
 
     def _pose_and_measure(self, q: np.ndarray, carrier: np.ndarray) -> np.ndarray:
-        """Pose the pybullet body; return each checked shape's clearance (m)."""
+        """Pose the robot's links; return each checked shape's clearance (m)."""
         self._pose(q, carrier)
         return self._measure()
 
