@@ -121,12 +121,21 @@ class VertexChunks:
         self.moved_count = count
         return moved
 
+    def drop_read(self, done: int) -> None:
+        """Forget the first ``done`` entries of the log (every reader has taken them in);
+        readers subtract ``done`` from their positions."""
+        rest = self.moved_count - done
+        self.moved_log[:rest] = self.moved_log[done:self.moved_count].copy()
+        self.moved_count = rest
+
 
 # a moving shape skips its scan only with this much of its bound to spare, m (far above the
 # rounding of the distances, about 1e-15 m here)
 CERTAIN_M = 1e-9
 # how much farther than the warning distance a scan looks, m, so that a link moving a few
-# millimetres a step can skip the next scans (measured on bench/replay.py: ...)
+# millimetres a step can skip the next scans; on the replay bench's 36,000 steps, 0.1, 0.25
+# and 0.5 m gave 43,023, 35,877 and 36,320 shape scans and 4.9, 4.3 and 5.1 s in the robot
+# (a farther look costs every scan more)
 SCAN_SLACK_M = 0.25
 
 # most vertices per chunk and per group (octree cells of the Morton order); a segment's few

@@ -132,7 +132,6 @@ class Robot:
             names[info[1].decode()] = index
             self._link_names.append(info[12].decode())
         self._joint_index = [names[joint.name] for joint in self.spec.joints]
-        self._link_indices = list(range(len(self._link_names) - 1))
         self._chain = Chain(self.spec.urdf_path, self._link_names, [joint.name for joint in self.spec.joints])
         self._link_pos = np.zeros((len(self._link_names), 3))
         self._link_rot = np.zeros((len(self._link_names), 3, 3))
@@ -418,8 +417,7 @@ class Robot:
             if chunks.moved_count > LOG_COMPACT_AT:
                 # every shape has taken in the log up to its least memo_seen: drop that part
                 done = int(self._memo_seen.min())
-                chunks.moved_log[:chunks.moved_count - done] = chunks.moved_log[done:chunks.moved_count].copy()
-                chunks.moved_count -= done
+                chunks.drop_read(done)
                 self._memo_seen -= done
             self.last_scanned = cached_clearances(
                 self._link_pos, self._link_rot, self._shapes.link_slot, self._shapes.kind,
