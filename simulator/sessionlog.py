@@ -219,11 +219,14 @@ class LogReader:
                 if len(data) != count * RECORD_SIZE:
                     raise LogError(f"{self.path}: a block says {count} steps but holds "
                                    f"{len(data)} bytes (altered)")
-                for offset in range(0, len(data), RECORD_SIZE):
+                states = ControlState.decode_all(data)
+                while True:
                     try:
-                        controls = ControlState.decode(data[offset:offset + RECORD_SIZE])
+                        controls = next(states, None)
                     except ValueError as error:
                         raise LogError(f"{self.path}: step {self.steps}: {error}") from None
+                    if controls is None:
+                        break
                     self.steps += 1
                     yield controls
             if not self.problem:

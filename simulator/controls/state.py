@@ -13,7 +13,7 @@ a state replayed from a log is bit-for-bit the state the live session saw.
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from typing import Protocol
 
 # (name, label, what a positive value does). Machine axes first, then the view.
@@ -184,11 +184,31 @@ class ControlState:
             raise ValueError(
                 f"a control record is {RECORD_SIZE} bytes (layout {LAYOUT_VERSION}), not {len(record)}"
             )
-        *raw, bits, flags = _RECORD.unpack(record)
-        if bits >> len(BUTTONS) or flags & ~1 or any(abs(v) > _QUANTUM for v in raw):
+        return cls._from_fields(_RECORD.unpack(record))
+
+    @classmethod
+    def decode_all(cls, data: bytes) -> Iterator[ControlState]:
+        """The states of consecutive records (len(data) a multiple of :data:`RECORD_SIZE`), in
+        order; a record equal to the one before it gives the same (immutable) object again.
+        ValueError where :meth:`decode` would refuse a record (the one after the last state
+        yielded)."""
+        if len(data) % RECORD_SIZE:
+            raise ValueError(f"{len(data)} bytes are not whole control records of {RECORD_SIZE} bytes")
+        previous, state = None, None
+        for fields in _RECORD.iter_unpack(data):
+            if fields != previous:
+                state = cls._from_fields(fields)
+                previous = fields
+            yield state
+
+    @classmethod
+    def _from_fields(cls, fields: tuple[int, ...]) -> ControlState:
+        raw, bits, flags = fields[:-2], fields[-2], fields[-1]
+        # int16 holds one value below -_QUANTUM; nothing above it
+        if bits >> len(BUTTONS) or flags & ~1 or min(raw) < -_QUANTUM:
             raise ValueError("corrupt control record (unknown buttons, flags or axis values)")
         state = cls.__new__(cls)
-        state._axes = tuple(raw) if not flags else (0,) * len(AXES)
+        state._axes = raw if not flags else (0,) * len(AXES)
         state._buttons = bits if not flags else 0
         state._lost = bool(flags)
         return state

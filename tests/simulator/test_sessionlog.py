@@ -7,7 +7,7 @@ import zlib
 
 import pytest
 
-from simulator.controls.state import AXES, BUTTONS, ControlState
+from simulator.controls.state import AXES, BUTTONS, RECORD_SIZE, ControlState
 from simulator.sessionlog import SIGNATURE, LogError, LogWriter, read_log
 
 HEADER = {"seed": 7, "dt": 1 / 60, "scenario": {"environment": "drift"}}
@@ -125,6 +125,26 @@ def test_a_rewritten_block_with_a_fresh_checksum_is_caught(tmp_path):
     path.write_bytes(data[:offset] + frame + data[offset + 16 + length:])
     with pytest.raises(LogError, match="altered"):
         list(read_log(path)[1])
+
+
+def test_a_forged_record_no_device_can_produce_is_refused_at_its_step(tmp_path):
+    """A block rewritten with a fresh CRC around a record no device writes (unknown buttons
+    and flags) is refused as it is read, naming the step."""
+    path = tmp_path / "a.soelog"
+    _write(path, _controls(30), block_steps=30)
+    data = path.read_bytes()
+    offset, tag, count, length = [f for f in _frames(data) if f[1] == b"STEP"][0]
+    records = [ControlState().encode()] * count
+    records[4] = b"\xff" * RECORD_SIZE
+    compressor = zlib.compressobj(6)
+    payload = compressor.compress(b"".join(records)) + compressor.flush(zlib.Z_SYNC_FLUSH)
+    head = struct.pack("<4sII", tag, count, len(payload))
+    frame = head + struct.pack("<I", zlib.crc32(payload, zlib.crc32(head))) + payload
+    path.write_bytes(data[:offset] + frame + data[offset + 16 + length:])
+    reader = read_log(path)[1]
+    with pytest.raises(LogError, match="step 4: corrupt control record"):
+        list(reader)
+    assert reader.steps == 4
 
 
 def test_not_a_log(tmp_path):

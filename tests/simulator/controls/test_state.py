@@ -59,3 +59,23 @@ def test_record_is_compact_and_bad_records_are_refused():
         ControlState.decode(b"\x00" * (RECORD_SIZE - 1))
     with pytest.raises(ValueError, match="corrupt"):
         ControlState.decode(b"\x00" * (RECORD_SIZE - 1) + b"\x80")
+
+
+@given(states=st.lists(st.builds(ControlState, st.dictionaries(st.sampled_from(AXES), st.floats(-1, 1)),
+                                 st.sets(st.sampled_from(BUTTONS)), device_lost=st.booleans()),
+                       max_size=20))
+def test_a_block_of_records_decodes_as_each_record_alone(states):
+    data = b"".join(s.encode() for s in states)
+    assert list(ControlState.decode_all(data)) == [ControlState.decode(s.encode()) for s in states]
+
+
+def test_a_block_refuses_a_corrupt_record_and_a_torn_one():
+    good = ControlState({"boom_lift": 0.5}, ["spray"]).encode()
+    held = list(ControlState.decode_all(good * 3))
+    assert held[0] is held[1] is held[2]  # a steady hold decodes once
+    states = ControlState.decode_all(good + b"\x00" * (RECORD_SIZE - 1) + b"\x80")
+    assert next(states).button("spray")
+    with pytest.raises(ValueError, match="corrupt"):
+        next(states)
+    with pytest.raises(ValueError, match="whole control records"):
+        list(ControlState.decode_all(good + b"\x00"))
