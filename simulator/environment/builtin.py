@@ -136,15 +136,28 @@ def environment(name: str, **overrides: Any) -> Environment:
         except MeshError:
             path.unlink(missing_ok=True)  # damaged cache file: rebuild below
         else:
+            if not env.derived_from_file:
+                _write_cache(path, env)  # written by other code: refresh what it derived
             _into_store(path, env)
             return env
     env = Environment.from_surface(from_recipe(recipe(name, **overrides)))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")
-    env.save(partial, compress=False)  # loaded on every session start: read speed over size
-    os.replace(partial, path)
+    _write_cache(path, env)
     _into_store(path, env)
     return env
+
+
+def _write_cache(path: Path, env: Any) -> None:
+    """Write a built-in's cache file whole or not at all; loaded on every session start, so
+    uncompressed and with its derived structures (read speed over size)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f"{path.stem}.{os.getpid()}.part.npz")
+    try:
+        env.save(partial, compress=False, derived=True)
+        os.replace(partial, path)
+    except OSError:
+        partial.unlink(missing_ok=True)
+        if not path.is_file():
+            raise
 
 
 def _into_store(path: Path, env: Environment) -> None:

@@ -47,6 +47,14 @@ MAX_REPAIRED_FACE_SHARE = 0.10
 FILE_FORMAT = "soe-environment"
 FILE_VERSION = 1
 
+# The per-vertex structures derived from the geometry that a cache file may carry along
+# (Environment.save(derived=True)), with their dtypes and whether they are per vertex (n),
+# (n, 3), or a CSR (ptr, idx) pair.
+_DERIVED_ARRAYS = {
+    "rest_normals": np.float64, "vertex_area": np.float64, "vf_ptr": np.int64, "vf_idx": np.int32,
+    "vv_ptr": np.int64, "vv_idx": np.int32, "seg_touch_ptr": np.int64, "seg_touch_idx": np.int32,
+}
+
 
 class MeshError(ValueError):
     """A mesh that cannot become an Environment; the message says what is wrong and where."""
@@ -551,6 +559,45 @@ def _hash_geometry(surface: Surface) -> str:
     return digest.hexdigest()
 
 
+_DERIVED_KEY: list[str] = []
+
+
+def derived_key() -> str:
+    """sha256 of the file format and of this module's source, hex: what marks the derived
+    structures a cache file carries, so a change to the code that builds them is never served
+    structures built by the old code."""
+    if not _DERIVED_KEY:
+        digest = hashlib.sha256(f"{FILE_FORMAT}/{FILE_VERSION}".encode())
+        digest.update(Path(__file__).read_bytes())
+        _DERIVED_KEY.append(digest.hexdigest())
+    return _DERIVED_KEY[0]
+
+
+def _checked_derived(info: Any, arrays: dict[str, np.ndarray], n: int, m: int, k: int) -> dict[str, Any] | None:
+    """The derived structures of a file when they were built by this code and are whole and in
+    range (so no kernel can index outside an array); None to rebuild them."""
+    if not isinstance(info, dict) or info.get("key") != derived_key() or any(a not in arrays for a in _DERIVED_ARRAYS):
+        return None
+    out = {name: arrays[name] for name in _DERIVED_ARRAYS}
+    if any(out[name].dtype != dtype for name, dtype in _DERIVED_ARRAYS.items()):
+        return None
+    if (out["rest_normals"].shape != (n, 3) or out["vertex_area"].shape != (n,)
+            or not np.isfinite(out["rest_normals"]).all() or not np.isfinite(out["vertex_area"]).all()):
+        return None
+    for ptr, idx, rows, bound in (("vf_ptr", "vf_idx", n, m), ("vv_ptr", "vv_idx", n, n),
+                                  ("seg_touch_ptr", "seg_touch_idx", k, m)):
+        p, i = out[ptr], out[idx]
+        if (p.shape != (rows + 1,) or i.ndim != 1 or p[0] != 0 or p[-1] != len(i) or (np.diff(p) < 0).any()
+                or (len(i) and (i.min() < 0 or i.max() >= bound))):
+            return None
+    lengths = info.get("edge_length")
+    if (not isinstance(lengths, dict) or set(lengths) != {"min", "median", "mean", "max"}
+            or not all(isinstance(x, float) and math.isfinite(x) for x in lengths.values())):
+        return None
+    out["edge_length"] = lengths
+    return out
+
+
 _CHAINAGE = re.compile(r"^chainage:\s*(-?\d+(?:\.\d*)?)\s*-\s*(-?\d+(?:\.\d*)?)$")
 
 
@@ -597,11 +644,14 @@ class Environment:
         segment_size: float,
         thickness: np.ndarray | None = None,
         content_hash: str | None = None,
+        derived: dict[str, Any] | None = None,
     ) -> None:
         """Build the derived structures of an already repaired and ordered surface.
 
         Use :meth:`from_surface` or :meth:`load`; this constructor trusts its input (and
-        ``content_hash``, the geometry's hash when the caller has just checked it).
+        ``content_hash``, the geometry's hash when the caller has just checked it, and
+        ``derived``, the normals, areas, adjacency and edge statistics :meth:`load` has read
+        from a cache file and checked, instead of computing them).
         """
         self.segment_size = float(segment_size)
         self.region_names: tuple[str, ...] = tuple(surface.region_names)
@@ -618,17 +668,23 @@ class Environment:
 
         self.vertex_segment = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.seg_vertex_ptr))
         self.face_segment = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.seg_face_ptr))
-        self.rest_normals = vertex_normals(self.rest_vertices, self.faces)
-        self.vertex_area = mixed_vertex_areas(self.rest_vertices, self.faces)
-
-        self.vf_ptr, self.vf_idx = _vertex_faces(self.faces, n)
-        self.vv_ptr, self.vv_idx = _vertex_neighbours(self.faces, self.vf_ptr, self.vf_idx)
-        lengths = _edge_lengths(self.rest_vertices, self.vv_ptr, self.vv_idx)
-        self.edge_length = {
-            "min": float(lengths.min()), "median": float(np.median(lengths)),
-            "mean": float(lengths.mean()), "max": float(lengths.max()),
-        }
-        self.seg_touch_ptr, self.seg_touch_idx = _segment_touch(self.vf_ptr, self.vf_idx, self.seg_vertex_ptr, m)
+        self.derived_from_file = derived is not None
+        if derived is not None:
+            for name in _DERIVED_ARRAYS:
+                setattr(self, name, derived[name])
+            self.edge_length = dict(derived["edge_length"])
+        else:
+            self.rest_normals = vertex_normals(self.rest_vertices, self.faces)
+            self.vertex_area = mixed_vertex_areas(self.rest_vertices, self.faces)
+            self.vf_ptr, self.vf_idx = _vertex_faces(self.faces, n)
+            self.vv_ptr, self.vv_idx = _vertex_neighbours(self.faces, self.vf_ptr, self.vf_idx)
+            lengths = _edge_lengths(self.rest_vertices, self.vv_ptr, self.vv_idx)
+            self.edge_length = {
+                "min": float(lengths.min()), "median": float(np.median(lengths)),
+                "mean": float(lengths.mean()), "max": float(lengths.max()),
+            }
+            self.seg_touch_ptr, self.seg_touch_idx = _segment_touch(self.vf_ptr, self.vf_idx,
+                                                                    self.seg_vertex_ptr, m)
 
         sizes = np.diff(self.seg_face_ptr)
         per_seg = -(-sizes // CLUSTER_FACES)
@@ -676,13 +732,16 @@ class Environment:
         ordered.meta = {**ordered.meta, "repairs": repairs}
         return cls(ordered, seg_vertex_ptr, seg_face_ptr, segment_size)
 
-    def save(self, path: str | Path, compress: bool = True) -> Path:
+    def save(self, path: str | Path, compress: bool = True, derived: bool = False) -> Path:
         """Write the environment (geometry, regions, segments, current thickness) to ``path``.
 
         One ``.npz`` (the suffix is added when missing) holding the arrays and a JSON header
         with the metadata and the content hash; ``compress`` False stores the arrays as they are
         (about twice the size, read several times faster: for caches that are loaded often).
-        Returns the path written.
+        ``derived`` also stores the normals, areas and adjacency built from the geometry, marked
+        with :func:`derived_key` (the code that builds them): :meth:`load` takes them instead
+        of rebuilding them while that code is unchanged (for caches; about 0.3 s of a
+        750,000-vertex tunnel's 0.4 s load). Returns the path written.
         """
         path = Path(path)
         if path.suffix != ".npz":
@@ -691,13 +750,17 @@ class Environment:
             "format": FILE_FORMAT, "version": FILE_VERSION, "content_hash": self.content_hash,
             "region_names": list(self.region_names), "segment_size": self.segment_size, "meta": self.meta,
         }
+        extra = {}
+        if derived:
+            header["derived"] = {"key": derived_key(), "edge_length": self.edge_length}
+            extra = {name: getattr(self, name) for name in _DERIVED_ARRAYS}
         with open(path, "wb") as handle:
             (np.savez_compressed if compress else np.savez)(
                 handle,
                 header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
                 rest_vertices=self.rest_vertices, faces=self.faces, region_id=self.region_id,
                 chainage=self.chainage, girth=self.girth, seg_vertex_ptr=self.seg_vertex_ptr,
-                seg_face_ptr=self.seg_face_ptr, thickness=self.thickness,
+                seg_face_ptr=self.seg_face_ptr, thickness=self.thickness, **extra,
             )
         return path
 
@@ -746,7 +809,9 @@ class Environment:
             raise MeshError(f"{path}: seg_vertex_ptr and seg_face_ptr disagree on the segment count")
         if thickness.shape != (n,) or not np.isfinite(thickness).all():
             raise MeshError(f"{path}: thickness must be {n} finite values")
-        return cls(surface, vptr, fptr, segment_size, thickness=thickness, content_hash=actual)
+        derived = _checked_derived(header.get("derived"), arrays, n, m, len(vptr) - 1)
+        return cls(surface, vptr, fptr, segment_size, thickness=thickness, content_hash=actual,
+                   derived=derived)
 
     def copy(self) -> Environment:
         """An Environment sharing this one's (read-only) geometry with its own concrete state."""

@@ -57,6 +57,16 @@ def test_a_damaged_cache_file_is_rebuilt():
     assert path.stat().st_size > 1000
 
 
+def test_a_cache_file_without_derived_structures_is_brought_up_to_date():
+    env = builtin.environment("drift", **LIGHT)
+    path = builtin.cache_path("drift", **LIGHT)
+    env.save(path, compress=False)  # as older code wrote it: the geometry only
+    assert not builtin.environment("drift", **LIGHT).derived_from_file  # rebuilt this time
+    again = builtin.environment("drift", **LIGHT)
+    assert again.derived_from_file and again.content_hash == env.content_hash
+    assert np.array_equal(again.vv_idx, env.vv_idx) and np.array_equal(again.rest_normals, env.rest_normals)
+
+
 def test_an_unknown_name_lists_the_built_ins():
     with pytest.raises(builtin.UnknownBuiltin, match="drift, curved, cavern"):
         builtin.environment("tunnel-of-love")

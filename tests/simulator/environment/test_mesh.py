@@ -104,6 +104,44 @@ def test_save_and_load_round_trip_with_the_concrete(tunnel_env, tmp_path):
     assert loaded.content_hash == tunnel_env.content_hash
 
 
+_DERIVED = ("rest_normals", "vertex_area", "vf_ptr", "vf_idx", "vv_ptr", "vv_idx", "seg_touch_ptr",
+            "seg_touch_idx")
+
+
+def test_a_cache_file_carries_the_derived_structures_and_loads_the_same_environment(tunnel_env, tmp_path):
+    plain = Environment.load(tunnel_env.save(tmp_path / "plain.npz"))
+    cached = Environment.load(tunnel_env.save(tmp_path / "cached.npz", derived=True))
+    assert cached.derived_from_file and not plain.derived_from_file
+    for name in (*_DERIVED, "vertices", "normals", "seg_lo", "seg_hi", "cluster_lo", "block_hi"):
+        assert np.array_equal(getattr(cached, name), getattr(plain, name)), name
+        assert getattr(cached, name).dtype == getattr(plain, name).dtype, name
+    assert cached.edge_length == plain.edge_length
+    assert not cached.vv_idx.flags.writeable
+
+
+@pytest.mark.parametrize("edit", ["out of range", "torn", "stale code", "wrong dtype"])
+def test_derived_structures_that_are_damaged_or_stale_are_rebuilt(tunnel_env, tmp_path, edit):
+    path = tunnel_env.save(tmp_path / "cached.npz", derived=True)
+    with np.load(path) as data:
+        arrays = {key: data[key] for key in data.files}
+    header = json.loads(arrays["header"].tobytes())
+    if edit == "out of range":
+        arrays["vv_idx"] = arrays["vv_idx"].copy()
+        arrays["vv_idx"][3] = tunnel_env.n_vertices  # would index past the vertices
+    elif edit == "torn":
+        arrays["vf_idx"] = arrays["vf_idx"][:-5]
+    elif edit == "stale code":
+        header["derived"]["key"] = "0" * 64
+    else:
+        arrays["vertex_area"] = arrays["vertex_area"].astype(np.float32)
+    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    np.savez(path, **arrays)
+    loaded = Environment.load(path)
+    assert not loaded.derived_from_file
+    for name in _DERIVED:
+        assert np.array_equal(getattr(loaded, name), getattr(tunnel_env, name)), name
+
+
 def test_a_corrupted_or_foreign_file_is_refused(tunnel_env, tmp_path):
     path = tunnel_env.save(tmp_path / "tunnel.npz")
     with np.load(path) as data:
