@@ -4,8 +4,9 @@ One frame, per eye:
 
 1. **shadows** — each shadow-casting spot light renders distance moments of the surface and the
    robot into its tile of a shadow atlas, blurred (variance shadow maps give soft edges). A tile
-   is re-rendered when its light or the robot moved, and for concrete growing inside its cone
-   at most every ``shadow_refresh_frames`` frames.
+   is re-rendered when its light or the robot moved (while they move, the tiles take turns and
+   each is at most ``shadow_lag_frames`` behind), and for concrete growing inside its cone at
+   most every ``shadow_refresh_frames`` frames.
 2. **geometry** — the visible segments (frustum-culled, coarser levels of detail far away) and
    the robot's parts into a one-target G-buffer (RGBA8: octahedral normal and a 16-bit coat
    code — thickness and assessed region, or "part") and the depth buffer, which later passes
@@ -131,6 +132,9 @@ class RenderSettings:
     # a shadow map whose light has not moved is redrawn for growing concrete at most this
     # often (frames); concrete grows millimetres a second, the shadow does not visibly change
     shadow_refresh_frames: int = 15
+    # while the boom moves, a shadow map may be this many frames behind its lamp (the maps
+    # then take turns: with two lamps one is redrawn per frame); 0 redraws every moved map
+    shadow_lag_frames: int = 1
     ssao: bool = True
     ssao_samples: int = 8
     # SSAO and the light are computed at these fractions of the eye's width and height: the
@@ -158,6 +162,17 @@ class FrameStats:
     vertices_uploaded: int = 0
     shadow_tiles_rendered: int = 0
     pass_ms: dict[str, float] = field(default_factory=dict)  # ms per pass, when profiling
+
+
+@dataclass(frozen=True)
+class _ShadowMap:
+    """What one atlas tile holds: the pose it was drawn for (the lamp and the parts' poses),
+    the geometry (segments seen and their versions), the frame number and the lamp."""
+
+    pose: tuple
+    geometry: tuple
+    frame: int
+    light: SpotLight
 
 
 @dataclass
@@ -271,7 +286,8 @@ class Renderer:
         self.hud = Hud()
         self._targets: dict[tuple[int, int], _Targets] = {}
         self._panel_textures: dict[str, tuple[tuple, moderngl.Texture]] = {}
-        self._shadow_keys: list[tuple | None] = [None] * MAX_SHADOWED
+        self._shadow_maps: list[_ShadowMap | None] = [None] * MAX_SHADOWED
+        self._shadow_tiles: dict[int, tuple[int, SpotLight]] = {}
         self._frame = 0
         self._build_programs()
         self._build_textures()
@@ -376,7 +392,7 @@ class Renderer:
         if self.surface is not None:
             self.surface.release()
         self.surface = SurfaceBuffers(self.ctx, env, assessed, self.settings.lod_distances)
-        self._shadow_keys = [None] * MAX_SHADOWED
+        self._shadow_maps = [None] * MAX_SHADOWED
 
     def _set(self, program: str, name: str, value) -> None:
         prog = self.programs[program]
@@ -447,7 +463,7 @@ class Renderer:
         lights = self._select_lights(frame)
         if self.settings.shadows:
             with self._timed("shadows"):
-                self._update_shadows(lights, frame.parts)
+                self._update_shadows(frame, lights)
         dest = screen if screen is not None else self.output
         width, height = self.size
         mode = frame.stereo
@@ -508,15 +524,16 @@ class Renderer:
         self.stats.pass_ms[name] = self.stats.pass_ms.get(name, 0.0) + elapsed
 
     def _select_lights(self, frame: Frame) -> list[SpotLight]:
-        """Up to MAX_LIGHTS lights whose cones reach the view: shadow casters first, then the
-        nearest to the camera."""
+        """Up to MAX_LIGHTS lights whose cones reach the view: shadow casters first, in the
+        frame's order (each keeps its shadow map from frame to frame), then the nearest to the
+        camera."""
         eye = np.asarray(frame.camera.position)
         aspect = self.size[0] / self.size[1]
         planes = frustum_planes(frame.camera.projection(aspect) @ frame.camera.view())
         seen = [light for light in frame.lights if _cone_in_view(light, planes)]
-        ordered = sorted(seen, key=lambda light: (
-            not light.shadows, float(np.linalg.norm(np.asarray(light.position) - eye))))
-        return ordered[:MAX_LIGHTS]
+        others = sorted((light for light in seen if not light.shadows),
+                        key=lambda light: float(np.linalg.norm(np.asarray(light.position) - eye)))
+        return ([light for light in seen if light.shadows] + others)[:MAX_LIGHTS]
 
     def _upload_parts(self, parts: Sequence[Part]) -> None:
         unknown = {p.shape for p in parts} - set(self._part_meshes)
@@ -536,45 +553,77 @@ class Renderer:
             self._part_array(program, shape).render(moderngl.TRIANGLES, vertices=vertices,
                                                     instances=count)
 
-    def _update_shadows(self, lights: list[SpotLight], parts: Sequence[Part]) -> None:
-        casters = [light for light in lights if light.shadows][:MAX_SHADOWED]
+    def _update_shadows(self, frame: Frame, lights: list[SpotLight]) -> None:
+        """Bring the shadow maps of the casters among ``lights`` up to date, within one frame.
+
+        Caster k of ``frame.lights`` (counting casters only, the robot spec's order) has atlas
+        tile k, whether or not it is in view. A map is out of date when its lamp or the robot
+        moved, or, for concrete growing in its cone, after ``shadow_refresh_frames``. A moved
+        map drawn at most ``shadow_lag_frames`` frames ago may wait: each frame, the maps past
+        that are redrawn, or else the oldest waiting one, so while the boom moves two lamps take
+        turns and each map is at most one frame behind its lamp. A kept map is looked up with
+        the lamp's pose it was drawn from (see _set_shadows): its shadow is the true one of
+        that frame.
+        """
+        parts = frame.parts
+        tile_of = {id(light): tile for tile, light in
+                   enumerate([light for light in frame.lights if light.shadows][:MAX_SHADOWED])}
         self._shadow_tiles = {}
-        size = self.settings.shadow_size
         parts_key = tuple(np.asarray(p.model).tobytes() for p in parts)
-        for tile, light in enumerate(casters):
-            self._shadow_tiles[id(light)] = tile
-            view_proj = light.view_proj()
-            planes = frustum_planes(view_proj)
+        due, late = [], []
+        for light in lights:
+            tile = tile_of.get(id(light))
+            if tile is None:
+                continue
+            planes = frustum_planes(light.view_proj())
             segments = self.surface.visible(planes) if self.surface is not None else np.zeros(0, int)
             versions = (self.surface.env.seg_version[segments].tobytes()
                         if self.surface is not None else b"")
-            pose, geometry = (light, parts_key), (segments.tobytes(), versions)
-            last = self._shadow_keys[tile]
-            if last is not None and last[0] == pose and (
-                    last[1] == geometry or self._frame - last[2] < self.settings.shadow_refresh_frames):
-                continue
-            self._shadow_keys[tile] = (pose, geometry, self._frame)
-            self.stats.shadow_tiles_rendered += 1
-            x, y = (tile % 2) * size, (tile // 2) * size
-            viewport = (x, y, size, size)
-            fbo = self._shadow_fbo
-            fbo.use()
-            fbo.viewport = viewport
-            fbo.scissor = viewport
-            fbo.clear(1.0, 1.0, 0.0, 0.0, depth=1.0)
-            fbo.scissor = None
-            self.ctx.enable(moderngl.DEPTH_TEST)
-            self.ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
-            for program in ("shadow", "shadow_part"):
-                self._set(program, "light_view_proj", view_proj)
-                self._set(program, "light_pos", tuple(map(float, light.position)))
-                self._set(program, "light_range", float(light.range_m))
-            if self.surface is not None:
-                # a 384-texel map of a lamp's cone does not resolve fine triangles: draw coarse ones
-                self.surface.draw(self.programs["shadow"], planes, np.asarray(light.position),
-                                  min_level=SHADOW_MIN_LEVEL)
-            self._draw_parts("shadow_part")
-            self._blur_tile(viewport)
+            wanted = _ShadowMap((light, parts_key), (segments.tobytes(), versions), self._frame, light)
+            last = self._shadow_maps[tile]
+            self._shadow_tiles[id(light)] = (tile, light if last is None else last.light)
+            if last is None:
+                due.append((tile, wanted))
+            elif last.pose != wanted.pose:
+                waited = self._frame - last.frame
+                (late if waited <= self.settings.shadow_lag_frames else due).append((tile, wanted))
+            elif (last.geometry != wanted.geometry
+                  and self._frame - last.frame >= self.settings.shadow_refresh_frames):
+                due.append((tile, wanted))
+        if not due and late:
+            due.append(min(late, key=lambda item: self._shadow_maps[item[0]].frame))
+        for tile, wanted in due:
+            self._shadow_maps[tile] = wanted
+            self._shadow_tiles[id(wanted.light)] = (tile, wanted.light)
+            self._draw_shadow_map(tile, wanted.light, parts)
+
+    def _draw_shadow_map(self, tile: int, light: SpotLight, parts: Sequence[Part]) -> None:
+        """Distance moments of the surface and ``parts`` seen from ``light`` into atlas
+        ``tile``, blurred."""
+        self.stats.shadow_tiles_rendered += 1
+        size = self.settings.shadow_size
+        view_proj = light.view_proj()
+        planes = frustum_planes(view_proj)
+        x, y = (tile % 2) * size, (tile // 2) * size
+        viewport = (x, y, size, size)
+        fbo = self._shadow_fbo
+        fbo.use()
+        fbo.viewport = viewport
+        fbo.scissor = viewport
+        fbo.clear(1.0, 1.0, 0.0, 0.0, depth=1.0)
+        fbo.scissor = None
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
+        for program in ("shadow", "shadow_part"):
+            self._set(program, "light_view_proj", view_proj)
+            self._set(program, "light_pos", tuple(map(float, light.position)))
+            self._set(program, "light_range", float(light.range_m))
+        if self.surface is not None:
+            # a 384-texel map of a lamp's cone does not resolve fine triangles: draw coarse ones
+            self.surface.draw(self.programs["shadow"], planes, np.asarray(light.position),
+                              min_level=SHADOW_MIN_LEVEL)
+        self._draw_parts("shadow_part")
+        self._blur_tile(viewport)
 
     def _blur_tile(self, viewport: tuple[int, int, int, int]) -> None:
         self.ctx.disable(moderngl.DEPTH_TEST)
@@ -666,7 +715,7 @@ class Renderer:
     def _casters(self, lights: list[SpotLight]) -> list[SpotLight]:
         """The shadow casters among ``lights`` (they lead it, see _select_lights): light i has
         shadow slot i."""
-        tiles = getattr(self, "_shadow_tiles", {}) if self.settings.shadows else {}
+        tiles = self._shadow_tiles if self.settings.shadows else {}
         return [light for light in lights if id(light) in tiles]
 
     def _set_shadows(self, name: str, casters: list[SpotLight]) -> None:
@@ -674,12 +723,15 @@ class Renderer:
         trims the arrays to them)."""
         if not casters:
             return
-        tiles = self._shadow_tiles
-        self._set(name, "shadow_light_pos", np.array([c.position for c in casters], np.float32))
-        self._set(name, "shadow_range", np.array([c.range_m for c in casters], np.float32))
-        self._set(name, "shadow_view_proj", np.array([c.view_proj().T for c in casters], np.float32))
+        # each map is looked up with the pose of the lamp it was drawn from (a frame ago, at
+        # most, while the lamp moves), so a kept map's shadow stays where it fell
+        tiles = [self._shadow_tiles[id(c)][0] for c in casters]
+        drawn = [self._shadow_tiles[id(c)][1] for c in casters]
+        self._set(name, "shadow_light_pos", np.array([c.position for c in drawn], np.float32))
+        self._set(name, "shadow_range", np.array([c.range_m for c in drawn], np.float32))
+        self._set(name, "shadow_view_proj", np.array([c.view_proj().T for c in drawn], np.float32))
         self._set(name, "shadow_rect", np.array(
-            [((tiles[id(c)] % 2) * 0.5, (tiles[id(c)] // 2) * 0.5, 0.5, 0.5) for c in casters],
+            [((tile % 2) * 0.5, (tile // 2) * 0.5, 0.5, 0.5) for tile in tiles],
             np.float32).reshape(len(casters), 4))
 
     def _variant(self, base: str, fragment: str, **defines: int) -> str:

@@ -152,3 +152,66 @@ def test_no_gl_errors_with_every_feature_on(ctx, panel):
     check_errors(ctx, "test frame")
     image = renderer.image()
     assert image.std() > 10  # a picture, not a flat fill
+
+
+def _two_lamps_and_a_blocker(z: float) -> Frame:
+    """Two shadow-casting lamps side by side, 2 m from the panel, and a small box between, at
+    height ``z`` m: lamp A's shadow falls around y = +0.9 m, lamp B's around y = -0.9 m, each
+    four times as high on the panel as the box is above the lamps."""
+    lamps = [SpotLight(position=(2.0, y, 0.0), direction=(-1.0, 0.0, 0.0), inner_deg=40.0,
+                       outer_deg=55.0, intensity=2.0, shadows=True) for y in (-0.3, 0.3)]
+    blocker = Part("box", _box((1.5, 0.0, z), (0.05, 0.1, 0.06)), (0.5, 0.5, 0.5))
+    return Frame(camera=CAMERA, lights=lamps, parts=[blocker])
+
+
+def _strip(image: np.ndarray, y: float) -> np.ndarray:
+    """The panel's pixels around y (m), over heights -1.6 .. 1.6 m."""
+    top, col = project(CAMERA, (0.0, y, 1.6))
+    bottom, _ = project(CAMERA, (0.0, y, -1.6))
+    return image[top:bottom, col - 4:col + 5]
+
+
+def test_a_moving_lamps_shadow_is_never_more_than_one_frame_late(ctx, panel):
+    amortised = Renderer(ctx, SIZE)
+    fresh = Renderer(ctx, SIZE, RenderSettings(shadow_lag_frames=0))  # every map every frame
+    for renderer in (amortised, fresh):
+        renderer.set_environment(panel)
+    heights = [-0.35 + 0.1 * f for f in range(8)]  # the shadows move 0.4 m a frame
+    seen, expected, maps = [], [], []
+    for z in heights:
+        frame = _two_lamps_and_a_blocker(z)
+        maps.append(amortised.render(frame).shadow_tiles_rendered)
+        seen.append(luminance(amortised.image()))
+        fresh.render(frame)
+        expected.append(luminance(fresh.image()))
+    lagged = 0
+    for f in range(2, len(heights)):
+        for y in (0.9, -0.9):  # each lamp's shadow on its own
+            now = np.abs(_strip(seen[f], y) - _strip(expected[f], y)).mean()
+            before = np.abs(_strip(seen[f], y) - _strip(expected[f - 1], y)).mean()
+            two_before = np.abs(_strip(seen[f], y) - _strip(expected[f - 2], y)).mean()
+            assert min(now, before) < 0.5 < two_before
+            lagged += before < now
+    assert lagged > 0  # some shadows were a frame behind ...
+    assert maps[0] == 2 and all(n == 1 for n in maps[1:])  # ... for half the maps' cost
+
+
+def test_the_shadow_settles_where_the_lamp_left_it(ctx, panel):
+    amortised = Renderer(ctx, SIZE)
+    amortised.set_environment(panel)
+    for f in range(6):
+        amortised.render(_two_lamps_and_a_blocker(-0.3 + 0.1 * f))
+    still = _two_lamps_and_a_blocker(0.25)
+    for _ in range(2):
+        amortised.render(still)
+    fresh = Renderer(ctx, SIZE)
+    fresh.set_environment(panel)
+    fresh.render(still)
+    assert np.abs(luminance(amortised.image()) - luminance(fresh.image())).max() < 1.0
+    # lamp A's shadow where the box now stands (four times as high up the panel as the box)
+    image = luminance(amortised.image())
+    row, col = project(CAMERA, (0.0, 0.9, 1.0))
+    shadowed = image[row - 1:row + 2, col - 1:col + 2].mean()
+    row, col = project(CAMERA, (0.0, 0.9, -1.0))
+    lit = image[row - 1:row + 2, col - 1:col + 2].mean()
+    assert shadowed < 0.9 * lit  # (lamp B still lights it)
