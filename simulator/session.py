@@ -240,8 +240,8 @@ class Session:
         self._popped = np.zeros(len(scenario.targets), dtype=bool)
         self._popped_count = 0
         nozzle, _ = self.robot.nozzle_pose()
-        self._nozzle = np.array(nozzle, dtype=np.float64)
-        self._path: list[tuple[float, float, float, bool]] = [(*self._nozzle.tolist(), False)]
+        self._nozzle: list[float] = np.asarray(nozzle, dtype=np.float64).tolist()
+        self._path: list[tuple[float, float, float, bool]] = [(*self._nozzle, False)]
         self._reach_time = np.full(self.env.n_vertices, np.nan)
         self._seen_version = self.env.seg_version.copy()
         self._refresh_steps = max(1, round(FIELD_REFRESH_S / self.dt))
@@ -344,8 +344,9 @@ class Session:
 
         nozzle, jet_dir = self.robot.nozzle_pose()
         nozzle = np.asarray(nozzle, dtype=np.float64)
-        self._path_length += math.dist(nozzle, self._nozzle)
-        self._nozzle = nozzle
+        x, y, z = point = nozzle.tolist()
+        self._path_length += math.dist(point, self._nozzle)
+        self._nozzle = point
 
         spraying = controls.button("spray")
         split = self.engine.step(nozzle, jet_dir, self.settings, self.dt, spraying,
@@ -356,7 +357,7 @@ class Session:
             # nan (the jet hit nothing) compares false: spraying into the void is not good technique
             if pose.distance_min_m <= distance <= pose.distance_max_m and angle <= pose.angle_max_deg:
                 self._good_time += self.dt
-        self._path.append((nozzle[0], nozzle[1], nozzle[2], split.sprayed_m3 > 0))
+        self._path.append((x, y, z, split.sprayed_m3 > 0))
         self.washing.step(nozzle, jet_dir, controls.button("water"))
         settings = self.settings
         for error in self.procedure.step(time_s=time_s, dt=self.dt, air_pressure_bar=settings.air_pressure_bar,
