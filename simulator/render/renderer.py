@@ -792,8 +792,10 @@ class Renderer:
         self._set(name, "overlay_strength", s.overlay_strength)
         self._set(name, "proj_info", proj_info)
         self._set(name, "inv_view", np.linalg.inv(view))
-        # the relief is shaded from the brightest light (the boom's, in practice)
-        key = max(lights, key=lambda light: light.intensity, default=None)
+        # the relief is shaded from the brightest light (the boom's, in practice; of two alike,
+        # the nearer the eye)
+        key = max(lights, default=None, key=lambda light: (
+            light.intensity, -float(np.linalg.norm(np.asarray(light.position) - eye))))
         self._set(name, "key_light", tuple(map(float, key.position)) if key is not None
                   else tuple(map(float, eye)))
         sky = _tone_map(np.asarray(s.haze_colour, dtype=np.float64), s.exposure)

@@ -42,6 +42,7 @@ uniform vec3 light_colour[MAX_LIGHTS];    // linear rgb times intensity
 uniform vec3 light_cone[MAX_LIGHTS];      // cos outer, 1 / (cos inner - cos outer), 1 / range² (1/m²)
 
 in vec2 v_uv;
+in vec3 v_ray;  // world step per metre of view depth (fullscreen_vs.glsl)
 out vec4 out_light;
 
 // Light i at world point ``world`` with normal n: adds its diffuse and specular light.
@@ -92,7 +93,7 @@ void main() {
     ao = weight < 0.5 ? 1.0 : ao / weight;
     shadowed = weight < 0.5 ? any_shadowed * 0.25 : shadowed / weight;
     vec3 n = octahedron_decode(texture(gbuffer, v_uv).xy);
-    vec3 world = (inv_view * vec4(view_position(v_uv, z, proj_info), 1.0)).xyz;
+    vec3 world = inv_view[3].xyz + v_ray * z;
     vec3 to_eye = normalize(eye - world);
     vec3 diffuse = ambient * ao;
     vec3 specular = vec3(0.0);

@@ -35,6 +35,7 @@ uniform float max_depth;             // beyond this the occlusion fades out (m)
 uniform float edge_curvature;        // relative second difference of 1 / depth that makes an edge
 
 in vec2 v_uv;
+in vec3 v_ray;  // world step per metre of view depth (fullscreen_vs.glsl)
 layout(location = 0) out vec4 out_occlusion;
 layout(location = 1) out float out_edge;
 
@@ -85,7 +86,7 @@ void main() {
     float edge = bend > edge_curvature * inv ? 1.0 : 0.0;
     // the visibility of the first (at most two) shadow slots: soft, so a quarter size will do;
     // the lighting pass blurs it with the occlusion
-    vec3 world = (inv_view * vec4(view_position(v_uv, z, proj_info), 1.0)).xyz;
+    vec3 world = inv_view[3].xyz + v_ray * z;
     vec2 shadowed = vec2(1.0);
 #if QUARTER_SHADOWS > 0
     shadowed.x = visibility(0, world);

@@ -41,6 +41,7 @@ uniform vec3 haze_colour;
 uniform float haze_density;  // 1/m
 
 in vec2 v_uv;
+in vec3 v_ray;  // world step per metre of view depth (fullscreen_vs.glsl)
 out vec4 out_colour;
 
 // Triplanar mapping on the two planes that face the normal most, one fetch each (both
@@ -65,7 +66,7 @@ void main() {
     vec4 g = texture(gbuffer, v_uv);
     vec3 n = octahedron_decode(g.xy);
     float code = code_decode(g.zw);
-    vec3 world = (inv_view * vec4(view_position(v_uv, z, proj_info), 1.0)).xyz;
+    vec3 world = inv_view[3].xyz + v_ray * z;
     // the surface's material is worked out for every pixel (its screen-space derivatives need
     // the neighbours); a part's pixel then takes its paint instead
     bool assessed = code >= 32768.0;
