@@ -84,7 +84,9 @@ class VertexChunks:
     center, radius : (c, 3) and (c,) float64, m: the chunks' spheres
     group_center, group_radius : (g, 3) and (g,) float64, m: the groups' spheres (each holds
                     its chunks' spheres)
-    moved_log[:moved_count] : int64, the groups a vertex of which moved, in the order they did
+    moved_log[:count[0]] : int64, the groups a vertex of which moved, in the order they did
+    version (k,) int64, seen (n,) float64 : the segment versions and vertex thicknesses last
+                    seen (:func:`refresh_groups` compares and updates them)
     """
 
     def __init__(self, env) -> None:
@@ -98,35 +100,22 @@ class VertexChunks:
         self.radius = np.zeros(len(self.chunk_start) - 1)
         self.group_center = np.zeros((len(group_start) - 1, 3))
         self.group_radius = np.zeros(len(group_start) - 1)
-        # the groups whose vertices moved, in order (moved_log[:moved_count]); a shape's memo
+        # the groups whose vertices moved, in order (moved_log[:count[0]]); a shape's memo
         # remembers how far into it it has looked
         self.moved_log = np.zeros(1024, dtype=np.int64)
-        self.moved_count = 0
-        self._version = np.full(env.n_segments, -1, dtype=np.int64)
-        self._seen = np.full(env.n_vertices, np.nan)  # thickness last seen; NaN: every group is new
+        self.count = np.zeros(1, dtype=np.int64)
+        self.version = np.full(env.n_segments, -1, dtype=np.int64)  # seg_version last seen
+        self.seen = np.full(env.n_vertices, np.nan)  # thickness last seen; NaN: every group is new
 
-    def refresh(self, env) -> bool:
-        """Bring the spheres of the groups whose vertices moved up to date with
-        ``env.vertices``; whether any group had changed since the last refresh."""
-        while True:
-            count = _refresh_groups(env.seg_version, self._version, self.seg_group_ptr, self.group_chunk_ptr,
-                                    self.chunk_start, env.vertices, env.thickness, self._seen, self.center,
-                                    self.radius, self.group_center, self.group_radius, self.moved_log,
-                                    self.moved_count)
-            if count >= 0:
-                break
-            # the log is full: nothing was changed; make room and go again
-            self.moved_log = np.resize(self.moved_log, 2 * len(self.moved_log) + len(self.group_radius))
-        moved = count > self.moved_count
-        self.moved_count = count
-        return moved
+    @property
+    def moved_count(self) -> int:
+        """How many entries of ``moved_log`` are in use."""
+        return int(self.count[0])
 
-    def drop_read(self, done: int) -> None:
-        """Forget the first ``done`` entries of the log (every reader has taken them in);
-        readers subtract ``done`` from their positions."""
-        rest = self.moved_count - done
-        self.moved_log[:rest] = self.moved_log[done:self.moved_count].copy()
-        self.moved_count = rest
+    def grow(self) -> None:
+        """Make room in the log for every group moving at once (:func:`refresh_groups`
+        answered that it could overflow)."""
+        self.moved_log = np.resize(self.moved_log, 2 * len(self.moved_log) + len(self.group_radius))
 
 
 # a moving shape skips its scan only with this much of its bound to spare, m (far above the
@@ -190,8 +179,8 @@ def _octree_runs(codes, ptr, limit):
 
 
 @njit(cache=True)
-def _refresh_groups(seg_version, seen_version, seg_group_ptr, group_chunk_ptr, chunk_start, vertices, thickness,
-                    seen, center, radius, group_center, group_radius, moved_log, moved_count):
+def refresh_groups(seg_version, seen_version, seg_group_ptr, group_chunk_ptr, chunk_start, vertices, thickness,
+                   seen, center, radius, group_center, group_radius, moved_log, moved_count):
     """Refit the spheres of every group with a vertex that moved since ``seen`` (the
     thicknesses last seen, updated), looking only in the segments whose version differs from
     ``seen_version`` (updated); the groups are appended to ``moved_log`` after
@@ -226,6 +215,21 @@ def _refresh_groups(seg_version, seen_version, seg_group_ptr, group_chunk_ptr, c
             moved_log[moved_count] = g
             moved_count += 1
     return moved_count
+
+
+@njit(cache=True)
+def drop_read(moved_log, count, memo_seen):
+    """Forget the entries of the log ``moved_log[:count[0]]`` that every shape has taken in
+    (the least of ``memo_seen``); count and memo_seen (s,) int64 are lowered to match."""
+    done = count[0]
+    for s in range(memo_seen.shape[0]):
+        done = min(done, memo_seen[s])
+    rest = count[0] - done
+    for e in range(rest):
+        moved_log[e] = moved_log[done + e]
+    count[0] = rest
+    for s in range(memo_seen.shape[0]):
+        memo_seen[s] -= done
 
 
 @njit(cache=True)

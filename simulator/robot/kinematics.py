@@ -31,7 +31,7 @@ class Chain:
     """A URDF's joints in the order of the link slots of :class:`~simulator.robot.robot.Robot`.
 
     link_names : slot -> link name (slot 0 the base, slot i + 1 the child of joint i)
-    joint_names : the names of the movable joints, in the order ``q`` is given to :meth:`pose`
+    joint_names : the names of the movable joints, in the order ``q`` is given to :func:`link_frames`
     parent (j,) int64 parent slot of joint i; kind (j,) int64; origin_xyz (j, 3),
     origin_rot (j, 3, 3), axis (j, 3) float64; q_index (j,) int64 (into q, -1 for fixed)
     """
@@ -68,18 +68,12 @@ class Chain:
             if self.kind[i] != FIXED:
                 self.q_index[i] = joint_names.index(joint.get("name"))
 
-    def pose(self, q: np.ndarray, base_position: np.ndarray, heading: float,
-             out_pos: np.ndarray, out_rot: np.ndarray) -> None:
-        """Every link's frame for joint values ``q`` (in ``joint_names`` order, rad or m) with
-        the base at ``base_position`` (3,) m turned ``heading`` rad about z; writes out_pos
-        (L, 3) m and out_rot (L, 3, 3)."""
-        link_frames(self.parent, self.kind, self.origin_xyz, self.origin_rot, self.axis, self.q_index, q,
-                    base_position, heading, out_pos, out_rot)
-
 
 @njit(cache=True)
 def link_frames(parent, kind, origin_xyz, origin_rot, axis, q_index, q, base_position, heading, out_pos, out_rot):
-    """See :meth:`Chain.pose`."""
+    """Every link's frame for joint values ``q`` (in ``joint_names`` order, rad or m) with the
+    base at ``base_position`` (3,) m turned ``heading`` rad about z; writes out_pos (L, 3) m
+    and out_rot (L, 3, 3). The other arrays are those of a :class:`Chain`."""
     c, s = math.cos(heading), math.sin(heading)
     for i in range(3):
         out_pos[0, i] = base_position[i]

@@ -22,6 +22,7 @@ import os
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 from numba import njit
@@ -33,8 +34,10 @@ from simulator.robot.contact import (
     VertexChunks,
     cached_clearances,
     contact_margin,
+    drop_read,
+    refresh_groups,
 )
-from simulator.robot.kinematics import Chain, matrices_to_quaternions
+from simulator.robot.kinematics import Chain, link_frames, matrices_to_quaternions
 from simulator.robot.spec import MODELS_DIR, RobotSpec, load_spec
 
 DEFAULT_MODEL = "potenza"
@@ -43,6 +46,16 @@ CLOSER_TOLERANCE_M = 1e-4  # a link in contact may move by this much closer (num
 FLOOR_CELL_M = 1.0  # floor height grid under the carrier, from the invert's vertices
 FACE_CLEARANCE_M = 3.0  # default carrier position: the home nozzle this far from the far end
 LOG_COMPACT_AT = 1 << 16  # entries of the moved-groups log kept before the part all shapes read is dropped
+
+# rows of Robot._joints, Robot._carrier_state and Robot._nozzle, and slots of Robot._flags
+Q, V, Q_NEXT, V_NEXT, POSED_Q, LATCHED = range(6)
+CARRIER, CARRIER_NEXT, POSED_CARRIER, FLOOR_AT, MOTION = range(5)
+ORIGIN, AXIS, SWIRL = range(3)
+POSE_COUNT, REPOSED, POSED, FLOOR_SET, SCANNED, NEAREST_SHAPE, CARRIER_LATCHED = range(7)
+FLAG_COUNT = 7
+# what robot_kernel is asked to do, and what it answers
+STEP, POSE, MEASURE, NOZZLE = range(4)
+CLEAR, NEAR, VIOLATION, NEED_ROOM, DONE = range(5)
 
 
 @dataclass(frozen=True)
@@ -131,26 +144,32 @@ class Robot:
             info = pybullet.getJointInfo(self._body, index, physicsClientId=self._client)
             names[info[1].decode()] = index
             self._link_names.append(info[12].decode())
-        self._joint_index = [names[joint.name] for joint in self.spec.joints]
-        self._chain = Chain(self.spec.urdf_path, self._link_names, [joint.name for joint in self.spec.joints])
+        joints_ = self.spec.joints
+        self._joint_index = [names[joint.name] for joint in joints_]
+        self._chain = Chain(self.spec.urdf_path, self._link_names, [joint.name for joint in joints_])
+        self._slots = {name: slot for slot, name in enumerate(self._link_names)}
         self._link_pos = np.zeros((len(self._link_names), 3))
         self._link_rot = np.zeros((len(self._link_names), 3, 3))
-        self._bullet_posed = False
-        self._floor_at: tuple[float, float, np.ndarray] | None = None
-        self._slots = {name: slot for slot, name in enumerate(self._link_names)}
-        self._q = np.array([joint.home for joint in self.spec.joints])
-        joints_ = self.spec.joints
         self._joint_slot = {joint.name: i for i, joint in enumerate(joints_)}
-        self._joint_axes = axis_indices(joint.control for joint in joints_)
-        self._joint_speed = np.array([joint.speed for joint in joints_], dtype=np.float64)
-        self._joint_accel = np.array([joint.accel for joint in joints_], dtype=np.float64)
-        self._joint_lower = np.array([joint.lower for joint in joints_], dtype=np.float64)
-        self._joint_upper = np.array([joint.upper for joint in joints_], dtype=np.float64)
-        self._joint_continuous = np.array([joint.kind == "continuous" for joint in joints_])
-        self._latched_mask = np.zeros(len(joints_), dtype=bool)
-        self._v = np.zeros(len(self.spec.joints))
-        self._speed = 0.0
-        self._steer = 0.0
+        # the axes the step reads, in the order of _controls: drive, steer, then each joint's
+        self._axes = axis_indices(["drive", "steer"] + [joint.control for joint in joints_])
+        self._controls = np.zeros(len(self._axes))
+        self._joint_table = np.array([[joint.speed for joint in joints_], [joint.accel for joint in joints_],
+                                      [joint.lower for joint in joints_], [joint.upper for joint in joints_],
+                                      [joint.kind == "continuous" for joint in joints_]], dtype=np.float64)
+        # rows Q, V (the joints now), Q_NEXT, V_NEXT (a step's proposal), POSED_Q, LATCHED
+        self._joints = np.zeros((6, len(joints_)))
+        self._joints[Q] = [joint.home for joint in joints_]
+        self._q, self._v = self._joints[Q], self._joints[V]
+        carrier = self.spec.carrier
+        self._carrier_table = np.array([carrier.max_speed_m_s, carrier.accel_m_s2, carrier.max_steer_rad,
+                                        carrier.steer_rate_rad_s, carrier.wheelbase_m])
+        # rows CARRIER, CARRIER_NEXT, POSED_CARRIER, FLOOR_AT (x, y, floor z), MOTION (speed, steer)
+        self._carrier_state = np.zeros((5, 3))
+        self._carrier = self._carrier_state[CARRIER]
+        self._flags = np.zeros(FLAG_COUNT, dtype=np.int64)
+        self._flags[REPOSED] = 1
+        self._bullet_pose = -1  # the pose count the pybullet body was last posed at
         self.time_s = 0.0
         self.oscillating = False
         self.lights_on = True
@@ -162,42 +181,60 @@ class Robot:
         # joint name (or "carrier") -> sign of the command that ran into the rock
         self._latched: dict[str, float] = {}
 
-        self._jet_origin = np.array(self.spec.nozzle.origin)
-        self._jet_axis = np.array(self.spec.nozzle.axis)
-        helper = np.array([1.0, 0.0, 0.0]) if abs(self._jet_axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        b1 = np.cross(self._jet_axis, helper)
+        nozzle = self.spec.nozzle
+        jet_axis = np.array(nozzle.axis, dtype=np.float64)
+        helper = np.array([1.0, 0.0, 0.0]) if abs(jet_axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        b1 = np.cross(jet_axis, helper)
         b1 /= np.linalg.norm(b1)
-        self._jet_basis = (b1, np.cross(self._jet_axis, b1))  # the oscillation circle's plane
+        # the jet in the nozzle link's frame: origin, axis, and the oscillation circle's plane
+        self._jet = np.array([nozzle.origin, jet_axis, b1, np.cross(jet_axis, b1)], dtype=np.float64)
+        self._swirls = nozzle.oscillation_rad > 0
+        # rows ORIGIN, AXIS (the nozzle's own), SWIRL (with the oscillation at _nozzle_time)
+        self._nozzle = np.zeros((3, 3))
+        self._nozzle_time = math.nan
 
         self._shapes = ContactShapes(
             [s for s in self.spec.collisions if s.link in self.spec.contact_links], self._slots
         )
-        self._distance = np.full(len(self._shapes), self.spec.warning_m)
-        self._nearest = np.full(len(self._shapes), -1, dtype=np.int64)
+        n_shapes = len(self._shapes)
+        self._distance = np.full(n_shapes, self.spec.warning_m)
+        self._nearest = np.full(n_shapes, -1, dtype=np.int64)
         # the last scan of each shape, kept by cached_clearances; a shape that has not moved,
         # near a surface that has not changed, keeps its answer without a new scan
-        n_shapes = len(self._shapes)
         self._memo_distance = np.full(n_shapes, self.spec.warning_m)
         self._memo_center = np.zeros((n_shapes, 3))
         self._memo_rot = np.zeros((n_shapes, 3, 3))
-        self._chunks = VertexChunks(env) if env is not None else None
-        n_groups = len(self._chunks.group_radius) if env is not None else 0
         self._memo_bound = np.zeros(n_shapes)
-        self.last_scanned = 0  # shapes the last contact check scanned (the others kept their answer)
-        self._clear_step = RobotStep(False, False, self.spec.warning_m, None, ())
         self._memo_seen = np.zeros(n_shapes, dtype=np.int64)
-        self._memo_candidate = np.zeros((n_shapes, n_groups), dtype=bool)
         self._memo_valid = np.zeros(n_shapes, dtype=bool)
-        self._posed: tuple[np.ndarray, np.ndarray] | None = None
-        self._reposed = True  # the link frames changed since the last contact check
-        self._pose_id = 0  # counts the times the link frames changed
-        self._nozzle_memo: tuple[tuple, np.ndarray, np.ndarray] | None = None
+        self._chunks = VertexChunks(env) if env is not None else None
+        self._memo_candidate = np.zeros((n_shapes, len(self._chunks.group_radius) if env is not None else 0),
+                                        dtype=bool)
+        self._clear_step = RobotStep(False, False, self.spec.warning_m, None, ())
+        self._near_step = self._clear_step  # the last near-rock answer, given again while it holds
         self._floor = _FloorGrid(env)
         if env is not None:
             self.margin_m = contact_margin(self.spec.contact_margin_m, env.edge_length["median"])
         else:
             self.margin_m = self.spec.contact_margin_m
-        self._carrier = np.zeros(3)
+        self._surface = env if env is not None and n_shapes else _NO_SURFACE
+        chunks = self._chunks if env is not None and n_shapes else _NoChunks()
+        self._chunks_used = chunks
+        chain, shapes = self._chain, self._shapes
+        # everything the step kernel reads besides the surface, in its argument order
+        self._kernel_args = (
+            self._controls, self._joint_table, self._joints, self._carrier_table, self._carrier_state,
+            self._flags, self._floor.cells, self._floor.low,
+            chain.parent, chain.kind, chain.origin_xyz, chain.origin_rot, chain.axis, chain.q_index,
+            self._link_pos, self._link_rot, self._jet, self._slots[nozzle.link], nozzle.oscillation_rad,
+            nozzle.oscillation_hz, self._nozzle,
+            shapes.link_slot, shapes.kind, shapes.local_pos, shapes.local_rot, shapes.dims,
+            self.spec.warning_m, SCAN_SLACK_M, self.margin_m,
+            chunks.version, chunks.seg_group_ptr, chunks.group_chunk_ptr, chunks.chunk_start, chunks.seen,
+            chunks.center, chunks.radius, chunks.group_center, chunks.group_radius, chunks.count,
+            self._memo_center, self._memo_rot, self._memo_bound, self._memo_seen, self._memo_candidate,
+            self._memo_valid, self._memo_distance, self._nearest, self._distance,
+        )
         if joints:
             self.set_joint_positions(joints)
         self._pose_and_measure(self._q, self._carrier)
@@ -238,7 +275,12 @@ class Robot:
     @property
     def carrier_speed(self) -> float:
         """Carrier speed along its heading, m/s (negative reversing)."""
-        return self._speed
+        return float(self._carrier_state[MOTION, 0])
+
+    @property
+    def last_scanned(self) -> int:
+        """Shapes the last contact check scanned (the others kept their answer)."""
+        return int(self._flags[SCANNED])
 
     def set_joint_positions(self, positions: dict[str, float]) -> None:
         """Place joints (rad or m, clamped to their limits) and stop them; for set-up, no checks."""
@@ -251,8 +293,8 @@ class Robot:
 
     def set_carrier_pose(self, x: float, y: float, heading: float) -> None:
         """Place the carrier (m, m, rad) and stop it; for set-up, no checks."""
-        self._carrier = np.array([x, y, heading], dtype=np.float64)
-        self._speed = 0.0
+        self._carrier[:] = (x, y, heading)
+        self._carrier_state[MOTION, 0] = 0.0
         self._pose_and_measure(self._q, self._carrier)
 
     # --- stepping -----------------------------------------------------------------------
@@ -268,70 +310,106 @@ class Robot:
             if "lights" in pressed:
                 self.lights_on = not self.lights_on
         self.time_s += dt
-        for name, sign in list(self._latched.items()):
-            if self._command(controls, name) * sign <= 0:
-                del self._latched[name]
-
-        q_old, carrier_old = self._q.copy(), self._carrier.copy()
-        q_new, v_new = self._advance_joints(controls, dt)
-        carrier_new = self._advance_carrier(controls, dt)
-        distance = self._pose_and_measure(q_new, carrier_new)
-        blocked: list[str] = []
-        if self.env is not None and self._violates(distance):
-            moving = [i for i in range(len(q_new)) if q_new[i] != q_old[i]]
-            carrier_moving = bool((carrier_new != carrier_old).any())
-            accepted = []
-            for i in moving:
-                trial = q_old.copy()
-                trial[i] = q_new[i]
-                if not self._violates(self._pose_and_measure(trial, carrier_old)):
-                    accepted.append(i)
-            carrier_ok = carrier_moving and not self._violates(self._pose_and_measure(q_old, carrier_new))
-            final_q = q_old.copy()
-            final_q[accepted] = q_new[accepted]
-            final_carrier = carrier_new if carrier_ok else carrier_old
-            distance = self._pose_and_measure(final_q, final_carrier)
-            if self._violates(distance):
-                accepted, carrier_ok = [], False
-                final_q, final_carrier = q_old, carrier_old
-                distance = self._pose_and_measure(final_q, final_carrier)
-            for i in moving:
-                if i not in accepted:
-                    q_new[i], v_new[i] = q_old[i], 0.0
-                    blocked.append(self.spec.joints[i].name)
-            if carrier_moving and not carrier_ok:
-                carrier_new = carrier_old
-                self._speed = 0.0
-                blocked.append("carrier")
-            for name in blocked:
-                sign = math.copysign(1.0, self._command(controls, name)) if self._command(controls, name) else 0.0
-                if sign:
-                    self._latched[name] = sign
+        if self._latched:
+            self._release_latches(controls)
+        self._controls[:] = controls.axis_values(self._axes)
+        status = self._run(STEP, dt)
+        if not self._latched and status != VIOLATION:
+            # the common step: nothing blocked, the proposal is taken (in the kernel)
+            self._was_blocked = False
+            if status == CLEAR:
+                return self._clear_step
+            return self._report(False, ())
+        blocked = self._block(controls) if status == VIOLATION else []
         blocked += [name for name in self._latched if name not in blocked]
-        self._q, self._v, self._carrier = q_new, v_new, carrier_new
-        self._distance = distance
         collision = bool(blocked)
         if collision and not self._was_blocked:
             self.collisions += 1
         self._was_blocked = collision
         return self._report(collision, tuple(blocked))
 
+    def _release_latches(self, controls: ControlState) -> None:
+        """Drop the latches whose lever is no longer pushed the way that ran into the rock, and
+        mark the joints still latched for the kernel."""
+        for name, sign in list(self._latched.items()):
+            if self._command(controls, name) * sign <= 0:
+                del self._latched[name]
+        self._mark_latches()
+
+    def _mark_latches(self) -> None:
+        latched = self._joints[LATCHED]
+        latched[:] = 0.0
+        for name in self._latched:
+            if name != "carrier":
+                latched[self._joint_slot[name]] = 1.0
+        self._flags[CARRIER_LATCHED] = "carrier" in self._latched
+
+    def _block(self, controls: ControlState) -> list[str]:
+        """The step's proposal (rows Q_NEXT, V_NEXT, CARRIER_NEXT) would bring a link into
+        contact while getting closer: take the joints (and the carrier) that can move alone
+        without that, all together if that still holds, none otherwise; latch what was blocked
+        while its lever is pushed. Returns the names of the blocked joints (and "carrier")."""
+        q_old, carrier_old = self._q.copy(), self._carrier.copy()
+        q_new, v_new = self._joints[Q_NEXT].copy(), self._joints[V_NEXT].copy()
+        carrier_new = self._carrier_state[CARRIER_NEXT].copy()
+        moving = [i for i in range(len(q_new)) if q_new[i] != q_old[i]]
+        carrier_moving = bool((carrier_new != carrier_old).any())
+        accepted = []
+        for i in moving:
+            trial = q_old.copy()
+            trial[i] = q_new[i]
+            if not self._violates(self._pose_and_measure(trial, carrier_old)):
+                accepted.append(i)
+        carrier_ok = carrier_moving and not self._violates(self._pose_and_measure(q_old, carrier_new))
+        final_q = q_old.copy()
+        final_q[accepted] = q_new[accepted]
+        final_carrier = carrier_new if carrier_ok else carrier_old
+        distance = self._pose_and_measure(final_q, final_carrier)
+        if self._violates(distance):
+            accepted, carrier_ok = [], False
+            final_q, final_carrier = q_old, carrier_old
+            distance = self._pose_and_measure(final_q, final_carrier)
+        blocked = []
+        for i in moving:
+            if i not in accepted:
+                q_new[i], v_new[i] = q_old[i], 0.0
+                blocked.append(self.spec.joints[i].name)
+        if carrier_moving and not carrier_ok:
+            carrier_new = carrier_old
+            self._carrier_state[MOTION, 0] = 0.0
+            blocked.append("carrier")
+        for name in blocked:
+            sign = math.copysign(1.0, self._command(controls, name)) if self._command(controls, name) else 0.0
+            if sign:
+                self._latched[name] = sign
+        self._mark_latches()
+        self._q[:], self._v[:], self._carrier[:] = q_new, v_new, carrier_new
+        self._distance[:] = distance
+        return blocked
+
     def clearance(self) -> RobotStep:
         """Re-measure the clearance where the robot stands (after the surface changed); the
         contact check of a step without the motion."""
-        self._distance = self._measure()
+        self._run(MEASURE, 0.0)
         return self._report(False, ())
 
     def _report(self, collision: bool, blocked: tuple[str, ...]) -> RobotStep:
         if len(self._distance) == 0 or self.env is None:
             return RobotStep(collision, False, self.spec.warning_m, None, blocked)
-        s = int(self._distance.argmin())
+        s = int(self._flags[NEAREST_SHAPE])
         clearance = float(max(self._distance[s], 0.0))
         near = clearance < self.spec.warning_m
         if not (near or collision or blocked):
             return self._clear_step  # the common answer, made once
-        return RobotStep(collision, near, min(clearance, self.spec.warning_m),
+        last = self._near_step
+        if (not collision and not blocked and not last.collision and clearance == last.min_clearance_m
+                and self._shapes.names[s] == last.nearest_link):
+            return last  # near the rock, as in the last answer
+        step = RobotStep(collision, near, min(clearance, self.spec.warning_m),
                          self._shapes.names[s] if near else None, blocked)
+        if not collision:
+            self._near_step = step
+        return step
 
     def _violates(self, distance: np.ndarray) -> bool:
         """Whether a pose brings a link into contact while getting closer than it was."""
@@ -343,94 +421,42 @@ class Robot:
         """The control axis value driving joint ``name`` (or the carrier's drive)."""
         return controls.axis("drive" if name == "carrier" else self.spec.joint(name).control)
 
-    def _advance_joints(self, controls: ControlState, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Joint positions and speeds after ``dt`` under ``controls`` (new arrays)."""
-        latched = self._latched_mask
-        latched[:] = False
-        for name in self._latched:
-            if name != "carrier":
-                latched[self._joint_slot[name]] = True
-        q, v = self._q.copy(), self._v.copy()
-        joint_motion(q, v, np.array(controls.axis_values(self._joint_axes)), self._joint_speed,
-                     self._joint_accel, self._joint_lower, self._joint_upper, self._joint_continuous,
-                     latched, dt)
-        return q, v
-
-    def _advance_carrier(self, controls: ControlState, dt: float) -> np.ndarray:
-        carrier = self.spec.carrier
-        target = controls.axis("drive") * carrier.max_speed_m_s
-        step = carrier.accel_m_s2 * dt
-        self._speed += min(step, max(-step, target - self._speed))
-        steer_target = controls.axis("steer") * carrier.max_steer_rad
-        step = carrier.steer_rate_rad_s * dt
-        self._steer += min(step, max(-step, steer_target - self._steer))
-        if "carrier" in self._latched:
-            self._speed = 0.0
-        x, y, heading = self._carrier
-        if self._speed == 0.0:
-            return self._carrier.copy()
-        heading += self._speed * math.tan(self._steer) / carrier.wheelbase_m * dt
-        x -= math.sin(heading) * self._speed * dt
-        y += math.cos(heading) * self._speed * dt
-        return np.array([x, y, heading])
+    def _run(self, mode: int, dt: float) -> int:
+        """Call the step kernel in ``mode`` (growing the log of moved patches when it asks for
+        room); its answer."""
+        surface, chunks = self._surface, self._chunks_used
+        while True:
+            status = robot_kernel(mode, dt, self.time_s, LOG_COMPACT_AT, surface.seg_version, surface.seg_lo,
+                                  surface.seg_hi, surface.vertices, surface.thickness, chunks.moved_log,
+                                  *self._kernel_args)
+            if status != NEED_ROOM:
+                self._nozzle_time = self.time_s
+                return status
+            chunks.grow()
 
     def _pose_and_measure(self, q: np.ndarray, carrier: np.ndarray) -> np.ndarray:
-        """Pose the robot's links; return each checked shape's clearance (m)."""
-        self._pose(q, carrier)
-        return self._measure()
-
-    def _pose(self, q: np.ndarray, carrier: np.ndarray) -> None:
-        """Compute every link's frame for joints ``q`` and ``carrier`` (nothing to do when they
-        are where they were last posed: the frames would not change)."""
-        if self._posed is not None and (q == self._posed[0]).all() and (carrier == self._posed[1]).all():
-            return
-        self._posed = (q.copy(), carrier.copy())
-        self._reposed = True
-        self._bullet_posed = False
-        self._pose_id += 1
-        x, y, heading = carrier
-        if self._floor_at is None or self._floor_at[0] != x or self._floor_at[1] != y:
-            self._floor_at = (x, y, np.array([x, y, self._floor.height(x, y)]))
-        self._chain.pose(q, self._floor_at[2], heading, self._link_pos, self._link_rot)
+        """Pose the robot's links for joints ``q`` and ``carrier``; return each checked shape's
+        clearance (m; a new array)."""
+        self._joints[Q_NEXT] = q
+        self._carrier_state[CARRIER_NEXT] = carrier
+        self._run(POSE, 0.0)
+        return self._memo_distance.copy()
 
     def sync_pybullet(self) -> None:
         """Pose the pybullet body where the robot is (its link frames are computed without
         it; the Jacobian and comparisons against pybullet need the body in place)."""
-        if self._bullet_posed:
+        if self._bullet_pose == self._flags[POSE_COUNT]:
             return
         p, client, body = self._p, self._client, self._body
-        x, y, heading = self._posed[1]
+        heading = self._carrier_state[POSED_CARRIER, 2]
         base_quat = (0.0, 0.0, math.sin(heading / 2.0), math.cos(heading / 2.0))
         p.resetBasePositionAndOrientation(body, tuple(self._link_pos[0]), base_quat, physicsClientId=client)
-        for index, value in zip(self._joint_index, self._posed[0], strict=True):
+        for index, value in zip(self._joint_index, self._joints[POSED_Q], strict=True):
             p.resetJointState(body, index, float(value), physicsClientId=client)
-        self._bullet_posed = True
-
-    def _measure(self) -> np.ndarray:
-        """Each checked shape's clearance (m) to the current surface, at the current pose."""
-        if self.env is not None and len(self._shapes):
-            env, chunks = self.env, self._chunks
-            if not chunks.refresh(env) and not self._reposed:
-                self.last_scanned = 0
-                return self._memo_distance.copy()  # the same frames on the same surface
-            self._reposed = False
-            if chunks.moved_count > LOG_COMPACT_AT:
-                # every shape has taken in the log up to its least memo_seen: drop that part
-                done = int(self._memo_seen.min())
-                chunks.drop_read(done)
-                self._memo_seen -= done
-            self.last_scanned = cached_clearances(
-                self._link_pos, self._link_rot, self._shapes.link_slot, self._shapes.kind,
-                self._shapes.local_pos, self._shapes.local_rot, self._shapes.dims, self.spec.warning_m,
-                SCAN_SLACK_M, env.seg_lo, env.seg_hi, chunks.seg_group_ptr, chunks.group_chunk_ptr, chunks.group_center,
-                chunks.group_radius, chunks.chunk_start, chunks.center, chunks.radius, env.vertices,
-                chunks.moved_log, chunks.moved_count, self._memo_center, self._memo_rot, self._memo_bound,
-                self._memo_seen,
-                self._memo_candidate, self._memo_valid, self._memo_distance, self._nearest,
-            )
-        return self._memo_distance.copy()
+        self._bullet_pose = int(self._flags[POSE_COUNT])
 
     # --- poses --------------------------------------------------------------------------
+
 
     def link_pose(self, link: str) -> tuple[np.ndarray, np.ndarray]:
         """(position (3,) m, rotation (3, 3)) of a link's frame in the world."""
@@ -446,22 +472,12 @@ class Robot:
     def nozzle_pose(self, oscillation: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """(jet origin (3,) m, jet direction (3,) unit) in the world; with ``oscillation``
         False, the nozzle's own axis without the oscillation's swirl."""
-        nozzle = self.spec.nozzle
-        swirl = oscillation and self.oscillating and nozzle.oscillation_rad > 0
-        key = (self._pose_id, swirl, self.time_s if swirl else 0.0)
-        memo = self._nozzle_memo
-        if memo is not None and memo[0] == key:
-            return memo[1].copy(), memo[2].copy()
-        position, rotation = self.link_pose(nozzle.link)
-        axis = self._jet_axis
-        if swirl:
-            b1, b2 = self._jet_basis
-            phase = 2.0 * math.pi * nozzle.oscillation_hz * self.time_s
-            amplitude = nozzle.oscillation_rad
-            axis = math.cos(amplitude) * axis + math.sin(amplitude) * (math.cos(phase) * b1 + math.sin(phase) * b2)
-        origin, direction = position + rotation @ self._jet_origin, rotation @ axis
-        self._nozzle_memo = (key, origin, direction)
-        return origin.copy(), direction.copy()
+        nozzle = self._nozzle
+        if oscillation and self.oscillating and self._swirls:
+            if self._nozzle_time != self.time_s:
+                self._run(NOZZLE, 0.0)
+            return nozzle[ORIGIN].copy(), nozzle[SWIRL].copy()
+        return nozzle[ORIGIN].copy(), nozzle[AXIS].copy()
 
     def light_poses(self) -> list[LightPose]:
         """The lamps where they are now, and whether they are switched on."""
@@ -539,10 +555,10 @@ def joint_motion(q, v, command, top_speed, accel, lower, upper, continuous, latc
     passes them; a latched joint stops; a continuous joint's angle stays in [-pi, pi].
 
     q, v (j,) float64 positions (rad or m) and speeds; command, top_speed, accel, lower,
-    upper (j,) float64; continuous, latched (j,) bool.
+    upper (j,) float64; continuous, latched (j,) float64, nonzero for yes.
     """
     for i in range(q.shape[0]):
-        if latched[i]:
+        if latched[i] != 0.0:
             v[i] = 0.0
             continue
         target = command[i] * top_speed[i]
@@ -557,17 +573,192 @@ def joint_motion(q, v, command, top_speed, accel, lower, upper, continuous, latc
             position, speed = upper[i], (upper[i] - q[i]) / dt
         elif position <= lower[i] + LIMIT_SNAP:
             position, speed = lower[i], (lower[i] - q[i]) / dt
-        if continuous[i]:
+        if continuous[i] != 0.0:
             turns = round(position / (2.0 * math.pi))  # IEEE remainder: the nearest whole turn
             position = position - turns * (2.0 * math.pi)
         q[i], v[i] = position, speed
 
 
+@njit(cache=True)
+def _carrier_motion(drive, steer, table, state, latched, dt):
+    """Drive the carrier for ``dt`` s (bicycle model): the speed and steering angle (row
+    MOTION of ``state``, updated) go towards ``drive`` and ``steer`` (-1..1) times their
+    limits within their rates; the new pose goes into row CARRIER_NEXT. ``table``: top speed
+    m/s, acceleration m/s², steering angle rad and rate rad/s, wheelbase m. A latched
+    carrier stops."""
+    speed, angle = state[MOTION, 0], state[MOTION, 1]
+    target = drive * table[0]
+    step = table[1] * dt
+    speed += min(step, max(-step, target - speed))
+    steer_target = steer * table[2]
+    step = table[3] * dt
+    angle += min(step, max(-step, steer_target - angle))
+    if latched:
+        speed = 0.0
+    state[MOTION, 0], state[MOTION, 1] = speed, angle
+    x, y, heading = state[CARRIER, 0], state[CARRIER, 1], state[CARRIER, 2]
+    if speed != 0.0:
+        heading += speed * math.tan(angle) / table[4] * dt
+        x -= math.sin(heading) * speed * dt
+        y += math.cos(heading) * speed * dt
+    state[CARRIER_NEXT, 0], state[CARRIER_NEXT, 1], state[CARRIER_NEXT, 2] = x, y, heading
+
+
+@njit(cache=True)
+def floor_height(cells, low, x, y):
+    """Floor z (m) at (x, y): the mean of the cells of ``cells`` (i, j) float64 (NaN: no
+    invert there; cell (i, j) covers floor(x / FLOOR_CELL_M) = low[0] + i and likewise y)
+    around it, in the order (-1, -1), (-1, 0) ... (1, 1); 0 where there is none."""
+    ci, cj = math.floor(x / FLOOR_CELL_M) - low[0], math.floor(y / FLOOR_CELL_M) - low[1]
+    total = 0.0
+    count = 0
+    for i in range(ci - 1, ci + 2):
+        for j in range(cj - 1, cj + 2):
+            if 0 <= i < cells.shape[0] and 0 <= j < cells.shape[1] and cells[i, j] == cells[i, j]:
+                total += cells[i, j]
+                count += 1
+    return total / count if count else 0.0
+
+
+@njit(cache=True)
+def _matvec(rot, x0, x1, x2, out):
+    for i in range(3):
+        out[i] = rot[i, 0] * x0 + rot[i, 1] * x1 + rot[i, 2] * x2
+
+
+@njit(cache=True)
+def _place_nozzle(link_pos, link_rot, slot, jet, amplitude, hz, time_s, nozzle):
+    """The jet in the world (rows ORIGIN, AXIS and SWIRL of ``nozzle``) from the nozzle link's
+    frame and ``jet`` (4, 3) (origin, axis and the oscillation circle's plane b1, b2 in that
+    frame); SWIRL is the axis turned ``amplitude`` rad towards the circle at its phase at
+    ``time_s`` (``hz`` turns a second)."""
+    rot = link_rot[slot]
+    _matvec(rot, jet[0, 0], jet[0, 1], jet[0, 2], nozzle[ORIGIN])
+    for i in range(3):
+        nozzle[ORIGIN, i] += link_pos[slot, i]
+    _matvec(rot, jet[1, 0], jet[1, 1], jet[1, 2], nozzle[AXIS])
+    phase = 2.0 * math.pi * hz * time_s
+    ca, sa, cp, sp = math.cos(amplitude), math.sin(amplitude), math.cos(phase), math.sin(phase)
+    s0 = ca * jet[1, 0] + sa * (cp * jet[2, 0] + sp * jet[3, 0])
+    s1 = ca * jet[1, 1] + sa * (cp * jet[2, 1] + sp * jet[3, 1])
+    s2 = ca * jet[1, 2] + sa * (cp * jet[2, 2] + sp * jet[3, 2])
+    _matvec(rot, s0, s1, s2, nozzle[SWIRL])
+
+
+@njit(cache=True)
+def robot_kernel(mode, dt, time_s, compact_at, seg_version, seg_lo, seg_hi, vertices, thickness, moved_log,
+                 controls, joint_table, joints, carrier_table, carrier_state, flags, floor_cells, floor_low,
+                 parent, kind, origin_xyz, origin_rot, axis, q_index, link_pos, link_rot,
+                 jet, nozzle_slot, amplitude, hz, nozzle,
+                 shape_slot, shape_kind, local_pos, local_rot, dims, warning, slack, margin,
+                 version, seg_group_ptr, group_chunk_ptr, chunk_start, seen, center, radius, group_center,
+                 group_radius, count,
+                 memo_center, memo_rot, memo_bound, memo_seen, memo_candidate, memo_valid, memo_distance,
+                 nearest, distance):
+    """One call of the robot's work, in place on the arrays of :class:`Robot` (see there and
+    :mod:`simulator.robot.contact` for what each holds), by ``mode``:
+
+    * STEP: move the joints and the carrier for ``dt`` s under ``controls`` (drive, steer,
+      then each joint's axis) into rows Q_NEXT, V_NEXT and CARRIER_NEXT, pose the links there
+      and measure the checked shapes; a proposal that brings a link into contact while getting
+      closer answers VIOLATION and is left for the caller to cut down, any other is taken (rows
+      Q, V, CARRIER and ``distance``) and answers NEAR or CLEAR;
+    * POSE: pose the links at rows Q_NEXT and CARRIER_NEXT and measure (``memo_distance``);
+      answers DONE;
+    * MEASURE: measure where the links are and take it (``distance``); NEAR or CLEAR;
+    * NOZZLE: only place the jet (at ``time_s``); DONE.
+
+    Every mode places the jet. Before anything changes, NEED_ROOM answers that the log of
+    moved patches must grow first. The surface's groups are refreshed before measuring (a
+    changed surface or moved links rescan the shapes that need it, :func:`cached_clearances`);
+    the log drops the part every shape has read once it holds more than ``compact_at``.
+    NEAR and CLEAR leave the nearest shape's index in flags[NEAREST_SHAPE].
+    """
+    if mode == NOZZLE:
+        _place_nozzle(link_pos, link_rot, nozzle_slot, jet, amplitude, hz, time_s, nozzle)
+        return DONE
+    checked = shape_slot.shape[0] > 0 and seg_version.shape[0] > 0
+    surface_moved = False
+    if checked:
+        before = count[0]
+        after = refresh_groups(seg_version, version, seg_group_ptr, group_chunk_ptr, chunk_start, vertices,
+                               thickness, seen, center, radius, group_center, group_radius, moved_log, before)
+        if after < 0:
+            return NEED_ROOM
+        surface_moved = after > before
+        count[0] = after
+    if mode == STEP:
+        joints[Q_NEXT] = joints[Q]
+        joints[V_NEXT] = joints[V]
+        joint_motion(joints[Q_NEXT], joints[V_NEXT], controls[2:], joint_table[0], joint_table[1], joint_table[2],
+                     joint_table[3], joint_table[4], joints[LATCHED], dt)
+        _carrier_motion(controls[0], controls[1], carrier_table, carrier_state, flags[CARRIER_LATCHED] != 0, dt)
+    if mode == STEP or mode == POSE:
+        q, carrier = joints[Q_NEXT], carrier_state[CARRIER_NEXT]
+        posed_q, posed_carrier = joints[POSED_Q], carrier_state[POSED_CARRIER]
+        same = flags[POSED] != 0
+        for i in range(q.shape[0]):
+            same = same and q[i] == posed_q[i]
+        for i in range(3):
+            same = same and carrier[i] == posed_carrier[i]
+        if not same:  # the frames would not change otherwise
+            posed_q[:] = q
+            posed_carrier[:] = carrier
+            flags[POSED] = 1
+            flags[REPOSED] = 1
+            flags[POSE_COUNT] += 1
+            floor_at = carrier_state[FLOOR_AT]
+            if flags[FLOOR_SET] == 0 or floor_at[0] != carrier[0] or floor_at[1] != carrier[1]:
+                floor_at[0], floor_at[1] = carrier[0], carrier[1]
+                floor_at[2] = floor_height(floor_cells, floor_low, carrier[0], carrier[1])
+                flags[FLOOR_SET] = 1
+            link_frames(parent, kind, origin_xyz, origin_rot, axis, q_index, q, floor_at, carrier[2],
+                        link_pos, link_rot)
+    if checked:
+        if surface_moved or flags[REPOSED] != 0:
+            flags[REPOSED] = 0
+            if count[0] > compact_at:
+                drop_read(moved_log, count, memo_seen)
+            flags[SCANNED] = cached_clearances(
+                link_pos, link_rot, shape_slot, shape_kind, local_pos, local_rot, dims, warning, slack,
+                seg_lo, seg_hi, seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start,
+                center, radius, vertices, moved_log, count[0],
+                memo_center, memo_rot, memo_bound, memo_seen, memo_candidate, memo_valid, memo_distance, nearest,
+            )
+        else:
+            flags[SCANNED] = 0  # the same frames on the same surface
+    _place_nozzle(link_pos, link_rot, nozzle_slot, jet, amplitude, hz, time_s, nozzle)
+    if mode == STEP:
+        if checked and memo_distance.min() < margin:
+            for s in range(memo_distance.shape[0]):
+                if memo_distance[s] < margin and memo_distance[s] < distance[s] - CLOSER_TOLERANCE_M:
+                    return VIOLATION
+        joints[Q] = joints[Q_NEXT]
+        joints[V] = joints[V_NEXT]
+        carrier_state[CARRIER] = carrier_state[CARRIER_NEXT]
+    elif mode != MEASURE:
+        return DONE
+    distance[:] = memo_distance
+    if distance.shape[0] == 0:
+        return CLEAR
+    nearest_shape = 0
+    for s in range(1, distance.shape[0]):
+        if distance[s] < distance[nearest_shape]:
+            nearest_shape = s
+    flags[NEAREST_SHAPE] = nearest_shape
+    return NEAR if max(distance[nearest_shape], 0.0) < warning else CLEAR
+
+
 class _FloorGrid:
-    """Height of the invert under the carrier: mean z of the invert's vertices per cell."""
+    """Height of the invert under the carrier: mean z of the invert's vertices per cell.
+
+    cells (i, j) float64 m (NaN where no invert vertex falls), low (2,) int64: the cell
+    indices of cells[0, 0] (see :func:`floor_height`)
+    """
 
     def __init__(self, env) -> None:
-        self._cells: dict[tuple[int, int], float] = {}
+        self.cells = np.zeros((0, 0))
+        self.low = np.zeros(2, dtype=np.int64)
         if env is None or "invert" not in env.region_names:
             return
         mask = env.region_id == env.region_names.index("invert")
@@ -575,23 +766,41 @@ class _FloorGrid:
         if not len(points):
             return
         cells = np.floor(points[:, :2] / FLOOR_CELL_M).astype(np.int64)
-        low = cells.min(axis=0)
-        width = int(cells[:, 1].max() - low[1]) + 1
-        # one integer per cell, in the same (i, j) order (a 1-D unique is far faster than rows)
-        keys = (cells[:, 0] - low[0]) * width + (cells[:, 1] - low[1])
+        self.low = cells.min(axis=0)
+        shape = tuple(cells.max(axis=0) - self.low + 1)
+        keys = np.ravel_multi_index(tuple((cells - self.low).T), shape)
         unique, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
         sums = np.bincount(inverse, weights=points[:, 2], minlength=len(unique))
-        self._cells = {(int(low[0] + key // width), int(low[1] + key % width)): float(s / c)
-                       for key, s, c in zip(unique, sums, counts, strict=True)}
+        self.cells = np.full(shape, np.nan)
+        self.cells.flat[unique] = sums / counts
 
     def height(self, x: float, y: float) -> float:
         """Floor z (m) at (x, y): the mean of the cells around it; 0 where there is no invert."""
-        if not self._cells:
-            return 0.0
-        ci, cj = math.floor(x / FLOOR_CELL_M), math.floor(y / FLOOR_CELL_M)
-        near = [self._cells[key] for key in ((ci + a, cj + b) for a in (-1, 0, 1) for b in (-1, 0, 1))
-                if key in self._cells]
-        return sum(near) / len(near) if near else 0.0
+        return float(floor_height(self.cells, self.low, float(x), float(y)))
+
+
+_NO_SURFACE = SimpleNamespace(  # what the kernel reads in place of a surface where it checks nothing
+    seg_version=np.zeros(0, dtype=np.int64), seg_lo=np.zeros((0, 3)), seg_hi=np.zeros((0, 3)),
+    vertices=np.zeros((0, 3)), thickness=np.zeros(0),
+)
+
+
+class _NoChunks:
+    """The patches of no surface (see :class:`~simulator.robot.contact.VertexChunks`)."""
+
+    def __init__(self) -> None:
+        self.version = np.zeros(0, dtype=np.int64)
+        self.seg_group_ptr = np.zeros(1, dtype=np.int64)
+        self.group_chunk_ptr = np.zeros(1, dtype=np.int64)
+        self.chunk_start = np.zeros(1, dtype=np.int64)
+        self.seen = np.zeros(0)
+        self.center = np.zeros((0, 3))
+        self.radius = np.zeros(0)
+        self.group_center = np.zeros((0, 3))
+        self.group_radius = np.zeros(0)
+        self.count = np.zeros(1, dtype=np.int64)
+        self.moved_log = np.zeros(0, dtype=np.int64)
+
 
 
 def default_base_pose(env, reach_ahead_m: float) -> tuple[float, float, float]:
