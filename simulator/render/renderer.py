@@ -10,9 +10,10 @@ One frame, per eye:
 2. **geometry** — the visible segments (frustum-culled, coarser levels of detail far away) and
    the robot's parts into a one-target G-buffer (RGBA8: octahedral normal and a 16-bit coat
    code — thickness and assessed region, or "part") and the depth buffer, which later passes
-   read as linear depth; parts also write their paint (RGBA8). Texturing is left to the
-   shading pass, which shades each pixel once (millions of tiny triangles would shade pixels
-   many times over), so this pass costs about what a bare forward pass does.
+   read as linear depth; a part's code also says which of the frame's paints it has.
+   Texturing is left to the shading pass, which shades each pixel once (millions of tiny
+   triangles would shade pixels many times over), so this pass costs about what a bare
+   forward pass does.
 3. **occlusion** at a quarter of the width and height: SSAO, its linear depth, the shadow
    visibility of the first two shadow casters, and (a second target) the geometric edges.
 4. **light** at half size: all spot lights diffuse + specular on the G-buffer's normal with the
@@ -58,6 +59,7 @@ from simulator.render.surface_gpu import SurfaceBuffers
 from simulator.render.textures import CONCRETE_TINT, ROCK_TINT, TILE_M, material_texture
 
 MAX_LIGHTS = 8
+PART_PAINTS = 64  # distinct part paints a frame can show (common.glsl's PART_PAINTS)
 MAX_SHADOWED = 4
 SHADOW_MIN_LEVEL = 2  # finest level of detail drawn into the shadow maps
 FULL_COVER_M = 0.01  # concrete thicker than 10 mm hides the rock texture completely
@@ -179,8 +181,8 @@ class _ShadowMap:
 class _Targets:
     """Per-eye-size render targets.
 
-    gbuffer (RGBA8): normal facing the eye, coat code (see common.glsl); paint (RGBA8): parts'
-    albedo and specular; depth: the depth buffer, also read as linear depth; at reduced sizes,
+    gbuffer (RGBA8): normal facing the eye, coat code (see common.glsl; a part's names its
+    paint); depth: the depth buffer, also read as linear depth; at reduced sizes,
     occlusion (RGBA16F): ambient occlusion, linear depth and the visibility of two shadow slots,
     edges (R8): geometric edge marks, light (RGBA16F): the diffuse light
     and the specular light's luminance; colour (RGBA8): the shaded, tone-mapped image and its
@@ -189,10 +191,8 @@ class _Targets:
 
     size: tuple[int, int]
     gbuffer: moderngl.Texture
-    paint: moderngl.Texture
     depth: moderngl.Texture
     surface_fbo: moderngl.Framebuffer
-    parts_fbo: moderngl.Framebuffer
     occlusion: moderngl.Texture
     edges: moderngl.Texture
     occlusion_fbo: moderngl.Framebuffer
@@ -293,6 +293,7 @@ class Renderer:
         self._build_textures()
         self._build_shadow_atlas()
         self._build_parts()
+        self._part_palette = np.zeros((1, 4), np.float32)
         self.output_colour = ctx.texture(self.size, 4)
         self.output_depth = ctx.depth_renderbuffer(self.size)
         self.output = ctx.framebuffer([self.output_colour], self.output_depth)
@@ -378,9 +379,9 @@ class Renderer:
             mesh_layout = (("3f 3f", "in_position", "in_normal") if "in_normal" in prog
                            else ("3f 12x", "in_position"))
             names = ["in_model0", "in_model1", "in_model2", "in_model3"]
-            if "in_colour" in prog:
-                instance_layout = "4f 4f 4f 4f 4f/i"
-                names.append("in_colour")
+            if "in_paint" in prog:
+                instance_layout = "4f 4f 4f 4f 1f 12x/i"
+                names.append("in_paint")
             else:
                 instance_layout = "4f 4f 4f 4f 16x/i"
             self._part_arrays[key] = self.ctx.vertex_array(
@@ -417,10 +418,9 @@ class Renderer:
             return max(1, round(size[0] * scale)), max(1, round(size[1] * scale))
 
         gbuffer = ctx.texture(size, 4)
-        paint = ctx.texture(size, 4)
         depth = ctx.depth_texture(size)
         depth.compare_func = ""  # read as a plain value, not a shadow comparison
-        for texture in (gbuffer, paint, depth):
+        for texture in (gbuffer, depth):
             texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
             texture.repeat_x = texture.repeat_y = False
         occlusion = ctx.texture(reduced(self.settings.ssao_scale), 4, dtype="f2")
@@ -432,9 +432,8 @@ class Renderer:
         for texture in (occlusion, light, colour):
             texture.repeat_x = texture.repeat_y = False
         targets = _Targets(
-            size=size, gbuffer=gbuffer, paint=paint, depth=depth,
+            size=size, gbuffer=gbuffer, depth=depth,
             surface_fbo=ctx.framebuffer([gbuffer], depth),
-            parts_fbo=ctx.framebuffer([gbuffer, paint], depth),
             occlusion=occlusion, edges=edges, occlusion_fbo=ctx.framebuffer([occlusion, edges]),
             light=light, light_fbo=ctx.framebuffer([light]),
             colour=colour,
@@ -536,13 +535,25 @@ class Renderer:
         return ([light for light in seen if light.shadows] + others)[:MAX_LIGHTS]
 
     def _upload_parts(self, parts: Sequence[Part]) -> None:
+        """The parts' instance rows (model matrix, index of the paint) and the frame's palette
+        of paints (albedo and specular), which the shading pass looks up by the part's code."""
         unknown = {p.shape for p in parts} - set(self._part_meshes)
         if unknown:
             raise ValueError(f"unknown part shapes {sorted(unknown)}; use {', '.join(self._part_meshes)}")
+        palette: dict[tuple[float, ...], int] = {}
+        for part in parts:
+            palette.setdefault((*map(float, part.colour), float(part.specular)), len(palette))
+        paints = np.array(list(palette) or [(0.0, 0.0, 0.0, 0.0)], dtype=np.float64)
+        kept = paints[:PART_PAINTS]
+        # more paints than the palette holds: each of the others shows as the nearest kept one
+        index = {paint: int(np.argmin(((kept - paints[i]) ** 2).sum(axis=1)))
+                 for paint, i in palette.items()}
+        self._part_palette = kept.astype(np.float32)
         self._part_counts: dict[str, int] = {}
         for shape, buffer in self._instances.items():
             rows = [np.concatenate([np.asarray(p.model, dtype=np.float64).T.ravel(),
-                                    [*p.colour, p.specular]]) for p in parts if p.shape == shape]
+                                    [index[(*map(float, p.colour), float(p.specular))], 0.0, 0.0, 0.0]])
+                    for p in parts if p.shape == shape]
             if rows:
                 self._write_dynamic(buffer, np.array(rows, dtype=np.float32))
                 self._part_counts[shape] = len(rows)
@@ -668,12 +679,9 @@ class Renderer:
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
         if self._part_counts:
             # parts first: they stand in front of the rock and hide some of it from the depth test
-            t.parts_fbo.use()
-            t.parts_fbo.viewport = (0, 0, width, height)
             self._set("part", "view", view)
             self._set("part", "proj", proj)
             self._draw_parts("part")
-            t.surface_fbo.use()
         if self.surface is not None:
             self._set("surface", "view", view)
             self._set("surface", "proj", proj)
@@ -775,14 +783,14 @@ class Renderer:
         width, height = t.size
         t.colour_fbo.use()
         t.colour_fbo.viewport = (0, 0, width, height)
-        units = {"gbuffer": t.gbuffer, "depth": t.depth, "paint": t.paint,
-                 "light_tex": t.light,
+        units = {"gbuffer": t.gbuffer, "depth": t.depth, "light_tex": t.light,
                  "material_tex": self.material_texture}
         for unit, (uniform, texture) in enumerate(units.items()):
             texture.use(unit)
             self._set(name, uniform, unit)
         self._set(name, "depth_info", depth_info)
         self._set(name, "exposure", s.exposure)
+        self._set(name, "part_paint", self._part_palette)
         self._set(name, "texture_scale", 1.0 / TILE_M)
         self._set(name, "rock_tint", ROCK_TINT)
         self._set(name, "concrete_tint", CONCRETE_TINT)

@@ -39,9 +39,11 @@ vec3 view_position(vec2 uv, float depth, vec4 proj_info) {
 // The G-buffer is one RGBA8 target: the normal octahedron-encoded in rg (Cigolle et al. 2014,
 // "A survey of efficient representations for independent unit vectors", JCGT 3(2); 8 + 8 bits
 // keep it within about half a degree) and a 16-bit coat code in ba: bit 15 = inside the
-// assessed region, bits 0-14 = thickness in steps of COAT_MAX_M / 32766; PART_CODE marks a part.
+// assessed region, bits 0-14 = thickness in steps of COAT_MAX_M / 32766 (up to PART_CODE - 1);
+// PART_CODE + k marks a part of paint k of the frame's palette (renderer.PART_PAINTS of them).
 const float COAT_MAX_M = 1.0;
-const float PART_CODE = 32767.0;
+const float PART_PAINTS = 64.0;
+const float PART_CODE = 32768.0 - PART_PAINTS;
 
 // (octahedron_encode takes any length of n: it scales by the sum of the absolute components,
 // with one reciprocal; n.z is only tested for its sign)

@@ -1,7 +1,8 @@
 // Shading pass (full screen, once per pixel): the material, the light summed at reduced size
 // (light_fs.glsl) and the tone mapping in one. Tunnel surface: triplanar rock blended into
 // sprayed concrete by cover, bump relief from the textures' height channel (screen-space
-// derivatives, no tangents) and the thickness overlay; parts take their paint. The diffuse
+// derivatives, no tangents) and the thickness overlay; parts take their paint from the
+// frame's palette (a uniform array: cheaper than a full-size texture read per pixel). The diffuse
 // light times the albedo plus the specular light times the specular strength, upsampled
 // depth-aware, the relief's shading, and dust haze with depth, in HDR, tone-mapped to display
 // colour (RGBA8); alpha is the display luma, for the AA pass.
@@ -9,11 +10,9 @@
 
 uniform sampler2D gbuffer;       // encoded normal (rg), coat code (ba): see common.glsl
 uniform sampler2D depth;
-uniform sampler2D paint;         // parts: albedo (rgb), specular (a)
-uniform sampler2D light_tex;     // reduced size: diffuse light (rgb), linear depth (a)
-uniform sampler2D specular_tex;  // reduced size: specular light (rgb)
+uniform sampler2D light_tex;     // reduced size: diffuse light (rgb), specular luminance (a)
+uniform vec4 part_paint[int(PART_PAINTS)];  // the frame's part paints: albedo (rgb), specular (a)
 uniform sampler2D material_tex;  // rock tone, rock height, concrete tone, concrete height
-uniform vec2 light_size;         // light_tex's size in texels
 uniform vec4 proj_info;
 uniform vec2 depth_info;
 uniform mat4 inv_view;
@@ -84,8 +83,8 @@ void main() {
     bool smooth_here = abs(dFdx(z)) + abs(dFdy(z)) < 0.05 * z;
     vec4 as;
     float relief = 1.0;
-    if (code == PART_CODE) {
-        as = texture(paint, v_uv);
+    if (code >= PART_CODE && !assessed) {
+        as = part_paint[int(min(code - PART_CODE, PART_PAINTS - 1.0))];
     } else {
         vec3 albedo = srgb_to_linear(mix(tex.r * rock_tint, tex.b * concrete_tint, cover));
         vec3 r1 = cross(dpdy, n);

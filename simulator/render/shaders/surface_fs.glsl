@@ -14,6 +14,6 @@ void main() {
     float coat = v_normal_coat.w;
     bool assessed = coat >= -0.5;
     float thickness = assessed ? coat : -1.0 - coat;
-    float code = (assessed ? 32768.0 : 0.0) + floor(clamp(thickness / COAT_MAX_M, 0.0, 1.0) * 32766.0 + 0.5);
+    float code = (assessed ? 32768.0 : 0.0) + min(floor(max(thickness, 0.0) * (32766.0 / COAT_MAX_M) + 0.5), PART_CODE - 1.0);
     out_gbuffer = vec4(octahedron_encode(gl_FrontFacing ? n : -n), code_encode(code));
 }
