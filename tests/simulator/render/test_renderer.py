@@ -215,3 +215,16 @@ def test_the_shadow_settles_where_the_lamp_left_it(ctx, panel):
     row, col = project(CAMERA, (0.0, 0.9, -1.0))
     lit = image[row - 1:row + 2, col - 1:col + 2].mean()
     assert shadowed < 0.9 * lit  # (lamp B still lights it)
+
+
+def test_each_part_shows_its_own_paint(ctx, panel):
+    renderer = Renderer(ctx, SIZE)
+    renderer.set_environment(panel)
+    red = Part("box", _box((1.0, -0.6, 0.0), (0.3, 0.4, 0.4)), (0.6, 0.05, 0.05), 0.1)
+    blue = Part("box", _box((1.0, 0.6, 0.0), (0.3, 0.4, 0.4)), (0.05, 0.05, 0.6), 0.1)
+    renderer.render(Frame(camera=CAMERA, lights=[_flood()], parts=[red, blue]))
+    image = renderer.image().astype(np.float64)
+    for part, channel in ((red, 0), (blue, 2)):
+        row, col = project(CAMERA, part.model[:3, 3] + (0.15, 0.0, 0.0))
+        pixel = image[row - 1:row + 2, col - 1:col + 2].reshape(-1, 3).mean(axis=0)
+        assert pixel[channel] > 2 * np.delete(pixel, channel).max()
