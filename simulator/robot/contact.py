@@ -319,6 +319,15 @@ def _overlaps(seg_lo, seg_hi, seg, lo, hi):
 
 
 @njit(cache=True)
+def _beyond(ext0, ext1, ext2, cx, cy, cz, x, y, z, r, reach):
+    """Whether the ball at (x, y, z) of radius ``r`` lies, along some axis, wholly beyond the
+    box cx..cz +- ext0..ext2 grown by ``reach`` + CERTAIN_M: then every point of it is farther
+    than ``reach`` from anything inside the box (by more than rounding)."""
+    return (abs(x - cx) - r > ext0 + reach + CERTAIN_M or abs(y - cy) - r > ext1 + reach + CERTAIN_M
+            or abs(z - cz) - r > ext2 + reach + CERTAIN_M)
+
+
+@njit(cache=True)
 def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, count, seg_lo, seg_hi,
                 seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start, chunk_center,
                 chunk_radius, vertices, order, order_near):
@@ -329,9 +338,22 @@ def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, coun
     Distances are 1-Lipschitz, so a sphere's centre distance less its radius bounds every
     vertex inside it from below. The groups within reach are sorted by that bound and scanned
     nearest first; once a group's bound is no better than the best vertex found, the rest
-    cannot be either. Inside a group, chunks whose bound is no better are skipped.
+    cannot be either. Inside a group, chunks whose bound is no better are skipped. Before
+    those distances, spheres and vertices lying beyond the shape's bounding box grown by the
+    distance to beat are passed over (a few comparisons instead of a distance), and a box's
+    vertex whose squared outside distance is beyond the best one's square is passed over
+    without its root: both only skip what the exact test would also reject.
     order (g,) int64 and order_near (g,) float64: workspaces.
     """
+    if kd == 0:
+        h0, h1, h2 = d0, d1, d2
+    elif kd == 1:
+        h0, h1, h2 = d0, d0, d1
+    else:
+        h0, h1, h2 = d0, d0, d0
+    ext0 = abs(rot[0, 0]) * h0 + abs(rot[0, 1]) * h1 + abs(rot[0, 2]) * h2
+    ext1 = abs(rot[1, 0]) * h0 + abs(rot[1, 1]) * h1 + abs(rot[1, 2]) * h2
+    ext2 = abs(rot[2, 0]) * h0 + abs(rot[2, 1]) * h1 + abs(rot[2, 2]) * h2
     best = reach
     best_vertex = -1
     n = 0
@@ -340,8 +362,10 @@ def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, coun
         if not _overlaps(seg_lo, seg_hi, seg, lo, hi):
             continue
         for g in range(seg_group_ptr[seg], seg_group_ptr[seg + 1]):
-            near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, group_center[g, 0], group_center[g, 1],
-                             group_center[g, 2]) - group_radius[g]
+            gx, gy, gz, gr = group_center[g, 0], group_center[g, 1], group_center[g, 2], group_radius[g]
+            if _beyond(ext0, ext1, ext2, cx, cy, cz, gx, gy, gz, gr, reach):
+                continue
+            near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, gx, gy, gz) - gr
             if near >= reach:
                 continue
             # insertion into the sorted list (ties keep the segment and group order)
@@ -358,12 +382,26 @@ def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, coun
             break
         g = order[i]
         for chunk in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
-            near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, chunk_center[chunk, 0],
-                             chunk_center[chunk, 1], chunk_center[chunk, 2]) - chunk_radius[chunk]
+            kx, ky, kz, kr = chunk_center[chunk, 0], chunk_center[chunk, 1], chunk_center[chunk, 2], chunk_radius[chunk]
+            if _beyond(ext0, ext1, ext2, cx, cy, cz, kx, ky, kz, kr, best):
+                continue
+            near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, kx, ky, kz) - kr
             if near >= best:
                 continue
             for v in range(chunk_start[chunk], chunk_start[chunk + 1]):
-                d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, vertices[v, 0], vertices[v, 1], vertices[v, 2])
+                x, y, z = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+                if _beyond(ext0, ext1, ext2, cx, cy, cz, x, y, z, 0.0, best):
+                    continue
+                if kd == 0 and best > 0.0:
+                    # outside the box its distance is the root of this (sqrt is monotonic and
+                    # correctly rounded; the factor covers the rounding of the square)
+                    px, py, pz = x - cx, y - cy, z - cz
+                    e0 = abs(rot[0, 0] * px + rot[1, 0] * py + rot[2, 0] * pz) - d0
+                    e1 = abs(rot[0, 1] * px + rot[1, 1] * py + rot[2, 1] * pz) - d1
+                    e2 = abs(rot[0, 2] * px + rot[1, 2] * py + rot[2, 2] * pz) - d2
+                    if max(e0, 0.0) ** 2 + max(e1, 0.0) ** 2 + max(e2, 0.0) ** 2 > best * best * (1.0 + 1e-12):
+                        continue
+                d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, x, y, z)
                 if d < best:
                     best = d
                     best_vertex = v
