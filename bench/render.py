@@ -15,7 +15,8 @@ runs one simulation step (not timed), then renders, in turn and in the same proc
 
 Both wait for the GPU (``ctx.finish()``). The boom is held still while spraying (the boom
 lights' shadow maps are then refreshed for the growing concrete every few frames); a second
-run moves the boom every step, so the shadow maps are redrawn every frame. The last line is a
+run moves the boom every step, so a shadow map is redrawn every frame (the two lamps' maps
+take turns). The last line is a
 JSON object: full_ms_median, bare_ms_median, ratio, triangles_drawn, renderer, and the extra
 figures (moving boom; pass times of three still-boom frames, each pass timed from a drained GL
 queue to a drained one).
@@ -119,7 +120,7 @@ def main() -> int:
     print(f"  ratio           {full_ms / bare_ms:8.2f}")
     moving_ratio = statistics.median(full_moving) / statistics.median(bare_moving)
     print(f"  boom moving: full {statistics.median(full_moving):.1f} ms, bare "
-          f"{statistics.median(bare_moving):.1f} ms, ratio {moving_ratio:.2f} (shadow maps every frame)")
+          f"{statistics.median(bare_moving):.1f} ms, ratio {moving_ratio:.2f} (a shadow map every frame)")
     pass_ms = {name: round(statistics.median(values), 1) for name, values in passes.items()}
     print("  pass times (ms, GL drained around each pass):", ", ".join(f"{k} {v}" for k, v in pass_ms.items()))
     print(json.dumps({
