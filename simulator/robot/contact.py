@@ -96,6 +96,9 @@ class VertexChunks:
         self.chunk_start = _octree_runs(codes, group_start, CHUNK)
         self.seg_group_ptr = np.searchsorted(group_start[:-1], env.seg_vertex_ptr).astype(np.int64)
         self.group_chunk_ptr = np.searchsorted(self.chunk_start[:-1], group_start).astype(np.int64)
+        self.chunk_group = np.repeat(np.arange(len(group_start) - 1, dtype=np.int64), np.diff(self.group_chunk_ptr))
+        self.mark = np.zeros(len(group_start) - 1, dtype=np.int64)  # workspaces of cached_clearances
+        self.span = np.zeros((len(group_start) - 1, 2), dtype=np.int64)
         self.center = np.zeros((len(self.chunk_start) - 1, 3))
         self.radius = np.zeros(len(self.chunk_start) - 1)
         self.group_center = np.zeros((len(group_start) - 1, 3))
@@ -126,6 +129,11 @@ CERTAIN_M = 1e-9
 # and 0.5 m gave 43,023, 35,877 and 36,320 shape scans and 4.9, 4.3 and 5.1 s in the robot
 # (a farther look costs every scan more)
 SCAN_SLACK_M = 0.25
+# how much farther than its nearest vertex a full scan lists the chunks to look at first next
+# time, m (a shape moving up to half of this since keeps finding its answer among them), and
+# how many chunks such a list holds at most (a longer one is not kept)
+LIST_SLACK_M = 0.1
+LIST_CAP = 512
 
 # most vertices per chunk and per group (octree cells of the Morton order); a segment's few
 # dozen groups are culled first, so a shape far from the surface costs a few dozen sphere tests
@@ -218,9 +226,11 @@ def refresh_groups(seg_version, seen_version, seg_group_ptr, group_chunk_ptr, ch
 
 
 @njit(cache=True)
-def drop_read(moved_log, count, memo_seen):
+def drop_read(moved_log, count, memo_seen, list_ints):
     """Forget the entries of the log ``moved_log[:count[0]]`` that every shape has taken in
-    (the least of ``memo_seen``); count and memo_seen (s,) int64 are lowered to match."""
+    (the least of ``memo_seen``); count and memo_seen (s,) int64 are lowered to match, and so
+    are the positions of the lists (``list_ints``, see :func:`cached_clearances`) made after
+    that; a list made before is dropped."""
     done = count[0]
     for s in range(memo_seen.shape[0]):
         done = min(done, memo_seen[s])
@@ -230,6 +240,9 @@ def drop_read(moved_log, count, memo_seen):
     count[0] = rest
     for s in range(memo_seen.shape[0]):
         memo_seen[s] -= done
+        if list_ints[1, s] < done:
+            list_ints[0, s] = -1
+        list_ints[1, s] = max(list_ints[1, s] - done, 0)
 
 
 @njit(cache=True)
@@ -345,15 +358,7 @@ def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, coun
     without its root: both only skip what the exact test would also reject.
     order (g,) int64 and order_near (g,) float64: workspaces.
     """
-    if kd == 0:
-        h0, h1, h2 = d0, d1, d2
-    elif kd == 1:
-        h0, h1, h2 = d0, d0, d1
-    else:
-        h0, h1, h2 = d0, d0, d0
-    ext0 = abs(rot[0, 0]) * h0 + abs(rot[0, 1]) * h1 + abs(rot[0, 2]) * h2
-    ext1 = abs(rot[1, 0]) * h0 + abs(rot[1, 1]) * h1 + abs(rot[1, 2]) * h2
-    ext2 = abs(rot[2, 0]) * h0 + abs(rot[2, 1]) * h1 + abs(rot[2, 2]) * h2
+    ext0, ext1, ext2 = _extents(kd, rot, d0, d1, d2)
     best = reach
     best_vertex = -1
     n = 0
@@ -368,43 +373,151 @@ def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, coun
             near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, gx, gy, gz) - gr
             if near >= reach:
                 continue
-            # insertion into the sorted list (ties keep the segment and group order)
-            j = n
-            while j > 0 and order_near[j - 1] > near:
-                order[j] = order[j - 1]
-                order_near[j] = order_near[j - 1]
-                j -= 1
-            order[j] = g
-            order_near[j] = near
-            n += 1
+            n = _insert(order, order_near, n, g, near)
     for i in range(n):
         if order_near[i] >= best:
             break
         g = order[i]
         for chunk in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
-            kx, ky, kz, kr = chunk_center[chunk, 0], chunk_center[chunk, 1], chunk_center[chunk, 2], chunk_radius[chunk]
-            if _beyond(ext0, ext1, ext2, cx, cy, cz, kx, ky, kz, kr, best):
+            best, best_vertex = _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2, chunk, chunk_start,
+                                             chunk_center, chunk_radius, vertices, best, best_vertex)
+    return best, best_vertex, n
+
+
+@njit(cache=True)
+def _extents(kd, rot, d0, d1, d2):
+    """Half extents (3 floats, m) of the axis-aligned box around a placed shape."""
+    if kd == 0:
+        h0, h1, h2 = d0, d1, d2
+    elif kd == 1:
+        h0, h1, h2 = d0, d0, d1
+    else:
+        h0, h1, h2 = d0, d0, d0
+    return (abs(rot[0, 0]) * h0 + abs(rot[0, 1]) * h1 + abs(rot[0, 2]) * h2,
+            abs(rot[1, 0]) * h0 + abs(rot[1, 1]) * h1 + abs(rot[1, 2]) * h2,
+            abs(rot[2, 0]) * h0 + abs(rot[2, 1]) * h1 + abs(rot[2, 2]) * h2)
+
+
+@njit(cache=True)
+def _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2, chunk, chunk_start, chunk_center, chunk_radius,
+                 vertices, best, best_vertex):
+    """(best, best_vertex) after looking at the vertices of ``chunk`` that can be nearer than
+    ``best`` (the chunk is passed over when its sphere cannot be)."""
+    kx, ky, kz, kr = chunk_center[chunk, 0], chunk_center[chunk, 1], chunk_center[chunk, 2], chunk_radius[chunk]
+    if _beyond(ext0, ext1, ext2, cx, cy, cz, kx, ky, kz, kr, best):
+        return best, best_vertex
+    if _distance(kd, rot, cx, cy, cz, d0, d1, d2, kx, ky, kz) - kr >= best:
+        return best, best_vertex
+    for v in range(chunk_start[chunk], chunk_start[chunk + 1]):
+        x, y, z = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+        if _beyond(ext0, ext1, ext2, cx, cy, cz, x, y, z, 0.0, best):
+            continue
+        if kd == 0 and best > 0.0:
+            # outside the box its distance is the root of this (sqrt is monotonic and
+            # correctly rounded; the factor covers the rounding of the square)
+            px, py, pz = x - cx, y - cy, z - cz
+            e0 = abs(rot[0, 0] * px + rot[1, 0] * py + rot[2, 0] * pz) - d0
+            e1 = abs(rot[0, 1] * px + rot[1, 1] * py + rot[2, 1] * pz) - d1
+            e2 = abs(rot[0, 2] * px + rot[1, 2] * py + rot[2, 2] * pz) - d2
+            if max(e0, 0.0) ** 2 + max(e1, 0.0) ** 2 + max(e2, 0.0) ** 2 > best * best * (1.0 + 1e-12):
                 continue
-            near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, kx, ky, kz) - kr
-            if near >= best:
-                continue
-            for v in range(chunk_start[chunk], chunk_start[chunk + 1]):
-                x, y, z = vertices[v, 0], vertices[v, 1], vertices[v, 2]
-                if _beyond(ext0, ext1, ext2, cx, cy, cz, x, y, z, 0.0, best):
-                    continue
-                if kd == 0 and best > 0.0:
-                    # outside the box its distance is the root of this (sqrt is monotonic and
-                    # correctly rounded; the factor covers the rounding of the square)
-                    px, py, pz = x - cx, y - cy, z - cz
-                    e0 = abs(rot[0, 0] * px + rot[1, 0] * py + rot[2, 0] * pz) - d0
-                    e1 = abs(rot[0, 1] * px + rot[1, 1] * py + rot[2, 1] * pz) - d1
-                    e2 = abs(rot[0, 2] * px + rot[1, 2] * py + rot[2, 2] * pz) - d2
-                    if max(e0, 0.0) ** 2 + max(e1, 0.0) ** 2 + max(e2, 0.0) ** 2 > best * best * (1.0 + 1e-12):
-                        continue
-                d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, x, y, z)
-                if d < best:
-                    best = d
-                    best_vertex = v
+        d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, x, y, z)
+        if d < best:
+            best = d
+            best_vertex = v
+    return best, best_vertex
+
+
+@njit(cache=True)
+def _insert(order, order_near, n, g, near):
+    """Insert group g with bound ``near`` into the sorted order[:n] (by bound, then group
+    index: the order of a scan of every candidate segment); returns n + 1."""
+    j = n
+    while j > 0 and (order_near[j - 1] > near or (order_near[j - 1] == near and order[j - 1] > g)):
+        order[j] = order[j - 1]
+        order_near[j] = order_near[j - 1]
+        j -= 1
+    order[j] = g
+    order_near[j] = near
+    return n + 1
+
+
+@njit(cache=True)
+def _list_chunks(kd, rot, cx, cy, cz, d0, d1, d2, limit, order, order_near, n, group_chunk_ptr, chunk_center,
+                 chunk_radius, out):
+    """Write into ``out`` the chunks, group by group, of the groups order[:n] whose spheres
+    come nearer than ``limit``; their count, or -1 when ``out`` is too short."""
+    count = 0
+    for i in range(n):
+        if order_near[i] >= limit:
+            break
+        g = order[i]
+        for chunk in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
+            if _distance(kd, rot, cx, cy, cz, d0, d1, d2, chunk_center[chunk, 0], chunk_center[chunk, 1],
+                         chunk_center[chunk, 2]) - chunk_radius[chunk] < limit:
+                if count == out.shape[0]:
+                    return -1
+                out[count] = chunk
+                count += 1
+    return count
+
+
+@njit(cache=True)
+def _rescan_listed(kd, rot, cx, cy, cz, d0, d1, d2, reach, listed, n_listed, chunk_group, moved_log, since,
+                   moved_count, mark, span, group_chunk_ptr, group_center, group_radius, chunk_start, chunk_center,
+                   chunk_radius, vertices, order, order_near):
+    """A scan of one placed shape over only the chunks ``listed[:n_listed]`` (group by group)
+    and the whole of every group logged as moved since position ``since``: (clearance m capped
+    at ``reach``, nearest vertex or -1, n), visiting them in the order a full scan would, so
+    that wherever every other vertex is farther than the answer, it is the full scan's answer.
+    mark (g,) int64 zeros (left zeros); span (g, 2) int64 and order, order_near: workspaces."""
+    for e in range(since, moved_count):
+        mark[moved_log[e]] = 1
+    n = 0
+    i = 0
+    while i < n_listed:
+        g = chunk_group[listed[i]]
+        j = i + 1
+        while j < n_listed and chunk_group[listed[j]] == g:
+            j += 1
+        if mark[g] == 1:
+            span[g, 0], span[g, 1] = -1, -1  # moved: the whole group
+        else:
+            span[g, 0], span[g, 1] = i, j
+        mark[g] = 2
+        near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, group_center[g, 0], group_center[g, 1],
+                         group_center[g, 2]) - group_radius[g]
+        if near < reach:
+            n = _insert(order, order_near, n, g, near)
+        i = j
+    for e in range(since, moved_count):
+        g = moved_log[e]
+        if mark[g] == 1:
+            mark[g] = 2
+            span[g, 0], span[g, 1] = -1, -1
+            near = _distance(kd, rot, cx, cy, cz, d0, d1, d2, group_center[g, 0], group_center[g, 1],
+                             group_center[g, 2]) - group_radius[g]
+            if near < reach:
+                n = _insert(order, order_near, n, g, near)
+    for e in range(since, moved_count):
+        mark[moved_log[e]] = 0
+    for i in range(n_listed):
+        mark[chunk_group[listed[i]]] = 0
+    ext0, ext1, ext2 = _extents(kd, rot, d0, d1, d2)
+    best = reach
+    best_vertex = -1
+    for i in range(n):
+        if order_near[i] >= best:
+            break
+        g = order[i]
+        if span[g, 0] < 0:
+            for chunk in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
+                best, best_vertex = _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2, chunk,
+                                                 chunk_start, chunk_center, chunk_radius, vertices, best, best_vertex)
+        else:
+            for m in range(span[g, 0], span[g, 1]):
+                best, best_vertex = _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2, listed[m],
+                                                 chunk_start, chunk_center, chunk_radius, vertices, best, best_vertex)
     return best, best_vertex, n
 
 
@@ -414,6 +527,7 @@ def cached_clearances(
     seg_lo, seg_hi, seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start,
     chunk_center, chunk_radius, vertices, moved_log, moved_count,
     memo_center, memo_rot, memo_bound, memo_seen, memo_candidate, memo_valid, out_distance, out_vertex,
+    chunk_group, mark, span, list_chunks, list_pose, list_ints,
 ):
     """Signed clearance of each shape to the nearest surface vertex, capped at ``reach``,
     re-scanning only the shapes whose answer can have changed.
@@ -449,6 +563,18 @@ def cached_clearances(
     out_distance : (s,) float64 clearance m (``reach`` when nothing is nearer), out_vertex : (s,)
     int64 the nearest vertex (-1 when none within reach): written, and holding the last answers
     on entry
+
+    A shape that must scan again looks first at a list made at its last full scan: the chunks
+    whose spheres came within ``L = min(B + LIST_SLACK_M, reach + slack)`` of it (every other
+    vertex was at least L away then). Having moved by at most t since (as above), every vertex
+    off the list that has not moved is at least L - t away now; so a scan of the listed chunks
+    and of the groups moved since, in a full scan's order, that finds its nearest vertex closer
+    than L - t (by CERTAIN_M) has found the full scan's answer, vertex for vertex (every vertex
+    left out is farther). Otherwise, or without a list, it scans in full and lists anew.
+    chunk_group (c,) int64 each chunk's group; mark (g,) int64 zeros and span (g, 2) int64
+    workspaces; list_chunks (s, LIST_CAP) int64, list_pose (s, 13) float64 (centre, rotation
+    and L of the full scan that made the list), list_ints (2, s) int64 (list length, -1 for
+    none; the log position it was made at): updated here.
     Returns the number of shapes scanned.
     """
     s_count = link_slot.shape[0]
@@ -468,6 +594,12 @@ def cached_clearances(
         cx, cy, cz = centers[s, 0], centers[s, 1], centers[s, 2]
         # views taken once: a view made inside a loop costs a reference count each time
         rot, box_lo, box_hi, then_rot = rots[s], lo[s], hi[s], memo_rot[s]
+        if kd == 0:
+            rho = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        elif kd == 1:
+            rho = np.sqrt(d0 * d0 + d1 * d1)
+        else:
+            rho = 0.0
         keep = memo_valid[s]
         if keep:
             moved2 = 0.0
@@ -484,12 +616,6 @@ def cached_clearances(
                         keep = False
                         break
             else:
-                if kd == 0:
-                    rho = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-                elif kd == 1:
-                    rho = np.sqrt(d0 * d0 + d1 * d1)
-                else:
-                    rho = 0.0
                 travel = np.sqrt(moved2) + np.sqrt(turned2) * rho
                 bound = memo_bound[s]
                 keep = bound - travel - CERTAIN_M >= reach
@@ -506,16 +632,42 @@ def cached_clearances(
         memo_seen[s] = moved_count
         if keep:
             continue
-        count = 0
-        for seg in range(k):
-            if _overlaps(seg_lo, seg_hi, seg, box_lo, box_hi):
-                candidates[count] = seg
-                count += 1
-        best, vertex, n_near = _scan_shape(
-            kd, rot, cx, cy, cz, d0, d1, d2, box_lo, box_hi, far, candidates, count, seg_lo, seg_hi,
-            seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start, chunk_center,
-            chunk_radius, vertices, order, order_near,
-        )
+        listed = False
+        if list_ints[0, s] >= 0:
+            moved2 = 0.0
+            turned2 = 0.0
+            for i in range(3):
+                moved2 += (centers[s, i] - list_pose[s, i]) ** 2
+                for j in range(3):
+                    turned2 += (rots[s, i, j] - list_pose[s, 3 + 3 * i + j]) ** 2
+            travel = np.sqrt(moved2) + np.sqrt(turned2) * rho
+            if 2.0 * travel < LIST_SLACK_M:  # else the list would hardly hold the answer
+                best, vertex, n_near = _rescan_listed(
+                    kd, rot, cx, cy, cz, d0, d1, d2, far, list_chunks[s], list_ints[0, s], chunk_group, moved_log,
+                    list_ints[1, s], moved_count, mark, span, group_chunk_ptr, group_center, group_radius,
+                    chunk_start, chunk_center, chunk_radius, vertices, order, order_near,
+                )
+                listed = best < list_pose[s, 12] - travel - CERTAIN_M
+        if not listed:
+            count = 0
+            for seg in range(k):
+                if _overlaps(seg_lo, seg_hi, seg, box_lo, box_hi):
+                    candidates[count] = seg
+                    count += 1
+            best, vertex, n_near = _scan_shape(
+                kd, rot, cx, cy, cz, d0, d1, d2, box_lo, box_hi, far, candidates, count, seg_lo, seg_hi,
+                seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start, chunk_center,
+                chunk_radius, vertices, order, order_near,
+            )
+            limit = min(best + LIST_SLACK_M, far)
+            list_ints[0, s] = _list_chunks(kd, rot, cx, cy, cz, d0, d1, d2, limit, order, order_near, n_near,
+                                           group_chunk_ptr, chunk_center, chunk_radius, list_chunks[s])
+            list_ints[1, s] = moved_count
+            for i in range(3):
+                list_pose[s, i] = centers[s, i]
+                for j in range(3):
+                    list_pose[s, 3 + 3 * i + j] = rots[s, i, j]
+            list_pose[s, 12] = limit
         memo_bound[s] = best
         if best < reach:
             out_distance[s], out_vertex[s] = best, vertex

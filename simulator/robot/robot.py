@@ -29,6 +29,7 @@ from numba import njit
 
 from simulator.controls.state import ControlState, axis_indices
 from simulator.robot.contact import (
+    LIST_CAP,
     SCAN_SLACK_M,
     ContactShapes,
     VertexChunks,
@@ -207,6 +208,11 @@ class Robot:
         self._memo_bound = np.zeros(n_shapes)
         self._memo_seen = np.zeros(n_shapes, dtype=np.int64)
         self._memo_valid = np.zeros(n_shapes, dtype=bool)
+        # each shape's list of the chunks to look at first when it scans again (see cached_clearances)
+        self._list_chunks = np.zeros((n_shapes, LIST_CAP), dtype=np.int64)
+        self._list_pose = np.zeros((n_shapes, 13))
+        self._list_ints = np.zeros((2, n_shapes), dtype=np.int64)
+        self._list_ints[0] = -1
         self._chunks = VertexChunks(env) if env is not None else None
         self._memo_candidate = np.zeros((n_shapes, len(self._chunks.group_radius) if env is not None else 0),
                                         dtype=bool)
@@ -232,8 +238,10 @@ class Robot:
             self.spec.warning_m, SCAN_SLACK_M, self.margin_m,
             chunks.version, chunks.seg_group_ptr, chunks.group_chunk_ptr, chunks.chunk_start, chunks.seen,
             chunks.center, chunks.radius, chunks.group_center, chunks.group_radius, chunks.count,
+            chunks.chunk_group, chunks.mark, chunks.span,
             self._memo_center, self._memo_rot, self._memo_bound, self._memo_seen, self._memo_candidate,
             self._memo_valid, self._memo_distance, self._nearest, self._distance,
+            self._list_chunks, self._list_pose, self._list_ints,
         )
         if joints:
             self.set_joint_positions(joints)
@@ -420,6 +428,11 @@ class Robot:
     def _command(self, controls: ControlState, name: str) -> float:
         """The control axis value driving joint ``name`` (or the carrier's drive)."""
         return controls.axis("drive" if name == "carrier" else self.spec.joint(name).control)
+
+    def _forget_scans(self) -> None:
+        """Drop every shape's last scan and list, so that the next check scans each in full."""
+        self._memo_valid[:] = False
+        self._list_ints[0] = -1
 
     def _run(self, mode: int, dt: float) -> int:
         """Call the step kernel in ``mode`` (growing the log of moved patches when it asks for
@@ -652,9 +665,9 @@ def robot_kernel(mode, dt, time_s, compact_at, seg_version, seg_lo, seg_hi, vert
                  jet, nozzle_slot, amplitude, hz, nozzle,
                  shape_slot, shape_kind, local_pos, local_rot, dims, warning, slack, margin,
                  version, seg_group_ptr, group_chunk_ptr, chunk_start, seen, center, radius, group_center,
-                 group_radius, count,
+                 group_radius, count, chunk_group, mark, span,
                  memo_center, memo_rot, memo_bound, memo_seen, memo_candidate, memo_valid, memo_distance,
-                 nearest, distance):
+                 nearest, distance, list_chunks, list_pose, list_ints):
     """One call of the robot's work, in place on the arrays of :class:`Robot` (see there and
     :mod:`simulator.robot.contact` for what each holds), by ``mode``:
 
@@ -718,12 +731,13 @@ def robot_kernel(mode, dt, time_s, compact_at, seg_version, seg_lo, seg_hi, vert
         if surface_moved or flags[REPOSED] != 0:
             flags[REPOSED] = 0
             if count[0] > compact_at:
-                drop_read(moved_log, count, memo_seen)
+                drop_read(moved_log, count, memo_seen, list_ints)
             flags[SCANNED] = cached_clearances(
                 link_pos, link_rot, shape_slot, shape_kind, local_pos, local_rot, dims, warning, slack,
                 seg_lo, seg_hi, seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start,
                 center, radius, vertices, moved_log, count[0],
                 memo_center, memo_rot, memo_bound, memo_seen, memo_candidate, memo_valid, memo_distance, nearest,
+                chunk_group, mark, span, list_chunks, list_pose, list_ints,
             )
         else:
             flags[SCANNED] = 0  # the same frames on the same surface
@@ -800,6 +814,9 @@ class _NoChunks:
         self.group_radius = np.zeros(0)
         self.count = np.zeros(1, dtype=np.int64)
         self.moved_log = np.zeros(0, dtype=np.int64)
+        self.chunk_group = np.zeros(0, dtype=np.int64)
+        self.mark = np.zeros(0, dtype=np.int64)
+        self.span = np.zeros((0, 2), dtype=np.int64)
 
 
 

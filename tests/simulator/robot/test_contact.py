@@ -214,7 +214,7 @@ def test_a_moving_link_that_skips_its_scan_reports_what_a_scan_would(fresh_tunne
         scanned += robot.last_scanned
         reference.set_carrier_pose(*robot.carrier_pose)
         reference.set_joint_positions(robot.joint_positions)
-        reference._memo_valid[:] = False  # every shape scans afresh
+        reference._forget_scans()  # every shape scans afresh, in full
         reference.clearance()
         np.testing.assert_array_equal(robot._distance, reference._distance)
         np.testing.assert_array_equal(robot._nearest, reference._nearest)
