@@ -1,14 +1,16 @@
 """Benchmark of the concrete engine on a million-vertex tunnel, against Embree.
 
 A procedural horseshoe tunnel of at least 1,000,000 vertices; a 1024-ray jet about 1.5 m from
-the left wall, sweeping back and forth and rising while it sprays, timed per step over the whole
-run (ray cast, deposition with adhesion and sag, normals and bounds, the whole step). At evenly
-spread steps Embree (through embreex) takes the deformed mesh (a full scene rebuild: it has no
-cheaper way to accept moved vertices) and casts the same rays; both casters are timed on those
-rays the same way (five calls from Python, median) and their hits compared: that ratio is
-``cast_ratio_vs_embree``. ``cast_ms_median`` is the cast phase inside the engine's step (ray
-sampling included, caches cooled by the rest of the step); ``cast_ratio_in_step`` compares it
-with the same Embree figure. Prints its figures, then one JSON object as the last line.
+the left wall, sweeping back and forth and rising while it sprays. Two engines spray the same
+pass side by side, one on one thread and one on two (``ConcreteEngine(threads=...)``), each on
+its own copy of the tunnel, their steps alternating so that other work on the machine slows
+both alike; every step (jet, cast, deposition with adhesion and sag, normals and bounds, the
+bookkeeping) is timed, and the two layers must come out bit-identical. At evenly spread steps
+Embree (through embreex) takes the deformed mesh (a full scene rebuild: it has no cheaper way
+to accept moved vertices) and casts the same rays; our caster (on one and on two threads) and
+Embree are timed on those rays the same way (five calls from Python, median) and their hits
+compared: that ratio is ``cast_ratio_vs_embree``. Prints its figures, then one JSON object as
+the last line.
 
 Run: ``python bench/concrete.py`` (``--help`` for sizes). The machine may be shared: figures
 are medians, and the load average is printed alongside.
@@ -29,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from simulator.concrete.engine import ConcreteEngine  # noqa: E402
+from simulator.concrete.engine import MAX_THREADS, ConcreteEngine  # noqa: E402
 from simulator.concrete.model import SpraySettings  # noqa: E402
 from simulator.environment import procedural  # noqa: E402
 from simulator.environment.mesh import Environment  # noqa: E402
@@ -85,15 +87,21 @@ def main() -> int:
     wall_x = float(np.median(env.rest_vertices[left, 0]))
     target = 0.05
 
+    threads = min(2, MAX_THREADS)
     warm = ConcreteEngine(env.copy(), rays=args.rays, seed=1)
+    warm_threaded = ConcreteEngine(env.copy(), rays=args.rays, seed=1, threads=threads)
     for step in range(5):
-        warm.step(*nozzle_path(step, dt, wall_x), settings, dt, True, target)
-        warm.cast(*warm.last_jet)
+        for engine in (warm, warm_threaded):
+            engine.step(*nozzle_path(step, dt, wall_x), settings, dt, True, target)
+            engine.cast(*engine.last_jet)
 
+    threaded_env = env.copy()
     engine = ConcreteEngine(env, rays=args.rays, seed=0)
+    threaded = ConcreteEngine(threaded_env, rays=args.rays, seed=0, threads=threads)
     sample_every = max(1, args.steps // args.samples)
-    timings: dict[str, list[float]] = {"cast_ms": [], "deposit_ms": [], "update_ms": [], "step_ms": []}
+    step_ms: dict[int, list[float]] = {1: [], threads: []}
     ours_ms: list[float] = []
+    ours_threaded_ms: list[float] = []
     embree_ms: list[float] = []
     update_ms: list[float] = []
     agree = 0
@@ -101,9 +109,10 @@ def main() -> int:
     first_version = env.seg_version.copy()
     for step in range(args.steps):
         nozzle, jet = nozzle_path(step, dt, wall_x)
-        engine.step(nozzle, jet, settings, dt, True, target)
-        for key in timings:
-            timings[key].append(engine.timings[key])
+        for sprayer in ((engine, threaded) if step % 2 else (threaded, engine)):
+            begin = time.perf_counter()
+            sprayer.step(nozzle, jet, settings, dt, True, target)
+            step_ms[sprayer.threads].append((time.perf_counter() - begin) * 1e3)
         if step % sample_every != sample_every // 2:
             continue
         origin, axis, tan_half, ray_uv, reach = engine.last_jet
@@ -111,6 +120,9 @@ def main() -> int:
             begin = time.perf_counter()
             tri, t, _, _, side = engine.cast(origin, axis, tan_half, ray_uv, reach)
             ours_ms.append((time.perf_counter() - begin) * 1e3)
+            begin = time.perf_counter()
+            threaded.cast(origin, axis, tan_half, ray_uv, reach)
+            ours_threaded_ms.append((time.perf_counter() - begin) * 1e3)
         begin = time.perf_counter()
         scene = embree_scene(env.vertices, env.faces)
         update_ms.append((time.perf_counter() - begin) * 1e3)
@@ -130,40 +142,43 @@ def main() -> int:
     def median(values: list[float]) -> float:
         return float(statistics.median(values))
 
-    cast = median(timings["cast_ms"])
+    cast = median(ours_ms)
     embree_cast = median(embree_ms)
     totals = engine.totals
     changed = int((env.seg_version != first_version).sum())
+    identical = bool(np.array_equal(env.thickness, threaded_env.thickness) and totals == threaded.totals)
+    step_1, step_n = median(step_ms[1]), median(step_ms[threads])
     report = {
         "vertices": env.n_vertices,
         "faces": env.n_faces,
         "rays": args.rays,
-        "threads": 1,
+        "threads": [1, threads],
         "steps": args.steps,
-        "step_ms_median": median(timings["step_ms"]),
-        "step_ms_p90": float(np.percentile(timings["step_ms"], 90)),
-        "cast_ms_median": cast,
-        "deposit_ms_median": median(timings["deposit_ms"]),
-        "normals_bounds_ms_median": median(timings["update_ms"]),
+        "step_ms_median": step_1,
+        "step_ms_p90": float(np.percentile(step_ms[1], 90)),
+        "step_ms_median_2_threads": step_n,
+        "step_ms_p90_2_threads": float(np.percentile(step_ms[threads], 90)),
+        "step_speedup_2_threads": step_1 / step_n,
+        "threads_bit_identical": identical,
+        "cast_kernel_ms_median": cast,
+        "cast_kernel_ms_median_2_threads": median(ours_threaded_ms),
         "cast_mrays_per_s": args.rays / cast / 1e3,
-        "cast_kernel_ms_median": median(ours_ms),
         "embree_cast_ms_median": embree_cast,
         "embree_update_ms": median(update_ms),
-        "cast_ratio_vs_embree": median(ours_ms) / embree_cast,
-        "cast_ratio_in_step": cast / embree_cast,
-        "step_vs_embree_update": median(timings["step_ms"]) / median(update_ms),
+        "cast_ratio_vs_embree": cast / embree_cast,
+        "step_vs_embree_update": step_1 / median(update_ms),
         "hit_agreement": agree / compared,
         "segments_changed": changed,
         "sprayed_m3": totals.sprayed_m3,
         "adhesion_ratio": totals.adhered_m3 / totals.sprayed_m3,
         "load_average": os.getloadavg()[0],
     }
-    print(f"step   median {report['step_ms_median']:.3f} ms (p90 {report['step_ms_p90']:.3f}) over {args.steps} steps")
-    print(f"  cast {cast:.3f} ms ({report['cast_mrays_per_s']:.1f} Mrays/s), deposit "
-          f"{report['deposit_ms_median']:.3f} ms, normals and bounds {report['normals_bounds_ms_median']:.3f} ms")
-    print(f"same rays, same mesh: embree {embree_cast:.3f} ms, ours {report['cast_kernel_ms_median']:.3f} ms "
-          f"(ratio {report['cast_ratio_vs_embree']:.2f}; in-step cast against it "
-          f"{report['cast_ratio_in_step']:.2f}); embree takes the deformed mesh in "
+    print(f"step   median {step_1:.3f} ms (p90 {report['step_ms_p90']:.3f}) on one thread, {step_n:.3f} ms "
+          f"(p90 {report['step_ms_p90_2_threads']:.3f}) on {threads}: x{report['step_speedup_2_threads']:.2f}, "
+          f"{'bit-identical' if identical else 'NOT IDENTICAL'}; {args.steps} steps each")
+    print(f"same rays, same mesh: embree {embree_cast:.3f} ms, ours {cast:.3f} ms on one thread "
+          f"({report['cast_mrays_per_s']:.1f} Mrays/s; ratio {report['cast_ratio_vs_embree']:.2f}), "
+          f"{report['cast_kernel_ms_median_2_threads']:.3f} ms on {threads}; embree takes the deformed mesh in "
           f"{report['embree_update_ms']:.0f} ms")
     print(f"hits agree on {100 * report['hit_agreement']:.3f} % of {compared} rays; "
           f"{changed} segments changed; adhesion {report['adhesion_ratio']:.3f}; load average "

@@ -21,15 +21,19 @@ inside the rock) count as rebound and are reported separately. Overspray is the 
 adhered concrete lying outside the assessed region or above the target thickness; per step it
 is the change of that amount, so a fall of over-target concrete gives it back.
 
-Same environment, inputs and seed give bit-identical results.
+Same environment, inputs and seed give bit-identical results, on any number of threads
+(``ConcreteEngine(threads=...)``; see :mod:`simulator.concrete.kernels`).
 """
 
 from __future__ import annotations
 
 import math
+import statistics
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from simulator.concrete import kernels
@@ -46,6 +50,12 @@ GRID_SCALE = 2.0
 # Triangles whose deposit candidates the engine gathers before it flushes them onto the layer
 # (a 1024-ray jet hits a few hundred; more only bounds the workspace for very large jets).
 POOL_TRIANGLES = 4096
+# The most threads an engine can use: numba's thread pool (NUMBA_NUM_THREADS, by default the
+# machine's cores).
+MAX_THREADS = numba.config.NUMBA_NUM_THREADS
+# The cast's sides as the split's arithmetic compares them (floats, as the kernel's aim row has them).
+FRONT_SIDE = float(kernels.FRONT)
+BACK_SIDE = float(kernels.BACK)
 
 
 @dataclass(frozen=True)
@@ -136,7 +146,7 @@ class SprayTotals:
 
 
 def _vector(value: np.ndarray, name: str) -> np.ndarray:
-    array = np.asarray(value, dtype=np.float64)
+    array = value if type(value) is np.ndarray and value.dtype == np.float64 else np.asarray(value, dtype=np.float64)
     if array.shape != (3,):
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
     x, y, z = array.tolist()
@@ -147,8 +157,13 @@ def _vector(value: np.ndarray, name: str) -> np.ndarray:
 
 def _checked_direction(value: np.ndarray) -> np.ndarray:
     """``value`` as a (3,) float64 array, checked to be a usable direction (not normalised)."""
-    array = _vector(value, "jet_dir")
-    if math.hypot(*array.tolist()) < 1e-12:
+    array = value if type(value) is np.ndarray and value.dtype == np.float64 else np.asarray(value, dtype=np.float64)
+    if array.shape != (3,):
+        raise ValueError(f"jet_dir must be 3 finite numbers, got {value!r}")
+    x, y, z = array.tolist()
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise ValueError(f"jet_dir must be 3 finite numbers, got {value!r}")
+    if math.hypot(x, y, z) < 1e-12:
         raise ValueError("jet_dir must not be the zero vector")
     return array
 
@@ -158,23 +173,84 @@ def _direction(value: np.ndarray) -> np.ndarray:
     return array / float(np.linalg.norm(array))
 
 
+def _checked_threads(threads: int) -> int:
+    if not isinstance(threads, int) or isinstance(threads, bool) or not 1 <= threads <= MAX_THREADS:
+        raise ValueError(f"threads must be a whole number between 1 and {MAX_THREADS} (numba's thread "
+                         f"count here), got {threads!r}")
+    return threads
+
+
+class _ThreadGuard:
+    """Chooses, phase by phase, between the threaded and the serial spray kernel by their recent
+    step times (both give the same bits). Threads pay only while a core is free: a parallel
+    region waits for every thread, and where another process holds the cores that is a time
+    slice each step (measured in a replay of a 10-minute session on a loaded two-core machine:
+    3.8 ms a spraying step on two threads against 0.45 ms on one). Threaded and serial phases
+    alternate, and at the end of each the medians of the last TRIAL threaded and PROBE serial
+    step times decide the next: while threads win, RECHECK threaded steps between PROBE serial
+    ones; while they lose, TRIAL threaded steps between serial stretches that double each time
+    (from RECHECK to MAX_SERIAL). The choice changes only the time a step takes."""
+
+    TRIAL = 16
+    PROBE = 8
+    RECHECK = 256
+    MAX_SERIAL = 8192
+
+    def __init__(self) -> None:
+        self.threaded_s: deque[float] = deque(maxlen=self.TRIAL)
+        self.serial_s: deque[float] = deque(maxlen=self.PROBE)
+        self.use_threads = True
+        self.left = self.TRIAL
+        self.backoff = self.RECHECK
+
+    def record(self, seconds: float) -> None:
+        """The time of the step just run in the current mode; moves on to the next phase."""
+        (self.threaded_s if self.use_threads else self.serial_s).append(seconds)
+        self.left -= 1
+        if self.left > 0:
+            return
+        known = len(self.serial_s) == self.PROBE
+        threads_win = known and statistics.median(self.threaded_s) < statistics.median(self.serial_s)
+        if self.use_threads:
+            # threads winning (or no serial time yet): a short serial probe; else a serial stretch
+            self.use_threads = False
+            self.left = self.PROBE if threads_win or not known else self.backoff
+            if known and not threads_win:
+                self.backoff = min(2 * self.backoff, self.MAX_SERIAL)
+        else:
+            # threads winning: a long threaded run; else a short threaded trial
+            self.use_threads = True
+            self.left = self.RECHECK if threads_win else self.TRIAL
+            if threads_win:
+                self.backoff = self.RECHECK
+
+
 class ConcreteEngine:
     """Sprays concrete onto ``env`` (which it updates in place) and keeps the balance.
 
-    env   : the Environment to spray on (its thickness, vertices, normals, bounds and segment
-            versions change as concrete builds up)
-    model : the adhesion and sag model;  rays : rays per step;  seed : seeds the ray jitter
-    After each step ``timings`` holds the last step's phases in milliseconds: cast (ray
-    sampling and casting), deposit (adhesion, deposition, sag), update (normals, bounds,
-    fall-out patches) and step (all of it, with argument checks and bookkeeping).
+    env     : the Environment to spray on (its thickness, vertices, normals, bounds and segment
+              versions change as concrete builds up)
+    model   : the adhesion and sag model;  rays : rays per step;  seed : seeds the ray jitter
+    threads : threads the kernels of a spraying step (and :meth:`cast`) may use, 1 to
+              ``MAX_THREADS``; also the attribute ``threads``, which may be changed between
+              steps. Any count gives bit-identical results. 1 (the default) runs the serial
+              kernels: right for the station, where the renderer has the other core; more pays
+              where the engine has a core to spare (a headless replay, grading). With more
+              than one, the engine times its steps and falls back to the serial kernel while
+              threads are slower (another process holding the cores); ``threaded_steps``
+              counts the spraying steps that ran on threads.
     ``last_jet`` holds the last spraying step's (nozzle (3,), unit axis (3,), tan of the
-    half-angle, ray_uv (N, 2), reach m): what :meth:`cast` takes to repeat that cast.
+    half-angle, ray_uv (N, 2), reach m): what :meth:`cast` takes to repeat that cast;
+    ``last_cast_stats`` the cone cast's candidate segments, clusters, triangles and bin entries.
     """
 
     def __init__(self, env: Environment, model: AdhesionModel | None = None, rays: int = 1024,
-                 seed: int = 0) -> None:
+                 seed: int = 0, threads: int = 1) -> None:
         if not isinstance(rays, int) or not 1 <= rays <= 1_000_000:
             raise ValueError(f"rays must be a whole number between 1 and 1,000,000, got {rays!r}")
+        self._threads = _checked_threads(threads)
+        self._guard = _ThreadGuard()
+        self.threaded_steps = 0
         self.env = env
         self.model = model if model is not None else AdhesionModel()
         self.rays = rays
@@ -190,6 +266,7 @@ class ConcreteEngine:
         self._pool_ptr = np.zeros(slots + 1, dtype=np.int64)
         self._pool_xyz = np.zeros((len(self._pool), 6))
         self._pool_volume = np.zeros(len(self._pool))
+        self._weight = np.zeros(len(self._pool))
         self._face_mark = np.zeros(env.n_faces, dtype=np.int64)
         self._face_slot = np.zeros(env.n_faces, dtype=np.int32)
         self._loose_ptr, self._loose = kernels.loose_vertices(env.faces, env.vertex_segment, env.face_segment,
@@ -208,6 +285,11 @@ class ConcreteEngine:
         self._bu = np.empty(rays + 1)
         self._bv = np.empty(rays + 1)
         self._side = np.empty(rays + 1, dtype=np.int8)
+        # the deposit's per-ray rows and the rays of each hit triangle
+        self._ray_out = np.empty((rays, kernels.RAY_COLUMNS))
+        self._ray_slot = np.empty(rays, dtype=np.int32)
+        self._slot_ray_ptr = np.zeros(slots + 2, dtype=np.int64)
+        self._slot_rays = np.empty(rays, dtype=np.int32)
         # marks in the workspaces above compare against ever-growing stamps, never reset
         self._stamp = 1
         # one row more than the jet: the cast phase casts the jet's axis as row ``rays``
@@ -218,6 +300,7 @@ class ConcreteEngine:
         self._basis = np.zeros((3, 3))
         self._aim_out = np.zeros(5)
         self._sums = np.zeros(11)
+        self._stats = np.zeros(4, dtype=np.int64)
         self._fell = np.empty(n, dtype=np.int32)
         self._settings: SpraySettings | None = None
         self._params = np.zeros(9)
@@ -225,6 +308,15 @@ class ConcreteEngine:
         self._axis_uv = np.zeros((1, 2))
         self._axis_out = (np.empty(1, dtype=np.int32), np.empty(1), np.empty(1), np.empty(1),
                           np.empty(1, dtype=np.int8))
+        # the spray kernel's trailing arguments that never change, around fresh and fresh_time
+        self._work_head = (self._golden, GRID_SCALE, self._loose_ptr, self._loose, self._cluster_buf)
+        self._work_tail = (
+            self._ray_uv, self._shares, self._basis, self._tri, self._t, self._bu, self._bv, self._side,
+            self._visit, self._face_mark, self._face_slot, self._pool_ptr, self._pool, self._pool_xyz,
+            self._pool_volume, self._max_candidates, self._delta, self._touched_mark, self._touched,
+            self._removed, self._fell, self._cluster_mark, self._segment_mark, self._ray_out, self._ray_slot,
+            self._slot_ray_ptr, self._slot_rays, self._weight, self._stats, self._aim_out, self._sums,
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -234,9 +326,33 @@ class ConcreteEngine:
         self.fresh = np.zeros(self.env.n_vertices)
         self.fresh_time = np.zeros(self.env.n_vertices)
         self._totals = SprayTotals()
-        self.timings: dict[str, float] = {"cast_ms": 0.0, "deposit_ms": 0.0, "update_ms": 0.0, "step_ms": 0.0}
-        self.last_cast_stats = np.zeros(4, dtype=np.int64)
-        self.last_jet: tuple[np.ndarray, np.ndarray, float, np.ndarray, float] | None = None
+        self._last_stats = np.zeros(4, dtype=np.int64)
+        self._last_nozzle: np.ndarray | None = None
+        self._last_jet_shape: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def threads(self) -> int:
+        """Threads the spraying step's kernels use (1: the serial kernels); settable."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, threads: int) -> None:
+        self._threads = _checked_threads(threads)
+        self._guard = _ThreadGuard()
+
+    @property
+    def last_cast_stats(self) -> np.ndarray:
+        """(4,) int64: the last cone cast's candidate segments, clusters, triangles, bin entries."""
+        return self._last_stats.copy()
+
+    @property
+    def last_jet(self) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, float] | None:
+        """The last spraying step's (nozzle (3,), unit axis (3,), tan of the half-angle,
+        ray_uv (N, 2), reach m), copies of its own; None before the first."""
+        if self._last_nozzle is None:
+            return None
+        tan_half, reach = self._last_jet_shape
+        return self._last_nozzle, self._basis[2].copy(), tan_half, self._ray_uv[:self.rays].copy(), reach
 
     @property
     def totals(self) -> SprayTotals:
@@ -269,12 +385,20 @@ class ConcreteEngine:
         count = len(ray_uv)
         out = (np.empty(count, dtype=np.int32), np.empty(count), np.empty(count), np.empty(count),
                np.empty(count, dtype=np.int8))
-        self.last_cast_stats = kernels.cast_cone(
-            nozzle, axis, e1, e2, tan_half, float(max_range), np.ascontiguousarray(ray_uv, dtype=np.float64),
-            env.vertices, env.faces, env.seg_lo, env.seg_hi, env.seg_block_ptr, env.block_lo,
-            env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi, env.cluster_face_ptr,
-            self._cluster_buf, GRID_SCALE, *out,
-        )
+        threads = self._threads
+        args = (nozzle, axis, e1, e2, tan_half, float(max_range), np.ascontiguousarray(ray_uv, dtype=np.float64),
+                env.vertices, env.faces, env.seg_lo, env.seg_hi, env.seg_block_ptr, env.block_lo,
+                env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi, env.cluster_face_ptr,
+                self._cluster_buf, GRID_SCALE, *out)
+        if threads == 1:
+            self._last_stats = kernels.cast_cone(*args)
+            return out
+        before = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            self._last_stats = kernels.cast_cone_parallel(*args)
+        finally:
+            numba.set_num_threads(before)
         return out
 
     def _aim(self, nozzle: np.ndarray, axis: np.ndarray) -> tuple[int, float, np.ndarray, float, int, np.ndarray]:
@@ -327,7 +451,6 @@ class ConcreteEngine:
         dt : s;  target_thickness_m : m;  assessed : (n,) bool or None (everything assessed)
         Bad arguments raise ValueError and change nothing.
         """
-        start = time.perf_counter()
         nozzle = _vector(nozzle, "nozzle")
         direction = _checked_direction(jet_dir)
         if not (math.isfinite(dt) and dt >= 0.0):
@@ -345,69 +468,51 @@ class ConcreteEngine:
         totals.steps += 1
         volume = settings.flow_m3s * dt if spraying else 0.0
         if volume <= 0.0:
-            self.timings = {"cast_ms": 0.0, "deposit_ms": 0.0, "update_ms": 0.0,
-                            "step_ms": (time.perf_counter() - start) * 1e3}
             return StepSplit()
 
-        cast_start = time.perf_counter()
         n_rays = self.rays
         tan_half = math.tan(math.radians(settings.half_angle_deg))
-        ray_uv, shares, aim, basis = self._ray_uv, self._shares, self._aim_out, self._basis
-        reach = self.model.reach_m
-        tri, t, bu, bv, side = self._tri, self._t, self._bu, self._bv, self._side
-        self._rng.random(out=self._draws)
-        self.last_cast_stats = kernels.spray_cast(
-            self._draws, settings.jet_sigma_ratio, tan_half, self._golden, nozzle, direction, reach,
-            env.vertices, env.faces, env.rest_normals, env.seg_lo, env.seg_hi, env.seg_block_ptr,
-            env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi,
-            env.cluster_face_ptr, self._cluster_buf, GRID_SCALE, ray_uv, shares, basis, tri, t,
-            bu, bv, side, aim,
-        )
-        axis = basis[2].copy()
-        self.last_jet = (nozzle, axis, tan_half, ray_uv[:n_rays].copy(), reach)
-        cast_done = time.perf_counter()
-
         model = self.model
+        reach = model.reach_m
         if settings is not self._settings:
             self._settings = settings
             self._params = model.ray_params(settings)
             self._set_time = model.set_time(settings)
             self._sag_gain = model.sag_gain(settings)
-        sums = self._sums
-        stamp = self._next_stamp(n_rays + 2)
-        n_touched, n_fell = kernels.spray_deposit(
-            nozzle, basis, ray_uv, shares, volume, tri, t, bu, bv, side, env.faces, env.vertices,
-            env.rest_normals, env.thickness, self._params, env.vertex_area, env.vv_ptr, env.vv_idx,
-            self.deposit_radius_m, self._visit, stamp, self._face_mark, self._face_slot, self._pool_ptr,
-            self._pool, self._pool_xyz, self._pool_volume, self._max_candidates, self._delta,
-            self._touched_mark,
-            self._touched, self.fresh, self.fresh_time, self.time_s, self._set_time, env.rest_vertices,
-            assessed, float(target_thickness_m), model.sag_limit_wall_m, model.sag_limit_overhead_m,
-            self._sag_gain, model.fallout_residual, self._removed, self._fell, sums,
+        self._rng.random(out=self._draws)
+        stamp = self._stamp
+        args = (
+            self._draws, settings.jet_sigma_ratio, tan_half, nozzle, direction, reach, volume, self.time_s,
+            stamp, assessed, float(target_thickness_m), self._params, self._set_time, self._sag_gain,
+            self.deposit_radius_m, model.sag_limit_wall_m, model.sag_limit_overhead_m, model.fallout_residual,
+            env.vertices, env.faces, env.rest_normals, env.normals, env.rest_vertices, env.thickness,
+            env.vertex_area, env.vv_ptr, env.vv_idx, env.vf_ptr, env.vf_idx, env.seg_lo, env.seg_hi,
+            env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo,
+            env.cluster_hi, env.cluster_face_ptr, env.face_cluster, env.cluster_block, env.vertex_segment,
+            env.seg_version, *self._work_head, self.fresh, self.fresh_time, *self._work_tail,
         )
-        stuck, rebound, missed, blocked, distance_sum, angle_sum, hit_share, hit_rays, fallout, overspray, \
-            blocked_rays = sums.tolist()
-        deposit_done = time.perf_counter()
-
-        if n_touched:
-            kernels.refresh_geometry(
-                self._touched[:n_touched], env.faces, env.vf_ptr, env.vf_idx, env.vertices, env.normals,
-                env.face_cluster, env.cluster_face_ptr, env.cluster_lo, env.cluster_hi,
-                env.cluster_block, env.block_cluster_ptr, env.block_lo, env.block_hi,
-                env.vertex_segment, env.seg_block_ptr, self._loose_ptr, self._loose, env.seg_lo, env.seg_hi,
-                env.seg_version, self._visit, self._cluster_mark, self._segment_mark,
-                self._next_stamp(2),
-            )
+        if self._threads == 1:
+            n_touched, n_fell = kernels.spray_step(*args)
+        else:
+            n_touched, n_fell = self._spray_guarded(args)
+        # the deposit's stamps, then the refresh's where anything moved
+        self._stamp = stamp + n_rays + (4 if n_touched else 2)
+        self._last_stats = self._stats
+        self._last_nozzle = nozzle
+        self._last_jet_shape = (tan_half, reach)
         events = self._fallout_events(self._fell[:n_fell]) if n_fell else []
 
+        stuck, rebound, missed, blocked, distance_sum, angle_sum, hit_share, hit_rays, fallout, overspray, \
+            blocked_rays = self._sums.tolist()
         hit_rays, blocked_rays = int(hit_rays), int(blocked_rays)
         missed_rays = n_rays - hit_rays - blocked_rays
-        axis_side, axis_distance, _, axis_angle, _ = aim.tolist()
-        front = axis_side == kernels.FRONT
-        axis_point = nozzle + axis_distance * axis if front else None
-        in_rock = bool(axis_side == kernels.BACK or blocked > BLOCKED_SHARE * volume)
+        axis_side, axis_distance, _, axis_angle, _ = self._aim_out.tolist()
+        front = axis_side == FRONT_SIDE
+        axis_point = nozzle + axis_distance * self._basis[2] if front else None
+        in_rock = axis_side == BACK_SIDE or blocked > BLOCKED_SHARE * volume
+        adhered = stuck - fallout
         split = StepSplit(
-            sprayed_m3=volume, adhered_m3=stuck - fallout, rebound_m3=rebound,
+            sprayed_m3=volume, adhered_m3=adhered, rebound_m3=rebound,
             overspray_m3=overspray, fallout_m3=fallout, hit_rays=hit_rays,
             hit_point=axis_point,
             mean_distance_m=distance_sum / hit_share if hit_share > 0 else math.nan,
@@ -419,11 +524,11 @@ class ConcreteEngine:
         )
         totals.spray_steps += 1
         totals.spray_time_s += dt
-        totals.sprayed_m3 += split.sprayed_m3
-        totals.adhered_m3 += split.adhered_m3
-        totals.rebound_m3 += split.rebound_m3
-        totals.overspray_m3 += split.overspray_m3
-        totals.fallout_m3 += split.fallout_m3
+        totals.sprayed_m3 += volume
+        totals.adhered_m3 += adhered
+        totals.rebound_m3 += rebound
+        totals.overspray_m3 += overspray
+        totals.fallout_m3 += fallout
         totals.missed_m3 += missed
         totals.blocked_m3 += blocked
         totals.hit_rays += hit_rays
@@ -435,12 +540,26 @@ class ConcreteEngine:
             totals.distance_weight_m += axis_distance * volume
             totals.angle_weight_deg += axis_angle * volume
             totals.hit_weight += volume
-        end = time.perf_counter()
-        self.timings = {
-            "cast_ms": (cast_done - cast_start) * 1e3, "deposit_ms": (deposit_done - cast_done) * 1e3,
-            "update_ms": (end - deposit_done) * 1e3, "step_ms": (end - start) * 1e3,
-        }
         return split
+
+    def _spray_guarded(self, args: tuple) -> tuple[int, int]:
+        """The spray kernel on threads or serially, as the guard says; timed for it."""
+        guard = self._guard
+        if not guard.use_threads:
+            begin = time.perf_counter()
+            result = kernels.spray_step(*args)
+            guard.record(time.perf_counter() - begin)
+            return result
+        before = numba.get_num_threads()
+        numba.set_num_threads(self._threads)
+        try:
+            begin = time.perf_counter()
+            result = kernels.spray_step_parallel(*args)
+            guard.record(time.perf_counter() - begin)
+        finally:
+            numba.set_num_threads(before)
+        self.threaded_steps += 1
+        return result
 
     def _fallout_events(self, fell: np.ndarray) -> list[FalloutEvent]:
         env = self.env

@@ -9,22 +9,33 @@ that changes every step costs nothing extra, unlike a BVH rebuild.
 
 Deposition spreads each ray's adhered volume over the vertices within the deposit radius of its
 hit (the hit triangle's corners and their one-ring), weighted by ``(1 - (r / R)^2)^2``. A spray
-step makes two calls: :func:`spray_cast` (jet pattern, cone and axis) and :func:`spray_deposit`
-(adhesion, deposition and the new layer), then :func:`refresh_geometry`. The update kernels then move the touched vertices along their rest
-normals, drop fresh layers beyond the sag limit, recompute normals on the touched one-ring and
-refit only the clusters and segments that changed. All sums run in a fixed order so a step is
-bit-for-bit reproducible. The kernels run on one thread: on a two-core station the work of a
-step (a fraction of a millisecond) is smaller than the cost of waking a second thread that
-shares its core with the renderer (measured in bench/concrete.py: a parallel cast took a 19 ms
-median against 0.11 ms serial on a loaded two-core machine).
+step is one call, :func:`spray_step`: the jet and its cast (:func:`cast_cone`), adhesion and
+deposition (:func:`shade_deposit`), the new layer (:func:`apply_layer`) and
+:func:`refresh_geometry`, which moves the touched vertices along their rest normals, drops
+fresh layers beyond the sag limit, recomputes normals on the touched one-ring and refits only
+the clusters and segments that changed. All sums run in a fixed order so a step is bit-for-bit
+reproducible.
+
+Threads. The loops whose iterations write only their own rows (the cast's rays, the rays'
+adhesion, the sharing of each hit triangle's rays over its candidates) are ``prange`` loops;
+compiled as usual they are plain loops, and :func:`cast_cone_parallel`,
+:func:`shade_deposit_parallel` and :func:`spray_step_parallel` are the same functions compiled
+with numba's ``parallel=True``. Every sum over rays or candidates stays a serial loop in the
+serial order, so the twins give the same bits for any thread count
+(``numba.set_num_threads``). The engine runs the serial kernels unless told otherwise: on a
+two-core station the renderer has the other core, and a parallel region waits for every
+thread, so one descheduled thread stalls the step for a time slice (measured in
+bench/concrete.py on a loaded two-core machine: 23 ms a step on two threads against 0.35 ms on
+one). Where a core is free they pay (see docs/concrete.md).
 """
 
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from simulator.concrete.jet import jet_pattern
 from simulator.concrete.model import ray_adhesion, sag_limit
@@ -33,6 +44,8 @@ from simulator.environment.mesh import face_cross
 MISS = np.int8(0)
 FRONT = np.int8(1)
 BACK = np.int8(2)
+# Columns of the per-ray rows the deposit phases pass on (see _shade_ray).
+RAY_COLUMNS = 10
 
 # Rays start this far past the nozzle, m (so a nozzle touching the surface still sees it).
 T_MIN = 1e-9
@@ -109,7 +122,8 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
     out_u, out_v (N,) barycentrics of corners 1 and 2; out_side (N,) int8 MISS, FRONT or BACK
     Returns (4,) int64: candidate segments, clusters, triangles and bin entries (for benchmarks).
     """
-    stats = np.zeros(4, dtype=np.int64)
+    stats = np.empty(4, dtype=np.int64)  # np.empty: a parallel twin would fill zeros in parallel
+    stats[0] = 0
     cos_h = 1.0 / math.sqrt(1.0 + tan_half * tan_half)
     sin_h = tan_half * cos_h
     limit = tan_half * (1.0 + 1e-7) + 1e-12
@@ -205,7 +219,9 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
 
     grid = min(max(int(grid_scale * math.sqrt(n_in + 1.0)), 1), 128)
     cell = 2.0 * limit / grid
-    counts = np.zeros(grid * grid + 1, dtype=np.int64)
+    counts = np.empty(grid * grid + 1, dtype=np.int64)
+    for b in range(grid * grid + 1):
+        counts[b] = 0
     span = np.empty((n_in, 4), dtype=np.int32)
     for k in range(n_in):
         i0 = min(max(int((box[k, 0] + limit) / cell), 0), grid - 1)
@@ -219,7 +235,9 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
     for b in range(grid * grid):
         counts[b + 1] += counts[b]
     entries = np.empty(counts[grid * grid], dtype=np.int32)
-    fill = counts[:-1].copy()
+    fill = np.empty(grid * grid, dtype=np.int64)
+    for b in range(grid * grid):
+        fill[b] = counts[b]
     for k in range(n_in):
         for i in range(span[k, 0], span[k, 1] + 1):
             for j in range(span[k, 2], span[k, 3] + 1):
@@ -227,7 +245,8 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
                 fill[i * grid + j] += 1
     stats[3] = counts[grid * grid]
 
-    for r in range(ray_uv.shape[0]):
+    # each ray writes only its own row: the loop may be shared among threads (cast_cone_parallel)
+    for r in prange(ray_uv.shape[0]):
         u0 = ray_uv[r, 0]
         v0 = ray_uv[r, 1]
         dx = axis[0] + u0 * e1[0] + v0 * e2[0]
@@ -300,99 +319,27 @@ def _flush_pool(pool, pool_volume, count, vertex_area, delta, touched_mark, touc
 
 
 @njit(cache=True)
-def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, faces,
-                  vertices, normals, thickness, params, radius, visit, stamp, face_mark, face_slot,
-                  pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area, vv_ptr,
-                  vv_idx, delta, touched_mark, touched, totals):
-    """Adhesion of every ray at its hit, and the spreading of what sticks over the vertices near it.
-
-    ray_uv (N, 2), weights (N,) shares of ``volume`` (m³, this step's concrete); the cast's
-    outputs tri, t, bu, bv, side; the Environment's faces, vertices, thickness and the normals
-    that set the incidence angle and orientation (the engine passes the rest normals); params
-    from AdhesionModel.ray_params.
-
-    Deposition: the candidates of a ray are the corners of its hit triangle and their one-ring
-    (gathered once per hit triangle and step); each facing the hit (its normal against the
-    interpolated normal at the hit) and within ``radius`` of the hit gets weight
-    ``(1 - (r / R)^2)^2``, and the ray's concrete is shared in proportion. At the meshes'
-    resolution (the radius about one edge) that is every vertex within the radius: a vertex two
-    rings out lies farther than the radius from any point of the triangle, all but on small or
-    sliver triangles, where its weight is near zero anyway. A ray with no candidate within the
-    radius shares its concrete in equal thirds between the triangle's corners. Each candidate's
-    concrete is added to ``delta`` (thickness, m, zero where untouched on entry) once, after
-    all rays, triangle by triangle in order of first hit.
-
-    Workspaces: visit (n,) int64 vertex marks (stamp + g + 1 marks the g-th gathering of a
-    triangle's candidates, g < N); face_mark (m,) int64 and face_slot (m,) int32 (triangles
-    gathered since the last flush carry ``stamp + flushes``); pool int32, pool_xyz (len(pool),
-    6) and pool_volume (len(pool),) float64 hold the gathered candidates, pool_ptr (S + 1,)
-    int64 where each triangle's start, for up to S triangles at a time (len(pool) at least
-    ``max_candidates``, the most a triangle can have: three plus its corners' valences); when
-    either is full, what was gathered goes onto ``delta`` and the gathering starts over (on a
-    jet of a thousand rays it never is); touched_mark (n,) int64 holds ``stamp`` for vertices
-    already in ``touched`` (the output list, (n,) int32 capacity).
-    Writes totals (8,) float64: adhered, rebound, missed volume, blocked volume (back-face
-    hits, m³), mass-weighted distance sum (m * share), angle sum (deg * share), hit share,
-    front hits. Returns the number of touched vertices.
-    """
-    for k in range(8):
-        totals[k] = 0.0
-    r2 = radius * radius
-    inv_r2 = 1.0 / r2
+def _gather(first_ray, n_gathered, generation, tri, ray_out, faces, vertices, normals, vv_ptr, vv_idx,
+            visit, stamp, face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates,
+            ray_slot, slot_ray_ptr, slot_rays):
+    """Gather, from ray ``first_ray`` on, the deposit candidates of each triangle hit by a ray with
+    concrete to deposit, in order of first hit, until the pool is full; then list each slot's
+    rays in ray order (``slot_rays[slot_ray_ptr[s]:slot_ray_ptr[s + 1]]``).
+    Returns (slots, the first ray left for the next generation, triangles gathered so far)."""
+    n = ray_out.shape[0]
     n_slots = 0
-    n_gathered = 0
-    flushes = 0
-    n_touched = 0
     pool_ptr[0] = 0
-    weight = np.empty(max_candidates)
-    for r in range(ray_uv.shape[0]):
-        share = weights[r]
-        ray_volume = volume * share
-        if side[r] == MISS:
-            totals[2] += ray_volume
-            totals[1] += ray_volume
+    r = first_ray
+    while r < n:
+        if ray_out[r, 0] <= 0.0:
+            ray_slot[r] = -1
+            r += 1
             continue
-        if side[r] == BACK:
-            totals[3] += ray_volume
-            totals[1] += ray_volume
-            continue
-        u0, v0 = ray_uv[r, 0], ray_uv[r, 1]
-        dx = axis[0] + u0 * e1[0] + v0 * e2[0]
-        dy = axis[1] + u0 * e1[1] + v0 * e2[1]
-        dz = axis[2] + u0 * e1[2] + v0 * e2[2]
-        norm = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-        dx *= norm
-        dy *= norm
-        dz *= norm
         f = tri[r]
-        w0 = 1.0 - bu[r] - bv[r]
-        a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
-        nx = w0 * normals[a0, 0] + bu[r] * normals[a1, 0] + bv[r] * normals[a2, 0]
-        ny = w0 * normals[a0, 1] + bu[r] * normals[a1, 1] + bv[r] * normals[a2, 1]
-        nz = w0 * normals[a0, 2] + bu[r] * normals[a1, 2] + bv[r] * normals[a2, 2]
-        length = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if length > 0.0:
-            nx, ny, nz = nx / length, ny / length, nz / length
-        cos_inc = -(dx * nx + dy * ny + dz * nz)
-        layer = w0 * thickness[a0] + bu[r] * thickness[a1] + bv[r] * thickness[a2]
-        a = ray_adhesion(params, t[r], cos_inc, nz, layer)
-        stuck = a * ray_volume
-        totals[0] += stuck
-        totals[1] += ray_volume - stuck
-        totals[4] += t[r] * share
-        totals[5] += math.degrees(math.acos(min(max(cos_inc, -1.0), 1.0))) * share
-        totals[6] += share
-        totals[7] += 1.0
-        if stuck <= 0.0:
-            continue
-
-        if face_mark[f] != stamp + flushes:
+        if face_mark[f] != stamp + generation:
             if n_slots + 1 >= pool_ptr.shape[0] or pool_ptr[n_slots] + max_candidates > pool.shape[0]:
-                n_touched = _flush_pool(pool, pool_volume, pool_ptr[n_slots], vertex_area, delta,
-                                        touched_mark, touched, n_touched, stamp)
-                flushes += 1
-                n_slots = 0
-            face_mark[f] = stamp + flushes
+                break
+            face_mark[f] = stamp + generation
             face_slot[f] = n_slots
             mark = stamp + n_gathered + 1
             n_gathered += 1
@@ -418,34 +365,175 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
                 pool_xyz[k, 3], pool_xyz[k, 4], pool_xyz[k, 5] = normals[v, 0], normals[v, 1], normals[v, 2]
             n_slots += 1
             pool_ptr[n_slots] = size
-        slot = face_slot[f]
-        first, last = pool_ptr[slot], pool_ptr[slot + 1]
-        px = origin[0] + t[r] * dx
-        py = origin[1] + t[r] * dy
-        pz = origin[2] + t[r] * dz
-        total = 0.0
-        for k in range(first, last):
-            ex = pool_xyz[k, 0] - px
-            ey = pool_xyz[k, 1] - py
-            ez = pool_xyz[k, 2] - pz
-            d2 = ex * ex + ey * ey + ez * ez
-            facing = pool_xyz[k, 3] * nx + pool_xyz[k, 4] * ny + pool_xyz[k, 5] * nz
-            x = 1.0 - d2 * inv_r2
-            w = x * x if (d2 < r2) & (facing > 0.0) else 0.0
-            weight[k - first] = w
-            total += w
-        if total <= 0.0:
-            # no vertex within the radius: equal thirds between the triangle's corners
-            for j in range(3):
-                pool_volume[first + j] += stuck / 3.0
-            continue
-        scale = stuck / total
-        for k in range(first, last):
-            pool_volume[k] += weight[k - first] * scale
+        ray_slot[r] = face_slot[f]
+        r += 1
+    # a counting sort of the rays by slot, stable: slot s's rays end at slot_ray_ptr[s + 1]
+    for s in range(n_slots + 2):
+        slot_ray_ptr[s] = 0
+    for q in range(first_ray, r):
+        if ray_slot[q] >= 0:
+            slot_ray_ptr[ray_slot[q] + 2] += 1
+    for s in range(2, n_slots + 2):
+        slot_ray_ptr[s] += slot_ray_ptr[s - 1]
+    for q in range(first_ray, r):
+        s = ray_slot[q]
+        if s >= 0:
+            slot_rays[slot_ray_ptr[s + 1]] = q
+            slot_ray_ptr[s + 1] += 1
+    return n_slots, r, n_gathered
 
-    # then each candidate's concrete onto its vertex, triangle by triangle in order of first hit
-    return _flush_pool(pool, pool_volume, pool_ptr[n_slots], vertex_area, delta, touched_mark,
-                       touched, n_touched, stamp)
+
+@njit(cache=True)
+def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, faces,
+                  vertices, normals, thickness, params, radius, visit, stamp, face_mark, face_slot,
+                  pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area, vv_ptr,
+                  vv_idx, delta, touched_mark, touched, totals, ray_out, ray_slot, slot_ray_ptr,
+                  slot_rays, weight):
+    """Adhesion of every ray at its hit, and the spreading of what sticks over the vertices near it.
+
+    ray_uv (N, 2), weights (N,) shares of ``volume`` (m³, this step's concrete); the cast's
+    outputs tri, t, bu, bv, side; the Environment's faces, vertices, thickness and the normals
+    that set the incidence angle and orientation (the engine passes the rest normals); params
+    from AdhesionModel.ray_params.
+
+    Deposition: the candidates of a ray are the corners of its hit triangle and their one-ring
+    (gathered once per hit triangle and step); each facing the hit (its normal against the
+    interpolated normal at the hit) and within ``radius`` of the hit gets weight
+    ``(1 - (r / R)^2)^2``, and the ray's concrete is shared in proportion. At the meshes'
+    resolution (the radius about one edge) that is every vertex within the radius: a vertex two
+    rings out lies farther than the radius from any point of the triangle, all but on small or
+    sliver triangles, where its weight is near zero anyway. A ray with no candidate within the
+    radius shares its concrete in equal thirds between the triangle's corners. Each candidate's
+    concrete is added to ``delta`` (thickness, m, zero where untouched on entry) once, after
+    all rays, triangle by triangle in order of first hit.
+
+    It runs in phases: each ray's adhesion and hit (one row of ``ray_out`` per ray: what sticks,
+    what rebounds, distance and angle times its share, the hit point and the normal there), the totals added in ray order, the gathering of the candidates in order of first
+    hit (:func:`_gather`), each triangle's rays shared over its candidates in ray order and
+    the candidates onto ``delta`` in gathering order: every sum in the same order as a single
+    pass over the rays. The rays' phase and the triangles' phase write only their own rows and
+    ranges, so :func:`shade_deposit_parallel` shares them among threads with the same bits.
+
+    Workspaces: visit (n,) int64 vertex marks (stamp + g + 1 marks the g-th gathering of a
+    triangle's candidates, g < N); face_mark (m,) int64 and face_slot (m,) int32 (triangles
+    gathered since the last flush carry ``stamp + flushes``); pool int32, pool_xyz (len(pool),
+    6), pool_volume and weight (len(pool),) float64 hold the gathered candidates, pool_ptr
+    (S + 1,) int64 where each triangle's start, for up to S triangles at a time (len(pool) at
+    least ``max_candidates``, the most a triangle can have: three plus its corners' valences);
+    when either is full, what was gathered goes onto ``delta`` and the gathering starts over (on
+    a jet of a thousand rays it never is); touched_mark (n,) int64 holds ``stamp`` for vertices
+    already in ``touched`` (the output list, (n,) int32 capacity); ray_out (N, RAY_COLUMNS)
+    float64, ray_slot and slot_rays (N,) int32 and slot_ray_ptr (S + 2,) int64 the rays'
+    rows and their triangles' slots.
+    Writes totals (8,) float64: adhered, rebound, missed volume, blocked volume (back-face
+    hits, m³), mass-weighted distance sum (m * share), angle sum (deg * share), hit share,
+    front hits. Returns the number of touched vertices.
+    """
+    n = weights.shape[0]
+    # each ray's adhesion at its hit: row r of ray_out only
+    for r in prange(n):
+        if side[r] != FRONT:
+            ray_out[r, 0] = 0.0
+            continue
+        share = weights[r]
+        ray_volume = volume * share
+        u0, v0 = ray_uv[r, 0], ray_uv[r, 1]
+        dx = axis[0] + u0 * e1[0] + v0 * e2[0]
+        dy = axis[1] + u0 * e1[1] + v0 * e2[1]
+        dz = axis[2] + u0 * e1[2] + v0 * e2[2]
+        norm = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx *= norm
+        dy *= norm
+        dz *= norm
+        f = tri[r]
+        w0 = 1.0 - bu[r] - bv[r]
+        a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        nx = w0 * normals[a0, 0] + bu[r] * normals[a1, 0] + bv[r] * normals[a2, 0]
+        ny = w0 * normals[a0, 1] + bu[r] * normals[a1, 1] + bv[r] * normals[a2, 1]
+        nz = w0 * normals[a0, 2] + bu[r] * normals[a1, 2] + bv[r] * normals[a2, 2]
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if length > 0.0:
+            nx, ny, nz = nx / length, ny / length, nz / length
+        cos_inc = -(dx * nx + dy * ny + dz * nz)
+        layer = w0 * thickness[a0] + bu[r] * thickness[a1] + bv[r] * thickness[a2]
+        a = ray_adhesion(params, t[r], cos_inc, nz, layer)
+        stuck = a * ray_volume
+        ray_out[r, 0] = stuck
+        ray_out[r, 1] = ray_volume - stuck
+        ray_out[r, 2] = t[r] * share
+        ray_out[r, 3] = math.degrees(math.acos(min(max(cos_inc, -1.0), 1.0))) * share
+        ray_out[r, 4] = origin[0] + t[r] * dx
+        ray_out[r, 5] = origin[1] + t[r] * dy
+        ray_out[r, 6] = origin[2] + t[r] * dz
+        ray_out[r, 7] = nx
+        ray_out[r, 8] = ny
+        ray_out[r, 9] = nz
+
+    # the totals, in ray order
+    for c in range(8):
+        totals[c] = 0.0
+    for i in range(n):
+        part = weights[i]
+        part_volume = volume * part
+        if side[i] == MISS:
+            totals[2] += part_volume
+            totals[1] += part_volume
+            continue
+        if side[i] == BACK:
+            totals[3] += part_volume
+            totals[1] += part_volume
+            continue
+        totals[0] += ray_out[i, 0]
+        totals[1] += ray_out[i, 1]
+        totals[4] += ray_out[i, 2]
+        totals[5] += ray_out[i, 3]
+        totals[6] += part
+        totals[7] += 1.0
+
+    r2 = radius * radius
+    inv_r2 = 1.0 / r2
+    first_ray = 0
+    n_gathered = 0
+    n_touched = 0
+    generation = 0
+    while True:
+        n_slots, first_ray, n_gathered = _gather(
+            first_ray, n_gathered, generation, tri, ray_out, faces, vertices, normals, vv_ptr, vv_idx,
+            visit, stamp, face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates,
+            ray_slot, slot_ray_ptr, slot_rays)
+        # each triangle's rays, in ray order, shared over its candidates: its own range only
+        for slot in prange(n_slots):
+            first, last = pool_ptr[slot], pool_ptr[slot + 1]
+            for q in range(slot_ray_ptr[slot], slot_ray_ptr[slot + 1]):
+                ray = slot_rays[q]
+                sticks = ray_out[ray, 0]
+                hx, hy, hz = ray_out[ray, 4], ray_out[ray, 5], ray_out[ray, 6]
+                mx, my, mz = ray_out[ray, 7], ray_out[ray, 8], ray_out[ray, 9]
+                total = 0.0
+                for k in range(first, last):
+                    ex = pool_xyz[k, 0] - hx
+                    ey = pool_xyz[k, 1] - hy
+                    ez = pool_xyz[k, 2] - hz
+                    d2 = ex * ex + ey * ey + ez * ez
+                    facing = pool_xyz[k, 3] * mx + pool_xyz[k, 4] * my + pool_xyz[k, 5] * mz
+                    x = 1.0 - d2 * inv_r2
+                    w = x * x if (d2 < r2) & (facing > 0.0) else 0.0
+                    weight[k] = w
+                    total += w
+                if total <= 0.0:
+                    # no vertex within the radius: equal thirds between the triangle's corners
+                    for j in range(3):
+                        pool_volume[first + j] += sticks / 3.0
+                    continue
+                scale = sticks / total
+                for k in range(first, last):
+                    pool_volume[k] += weight[k] * scale
+        # then each candidate's concrete onto its vertex, triangle by triangle in order of first hit
+        n_touched = _flush_pool(pool, pool_volume, pool_ptr[n_slots], vertex_area, delta, touched_mark,
+                                touched, n_touched, stamp)
+        if first_ray >= n:
+            return n_touched
+        generation += 1
 
 
 @njit(cache=True)
@@ -695,26 +783,8 @@ def _basis(axis):
 
 
 @njit(cache=True)
-def spray_cast(draws, sigma_ratio, tan_half, golden, origin, direction, max_range, vertices, faces,
-               rest_normals, seg_lo, seg_hi, seg_block_ptr, block_lo, block_hi, block_cluster_ptr,
-               cluster_lo, cluster_hi, cluster_face_ptr, cluster_buf, grid_scale, ray_uv, shares,
-               basis, out_tri, out_t, out_u, out_v, out_side, aim):
-    """The cast phase of one spray step in one call: the jet pattern, the cone and the axis.
-
-    draws (N + 1,) uniform [0, 1) (see :func:`simulator.concrete.jet.jet_pattern`);
-    sigma_ratio, tan_half, golden: the jet's profile, tangent of its half-angle and golden
-    table; origin (3,) nozzle m, direction (3,) the jet's axis (any length > 0); max_range the
-    jet's reach, m; the Environment's arrays; cluster_buf as for :func:`cast_cone`. Writes
-    ray_uv (N + 1, 2) and shares (N,) (row N of ray_uv is the axis, u = v = 0), basis (3, 3)
-    the jet's e1, e2 and unit axis,
-    out_tri ... out_side (N + 1,) the cast of every row (row N: the axis, without a range
-    limit), aim (5,) float64: the axis's side, distance m, triangle, angle off the rock's
-    perpendicular (deg; nan on a miss) and hit flag.
-    The axis ray lies inside the cone, so where it hits within reach the cone's cast already
-    holds its nearest hit (the nearest overall); only where it does not is it cast alone,
-    without the range limit.
-    Returns the cone cast's (4,) int64 statistics.
-    """
+def _spray_jet(draws, sigma_ratio, tan_half, golden, direction, ray_uv, shares, basis):
+    """The jet pattern (row N of ray_uv: the axis) and the jet's basis (e1, e2, unit axis)."""
     n = draws.shape[0] - 1
     jet_pattern(draws, sigma_ratio, tan_half, golden, ray_uv, shares)
     ray_uv[n, 0] = 0.0
@@ -722,16 +792,19 @@ def spray_cast(draws, sigma_ratio, tan_half, golden, origin, direction, max_rang
     length = math.sqrt(direction[0] * direction[0] + direction[1] * direction[1] + direction[2] * direction[2])
     for j in range(3):
         basis[2, j] = direction[j] / length
-    axis = basis[2]
-    (b10, b11, b12), (b20, b21, b22) = _basis(axis)
+    (b10, b11, b12), (b20, b21, b22) = _basis(basis[2])
     basis[0, 0], basis[0, 1], basis[0, 2] = b10, b11, b12
     basis[1, 0], basis[1, 1], basis[1, 2] = b20, b21, b22
-    e1 = basis[0]
-    e2 = basis[1]
-    stats = cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo,
-                      seg_hi, seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo,
-                      cluster_hi, cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u,
-                      out_v, out_side)
+
+
+@njit(cache=True)
+def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg_hi, seg_block_ptr,
+               block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr,
+               cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side, aim):
+    """The axis (row N): cast alone without the range limit where the cone's cast missed it;
+    writes aim (see :func:`spray_step`)."""
+    n = ray_uv.shape[0] - 1
+    axis, e1, e2 = basis[2], basis[0], basis[1]
     if out_side[n] == MISS:
         cast_cone(origin, axis, e1, e2, 1e-9, np.inf, ray_uv[n:], vertices, faces, seg_lo, seg_hi,
                   seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
@@ -742,7 +815,7 @@ def spray_cast(draws, sigma_ratio, tan_half, golden, origin, direction, max_rang
     if out_side[n] == MISS:
         aim[1] = np.nan
         aim[3] = np.nan
-        return stats
+        return
     f = out_tri[n]
     w1, w2 = out_u[n], out_v[n]
     w0 = 1.0 - w1 - w2
@@ -753,29 +826,18 @@ def spray_cast(draws, sigma_ratio, tan_half, golden, origin, direction, max_rang
     cos_inc = -(axis[0] * nx + axis[1] * ny + axis[2] * nz) / math.sqrt(nx * nx + ny * ny + nz * nz)
     aim[1] = out_t[n]
     aim[3] = math.degrees(math.acos(min(max(cos_inc, -1.0), 1.0)))
-    return stats
 
 
 @njit(cache=True)
-def spray_deposit(origin, basis, ray_uv, shares, volume, tri, t, bu, bv, side, faces, vertices,
-                  rest_normals, thickness, params, vertex_area, vv_ptr, vv_idx, radius, visit, stamp,
-                  face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, delta,
-                  touched_mark, touched, fresh, fresh_time, now, set_time, rest_vertices, assessed, target, sag_wall,
-                  sag_overhead, sag_gain, residual, removed, fell, sums):
-    """The deposit phase of one spray step in one call: :func:`shade_deposit` (with the rest
-    normals) and :func:`apply_layer` on the first N = len(shares) rays of the cast (basis
-    (3, 3): the jet's e1, e2 and axis from :func:`spray_cast`).
-
-    Writes sums (11,) float64: shade_deposit's eight totals, then fall-out m³, change in
-    overspray m³ and back-face hits. Returns (touched vertices, vertices that fell);
-    ``touched[:T]`` and ``fell[:F]`` hold them.
-    """
-    n = shares.shape[0]
-    n_touched = shade_deposit(
-        origin, basis[2], basis[0], basis[1], ray_uv[:n], shares, volume, tri[:n], t[:n], bu[:n],
-        bv[:n], side[:n], faces, vertices, rest_normals, thickness, params, radius, visit, stamp,
-        face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area,
-        vv_ptr, vv_idx, delta, touched_mark, touched, sums)
+def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
+                 rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain,
+                 residual, removed, fell, sums, faces, vf_ptr, vf_idx, normals, face_cluster,
+                 cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr, block_lo,
+                 block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose, seg_lo, seg_hi,
+                 seg_version, visit, cluster_mark, segment_mark, refresh_stamp):
+    """The new layer and sag (:func:`apply_layer`), sums[8:11], then :func:`refresh_geometry`
+    if anything moved. Returns the vertices that fell."""
+    n = side.shape[0] - 1
     blocked = 0
     for r in range(n):
         if side[r] == BACK:
@@ -787,4 +849,88 @@ def spray_deposit(origin, basis, ray_uv, shares, volume, tri, t, bu, bv, side, f
     sums[8] = fallout
     sums[9] = overspray
     sums[10] = blocked
+    if n_touched:
+        refresh_geometry(touched[:n_touched], faces, vf_ptr, vf_idx, vertices, normals, face_cluster,
+                         cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
+                         block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
+                         seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark, refresh_stamp)
+    return n_fell
+
+
+@njit(cache=True)
+def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volume, now, stamp, assessed, target,
+               params, set_time, sag_gain, radius, sag_wall, sag_overhead, residual, vertices, faces, rest_normals,
+               normals, rest_vertices, thickness, vertex_area, vv_ptr, vv_idx, vf_ptr, vf_idx, seg_lo, seg_hi,
+               seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr,
+               face_cluster, cluster_block, vertex_segment, seg_version, golden, grid_scale, seg_loose_ptr, seg_loose,
+               cluster_buf, fresh, fresh_time, ray_uv, shares, basis, out_tri, out_t, out_u, out_v, out_side, visit,
+               face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, delta, touched_mark,
+               touched, removed, fell, cluster_mark, segment_mark, ray_out, ray_slot, slot_ray_ptr, slot_rays, weight,
+               stats, aim, sums):
+    """One spray step in one call: the jet, the cast of the cone and its axis, adhesion and
+    deposition (:func:`shade_deposit`, with the rest normals), the new layer and sag
+    (:func:`apply_layer`) and the geometry refresh (:func:`refresh_geometry`).
+
+    draws (N + 1,) uniform [0, 1) (see :func:`simulator.concrete.jet.jet_pattern`); sigma_ratio,
+    tan_half, golden: the jet's profile, tangent of its half-angle and golden table; origin (3,)
+    nozzle m, direction (3,) the jet's axis (any length > 0); max_range the jet's reach, m;
+    volume this step's concrete, m³; the Environment's arrays; the adhesion params, deposit
+    radius, set time and sag limits as for the kernels named above; the workspaces of
+    :func:`cast_cone` and :func:`shade_deposit` (stamps ``stamp`` to ``stamp + N + 1`` for the
+    deposit, ``stamp + N + 2`` and the next for the refresh).
+    Writes ray_uv (N + 1, 2) and shares (N,) (row N of ray_uv is the axis, u = v = 0), basis
+    (3, 3) the jet's e1, e2 and unit axis, out_tri ... out_side (N + 1,) the cast of every row
+    (row N: the axis, without a range limit where it misses within reach), stats (4,) int64 the
+    cone cast's statistics, aim (5,) float64: the axis's side, distance m, triangle, angle off
+    the rock's perpendicular (deg; nan on a miss); sums (11,) float64: shade_deposit's eight
+    totals, then fall-out m³, change in overspray m³ and back-face hits.
+    The axis ray lies inside the cone, so where it hits within reach the cone's cast already
+    holds its nearest hit (the nearest overall).
+    Returns (touched vertices, vertices that fell); ``touched[:T]`` and ``fell[:F]`` hold them.
+    """
+    n = shares.shape[0]
+    _spray_jet(draws, sigma_ratio, tan_half, golden, direction, ray_uv, shares, basis)
+    axis, e1, e2 = basis[2], basis[0], basis[1]
+    cone = cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo, seg_hi,
+                     seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
+                     cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side)
+    for j in range(4):
+        stats[j] = cone[j]
+    _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg_hi, seg_block_ptr, block_lo,
+               block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr, cluster_buf, grid_scale,
+               out_tri, out_t, out_u, out_v, out_side, aim)
+    n_touched = shade_deposit(
+        origin, axis, e1, e2, ray_uv[:n], shares, volume, out_tri[:n], out_t[:n], out_u[:n], out_v[:n],
+        out_side[:n], faces, vertices, rest_normals, thickness, params, radius, visit, stamp, face_mark,
+        face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area, vv_ptr, vv_idx, delta,
+        touched_mark, touched, sums, ray_out, ray_slot, slot_ray_ptr, slot_rays, weight)
+    n_fell = _spray_layer(
+        n_touched, out_side, touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
+        rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain, residual,
+        removed, fell, sums, faces, vf_ptr, vf_idx, normals, face_cluster, cluster_face_ptr, cluster_lo,
+        cluster_hi, cluster_block, block_cluster_ptr, block_lo, block_hi, vertex_segment, seg_block_ptr,
+        seg_loose_ptr, seg_loose, seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark,
+        stamp + n + 2)
     return n_touched, n_fell
+
+
+def _twin(kernel, name: str, parallel: bool, **callees):
+    """``kernel`` compiled again as ``name``: with numba's ``parallel=True`` (its ``prange``
+    loops shared among threads; compiled serially they are plain loops) and/or calling the
+    twins ``callees`` (name: kernel) in place of the serial kernels of those names. Cached
+    under its own name."""
+    func = kernel.py_func
+    scope = dict(func.__globals__)
+    scope.update(callees)
+    twin = types.FunctionType(func.__code__, scope, name, func.__defaults__, func.__closure__)
+    twin.__qualname__ = name
+    twin.__doc__ = f"The twin of :func:`{func.__name__}` that shares its work among numba's threads (same results)."
+    return njit(cache=True, parallel=parallel)(twin)
+
+
+# The threaded kernels: the same arithmetic in the same order, with the loops whose iterations
+# write only their own rows shared among threads (numba.set_num_threads sets how many).
+cast_cone_parallel = _twin(cast_cone, "cast_cone_parallel", True)
+shade_deposit_parallel = _twin(shade_deposit, "shade_deposit_parallel", True)
+spray_step_parallel = _twin(spray_step, "spray_step_parallel", False, cast_cone=cast_cone_parallel,
+                            shade_deposit=shade_deposit_parallel)
