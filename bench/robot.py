@@ -1,4 +1,4 @@
-"""Benchmark: one robot step (kinematics + pybullet pose + contact check) near the wall of a
+"""Benchmark: one robot step (motion, link frames, contact check) near the wall of a
 1M-vertex tunnel, against pybullet's own closest-point query on the same surface.
 
 The Potenza-class robot is slewed towards the left wall until it is inside the warning
@@ -6,7 +6,7 @@ distance, then works there for a while: slew, lift and telescope move back and f
 boom and nozzle keep brushing the wall (some motions get blocked, as an operator's would).
 Timed per step:
 
-* ``step``    : ``Robot.step`` (joint integration, pybullet posing, contact check, blocking)
+* ``step``    : ``Robot.step`` (joint motion, link frames, contact check, blocking)
 * ``contact`` : ``Robot.clearance`` (the contact check alone at the pose reached)
 * ``peer``    : pybullet ``getClosestPoints`` between the robot and the tunnel loaded as static
   triangle meshes, one per environment segment (pybullet caps the indices of one mesh shape,

@@ -8,9 +8,11 @@ current bounds (``seg_lo``/``seg_hi``) against the shape's box grown by the sear
 takes the exact signed distance from the shape to the surviving surface vertices (negative
 inside the shape). Inside each segment, groups of runs of consecutive vertices
 (:class:`VertexChunks`) are taken nearest first and skipped whole, group or run, when their
-bounding sphere is farther than the best distance found so far. The surface is sampled at its vertices, so a shape face lying between
-vertices reads up to about 0.6 mesh spacings too far; :func:`contact_margin` folds that into
-the touching threshold.
+bounding sphere is farther than the best distance found so far. :func:`cached_clearances`
+keeps each shape's last answer while it provably holds, and a shape that has moved a little
+scans only the chunks its last full scan listed near it. The surface is sampled at its
+vertices, so a shape face lying between vertices reads up to about 0.6 mesh spacings too far;
+:func:`contact_margin` folds that into the touching threshold.
 """
 
 from __future__ import annotations

@@ -11,6 +11,11 @@ into contact while getting closer is blocked: that joint (or the carrier) stays 
 and stops, the step reports a collision, and the other joints keep moving. Coming within the
 model's warning distance is reported as ``near_rock``.
 
+The common step (motion, frames, contact check, nozzle pose, and taking the motion when
+nothing is blocked) is one compiled call, :func:`robot_kernel`, working in place on the
+robot's arrays; Python handles what is rare: a blocked motion (the joints tried one by one),
+latched levers, button presses.
+
 Frames: the tunnel frame of :mod:`simulator.environment.surface`; the carrier's heading is its
 rotation about z, 0 facing +y (towards the face), positive to the left.
 """
