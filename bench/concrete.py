@@ -7,8 +7,8 @@ its own copy of the tunnel, their steps alternating so that other work on the ma
 both alike; every step (jet, cast, deposition with adhesion and sag, normals and bounds, the
 bookkeeping) is timed, and the two layers must come out bit-identical. At evenly spread steps
 Embree (through embreex) takes the deformed mesh (a full scene rebuild: it has no cheaper way
-to accept moved vertices) and casts the same rays; our caster (on one and on two threads) and
-Embree are timed on those rays the same way (five calls from Python, median) and their hits
+to accept moved vertices) and casts the same rays; our caster and Embree are timed on those
+rays the same way (five calls from Python, median) and their hits
 compared: that ratio is ``cast_ratio_vs_embree``. Prints its figures, then one JSON object as
 the last line.
 
@@ -101,7 +101,6 @@ def main() -> int:
     sample_every = max(1, args.steps // args.samples)
     step_ms: dict[int, list[float]] = {1: [], threads: []}
     ours_ms: list[float] = []
-    ours_threaded_ms: list[float] = []
     embree_ms: list[float] = []
     update_ms: list[float] = []
     agree = 0
@@ -120,9 +119,6 @@ def main() -> int:
             begin = time.perf_counter()
             tri, t, _, _, side = engine.cast(origin, axis, tan_half, ray_uv, reach)
             ours_ms.append((time.perf_counter() - begin) * 1e3)
-            begin = time.perf_counter()
-            threaded.cast(origin, axis, tan_half, ray_uv, reach)
-            ours_threaded_ms.append((time.perf_counter() - begin) * 1e3)
         begin = time.perf_counter()
         scene = embree_scene(env.vertices, env.faces)
         update_ms.append((time.perf_counter() - begin) * 1e3)
@@ -160,8 +156,8 @@ def main() -> int:
         "step_ms_p90_2_threads": float(np.percentile(step_ms[threads], 90)),
         "step_speedup_2_threads": step_1 / step_n,
         "threads_bit_identical": identical,
+        "threaded_steps": threaded.threaded_steps,
         "cast_kernel_ms_median": cast,
-        "cast_kernel_ms_median_2_threads": median(ours_threaded_ms),
         "cast_mrays_per_s": args.rays / cast / 1e3,
         "embree_cast_ms_median": embree_cast,
         "embree_update_ms": median(update_ms),
@@ -175,10 +171,11 @@ def main() -> int:
     }
     print(f"step   median {step_1:.3f} ms (p90 {report['step_ms_p90']:.3f}) on one thread, {step_n:.3f} ms "
           f"(p90 {report['step_ms_p90_2_threads']:.3f}) on {threads}: x{report['step_speedup_2_threads']:.2f}, "
-          f"{'bit-identical' if identical else 'NOT IDENTICAL'}; {args.steps} steps each")
+          f"{'bit-identical' if identical else 'NOT IDENTICAL'}; {args.steps} steps each, "
+          f"{threaded.threaded_steps} of them on threads (the rest fell back to one)")
     print(f"same rays, same mesh: embree {embree_cast:.3f} ms, ours {cast:.3f} ms on one thread "
-          f"({report['cast_mrays_per_s']:.1f} Mrays/s; ratio {report['cast_ratio_vs_embree']:.2f}), "
-          f"{report['cast_kernel_ms_median_2_threads']:.3f} ms on {threads}; embree takes the deformed mesh in "
+          f"({report['cast_mrays_per_s']:.1f} Mrays/s; ratio {report['cast_ratio_vs_embree']:.2f}); "
+          f"embree takes the deformed mesh in "
           f"{report['embree_update_ms']:.0f} ms")
     print(f"hits agree on {100 * report['hit_agreement']:.3f} % of {compared} rays; "
           f"{changed} segments changed; adhesion {report['adhesion_ratio']:.3f}; load average "

@@ -188,7 +188,7 @@ class _ThreadGuard:
     3.8 ms a spraying step on two threads against 0.45 ms on one). Threaded and serial phases
     alternate, and at the end of each the medians of the last TRIAL threaded and PROBE serial
     step times decide the next: while threads win, RECHECK threaded steps between PROBE serial
-    ones; while they lose, TRIAL threaded steps between serial stretches that double each time
+    ones (the run cut short at any multiple of TRIAL steps where threads lose); while they lose, TRIAL threaded steps between serial stretches that double each time
     (from RECHECK to MAX_SERIAL). The choice changes only the time a step takes."""
 
     TRIAL = 16
@@ -207,9 +207,13 @@ class _ThreadGuard:
         """The time of the step just run in the current mode; moves on to the next phase."""
         (self.threaded_s if self.use_threads else self.serial_s).append(seconds)
         self.left -= 1
-        if self.left > 0:
-            return
         known = len(self.serial_s) == self.PROBE
+        if self.left > 0:
+            # a long threaded run is checked every TRIAL steps and cut short once threads lose
+            if not (self.use_threads and known and self.left % self.TRIAL == 0):
+                return
+            if statistics.median(self.threaded_s) < statistics.median(self.serial_s):
+                return
         threads_win = known and statistics.median(self.threaded_s) < statistics.median(self.serial_s)
         if self.use_threads:
             # threads winning (or no serial time yet): a short serial probe; else a serial stretch
@@ -231,7 +235,7 @@ class ConcreteEngine:
     env     : the Environment to spray on (its thickness, vertices, normals, bounds and segment
               versions change as concrete builds up)
     model   : the adhesion and sag model;  rays : rays per step;  seed : seeds the ray jitter
-    threads : threads the kernels of a spraying step (and :meth:`cast`) may use, 1 to
+    threads : threads the kernel of a spraying step may use, 1 to
               ``MAX_THREADS``; also the attribute ``threads``, which may be changed between
               steps. Any count gives bit-identical results. 1 (the default) runs the serial
               kernels: right for the station, where the renderer has the other core; more pays
@@ -385,20 +389,12 @@ class ConcreteEngine:
         count = len(ray_uv)
         out = (np.empty(count, dtype=np.int32), np.empty(count), np.empty(count), np.empty(count),
                np.empty(count, dtype=np.int8))
-        threads = self._threads
-        args = (nozzle, axis, e1, e2, tan_half, float(max_range), np.ascontiguousarray(ray_uv, dtype=np.float64),
-                env.vertices, env.faces, env.seg_lo, env.seg_hi, env.seg_block_ptr, env.block_lo,
-                env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi, env.cluster_face_ptr,
-                self._cluster_buf, GRID_SCALE, *out)
-        if threads == 1:
-            self._last_stats = kernels.cast_cone(*args)
-            return out
-        before = numba.get_num_threads()
-        numba.set_num_threads(threads)
-        try:
-            self._last_stats = kernels.cast_cone_parallel(*args)
-        finally:
-            numba.set_num_threads(before)
+        self._last_stats = kernels.cast_cone(
+            nozzle, axis, e1, e2, tan_half, float(max_range), np.ascontiguousarray(ray_uv, dtype=np.float64),
+            env.vertices, env.faces, env.seg_lo, env.seg_hi, env.seg_block_ptr, env.block_lo,
+            env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi, env.cluster_face_ptr,
+            self._cluster_buf, GRID_SCALE, *out,
+        )
         return out
 
     def _aim(self, nozzle: np.ndarray, axis: np.ndarray) -> tuple[int, float, np.ndarray, float, int, np.ndarray]:
