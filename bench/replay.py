@@ -1,14 +1,17 @@
 """Replay speed: a ten-minute autopilot session on the default tunnel, then its headless replay.
 
 Runs the shipped ``practice`` scenario (the default ``drift`` tunnel) for 600 s with the
-autopilot spraying both walls near the face, recording its session log; then replays the log and checks that the replay reproduces the
-live statistics bit for bit. Prints the live and replay timings with the share of a replay
+autopilot spraying both walls near the face, recording its session log, on one engine thread
+as a station does; then replays the log on every core, as ``python -m simulator replay`` does,
+and again on one thread (``--no-serial`` skips that), and checks that each replay reproduces
+the live statistics bit for bit. Prints the live and replay timings with the share of a replay
 step spent in the robot, the concrete engine and the session itself, and as its last line a
 JSON object with ``sim_seconds``, ``replay_wall_seconds`` (the whole replay: reading the log,
-building the environment and robot, every step) and ``realtime_factor``
-(sim_seconds / replay_wall_seconds; the design asks for at least 100).
+building the environment and robot, every step), ``realtime_factor`` (sim_seconds /
+replay_wall_seconds; the design asks for at least 100), ``threads`` and
+``realtime_factor_one_thread``.
 
-    python bench/replay.py [--seconds 600] [--scenario practice] [--region SELECTOR] [--seed 0]
+    python bench/replay.py [--seconds 600] [--scenario practice] [--region SELECTOR] [--seed 0] [--no-serial]
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from simulator.cli_run import autopilot_operator  # noqa: E402
+from simulator.concrete.engine import MAX_THREADS  # noqa: E402
 from simulator.scenario import load_scenario, validate_scenario  # noqa: E402
 from simulator.session import Session  # noqa: E402
 from simulator.sessionlog import LogReader, verify_stats  # noqa: E402
@@ -55,6 +59,8 @@ def main() -> None:
     parser.add_argument("--region", default=BENCH_REGION,
                         help=f"region the autopilot sprays (default {BENCH_REGION!r})")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-serial", dest="serial", action="store_false",
+                        help="skip the second replay on one thread")
     args = parser.parse_args()
 
     doc = load_scenario(args.scenario).to_dict()
@@ -64,7 +70,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         log_path = Path(folder) / "bench.soelog"
         start = time.perf_counter()
-        session = Session(scenario, args.seed, log_path=log_path)
+        session = Session(scenario, args.seed, log_path=log_path, threads=1)  # as on a station
         setup = time.perf_counter() - start
         operator = autopilot_operator(session)
         start = time.perf_counter()
@@ -81,35 +87,53 @@ def main() -> None:
               f"coverage {live['coverage_ratio']:.3f}")
         print(f"log:    {log_path.stat().st_size:,} bytes")
 
-        # The replay loop of simulator.sessionlog.replay_log, with the robot's and the engine's
-        # steps timed.
-        start = time.perf_counter()
-        reader = LogReader(log_path)
-        replayed = Session.from_log_header(reader.header)
-        robot, engine = _Timed(replayed.robot, "step"), _Timed(replayed.engine, "step")
-        for controls in reader:
-            replayed.step(controls)
-        replay_wall = time.perf_counter() - start
-        stats = replayed.snapshot()
+        # The replay loop of simulator.sessionlog.replay_log (every core, as `python -m
+        # simulator replay` runs), with the robot's and the engine's steps timed; then the same
+        # on one thread, the station's setting, for comparison.
+        replays = [_replay(log_path, MAX_THREADS)]
+        if args.serial and MAX_THREADS > 1:
+            replays.append(_replay(log_path, 1))
 
-    differences = verify_stats(live, stats, rtol=0.0, atol=0.0)
-    robot_s, engine_s = robot.seconds, engine.seconds
-    steps = reader.steps
-    print(f"replay: {steps:,} steps in {replay_wall:.2f} s: {replay_wall / steps * 1e3:.3f} ms per step "
-          f"(robot {robot_s / steps * 1e3:.3f}, concrete engine {engine_s / steps * 1e3:.3f}, "
-          f"session and log {(replay_wall - robot_s - engine_s) / steps * 1e3:.3f}, set-up included)")
-    print("replay statistics: " + ("bit-identical to the live session" if not differences
-                                   else f"DIFFER: {'; '.join(differences)}"))
-    sim_seconds = replayed.time_s
-    print(json.dumps({
-        "sim_seconds": round(sim_seconds, 6),
-        "replay_wall_seconds": round(replay_wall, 3),
-        "realtime_factor": round(sim_seconds / replay_wall, 2),
+    for replay in replays:
+        differences = verify_stats(live, replay["stats"], rtol=0.0, atol=0.0)
+        replay["bit_identical"] = not differences
+        steps, wall = replay["steps"], replay["wall"]
+        robot_s, engine_s = replay["robot_s"], replay["engine_s"]
+        print(f"replay on {replay['threads']} thread{'s' if replay['threads'] > 1 else ''}: {steps:,} steps in "
+              f"{wall:.2f} s, {replay['sim_seconds'] / wall:.1f}x real time: {wall / steps * 1e3:.3f} ms per step "
+              f"(robot {robot_s / steps * 1e3:.3f}, concrete engine {engine_s / steps * 1e3:.3f}, "
+              f"session and log {(wall - robot_s - engine_s - replay['setup']) / steps * 1e3:.3f}; "
+              f"set-up {replay['setup']:.2f} s); statistics "
+              + ("bit-identical to the live session" if not differences
+                 else f"DIFFER: {'; '.join(differences)}"))
+    main_replay = replays[0]
+    result = {
+        "sim_seconds": round(main_replay["sim_seconds"], 6),
+        "replay_wall_seconds": round(main_replay["wall"], 3),
+        "realtime_factor": round(main_replay["sim_seconds"] / main_replay["wall"], 2),
+        "threads": main_replay["threads"],
         "live_wall_seconds": round(live_wall, 3),
-        "steps": steps,
-        "bit_identical": not differences,
-    }))
+        "steps": main_replay["steps"],
+        "bit_identical": all(replay["bit_identical"] for replay in replays),
+    }
+    if len(replays) > 1:
+        result["realtime_factor_one_thread"] = round(replays[1]["sim_seconds"] / replays[1]["wall"], 2)
+    print(json.dumps(result))
 
+
+def _replay(log_path: Path, threads: int) -> dict:
+    """Replay the log as simulator.sessionlog.replay_log does, timing its parts."""
+    start = time.perf_counter()
+    reader = LogReader(log_path)
+    replayed = Session.from_log_header(reader.header, threads=threads)
+    setup = time.perf_counter() - start
+    robot, engine = _Timed(replayed.robot, "step"), _Timed(replayed.engine, "step")
+    for controls in reader:
+        replayed.step(controls)
+    wall = time.perf_counter() - start
+    return {"threads": threads, "wall": wall, "setup": setup, "steps": reader.steps,
+            "robot_s": robot.seconds, "engine_s": engine.seconds, "sim_seconds": replayed.time_s,
+            "stats": replayed.snapshot()}
 
 if __name__ == "__main__":
     main()

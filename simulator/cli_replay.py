@@ -32,6 +32,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"absolute tolerance of --verify, in each metric's unit (default {VERIFY_ATOL:g})")
     parser.add_argument("--json", action="store_true", help="print the statistics as one JSON object")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--threads", type=int, default=None, metavar="N",
+                        help="the concrete engine's threads (default: every core; the result is the same for any N)")
 
 
 def _expected_stats(path: Path) -> dict[str, float]:
@@ -63,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         bar = tqdm(unit="step", desc="replay", file=sys.stderr, leave=False)
     start = time.perf_counter()
     try:
-        session, reader = replay_log(args.log, environment=environment,
+        session, reader = replay_log(args.log, environment=environment, threads=args.threads,
                                      progress=(lambda steps: bar.update(steps - bar.n)) if bar else None)
     except (LogError, ScenarioError, SessionError) as error:
         raise CommandError(str(error)) from None

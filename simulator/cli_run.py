@@ -169,9 +169,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="stop after this much simulated time if nothing else ends the run "
                              f"(default {DEFAULT_MAX_TIME_S:g} s)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--threads", type=int, default=None, metavar="N",
+                        help="the concrete engine's threads (default: every core; the result is the same for any N)")
 
 
 def run(args: argparse.Namespace) -> int:
+    from simulator.concrete.engine import MAX_THREADS
     from simulator.scenario import ScenarioError, load_scenario
     from simulator.session import Session, SessionError
 
@@ -190,7 +193,8 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"cannot create {args.out}: {error.strerror}") from None
     log_path = args.out / "session.soelog"
     try:
-        session = Session(scenario, args.seed, environment=environment, log_path=log_path)
+        session = Session(scenario, args.seed, environment=environment, log_path=log_path,
+                          threads=MAX_THREADS if args.threads is None else args.threads)
     except (ScenarioError, SessionError) as error:
         raise CommandError(f"scenario {args.scenario}: {error}") from None
     operator = _make_operator(args.operator, session)

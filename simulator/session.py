@@ -160,6 +160,9 @@ class Session:
                      scenario's concrete settings applied)
     rays           : rays per step of the spray cone (None: the engine's default)
     log_path       : record the session to this log file (see :mod:`simulator.sessionlog`)
+    threads        : the concrete engine's threads (results are bit-identical for any
+                     count, so it is not logged): 1 on a station, where the renderer shares
+                     the cores; headless replays and runs use the machine's cores
 
     Attributes: ``env``, ``robot``, ``engine``, ``dt`` (s), ``steps``, ``time_s``,
     ``settings`` (current SpraySettings), ``evaluation`` (latest), ``ended``.
@@ -176,6 +179,7 @@ class Session:
         rays: int | None = None,
         log_path: str | Path | None = None,
         log_fsync: bool = False,
+        threads: int = 1,
     ) -> None:
         from simulator.concrete.engine import ConcreteEngine
         from simulator.concrete.model import AdhesionModel, SpraySettings
@@ -216,7 +220,10 @@ class Session:
         except (UnknownRobotError, RobotSpecError) as error:
             raise ScenarioError("robot", str(error.args[0] if error.args else error)) from None
         engine_args = {} if rays is None else {"rays": rays}
-        self.engine = ConcreteEngine(self.env, self.model, seed=seed, **engine_args)
+        try:
+            self.engine = ConcreteEngine(self.env, self.model, seed=seed, threads=threads, **engine_args)
+        except ValueError as error:
+            raise SessionError(str(error)) from None
         self.rays = self.engine.rays
         self.procedure = ProcedureMonitor()
         self.washing = WashingTracker(self.env, self.engine.cast)
@@ -279,8 +286,9 @@ class Session:
         }
 
     @classmethod
-    def from_log_header(cls, header: dict[str, Any], *, environment: Any = None) -> Session:
-        """A fresh session set up exactly as the logged one was (for replays)."""
+    def from_log_header(cls, header: dict[str, Any], *, environment: Any = None, threads: int = 1) -> Session:
+        """A fresh session set up exactly as the logged one was (for replays; ``threads`` as
+        for the constructor)."""
         from simulator.concrete.model import AdhesionModel, SpraySettings
 
         controls = header.get("controls", {})
@@ -296,7 +304,7 @@ class Session:
             scenario, seed, environment=environment,
             model=_model_from_doc(AdhesionModel, header.get("model")),
             spray_settings=_model_from_doc(SpraySettings, header.get("spray_settings")),
-            rays=header.get("rays"),
+            rays=header.get("rays"), threads=threads,
         )
         if abs(session.dt - header.get("dt", session.dt)) > 1e-15:
             raise SessionError(f"the log was recorded at dt {header.get('dt')!r} s, the scenario gives {session.dt!r}")

@@ -259,17 +259,22 @@ def read_log(path: str | Path) -> tuple[dict[str, Any], LogReader]:
     return reader.header, reader
 
 
-def replay_log(path: str | Path, *, environment: Any = None, progress: Any = None) -> tuple[Session, LogReader]:
+def replay_log(path: str | Path, *, environment: Any = None, progress: Any = None,
+               threads: int | None = None) -> tuple[Session, LogReader]:
     """Re-simulate the log at ``path`` headless; the session after the last recorded step.
 
     environment : the Environment for a scenario that names a content hash (None: built-in)
     progress    : optional callable(steps_done) called every block, for progress bars
+    threads     : the concrete engine's threads (None: every core numba may use; the result
+                  is the same for any count)
     Returns the session and the reader (``complete``, ``stopped``, ``final_stats``).
     """
+    from simulator.concrete.engine import MAX_THREADS
     from simulator.session import Session
 
     reader = LogReader(path)
-    session = Session.from_log_header(reader.header, environment=environment)
+    session = Session.from_log_header(reader.header, environment=environment,
+                                      threads=MAX_THREADS if threads is None else threads)
     for controls in reader:
         session.step(controls)
         if progress is not None and reader.steps % BLOCK_STEPS == 0:

@@ -9,6 +9,7 @@ import pytest
 from simulator import metrics
 from simulator.cli import main
 from simulator.cli_run import autopilot_operator
+from simulator.concrete.engine import MAX_THREADS
 from simulator.controls.state import ControlState
 from simulator.session import Session
 from simulator.sessionlog import SIGNATURE, read_log, replay_log, verify_stats
@@ -49,8 +50,11 @@ def recorded(tmp_path_factory):
             "thickness": session.env.thickness.copy(), "evaluation": session.evaluation}
 
 
-def test_replay_is_bit_identical(recorded):
-    session, reader = replay_log(recorded["log"], environment=small_tunnel())
+@pytest.mark.parametrize("threads", sorted({1, MAX_THREADS, None}, key=str))
+def test_replay_is_bit_identical(recorded, threads):
+    """Recorded on one engine thread (as a station runs); replayed on any number of them."""
+    session, reader = replay_log(recorded["log"], environment=small_tunnel(), threads=threads)
+    assert session.engine.threads == (MAX_THREADS if threads is None else threads)
     assert reader.complete
     assert session.snapshot() == recorded["stats"]
     assert np.array_equal(session.env.thickness, recorded["thickness"])
@@ -99,6 +103,13 @@ def test_verify_rejects_a_tampered_log(recorded, tmp_path, capsys):
                    "--environment", str(recorded["env_path"]), "--quiet"])
     assert status == 2
     assert "altered" in capsys.readouterr().err
+
+
+def test_a_bad_thread_count_is_refused_before_anything_runs(recorded, capsys):
+    status = main(["replay", str(recorded["log"]), "--environment", str(recorded["env_path"]),
+                   "--threads", "0", "--quiet"])
+    assert status == 2
+    assert "threads must be a whole number" in capsys.readouterr().err
 
 
 def test_a_log_with_other_controls_does_not_verify(recorded, tmp_path):
