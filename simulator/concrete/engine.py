@@ -157,12 +157,8 @@ def _vector(value: np.ndarray, name: str) -> np.ndarray:
 
 def _checked_direction(value: np.ndarray) -> np.ndarray:
     """``value`` as a (3,) float64 array, checked to be a usable direction (not normalised)."""
-    array = value if type(value) is np.ndarray and value.dtype == np.float64 else np.asarray(value, dtype=np.float64)
-    if array.shape != (3,):
-        raise ValueError(f"jet_dir must be 3 finite numbers, got {value!r}")
+    array = _vector(value, "jet_dir")
     x, y, z = array.tolist()
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
-        raise ValueError(f"jet_dir must be 3 finite numbers, got {value!r}")
     if math.hypot(x, y, z) < 1e-12:
         raise ValueError("jet_dir must not be the zero vector")
     return array
