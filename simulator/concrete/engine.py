@@ -204,13 +204,12 @@ class _ThreadGuard:
         (self.threaded_s if self.use_threads else self.serial_s).append(seconds)
         self.left -= 1
         known = len(self.serial_s) == self.PROBE
-        if self.left > 0:
-            # a long threaded run is checked every TRIAL steps and cut short once threads lose
-            if not (self.use_threads and known and self.left % self.TRIAL == 0):
-                return
-            if statistics.median(self.threaded_s) < statistics.median(self.serial_s):
-                return
+        # a long threaded run is checked every TRIAL steps and cut short once threads lose
+        if self.left > 0 and not (self.use_threads and known and self.left % self.TRIAL == 0):
+            return
         threads_win = known and statistics.median(self.threaded_s) < statistics.median(self.serial_s)
+        if self.left > 0 and threads_win:
+            return
         if self.use_threads:
             # threads winning (or no serial time yet): a short serial probe; else a serial stretch
             self.use_threads = False
