@@ -16,6 +16,7 @@ with the arrays and a JSON header that carries the metadata and a sha256 content
 from __future__ import annotations
 
 import copy as _copy
+import functools
 import hashlib
 import json
 import math
@@ -559,18 +560,14 @@ def _hash_geometry(surface: Surface) -> str:
     return digest.hexdigest()
 
 
-_DERIVED_KEY: list[str] = []
-
-
+@functools.cache
 def derived_key() -> str:
     """sha256 of the file format and of this module's source, hex: what marks the derived
     structures a cache file carries, so a change to the code that builds them is never served
     structures built by the old code."""
-    if not _DERIVED_KEY:
-        digest = hashlib.sha256(f"{FILE_FORMAT}/{FILE_VERSION}".encode())
-        digest.update(Path(__file__).read_bytes())
-        _DERIVED_KEY.append(digest.hexdigest())
-    return _DERIVED_KEY[0]
+    digest = hashlib.sha256(f"{FILE_FORMAT}/{FILE_VERSION}".encode())
+    digest.update(Path(__file__).read_bytes())
+    return digest.hexdigest()
 
 
 def _checked_derived(info: Any, arrays: dict[str, np.ndarray], n: int, m: int, k: int) -> dict[str, Any] | None:
