@@ -180,8 +180,9 @@ class LogReader:
                            f"{FORMAT_VERSION}, which this simulator reads")
 
     def _record(self) -> tuple[bytes, int, bytes, str] | None:
-        """The next record (tag, count, payload, SHA-256 of the file before it), or None at a
-        clean or torn end; LogError for an altered record."""
+        """The next record (tag, count, payload, SHA-256 of the file before it: only for the
+        END record, the one that holds it, "" for the others), or None at a clean or torn end;
+        LogError for an altered record."""
         start = self._file.tell()
         frame = self._file.read(_FRAME.size)
         if not frame:
@@ -201,8 +202,9 @@ class LogReader:
                 self.problem = f"the last record, at byte {start}, is torn"
                 return None
             raise LogError(f"{self.path}: the record at byte {start} fails its checksum (altered)")
-        digest_before = self._digest.hexdigest()
-        self._digest.update(frame + payload)
+        digest_before = self._digest.hexdigest() if tag == _END else ""
+        self._digest.update(frame)
+        self._digest.update(payload)
         return tag, count, payload, digest_before
 
     def __iter__(self) -> Iterator[ControlState]:
@@ -219,16 +221,12 @@ class LogReader:
                 if len(data) != count * RECORD_SIZE:
                     raise LogError(f"{self.path}: a block says {count} steps but holds "
                                    f"{len(data)} bytes (altered)")
-                states = ControlState.decode_all(data)
-                while True:
-                    try:
-                        controls = next(states, None)
-                    except ValueError as error:
-                        raise LogError(f"{self.path}: step {self.steps}: {error}") from None
-                    if controls is None:
-                        break
+                states, problem = ControlState.decode_block(data)
+                for controls in states:
                     self.steps += 1
                     yield controls
+                if problem is not None:
+                    raise LogError(f"{self.path}: step {self.steps}: {problem}")
             if not self.problem:
                 self.problem = "the log has no end record (the session did not close)"
         except zlib.error:

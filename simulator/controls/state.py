@@ -16,6 +16,8 @@ import struct
 from collections.abc import Iterable, Iterator, Mapping
 from typing import Protocol
 
+import numpy as np
+
 # (name, label, what a positive value does). Machine axes first, then the view.
 _AXIS_TABLE: tuple[tuple[str, str, str], ...] = (
     ("drive", "carrier drive", "forward"),
@@ -62,6 +64,11 @@ _QUANTUM = 32767
 # axes as int16, buttons as a uint16 bitfield, one flags byte (bit 0: device lost)
 _RECORD = struct.Struct(f"<{len(AXES)}hHB")
 RECORD_SIZE = _RECORD.size
+# the same record as a numpy dtype, to check a block of records at once
+_RECORD_DTYPE = np.dtype([("axes", "<i2", (len(AXES),)), ("buttons", "<u2"), ("flags", "u1")])
+assert _RECORD_DTYPE.itemsize == RECORD_SIZE
+_CORRUPT = "corrupt control record (unknown buttons, flags or axis values)"
+_CENTRED = (0,) * len(AXES)
 
 
 def _quantise(value: float) -> int:
@@ -72,6 +79,12 @@ def _quantise(value: float) -> int:
 
 # the frozenset of each button bitfield seen, built once (there are few distinct ones)
 _HELD: dict[int, frozenset[str]] = {}
+
+
+def button_bit(name: str) -> int:
+    """The bit of button ``name`` in :attr:`ControlState.button_bits`; ValueError for an
+    unknown name."""
+    return 1 << _button_index(name)
 
 
 def axis_indices(names: Iterable[str]) -> tuple[int, ...]:
@@ -192,23 +205,49 @@ class ControlState:
         order; a record equal to the one before it gives the same (immutable) object again.
         ValueError where :meth:`decode` would refuse a record (the one after the last state
         yielded)."""
+        states, problem = cls.decode_block(data)
+        yield from states
+        if problem is not None:
+            raise ValueError(problem)
+
+    @classmethod
+    def decode_block(cls, data: bytes) -> tuple[list[ControlState], str | None]:
+        """The states of consecutive records, as :meth:`decode_all` gives them, at once: those
+        before the first record :meth:`decode` would refuse, and why it refuses that one (None
+        when every record is good). ValueError when len(data) is not a multiple of
+        :data:`RECORD_SIZE`."""
         if len(data) % RECORD_SIZE:
             raise ValueError(f"{len(data)} bytes are not whole control records of {RECORD_SIZE} bytes")
-        previous, state = None, None
+        records = np.frombuffer(data, dtype=_RECORD_DTYPE)
+        # int16 holds one value below -_QUANTUM; nothing above it
+        bad = ((records["buttons"] >> len(BUTTONS)) != 0) | ((records["flags"] & 0xFE) != 0)
+        bad |= (records["axes"] < -_QUANTUM).any(axis=1)
+        problem = None
+        if bad.any():
+            first = int(np.argmax(bad))
+            data, problem = data[: first * RECORD_SIZE], _CORRUPT
+        states: list[ControlState] = []
+        append, new = states.append, object.__new__
+        previous = state = None
         for fields in _RECORD.iter_unpack(data):
             if fields != previous:
-                state = cls._from_fields(fields)
                 previous = fields
-            yield state
+                state = new(cls)
+                if fields[-1]:
+                    state._axes, state._buttons, state._lost = _CENTRED, 0, True
+                else:
+                    state._axes, state._buttons, state._lost = fields[:-2], fields[-2], False
+            append(state)
+        return states, problem
 
     @classmethod
     def _from_fields(cls, fields: tuple[int, ...]) -> ControlState:
         raw, bits, flags = fields[:-2], fields[-2], fields[-1]
         # int16 holds one value below -_QUANTUM; nothing above it
         if bits >> len(BUTTONS) or flags & ~1 or min(raw) < -_QUANTUM:
-            raise ValueError("corrupt control record (unknown buttons, flags or axis values)")
+            raise ValueError(_CORRUPT)
         state = cls.__new__(cls)
-        state._axes = raw if not flags else (0,) * len(AXES)
+        state._axes = raw if not flags else _CENTRED
         state._buttons = bits if not flags else 0
         state._lost = bool(flags)
         return state

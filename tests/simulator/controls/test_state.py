@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from simulator.controls.state import AXES, BUTTONS, RECORD_SIZE, ControlState
+from simulator.controls.state import AXES, BUTTONS, RECORD_SIZE, ControlState, button_bit
 
 
 def test_named_axes_and_buttons_are_read_back_clamped():
@@ -79,3 +79,38 @@ def test_a_block_refuses_a_corrupt_record_and_a_torn_one():
         next(states)
     with pytest.raises(ValueError, match="whole control records"):
         list(ControlState.decode_all(good + b"\x00"))
+
+
+# one record no device can produce, of each kind: a button beyond BUTTONS, a flag beyond
+# "lost", an axis below -1
+_FORGED = [
+    (b"\x00" * (2 * len(AXES)) + (1 << len(BUTTONS)).to_bytes(2, "little") + b"\x00"),
+    (b"\x00" * (2 * len(AXES)) + b"\x00\x00" + b"\x02"),
+    ((-32768).to_bytes(2, "little", signed=True) + b"\x00" * (2 * len(AXES) - 2) + b"\x00\x00\x00"),
+]
+
+
+@given(before=st.integers(0, 5), after=st.integers(0, 3), forged=st.sampled_from(_FORGED))
+def test_a_block_gives_the_states_before_a_forged_record_and_why_it_stops(before, after, forged):
+    good = [ControlState({"boom_lift": i / 10}, ["spray"] if i % 2 else []) for i in range(before)]
+    data = b"".join(s.encode() for s in good) + forged + ControlState().encode() * after
+    states, problem = ControlState.decode_block(data)
+    assert states == good and "corrupt" in problem
+    assert list(ControlState.decode_all(data[: before * RECORD_SIZE])) == good
+
+
+def test_a_block_of_held_records_shares_one_state_and_a_lost_record_is_centred():
+    held = ControlState({"boom_slew": -0.25}, ["water"])
+    lost = held.encode()[:-1] + b"\x01"  # what a device that was lost while moving logs
+    states, problem = ControlState.decode_block(held.encode() * 2 + lost + held.encode())
+    assert problem is None
+    assert states[0] is states[1] and states[1] is not states[3] and states[3] == held
+    assert states[2] == ControlState.lost() and states[2].axes == ControlState().axes
+
+
+def test_button_bits_name_the_buttons_held():
+    state = ControlState(buttons=["spray", "end"])
+    assert state.button_bits == button_bit("spray") | button_bit("end")
+    assert all(bool(state.button_bits & button_bit(name)) == state.button(name) for name in BUTTONS)
+    with pytest.raises(ValueError, match="spray"):
+        button_bit("spary")
