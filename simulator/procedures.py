@@ -60,6 +60,14 @@ class ProcedureMonitor:
         """
         air = air_pressure_bar >= AIR_ON_BAR
         accelerator = accelerator_pct > ACCELERATOR_ON_PCT
+        if air is self._air and accelerator is self._accelerator and concrete is self._concrete:
+            # nothing switched: no switch out of order, and a cycle is open exactly while
+            # something runs (it opened when that started)
+            if concrete:
+                self._spray_time += dt
+                self._pump_time += pump_m3h * dt
+                self._accelerator_time += accelerator_pct * dt
+            return []
         errors: list[str] = []
         if accelerator and not self._accelerator and not air:
             errors.append("the accelerator was started before the air")

@@ -69,3 +69,14 @@ def test_mean_dosage_is_weighted_by_spray_time():
     assert stats[metrics.PUMP_MEAN_M3H.name] == pytest.approx(70 / 3)
     assert stats[metrics.ACCELERATOR_MEAN_PCT.name] == pytest.approx(16 / 3)
     assert ProcedureMonitor().stats()[metrics.ACCELERATOR_MEAN_PCT.name] == 0.0
+
+
+@pytest.mark.parametrize("sequence", [GOOD, GOOD + GOOD[1:], [set(), {CON}, set()],
+                                      [set(), {AIR}, {AIR, ACC}, {AIR, ACC, CON}, {ACC, CON}, set()]])
+def test_how_long_each_switch_is_held_changes_nothing_but_the_spray_time(sequence):
+    brief, _ = run(sequence, steps_each=1)
+    held, _ = run(sequence, steps_each=40)
+    short, long = brief.stats(), held.stats()
+    for name in (metrics.SEQUENCE_ERRORS.name, metrics.PROCEDURE_CYCLES.name,
+                 metrics.PUMP_MEAN_M3H.name, metrics.ACCELERATOR_MEAN_PCT.name):
+        assert long[name] == pytest.approx(short[name]), name
