@@ -25,7 +25,7 @@ from assignments.rules import OPS, Evaluation, RequirementState
 from simulator import __version__, metrics
 from simulator.concrete.fill import CornerGauge
 from simulator.concrete.washing import WashingTracker
-from simulator.controls.state import AXES, BUTTONS, LAYOUT_VERSION, ControlState
+from simulator.controls.state import AXES, BUTTONS, LAYOUT_VERSION, ControlState, button_bit
 from simulator.procedures import ProcedureMonitor
 from simulator.scenario import Scenario, ScenarioError, validate_scenario
 from simulator.sessionlog import LogWriter
@@ -47,6 +47,10 @@ _SETTING_BUTTONS = (
     ("accelerator_up", "accelerator_pct", +0.5), ("accelerator_down", "accelerator_pct", -0.5),
     ("air_up", "air_pressure_bar", +0.5), ("air_down", "air_pressure_bar", -0.5),
 )
+
+# the held buttons the session acts on every step, as bits of ControlState.button_bits
+_SPRAY_BIT = button_bit("spray")
+_WATER_BIT = button_bit("water")
 
 OPERATOR_ENDED = "ended by the operator"
 
@@ -246,21 +250,29 @@ class Session:
         self._target_radius = np.array([t.radius_m for t in scenario.targets], dtype=np.float64)
         self._popped = np.zeros(len(scenario.targets), dtype=bool)
         self._popped_count = 0
+        self._has_targets = bool(len(scenario.targets))
+        self._target_m = scenario.target_thickness_m
         nozzle, _ = self.robot.nozzle_pose()
         self._nozzle: list[float] = np.asarray(nozzle, dtype=np.float64).tolist()
         self._path: list[tuple[float, float, float, bool]] = [(*self._nozzle, False)]
         self._reach_time = np.full(self.env.n_vertices, np.nan)
         self._seen_version = self.env.seg_version.copy()
+        # per segment, its assessed vertices that have not reached the target yet (int64 indices)
+        waiting = np.flatnonzero(self.assessed)
+        bounds = np.searchsorted(waiting, self.env.seg_vertex_ptr).tolist()
+        self._waiting = [waiting[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
         self._refresh_steps = max(1, round(FIELD_REFRESH_S / self.dt))
         self._field_keys = [k for k in self.rules.keys() if metrics.split_qualified(k)[0].name in _FIELD_METRICS]
         self._field_cache: dict[str, float] = {}
         self._checks = [(rule.key, OPS[rule.op], rule.value)
                         for rule in self.rules.requirements + self.rules.ending_conditions]
         counters = self._counter_values()
+        self._counter_getters = counters
         self._rule_counters = [(key, counters[key]) for key in self.rules.keys() if key in counters]
+        self._split_checks()
         self._refresh_field()
         self.evaluation = self.rules.evaluate(self._rule_stats())
-        self._last_signature = self._signature(self._rule_stats())
+        self._last_signature = (self._counter_signature(), self._field_signature)
 
         self.log: LogWriter | None = None
         if log_path is not None:
@@ -324,59 +336,64 @@ class Session:
             self.log.append(controls)
         events: list[Event] = []
         time_s = (self.steps + 1) * self.dt
-        if controls.button_bits != self._held_bits:
+        bits = controls.button_bits
+        if bits != self._held_bits:
             held = controls.buttons
             pressed = held - self._held
-            self._held, self._held_bits = held, controls.button_bits
+            self._held, self._held_bits = held, bits
         else:
             pressed = _NOTHING
 
-        if controls.device_lost and not self._lost:
+        lost = controls.device_lost
+        if lost and not self._lost:
             events.append(Event(DEVICE_LOST, time_s, "the control device was lost: spray stopped"))
-        self._lost = controls.device_lost
+        self._lost = lost
         if pressed:
             for button, name, step in _SETTING_BUTTONS:
                 if button in pressed:
                     events.extend(self._adjust(name, step, time_s))
 
-        robot_step = self.robot.step(controls, self.dt)
-        if robot_step.collision and not self._colliding:
+        dt = self.dt
+        robot_step = self.robot.step(controls, dt)
+        collision = robot_step.collision
+        if collision and not self._colliding:
             self._collisions += 1
             events.append(Event(COLLISION, time_s, "the boom hit the rock",
                                 {"min_clearance_m": robot_step.min_clearance_m}))
-        self._colliding = robot_step.collision
-        if robot_step.near_rock and not self._near and not robot_step.collision:
+        self._colliding = collision
+        near = robot_step.near_rock
+        if near and not self._near and not collision:
             events.append(Event(NEAR_ROCK, time_s, "the boom is close to the rock",
                                 {"min_clearance_m": robot_step.min_clearance_m}))
-        self._near = robot_step.near_rock
+        self._near = near
 
-        nozzle, jet_dir = self.robot.nozzle_pose()
-        nozzle = np.asarray(nozzle, dtype=np.float64)
-        x, y, z = point = nozzle.tolist()
+        nozzle, jet_dir = self.robot.nozzle_pose()  # fresh (3,) float64 arrays
+        point = nozzle.tolist()
         self._path_length += math.dist(point, self._nozzle)
         self._nozzle = point
 
-        spraying = controls.button("spray")
-        split = self.engine.step(nozzle, jet_dir, self.settings, self.dt, spraying,
-                                 self.scenario.target_thickness_m, self.assessed)
-        if split.sprayed_m3 > 0:
+        settings = self.settings
+        split = self.engine.step(nozzle, jet_dir, settings, dt, bits & _SPRAY_BIT != 0, self._target_m,
+                                 self.assessed)
+        sprayed = split.sprayed_m3 > 0
+        if sprayed:
             distance, angle = split.mean_distance_m, split.mean_angle_deg
             pose = self.scenario.good_pose
             # nan (the jet hit nothing) compares false: spraying into the void is not good technique
             if pose.distance_min_m <= distance <= pose.distance_max_m and angle <= pose.angle_max_deg:
-                self._good_time += self.dt
-        self._path.append((x, y, z, split.sprayed_m3 > 0))
-        self.washing.step(nozzle, jet_dir, controls.button("water"))
-        settings = self.settings
-        for error in self.procedure.step(time_s=time_s, dt=self.dt, air_pressure_bar=settings.air_pressure_bar,
+                self._good_time += dt
+        self._path.append((*point, sprayed))
+        if bits & _WATER_BIT:  # washing does nothing while the water is off
+            self.washing.step(nozzle, jet_dir, True)
+        for error in self.procedure.step(time_s=time_s, dt=dt, air_pressure_bar=settings.air_pressure_bar,
                                          accelerator_pct=settings.accelerator_pct, pump_m3h=settings.pump_m3h,
-                                         concrete=split.sprayed_m3 > 0):
+                                         concrete=sprayed):
             events.append(Event(SEQUENCE_ERROR, time_s, error.message))
         for fallout in split.fallout_events:
             self._fallout_events += 1
             events.append(Event(FALLOUT, time_s, "a patch of concrete sagged and fell off",
                                 {"event": fallout}))
-        if len(self._targets):
+        if self._has_targets:
             inside = np.linalg.norm(self._targets - nozzle, axis=1) <= self._target_radius
             for index in np.flatnonzero(inside & ~self._popped):
                 self._popped[index] = True
@@ -384,14 +401,15 @@ class Session:
                 events.append(Event(TARGET_POPPED, time_s, f"target {index + 1} popped",
                                     {"target": int(index)}))
 
-        self.steps += 1
+        self.steps = steps = self.steps + 1
         self.time_s = time_s
-        if self.steps % self._refresh_steps == 0:
+        if steps % self._refresh_steps == 0:
             self._refresh_field()
-        stopped = OPERATOR_ENDED if "end" in pressed else None
-        events.extend(self._judge(stopped))
-        return StepResult(self.steps, self.time_s, tuple(events), self.ended, self.evaluation,
-                          split, robot_step, nozzle, np.asarray(jet_dir, dtype=np.float64))
+        judged = self._judge(OPERATOR_ENDED if "end" in pressed else None)
+        if judged:
+            events.extend(judged)
+        return StepResult(steps, time_s, tuple(events), self.ended, self.evaluation,
+                          split, robot_step, nozzle, jet_dir)
 
     def stop(self, reason: str = OPERATOR_ENDED) -> Evaluation:
         """End the session from outside (the instructor, the station closing); the final evaluation."""
@@ -426,12 +444,23 @@ class Session:
         return [Event(SETTING_CHANGED, time_s, f"{name} {old:g} -> {new:g}",
                       {"setting": name, "old": old, "new": new})]
 
-    def _signature(self, stats: dict[str, float]) -> tuple[tuple[bool, bool] | None, ...]:
-        """What decides every rule's state, cheaply: for each rule whether it holds and whether
-        its value is above the threshold (None while not computed). A rule's state is a
-        function of these, so the full evaluation is redone only when they change."""
-        return tuple(None if (value := stats.get(key)) is None else (holds(value, threshold), value > threshold)
-                     for key, holds, threshold in self._checks)
+    def _split_checks(self) -> None:
+        """Sort the rules' checks by what they read, after the field summary changed: a running
+        total (``_counter_checks``, read afresh every step) or the field summary, whose part of
+        the signature (``_field_signature``) only changes with it. A key the summary holds is
+        read from it, as in :meth:`_rule_stats`."""
+        getters, cache = self._counter_getters, self._field_cache
+        self._counter_checks = [(getters[key], holds, threshold) for key, holds, threshold in self._checks
+                                if key in getters and key not in cache]
+        self._field_signature = tuple(
+            None if (value := cache.get(key)) is None else (holds(value, threshold), value > threshold)
+            for key, holds, threshold in self._checks if key not in getters or key in cache)
+
+    def _counter_signature(self) -> list[tuple[bool, bool]]:
+        """For each running-total check, whether it holds and whether its value is above the
+        threshold. With ``_field_signature`` it decides every rule's state, so the full
+        evaluation is redone only when one of the two changes."""
+        return [(holds(value := get(), threshold), value > threshold) for get, holds, threshold in self._counter_checks]
 
     def _judge(self, stopped: str | None) -> list[Event]:
         """Evaluate the rules; on the step that ends the session, judge fresh statistics.
@@ -440,11 +469,11 @@ class Session:
         rule changes state, when the session ends and every FIELD_REFRESH_S; in between only
         the states are checked, so nothing that changes a state is ever missed or late.
         """
-        before = self.evaluation
-        stats = self._rule_stats()
-        signature = self._signature(stats)
+        signature = (self._counter_signature(), self._field_signature)
         if stopped is None and signature == self._last_signature and self.steps % self._refresh_steps:
             return []
+        before = self.evaluation
+        stats = self._rule_stats()
         self._last_signature = signature
         evaluation = self.rules.evaluate(stats, stopped=stopped)
         if evaluation.ended:
@@ -516,16 +545,20 @@ class Session:
 
     def _track_reach(self) -> None:
         """Note when each assessed vertex first reached the target (segments that changed only)."""
-        changed = np.flatnonzero(self.env.seg_version != self._seen_version)
+        version = self.env.seg_version
+        changed = np.flatnonzero(version != self._seen_version)
         if not len(changed):
             return
-        self._seen_version = self.env.seg_version.copy()
-        ptr, target = self.env.seg_vertex_ptr, self.scenario.target_thickness_m
-        for segment in changed:
-            span = slice(ptr[segment], ptr[segment + 1])
-            reach = self._reach_time[span]
-            new = self.assessed[span] & np.isnan(reach) & (self.env.thickness[span] >= target)
-            reach[new] = self.time_s
+        self._seen_version[:] = version
+        thickness, target, waiting = self.env.thickness, self._target_m, self._waiting
+        for segment in changed.tolist():
+            left = waiting[segment]
+            if not len(left):
+                continue
+            reached = thickness[left] >= target
+            if reached.any():
+                self._reach_time[left[reached]] = self.time_s
+                waiting[segment] = left[~reached]
 
     def _bottom_up(self) -> float:
         """Rank correlation of height with the time each assessed vertex reached target, -1..1."""
@@ -568,6 +601,7 @@ class Session:
         for region, mask in self._rule_regions.items():
             stats.update(self._field(mask, region))
         self._field_cache = stats
+        self._split_checks()
 
     def _rule_stats(self) -> dict[str, float]:
         """What the rules read: the running totals they name and the field summary."""

@@ -13,6 +13,7 @@ from simulator.session import (
     COLLISION,
     DEVICE_LOST,
     ENDED,
+    FIELD_REFRESH_S,
     REQUIREMENT_FAILED,
     REQUIREMENT_MET,
     SETTING_CHANGED,
@@ -124,6 +125,33 @@ def test_an_ending_condition_truncates_on_the_step_it_is_reached():
     assert 0.01 <= session.stats()[metrics.SPRAYED_M3.name] < 0.01 + per_step
     assert [r.state for r in evaluation.requirements] == [RequirementState.MET, RequirementState.FAILED]
     assert not evaluation.passed and evaluation.score == 50
+
+
+def test_a_rule_on_the_field_follows_it_at_each_refresh_and_one_on_a_total_at_each_step():
+    env = small_tunnel()
+    scenario = scenario_on(env, assessed_region="left_wall", target_thickness_mm=20,
+                           requirements=[{"metric": "coverage_ratio", "op": ">=", "value": 0.9},
+                                         {"metric": "coverage_ratio", "op": ">=", "value": 0.5,
+                                          "region": "left_wall"},
+                                         {"metric": "time_s", "op": ">=", "value": 1.5}])
+    session = Session(scenario, environment=env)
+    refresh = round(FIELD_REFRESH_S / session.dt)
+    _run(session, IDLE, refresh + 5)
+    wall = session.env.region_mask("left_wall")
+    session.env.set_thickness(np.where(wall, 0.03, 0.0))
+    met = {}
+    for _ in range(3 * refresh):
+        for event in session.step(IDLE).events:
+            met.setdefault(event.data["key"], session.steps)
+    # the field is summarised on the next refresh; the time on the very step it is reached
+    assert met == {"coverage_ratio": 2 * refresh, "coverage_ratio@left_wall": 2 * refresh,
+                   "time_s": round(1.5 / session.dt)}
+    session.env.set_thickness(0.0)
+    _run(session, IDLE, refresh - session.steps % refresh - 1)
+    assert [r.state for r in session.evaluation.requirements][:2] == [RequirementState.MET] * 2
+    session.step(IDLE)
+    assert [r.state for r in session.evaluation.requirements] == [RequirementState.NOT_YET,
+                                                                  RequirementState.NOT_YET, RequirementState.MET]
 
 
 def test_time_limit_and_the_end_button_truncate():
