@@ -314,20 +314,22 @@ class Robot:
 
     def step(self, controls: ControlState, dt: float) -> RobotStep:
         """Move the robot for ``dt`` seconds under ``controls``; see :class:`RobotStep`."""
-        if controls.button_bits != self._held_bits:
+        bits = controls.button_bits
+        if bits != self._held_bits:
             held = controls.buttons
             pressed = held - self._held
-            self._held, self._held_bits = held, controls.button_bits
+            self._held, self._held_bits = held, bits
             if "oscillation" in pressed:
                 self.oscillating = not self.oscillating
             if "lights" in pressed:
                 self.lights_on = not self.lights_on
         self.time_s += dt
-        if self._latched:
+        latched = self._latched
+        if latched:
             self._release_latches(controls)
         self._controls[:] = controls.axis_values(self._axes)
         status = self._run(STEP, dt)
-        if not self._latched and status != VIOLATION:
+        if status != VIOLATION and not latched:
             # the common step: nothing blocked, the proposal is taken (in the kernel)
             self._was_blocked = False
             if status == CLEAR:
@@ -407,19 +409,20 @@ class Robot:
         return self._report(False, ())
 
     def _report(self, collision: bool, blocked: tuple[str, ...]) -> RobotStep:
+        warning = self.spec.warning_m
         if len(self._distance) == 0 or self.env is None:
-            return RobotStep(collision, False, self.spec.warning_m, None, blocked)
-        s = int(self._flags[NEAREST_SHAPE])
-        clearance = float(max(self._distance[s], 0.0))
-        near = clearance < self.spec.warning_m
+            return RobotStep(collision, False, warning, None, blocked)
+        s = self._flags.item(NEAREST_SHAPE)
+        clearance = max(self._distance.item(s), 0.0)
+        near = clearance < warning
         if not (near or collision or blocked):
             return self._clear_step  # the common answer, made once
         last = self._near_step
+        name = self._shapes.names[s]
         if (not collision and not blocked and not last.collision and clearance == last.min_clearance_m
-                and self._shapes.names[s] == last.nearest_link):
+                and name == last.nearest_link):
             return last  # near the rock, as in the last answer
-        step = RobotStep(collision, near, min(clearance, self.spec.warning_m),
-                         self._shapes.names[s] if near else None, blocked)
+        step = RobotStep(collision, near, min(clearance, warning), name if near else None, blocked)
         if not collision:
             self._near_step = step
         return step
