@@ -21,7 +21,9 @@ import hashlib
 import json
 import math
 import re
+import struct
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +57,10 @@ _DERIVED_ARRAYS = {
     "rest_normals": np.float64, "vertex_area": np.float64, "vf_ptr": np.int64, "vf_idx": np.int32,
     "vv_ptr": np.int64, "vv_idx": np.int32, "seg_touch_ptr": np.int64, "seg_touch_idx": np.int32,
 }
+# The bounds kept current with the vertices, (c, 3) per cluster, (b, 3) per block, (k, 3) per
+# segment, float64 m. A cache file with no concrete also carries them for its bare rock, as
+# "rest_" + name, among its derived structures.
+_BOUNDS = ("cluster_lo", "cluster_hi", "block_lo", "block_hi", "seg_lo", "seg_hi")
 
 
 class MeshError(ValueError):
@@ -253,22 +259,51 @@ def repair_surface(surface: Surface) -> tuple[Surface, list[str]]:
 # segments and ordering
 
 
-def _part1by2(x: np.ndarray) -> np.ndarray:
-    """Spread the low 21 bits of each value three apart (for 63-bit Morton codes)."""
-    x = x.astype(np.uint64) & np.uint64(0x1FFFFF)
-    x = (x | (x << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
-    x = (x | (x << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
-    x = (x | (x << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
-    x = (x | (x << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
-    x = (x | (x << np.uint64(2))) & np.uint64(0x1249249249249249)
-    return x
+MORTON_BITS = 21
+"""Bits per axis of the Morton codes (three axes interleaved fill 63 bits of an int64)."""
 
 
 def morton_codes(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """63-bit Morton codes of ``points`` (k, 3) quantised over the box lo..hi."""
-    span = np.maximum(hi - lo, 1e-12)
-    q = np.clip(((points - lo) / span * 2097151.0).astype(np.int64), 0, 2097151)
-    return _part1by2(q[:, 0]) | (_part1by2(q[:, 1]) << np.uint64(1)) | (_part1by2(q[:, 2]) << np.uint64(2))
+    """63-bit Morton codes of ``points`` (k, 3) quantised over the box lo..hi, (k,) uint64.
+
+    Each axis is quantised to ``floor((p - lo) / (hi - lo) * (2**21 - 1))``, clipped to
+    0..2**21 - 1 (an empty extent counts as 1e-12 m); bit ``3 * i + axis`` of the code is bit
+    ``i`` of the axis' value.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    lo = np.ascontiguousarray(lo, dtype=np.float64).reshape(3)
+    span = np.maximum(np.asarray(hi, dtype=np.float64).reshape(3) - lo, 1e-12)
+    return _morton_codes(points, lo, span).view(np.uint64)
+
+
+@njit(cache=True)
+def _morton_codes(points, lo, span):
+    top = (1 << MORTON_BITS) - 1
+    out = np.empty(points.shape[0], dtype=np.int64)
+    for i in range(points.shape[0]):
+        code = 0
+        for axis in range(3):
+            x = (points[i, axis] - lo[axis]) / span[axis] * top
+            if x >= top:
+                q = top
+            elif x >= 1.0:
+                q = int(x)
+            else:  # below the box, or NaN
+                q = 0
+            code |= _spread3(q) << axis
+        out[i] = code
+    return out
+
+
+@njit(cache=True, inline="always")
+def _spread3(x):
+    """The low 21 bits of ``x`` spread three apart (bit i to bit 3 i)."""
+    x = (x | (x << 32)) & 0x1F00000000FFFF
+    x = (x | (x << 16)) & 0x1F0000FF0000FF
+    x = (x | (x << 8)) & 0x100F00F00F00F00F
+    x = (x | (x << 4)) & 0x10C30C30C30C30C3
+    x = (x | (x << 2)) & 0x1249249249249249
+    return x
 
 
 def _segment_and_order(surface: Surface, segment_size: float) -> tuple[Surface, np.ndarray, np.ndarray]:
@@ -550,14 +585,89 @@ def _range_bounds(points: np.ndarray, ptr: np.ndarray) -> tuple[np.ndarray, np.n
     return lo, hi
 
 
+# the fixed part of a zip member's local header (APPNOTE.TXT 4.3.7): signature, 22 bytes of
+# versions, flags, dates, CRC and sizes (the central directory's copies are used), name length
+# and extra field length
+_LOCAL_HEADER = struct.Struct("<4s22xHH")
+
+# bytes read at a time from a stored member, each CRC-checked while still in the processor's
+# cache (measured on the 135 MB drift cache: 256 KiB pieces read and checked it in 67-76 ms,
+# 1 MiB in 84-89, the whole member at once then its CRC 103-105)
+_READ_CHUNK = 1 << 18
+
+
+def _read_arrays(path: Path) -> dict[str, np.ndarray]:
+    """Every array of the ``.npz`` at ``path``, by name, as :func:`numpy.load` gives them.
+
+    A member stored uncompressed (a cache file's) is read straight into its array, one copy
+    instead of zipfile's chunked reads and numpy's copies out of them, and its CRC-32 checked
+    against the zip directory as zipfile checks it; any other member goes through numpy.load.
+    Raises what numpy.load raises for a file that is not a sound ``.npz``, and ValueError for a
+    member whose CRC or size is wrong.
+    """
+    arrays = {}
+    with np.load(path, allow_pickle=False) as data:
+        stored = {info.filename: info for info in data.zip.infolist()}
+        for key in data.files:
+            info = stored.get(key + ".npy")
+            array = _read_stored(data.fid, info) if info is not None else None
+            arrays[key] = data[key] if array is None else array
+    return arrays
+
+
+def _read_stored(handle: Any, info: zipfile.ZipInfo) -> np.ndarray | None:
+    """The array of the stored ``.npy`` member ``info`` of the open zip ``handle``, its CRC-32
+    checked; None for a member this does not read (compressed, encrypted, Fortran-ordered,
+    an object or an unusual ``.npy`` version), which numpy.load then reads."""
+    if info.compress_type != zipfile.ZIP_STORED or info.flag_bits & 0x1:
+        return None
+    handle.seek(info.header_offset)
+    signature, name_length, extra_length = _LOCAL_HEADER.unpack(handle.read(_LOCAL_HEADER.size))
+    if signature != b"PK\x03\x04":
+        raise zipfile.BadZipFile(f"bad local header of member {info.filename!r}")
+    handle.seek(name_length + extra_length, 1)
+    start = handle.tell()
+    version = np.lib.format.read_magic(handle)
+    if version == (1, 0):
+        shape, fortran_order, dtype = np.lib.format.read_array_header_1_0(handle)
+    elif version == (2, 0):
+        shape, fortran_order, dtype = np.lib.format.read_array_header_2_0(handle)
+    else:
+        return None
+    if fortran_order or dtype.hasobject or dtype.itemsize == 0:
+        return None
+    header_length = handle.tell() - start
+    array = np.empty(shape, dtype=dtype)
+    if header_length + array.nbytes != info.file_size:
+        raise ValueError(f"member {info.filename!r} is {info.file_size} bytes, its header describes "
+                         f"{header_length + array.nbytes}")
+    handle.seek(start)
+    crc = zlib.crc32(handle.read(header_length))
+    buffer = memoryview(array.reshape(-1).view(np.uint8))
+    for at in range(0, array.nbytes, _READ_CHUNK):
+        piece = buffer[at:at + _READ_CHUNK]
+        if handle.readinto(piece) != len(piece):
+            raise EOFError(f"member {info.filename!r} is cut short")
+        crc = zlib.crc32(piece, crc)
+    if crc != info.CRC:
+        raise zipfile.BadZipFile(f"bad CRC-32 for member {info.filename!r}")
+    return array
+
+
 def _hash_geometry(surface: Surface) -> str:
     digest = hashlib.sha256()
     digest.update(f"{FILE_FORMAT}/{FILE_VERSION}".encode())
     for array in (surface.vertices, surface.faces, surface.region_id, surface.chainage, surface.girth):
         digest.update(str(array.shape).encode())
-        digest.update(np.ascontiguousarray(array).tobytes())
+        digest.update(np.ascontiguousarray(array))  # its bytes, without a copy
     digest.update(json.dumps(list(surface.region_names)).encode())
     return digest.hexdigest()
+
+
+def _cluster_counts(seg_face_ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """How many clusters and how many blocks each segment has, (k,) int64 each."""
+    clusters = -(-np.diff(seg_face_ptr) // CLUSTER_FACES)
+    return clusters, -(-clusters // BLOCK_CLUSTERS)
 
 
 @functools.cache
@@ -570,9 +680,12 @@ def derived_key() -> str:
     return digest.hexdigest()
 
 
-def _checked_derived(info: Any, arrays: dict[str, np.ndarray], n: int, m: int, k: int) -> dict[str, Any] | None:
+def _checked_derived(info: Any, arrays: dict[str, np.ndarray], n: int, m: int, seg_face_ptr: np.ndarray
+                     ) -> dict[str, Any] | None:
     """The derived structures of a file when they were built by this code and are whole and in
-    range (so no kernel can index outside an array); None to rebuild them."""
+    range (so no kernel can index outside an array), with its bare rock's bounds (finite, lo <=
+    hi) under "rest_bounds" when it has them; None to rebuild them."""
+    k = len(seg_face_ptr) - 1
     if not isinstance(info, dict) or info.get("key") != derived_key() or any(a not in arrays for a in _DERIVED_ARRAYS):
         return None
     out = {name: arrays[name] for name in _DERIVED_ARRAYS}
@@ -592,6 +705,19 @@ def _checked_derived(info: Any, arrays: dict[str, np.ndarray], n: int, m: int, k
             or not all(isinstance(x, float) and math.isfinite(x) for x in lengths.values())):
         return None
     out["edge_length"] = lengths
+    saved = ["rest_" + name in arrays for name in _BOUNDS]
+    if all(saved):
+        clusters, blocks = _cluster_counts(seg_face_ptr)
+        rows = (int(clusters.sum()),) * 2 + (int(blocks.sum()),) * 2 + (k,) * 2
+        bounds = tuple(arrays["rest_" + name] for name in _BOUNDS)
+        if any(b.dtype != np.float64 or b.shape != (r, 3) or not np.isfinite(b).all()
+               for b, r in zip(bounds, rows, strict=True)):
+            return None
+        if any((bounds[i] > bounds[i + 1]).any() for i in (0, 2, 4)):
+            return None
+        out["rest_bounds"] = bounds
+    elif any(saved):
+        return None
     return out
 
 
@@ -683,16 +809,14 @@ class Environment:
             self.seg_touch_ptr, self.seg_touch_idx = _segment_touch(self.vf_ptr, self.vf_idx,
                                                                     self.seg_vertex_ptr, m)
 
-        sizes = np.diff(self.seg_face_ptr)
-        per_seg = -(-sizes // CLUSTER_FACES)
-        self.seg_cluster_ptr = np.r_[0, np.cumsum(per_seg)].astype(np.int64)
+        clusters, blocks = _cluster_counts(self.seg_face_ptr)
+        self.seg_cluster_ptr = np.r_[0, np.cumsum(clusters)].astype(np.int64)
         starts = [np.arange(self.seg_face_ptr[s], self.seg_face_ptr[s + 1], CLUSTER_FACES) for s in range(k)]
         self.cluster_face_ptr = np.r_[np.concatenate(starts) if starts else np.zeros(0), m].astype(np.int64)
         self.face_cluster = np.repeat(
             np.arange(len(self.cluster_face_ptr) - 1, dtype=np.int32), np.diff(self.cluster_face_ptr)
         )
-        per_seg = -(-np.diff(self.seg_cluster_ptr) // BLOCK_CLUSTERS)
-        self.seg_block_ptr = np.r_[0, np.cumsum(per_seg)].astype(np.int64)
+        self.seg_block_ptr = np.r_[0, np.cumsum(blocks)].astype(np.int64)
         starts = [np.arange(self.seg_cluster_ptr[s], self.seg_cluster_ptr[s + 1], BLOCK_CLUSTERS) for s in range(k)]
         self.block_cluster_ptr = np.r_[np.concatenate(starts) if starts else np.zeros(0),
                                        self.n_clusters].astype(np.int64)
@@ -710,7 +834,8 @@ class Environment:
 
         self.seg_version = np.zeros(k, dtype=np.int64)
         self.thickness = np.zeros(n)
-        self.set_thickness(np.zeros(n) if thickness is None else thickness)
+        rest_bounds = None if derived is None else derived.get("rest_bounds")
+        self._set_thickness(np.zeros(n) if thickness is None else thickness, rest_bounds)
 
     # --- construction ---------------------------------------------------------------------
 
@@ -735,10 +860,11 @@ class Environment:
         One ``.npz`` (the suffix is added when missing) holding the arrays and a JSON header
         with the metadata and the content hash; ``compress`` False stores the arrays as they are
         (about twice the size, read several times faster: for caches that are loaded often).
-        ``derived`` also stores the normals, areas and adjacency built from the geometry, marked
-        with :func:`derived_key` (the code that builds them): :meth:`load` takes them instead
-        of rebuilding them while that code is unchanged (for caches; about 0.3 s of a
-        750,000-vertex tunnel's 0.4 s load). Returns the path written.
+        ``derived`` also stores the normals, areas and adjacency built from the geometry and,
+        when there is no concrete, the bounds of the bare rock's clusters, blocks and segments,
+        marked with :func:`derived_key` (the code that builds them): :meth:`load` takes them
+        instead of rebuilding them while that code is unchanged (for caches; about 0.3 s of a
+        750,000-vertex tunnel's 0.4 s load, and the bounds 0.04 s more). Returns the path written.
         """
         path = Path(path)
         if path.suffix != ".npz":
@@ -751,6 +877,10 @@ class Environment:
         if derived:
             header["derived"] = {"key": derived_key(), "edge_length": self.edge_length}
             extra = {name: getattr(self, name) for name in _DERIVED_ARRAYS}
+            if not self.thickness.any():  # the bounds set_thickness gives this thickness
+                at = self.rest_vertices + self.thickness[:, None] * self.rest_normals
+                bounds = zip(_BOUNDS, self._bounds_of(at), strict=True)
+                extra.update({"rest_" + name: value for name, value in bounds})
         with open(path, "wb") as handle:
             (np.savez_compressed if compress else np.savez)(
                 handle,
@@ -766,8 +896,7 @@ class Environment:
         """Read an environment written by :meth:`save`; MeshError if it is not one or is corrupt."""
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
+            arrays = _read_arrays(path)
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
             raise MeshError(f"{path}: not a readable environment file ({error})") from None
         needed = ("header", "rest_vertices", "faces", "region_id", "chainage", "girth",
@@ -806,7 +935,7 @@ class Environment:
             raise MeshError(f"{path}: seg_vertex_ptr and seg_face_ptr disagree on the segment count")
         if thickness.shape != (n,) or not np.isfinite(thickness).all():
             raise MeshError(f"{path}: thickness must be {n} finite values")
-        derived = _checked_derived(header.get("derived"), arrays, n, m, len(vptr) - 1)
+        derived = _checked_derived(header.get("derived"), arrays, n, m, fptr)
         return cls(surface, vptr, fptr, segment_size, thickness=thickness, content_hash=actual,
                    derived=derived)
 
@@ -827,16 +956,27 @@ class Environment:
         thickness : (n,) float64 or a scalar, metres, >= 0
         Every segment's version is bumped. (The concrete engine updates incrementally instead.)
         """
+        self._set_thickness(thickness, None)
+
+    def _set_thickness(self, thickness: np.ndarray | float, rest_bounds: tuple[np.ndarray, ...] | None) -> None:
+        """:meth:`set_thickness`, taking the bounds from ``rest_bounds`` (the :data:`_BOUNDS`
+        arrays, this Environment's own, checked) when the thickness is zero everywhere: the
+        bounds :meth:`refresh_bounds` gives then, saved with a cache file."""
         values = np.broadcast_to(np.asarray(thickness, dtype=np.float64), (self.n_vertices,))
         if not np.isfinite(values).all() or (values < 0).any():
             raise ValueError("thickness must be finite and not negative")
         self.thickness = np.array(values, dtype=np.float64)
         self.vertices = self.rest_vertices + self.thickness[:, None] * self.rest_normals
-        if self.thickness.any():
+        bare = not self.thickness.any()
+        if not bare:
             self.normals = vertex_normals(self.vertices, self.faces)
         else:
             self.normals = self.rest_normals.copy()
-        self.refresh_bounds()
+        if bare and rest_bounds is not None:
+            for name, value in zip(_BOUNDS, rest_bounds, strict=True):
+                setattr(self, name, value)
+        else:
+            self.refresh_bounds()
         self.seg_version += 1
 
     def reset_concrete(self) -> None:
@@ -845,14 +985,18 @@ class Environment:
 
     def refresh_bounds(self) -> None:
         """Recompute every cluster's, block's and segment's bounds from the current vertices."""
-        self.cluster_lo, self.cluster_hi = _cluster_bounds(self.vertices, self.faces, self.cluster_face_ptr)
-        self.block_lo = np.minimum.reduceat(self.cluster_lo, self.block_cluster_ptr[:-1], axis=0)
-        self.block_hi = np.maximum.reduceat(self.cluster_hi, self.block_cluster_ptr[:-1], axis=0)
-        vlo, vhi = _range_bounds(self.vertices, self.seg_vertex_ptr)
-        blo, _ = _range_bounds(self.block_lo, self.seg_block_ptr)
-        _, bhi = _range_bounds(self.block_hi, self.seg_block_ptr)
-        self.seg_lo = np.minimum(vlo, blo)
-        self.seg_hi = np.maximum(vhi, bhi)
+        for name, value in zip(_BOUNDS, self._bounds_of(self.vertices), strict=True):
+            setattr(self, name, value)
+
+    def _bounds_of(self, vertices: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The :data:`_BOUNDS` arrays of this mesh with its vertices at ``vertices`` (n, 3), m."""
+        cluster_lo, cluster_hi = _cluster_bounds(vertices, self.faces, self.cluster_face_ptr)
+        block_lo = np.minimum.reduceat(cluster_lo, self.block_cluster_ptr[:-1], axis=0)
+        block_hi = np.maximum.reduceat(cluster_hi, self.block_cluster_ptr[:-1], axis=0)
+        vlo, vhi = _range_bounds(vertices, self.seg_vertex_ptr)
+        blo, _ = _range_bounds(block_lo, self.seg_block_ptr)
+        _, bhi = _range_bounds(block_hi, self.seg_block_ptr)
+        return cluster_lo, cluster_hi, block_lo, block_hi, np.minimum(vlo, blo), np.maximum(vhi, bhi)
 
     # --- queries --------------------------------------------------------------------------
 

@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from simulator.environment import procedural
-from simulator.environment.mesh import Environment, MeshError, SelectorError
+from simulator.environment.mesh import (
+    Environment,
+    MeshError,
+    SelectorError,
+    _read_arrays,
+    morton_codes,
+)
 from simulator.environment.panel import flat_panel
 from simulator.environment.surface import Surface
 
@@ -106,20 +112,42 @@ def test_save_and_load_round_trip_with_the_concrete(tunnel_env, tmp_path):
 
 _DERIVED = ("rest_normals", "vertex_area", "vf_ptr", "vf_idx", "vv_ptr", "vv_idx", "seg_touch_ptr",
             "seg_touch_idx")
+_BOUNDS = ("cluster_lo", "cluster_hi", "block_lo", "block_hi", "seg_lo", "seg_hi")
 
 
 def test_a_cache_file_carries_the_derived_structures_and_loads_the_same_environment(tunnel_env, tmp_path):
     plain = Environment.load(tunnel_env.save(tmp_path / "plain.npz"))
     cached = Environment.load(tunnel_env.save(tmp_path / "cached.npz", derived=True))
     assert cached.derived_from_file and not plain.derived_from_file
-    for name in (*_DERIVED, "vertices", "normals", "seg_lo", "seg_hi", "cluster_lo", "block_hi"):
+    for name in (*_DERIVED, *_BOUNDS, "vertices", "normals"):
         assert np.array_equal(getattr(cached, name), getattr(plain, name)), name
         assert getattr(cached, name).dtype == getattr(plain, name).dtype, name
     assert cached.edge_length == plain.edge_length
     assert not cached.vv_idx.flags.writeable
+    # the bare rock's bounds come from the file, and stay the concrete engine's to update
+    with np.load(tunnel_env.save(tmp_path / "cached.npz", derived=True)) as data:
+        assert all(np.array_equal(data["rest_" + name], getattr(plain, name)) for name in _BOUNDS)
+    assert cached.cluster_lo.flags.writeable and cached.seg_hi.flags.writeable
+    cached.set_thickness(0.05)
+    plain.set_thickness(0.05)
+    for name in (*_BOUNDS, "vertices", "normals"):
+        assert np.array_equal(getattr(cached, name), getattr(plain, name)), name
 
 
-@pytest.mark.parametrize("edit", ["out of range", "torn", "stale code", "wrong dtype"])
+def test_a_cache_file_with_concrete_carries_no_rest_bounds_and_loads_its_own(tunnel_env, tmp_path):
+    env = tunnel_env.copy()
+    env.set_thickness(np.linspace(0.0, 0.1, env.n_vertices))
+    path = env.save(tmp_path / "sprayed.npz", compress=False, derived=True)
+    with np.load(path) as data:
+        assert not any("rest_" + name in data.files for name in _BOUNDS)
+    loaded = Environment.load(path)
+    assert loaded.derived_from_file
+    for name in (*_BOUNDS, "vertices", "normals", "thickness"):
+        assert np.array_equal(getattr(loaded, name), getattr(env, name)), name
+
+
+@pytest.mark.parametrize("edit", ["out of range", "torn", "stale code", "wrong dtype", "bounds reversed",
+                                  "bounds torn", "bounds not finite", "bounds wrong dtype", "bounds missing one"])
 def test_derived_structures_that_are_damaged_or_stale_are_rebuilt(tunnel_env, tmp_path, edit):
     path = tunnel_env.save(tmp_path / "cached.npz", derived=True)
     with np.load(path) as data:
@@ -132,14 +160,72 @@ def test_derived_structures_that_are_damaged_or_stale_are_rebuilt(tunnel_env, tm
         arrays["vf_idx"] = arrays["vf_idx"][:-5]
     elif edit == "stale code":
         header["derived"]["key"] = "0" * 64
-    else:
+    elif edit == "wrong dtype":
         arrays["vertex_area"] = arrays["vertex_area"].astype(np.float32)
+    elif edit == "bounds reversed":
+        arrays["rest_cluster_lo"], arrays["rest_cluster_hi"] = arrays["rest_cluster_hi"], arrays["rest_cluster_lo"]
+    elif edit == "bounds torn":
+        arrays["rest_block_hi"] = arrays["rest_block_hi"][:-1]
+    elif edit == "bounds not finite":
+        arrays["rest_seg_lo"] = arrays["rest_seg_lo"].copy()
+        arrays["rest_seg_lo"][0, 1] = np.nan
+    elif edit == "bounds wrong dtype":
+        arrays["rest_seg_hi"] = arrays["rest_seg_hi"].astype(np.float32)
+    else:
+        del arrays["rest_block_lo"]
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     np.savez(path, **arrays)
     loaded = Environment.load(path)
     assert not loaded.derived_from_file
-    for name in _DERIVED:
+    for name in (*_DERIVED, *_BOUNDS):
         assert np.array_equal(getattr(loaded, name), getattr(tunnel_env, name)), name
+
+
+@pytest.mark.parametrize("compress", [False, True])
+def test_files_read_as_numpy_reads_them(tunnel_env, tmp_path, compress):
+    path = tunnel_env.save(tmp_path / "env.npz", compress=compress, derived=True)
+    arrays = _read_arrays(path)
+    with np.load(path) as data:
+        assert sorted(arrays) == sorted(data.files)
+        for name in data.files:
+            assert arrays[name].dtype == data[name].dtype and np.array_equal(arrays[name], data[name]), name
+
+
+@pytest.mark.parametrize("damage", ["flipped byte", "cut short", "member cut short"])
+def test_a_cache_file_with_a_damaged_member_is_refused(tunnel_env, tmp_path, damage):
+    path = tunnel_env.save(tmp_path / "cached.npz", compress=False, derived=True)
+    raw = bytearray(path.read_bytes())
+    with zipfile.ZipFile(path) as archive:
+        info = archive.getinfo("vertex_area.npy")  # a derived array: no content hash covers it
+    local = info.header_offset  # the member's local header: 30 bytes, its name, its extra field
+    end = local + 30 + sum(int.from_bytes(raw[at:at + 2], "little") for at in (local + 26, local + 28)) + info.file_size
+    if damage == "flipped byte":
+        raw[end - 3] ^= 0x10  # in the last values
+    elif damage == "cut short":
+        raw = raw[: len(raw) // 2]
+    else:  # the zip directory gives the member fewer bytes than its .npy header describes
+        entry = raw.find(b"PK\x01\x02")
+        while raw[entry + 46:entry + 46 + len(info.filename)] != info.filename.encode():
+            entry = raw.find(b"PK\x01\x02", entry + 1)  # the next central directory entry
+        for at in (entry + 20, entry + 24):  # its compressed and uncompressed sizes
+            raw[at:at + 4] = (info.file_size - 8).to_bytes(4, "little")
+    path.write_bytes(bytes(raw))
+    with pytest.raises(MeshError, match="not a readable"):
+        Environment.load(path)
+
+
+def test_morton_codes_interleave_the_quantised_coordinates():
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-5.0, 5.0, size=(500, 3))
+    points[:3] = [[-5.0, -5.0, -5.0], [5.0, 5.0, 5.0], [-7.0, 0.0, 9.0]]  # the box's corners and outside it
+    lo, hi = np.full(3, -5.0), np.full(3, 5.0)
+    codes = morton_codes(points, lo, hi)
+    assert codes.dtype == np.uint64
+    top = 2**21 - 1
+    q = np.clip(np.floor((points - lo) / (hi - lo) * top), 0, top).astype(np.int64)
+    for point, code in zip(q, codes.tolist(), strict=True):
+        expect = sum(((int(point[axis]) >> bit) & 1) << (3 * bit + axis) for bit in range(21) for axis in range(3))
+        assert code == expect
 
 
 def test_a_corrupted_or_foreign_file_is_refused(tunnel_env, tmp_path):
