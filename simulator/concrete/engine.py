@@ -7,8 +7,8 @@ concrete already there and the angle and orientation of the rock beneath (the re
 angle an operator sets against the rock, not the centimetre-scale slope of the fresh heap the
 jet itself builds, which the plastic concrete does not keep), what sticks is spread over the
 vertices around the hit and what does not is rebound; fresh layers beyond the sag limit fall
-out; normals, bounds and segment versions of what moved are updated
-(:mod:`simulator.concrete.kernels`). The jet's rays reach as far as anything can stick
+out; bounds and segment versions of what moved are updated, and its normals are recomputed
+when next read (:mod:`simulator.concrete.kernels`, ``Environment.normals``). The jet's rays reach as far as anything can stick
 (``AdhesionModel.reach_m``); beyond, the concrete falls short and counts as missed, which also
 keeps a jet aimed down the tunnel as cheap as one aimed at the wall. The jet's axis is cast
 without that limit, for the hit point, the nozzle distance and angle and the nozzle-in-rock
@@ -263,7 +263,7 @@ class ConcreteEngine:
         slots = min(rays, POOL_TRIANGLES)
         self._pool = np.empty(max(slots * 16, self._max_candidates), dtype=np.int32)
         self._pool_ptr = np.zeros(slots + 1, dtype=np.int64)
-        self._pool_xyz = np.zeros((len(self._pool), 6))
+        self._pool_xyz = np.zeros((6, len(self._pool)))
         self._pool_volume = np.zeros(len(self._pool))
         self._weight = np.zeros(len(self._pool))
         self._face_mark = np.zeros(env.n_faces, dtype=np.int64)
@@ -476,7 +476,8 @@ class ConcreteEngine:
             self._draws, settings.jet_sigma_ratio, tan_half, nozzle, direction, reach, volume, self.time_s,
             stamp, assessed, float(target_thickness_m), self._params, self._set_time, self._sag_gain,
             self.deposit_radius_m, model.sag_limit_wall_m, model.sag_limit_overhead_m, model.fallout_residual,
-            env.vertices, env.faces, env.rest_normals, env.normals, env.rest_vertices, env.thickness,
+            env.vertices, env.faces, env.rest_normals, env.normal_stale, env.normal_stale_mark,
+            env.normal_stale_count, env.rest_vertices, env.thickness,
             env.vertex_area, env.vv_ptr, env.vv_idx, env.vf_ptr, env.vf_idx, env.seg_lo, env.seg_hi,
             env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo,
             env.cluster_hi, env.cluster_face_ptr, env.face_cluster, env.cluster_block, env.vertex_segment,

@@ -12,8 +12,9 @@ hit (the hit triangle's corners and their one-ring), weighted by ``(1 - (r / R)^
 step is one call, :func:`spray_step`: the jet and its cast (:func:`cast_cone`), adhesion and
 deposition (:func:`shade_deposit`), the new layer (:func:`apply_layer`) and
 :func:`refresh_geometry`, which moves the touched vertices along their rest normals, drops
-fresh layers beyond the sag limit, recomputes normals on the touched one-ring and refits only
-the clusters and segments that changed. All sums run in a fixed order so a step is bit-for-bit
+fresh layers beyond the sag limit, marks the normals of the touched one-ring stale (the
+Environment recomputes them when they are read: nothing in a spray step reads them) and refits
+only the clusters and segments that changed. All sums run in a fixed order so a step is bit-for-bit
 reproducible.
 
 Threads. The loops whose iterations write only their own rows (the cast's rays, the rays'
@@ -39,7 +40,6 @@ from numba import njit, prange
 
 from simulator.concrete.jet import jet_pattern
 from simulator.concrete.model import ray_adhesion, sag_limit
-from simulator.environment.mesh import face_cross
 
 MISS = np.int8(0)
 FRONT = np.int8(1)
@@ -219,15 +219,18 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
 
     grid = min(max(int(grid_scale * math.sqrt(n_in + 1.0)), 1), 128)
     cell = 2.0 * limit / grid
+    # bins by multiplication: the same monotone map for triangles' boxes and rays' points, so
+    # every triangle whose box holds a ray's point is in that ray's bin
+    per_cell = 1.0 / cell
     counts = np.empty(grid * grid + 1, dtype=np.int64)
     for b in range(grid * grid + 1):
         counts[b] = 0
     span = np.empty((n_in, 4), dtype=np.int32)
     for k in range(n_in):
-        i0 = min(max(int((box[k, 0] + limit) / cell), 0), grid - 1)
-        i1 = min(max(int((box[k, 1] + limit) / cell), 0), grid - 1)
-        j0 = min(max(int((box[k, 2] + limit) / cell), 0), grid - 1)
-        j1 = min(max(int((box[k, 3] + limit) / cell), 0), grid - 1)
+        i0 = min(max(int((box[k, 0] + limit) * per_cell), 0), grid - 1)
+        i1 = min(max(int((box[k, 1] + limit) * per_cell), 0), grid - 1)
+        j0 = min(max(int((box[k, 2] + limit) * per_cell), 0), grid - 1)
+        j1 = min(max(int((box[k, 3] + limit) * per_cell), 0), grid - 1)
         span[k, 0], span[k, 1], span[k, 2], span[k, 3] = i0, i1, j0, j1
         for i in range(i0, i1 + 1):
             for j in range(j0, j1 + 1):
@@ -256,8 +259,8 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
         dx *= norm
         dy *= norm
         dz *= norm
-        i = min(max(int((u0 + limit) / cell), 0), grid - 1)
-        j = min(max(int((v0 + limit) / cell), 0), grid - 1)
+        i = min(max(int((u0 + limit) * per_cell), 0), grid - 1)
+        j = min(max(int((v0 + limit) * per_cell), 0), grid - 1)
         b = i * grid + j
         best_t = np.inf
         best_f = -1
@@ -278,16 +281,15 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
             # rays clearly outside the triangle are refused before the division; the margin
             # leaves everything near an edge to the exact test below, which decides as before
             size = abs(det)
-            if det < 0.0:
-                nu, nv = -nu, -nv
-            if (nu < -MT_MARGIN * size or nu > (1.0 + MT_MARGIN) * size or nv < -MT_MARGIN * size
-                    or nu + nv > (1.0 + MT_MARGIN) * size):
+            su, sv = (nu, nv) if det > 0.0 else (-nu, -nv)
+            if (su < -MT_MARGIN * size or su > (1.0 + MT_MARGIN) * size or sv < -MT_MARGIN * size
+                    or su + sv > (1.0 + MT_MARGIN) * size):
                 continue
             inv = 1.0 / det
-            bu = (local[k, 6] * px + local[k, 7] * py + local[k, 8] * pz) * inv
+            bu = nu * inv
             if bu < 0.0 or bu > 1.0:
                 continue
-            bv = (dx * local[k, 9] + dy * local[k, 10] + dz * local[k, 11]) * inv
+            bv = nv * inv
             if bv < 0.0 or bu + bv > 1.0:
                 continue
             t = local[k, 12] * inv
@@ -357,12 +359,12 @@ def _gather(first_ray, n_gathered, generation, tri, ray_out, faces, vertices, no
                         visit[nb] = mark
                         pool[size] = nb
                         size += 1
-            # the candidates' positions and normals side by side, for the rays to stream
+            # the candidates' positions and normals, a row per coordinate, for the rays to stream
             for k in range(pool_ptr[n_slots], size):
                 v = pool[k]
                 pool_volume[k] = 0.0
-                pool_xyz[k, 0], pool_xyz[k, 1], pool_xyz[k, 2] = vertices[v, 0], vertices[v, 1], vertices[v, 2]
-                pool_xyz[k, 3], pool_xyz[k, 4], pool_xyz[k, 5] = normals[v, 0], normals[v, 1], normals[v, 2]
+                pool_xyz[0, k], pool_xyz[1, k], pool_xyz[2, k] = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+                pool_xyz[3, k], pool_xyz[4, k], pool_xyz[5, k] = normals[v, 0], normals[v, 1], normals[v, 2]
             n_slots += 1
             pool_ptr[n_slots] = size
         ray_slot[r] = face_slot[f]
@@ -416,8 +418,8 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
 
     Workspaces: visit (n,) int64 vertex marks (stamp + g + 1 marks the g-th gathering of a
     triangle's candidates, g < N); face_mark (m,) int64 and face_slot (m,) int32 (triangles
-    gathered since the last flush carry ``stamp + flushes``); pool int32, pool_xyz (len(pool),
-    6), pool_volume and weight (len(pool),) float64 hold the gathered candidates, pool_ptr
+    gathered since the last flush carry ``stamp + flushes``); pool int32, pool_xyz (6,
+    len(pool)), pool_volume and weight (len(pool),) float64 hold the gathered candidates, pool_ptr
     (S + 1,) int64 where each triangle's start, for up to S triangles at a time (len(pool) at
     least ``max_candidates``, the most a triangle can have: three plus its corners' valences);
     when either is full, what was gathered goes onto ``delta`` and the gathering starts over (on
@@ -492,6 +494,7 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
 
     r2 = radius * radius
     inv_r2 = 1.0 / r2
+    px, py, pz, qx, qy, qz = pool_xyz[0], pool_xyz[1], pool_xyz[2], pool_xyz[3], pool_xyz[4], pool_xyz[5]
     first_ray = 0
     n_gathered = 0
     n_touched = 0
@@ -509,17 +512,19 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
                 sticks = ray_out[ray, 0]
                 hx, hy, hz = ray_out[ray, 4], ray_out[ray, 5], ray_out[ray, 6]
                 mx, my, mz = ray_out[ray, 7], ray_out[ray, 8], ray_out[ray, 9]
+                # the weights in a loop of their own (no running sum in it, so the compiler
+                # may take several candidates at once), then their sum, in candidate order
+                for k in range(first, last):
+                    ex = px[k] - hx
+                    ey = py[k] - hy
+                    ez = pz[k] - hz
+                    d2 = ex * ex + ey * ey + ez * ez
+                    facing = qx[k] * mx + qy[k] * my + qz[k] * mz
+                    x = 1.0 - d2 * inv_r2
+                    weight[k] = x * x if (d2 < r2) & (facing > 0.0) else 0.0
                 total = 0.0
                 for k in range(first, last):
-                    ex = pool_xyz[k, 0] - hx
-                    ey = pool_xyz[k, 1] - hy
-                    ez = pool_xyz[k, 2] - hz
-                    d2 = ex * ex + ey * ey + ez * ez
-                    facing = pool_xyz[k, 3] * mx + pool_xyz[k, 4] * my + pool_xyz[k, 5] * mz
-                    x = 1.0 - d2 * inv_r2
-                    w = x * x if (d2 < r2) & (facing > 0.0) else 0.0
-                    weight[k] = w
-                    total += w
+                    total += weight[k]
                 if total <= 0.0:
                     # no vertex within the radius: equal thirds between the triangle's corners
                     for j in range(3):
@@ -584,22 +589,25 @@ def apply_layer(touched, delta, thickness, fresh, fresh_time, now, set_time, res
 
 
 @njit(cache=True)
-def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, normals, face_cluster,
+def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, stale, stale_mark, stale_count, face_cluster,
                      cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
                      block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
                      seg_lo, seg_hi, seg_version, vertex_mark, cluster_mark, segment_mark, stamp):
-    """Bring normals, cluster and segment bounds and versions up to date after ``touched`` moved.
+    """Bring cluster and segment bounds and versions up to date after ``touched`` moved, and
+    mark the normals that moved with them as stale.
 
-    touched (T,) int32 vertices whose position changed; the Environment's arrays; vertex_mark
-    (n,), cluster_mark (c,), segment_mark (k,) int64 workspaces compared against ``stamp``
-    (use a new stamp per call). Normals are recomputed (area-weighted) on every corner of a
-    triangle with a touched corner (the one-ring); those triangles' clusters and their blocks
-    are refit; every segment holding a renormalised vertex gets its bounds recomputed exactly
+    touched (T,) int32 vertices whose position changed; the Environment's arrays, with its list
+    of vertices whose normals are stale (stale (n,) int32, the first ``stale_count[0]`` of them
+    listed, stale_mark (n,) bool set for those; see ``Environment.normals``, which recomputes
+    them when read); vertex_mark (n,), cluster_mark (c,), segment_mark (k,) int64 workspaces
+    compared against ``stamp`` (use a new stamp per call). Every corner of a triangle with a
+    touched corner (the one-ring) joins the stale list; those triangles' clusters and their
+    blocks are refit; every segment holding a vertex of the one-ring gets its bounds recomputed exactly
     (its blocks, which hold the triangles it draws, and the vertices it owns that none of those
     triangles uses: ``seg_loose[seg_loose_ptr[s]:seg_loose_ptr[s + 1]]``, see
     :func:`loose_vertices`) and its version bumped. cluster_mark must be as long as the larger
     of the cluster and block counts.
-    Returns (vertices renormalised, clusters refit, segments updated).
+    Returns (vertices of the one-ring, clusters refit, segments updated).
     """
     capacity = 0
     for k in range(touched.shape[0]):
@@ -629,16 +637,10 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, normals, face_clu
     n_segments = 0
     for k in range(n_ring):
         w = ring[k]
-        nx = ny = nz = 0.0
-        for e in range(vf_ptr[w], vf_ptr[w + 1]):
-            f = vf_idx[e]
-            fx, fy, fz = face_cross(vertices, faces[f, 0], faces[f, 1], faces[f, 2])
-            nx += fx
-            ny += fy
-            nz += fz
-        length = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if length > 0.0:
-            normals[w, 0], normals[w, 1], normals[w, 2] = nx / length, ny / length, nz / length
+        if not stale_mark[w]:
+            stale_mark[w] = True
+            stale[stale_count[0]] = w
+            stale_count[0] += 1
         s = vertex_segment[w]
         if segment_mark[s] != stamp:
             segment_mark[s] = stamp
@@ -831,7 +833,7 @@ def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg
 @njit(cache=True)
 def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
                  rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain,
-                 residual, removed, fell, sums, faces, vf_ptr, vf_idx, normals, face_cluster,
+                 residual, removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster,
                  cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr, block_lo,
                  block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose, seg_lo, seg_hi,
                  seg_version, visit, cluster_mark, segment_mark, refresh_stamp):
@@ -850,7 +852,8 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
     sums[9] = overspray
     sums[10] = blocked
     if n_touched:
-        refresh_geometry(touched[:n_touched], faces, vf_ptr, vf_idx, vertices, normals, face_cluster,
+        refresh_geometry(touched[:n_touched], faces, vf_ptr, vf_idx, vertices, stale, stale_mark, stale_count,
+                         face_cluster,
                          cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
                          block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
                          seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark, refresh_stamp)
@@ -860,7 +863,7 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
 @njit(cache=True)
 def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volume, now, stamp, assessed, target,
                params, set_time, sag_gain, radius, sag_wall, sag_overhead, residual, vertices, faces, rest_normals,
-               normals, rest_vertices, thickness, vertex_area, vv_ptr, vv_idx, vf_ptr, vf_idx, seg_lo, seg_hi,
+               stale, stale_mark, stale_count, rest_vertices, thickness, vertex_area, vv_ptr, vv_idx, vf_ptr, vf_idx, seg_lo, seg_hi,
                seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr,
                face_cluster, cluster_block, vertex_segment, seg_version, golden, grid_scale, seg_loose_ptr, seg_loose,
                cluster_buf, fresh, fresh_time, ray_uv, shares, basis, out_tri, out_t, out_u, out_v, out_side, visit,
@@ -907,7 +910,8 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
     n_fell = _spray_layer(
         n_touched, out_side, touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
         rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain, residual,
-        removed, fell, sums, faces, vf_ptr, vf_idx, normals, face_cluster, cluster_face_ptr, cluster_lo,
+        removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster, cluster_face_ptr,
+        cluster_lo,
         cluster_hi, cluster_block, block_cluster_ptr, block_lo, block_hi, vertex_segment, seg_block_ptr,
         seg_loose_ptr, seg_loose, seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark,
         stamp + n + 2)

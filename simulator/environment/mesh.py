@@ -393,6 +393,26 @@ def _vertex_normals(vertices, faces):
     return out
 
 
+@njit(cache=True)
+def _renormalise(vertices, faces, vf_ptr, vf_idx, normals, stale, stale_mark, count):
+    """Recompute the area-weighted unit normals of the vertices ``stale[:count]`` from the
+    current positions (a vertex whose triangles cancel out keeps its normal) and clear their
+    ``stale_mark``."""
+    for k in range(count):
+        w = stale[k]
+        nx = ny = nz = 0.0
+        for e in range(vf_ptr[w], vf_ptr[w + 1]):
+            f = vf_idx[e]
+            fx, fy, fz = face_cross(vertices, faces[f, 0], faces[f, 1], faces[f, 2])
+            nx += fx
+            ny += fy
+            nz += fz
+        length = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if length > 0.0:
+            normals[w, 0], normals[w, 1], normals[w, 2] = nx / length, ny / length, nz / length
+        stale_mark[w] = False
+
+
 def mixed_vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Voronoi (mixed) area of each vertex, after Meyer et al. (2003), m².
 
@@ -834,6 +854,12 @@ class Environment:
 
         self.seg_version = np.zeros(k, dtype=np.int64)
         self.thickness = np.zeros(n)
+        # vertices whose current normal is stale: the first normal_stale_count[0] of
+        # normal_stale, each with normal_stale_mark set (the concrete engine lists those it moved;
+        # reading ``normals`` recomputes them)
+        self.normal_stale = np.empty(n, dtype=np.int32)
+        self.normal_stale_mark = np.zeros(n, dtype=bool)
+        self.normal_stale_count = np.zeros(1, dtype=np.int64)
         rest_bounds = None if derived is None else derived.get("rest_bounds")
         self._set_thickness(np.zeros(n) if thickness is None else thickness, rest_bounds)
 
@@ -943,12 +969,31 @@ class Environment:
         """An Environment sharing this one's (read-only) geometry with its own concrete state."""
         other = _copy.copy(self)
         other.meta = _copy.deepcopy(self.meta)
-        for name in ("thickness", "vertices", "normals", "seg_lo", "seg_hi", "block_lo", "block_hi",
-                     "cluster_lo", "cluster_hi", "seg_version"):
+        for name in ("normal_stale", "normal_stale_mark", "normal_stale_count", "thickness", "vertices",
+                     "normals", "seg_lo", "seg_hi", "block_lo", "block_hi", "cluster_lo", "cluster_hi",
+                     "seg_version"):
             setattr(other, name, getattr(self, name).copy())
         return other
 
     # --- concrete state -------------------------------------------------------------------
+
+    @property
+    def normals(self) -> np.ndarray:
+        """(n, 3) float64 current unit normals (area-weighted). Those of vertices that moved
+        since the last read are recomputed first, from the current positions: the concrete
+        engine only lists them, since nothing in a spray step reads them."""
+        count = int(self.normal_stale_count[0])
+        if count:
+            _renormalise(self.vertices, self.faces, self.vf_ptr, self.vf_idx, self._normals, self.normal_stale,
+                         self.normal_stale_mark, count)
+            self.normal_stale_count[0] = 0
+        return self._normals
+
+    @normals.setter
+    def normals(self, normals: np.ndarray) -> None:
+        self._normals = normals
+        self.normal_stale_mark[self.normal_stale[:int(self.normal_stale_count[0])]] = False
+        self.normal_stale_count[0] = 0
 
     def set_thickness(self, thickness: np.ndarray | float) -> None:
         """Set the concrete thickness everywhere and bring positions, normals and bounds up to date.
