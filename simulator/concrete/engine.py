@@ -477,7 +477,7 @@ class ConcreteEngine:
             stamp, assessed, float(target_thickness_m), self._params, self._set_time, self._sag_gain,
             self.deposit_radius_m, model.sag_limit_wall_m, model.sag_limit_overhead_m, model.fallout_residual,
             env.vertices, env.faces, env.rest_normals, env.normal_stale, env.normal_stale_mark,
-            env.normal_stale_count, env.rest_vertices, env.thickness,
+            env.normal_stale_count, env.touched_log, env.touched_total, env.rest_vertices, env.thickness,
             env.vertex_area, env.vv_ptr, env.vv_idx, env.vf_ptr, env.vf_idx, env.seg_lo, env.seg_hi,
             env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo,
             env.cluster_hi, env.cluster_face_ptr, env.face_cluster, env.cluster_block, env.vertex_segment,

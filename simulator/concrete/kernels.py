@@ -836,9 +836,10 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
                  residual, removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster,
                  cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr, block_lo,
                  block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose, seg_lo, seg_hi,
-                 seg_version, visit, cluster_mark, segment_mark, refresh_stamp):
-    """The new layer and sag (:func:`apply_layer`), sums[8:11], then :func:`refresh_geometry`
-    if anything moved. Returns the vertices that fell."""
+                 seg_version, visit, cluster_mark, segment_mark, refresh_stamp, touched_log, touched_total):
+    """The new layer and sag (:func:`apply_layer`), sums[8:11], then, if anything moved, the
+    touched vertices onto the Environment's log (``touched_log``, ``touched_total``) and
+    :func:`refresh_geometry`. Returns the vertices that fell."""
     n = side.shape[0] - 1
     blocked = 0
     for r in range(n):
@@ -852,6 +853,11 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
     sums[9] = overspray
     sums[10] = blocked
     if n_touched:
+        size = touched_log.shape[0]
+        total = touched_total[0]
+        for k in range(n_touched):
+            touched_log[(total + k) % size] = touched[k]
+        touched_total[0] = total + n_touched
         refresh_geometry(touched[:n_touched], faces, vf_ptr, vf_idx, vertices, stale, stale_mark, stale_count,
                          face_cluster,
                          cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
@@ -863,7 +869,7 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
 @njit(cache=True)
 def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volume, now, stamp, assessed, target,
                params, set_time, sag_gain, radius, sag_wall, sag_overhead, residual, vertices, faces, rest_normals,
-               stale, stale_mark, stale_count, rest_vertices, thickness, vertex_area, vv_ptr, vv_idx, vf_ptr, vf_idx, seg_lo, seg_hi,
+               stale, stale_mark, stale_count, touched_log, touched_total, rest_vertices, thickness, vertex_area, vv_ptr, vv_idx, vf_ptr, vf_idx, seg_lo, seg_hi,
                seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr,
                face_cluster, cluster_block, vertex_segment, seg_version, golden, grid_scale, seg_loose_ptr, seg_loose,
                cluster_buf, fresh, fresh_time, ray_uv, shares, basis, out_tri, out_t, out_u, out_v, out_side, visit,
@@ -889,7 +895,9 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
     totals, then fall-out m³, change in overspray m³ and back-face hits.
     The axis ray lies inside the cone, so where it hits within reach the cone's cast already
     holds its nearest hit (the nearest overall).
-    Returns (touched vertices, vertices that fell); ``touched[:T]`` and ``fell[:F]`` hold them.
+    Returns (touched vertices, vertices that fell); ``touched[:T]`` and ``fell[:F]`` hold them,
+    and the touched ones are added to the Environment's log of moved vertices (touched_log,
+    touched_total).
     """
     n = shares.shape[0]
     _spray_jet(draws, sigma_ratio, tan_half, golden, direction, ray_uv, shares, basis)
@@ -914,7 +922,7 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
         cluster_lo,
         cluster_hi, cluster_block, block_cluster_ptr, block_lo, block_hi, vertex_segment, seg_block_ptr,
         seg_loose_ptr, seg_loose, seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark,
-        stamp + n + 2)
+        stamp + n + 2, touched_log, touched_total)
     return n_touched, n_fell
 
 

@@ -38,6 +38,9 @@ DEFAULT_SEGMENT_SIZE_M = 2.0
 per segment at 1-3 cm spacing, so a jet touches a handful of segments)."""
 
 CLUSTER_FACES = 16
+# Entries of the log of vertices the concrete engine moved (Environment.touched_log): about
+# three hundred steps of a 1024-ray jet, for readers that look every step or so.
+TOUCHED_LOG = 1 << 16
 """Triangles per culling cluster inside a segment (measured on the 1M-vertex benchmark tunnel:
 16 gave the fastest cone cast among 16, 32 and 64, by 5-10 %)."""
 
@@ -860,6 +863,13 @@ class Environment:
         self.normal_stale = np.empty(n, dtype=np.int32)
         self.normal_stale_mark = np.zeros(n, dtype=bool)
         self.normal_stale_count = np.zeros(1, dtype=np.int64)
+        # the vertices the concrete engine moved, in the order it did: entry i (of touched_total[0]
+        # ever written) at touched_log[i % TOUCHED_LOG]; touched_epoch[0] changes when vertices move
+        # otherwise (set_thickness), so a reader that last looked in another epoch, or more than
+        # TOUCHED_LOG entries ago, must compare everything
+        self.touched_log = np.zeros(TOUCHED_LOG, dtype=np.int32)
+        self.touched_total = np.zeros(1, dtype=np.int64)
+        self.touched_epoch = np.zeros(1, dtype=np.int64)
         rest_bounds = None if derived is None else derived.get("rest_bounds")
         self._set_thickness(np.zeros(n) if thickness is None else thickness, rest_bounds)
 
@@ -969,7 +979,8 @@ class Environment:
         """An Environment sharing this one's (read-only) geometry with its own concrete state."""
         other = _copy.copy(self)
         other.meta = _copy.deepcopy(self.meta)
-        for name in ("normal_stale", "normal_stale_mark", "normal_stale_count", "thickness", "vertices",
+        for name in ("normal_stale", "normal_stale_mark", "normal_stale_count", "touched_log", "touched_total",
+                     "touched_epoch", "thickness", "vertices",
                      "normals", "seg_lo", "seg_hi", "block_lo", "block_hi", "cluster_lo", "cluster_hi",
                      "seg_version"):
             setattr(other, name, getattr(self, name).copy())
@@ -1023,6 +1034,7 @@ class Environment:
         else:
             self.refresh_bounds()
         self.seg_version += 1
+        self.touched_epoch += 1
 
     def reset_concrete(self) -> None:
         """Remove all concrete: thickness zero, geometry back at rest."""

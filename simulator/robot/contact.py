@@ -89,6 +89,10 @@ class VertexChunks:
     moved_log[:count[0]] : int64, the groups a vertex of which moved, in the order they did
     version (k,) int64, seen (n,) float64 : the segment versions and vertex thicknesses last
                     seen (:func:`refresh_groups` compares and updates them)
+    vertex_group (n,) int64 : each vertex's group;  cursor (3,) int64 : how far into the
+                    Environment's log of moved vertices the groups were last refreshed, in
+                    which of its epochs, and a count of refreshes (group_mark's stamps);
+                    group_mark, candidates (g,) int64 : workspaces of :func:`refresh_groups`
     """
 
     def __init__(self, env) -> None:
@@ -115,6 +119,11 @@ class VertexChunks:
         self.count = np.zeros(1, dtype=np.int64)
         self.version = np.full(env.n_segments, -1, dtype=np.int64)  # seg_version last seen
         self.seen = np.full(env.n_vertices, np.nan)  # thickness last seen; NaN: every group is new
+        group_vertex_start = self.chunk_start[self.group_chunk_ptr]
+        self.vertex_group = np.repeat(np.arange(len(group_start) - 1, dtype=np.int64), np.diff(group_vertex_start))
+        self.cursor = np.array([0, -1, 0], dtype=np.int64)  # epoch -1: the first refresh compares everything
+        self.group_mark = np.zeros(len(group_start) - 1, dtype=np.int64)
+        self.candidates = np.zeros(len(group_start) - 1, dtype=np.int64)
 
     @property
     def moved_count(self) -> int:
@@ -194,40 +203,68 @@ def _octree_runs(codes, ptr, limit):
 
 @njit(cache=True)
 def refresh_groups(seg_version, seen_version, seg_group_ptr, group_chunk_ptr, chunk_start, vertices, thickness,
-                   seen, center, radius, group_center, group_radius, moved_log, moved_count):
+                   seen, center, radius, group_center, group_radius, moved_log, moved_count, touched_log,
+                   touched_total, touched_epoch, cursor, vertex_group, group_mark, candidates):
     """Refit the spheres of every group with a vertex that moved since ``seen`` (the
     thicknesses last seen, updated), looking only in the segments whose version differs from
     ``seen_version`` (updated); the groups are appended to ``moved_log`` after
-    ``moved_count``. A vertex sits at its rest position plus its thickness along its rest
-    normal, so it moved exactly when its thickness changed: one number to compare instead of
-    three. Returns the new count, or -1 (changing nothing) when the log could overflow."""
+    ``moved_count``, in group order. A vertex sits at its rest position plus its thickness
+    along its rest normal, so it moved exactly when its thickness changed: one number to
+    compare instead of three. Where the Environment's log of the vertices the concrete engine
+    moved (touched_log, touched_total, touched_epoch; see ``Environment``) holds everything
+    since the last refresh (``cursor``), only the groups of those vertices are compared; else
+    every group of the changed segments. Returns the new count, or -1 (changing nothing) when
+    the log could overflow."""
     k = seg_version.shape[0]
     changed = 0
     for s in range(k):
         if seg_version[s] != seen_version[s]:
             changed += seg_group_ptr[s + 1] - seg_group_ptr[s]
+    total = touched_total[0]
     if changed == 0:
+        cursor[0], cursor[1] = total, touched_epoch[0]
         return moved_count
     if moved_count + changed > moved_log.shape[0]:
         return -1
-    for s in range(k):
-        if seg_version[s] == seen_version[s]:
+    size = touched_log.shape[0]
+    if cursor[1] == touched_epoch[0] and total - cursor[0] <= size:
+        # every vertex that moved since the last refresh is in the log: its groups, in order
+        cursor[2] += 1
+        stamp = cursor[2]
+        n_candidates = 0
+        for i in range(cursor[0], total):
+            g = vertex_group[touched_log[i % size]]
+            if group_mark[g] != stamp:
+                group_mark[g] = stamp
+                candidates[n_candidates] = g
+                n_candidates += 1
+        groups = np.sort(candidates[:n_candidates])
+        for s in range(k):
+            seen_version[s] = seg_version[s]
+    else:
+        n_groups = 0
+        for s in range(k):
+            if seg_version[s] != seen_version[s]:
+                seen_version[s] = seg_version[s]
+                for g in range(seg_group_ptr[s], seg_group_ptr[s + 1]):
+                    candidates[n_groups] = g
+                    n_groups += 1
+        groups = candidates[:n_groups]
+    cursor[0], cursor[1] = total, touched_epoch[0]
+    for g in groups:
+        first, last = chunk_start[group_chunk_ptr[g]], chunk_start[group_chunk_ptr[g + 1]]
+        same = True
+        for v in range(first, last):
+            if thickness[v] != seen[v]:
+                same = False
+                break
+        if same:
             continue
-        seen_version[s] = seg_version[s]
-        for g in range(seg_group_ptr[s], seg_group_ptr[s + 1]):
-            first, last = chunk_start[group_chunk_ptr[g]], chunk_start[group_chunk_ptr[g + 1]]
-            same = True
-            for v in range(first, last):
-                if thickness[v] != seen[v]:
-                    same = False
-                    break
-            if same:
-                continue
-            for v in range(first, last):
-                seen[v] = thickness[v]
-            _group_spheres(g, group_chunk_ptr, chunk_start, vertices, center, radius, group_center, group_radius)
-            moved_log[moved_count] = g
-            moved_count += 1
+        for v in range(first, last):
+            seen[v] = thickness[v]
+        _group_spheres(g, group_chunk_ptr, chunk_start, vertices, center, radius, group_center, group_radius)
+        moved_log[moved_count] = g
+        moved_count += 1
     return moved_count
 
 

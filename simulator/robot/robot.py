@@ -243,7 +243,8 @@ class Robot:
             self.spec.warning_m, SCAN_SLACK_M, self.margin_m,
             chunks.version, chunks.seg_group_ptr, chunks.group_chunk_ptr, chunks.chunk_start, chunks.seen,
             chunks.center, chunks.radius, chunks.group_center, chunks.group_radius, chunks.count,
-            chunks.chunk_group, chunks.mark, chunks.span,
+            chunks.chunk_group, chunks.mark, chunks.span, chunks.cursor, chunks.vertex_group, chunks.group_mark,
+            chunks.candidates,
             self._memo_center, self._memo_rot, self._memo_bound, self._memo_seen, self._memo_candidate,
             self._memo_valid, self._memo_distance, self._nearest, self._distance,
             self._list_chunks, self._list_pose, self._list_ints,
@@ -448,7 +449,8 @@ class Robot:
         surface, chunks = self._surface, self._chunks_used
         while True:
             status = robot_kernel(mode, dt, self.time_s, LOG_COMPACT_AT, surface.seg_version, surface.seg_lo,
-                                  surface.seg_hi, surface.vertices, surface.thickness, chunks.moved_log,
+                                  surface.seg_hi, surface.vertices, surface.thickness, surface.touched_log,
+                                  surface.touched_total, surface.touched_epoch, chunks.moved_log,
                                   *self._kernel_args)
             if status != NEED_ROOM:
                 self._nozzle_time = self.time_s
@@ -667,13 +669,14 @@ def _place_nozzle(link_pos, link_rot, slot, jet, amplitude, hz, time_s, nozzle):
 
 
 @njit(cache=True)
-def robot_kernel(mode, dt, time_s, compact_at, seg_version, seg_lo, seg_hi, vertices, thickness, moved_log,
+def robot_kernel(mode, dt, time_s, compact_at, seg_version, seg_lo, seg_hi, vertices, thickness, touched_log,
+                 touched_total, touched_epoch, moved_log,
                  controls, joint_table, joints, carrier_table, carrier_state, flags, floor_cells, floor_low,
                  parent, kind, origin_xyz, origin_rot, axis, q_index, link_pos, link_rot,
                  jet, nozzle_slot, amplitude, hz, nozzle,
                  shape_slot, shape_kind, local_pos, local_rot, dims, warning, slack, margin,
                  version, seg_group_ptr, group_chunk_ptr, chunk_start, seen, center, radius, group_center,
-                 group_radius, count, chunk_group, mark, span,
+                 group_radius, count, chunk_group, mark, span, cursor, vertex_group, group_mark, candidates,
                  memo_center, memo_rot, memo_bound, memo_seen, memo_candidate, memo_valid, memo_distance,
                  nearest, distance, list_chunks, list_pose, list_ints):
     """One call of the robot's work, in place on the arrays of :class:`Robot` (see there and
@@ -703,7 +706,9 @@ def robot_kernel(mode, dt, time_s, compact_at, seg_version, seg_lo, seg_hi, vert
     if checked:
         before = count[0]
         after = refresh_groups(seg_version, version, seg_group_ptr, group_chunk_ptr, chunk_start, vertices,
-                               thickness, seen, center, radius, group_center, group_radius, moved_log, before)
+                               thickness, seen, center, radius, group_center, group_radius, moved_log, before,
+                               touched_log, touched_total, touched_epoch, cursor, vertex_group, group_mark,
+                               candidates)
         if after < 0:
             return NEED_ROOM
         surface_moved = after > before
@@ -803,7 +808,8 @@ class _FloorGrid:
 
 _NO_SURFACE = SimpleNamespace(  # what the kernel reads in place of a surface where it checks nothing
     seg_version=np.zeros(0, dtype=np.int64), seg_lo=np.zeros((0, 3)), seg_hi=np.zeros((0, 3)),
-    vertices=np.zeros((0, 3)), thickness=np.zeros(0),
+    vertices=np.zeros((0, 3)), thickness=np.zeros(0), touched_log=np.zeros(1, dtype=np.int32),
+    touched_total=np.zeros(1, dtype=np.int64), touched_epoch=np.zeros(1, dtype=np.int64),
 )
 
 
@@ -825,6 +831,10 @@ class _NoChunks:
         self.chunk_group = np.zeros(0, dtype=np.int64)
         self.mark = np.zeros(0, dtype=np.int64)
         self.span = np.zeros((0, 2), dtype=np.int64)
+        self.cursor = np.array([0, -1, 0], dtype=np.int64)
+        self.vertex_group = np.zeros(0, dtype=np.int64)
+        self.group_mark = np.zeros(0, dtype=np.int64)
+        self.candidates = np.zeros(0, dtype=np.int64)
 
 
 
