@@ -8,11 +8,11 @@ angle an operator sets against the rock, not the centimetre-scale slope of the f
 jet itself builds, which the plastic concrete does not keep), what sticks is spread over the
 vertices around the hit and what does not is rebound; fresh layers beyond the sag limit fall
 out; bounds and segment versions of what moved are updated, and its normals are recomputed
-when next read (:mod:`simulator.concrete.kernels`, ``Environment.normals``). The jet's rays reach as far as anything can stick
-(``AdhesionModel.reach_m``); beyond, the concrete falls short and counts as missed, which also
-keeps a jet aimed down the tunnel as cheap as one aimed at the wall. The jet's axis is cast
-without that limit, for the hit point, the nozzle distance and angle and the nozzle-in-rock
-check.
+when next read (:mod:`simulator.concrete.kernels`, ``Environment.normals``). The jet's rays
+reach as far as anything can stick (``AdhesionModel.reach_m``); beyond, the concrete falls
+short and counts as missed, which also keeps a jet aimed down the tunnel as cheap as one aimed
+at the wall. The jet's axis is cast without that limit, for the hit point, the nozzle distance
+and angle and the nozzle-in-rock check.
 
 The balance holds exactly on every step: ``sprayed = adhered + rebound + fallout`` where
 adhered is what stuck and stayed (net of this step's fall-out; it can be negative on a step
