@@ -50,6 +50,10 @@ GRID_SCALE = 2.0
 # Triangles whose deposit candidates the engine gathers before it flushes them onto the layer
 # (a 1024-ray jet hits a few hundred; more only bounds the workspace for very large jets).
 POOL_TRIANGLES = 4096
+# Entries of the candidate lists an engine keeps from step to step (a count and the list, about
+# 13 entries a triangle: some 320,000 triangles; a ten-minute drift session hits 117,000). Once
+# full, the triangles not yet kept are gathered afresh each step, with the same result.
+CANDIDATE_CACHE = 1 << 22
 # The most threads an engine can use: numba's thread pool (NUMBA_NUM_THREADS, by default the
 # machine's cores).
 MAX_THREADS = numba.config.NUMBA_NUM_THREADS
@@ -267,6 +271,11 @@ class ConcreteEngine:
         self._pool_volume = np.zeros(len(self._pool))
         self._weight = np.zeros(len(self._pool))
         self._face_mark = np.zeros(env.n_faces, dtype=np.int64)
+        # each hit triangle's candidates, kept from step to step (the jet hits mostly the same
+        # triangles as the step before): where each triangle's list starts, -1 until it is hit
+        self._cand_start = np.full(env.n_faces, -1, dtype=np.int32)
+        self._cand_pool = np.zeros(CANDIDATE_CACHE, dtype=np.int32)
+        self._cand_used = np.zeros(1, dtype=np.int64)
         self._face_slot = np.zeros(env.n_faces, dtype=np.int32)
         self._loose_ptr, self._loose = kernels.loose_vertices(env.faces, env.vertex_segment, env.face_segment,
                                                               env.seg_vertex_ptr)
@@ -315,6 +324,7 @@ class ConcreteEngine:
             self._pool_volume, self._max_candidates, self._delta, self._touched_mark, self._touched,
             self._removed, self._fell, self._cluster_mark, self._segment_mark, self._ray_out, self._ray_slot,
             self._slot_ray_ptr, self._slot_rays, self._weight, self._stats, self._aim_out, self._sums,
+            self._cand_start, self._cand_pool, self._cand_used,
         )
         self.reset()
 

@@ -323,10 +323,14 @@ def _flush_pool(pool, pool_volume, count, vertex_area, delta, touched_mark, touc
 @njit(cache=True)
 def _gather(first_ray, n_gathered, generation, tri, ray_out, faces, vertices, normals, vv_ptr, vv_idx,
             visit, stamp, face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates,
-            ray_slot, slot_ray_ptr, slot_rays):
+            ray_slot, slot_ray_ptr, slot_rays, cand_start, cand_pool, cand_used):
     """Gather, from ray ``first_ray`` on, the deposit candidates of each triangle hit by a ray with
     concrete to deposit, in order of first hit, until the pool is full; then list each slot's
-    rays in ray order (``slot_rays[slot_ray_ptr[s]:slot_ray_ptr[s + 1]]``).
+    rays in ray order (``slot_rays[slot_ray_ptr[s]:slot_ray_ptr[s + 1]]``). A triangle's
+    candidates (its corners, then each corner's one-ring, each vertex once) are found once and
+    kept, as long as there is room, for the steps after: ``cand_pool[cand_start[f]]`` holds
+    their count and the next entries the list (cand_start -1 until then; cand_used[0] entries
+    taken).
     Returns (slots, the first ray left for the next generation, triangles gathered so far)."""
     n = ray_out.shape[0]
     n_slots = 0
@@ -346,19 +350,36 @@ def _gather(first_ray, n_gathered, generation, tri, ray_out, faces, vertices, no
             mark = stamp + n_gathered + 1
             n_gathered += 1
             size = pool_ptr[n_slots]
-            for j in range(3):
-                v = faces[f, j]
-                visit[v] = mark
-                pool[size] = v
-                size += 1
-            for j in range(3):
-                c = faces[f, j]
-                for e in range(vv_ptr[c], vv_ptr[c + 1]):
-                    nb = vv_idx[e]
-                    if visit[nb] != mark:
-                        visit[nb] = mark
-                        pool[size] = nb
-                        size += 1
+            start = cand_start[f]
+            if start >= 0:
+                # gathered on an earlier step: the list kept then (the mesh's topology is fixed)
+                count = cand_pool[start]
+                for q in range(count):
+                    pool[size + q] = cand_pool[start + 1 + q]
+                size += count
+            else:
+                first = size
+                for j in range(3):
+                    v = faces[f, j]
+                    visit[v] = mark
+                    pool[size] = v
+                    size += 1
+                for j in range(3):
+                    c = faces[f, j]
+                    for e in range(vv_ptr[c], vv_ptr[c + 1]):
+                        nb = vv_idx[e]
+                        if visit[nb] != mark:
+                            visit[nb] = mark
+                            pool[size] = nb
+                            size += 1
+                count = size - first
+                used = cand_used[0]
+                if used + 1 + count <= cand_pool.shape[0]:
+                    cand_pool[used] = count
+                    for q in range(count):
+                        cand_pool[used + 1 + q] = pool[first + q]
+                    cand_start[f] = used
+                    cand_used[0] = used + 1 + count
             # the candidates' positions and normals, a row per coordinate, for the rays to stream
             for k in range(pool_ptr[n_slots], size):
                 v = pool[k]
@@ -390,7 +411,7 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
                   vertices, normals, thickness, params, radius, visit, stamp, face_mark, face_slot,
                   pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area, vv_ptr,
                   vv_idx, delta, touched_mark, touched, totals, ray_out, ray_slot, slot_ray_ptr,
-                  slot_rays, weight):
+                  slot_rays, weight, cand_start, cand_pool, cand_used):
     """Adhesion of every ray at its hit, and the spreading of what sticks over the vertices near it.
 
     ray_uv (N, 2), weights (N,) shares of ``volume`` (m³, this step's concrete); the cast's
@@ -426,7 +447,8 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
     a jet of a thousand rays it never is); touched_mark (n,) int64 holds ``stamp`` for vertices
     already in ``touched`` (the output list, (n,) int32 capacity); ray_out (N, RAY_COLUMNS)
     float64, ray_slot and slot_rays (N,) int32 and slot_ray_ptr (S + 2,) int64 the rays'
-    rows and their triangles' slots.
+    rows and their triangles' slots; cand_start (m,) int32, cand_pool int32 and cand_used (1,)
+    int64 the candidate lists kept from step to step (see :func:`_gather`).
     Writes totals (8,) float64: adhered, rebound, missed volume, blocked volume (back-face
     hits, m³), mass-weighted distance sum (m * share), angle sum (deg * share), hit share,
     front hits. Returns the number of touched vertices.
@@ -503,7 +525,7 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
         n_slots, first_ray, n_gathered = _gather(
             first_ray, n_gathered, generation, tri, ray_out, faces, vertices, normals, vv_ptr, vv_idx,
             visit, stamp, face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates,
-            ray_slot, slot_ray_ptr, slot_rays)
+            ray_slot, slot_ray_ptr, slot_rays, cand_start, cand_pool, cand_used)
         # each triangle's rays, in ray order, shared over its candidates: its own range only
         for slot in prange(n_slots):
             first, last = pool_ptr[slot], pool_ptr[slot + 1]
@@ -875,7 +897,7 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
                cluster_buf, fresh, fresh_time, ray_uv, shares, basis, out_tri, out_t, out_u, out_v, out_side, visit,
                face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, delta, touched_mark,
                touched, removed, fell, cluster_mark, segment_mark, ray_out, ray_slot, slot_ray_ptr, slot_rays, weight,
-               stats, aim, sums):
+               stats, aim, sums, cand_start, cand_pool, cand_used):
     """One spray step in one call: the jet, the cast of the cone and its axis, adhesion and
     deposition (:func:`shade_deposit`, with the rest normals), the new layer and sag
     (:func:`apply_layer`) and the geometry refresh (:func:`refresh_geometry`).
@@ -914,7 +936,8 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
         origin, axis, e1, e2, ray_uv[:n], shares, volume, out_tri[:n], out_t[:n], out_u[:n], out_v[:n],
         out_side[:n], faces, vertices, rest_normals, thickness, params, radius, visit, stamp, face_mark,
         face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area, vv_ptr, vv_idx, delta,
-        touched_mark, touched, sums, ray_out, ray_slot, slot_ray_ptr, slot_rays, weight)
+        touched_mark, touched, sums, ray_out, ray_slot, slot_ray_ptr, slot_rays, weight, cand_start, cand_pool,
+        cand_used)
     n_fell = _spray_layer(
         n_touched, out_side, touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
         rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain, residual,
