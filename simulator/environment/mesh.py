@@ -759,9 +759,13 @@ class Environment:
     rest_vertices : (n, 3) float64, m          rest_normals : (n, 3) float64, unit
     vertex_area   : (n,) float64, m²           thickness    : (n,) float64, m of concrete
     vertices      : (n, 3) float64, m, current = rest_vertices + thickness * rest_normals
-    normals       : (n, 3) float64, current unit normals
+    normals       : (n, 3) float64, current unit normals (recomputed when read for the vertices
+                    listed stale: normal_stale[:normal_stale_count[0]], marked in normal_stale_mark)
     region_id     : (n,) int32 into region_names;   chainage, girth : (n,) float64, m
     vertex_segment: (n,) int32
+    touched_log   : (TOUCHED_LOG,) int32 ring of the vertices the concrete engine moved, entry i
+                    of touched_total[0] at i % TOUCHED_LOG; touched_epoch[0] changes when they
+                    move otherwise (set_thickness)
 
     Per triangle (m): faces (m, 3) int32, sorted so each segment's drawn triangles are
     contiguous; face_segment, face_cluster (m,) int32.
