@@ -197,7 +197,10 @@ class ControlState:
             raise ValueError(
                 f"a control record is {RECORD_SIZE} bytes (layout {LAYOUT_VERSION}), not {len(record)}"
             )
-        return cls._from_fields(_RECORD.unpack(record))
+        states, problem = cls.decode_block(record)
+        if problem is not None:
+            raise ValueError(problem)
+        return states[0]
 
     @classmethod
     def decode_all(cls, data: bytes) -> Iterator[ControlState]:
@@ -239,18 +242,6 @@ class ControlState:
                     state._axes, state._buttons, state._lost = fields[:-2], fields[-2], False
             append(state)
         return states, problem
-
-    @classmethod
-    def _from_fields(cls, fields: tuple[int, ...]) -> ControlState:
-        raw, bits, flags = fields[:-2], fields[-2], fields[-1]
-        # int16 holds one value below -_QUANTUM; nothing above it
-        if bits >> len(BUTTONS) or flags & ~1 or min(raw) < -_QUANTUM:
-            raise ValueError(_CORRUPT)
-        state = cls.__new__(cls)
-        state._axes = raw if not flags else _CENTRED
-        state._buttons = bits if not flags else 0
-        state._lost = bool(flags)
-        return state
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, ControlState):
