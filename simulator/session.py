@@ -383,8 +383,7 @@ class Session:
             if pose.distance_min_m <= distance <= pose.distance_max_m and angle <= pose.angle_max_deg:
                 self._good_time += dt
         self._path.append((*point, sprayed))
-        if bits & _WATER_BIT:  # washing does nothing while the water is off
-            self.washing.step(nozzle, jet_dir, True)
+        self.washing.step(nozzle, jet_dir, bits & _WATER_BIT != 0)
         for error in self.procedure.step(time_s=time_s, dt=dt, air_pressure_bar=settings.air_pressure_bar,
                                          accelerator_pct=settings.accelerator_pct, pump_m3h=settings.pump_m3h,
                                          concrete=sprayed):
