@@ -38,11 +38,12 @@ DEFAULT_SEGMENT_SIZE_M = 2.0
 per segment at 1-3 cm spacing, so a jet touches a handful of segments)."""
 
 CLUSTER_FACES = 16
-# Entries of the log of vertices the concrete engine moved (Environment.touched_log): about
-# three hundred steps of a 1024-ray jet, for readers that look every step or so.
-TOUCHED_LOG = 1 << 16
 """Triangles per culling cluster inside a segment (measured on the 1M-vertex benchmark tunnel:
 16 gave the fastest cone cast among 16, 32 and 64, by 5-10 %)."""
+
+TOUCHED_LOG = 1 << 16
+"""Entries of the log of vertices the concrete engine moved (Environment.touched_log): about
+three hundred steps of a 1024-ray jet, for readers that look every step or so."""
 
 BLOCK_CLUSTERS = 8
 """Clusters per block, the level between segments and clusters in the culling hierarchy."""
