@@ -119,8 +119,7 @@ class VertexChunks:
         self.count = np.zeros(1, dtype=np.int64)
         self.version = np.full(env.n_segments, -1, dtype=np.int64)  # seg_version last seen
         self.seen = np.full(env.n_vertices, np.nan)  # thickness last seen; NaN: every group is new
-        group_vertex_start = self.chunk_start[self.group_chunk_ptr]
-        self.vertex_group = np.repeat(np.arange(len(group_start) - 1, dtype=np.int64), np.diff(group_vertex_start))
+        self.vertex_group = np.repeat(np.arange(len(group_start) - 1, dtype=np.int64), np.diff(group_start))
         self.cursor = np.array([0, -1, 0], dtype=np.int64)  # epoch -1: the first refresh compares everything
         self.group_mark = np.zeros(len(group_start) - 1, dtype=np.int64)
         self.candidates = np.zeros(len(group_start) - 1, dtype=np.int64)
