@@ -27,6 +27,7 @@ def corner_mask(env: Environment) -> np.ndarray:
     """(n,) bool: vertices within CORNER_BAND_M of a line where two corner regions meet."""
     mask = np.zeros(env.n_vertices, dtype=bool)
     names = env.region_names
+    cells = None
     for one, others in CORNER_PAIRS:
         if one not in names:
             continue
@@ -34,11 +35,47 @@ def corner_mask(env: Environment) -> np.ndarray:
         second = np.isin(env.region_id, [names.index(o) for o in others if o in names])
         if not first.any() or not second.any():
             continue
+        if cells is None:
+            cells = _Cells(env.rest_vertices, CORNER_BAND_M)
+        first, second = np.flatnonzero(first), np.flatnonzero(second)
         for side, across in ((first, second), (second, first)):
-            distance, _ = cKDTree(env.rest_vertices[across]).query(env.rest_vertices[side],
-                                                                   distance_upper_bound=CORNER_BAND_M)
-            mask[np.flatnonzero(side)[np.isfinite(distance)]] = True
+            mask[cells.within(side, across)] = True
     return mask
+
+
+class _Cells:
+    """The points (n, 3) in a grid of cells ``band`` wide, to find the points of one set within
+    ``band`` of another set exactly as a k-d tree query of all of one against all of the other
+    does, asking the tree only about points in a cell next to (or in) a cell of the other set:
+    no other point can be that close, and on a tunnel the corner strips are a small part of
+    each surface."""
+
+    def __init__(self, points: np.ndarray, band: float) -> None:
+        cells = np.floor(points / band).astype(np.int64)
+        cells -= cells.min(axis=0) - 1  # every neighbour of a cell has non-negative coordinates
+        size = cells.max(axis=0) + 2
+        self.keys = (cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2]
+        self.steps = np.array([(i * size[1] + j) * size[2] + k
+                               for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)])
+        self.points, self.band = points, band
+
+    def _near(self, mine: np.ndarray, theirs: np.ndarray) -> np.ndarray:
+        """The indices of ``mine`` in a cell next to (or in) a cell of ``theirs``."""
+        reach = np.unique((np.unique(self.keys[theirs])[:, None] + self.steps).ravel())
+        keys = self.keys[mine]
+        at = np.minimum(np.searchsorted(reach, keys), len(reach) - 1)
+        return mine[reach[at] == keys]
+
+    def within(self, side: np.ndarray, across: np.ndarray) -> np.ndarray:
+        """The indices of ``side`` whose point lies within ``band`` of a point of ``across``."""
+        side, across = self._near(side, across), self._near(across, side)
+        if not len(side) or not len(across):
+            return side[:0]
+        # an unbalanced tree without shrunk boxes builds and answers these queries several
+        # times faster here; the distances, and so the answer, are the same
+        tree = cKDTree(self.points[across], balanced_tree=False, compact_nodes=False)
+        distance, _ = tree.query(self.points[side], distance_upper_bound=self.band)
+        return side[np.isfinite(distance)]
 
 
 class CornerGauge:

@@ -8,7 +8,7 @@ import pytest
 
 from simulator import metrics
 from simulator.concrete.engine import ConcreteEngine
-from simulator.concrete.fill import CORNER_BAND_M, CornerGauge
+from simulator.concrete.fill import CORNER_BAND_M, CORNER_PAIRS, CornerGauge, corner_mask
 from simulator.concrete.washing import WASH_REACH_M, WashingTracker
 from simulator.environment.mesh import Environment
 from simulator.environment.panel import flat_panel
@@ -67,6 +67,44 @@ def test_corners_lie_along_the_face_and_the_wall_feet(drift):
     assert not corners[crown_middle].any()
     wall_feet = drift.rest_vertices[corners & walls & drift.region_mask("chainage:2-4"), 2]
     assert wall_feet.max() < 0.2 + 2 * CORNER_BAND_M
+
+
+def _corners_by_definition(env: Environment) -> np.ndarray:
+    """Every vertex of one side against every vertex of the other, no grid."""
+    mask = np.zeros(env.n_vertices, dtype=bool)
+    names = env.region_names
+    for one, others in CORNER_PAIRS:
+        first = env.region_id == names.index(one)
+        second = np.isin(env.region_id, [names.index(o) for o in others])
+        for side, across in ((first, second), (second, first)):
+            a, b = env.rest_vertices[side], env.rest_vertices[across]
+            near = np.zeros(len(a), dtype=bool)
+            for lo in range(0, len(a), 256):
+                gap = np.linalg.norm(a[lo:lo + 256, None, :] - b[None, :, :], axis=2)
+                near[lo:lo + 256] = (gap < CORNER_BAND_M).any(axis=1)
+            mask[np.flatnonzero(side)[near]] = True
+    return mask
+
+
+def test_the_corner_mask_is_every_vertex_within_the_band_of_the_other_surface(drift):
+    assert np.array_equal(corner_mask(drift), _corners_by_definition(drift))
+
+
+def test_the_corner_mask_holds_a_point_just_inside_the_band_and_not_one_just_outside():
+    inside, outside = CORNER_BAND_M * (1 - 1e-9), CORNER_BAND_M * (1 + 1e-9)
+    env = Environment.from_surface(horseshoe_tunnel(length=3.0, spacing=0.3, overbreak=0.0))
+    face = np.flatnonzero(env.region_mask("face"))
+    walls = np.flatnonzero(env.region_mask("left_wall+right_wall"))
+    for offset, expected in ((inside, True), (outside, False)):
+        moved = env.copy()
+        # one face vertex far from everything, then a wall vertex at ``offset`` from it, in the next cell of the grid
+        lone, wall = face[len(face) // 2], walls[0]
+        moved.rest_vertices = moved.rest_vertices.copy()
+        moved.rest_vertices[lone] = (49.9, 50.0, 50.0)
+        moved.rest_vertices[wall] = (49.9 + offset, 50.0, 50.0)
+        mask = corner_mask(moved)
+        assert mask[lone] == expected and mask[wall] == expected
+        assert np.array_equal(mask, _corners_by_definition(moved))
 
 
 def test_corner_coverage_counts_concrete_at_target_in_the_corners_only(drift):
