@@ -7,7 +7,8 @@ and again on one thread (``--no-serial`` skips that), and checks that each repla
 the live statistics bit for bit. Prints the live and replay timings with the share of a replay
 step spent in the robot, the concrete engine and the session itself, and as its last line a
 JSON object with ``sim_seconds``, ``replay_wall_seconds`` (the whole replay: reading the log,
-building the environment and robot, every step), ``realtime_factor`` (sim_seconds /
+building the environment and robot, every step, and the final statistics that a verification
+compares), ``realtime_factor`` (sim_seconds /
 replay_wall_seconds; the design asks for at least 100), ``threads`` and
 ``realtime_factor_one_thread``.
 
@@ -102,8 +103,8 @@ def main() -> None:
         print(f"replay on {replay['threads']} thread{'s' if replay['threads'] > 1 else ''}: {steps:,} steps in "
               f"{wall:.2f} s, {replay['sim_seconds'] / wall:.1f}x real time: {wall / steps * 1e3:.3f} ms per step "
               f"(robot {robot_s / steps * 1e3:.3f}, concrete engine {engine_s / steps * 1e3:.3f}, "
-              f"session and log {(wall - robot_s - engine_s - replay['setup']) / steps * 1e3:.3f}; "
-              f"set-up {replay['setup']:.2f} s); statistics "
+              f"session and log {(wall - robot_s - engine_s - replay['setup'] - replay['stats_s']) / steps * 1e3:.3f}; "
+              f"set-up {replay['setup']:.2f} s, final statistics {replay['stats_s']:.2f} s); statistics "
               + ("bit-identical to the live session" if not differences
                  else f"DIFFER: {'; '.join(differences)}"))
     main_replay = replays[0]
@@ -130,10 +131,12 @@ def _replay(log_path: Path, threads: int) -> dict:
     robot, engine = _Timed(replayed.robot, "step"), _Timed(replayed.engine, "step")
     for controls in reader:
         replayed.step(controls)
+    before_stats = time.perf_counter()
+    stats = replayed.snapshot()
     wall = time.perf_counter() - start
     return {"threads": threads, "wall": wall, "setup": setup, "steps": reader.steps,
             "robot_s": robot.seconds, "engine_s": engine.seconds, "sim_seconds": replayed.time_s,
-            "stats": replayed.snapshot()}
+            "stats_s": wall - before_stats, "stats": stats}
 
 if __name__ == "__main__":
     main()
