@@ -152,6 +152,21 @@ def _model_from_doc(cls: type, doc: dict[str, Any] | None) -> Any:
     return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc.items()})
 
 
+def _average_ranks(values: np.ndarray) -> np.ndarray:
+    """(k,) float64 ranks of ``values`` (k,), 1 to k, ties sharing the mean of their ranks: what
+    ``scipy.stats.rankdata`` gives, without importing scipy.stats (about a second)."""
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    first = np.empty(len(values), dtype=bool)
+    first[:1] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
+    group = np.cumsum(first) - 1  # each sorted value's run of ties
+    bounds = np.append(np.flatnonzero(first), len(values))  # each run's first and past-last rank - 1
+    ranks = np.empty(len(values))
+    ranks[order] = 0.5 * (bounds[group] + bounds[group + 1] + 1)
+    return ranks
+
+
 class Session:
     """One spraying attempt, advanced by :meth:`step`; see the module docstring.
 
@@ -561,13 +576,11 @@ class Session:
 
     def _bottom_up(self) -> float:
         """Rank correlation of height with the time each assessed vertex reached target, -1..1."""
-        from scipy.stats import rankdata
-
         reached = np.flatnonzero(~np.isnan(self._reach_time))
         if len(reached) < 2:
             return 0.0
-        times = rankdata(self._reach_time[reached])
-        heights = rankdata(self.env.rest_vertices[reached, 2])
+        times = _average_ranks(self._reach_time[reached])
+        heights = _average_ranks(self.env.rest_vertices[reached, 2])
         if times.std() == 0 or heights.std() == 0:
             return 0.0
         return float(np.clip(np.corrcoef(heights, times)[0, 1], -1.0, 1.0))
