@@ -11,7 +11,6 @@ at or above the target thickness (``corner_coverage_ratio``).
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from simulator import metrics
 from simulator.environment.mesh import Environment
@@ -73,6 +72,8 @@ class _Cells:
             return side[:0]
         # an unbalanced tree without shrunk boxes builds and answers these queries several
         # times faster here; the distances, and so the answer, are the same
+        from scipy.spatial import cKDTree  # here: importing scipy.spatial costs a third of a second
+
         tree = cKDTree(self.points[across], balanced_tree=False, compact_nodes=False)
         distance, _ = tree.query(self.points[side], distance_upper_bound=self.band)
         return side[np.isfinite(distance)]

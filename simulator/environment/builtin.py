@@ -14,12 +14,13 @@ load, and a damaged cache file is rebuilt).
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from simulator.environment import procedural, profiles, regions
+from simulator.environment import profiles, regions
 from simulator.environment.surface import Surface
 
 if TYPE_CHECKING:
@@ -90,6 +91,8 @@ def from_recipe(spec: dict[str, Any]) -> Surface:
     settings = {key: spec[key] for key in ("length", "spacing", "radius", "face", "overbreak",
                                            "overbreak_scale", "round_length", "lookout",
                                            "bolt_spacing", "seed") if key in spec}
+    from simulator.environment import procedural  # it imports scipy: only a build needs it
+
     surface = procedural.tunnel(shape(**spec.get("profile_params", {})), name=spec.get("name"), **settings)
     if "name" in spec:
         surface.meta["recipe"]["name"] = spec["name"]
@@ -103,8 +106,9 @@ def recipe_hash(spec: dict[str, Any]) -> str:
     never serves a cache file made by the old code.
     """
     digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode())
-    for module in (procedural, profiles, regions):
-        digest.update(Path(module.__file__).read_bytes())
+    procedural = importlib.util.find_spec("simulator.environment.procedural").origin  # found, not imported
+    for source in (procedural, profiles.__file__, regions.__file__):
+        digest.update(Path(source).read_bytes())
     return digest.hexdigest()
 
 

@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import trimesh
 from numba import njit
 
 from simulator.environment.surface import Surface
@@ -211,6 +210,8 @@ def repair_surface(surface: Surface) -> tuple[Surface, list[str]]:
             f"removed {_plural(int(degenerate.sum()), 'degenerate triangle')} (zero area or a repeated corner)"
         )
         faces = faces[~degenerate]
+
+    import trimesh  # here, not at the top: a station loading a stored environment never needs it
 
     unique = np.sort(trimesh.grouping.unique_rows(np.sort(faces, axis=1))[0])
     if len(unique) < len(faces):
