@@ -40,7 +40,7 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
-from numba import njit, vectorize
+from numba import njit
 
 MIXES = ("wet", "dry")
 
@@ -218,8 +218,10 @@ class AdhesionModel:
 
     def sag_limit(self, normal_z: float | np.ndarray, settings: SpraySettings) -> float | np.ndarray:
         """Fresh-layer thickness a surface holds before it falls, m (see :func:`sag_limit`)."""
-        return sag_limit(np.asarray(normal_z, dtype=np.float64), self.sag_limit_wall_m,
-                         self.sag_limit_overhead_m, self.sag_gain(settings))
+        values = np.asarray(normal_z, dtype=np.float64)
+        limits = _sag_limits(values.ravel(), self.sag_limit_wall_m, self.sag_limit_overhead_m,
+                             self.sag_gain(settings)).reshape(values.shape)
+        return float(limits) if limits.ndim == 0 else limits
 
     def adhesion(self, distance_m: float, cos_incidence: float, normal_z: float, thickness_m: float,
                  settings: SpraySettings) -> float:
@@ -275,9 +277,9 @@ def ray_adhesion(params: np.ndarray, distance: float, cos_incidence: float, norm
     return min(max(a, 0.0), 1.0)
 
 
-@vectorize(["float64(float64, float64, float64, float64)"], cache=True)
+@njit(cache=True, inline="always")
 def sag_limit(normal_z: float, wall: float, overhead: float, gain: float) -> float:
-    """Fresh-layer limit for a surface whose unit normal has this z, m (a ufunc).
+    """Fresh-layer limit for a surface whose unit normal has this z, m.
 
     Linear from the wall value (n_z = 0) to the overhead value (n_z = -1); upward-facing
     surfaces hold more, without bound as they become level (concrete on a floor does not fall).
@@ -287,3 +289,13 @@ def sag_limit(normal_z: float, wall: float, overhead: float, gain: float) -> flo
     if nz < 0.0:
         return gain * (wall + (overhead - wall) * -nz)
     return gain * wall / max(1.0 - nz, 1e-6)
+
+
+@njit(cache=True)
+def _sag_limits(normal_z: np.ndarray, wall: float, overhead: float, gain: float) -> np.ndarray:
+    """:func:`sag_limit` of each of ``normal_z`` (k,) (a compiled function, not a ufunc, so
+    importing this module compiles nothing)."""
+    out = np.empty(normal_z.shape[0])
+    for i in range(normal_z.shape[0]):
+        out[i] = sag_limit(normal_z[i], wall, overhead, gain)
+    return out
