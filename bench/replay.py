@@ -3,16 +3,19 @@
 Runs the shipped ``practice`` scenario (the default ``drift`` tunnel) for 600 s with the
 autopilot spraying both walls near the face, recording its session log, on one engine thread
 as a station does; then replays the log on every core, as ``python -m simulator replay`` does,
-and again on one thread (``--no-serial`` skips that), and checks that each replay reproduces
-the live statistics bit for bit. Prints the live and replay timings with the share of a replay
+and again on one thread (``--no-serial`` skips that), each ``--repeat`` times (default 3,
+alternating; the figures are the median run's, of an even count the slower middle one, as the
+machine's load moves single runs), and
+checks that every replay reproduces the live statistics bit for bit. Prints the live and replay timings with the share of a replay
 step spent in the robot, the concrete engine and the session itself, and as its last line a
 JSON object with ``sim_seconds``, ``replay_wall_seconds`` (the whole replay: reading the log,
 building the environment and robot, every step, and the final statistics that a verification
 compares), ``realtime_factor`` (sim_seconds /
-replay_wall_seconds; the design asks for at least 100), ``threads`` and
-``realtime_factor_one_thread``.
+replay_wall_seconds; the design asks for at least 100), ``threads``,
+``realtime_factor_one_thread`` and each run's factor (``realtime_factors``,
+``realtime_factors_one_thread``).
 
-    python bench/replay.py [--seconds 600] [--scenario practice] [--region SELECTOR] [--seed 0] [--no-serial]
+    python bench/replay.py [--seconds 600] [--scenario practice] [--region SELECTOR] [--seed 0] [--repeat 3] [--no-serial]
 """
 
 from __future__ import annotations
@@ -60,9 +63,12 @@ def main() -> None:
     parser.add_argument("--region", default=BENCH_REGION,
                         help=f"region the autopilot sprays (default {BENCH_REGION!r})")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeat", type=int, default=3, help="replays of each kind; the median is reported")
     parser.add_argument("--no-serial", dest="serial", action="store_false",
                         help="skip the second replay on one thread")
     args = parser.parse_args()
+    if args.repeat < 1:
+        parser.error("--repeat must be at least 1")
 
     doc = load_scenario(args.scenario).to_dict()
     doc.update(time_limit_s=args.seconds, assessed_region=args.region, requirements=[], ending_conditions=[])
@@ -91,11 +97,13 @@ def main() -> None:
         # The replay loop of simulator.sessionlog.replay_log (every core, as `python -m
         # simulator replay` runs), with the robot's and the engine's steps timed; then the same
         # on one thread, the station's setting, for comparison.
-        replays = [_replay(log_path, MAX_THREADS)]
-        if args.serial and MAX_THREADS > 1:
-            replays.append(_replay(log_path, 1))
+        counts = [MAX_THREADS] + ([1] if args.serial and MAX_THREADS > 1 else [])
+        runs: dict[int, list[dict]] = {threads: [] for threads in counts}
+        for _ in range(args.repeat):  # alternating, so a change in the machine's load hits both
+            for threads in counts:
+                runs[threads].append(_replay(log_path, threads))
 
-    for replay in replays:
+    for replay in (replay for threads in counts for replay in runs[threads]):
         differences = verify_stats(live, replay["stats"], rtol=0.0, atol=0.0)
         replay["bit_identical"] = not differences
         steps, wall = replay["steps"], replay["wall"]
@@ -107,6 +115,7 @@ def main() -> None:
               f"set-up {replay['setup']:.2f} s, final statistics {replay['stats_s']:.2f} s); statistics "
               + ("bit-identical to the live session" if not differences
                  else f"DIFFER: {'; '.join(differences)}"))
+    replays = [sorted(runs[threads], key=lambda replay: replay["wall"])[args.repeat // 2] for threads in counts]
     main_replay = replays[0]
     result = {
         "sim_seconds": round(main_replay["sim_seconds"], 6),
@@ -115,10 +124,14 @@ def main() -> None:
         "threads": main_replay["threads"],
         "live_wall_seconds": round(live_wall, 3),
         "steps": main_replay["steps"],
-        "bit_identical": all(replay["bit_identical"] for replay in replays),
+        "bit_identical": all(replay["bit_identical"] for threads in counts for replay in runs[threads]),
+        "realtime_factors": [round(r["sim_seconds"] / r["wall"], 2) for r in runs[counts[0]]],
     }
     if len(replays) > 1:
         result["realtime_factor_one_thread"] = round(replays[1]["sim_seconds"] / replays[1]["wall"], 2)
+        result["realtime_factors_one_thread"] = [round(r["sim_seconds"] / r["wall"], 2) for r in runs[1]]
+    print(f"median of {args.repeat}: {result['realtime_factor']}x real time on {main_replay['threads']} threads"
+          + (f", {result['realtime_factor_one_thread']}x on one" if len(replays) > 1 else ""))
     print(json.dumps(result))
 
 
@@ -133,10 +146,11 @@ def _replay(log_path: Path, threads: int) -> dict:
         replayed.step(controls)
     before_stats = time.perf_counter()
     stats = replayed.snapshot()
-    wall = time.perf_counter() - start
+    end = time.perf_counter()
+    wall = end - start
     return {"threads": threads, "wall": wall, "setup": setup, "steps": reader.steps,
             "robot_s": robot.seconds, "engine_s": engine.seconds, "sim_seconds": replayed.time_s,
-            "stats_s": wall - before_stats, "stats": stats}
+            "stats_s": end - before_stats, "stats": stats}
 
 if __name__ == "__main__":
     main()
