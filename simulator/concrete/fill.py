@@ -43,14 +43,16 @@ def corner_mask(env: Environment) -> np.ndarray:
 
 
 class _Cells:
-    """The points (n, 3) in a grid of cells ``band`` wide, to find the points of one set within
+    """The points (n, 3) in a grid of cells about ``band`` wide, to find the points of one set within
     ``band`` of another set exactly as a k-d tree query of all of one against all of the other
     does, asking the tree only about points in a cell next to (or in) a cell of the other set:
     no other point can be that close, and on a tunnel the corner strips are a small part of
     each surface."""
 
     def __init__(self, points: np.ndarray, band: float) -> None:
-        cells = np.floor(points / band).astype(np.int64)
+        # cells a hair wider than the band, so that rounding in the division never puts two
+        # points within the band two cells apart
+        cells = np.floor(points / (band * (1.0 + 1e-9))).astype(np.int64)
         cells -= cells.min(axis=0) - 1  # every neighbour of a cell has non-negative coordinates
         size = cells.max(axis=0) + 2
         self.keys = (cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2]
