@@ -43,11 +43,11 @@ def corner_mask(env: Environment) -> np.ndarray:
 
 
 class _Cells:
-    """The points (n, 3) in a grid of cells about ``band`` wide, to find the points of one set within
-    ``band`` of another set exactly as a k-d tree query of all of one against all of the other
-    does, asking the tree only about points in a cell next to (or in) a cell of the other set:
-    no other point can be that close, and on a tunnel the corner strips are a small part of
-    each surface."""
+    """The points (n, 3) in a grid of cells about ``band`` wide, to find the points of one set
+    within ``band`` of another set exactly as a k-d tree query of all of one against all of the
+    other does, asking the tree only about points in a cell next to (or in) a cell of the other
+    set: no other point can be that close, and on a tunnel the corner strips are a small part
+    of each surface."""
 
     def __init__(self, points: np.ndarray, band: float) -> None:
         # cells a hair wider than the band, so that rounding in the division never puts two
