@@ -454,6 +454,9 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
     front hits. Returns the number of touched vertices.
     """
     n = weights.shape[0]
+    # the adhesion's parameters as a tuple of numbers: handing the array itself to the inlined
+    # formula would count a reference to it up and down on every ray
+    terms = (params[0], params[1], params[2], params[3], params[4], params[5], params[6], params[7], params[8])
     # each ray's adhesion at its hit: row r of ray_out only
     for r in prange(n):
         if side[r] != FRONT:
@@ -480,7 +483,7 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
             nx, ny, nz = nx / length, ny / length, nz / length
         cos_inc = -(dx * nx + dy * ny + dz * nz)
         layer = w0 * thickness[a0] + bu[r] * thickness[a1] + bv[r] * thickness[a2]
-        a = ray_adhesion(params, t[r], cos_inc, nz, layer)
+        a = ray_adhesion(terms, t[r], cos_inc, nz, layer)
         stuck = a * ray_volume
         ray_out[r, 0] = stuck
         ray_out[r, 1] = ray_volume - stuck

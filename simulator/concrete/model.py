@@ -256,7 +256,7 @@ def ray_adhesion(params: np.ndarray, distance: float, cos_incidence: float, norm
                  thickness: float) -> float:
     """Share of a ray's concrete that sticks, 0..1.
 
-    params        : (9,) float64 from :meth:`AdhesionModel.ray_params`
+    params        : (9,) float64 from :meth:`AdhesionModel.ray_params` (or those nine as a tuple)
     distance      : nozzle to hit, m;  cos_incidence : cosine between the jet and the surface
     normal_z      : z of the surface's unit normal (-1 facing down, 0 a wall, 1 facing up)
     thickness     : concrete already at the hit, m
