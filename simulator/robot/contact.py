@@ -318,14 +318,24 @@ def _group_spheres(g, group_chunk_ptr, chunk_start, vertices, center, radius, gr
     group_radius[g] = reach
 
 
+@njit(cache=True, inline="always")
+def _rows(matrix):
+    """A (3, 3) array's rows as a tuple of tuples of numbers. The scans take a shape's
+    rotation in this form: an array handed to a function counts a reference up and down on
+    every call, and the distance is called for every vertex looked at."""
+    return ((matrix[0, 0], matrix[0, 1], matrix[0, 2]), (matrix[1, 0], matrix[1, 1], matrix[1, 2]),
+            (matrix[2, 0], matrix[2, 1], matrix[2, 2]))
+
+
 @njit(cache=True)
 def _distance(kind, rot, cx, cy, cz, h0, h1, h2, x, y, z):
     """Signed distance from world point (x, y, z) to a shape centred at (cx, cy, cz) with
-    rotation ``rot`` (3, 3); h0..h2 its dims (see :class:`ContactShapes`)."""
+    rotation ``rot`` (its rows, as :func:`_rows` gives them); h0..h2 its dims (see
+    :class:`ContactShapes`)."""
     px, py, pz = x - cx, y - cy, z - cz
-    q0 = rot[0, 0] * px + rot[1, 0] * py + rot[2, 0] * pz
-    q1 = rot[0, 1] * px + rot[1, 1] * py + rot[2, 1] * pz
-    q2 = rot[0, 2] * px + rot[1, 2] * py + rot[2, 2] * pz
+    q0 = rot[0][0] * px + rot[1][0] * py + rot[2][0] * pz
+    q1 = rot[0][1] * px + rot[1][1] * py + rot[2][1] * pz
+    q2 = rot[0][2] * px + rot[1][2] * py + rot[2][2] * pz
     if kind == 0:
         e0, e1, e2 = abs(q0) - h0, abs(q1) - h1, abs(q2) - h2
         outside = np.sqrt(max(e0, 0.0) ** 2 + max(e1, 0.0) ** 2 + max(e2, 0.0) ** 2)
@@ -435,9 +445,9 @@ def _extents(kd, rot, d0, d1, d2):
         h0, h1, h2 = d0, d0, d1
     else:
         h0, h1, h2 = d0, d0, d0
-    return (abs(rot[0, 0]) * h0 + abs(rot[0, 1]) * h1 + abs(rot[0, 2]) * h2,
-            abs(rot[1, 0]) * h0 + abs(rot[1, 1]) * h1 + abs(rot[1, 2]) * h2,
-            abs(rot[2, 0]) * h0 + abs(rot[2, 1]) * h1 + abs(rot[2, 2]) * h2)
+    return (abs(rot[0][0]) * h0 + abs(rot[0][1]) * h1 + abs(rot[0][2]) * h2,
+            abs(rot[1][0]) * h0 + abs(rot[1][1]) * h1 + abs(rot[1][2]) * h2,
+            abs(rot[2][0]) * h0 + abs(rot[2][1]) * h1 + abs(rot[2][2]) * h2)
 
 
 @njit(cache=True)
@@ -458,9 +468,9 @@ def _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2, chunk, chunk
             # outside the box its distance is the root of this (sqrt is monotonic and
             # correctly rounded; the factor covers the rounding of the square)
             px, py, pz = x - cx, y - cy, z - cz
-            e0 = abs(rot[0, 0] * px + rot[1, 0] * py + rot[2, 0] * pz) - d0
-            e1 = abs(rot[0, 1] * px + rot[1, 1] * py + rot[2, 1] * pz) - d1
-            e2 = abs(rot[0, 2] * px + rot[1, 2] * py + rot[2, 2] * pz) - d2
+            e0 = abs(rot[0][0] * px + rot[1][0] * py + rot[2][0] * pz) - d0
+            e1 = abs(rot[0][1] * px + rot[1][1] * py + rot[2][1] * pz) - d1
+            e2 = abs(rot[0][2] * px + rot[1][2] * py + rot[2][2] * pz) - d2
             if max(e0, 0.0) ** 2 + max(e1, 0.0) ** 2 + max(e2, 0.0) ** 2 > best * best * (1.0 + 1e-12):
                 continue
         d = _distance(kd, rot, cx, cy, cz, d0, d1, d2, x, y, z)
@@ -634,8 +644,9 @@ def cached_clearances(
     for s in range(s_count):
         kd, d0, d1, d2 = kind[s], dims[s, 0], dims[s, 1], dims[s, 2]
         cx, cy, cz = centers[s, 0], centers[s, 1], centers[s, 2]
-        # views taken once: a view made inside a loop costs a reference count each time
-        rot, box_lo, box_hi, then_rot = rots[s], lo[s], hi[s], memo_rot[s]
+        # views and rows taken once: a view made inside a loop, or an array handed to a
+        # function, costs a reference count each time
+        rot, box_lo, box_hi, then_rot = _rows(rots[s]), lo[s], hi[s], _rows(memo_rot[s])
         if kd == 0:
             rho = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         elif kd == 1:
