@@ -36,9 +36,8 @@ def corner_mask(env: Environment) -> np.ndarray:
             continue
         if cells is None:
             cells = _Cells(env.rest_vertices, CORNER_BAND_M)
-        first, second = np.flatnonzero(first), np.flatnonzero(second)
-        for side, across in ((first, second), (second, first)):
-            mask[cells.within(side, across)] = True
+        for found in cells.within_each_other(np.flatnonzero(first), np.flatnonzero(second)):
+            mask[found] = True
     return mask
 
 
@@ -67,9 +66,14 @@ class _Cells:
         at = np.minimum(np.searchsorted(reach, keys), len(reach) - 1)
         return mine[reach[at] == keys]
 
-    def within(self, side: np.ndarray, across: np.ndarray) -> np.ndarray:
+    def within_each_other(self, first: np.ndarray, second: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The indices of ``first`` whose point lies within ``band`` of a point of ``second``,
+        and those of ``second`` within ``band`` of ``first``."""
+        first, second = self._near(first, second), self._near(second, first)
+        return self._within(first, second), self._within(second, first)
+
+    def _within(self, side: np.ndarray, across: np.ndarray) -> np.ndarray:
         """The indices of ``side`` whose point lies within ``band`` of a point of ``across``."""
-        side, across = self._near(side, across), self._near(across, side)
         if not len(side) or not len(across):
             return side[:0]
         # an unbalanced tree without shrunk boxes builds and answers these queries several
