@@ -17,7 +17,7 @@ import math
 import platform
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -83,9 +83,9 @@ class Event:
     data: dict[str, Any] = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class StepResult:
-    """What one step did.
+class StepResult(NamedTuple):
+    """What one step did (a named tuple: made on every step, where a frozen dataclass costs
+    microseconds).
 
     step, time_s : steps taken and simulated time after this step, seconds
     events       : what happened during the step, in order

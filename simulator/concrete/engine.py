@@ -31,7 +31,8 @@ import math
 import statistics
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -77,8 +78,7 @@ class FalloutEvent:
     vertices: int
 
 
-@dataclass(frozen=True)
-class StepSplit:
+class StepSplit(NamedTuple):
     """Where one step's concrete went (m³), and what the jet saw.
 
     sprayed_m3 = adhered_m3 + rebound_m3 + fallout_m3 (to rounding). overspray_m3 is part of
@@ -89,6 +89,9 @@ class StepSplit:
     front of the surface within reach (nan when none did). missed_m3 (rays that hit nothing
     within reach) and blocked_m3 (rays that hit the back of the surface) are included in
     rebound_m3. nozzle_in_rock: the axis or most of the jet hit the back of the surface.
+
+    A named tuple, made on every step: a frozen dataclass's constructor, which sets each of
+    these fields through ``object.__setattr__``, cost several microseconds a step.
     """
 
     sprayed_m3: float = 0.0
@@ -100,7 +103,7 @@ class StepSplit:
     hit_point: np.ndarray | None = None
     mean_distance_m: float = math.nan
     mean_angle_deg: float = math.nan
-    fallout_events: list[FalloutEvent] = field(default_factory=list)
+    fallout_events: tuple[FalloutEvent, ...] = ()
     missed_rays: int = 0
     blocked_rays: int = 0
     missed_m3: float = 0.0
@@ -108,6 +111,10 @@ class StepSplit:
     nozzle_in_rock: bool = False
     axis_distance_m: float = math.nan
     axis_angle_deg: float = math.nan
+
+
+# the answer of every step that sprays nothing (the split is immutable, so one serves all)
+NO_SPRAY = StepSplit()
 
 
 @dataclass
@@ -469,7 +476,7 @@ class ConcreteEngine:
         totals.steps += 1
         volume = settings.flow_m3s * dt if spraying else 0.0
         if volume <= 0.0:
-            return StepSplit()
+            return NO_SPRAY
 
         n_rays = self.rays
         tan_half = math.tan(math.radians(settings.half_angle_deg))
@@ -502,7 +509,7 @@ class ConcreteEngine:
         self._last_stats = self._stats
         self._last_nozzle = nozzle
         self._last_jet_shape = (tan_half, reach)
-        events = self._fallout_events(self._fell[:n_fell]) if n_fell else []
+        events = self._fallout_events(self._fell[:n_fell]) if n_fell else ()
 
         stuck, rebound, missed, blocked, distance_sum, angle_sum, hit_share, hit_rays, fallout, overspray, \
             blocked_rays = self._sums.tolist()
@@ -563,7 +570,7 @@ class ConcreteEngine:
         self.threaded_steps += 1
         return result
 
-    def _fallout_events(self, fell: np.ndarray) -> list[FalloutEvent]:
+    def _fallout_events(self, fell: np.ndarray) -> tuple[FalloutEvent, ...]:
         env = self.env
         count = len(fell)
         centre, volume = np.empty((count, 3)), np.empty(count)
@@ -572,8 +579,8 @@ class ConcreteEngine:
             fell, env.vv_ptr, env.vv_idx, env.rest_vertices, env.vertex_area, self._removed,
             self._visit, self._next_stamp(2), centre, volume, area, size,
         )
-        return [
+        return tuple(
             FalloutEvent(self.time_s, tuple(float(x) for x in centre[i]), float(volume[i]),
                          float(area[i]), int(size[i]))
             for i in range(n_patches)
-        ]
+        )

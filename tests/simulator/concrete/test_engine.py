@@ -128,7 +128,10 @@ def test_no_pump_or_no_trigger_sprays_nothing_and_changes_nothing():
     off = engine.step(WALL_NOZZLE, TOWARDS_WALL, SpraySettings(), 1 / 60, False, 0.05)
     for split in (idle, off):
         assert split.sprayed_m3 == split.adhered_m3 == split.rebound_m3 == 0.0
-        assert split.hit_point is None
+        assert split.hit_point is None and split.fallout_events == ()
+        # one split serves every such step: nobody can change it for the others
+        with pytest.raises(AttributeError):
+            split.sprayed_m3 = 1.0
     assert not env.thickness.any()
     assert engine.totals.steps == 2 and engine.totals.spray_steps == 0
 
