@@ -531,7 +531,11 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
             ray_slot, slot_ray_ptr, slot_rays, cand_start, cand_pool, cand_used)
         # each triangle's rays, in ray order, shared over its candidates: its own range only
         for slot in prange(n_slots):
-            first, last = pool_ptr[slot], pool_ptr[slot + 1]
+            first = pool_ptr[slot]
+            # the candidates' loops run on unsigned indices: numba wraps every signed index it
+            # cannot prove non-negative, and in these loops that wrap made every load a gather
+            # (the same arithmetic, so the same bits)
+            begin, end = np.uint64(first), np.uint64(pool_ptr[slot + 1])
             for q in range(slot_ray_ptr[slot], slot_ray_ptr[slot + 1]):
                 ray = slot_rays[q]
                 sticks = ray_out[ray, 0]
@@ -539,7 +543,7 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
                 mx, my, mz = ray_out[ray, 7], ray_out[ray, 8], ray_out[ray, 9]
                 # the weights in a loop of their own (no running sum in it, so the compiler
                 # may take several candidates at once), then their sum, in candidate order
-                for k in range(first, last):
+                for k in range(begin, end):
                     ex = px[k] - hx
                     ey = py[k] - hy
                     ez = pz[k] - hz
@@ -548,7 +552,7 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
                     x = 1.0 - d2 * inv_r2
                     weight[k] = x * x if (d2 < r2) & (facing > 0.0) else 0.0
                 total = 0.0
-                for k in range(first, last):
+                for k in range(begin, end):
                     total += weight[k]
                 if total <= 0.0:
                     # no vertex within the radius: equal thirds between the triangle's corners
@@ -556,7 +560,7 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
                         pool_volume[first + j] += sticks / 3.0
                     continue
                 scale = sticks / total
-                for k in range(first, last):
+                for k in range(begin, end):
                     pool_volume[k] += weight[k] * scale
         # then each candidate's concrete onto its vertex, triangle by triangle in order of first hit
         n_touched = _flush_pool(pool, pool_volume, pool_ptr[n_slots], vertex_area, delta, touched_mark,

@@ -259,7 +259,9 @@ def refresh_groups(seg_version, seen_version, seg_group_ptr, group_chunk_ptr, ch
                 break
         if same:
             continue
-        for v in range(first, last):
+        # unsigned bounds: numba wraps a signed index it cannot prove non-negative, which made
+        # this copy a gather and a scatter
+        for v in range(np.uint64(first), np.uint64(last)):
             seen[v] = thickness[v]
         _group_spheres(g, group_chunk_ptr, chunk_start, vertices, center, radius, group_center, group_radius)
         moved_log[moved_count] = g
