@@ -379,10 +379,17 @@ def _place_shapes(link_pos, link_rot, link_slot, kind, local_pos, local_rot, dim
 
 
 @njit(cache=True)
-def _overlaps(seg_lo, seg_hi, seg, lo, hi):
-    """Whether segment ``seg``'s current bounds overlap the box lo/hi (3,)."""
-    return not (seg_lo[seg, 0] > hi[0] or seg_hi[seg, 0] < lo[0] or seg_lo[seg, 1] > hi[1]
-                or seg_hi[seg, 1] < lo[1] or seg_lo[seg, 2] > hi[2] or seg_hi[seg, 2] < lo[2])
+def _overlapping(seg_lo, seg_hi, lo, hi, out):
+    """The segments whose current bounds overlap the box lo/hi (3,), in order, into ``out``;
+    returns their count. (One call a shape: a test called per segment would count a reference
+    to each of its four arrays up and down every time.)"""
+    count = 0
+    for seg in range(seg_lo.shape[0]):
+        if not (seg_lo[seg, 0] > hi[0] or seg_hi[seg, 0] < lo[0] or seg_lo[seg, 1] > hi[1]
+                or seg_hi[seg, 1] < lo[1] or seg_lo[seg, 2] > hi[2] or seg_hi[seg, 2] < lo[2]):
+            out[count] = seg
+            count += 1
+    return count
 
 
 @njit(cache=True)
@@ -395,12 +402,11 @@ def _beyond(ext0, ext1, ext2, cx, cy, cz, x, y, z, r, reach):
 
 
 @njit(cache=True)
-def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, count, seg_lo, seg_hi,
-                seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start, chunk_center,
-                chunk_radius, vertices, order, order_near):
+def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, reach, candidates, count, seg_group_ptr, group_chunk_ptr,
+                group_center, group_radius, chunk_start, chunk_center, chunk_radius, vertices, order, order_near):
     """(clearance m capped at ``reach``, nearest vertex or -1, n) of one placed shape, over
-    the segments ``candidates[:count]`` that overlap its search box lo/hi (3,); the n groups
-    whose spheres come within reach are left in ``order[:n]``, nearest first.
+    the segments ``candidates[:count]`` that overlap its search box (:func:`_overlapping`);
+    the n groups whose spheres come within reach are left in ``order[:n]``, nearest first.
 
     Distances are 1-Lipschitz, so a sphere's centre distance less its radius bounds every
     vertex inside it from below. The groups within reach are sorted by that bound and scanned
@@ -418,8 +424,6 @@ def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, coun
     n = 0
     for i in range(count):
         seg = candidates[i]
-        if not _overlaps(seg_lo, seg_hi, seg, lo, hi):
-            continue
         for g in range(seg_group_ptr[seg], seg_group_ptr[seg + 1]):
             gx, gy, gz, gr = group_center[g, 0], group_center[g, 1], group_center[g, 2], group_radius[g]
             if _beyond(ext0, ext1, ext2, cx, cy, cz, gx, gy, gz, gr, reach):
@@ -433,8 +437,9 @@ def _scan_shape(kd, rot, cx, cy, cz, d0, d1, d2, lo, hi, reach, candidates, coun
             break
         g = order[i]
         for chunk in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
-            best, best_vertex = _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2, chunk, chunk_start,
-                                             chunk_center, chunk_radius, vertices, best, best_vertex)
+            best, best_vertex = _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2,
+                                             _chunk(chunk, chunk_start, chunk_center, chunk_radius), vertices,
+                                             best, best_vertex)
     return best, best_vertex, n
 
 
@@ -452,17 +457,25 @@ def _extents(kd, rot, d0, d1, d2):
             abs(rot[2][0]) * h0 + abs(rot[2][1]) * h1 + abs(rot[2][2]) * h2)
 
 
+@njit(cache=True, inline="always")
+def _chunk(c, chunk_start, chunk_center, chunk_radius):
+    """Chunk c's sphere (centre, radius) and its range of vertices, as numbers: what
+    :func:`_visit_chunk` takes instead of the arrays, each of which it would count a
+    reference to up and down on every call."""
+    return chunk_center[c, 0], chunk_center[c, 1], chunk_center[c, 2], chunk_radius[c], chunk_start[c], chunk_start[c + 1]
+
+
 @njit(cache=True)
-def _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2, chunk, chunk_start, chunk_center, chunk_radius,
-                 vertices, best, best_vertex):
-    """(best, best_vertex) after looking at the vertices of ``chunk`` that can be nearer than
-    ``best`` (the chunk is passed over when its sphere cannot be)."""
-    kx, ky, kz, kr = chunk_center[chunk, 0], chunk_center[chunk, 1], chunk_center[chunk, 2], chunk_radius[chunk]
+def _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2, chunk, vertices, best, best_vertex):
+    """(best, best_vertex) after looking at the vertices of a chunk (``chunk``: its
+    :func:`_chunk`) that can be nearer than ``best`` (the chunk is passed over when its sphere
+    cannot be)."""
+    kx, ky, kz, kr, first, last = chunk
     if _beyond(ext0, ext1, ext2, cx, cy, cz, kx, ky, kz, kr, best):
         return best, best_vertex
     if _distance(kd, rot, cx, cy, cz, d0, d1, d2, kx, ky, kz) - kr >= best:
         return best, best_vertex
-    for v in range(chunk_start[chunk], chunk_start[chunk + 1]):
+    for v in range(first, last):
         x, y, z = vertices[v, 0], vertices[v, 1], vertices[v, 2]
         if _beyond(ext0, ext1, ext2, cx, cy, cz, x, y, z, 0.0, best):
             continue
@@ -566,12 +579,14 @@ def _rescan_listed(kd, rot, cx, cy, cz, d0, d1, d2, reach, listed, n_listed, chu
         g = order[i]
         if span[g, 0] < 0:
             for chunk in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
-                best, best_vertex = _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2, chunk,
-                                                 chunk_start, chunk_center, chunk_radius, vertices, best, best_vertex)
+                best, best_vertex = _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2,
+                                                 _chunk(chunk, chunk_start, chunk_center, chunk_radius), vertices,
+                                                 best, best_vertex)
         else:
             for m in range(span[g, 0], span[g, 1]):
-                best, best_vertex = _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2, listed[m],
-                                                 chunk_start, chunk_center, chunk_radius, vertices, best, best_vertex)
+                best, best_vertex = _visit_chunk(kd, rot, cx, cy, cz, d0, d1, d2, ext0, ext1, ext2,
+                                                 _chunk(listed[m], chunk_start, chunk_center, chunk_radius), vertices,
+                                                 best, best_vertex)
     return best, best_vertex, n
 
 
@@ -704,15 +719,10 @@ def cached_clearances(
                 )
                 listed = best < list_pose[s, 12] - travel - CERTAIN_M
         if not listed:
-            count = 0
-            for seg in range(k):
-                if _overlaps(seg_lo, seg_hi, seg, box_lo, box_hi):
-                    candidates[count] = seg
-                    count += 1
+            count = _overlapping(seg_lo, seg_hi, box_lo, box_hi, candidates)
             best, vertex, n_near = _scan_shape(
-                kd, rot, cx, cy, cz, d0, d1, d2, box_lo, box_hi, far, candidates, count, seg_lo, seg_hi,
-                seg_group_ptr, group_chunk_ptr, group_center, group_radius, chunk_start, chunk_center,
-                chunk_radius, vertices, order, order_near,
+                kd, rot, cx, cy, cz, d0, d1, d2, far, candidates, count, seg_group_ptr, group_chunk_ptr,
+                group_center, group_radius, chunk_start, chunk_center, chunk_radius, vertices, order, order_near,
             )
             limit = min(best + LIST_SLACK_M, far)
             list_ints[0, s] = _list_chunks(kd, rot, cx, cy, cz, d0, d1, d2, limit, order, order_near, n_near,
