@@ -618,15 +618,14 @@ def apply_layer(touched, delta, thickness, fresh, fresh_time, now, set_time, res
 
 
 @njit(cache=True)
-def refresh_geometry(touched, faces, vf_ptr, vf_idx, vv_ptr, vv_idx, vertices, stale, stale_mark, stale_count,
-                     face_cluster, cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
+def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, stale, stale_mark, stale_count, face_cluster,
+                     cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
                      block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
                      seg_lo, seg_hi, seg_version, vertex_mark, cluster_mark, segment_mark, stamp):
     """Bring cluster and segment bounds and versions up to date after ``touched`` moved, and
     mark the normals that moved with them as stale.
 
-    touched (T,) int32 vertices whose position changed; the Environment's arrays (vv_ptr and
-    vv_idx its vertices' neighbours: the other corners of their triangles), with its list
+    touched (T,) int32 vertices whose position changed; the Environment's arrays, with its list
     of vertices whose normals are stale (stale (n,) int32, the first ``stale_count[0]`` of them
     listed, stale_mark (n,) bool set for those; see ``Environment.normals``, which recomputes
     them when read); vertex_mark (n,), cluster_mark (c,), segment_mark (k,) int64 workspaces
@@ -649,27 +648,19 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vv_ptr, vv_idx, vertices, s
     n_clusters = 0
     for k in range(touched.shape[0]):
         v = touched[k]
-        first, last = vf_ptr[v], vf_ptr[v + 1]
-        for e in range(first, last):
-            c = face_cluster[vf_idx[e]]
+        for e in range(vf_ptr[v], vf_ptr[v + 1]):
+            f = vf_idx[e]
+            c = face_cluster[f]
             if cluster_mark[c] != stamp:
                 cluster_mark[c] = stamp
                 clusters[n_clusters] = c
                 n_clusters += 1
-        if first == last:
-            continue
-        # the corners of v's triangles: v and its neighbours (a third of the marks the
-        # corners triangle by triangle take)
-        if vertex_mark[v] != stamp:
-            vertex_mark[v] = stamp
-            ring[n_ring] = v
-            n_ring += 1
-        for e in range(vv_ptr[v], vv_ptr[v + 1]):
-            w = vv_idx[e]
-            if vertex_mark[w] != stamp:
-                vertex_mark[w] = stamp
-                ring[n_ring] = w
-                n_ring += 1
+            for j in range(3):
+                w = faces[f, j]
+                if vertex_mark[w] != stamp:
+                    vertex_mark[w] = stamp
+                    ring[n_ring] = w
+                    n_ring += 1
 
     segments = np.empty(n_ring, dtype=np.int32)
     n_segments = 0
@@ -871,8 +862,8 @@ def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg
 @njit(cache=True)
 def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
                  rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain,
-                 residual, removed, fell, sums, faces, vf_ptr, vf_idx, vv_ptr, vv_idx, stale, stale_mark, stale_count,
-                 face_cluster, cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr, block_lo,
+                 residual, removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster,
+                 cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr, block_lo,
                  block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose, seg_lo, seg_hi,
                  seg_version, visit, cluster_mark, segment_mark, refresh_stamp, touched_log, touched_total):
     """The new layer and sag (:func:`apply_layer`), sums[8:11], then, if anything moved, the
@@ -896,8 +887,7 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
         for k in range(n_touched):
             touched_log[(total + k) % size] = touched[k]
         touched_total[0] = total + n_touched
-        refresh_geometry(touched[:n_touched], faces, vf_ptr, vf_idx, vv_ptr, vv_idx, vertices, stale, stale_mark,
-                         stale_count,
+        refresh_geometry(touched[:n_touched], faces, vf_ptr, vf_idx, vertices, stale, stale_mark, stale_count,
                          face_cluster,
                          cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
                          block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
@@ -958,8 +948,9 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
     n_fell = _spray_layer(
         n_touched, out_side, touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
         rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain, residual,
-        removed, fell, sums, faces, vf_ptr, vf_idx, vv_ptr, vv_idx, stale, stale_mark, stale_count, face_cluster,
-        cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr, block_lo, block_hi, vertex_segment, seg_block_ptr,
+        removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster, cluster_face_ptr,
+        cluster_lo,
+        cluster_hi, cluster_block, block_cluster_ptr, block_lo, block_hi, vertex_segment, seg_block_ptr,
         seg_loose_ptr, seg_loose, seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark,
         stamp + n + 2, touched_log, touched_total)
     return n_touched, n_fell
