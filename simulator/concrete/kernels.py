@@ -746,11 +746,23 @@ def loose_vertices(faces: np.ndarray, vertex_segment: np.ndarray, face_segment: 
     refit visits them rather than every vertex of the segment. Returns (ptr (k+1,) int64,
     vertices int32), the segment's in ``vertices[ptr[s]:ptr[s + 1]]``.
     """
-    own = vertex_segment[faces] == face_segment[:, None]
     used = np.zeros(len(vertex_segment), dtype=bool)
-    used[faces[own]] = True
+    _mark_own_corners(faces, vertex_segment, face_segment, used)
     loose = np.flatnonzero(~used).astype(np.int32)
     return np.searchsorted(loose, seg_vertex_ptr).astype(np.int64), loose
+
+
+@njit(cache=True)
+def _mark_own_corners(faces, vertex_segment, face_segment, used):
+    """Set ``used`` for every corner of a triangle drawn by the corner's own segment: one pass
+    over the triangles (numpy's gather, compare and masked scatter over the whole (m, 3) took
+    0.15 s of every engine's construction on the drift tunnel)."""
+    for f in range(faces.shape[0]):
+        s = face_segment[f]
+        for j in range(3):
+            v = faces[f, j]
+            if vertex_segment[v] == s:
+                used[v] = True
 
 
 @njit(cache=True)

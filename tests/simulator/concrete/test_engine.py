@@ -270,3 +270,22 @@ def test_a_jet_hitting_more_triangles_than_the_deposit_workspace_holds_deposits_
         assert _relative(a.sprayed_m3, a.adhered_m3 + a.rebound_m3 + a.fallout_m3) <= 1e-9
     np.testing.assert_allclose(small_env.thickness, env.thickness, rtol=1e-12, atol=1e-18)
     assert env.concrete_volume() == pytest.approx(engine.totals.adhered_m3, rel=1e-9)
+
+
+
+def test_loose_vertices_are_the_ones_no_triangle_of_their_own_segment_uses():
+    from simulator.concrete.kernels import loose_vertices
+
+    # vertex 3 belongs to segment 0, but its only triangle is drawn by segment 1
+    faces = np.array([[0, 1, 2], [3, 4, 5], [4, 5, 6]], dtype=np.int32)
+    vertex_segment = np.array([0, 0, 0, 0, 1, 1, 1], dtype=np.int32)
+    face_segment = np.array([0, 1, 1], dtype=np.int32)
+    ptr, loose = loose_vertices(faces, vertex_segment, face_segment, np.array([0, 4, 7]))
+    assert loose.tolist() == [3] and ptr.tolist() == [0, 1, 1]
+
+    env = tunnel()  # and on a real mesh, as the definition gives them
+    ptr, loose = loose_vertices(env.faces, env.vertex_segment, env.face_segment, env.seg_vertex_ptr)
+    own = env.vertex_segment[env.faces] == env.face_segment[:, None]
+    used = np.zeros(env.n_vertices, dtype=bool)
+    used[env.faces[own]] = True
+    assert np.array_equal(loose, np.flatnonzero(~used)) and ptr[-1] == len(loose)
