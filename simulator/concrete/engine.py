@@ -251,7 +251,8 @@ class ConcreteEngine:
               counts the spraying steps that ran on threads.
     ``last_jet`` holds the last spraying step's (nozzle (3,), unit axis (3,), tan of the
     half-angle, ray_uv (N, 2), reach m): what :meth:`cast` takes to repeat that cast;
-    ``last_cast_stats`` the cone cast's candidate segments, clusters, triangles and bin entries.
+    ``last_cast_stats`` the cone cast's candidate segments, clusters, triangles and the (ray,
+    triangle) pairs it gave the exact test.
     """
 
     def __init__(self, env: Environment, model: AdhesionModel | None = None, rays: int = 1024,
@@ -358,7 +359,8 @@ class ConcreteEngine:
 
     @property
     def last_cast_stats(self) -> np.ndarray:
-        """(4,) int64: the last cone cast's candidate segments, clusters, triangles, bin entries."""
+        """(4,) int64: the last cone cast's candidate segments, clusters, triangles, and (ray,
+        triangle) pairs given the exact test."""
         return self._last_stats.copy()
 
     @property

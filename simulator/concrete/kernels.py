@@ -3,9 +3,11 @@
 The caster exploits what a spray is, a narrow cone from one point. It culls segments, then
 their clusters, by bounding sphere against the cone; projects the surviving triangles into the
 jet's gnomonic plane (where the cone is a disc and every ray is a point, and straight edges stay
-straight) and bins them into a small grid there; each ray then tests only the triangles of its
-bin with a float64 Möller–Trumbore test. Nothing is built per step beyond that grid, so a mesh
-that changes every step costs nothing extra, unlike a BVH rebuild.
+straight). There a ray meets a triangle exactly where its point lies inside the triangle's
+corners, so each triangle takes the rays of the grid cells its box covers, refuses those
+clearly outside its edges, and tests the few left with a float64 Möller–Trumbore test, which
+decides. Nothing is built per step beyond the sorted rays, so a mesh that changes every step
+costs nothing extra, unlike a BVH rebuild.
 
 Deposition spreads each ray's adhered volume over the vertices within the deposit radius of its
 hit (the hit triangle's corners and their one-ring), weighted by ``(1 - (r / R)^2)^2``. A spray
@@ -17,11 +19,12 @@ Environment recomputes them when they are read: nothing in a spray step reads th
 only the clusters and segments that changed. All sums run in a fixed order so a step is bit-for-bit
 reproducible.
 
-Threads. The loops whose iterations write only their own rows (the cast's rays, the rays'
-adhesion, the sharing of each hit triangle's rays over its candidates) are ``prange`` loops;
-compiled as usual they are plain loops, and :func:`cast_cone_parallel`,
-:func:`shade_deposit_parallel` and :func:`spray_step_parallel` are the same functions compiled
-with numba's ``parallel=True``. Every sum over rays or candidates stays a serial loop in the
+Threads. The loops whose iterations write only their own rows (the rays' adhesion, the
+sharing of each hit triangle's rays over its candidates) are ``prange`` loops; compiled as
+usual they are plain loops, and :func:`shade_deposit_parallel` and :func:`spray_step_parallel`
+are the same functions compiled with numba's ``parallel=True`` (the cast is serial: its
+triangles write to the rays they cover, and it is cheaper on one core than its rays were on
+two). Every sum over rays or candidates stays a serial loop in the
 serial order, so the twins give the same bits for any thread count
 (``numba.set_num_threads``). The engine runs the serial kernels unless told otherwise: on a
 two-core station the renderer has the other core, and a parallel region waits for every
@@ -49,11 +52,17 @@ RAY_COLUMNS = 10
 
 # Rays start this far past the nozzle, m (so a nozzle touching the surface still sees it).
 T_MIN = 1e-9
-# Relative margin of the caster's early refusal of rays outside a triangle (far above the
-# rounding of the barycentric numerators, far below any real distance from an edge).
-MT_MARGIN = 1e-9
 # Triangle corners closer than this to the nozzle's plane are treated as straddling it, m.
 Z_NEAR = 1e-6
+# The caster refuses a ray whose point in the gnomonic plane lies outside a triangle's edge by
+# more than this share of the triangle's size there (far above the rounding of points and edges,
+# about 1e-16 of them, and of the Möller–Trumbore test on a triangle that is not a sliver; far
+# below any real distance from an edge).
+EDGE_MARGIN = 1e-6
+# A triangle whose area in the gnomonic plane is below this share of its size squared (seen
+# nearly edge-on, where the Möller–Trumbore test's rounding grows) is tested on every ray of
+# its cells, without the refusal.
+SLIVER = 1e-3
 
 
 @njit(cache=True, inline="always")
@@ -120,9 +129,10 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
     square root of the triangles in the cone
     out_tri (N,) int32 hit triangle or -1; out_t (N,) distance m (inf on a miss);
     out_u, out_v (N,) barycentrics of corners 1 and 2; out_side (N,) int8 MISS, FRONT or BACK
-    Returns (4,) int64: candidate segments, clusters, triangles and bin entries (for benchmarks).
+    Returns (4,) int64: candidate segments, clusters, triangles and the (ray, triangle) pairs
+    given the exact test (for benchmarks).
     """
-    stats = np.empty(4, dtype=np.int64)  # np.empty: a parallel twin would fill zeros in parallel
+    stats = np.empty(4, dtype=np.int64)
     stats[0] = 0
     cos_h = 1.0 / math.sqrt(1.0 + tan_half * tan_half)
     sin_h = tan_half * cos_h
@@ -146,6 +156,7 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
 
     face_id = np.empty(n_faces, dtype=np.int32)
     box = np.empty((n_faces, 4))
+    flat = np.empty((n_faces, 6))
     straddle = np.empty(n_faces, dtype=np.int32)
     n_in = 0
     n_straddle = 0
@@ -167,6 +178,9 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
                 iz = 1.0 / z
                 u = (wx * e1[0] + wy * e1[1] + wz * e1[2]) * iz
                 v = (wx * e2[0] + wy * e2[1] + wz * e2[2]) * iz
+                # the corner's point, kept where the triangle lands in the disc (row n_in)
+                flat[n_in, 2 * j] = u
+                flat[n_in, 2 * j + 1] = v
                 umin = min(umin, u)
                 umax = max(umax, u)
                 vmin = min(vmin, v)
@@ -217,59 +231,121 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
         local[k, 9], local[k, 10], local[k, 11] = qx, qy, qz
         local[k, 12] = f2x * qx + f2y * qy + f2z * qz
 
+    # Each ray is a point of the gnomonic plane, and a triangle wholly in front of the nozzle is
+    # the triangle of its corners' points there (the projection keeps straight lines straight),
+    # so a ray meets it exactly where its point lies inside. The rays are sorted into a grid by
+    # their points; each triangle takes the rays of the cells its box covers, a row of cells at
+    # a time (a contiguous range), refuses those whose point lies clearly outside one of its
+    # edges, and passes the rest to the Möller–Trumbore test, which decides as before. The
+    # refusal's margin (EDGE_MARGIN of the triangle's size) lies far above the rounding of the
+    # points and the edges and far below any real distance, so the test sees every ray it could
+    # accept; a sliver (a triangle seen nearly edge-on, where the test's own rounding grows)
+    # skips the refusal. Each ray keeps the nearest hit, the lower triangle index on a tie: the
+    # same answer in any order of the candidates.
     grid = min(max(int(grid_scale * math.sqrt(n_in + 1.0)), 1), 128)
     cell = 2.0 * limit / grid
-    # bins by multiplication: the same monotone map for triangles' boxes and rays' points, so
-    # every triangle whose box holds a ray's point is in that ray's bin
+    # cells by multiplication: the same monotone map for triangles' boxes and rays' points, so
+    # every triangle whose box holds a ray's point covers that ray's cell
     per_cell = 1.0 / cell
-    counts = np.empty(grid * grid + 1, dtype=np.int64)
+    n_rays = ray_uv.shape[0]
+    ray_start = np.empty(grid * grid + 1, dtype=np.int64)
     for b in range(grid * grid + 1):
-        counts[b] = 0
-    span = np.empty((n_in, 4), dtype=np.int32)
-    for k in range(n_in):
-        i0 = min(max(int((box[k, 0] + limit) * per_cell), 0), grid - 1)
-        i1 = min(max(int((box[k, 1] + limit) * per_cell), 0), grid - 1)
-        j0 = min(max(int((box[k, 2] + limit) * per_cell), 0), grid - 1)
-        j1 = min(max(int((box[k, 3] + limit) * per_cell), 0), grid - 1)
-        span[k, 0], span[k, 1], span[k, 2], span[k, 3] = i0, i1, j0, j1
-        for i in range(i0, i1 + 1):
-            for j in range(j0, j1 + 1):
-                counts[i * grid + j + 1] += 1
+        ray_start[b] = 0
+    ray_cell = np.empty(n_rays, dtype=np.int64)
+    for r in range(n_rays):
+        i = min(max(int((ray_uv[r, 0] + limit) * per_cell), 0), grid - 1)
+        j = min(max(int((ray_uv[r, 1] + limit) * per_cell), 0), grid - 1)
+        ray_cell[r] = j * grid + i
+        ray_start[j * grid + i + 1] += 1
     for b in range(grid * grid):
-        counts[b + 1] += counts[b]
-    entries = np.empty(counts[grid * grid], dtype=np.int32)
+        ray_start[b + 1] += ray_start[b]
+    # the rays in cell order (stable): point, unit direction, and the best hit so far
+    ray_id = np.empty(n_rays, dtype=np.int32)
+    ray = np.empty((n_rays, 5))
+    best = np.empty((n_rays, 4))
+    best_f = np.empty(n_rays, dtype=np.int32)
     fill = np.empty(grid * grid, dtype=np.int64)
     for b in range(grid * grid):
-        fill[b] = counts[b]
-    for k in range(n_in):
-        for i in range(span[k, 0], span[k, 1] + 1):
-            for j in range(span[k, 2], span[k, 3] + 1):
-                entries[fill[i * grid + j]] = k
-                fill[i * grid + j] += 1
-    stats[3] = counts[grid * grid]
-
-    # each ray writes only its own row: the loop may be shared among threads (cast_cone_parallel)
-    for r in prange(ray_uv.shape[0]):
+        fill[b] = ray_start[b]
+    for r in range(n_rays):
+        p = fill[ray_cell[r]]
+        fill[ray_cell[r]] = p + 1
         u0 = ray_uv[r, 0]
         v0 = ray_uv[r, 1]
         dx = axis[0] + u0 * e1[0] + v0 * e2[0]
         dy = axis[1] + u0 * e1[1] + v0 * e2[1]
         dz = axis[2] + u0 * e1[2] + v0 * e2[2]
         norm = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-        dx *= norm
-        dy *= norm
-        dz *= norm
-        i = min(max(int((u0 + limit) * per_cell), 0), grid - 1)
-        j = min(max(int((v0 + limit) * per_cell), 0), grid - 1)
-        b = i * grid + j
-        best_t = np.inf
-        best_f = -1
-        best_u = 0.0
-        best_v = 0.0
-        best_det = 0.0
-        for q in range(n_straddle + counts[b + 1] - counts[b]):
-            k = n_in + q if q < n_straddle else entries[counts[b] + q - n_straddle]
-            f2x, f2y, f2z = local[k, 3], local[k, 4], local[k, 5]
+        ray_id[p] = r
+        ray[p, 0], ray[p, 1] = u0, v0
+        ray[p, 2], ray[p, 3], ray[p, 4] = dx * norm, dy * norm, dz * norm
+        best[p, 0] = np.inf
+        best[p, 1] = best[p, 2] = best[p, 3] = 0.0
+        best_f[p] = -1
+
+    pairs = 0
+    for k in range(n_in):
+        i0 = min(max(int((box[k, 0] + limit) * per_cell), 0), grid - 1)
+        i1 = min(max(int((box[k, 1] + limit) * per_cell), 0), grid - 1)
+        j0 = min(max(int((box[k, 2] + limit) * per_cell), 0), grid - 1)
+        j1 = min(max(int((box[k, 3] + limit) * per_cell), 0), grid - 1)
+        # the edges as a u + b v + c, positive inside, and what each may fall short by
+        p0u, p0v, p1u, p1v, p2u, p2v = flat[k, 0], flat[k, 1], flat[k, 2], flat[k, 3], flat[k, 4], flat[k, 5]
+        area = (p1u - p0u) * (p2v - p0v) - (p1v - p0v) * (p2u - p0u)
+        size = max(box[k, 1] - box[k, 0], box[k, 3] - box[k, 2])
+        orient = 1.0 if area > 0.0 else -1.0
+        a0, b0 = orient * (p0v - p1v), orient * (p1u - p0u)
+        a1, b1 = orient * (p1v - p2v), orient * (p2u - p1u)
+        a2, b2 = orient * (p2v - p0v), orient * (p0u - p2u)
+        c0 = -(a0 * p0u + b0 * p0v)
+        c1 = -(a1 * p1u + b1 * p1v)
+        c2 = -(a2 * p2u + b2 * p2v)
+        if abs(area) > SLIVER * size * size:
+            m0 = -EDGE_MARGIN * size * (abs(a0) + abs(b0))
+            m1 = -EDGE_MARGIN * size * (abs(a1) + abs(b1))
+            m2 = -EDGE_MARGIN * size * (abs(a2) + abs(b2))
+        else:
+            m0 = m1 = m2 = -np.inf
+        f2x, f2y, f2z = local[k, 3], local[k, 4], local[k, 5]
+        f1x, f1y, f1z = local[k, 0], local[k, 1], local[k, 2]
+        sx, sy, sz = local[k, 6], local[k, 7], local[k, 8]
+        qx, qy, qz = local[k, 9], local[k, 10], local[k, 11]
+        tn = local[k, 12]
+        f = local_face[k]
+        for j in range(j0, j1 + 1):
+            for p in range(ray_start[j * grid + i0], ray_start[j * grid + i1 + 1]):
+                u0, v0 = ray[p, 0], ray[p, 1]
+                if (a0 * u0 + b0 * v0 + c0 < m0 or a1 * u0 + b1 * v0 + c1 < m1
+                        or a2 * u0 + b2 * v0 + c2 < m2):
+                    continue
+                pairs += 1
+                dx, dy, dz = ray[p, 2], ray[p, 3], ray[p, 4]
+                px = dy * f2z - dz * f2y
+                py = dz * f2x - dx * f2z
+                pz = dx * f2y - dy * f2x
+                det = f1x * px + f1y * py + f1z * pz
+                if det == 0.0:
+                    continue
+                nu = sx * px + sy * py + sz * pz
+                nv = dx * qx + dy * qy + dz * qz
+                inv = 1.0 / det
+                bu = nu * inv
+                if bu < 0.0 or bu > 1.0:
+                    continue
+                bv = nv * inv
+                if bv < 0.0 or bu + bv > 1.0:
+                    continue
+                t = tn * inv
+                if T_MIN < t <= max_range and (t < best[p, 0] or (t == best[p, 0] and f < best_f[p])):
+                    best[p, 0], best[p, 1], best[p, 2], best[p, 3] = t, bu, bv, det
+                    best_f[p] = f
+    # the triangles reaching behind the nozzle's plane: every ray
+    for q in range(n_straddle):
+        k = n_in + q
+        f2x, f2y, f2z = local[k, 3], local[k, 4], local[k, 5]
+        f = local_face[k]
+        for p in range(n_rays):
+            dx, dy, dz = ray[p, 2], ray[p, 3], ray[p, 4]
             px = dy * f2z - dz * f2y
             py = dz * f2x - dx * f2z
             pz = dx * f2y - dy * f2x
@@ -278,13 +354,6 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
                 continue
             nu = local[k, 6] * px + local[k, 7] * py + local[k, 8] * pz
             nv = dx * local[k, 9] + dy * local[k, 10] + dz * local[k, 11]
-            # rays clearly outside the triangle are refused before the division; the margin
-            # leaves everything near an edge to the exact test below, which decides as before
-            size = abs(det)
-            su, sv = (nu, nv) if det > 0.0 else (-nu, -nv)
-            if (su < -MT_MARGIN * size or su > (1.0 + MT_MARGIN) * size or sv < -MT_MARGIN * size
-                    or su + sv > (1.0 + MT_MARGIN) * size):
-                continue
             inv = 1.0 / det
             bu = nu * inv
             if bu < 0.0 or bu > 1.0:
@@ -293,14 +362,18 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
             if bv < 0.0 or bu + bv > 1.0:
                 continue
             t = local[k, 12] * inv
-            f = local_face[k]
-            if T_MIN < t <= max_range and (t < best_t or (t == best_t and f < best_f)):
-                best_t, best_f, best_u, best_v, best_det = t, f, bu, bv, det
-        out_tri[r] = best_f
-        out_t[r] = best_t
-        out_u[r] = best_u
-        out_v[r] = best_v
-        out_side[r] = MISS if best_f < 0 else (FRONT if best_det > 0.0 else BACK)
+            if T_MIN < t <= max_range and (t < best[p, 0] or (t == best[p, 0] and f < best_f[p])):
+                best[p, 0], best[p, 1], best[p, 2], best[p, 3] = t, bu, bv, det
+                best_f[p] = f
+    stats[3] = pairs + n_straddle * n_rays
+
+    for p in range(n_rays):
+        r = ray_id[p]
+        out_tri[r] = best_f[p]
+        out_t[r] = best[p, 0]
+        out_u[r] = best[p, 1]
+        out_v[r] = best[p, 2]
+        out_side[r] = MISS if best_f[p] < 0 else (FRONT if best[p, 3] > 0.0 else BACK)
     return stats
 
 
@@ -984,7 +1057,5 @@ def _twin(kernel, name: str, parallel: bool, **callees):
 
 # The threaded kernels: the same arithmetic in the same order, with the loops whose iterations
 # write only their own rows shared among threads (numba.set_num_threads sets how many).
-cast_cone_parallel = _twin(cast_cone, "cast_cone_parallel", True)
 shade_deposit_parallel = _twin(shade_deposit, "shade_deposit_parallel", True)
-spray_step_parallel = _twin(spray_step, "spray_step_parallel", False, cast_cone=cast_cone_parallel,
-                            shade_deposit=shade_deposit_parallel)
+spray_step_parallel = _twin(spray_step, "spray_step_parallel", False, shade_deposit=shade_deposit_parallel)

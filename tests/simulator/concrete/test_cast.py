@@ -5,9 +5,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
+from numba import njit
 
 from simulator.concrete.engine import ConcreteEngine
-from simulator.concrete.jet import sample_jet
+from simulator.concrete.jet import orthonormal_basis, sample_jet
 from simulator.concrete.model import SpraySettings
 
 from .meshes import brute_force_cast, directions, panel, tunnel
@@ -79,3 +81,84 @@ def test_rays_that_leave_the_panel_miss_and_a_nozzle_behind_it_hits_the_back():
     _, t, _, _, side = engine.cast(np.array([-0.5, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), math.tan(math.radians(8)), uv)
     assert (side == 2).all()
     assert np.allclose(t, 0.5 / np.cos(np.arctan(np.linalg.norm(uv, axis=1))))
+
+
+def _gnomonic(points: np.ndarray, nozzle: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """(N, 2) gnomonic coordinates of ``points`` (N, 3) seen from ``nozzle`` along unit ``axis``."""
+    e1, e2, axis = orthonormal_basis(axis)
+    w = points - nozzle
+    depth = w @ axis
+    return np.column_stack([(w @ e1) / depth, (w @ e2) / depth])
+
+
+@njit(cache=True)
+def _every_triangle(origin, axis, e1, e2, ray_uv, vertices, faces):
+    """The caster's own Möller–Trumbore arithmetic, term for term, on every ray and every
+    triangle: the nearest hit (lower triangle on a tie) without any culling or refusal."""
+    n = ray_uv.shape[0]
+    tri = np.full(n, -1, dtype=np.int32)
+    dist = np.full(n, np.inf)
+    for r in range(n):
+        dx = axis[0] + ray_uv[r, 0] * e1[0] + ray_uv[r, 1] * e2[0]
+        dy = axis[1] + ray_uv[r, 0] * e1[1] + ray_uv[r, 1] * e2[1]
+        dz = axis[2] + ray_uv[r, 0] * e1[2] + ray_uv[r, 1] * e2[2]
+        norm = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
+        dx *= norm
+        dy *= norm
+        dz *= norm
+        for f in range(faces.shape[0]):
+            a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
+            ax, ay, az = vertices[a0, 0], vertices[a0, 1], vertices[a0, 2]
+            f1x, f1y, f1z = vertices[a1, 0] - ax, vertices[a1, 1] - ay, vertices[a1, 2] - az
+            f2x, f2y, f2z = vertices[a2, 0] - ax, vertices[a2, 1] - ay, vertices[a2, 2] - az
+            sx, sy, sz = origin[0] - ax, origin[1] - ay, origin[2] - az
+            qx = sy * f1z - sz * f1y
+            qy = sz * f1x - sx * f1z
+            qz = sx * f1y - sy * f1x
+            px = dy * f2z - dz * f2y
+            py = dz * f2x - dx * f2z
+            pz = dx * f2y - dy * f2x
+            det = f1x * px + f1y * py + f1z * pz
+            if det == 0.0:
+                continue
+            inv = 1.0 / det
+            bu = (sx * px + sy * py + sz * pz) * inv
+            if bu < 0.0 or bu > 1.0:
+                continue
+            bv = (dx * qx + dy * qy + dz * qz) * inv
+            if bv < 0.0 or bu + bv > 1.0:
+                continue
+            t = (f2x * qx + f2y * qy + f2z * qz) * inv
+            if 1e-9 < t and (t < dist[r] or (t == dist[r] and f < tri[r])):
+                tri[r], dist[r] = f, t
+    return tri, dist
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 60.0, 89.0, 89.95])
+def test_rays_through_the_corners_and_edges_of_triangles_get_the_exact_test(tilt_deg):
+    # The caster refuses rays lying outside a triangle's edges in the gnomonic plane before the
+    # exact test. Rays aimed exactly at the panel's vertices and at its edges' midpoints, where
+    # two or more triangles meet, must come out as the exact test alone gives them on every
+    # triangle, to the bit: seen square on, obliquely and at a grazing angle (triangles seen
+    # nearly edge-on). (Float64 Möller–Trumbore itself lets a ray through a shared corner
+    # slip between its triangles now and then; that stays as it is.)
+    env = panel(spacing=0.05, size=1.0)
+    engine = ConcreteEngine(env)
+    tilt = math.radians(tilt_deg)
+    aim = np.array([-math.cos(tilt), math.sin(tilt), 0.0])
+    nozzle = np.array([0.0, 0.0, 0.02]) - 0.6 * aim
+    near = np.linalg.norm(env.vertices - (nozzle + 0.6 * aim), axis=1) < 0.2
+    faces = env.faces[near[env.faces].all(axis=1)]
+    edges = np.unique(np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1), axis=0)
+    points = np.concatenate([env.vertices[np.unique(faces)], env.vertices[edges].mean(axis=1)])
+    uv = _gnomonic(points, nozzle, aim)
+    tan_half = 1.0001 * float(np.linalg.norm(uv, axis=1).max())
+    tri, t, _, _, side = engine.cast(nozzle, aim, tan_half, uv)
+    e1, e2, axis = orthonormal_basis(aim)
+    ref_tri, ref_t = _every_triangle(nozzle, axis, e1, e2, uv, env.vertices, env.faces)
+    assert len(points) > 100
+    assert np.array_equal(tri, ref_tri)
+    assert np.array_equal(t, ref_t)
+    hits = side == 1
+    assert hits.mean() > 0.8
+    assert np.allclose(t[hits], np.linalg.norm(points - nozzle, axis=1)[hits], rtol=1e-9, atol=0.0)

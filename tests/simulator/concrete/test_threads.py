@@ -4,13 +4,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 import pytest
 
-from simulator.concrete import kernels
-from simulator.concrete.engine import GRID_SCALE, MAX_THREADS, ConcreteEngine, _ThreadGuard
-from simulator.concrete.jet import orthonormal_basis, sample_jet
+from simulator.concrete.engine import MAX_THREADS, ConcreteEngine, _ThreadGuard
 from simulator.concrete.model import AdhesionModel, SpraySettings
 
 from .meshes import panel, tunnel
@@ -78,36 +75,6 @@ def test_threads_keep_the_bits_when_the_deposit_workspace_overflows(monkeypatch)
     # room for three triangles at a time: the deposit flushes and starts over many times a step
     monkeypatch.setattr(engine_module, "POOL_TRIANGLES", 3)
     _same(_run(1, steps=60, rays=256), _run(MAX_THREADS, steps=60, rays=256))
-
-
-def test_the_threaded_cast_kernel_gives_the_same_hits():
-    env = tunnel()
-    uv, _ = sample_jet(700, np.random.default_rng(3), 0.5)
-    tan_half = math.tan(math.radians(10))
-    uv *= tan_half
-    sides = set()
-    before = numba.get_num_threads()
-    numba.set_num_threads(MAX_THREADS)
-    try:
-        for nozzle, aim in ((np.array([-1.0, 3.0, 2.0]), np.array([-1.0, 0.1, 0.4])),
-                            (np.array([0.0, 1.0, 2.0]), np.array([0.0, 1.0, 0.0]))):
-            e1, e2, axis = orthonormal_basis(aim / np.linalg.norm(aim))
-            for reach in (math.inf, 3.0):
-                casts = []
-                for kernel in (kernels.cast_cone, kernels.cast_cone_parallel):
-                    out = (np.empty(len(uv), dtype=np.int32), np.empty(len(uv)), np.empty(len(uv)),
-                           np.empty(len(uv)), np.empty(len(uv), dtype=np.int8))
-                    stats = kernel(nozzle, axis, e1, e2, tan_half, reach, uv, env.vertices, env.faces, env.seg_lo,
-                                   env.seg_hi, env.seg_block_ptr, env.block_lo, env.block_hi,
-                                   env.block_cluster_ptr, env.cluster_lo, env.cluster_hi, env.cluster_face_ptr,
-                                   np.empty(env.n_clusters, dtype=np.int32), GRID_SCALE, *out)
-                    casts.append((stats, *out))
-                for a, b in zip(*casts, strict=True):
-                    assert np.array_equal(a, b)
-                sides.update(casts[0][5].tolist())
-    finally:
-        numba.set_num_threads(before)
-    assert sides == {0, 1}  # down the tunnel, within 3 m, everything misses
 
 
 @pytest.mark.parametrize("threads", [0, -1, MAX_THREADS + 1, 1.0, True, "2", None])
