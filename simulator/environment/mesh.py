@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from simulator.environment import corners as _corners
 from simulator.environment.surface import Surface
 
 DEFAULT_SEGMENT_SIZE_M = 2.0
@@ -697,11 +698,12 @@ def _cluster_counts(seg_face_ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @functools.cache
 def derived_key() -> str:
-    """sha256 of the file format and of this module's source, hex: what marks the derived
-    structures a cache file carries, so a change to the code that builds them is never served
-    structures built by the old code."""
+    """sha256 of the file format and of the source of this module and of the corner strips',
+    hex: what marks the derived structures a cache file carries, so a change to the code that
+    builds them is never served structures built by the old code."""
     digest = hashlib.sha256(f"{FILE_FORMAT}/{FILE_VERSION}".encode())
     digest.update(Path(__file__).read_bytes())
+    digest.update(Path(_corners.__file__).read_bytes())
     return digest.hexdigest()
 
 
@@ -725,6 +727,10 @@ def _checked_derived(info: Any, arrays: dict[str, np.ndarray], n: int, m: int, s
         if (p.shape != (rows + 1,) or i.ndim != 1 or p[0] != 0 or p[-1] != len(i) or (np.diff(p) < 0).any()
                 or (len(i) and (i.min() < 0 or i.max() >= bound))):
             return None
+    corners = arrays.get("corners")
+    if corners is None or corners.dtype != np.bool_ or corners.shape != (n,):
+        return None
+    out["corners"] = corners
     lengths = info.get("edge_length")
     if (not isinstance(lengths, dict) or set(lengths) != {"min", "median", "mean", "max"}
             or not all(isinstance(x, float) and math.isfinite(x) for x in lengths.values())):
@@ -825,7 +831,10 @@ class Environment:
             for name in _DERIVED_ARRAYS:
                 setattr(self, name, derived[name])
             self.edge_length = dict(derived["edge_length"])
+            self._corners: np.ndarray | None = derived["corners"]
+            self._corners.flags.writeable = False
         else:
+            self._corners = None  # found on first use (see corners)
             self.rest_normals = vertex_normals(self.rest_vertices, self.faces)
             self.vertex_area = mixed_vertex_areas(self.rest_vertices, self.faces)
             self.vf_ptr, self.vf_idx = _vertex_faces(self.faces, n)
@@ -902,7 +911,7 @@ class Environment:
         One ``.npz`` (the suffix is added when missing) holding the arrays and a JSON header
         with the metadata and the content hash; ``compress`` False stores the arrays as they are
         (about twice the size, read several times faster: for caches that are loaded often).
-        ``derived`` also stores the normals, areas and adjacency built from the geometry and,
+        ``derived`` also stores the normals, areas, adjacency and corner strips built from the geometry and,
         when there is no concrete, the bounds of the bare rock's clusters, blocks and segments,
         marked with :func:`derived_key` (the code that builds them): :meth:`load` takes them
         instead of rebuilding them while that code is unchanged (for caches; about 0.3 s of a
@@ -919,6 +928,7 @@ class Environment:
         if derived:
             header["derived"] = {"key": derived_key(), "edge_length": self.edge_length}
             extra = {name: getattr(self, name) for name in _DERIVED_ARRAYS}
+            extra["corners"] = self.corners
             if not self.thickness.any():  # the bounds set_thickness gives this thickness
                 at = self.rest_vertices + self.thickness[:, None] * self.rest_normals
                 bounds = zip(_BOUNDS, self._bounds_of(at), strict=True)
@@ -980,6 +990,19 @@ class Environment:
         derived = _checked_derived(header.get("derived"), arrays, n, m, fptr)
         return cls(surface, vptr, fptr, segment_size, thickness=thickness, content_hash=actual,
                    derived=derived)
+
+    @property
+    def corners(self) -> np.ndarray:
+        """(n,) bool, read-only: the vertices of the corner strips, where the walls and the
+        crown meet the face and the walls the invert
+        (:func:`simulator.environment.corners.corner_mask`). They depend only on the rest
+        geometry and the regions: found on first use, or read from a cache file, which carries
+        them with its other derived structures (finding them takes about 0.3 s on drift)."""
+        if self._corners is None:
+            mask = _corners.corner_mask(self)
+            mask.flags.writeable = False
+            self._corners = mask
+        return self._corners
 
     def copy(self) -> Environment:
         """An Environment sharing this one's (read-only) geometry with its own concrete state."""

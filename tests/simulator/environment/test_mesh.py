@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from simulator.environment import procedural
+from simulator.environment.corners import corner_mask
 from simulator.environment.mesh import (
     Environment,
     MeshError,
@@ -119,10 +120,13 @@ def test_a_cache_file_carries_the_derived_structures_and_loads_the_same_environm
     plain = Environment.load(tunnel_env.save(tmp_path / "plain.npz"))
     cached = Environment.load(tunnel_env.save(tmp_path / "cached.npz", derived=True))
     assert cached.derived_from_file and not plain.derived_from_file
-    for name in (*_DERIVED, *_BOUNDS, "vertices", "normals"):
+    for name in (*_DERIVED, *_BOUNDS, "vertices", "normals", "corners"):
         assert np.array_equal(getattr(cached, name), getattr(plain, name)), name
         assert getattr(cached, name).dtype == getattr(plain, name).dtype, name
     assert cached.edge_length == plain.edge_length
+    # the corner strips come from the file too, as the geometry gives them
+    assert cached._corners is not None and not cached.corners.flags.writeable
+    assert cached.corners.any() and np.array_equal(cached.corners, corner_mask(plain))
     assert not cached.vv_idx.flags.writeable
     # the bare rock's bounds come from the file, and stay the concrete engine's to update
     with np.load(tunnel_env.save(tmp_path / "cached.npz", derived=True)) as data:
@@ -147,7 +151,8 @@ def test_a_cache_file_with_concrete_carries_no_rest_bounds_and_loads_its_own(tun
 
 
 @pytest.mark.parametrize("edit", ["out of range", "torn", "stale code", "wrong dtype", "bounds reversed",
-                                  "bounds torn", "bounds not finite", "bounds wrong dtype", "bounds missing one"])
+                                  "bounds torn", "bounds not finite", "bounds wrong dtype", "bounds missing one",
+                                  "corners torn", "corners wrong dtype", "corners missing"])
 def test_derived_structures_that_are_damaged_or_stale_are_rebuilt(tunnel_env, tmp_path, edit):
     path = tunnel_env.save(tmp_path / "cached.npz", derived=True)
     with np.load(path) as data:
@@ -171,13 +176,19 @@ def test_derived_structures_that_are_damaged_or_stale_are_rebuilt(tunnel_env, tm
         arrays["rest_seg_lo"][0, 1] = np.nan
     elif edit == "bounds wrong dtype":
         arrays["rest_seg_hi"] = arrays["rest_seg_hi"].astype(np.float32)
+    elif edit == "corners torn":
+        arrays["corners"] = arrays["corners"][:-1]
+    elif edit == "corners wrong dtype":
+        arrays["corners"] = arrays["corners"].astype(np.uint8)
+    elif edit == "corners missing":
+        del arrays["corners"]
     else:
         del arrays["rest_block_lo"]
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     np.savez(path, **arrays)
     loaded = Environment.load(path)
     assert not loaded.derived_from_file
-    for name in (*_DERIVED, *_BOUNDS):
+    for name in (*_DERIVED, *_BOUNDS, "corners"):
         assert np.array_equal(getattr(loaded, name), getattr(tunnel_env, name)), name
 
 
