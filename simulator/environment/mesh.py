@@ -20,6 +20,8 @@ import functools
 import hashlib
 import json
 import math
+import mmap
+import os
 import re
 import struct
 import zipfile
@@ -616,35 +618,63 @@ def _range_bounds(points: np.ndarray, ptr: np.ndarray) -> tuple[np.ndarray, np.n
 # and extra field length
 _LOCAL_HEADER = struct.Struct("<4s22xHH")
 
-# bytes read at a time from a stored member, each CRC-checked while still in the processor's
-# cache (measured on the 135 MB drift cache: 256 KiB pieces read and checked it in 67-76 ms,
-# 1 MiB in 84-89, the whole member at once then its CRC 103-105)
-_READ_CHUNK = 1 << 18
+# Where a stored member's array data starts in a file written by :func:`_save_stored`: a
+# multiple of this many bytes (the .npy header is padded to 64 bytes too), so the array can be
+# used where it lies in the mapped file.
+_ALIGN = 64
+# The zip extra-field record that pads a local header to that boundary (an ID no zip tool
+# assigns, as Android's zipalign uses; readers skip records they do not know).
+_PAD_RECORD = 0xD935
+# zipfile's zip64 record in every local header of a member written with force_zip64 (id, size,
+# two 8-byte sizes).
+_ZIP64_LOCAL = 20
+
+
+def _save_stored(handle: Any, arrays: dict[str, np.ndarray]) -> None:
+    """``numpy.savez`` to the open binary file ``handle``: an uncompressed ``.npz`` that numpy
+    and every zip reader read as usual, with each member's array data starting on an
+    :data:`_ALIGN`-byte boundary of the file (a padding record in its local header's extra
+    field), where :func:`_read_arrays` maps it instead of reading it."""
+    with zipfile.ZipFile(handle, mode="w", compression=zipfile.ZIP_STORED, allowZip64=True) as archive:
+        for key, value in arrays.items():
+            array = np.ascontiguousarray(value)
+            info = zipfile.ZipInfo(key + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_STORED
+            data_at = handle.tell() + _LOCAL_HEADER.size + len(info.filename.encode()) + _ZIP64_LOCAL + 4
+            pad = -data_at % _ALIGN
+            info.extra = struct.pack("<HH", _PAD_RECORD, pad) + bytes(pad)
+            with archive.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, array, allow_pickle=False)
 
 
 def _read_arrays(path: Path) -> dict[str, np.ndarray]:
     """Every array of the ``.npz`` at ``path``, by name, as :func:`numpy.load` gives them.
 
-    A member stored uncompressed (a cache file's) is read straight into its array, one copy
-    instead of zipfile's chunked reads and numpy's copies out of them, and its CRC-32 checked
-    against the zip directory as zipfile checks it; any other member goes through numpy.load.
-    Raises what numpy.load raises for a file that is not a sound ``.npz``, and ValueError for a
-    member whose CRC or size is wrong.
+    The file is mapped (privately: writing to an array changes only this process's copy of
+    the pages written). A member stored uncompressed whose data lies on its dtype's alignment
+    (every member of a file :func:`_save_stored` wrote) is used where it lies, and one that
+    does not is copied out of the mapping; either way its CRC-32 is checked against the zip
+    directory as zipfile checks it. Any other member goes through numpy.load. Raises what
+    numpy.load raises for a file that is not a sound ``.npz``, and ValueError for a member
+    whose CRC or size is wrong.
     """
     arrays = {}
     with np.load(path, allow_pickle=False) as data:
         stored = {info.filename: info for info in data.zip.infolist()}
+        size = os.fstat(data.fid.fileno()).st_size
+        mapped = mmap.mmap(data.fid.fileno(), 0, access=mmap.ACCESS_COPY) if size else None
         for key in data.files:
             info = stored.get(key + ".npy")
-            array = _read_stored(data.fid, info) if info is not None else None
+            array = _read_stored(data.fid, mapped, info) if info is not None and mapped is not None else None
             arrays[key] = data[key] if array is None else array
     return arrays
 
 
-def _read_stored(handle: Any, info: zipfile.ZipInfo) -> np.ndarray | None:
-    """The array of the stored ``.npy`` member ``info`` of the open zip ``handle``, its CRC-32
-    checked; None for a member this does not read (compressed, encrypted, Fortran-ordered,
-    an object or an unusual ``.npy`` version), which numpy.load then reads."""
+def _read_stored(handle: Any, mapped: mmap.mmap, info: zipfile.ZipInfo) -> np.ndarray | None:
+    """The array of the stored ``.npy`` member ``info`` of the open zip ``handle``, mapped as
+    ``mapped``, its CRC-32 checked; None for a member this does not read (compressed,
+    encrypted, Fortran-ordered, an object or an unusual ``.npy`` version), which numpy.load
+    then reads."""
     if info.compress_type != zipfile.ZIP_STORED or info.flag_bits & 0x1:
         return None
     handle.seek(info.header_offset)
@@ -663,21 +693,18 @@ def _read_stored(handle: Any, info: zipfile.ZipInfo) -> np.ndarray | None:
     if fortran_order or dtype.hasobject or dtype.itemsize == 0:
         return None
     header_length = handle.tell() - start
-    array = np.empty(shape, dtype=dtype)
-    if header_length + array.nbytes != info.file_size:
+    count = math.prod(shape)
+    nbytes = count * dtype.itemsize
+    if header_length + nbytes != info.file_size or start + info.file_size > len(mapped):
         raise ValueError(f"member {info.filename!r} is {info.file_size} bytes, its header describes "
-                         f"{header_length + array.nbytes}")
-    handle.seek(start)
-    crc = zlib.crc32(handle.read(header_length))
-    buffer = memoryview(array.reshape(-1).view(np.uint8))
-    for at in range(0, array.nbytes, _READ_CHUNK):
-        piece = buffer[at:at + _READ_CHUNK]
-        if handle.readinto(piece) != len(piece):
-            raise EOFError(f"member {info.filename!r} is cut short")
-        crc = zlib.crc32(piece, crc)
+                         f"{header_length + nbytes}")
+    at = start + header_length
+    with memoryview(mapped) as view:
+        crc = zlib.crc32(view[at:at + nbytes], zlib.crc32(view[start:at]))
     if crc != info.CRC:
         raise zipfile.BadZipFile(f"bad CRC-32 for member {info.filename!r}")
-    return array
+    array = np.frombuffer(mapped, dtype=dtype, count=count, offset=at).reshape(shape)
+    return array if array.flags.aligned else array.copy()
 
 
 def _hash_geometry(surface: Surface) -> str:
@@ -934,13 +961,16 @@ class Environment:
                 bounds = zip(_BOUNDS, self._bounds_of(at), strict=True)
                 extra.update({"rest_" + name: value for name, value in bounds})
         with open(path, "wb") as handle:
-            (np.savez_compressed if compress else np.savez)(
-                handle,
+            arrays = dict(
                 header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
                 rest_vertices=self.rest_vertices, faces=self.faces, region_id=self.region_id,
                 chainage=self.chainage, girth=self.girth, seg_vertex_ptr=self.seg_vertex_ptr,
                 seg_face_ptr=self.seg_face_ptr, thickness=self.thickness, **extra,
             )
+            if compress:
+                np.savez_compressed(handle, **arrays)
+            else:
+                _save_stored(handle, arrays)
         return path
 
     @classmethod

@@ -202,6 +202,53 @@ def test_files_read_as_numpy_reads_them(tunnel_env, tmp_path, compress):
             assert arrays[name].dtype == data[name].dtype and np.array_equal(arrays[name], data[name]), name
 
 
+def _data_offsets(path):
+    """Each member's array data's offset in the file: its local header, name, extra field and
+    .npy header skipped."""
+    raw = path.read_bytes()
+    offsets = {}
+    with zipfile.ZipFile(path) as archive:
+        for info in archive.infolist():
+            at = info.header_offset
+            start = at + 30 + int.from_bytes(raw[at + 26:at + 28], "little") + int.from_bytes(raw[at + 28:at + 30], "little")
+            with archive.open(info) as member:
+                np.lib.format.read_magic(member)
+                np.lib.format.read_array_header_1_0(member)
+                offsets[info.filename] = start + member.tell()
+    return offsets
+
+
+def test_an_uncompressed_file_lays_its_arrays_on_64_byte_boundaries_and_loads_them_where_they_lie(tunnel_env, tmp_path):
+    path = tunnel_env.save(tmp_path / "cached.npz", compress=False, derived=True)
+    offsets = _data_offsets(path)
+    assert len(offsets) > 15 and all(at % 64 == 0 for at in offsets.values()), offsets
+    with zipfile.ZipFile(path) as archive:
+        assert archive.testzip() is None
+    arrays = _read_arrays(path)
+    assert not any(array.flags.owndata for array in arrays.values())  # views of the mapped file
+    # a file numpy wrote itself, its arrays wherever they fall, loads the same
+    plain = tmp_path / "plain.npz"
+    with np.load(path) as data:
+        np.savez(plain, **{key: data[key] for key in data.files})
+    assert any(at % 8 for at in _data_offsets(plain).values())
+    again = _read_arrays(plain)
+    for name, array in arrays.items():
+        assert np.array_equal(again[name], array) and again[name].flags.aligned, name
+    assert Environment.load(plain).derived_from_file
+
+
+def test_changing_a_loaded_environment_leaves_its_file_as_it_was(tunnel_env, tmp_path):
+    path = tunnel_env.save(tmp_path / "cached.npz", compress=False, derived=True)
+    before = path.read_bytes()
+    env = Environment.load(path)
+    env.cluster_lo[:] = -1.0  # the bare rock's bounds, read from the file, are the engine's to update
+    env.thickness[:5] = 0.02
+    env.set_thickness(0.01)
+    assert path.read_bytes() == before
+    again = Environment.load(path)
+    assert np.array_equal(again.cluster_lo, tunnel_env.cluster_lo) and not again.thickness.any()
+
+
 @pytest.mark.parametrize("damage", ["flipped byte", "cut short", "member cut short"])
 def test_a_cache_file_with_a_damaged_member_is_refused(tunnel_env, tmp_path, damage):
     path = tunnel_env.save(tmp_path / "cached.npz", compress=False, derived=True)
