@@ -933,7 +933,8 @@ class Environment:
         return cls(ordered, seg_vertex_ptr, seg_face_ptr, segment_size)
 
     def save(self, path: str | Path, compress: bool = True, derived: bool = False) -> Path:
-        """Write the environment (geometry, regions, segments, current thickness) to ``path``.
+        """Write the environment (geometry, regions, segments, current thickness) to ``path``,
+        whole or not at all (a file beside it, renamed over it).
 
         One ``.npz`` (the suffix is added when missing) holding the arrays and a JSON header
         with the metadata and the content hash; ``compress`` False stores the arrays as they are
@@ -960,17 +961,24 @@ class Environment:
                 at = self.rest_vertices + self.thickness[:, None] * self.rest_normals
                 bounds = zip(_BOUNDS, self._bounds_of(at), strict=True)
                 extra.update({"rest_" + name: value for name, value in bounds})
-        with open(path, "wb") as handle:
-            arrays = dict(
-                header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
-                rest_vertices=self.rest_vertices, faces=self.faces, region_id=self.region_id,
-                chainage=self.chainage, girth=self.girth, seg_vertex_ptr=self.seg_vertex_ptr,
-                seg_face_ptr=self.seg_face_ptr, thickness=self.thickness, **extra,
-            )
-            if compress:
-                np.savez_compressed(handle, **arrays)
-            else:
-                _save_stored(handle, arrays)
+        arrays = dict(
+            header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
+            rest_vertices=self.rest_vertices, faces=self.faces, region_id=self.region_id,
+            chainage=self.chainage, girth=self.girth, seg_vertex_ptr=self.seg_vertex_ptr,
+            seg_face_ptr=self.seg_face_ptr, thickness=self.thickness, **extra,
+        )
+        # written beside it and renamed over it: a file is never seen half written, and a
+        # process that has the old one mapped (see load) keeps reading the old one whole
+        partial = path.with_name(f".{path.name}.{os.getpid()}.part")
+        try:
+            with open(partial, "wb") as handle:
+                if compress:
+                    np.savez_compressed(handle, **arrays)
+                else:
+                    _save_stored(handle, arrays)
+            os.replace(partial, path)
+        finally:
+            partial.unlink(missing_ok=True)
         return path
 
     @classmethod

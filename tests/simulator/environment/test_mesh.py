@@ -369,3 +369,15 @@ def test_copies_have_their_own_concrete_and_reset_goes_back_to_rest():
     assert np.array_equal(other.vertices, other.rest_vertices) and other.concrete_volume() == 0.0
     with pytest.raises(ValueError):
         other.set_thickness(-0.01)
+
+
+def test_saving_over_a_loaded_file_leaves_the_loaded_environment_whole(tunnel_env, tmp_path):
+    path = tunnel_env.save(tmp_path / "cached.npz", compress=False, derived=True)
+    loaded = Environment.load(path)  # its arrays lie in the mapped file
+    other = tunnel_env.copy()
+    other.set_thickness(0.03)
+    other.save(path, compress=False, derived=True)  # a new file renamed over the old one
+    assert np.array_equal(loaded.rest_vertices, tunnel_env.rest_vertices)
+    assert np.array_equal(loaded.vv_idx, tunnel_env.vv_idx) and not loaded.thickness.any()
+    assert Environment.load(path).thickness.max() == 0.03
+    assert [p.name for p in tmp_path.iterdir()] == ["cached.npz"]  # no partial file left
