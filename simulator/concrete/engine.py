@@ -301,6 +301,7 @@ class ConcreteEngine:
         self._bu = np.empty(rays + 1)
         self._bv = np.empty(rays + 1)
         self._side = np.empty(rays + 1, dtype=np.int8)
+        self._ray_dir = np.empty((rays + 1, 3))
         # the deposit's per-ray rows and the rays of each hit triangle
         self._ray_out = np.empty((rays, kernels.RAY_COLUMNS))
         self._ray_slot = np.empty(rays, dtype=np.int32)
@@ -322,13 +323,14 @@ class ConcreteEngine:
         self._params = np.zeros(9)
         self._set_time = self._sag_gain = 0.0
         self._axis_uv = np.zeros((1, 2))
+        self._axis_dir = np.empty((1, 3))
         self._axis_out = (np.empty(1, dtype=np.int32), np.empty(1), np.empty(1), np.empty(1),
                           np.empty(1, dtype=np.int8))
         # the spray kernel's trailing arguments that never change, around fresh and fresh_time
         self._work_head = (self._golden, GRID_SCALE, self._loose_ptr, self._loose, self._cluster_buf)
         self._work_tail = (
             self._ray_uv, self._shares, self._basis, self._tri, self._t, self._bu, self._bv, self._side,
-            self._visit, self._face_mark, self._face_slot, self._pool_ptr, self._pool, self._pool_xyz,
+            self._ray_dir, self._visit, self._face_mark, self._face_slot, self._pool_ptr, self._pool, self._pool_xyz,
             self._pool_volume, self._max_candidates, self._delta, self._touched_mark, self._touched,
             self._removed, self._fell, self._cluster_mark, self._segment_mark, self._ray_out, self._ray_slot,
             self._slot_ray_ptr, self._slot_rays, self._weight, self._stats, self._aim_out, self._sums,
@@ -407,7 +409,7 @@ class ConcreteEngine:
             nozzle, axis, e1, e2, tan_half, float(max_range), np.ascontiguousarray(ray_uv, dtype=np.float64),
             env.vertices, env.faces, env.seg_lo, env.seg_hi, env.seg_block_ptr, env.block_lo,
             env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi, env.cluster_face_ptr,
-            self._cluster_buf, GRID_SCALE, *out,
+            self._cluster_buf, GRID_SCALE, *out, np.empty((count, 3)),
         )
         return out
 
@@ -424,7 +426,7 @@ class ConcreteEngine:
             nozzle, axis, e1, e2, 1e-9, math.inf, self._axis_uv, env.vertices, env.faces, env.seg_lo,
             env.seg_hi, env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr,
             env.cluster_lo, env.cluster_hi, env.cluster_face_ptr, self._cluster_buf, GRID_SCALE,
-            tri, t, bu, bv, side,
+            tri, t, bu, bv, side, self._axis_dir,
         )
         weights = np.array([1.0 - bu[0] - bv[0], bu[0], bv[0]])
         if side[0] == kernels.MISS:

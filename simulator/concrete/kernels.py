@@ -117,7 +117,7 @@ def _box_in_disc(lo, hi, i, origin, axis, e1, e2, limit) -> bool:
 @njit(cache=True)
 def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo, seg_hi,
               seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
-              cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side):
+              cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side, out_dir):
     """Cast the rays of one jet against the current surface.
 
     origin, axis, e1, e2 : (3,) nozzle position (m) and the jet's orthonormal basis
@@ -128,7 +128,8 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
     the Environment's arrays; cluster_buf : (c,) int32 workspace; grid_scale : bins per
     square root of the triangles in the cone
     out_tri (N,) int32 hit triangle or -1; out_t (N,) distance m (inf on a miss);
-    out_u, out_v (N,) barycentrics of corners 1 and 2; out_side (N,) int8 MISS, FRONT or BACK
+    out_u, out_v (N,) barycentrics of corners 1 and 2; out_side (N,) int8 MISS, FRONT or BACK;
+    out_dir (N, 3) each ray's unit direction (what the deposit's adhesion takes)
     Returns (4,) int64: candidate segments, clusters, triangles and the (ray, triangle) pairs
     given the exact test (for benchmarks).
     """
@@ -374,6 +375,7 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
         out_u[r] = best[p, 1]
         out_v[r] = best[p, 2]
         out_side[r] = MISS if best_f[p] < 0 else (FRONT if best[p, 3] > 0.0 else BACK)
+        out_dir[r, 0], out_dir[r, 1], out_dir[r, 2] = ray[p, 2], ray[p, 3], ray[p, 4]
     return stats
 
 
@@ -480,15 +482,15 @@ def _gather(first_ray, n_gathered, generation, tri, ray_out, faces, vertices, no
 
 
 @njit(cache=True)
-def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv, side, faces,
+def shade_deposit(origin, ray_dir, weights, volume, tri, t, bu, bv, side, faces,
                   vertices, normals, thickness, params, radius, visit, stamp, face_mark, face_slot,
                   pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area, vv_ptr,
                   vv_idx, delta, touched_mark, touched, totals, ray_out, ray_slot, slot_ray_ptr,
                   slot_rays, weight, cand_start, cand_pool, cand_used):
     """Adhesion of every ray at its hit, and the spreading of what sticks over the vertices near it.
 
-    ray_uv (N, 2), weights (N,) shares of ``volume`` (m³, this step's concrete); the cast's
-    outputs tri, t, bu, bv, side; the Environment's faces, vertices, thickness and the normals
+    ray_dir (N, 3) unit directions, weights (N,) shares of ``volume`` (m³, this step's
+    concrete); the cast's outputs tri, t, bu, bv, side; the Environment's faces, vertices, thickness and the normals
     that set the incidence angle and orientation (the engine passes the rest normals); params
     from AdhesionModel.ray_params.
 
@@ -537,14 +539,7 @@ def shade_deposit(origin, axis, e1, e2, ray_uv, weights, volume, tri, t, bu, bv,
             continue
         share = weights[r]
         ray_volume = volume * share
-        u0, v0 = ray_uv[r, 0], ray_uv[r, 1]
-        dx = axis[0] + u0 * e1[0] + v0 * e2[0]
-        dy = axis[1] + u0 * e1[1] + v0 * e2[1]
-        dz = axis[2] + u0 * e1[2] + v0 * e2[2]
-        norm = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-        dx *= norm
-        dy *= norm
-        dz *= norm
+        dx, dy, dz = ray_dir[r, 0], ray_dir[r, 1], ray_dir[r, 2]
         f = tri[r]
         w0 = 1.0 - bu[r] - bv[r]
         a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
@@ -916,7 +911,7 @@ def _spray_jet(draws, sigma_ratio, tan_half, golden, direction, ray_uv, shares, 
 @njit(cache=True)
 def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg_hi, seg_block_ptr,
                block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr,
-               cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side, aim):
+               cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side, out_dir, aim):
     """The axis (row N): cast alone without the range limit where the cone's cast missed it;
     writes aim (see :func:`spray_step`)."""
     n = ray_uv.shape[0] - 1
@@ -925,7 +920,7 @@ def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg
         cast_cone(origin, axis, e1, e2, 1e-9, np.inf, ray_uv[n:], vertices, faces, seg_lo, seg_hi,
                   seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
                   cluster_face_ptr, cluster_buf, grid_scale, out_tri[n:], out_t[n:], out_u[n:],
-                  out_v[n:], out_side[n:])
+                  out_v[n:], out_side[n:], out_dir[n:])
     aim[0] = out_side[n]
     aim[2] = out_tri[n]
     if out_side[n] == MISS:
@@ -986,7 +981,7 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
                stale, stale_mark, stale_count, touched_log, touched_total, rest_vertices, thickness, vertex_area,
                vv_ptr, vv_idx, vf_ptr, vf_idx, seg_lo, seg_hi, seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr,
                face_cluster, cluster_block, vertex_segment, seg_version, golden, grid_scale, seg_loose_ptr, seg_loose,
-               cluster_buf, fresh, fresh_time, ray_uv, shares, basis, out_tri, out_t, out_u, out_v, out_side, visit,
+               cluster_buf, fresh, fresh_time, ray_uv, shares, basis, out_tri, out_t, out_u, out_v, out_side, ray_dir, visit,
                face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, delta, touched_mark,
                touched, removed, fell, cluster_mark, segment_mark, ray_out, ray_slot, slot_ray_ptr, slot_rays, weight,
                stats, aim, sums, cand_start, cand_pool, cand_used):
@@ -1002,8 +997,9 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
     :func:`cast_cone` and :func:`shade_deposit` (stamps ``stamp`` to ``stamp + N + 1`` for the
     deposit, ``stamp + N + 2`` and the next for the refresh).
     Writes ray_uv (N + 1, 2) and shares (N,) (row N of ray_uv is the axis, u = v = 0), basis
-    (3, 3) the jet's e1, e2 and unit axis, out_tri ... out_side (N + 1,) the cast of every row
-    (row N: the axis, without a range limit where it misses within reach), stats (4,) int64 the
+    (3, 3) the jet's e1, e2 and unit axis, out_tri ... out_side (N + 1,) and ray_dir (N + 1, 3)
+    the cast of every row (row N: the axis, without a range limit where it misses within
+    reach), stats (4,) int64 the
     cone cast's statistics, aim (5,) float64: the axis's side, distance m, triangle, angle off
     the rock's perpendicular (deg; nan on a miss); sums (11,) float64: shade_deposit's eight
     totals, then fall-out m³, change in overspray m³ and back-face hits.
@@ -1018,14 +1014,14 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
     axis, e1, e2 = basis[2], basis[0], basis[1]
     cone = cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo, seg_hi,
                      seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
-                     cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side)
+                     cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side, ray_dir)
     for j in range(4):
         stats[j] = cone[j]
     _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg_hi, seg_block_ptr, block_lo,
                block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr, cluster_buf, grid_scale,
-               out_tri, out_t, out_u, out_v, out_side, aim)
+               out_tri, out_t, out_u, out_v, out_side, ray_dir, aim)
     n_touched = shade_deposit(
-        origin, axis, e1, e2, ray_uv[:n], shares, volume, out_tri[:n], out_t[:n], out_u[:n], out_v[:n],
+        origin, ray_dir[:n], shares, volume, out_tri[:n], out_t[:n], out_u[:n], out_v[:n],
         out_side[:n], faces, vertices, rest_normals, thickness, params, radius, visit, stamp, face_mark,
         face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area, vv_ptr, vv_idx, delta,
         touched_mark, touched, sums, ray_out, ray_slot, slot_ray_ptr, slot_rays, weight, cand_start, cand_pool,
