@@ -409,7 +409,8 @@ class ConcreteEngine:
             nozzle, axis, e1, e2, tan_half, float(max_range), np.ascontiguousarray(ray_uv, dtype=np.float64),
             env.vertices, env.faces, env.seg_lo, env.seg_hi, env.seg_block_ptr, env.block_lo,
             env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi, env.cluster_face_ptr,
-            self._cluster_buf, GRID_SCALE, *out, np.empty((count, 3)),
+            env.cluster_vertex_ptr, env.cluster_vertex, env.face_corner, self._cluster_buf, GRID_SCALE, *out,
+            np.empty((count, 3)),
         )
         return out
 
@@ -425,7 +426,8 @@ class ConcreteEngine:
         kernels.cast_cone(
             nozzle, axis, e1, e2, 1e-9, math.inf, self._axis_uv, env.vertices, env.faces, env.seg_lo,
             env.seg_hi, env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr,
-            env.cluster_lo, env.cluster_hi, env.cluster_face_ptr, self._cluster_buf, GRID_SCALE,
+            env.cluster_lo, env.cluster_hi, env.cluster_face_ptr, env.cluster_vertex_ptr, env.cluster_vertex,
+            env.face_corner, self._cluster_buf, GRID_SCALE,
             tri, t, bu, bv, side, self._axis_dir,
         )
         weights = np.array([1.0 - bu[0] - bv[0], bu[0], bv[0]])
@@ -501,7 +503,8 @@ class ConcreteEngine:
             env.normal_stale_count, env.touched_log, env.touched_total, env.rest_vertices, env.thickness,
             env.vertex_area, env.vv_ptr, env.vv_idx, env.vf_ptr, env.vf_idx, env.seg_lo, env.seg_hi,
             env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo,
-            env.cluster_hi, env.cluster_face_ptr, env.face_cluster, env.cluster_block, env.vertex_segment,
+            env.cluster_hi, env.cluster_face_ptr, env.cluster_vertex_ptr, env.cluster_vertex, env.face_corner,
+            env.face_cluster, env.cluster_block, env.vertex_segment,
             env.seg_version, *self._work_head, self.fresh, self.fresh_time, *self._work_tail,
         )
         if self._threads == 1:

@@ -117,15 +117,17 @@ def _box_in_disc(lo, hi, i, origin, axis, e1, e2, limit) -> bool:
 @njit(cache=True)
 def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo, seg_hi,
               seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
-              cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side, out_dir):
+              cluster_face_ptr, cluster_vertex_ptr, cluster_vertex, face_corner, cluster_buf, grid_scale,
+              out_tri, out_t, out_u, out_v, out_side, out_dir):
     """Cast the rays of one jet against the current surface.
 
     origin, axis, e1, e2 : (3,) nozzle position (m) and the jet's orthonormal basis
     tan_half    : tangent of the cone's half-angle (rays must lie within it)
     max_range   : hits farther than this from the nozzle are misses, m (np.inf: no limit)
     ray_uv      : (N, 2) ray directions in the gnomonic plane: dir = axis + u e1 + v e2, normalised
-    vertices (n, 3) float64 m, faces (m, 3) int32, segment, block and cluster ranges and bounds:
-    the Environment's arrays; cluster_buf : (c,) int32 workspace; grid_scale : bins per
+    vertices (n, 3) float64 m, faces (m, 3) int32, segment, block and cluster ranges and bounds,
+    each cluster's vertices and each triangle's corners among them: the Environment's arrays;
+    cluster_buf : (c,) int32 workspace; grid_scale : bins per
     square root of the triangles in the cone
     out_tri (N,) int32 hit triangle or -1; out_t (N,) distance m (inf on a miss);
     out_u, out_v (N,) barycentrics of corners 1 and 2; out_side (N,) int8 MISS, FRONT or BACK;
@@ -159,26 +161,45 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
     box = np.empty((n_faces, 4))
     flat = np.empty((n_faces, 6))
     straddle = np.empty(n_faces, dtype=np.int32)
+    # a cluster's vertices' points: its triangles have at most three corners each
+    most = 0
+    for k in range(n_clusters):
+        c = cluster_buf[k]
+        most = max(most, cluster_vertex_ptr[c + 1] - cluster_vertex_ptr[c])
+    point_u = np.empty(most)
+    point_v = np.empty(most)
+    point_front = np.empty(most, dtype=np.bool_)
     n_in = 0
     n_straddle = 0
     for k in range(n_clusters):
         c = cluster_buf[k]
+        # the cluster's vertices' points, each projected once (a vertex is a corner of up to
+        # six of its triangles); a vertex at or behind the nozzle's plane is marked
+        first = cluster_vertex_ptr[c]
+        for q in range(cluster_vertex_ptr[c + 1] - first):
+            p = cluster_vertex[first + q]
+            wx = vertices[p, 0] - origin[0]
+            wy = vertices[p, 1] - origin[1]
+            wz = vertices[p, 2] - origin[2]
+            z = wx * axis[0] + wy * axis[1] + wz * axis[2]
+            if z <= Z_NEAR:
+                point_front[q] = False
+                continue
+            iz = 1.0 / z
+            point_u[q] = (wx * e1[0] + wy * e1[1] + wz * e1[2]) * iz
+            point_v[q] = (wx * e2[0] + wy * e2[1] + wz * e2[2]) * iz
+            point_front[q] = True
         for f in range(cluster_face_ptr[c], cluster_face_ptr[c + 1]):
             umin = vmin = np.inf
             umax = vmax = -np.inf
             behind = 0
             for j in range(3):
-                p = faces[f, j]
-                wx = vertices[p, 0] - origin[0]
-                wy = vertices[p, 1] - origin[1]
-                wz = vertices[p, 2] - origin[2]
-                z = wx * axis[0] + wy * axis[1] + wz * axis[2]
-                if z <= Z_NEAR:
+                q = face_corner[f, j]
+                if not point_front[q]:
                     behind += 1
                     continue
-                iz = 1.0 / z
-                u = (wx * e1[0] + wy * e1[1] + wz * e1[2]) * iz
-                v = (wx * e2[0] + wy * e2[1] + wz * e2[2]) * iz
+                u = point_u[q]
+                v = point_v[q]
                 # the corner's point, kept where the triangle lands in the disc (row n_in)
                 flat[n_in, 2 * j] = u
                 flat[n_in, 2 * j + 1] = v
@@ -911,7 +932,7 @@ def _spray_jet(draws, sigma_ratio, tan_half, golden, direction, ray_uv, shares, 
 @njit(cache=True)
 def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg_hi, seg_block_ptr,
                block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr,
-               cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side, out_dir, aim):
+               cluster_vertex_ptr, cluster_vertex, face_corner, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side, out_dir, aim):
     """The axis (row N): cast alone without the range limit where the cone's cast missed it;
     writes aim (see :func:`spray_step`)."""
     n = ray_uv.shape[0] - 1
@@ -919,7 +940,8 @@ def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg
     if out_side[n] == MISS:
         cast_cone(origin, axis, e1, e2, 1e-9, np.inf, ray_uv[n:], vertices, faces, seg_lo, seg_hi,
                   seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
-                  cluster_face_ptr, cluster_buf, grid_scale, out_tri[n:], out_t[n:], out_u[n:],
+                  cluster_face_ptr, cluster_vertex_ptr, cluster_vertex, face_corner, cluster_buf, grid_scale,
+                  out_tri[n:], out_t[n:], out_u[n:],
                   out_v[n:], out_side[n:], out_dir[n:])
     aim[0] = out_side[n]
     aim[2] = out_tri[n]
@@ -980,7 +1002,7 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
                params, set_time, sag_gain, radius, sag_wall, sag_overhead, residual, vertices, faces, rest_normals,
                stale, stale_mark, stale_count, touched_log, touched_total, rest_vertices, thickness, vertex_area,
                vv_ptr, vv_idx, vf_ptr, vf_idx, seg_lo, seg_hi, seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr,
-               face_cluster, cluster_block, vertex_segment, seg_version, golden, grid_scale, seg_loose_ptr, seg_loose,
+               cluster_vertex_ptr, cluster_vertex, face_corner, face_cluster, cluster_block, vertex_segment, seg_version, golden, grid_scale, seg_loose_ptr, seg_loose,
                cluster_buf, fresh, fresh_time, ray_uv, shares, basis, out_tri, out_t, out_u, out_v, out_side, ray_dir, visit,
                face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, delta, touched_mark,
                touched, removed, fell, cluster_mark, segment_mark, ray_out, ray_slot, slot_ray_ptr, slot_rays, weight,
@@ -1014,11 +1036,13 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
     axis, e1, e2 = basis[2], basis[0], basis[1]
     cone = cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo, seg_hi,
                      seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
-                     cluster_face_ptr, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side, ray_dir)
+                     cluster_face_ptr, cluster_vertex_ptr, cluster_vertex, face_corner, cluster_buf, grid_scale,
+                     out_tri, out_t, out_u, out_v, out_side, ray_dir)
     for j in range(4):
         stats[j] = cone[j]
     _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg_hi, seg_block_ptr, block_lo,
-               block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr, cluster_buf, grid_scale,
+               block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr, cluster_vertex_ptr,
+               cluster_vertex, face_corner, cluster_buf, grid_scale,
                out_tri, out_t, out_u, out_v, out_side, ray_dir, aim)
     n_touched = shade_deposit(
         origin, ray_dir[:n], shares, volume, out_tri[:n], out_t[:n], out_u[:n], out_v[:n],

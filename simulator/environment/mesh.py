@@ -717,6 +717,44 @@ def _hash_geometry(surface: Surface) -> str:
     return digest.hexdigest()
 
 
+def _cluster_vertices(faces: np.ndarray, cluster_face_ptr: np.ndarray, n: int
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each cluster's vertices, each once, in order of first use by its triangles, and each
+    triangle's corners as places in its cluster's list: (ptr (c+1,) int64, vertices int32, the
+    cluster's in ``vertices[ptr[c]:ptr[c + 1]]``; corners (m, 3) uint8). The cone cast projects
+    a cluster's vertices once rather than each triangle's corners (a vertex is a corner of up
+    to six of the cluster's triangles)."""
+    if 3 * CLUSTER_FACES > 256:
+        raise ValueError("a cluster's corners must fit in uint8 places")
+    ptr = np.empty(len(cluster_face_ptr), dtype=np.int64)
+    vertices = np.empty(3 * len(faces), dtype=np.int32)  # pages past the end are never touched
+    corners = np.empty((len(faces), 3), dtype=np.uint8)
+    used = _fill_cluster_vertices(faces, cluster_face_ptr, np.zeros(n, dtype=np.int32),
+                                  np.empty(n, dtype=np.uint8), ptr, vertices, corners)
+    return ptr, vertices[:used], corners
+
+
+@njit(cache=True)
+def _fill_cluster_vertices(faces, cluster_face_ptr, mark, place, ptr, vertices, corners):
+    """The arrays of :func:`_cluster_vertices` (mark, zeros, and place: (n,) workspaces);
+    returns how many vertex entries there are."""
+    ptr[0] = 0
+    used = 0
+    for c in range(cluster_face_ptr.shape[0] - 1):
+        first = used
+        for f in range(cluster_face_ptr[c], cluster_face_ptr[c + 1]):
+            for j in range(3):
+                v = faces[f, j]
+                if mark[v] != c + 1:
+                    mark[v] = c + 1
+                    place[v] = used - first
+                    vertices[used] = v
+                    used += 1
+                corners[f, j] = place[v]
+        ptr[c + 1] = used
+    return used
+
+
 def _cluster_counts(seg_face_ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """How many clusters and how many blocks each segment has, (k,) int64 each."""
     clusters = -(-np.diff(seg_face_ptr) // CLUSTER_FACES)
@@ -888,13 +926,15 @@ class Environment:
         self.cluster_block = np.repeat(
             np.arange(len(self.block_cluster_ptr) - 1, dtype=np.int32), np.diff(self.block_cluster_ptr)
         )
+        self.cluster_vertex_ptr, self.cluster_vertex, self.face_corner = _cluster_vertices(
+            self.faces, self.cluster_face_ptr, n)
         self.seg_lod_faces: list[tuple[np.ndarray, np.ndarray]] = []
 
         for name in ("rest_vertices", "faces", "region_id", "chainage", "girth", "seg_vertex_ptr",
                      "seg_face_ptr", "vertex_segment", "face_segment", "rest_normals", "vertex_area",
                      "vf_ptr", "vf_idx", "vv_ptr", "vv_idx", "seg_touch_ptr", "seg_touch_idx",
                      "seg_cluster_ptr", "cluster_face_ptr", "face_cluster", "seg_block_ptr",
-                     "block_cluster_ptr", "cluster_block"):
+                     "block_cluster_ptr", "cluster_block", "cluster_vertex_ptr", "cluster_vertex", "face_corner"):
             getattr(self, name).flags.writeable = False
 
         self.seg_version = np.zeros(k, dtype=np.int64)

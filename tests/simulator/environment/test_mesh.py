@@ -381,3 +381,15 @@ def test_saving_over_a_loaded_file_leaves_the_loaded_environment_whole(tunnel_en
     assert np.array_equal(loaded.vv_idx, tunnel_env.vv_idx) and not loaded.thickness.any()
     assert Environment.load(path).thickness.max() == 0.03
     assert [p.name for p in tmp_path.iterdir()] == ["cached.npz"]  # no partial file left
+
+
+def test_each_cluster_lists_its_triangles_corners_once_and_each_corner_finds_itself_there(tunnel_env):
+    env = tunnel_env
+    ptr, listed, corners = env.cluster_vertex_ptr, env.cluster_vertex, env.face_corner
+    assert ptr[0] == 0 and ptr[-1] == len(listed) and corners.shape == env.faces.shape
+    assert np.array_equal(listed[ptr[env.face_cluster][:, None] + corners], env.faces)
+    for c in range(env.n_clusters):
+        own = listed[ptr[c]:ptr[c + 1]]
+        drawn = env.faces[env.cluster_face_ptr[c]:env.cluster_face_ptr[c + 1]]
+        assert len(np.unique(own)) == len(own) and set(own.tolist()) == set(drawn.ravel().tolist())
+    assert not listed.flags.writeable and not corners.flags.writeable
