@@ -83,7 +83,8 @@ class VertexChunks:
     seg_group_ptr : (k+1,) int64, segment s owns groups seg_group_ptr[s]:seg_group_ptr[s+1]
     group_chunk_ptr : (g+1,) int64, group i holds chunks group_chunk_ptr[i]:group_chunk_ptr[i+1]
     chunk_start   : (c+1,) int64, chunk c holds vertices chunk_start[c]:chunk_start[c+1]
-    center, radius : (c, 3) and (c,) float64, m: the chunks' spheres
+    center, radius : (c, 3) and (c,) float64, m: the chunks' spheres;  chunk_box (c, 6): their
+                    boxes (lo, hi), around which the groups' spheres are fitted
     group_center, group_radius : (g, 3) and (g,) float64, m: the groups' spheres (each holds
                     its chunks' spheres)
     moved_log[:count[0]] : int64, the groups a vertex of which moved, in the order they did
@@ -111,6 +112,7 @@ class VertexChunks:
         self.span = np.zeros((len(group_start) - 1, 2), dtype=np.int64)
         self.center = np.zeros((len(self.chunk_start) - 1, 3))
         self.radius = np.zeros(len(self.chunk_start) - 1)
+        self.chunk_box = np.zeros((len(self.chunk_start) - 1, 6))  # lo then hi, what groups fit around
         self.group_center = np.zeros((len(group_start) - 1, 3))
         self.group_radius = np.zeros(len(group_start) - 1)
         # the groups whose vertices moved, in order (moved_log[:count[0]]); a shape's memo
@@ -202,7 +204,7 @@ def _octree_runs(codes, ptr, limit):
 
 @njit(cache=True)
 def refresh_groups(seg_version, seen_version, seg_group_ptr, group_chunk_ptr, chunk_start, vertices, thickness,
-                   seen, center, radius, group_center, group_radius, moved_log, moved_count, touched_log,
+                   seen, center, radius, chunk_box, group_center, group_radius, moved_log, moved_count, touched_log,
                    touched_total, touched_epoch, cursor, vertex_group, group_mark, candidates):
     """Refit the spheres of every group with a vertex that moved since ``seen`` (the
     thicknesses last seen, updated), looking only in the segments whose version differs from
@@ -212,8 +214,10 @@ def refresh_groups(seg_version, seen_version, seg_group_ptr, group_chunk_ptr, ch
     compare instead of three. Where the Environment's log of the vertices the concrete engine
     moved (touched_log, touched_total, touched_epoch; see ``Environment``) holds everything
     since the last refresh (``cursor``), only the groups of those vertices are compared; else
-    every group of the changed segments. Returns the new count, or -1 (changing nothing) when
-    the log could overflow."""
+    every group of the changed segments. In a group that moved only the chunks with a vertex
+    that moved are refitted (``chunk_box`` (c, 6) keeps each chunk's box, what the group's
+    sphere is fitted around): the same spheres as refitting every chunk. Returns the new
+    count, or -1 (changing nothing) when the log could overflow."""
     k = seg_version.shape[0]
     changed = 0
     for s in range(k):
@@ -251,21 +255,26 @@ def refresh_groups(seg_version, seen_version, seg_group_ptr, group_chunk_ptr, ch
         groups = candidates[:n_groups]
     cursor[0], cursor[1] = total, touched_epoch[0]
     for g in groups:
-        first, last = chunk_start[group_chunk_ptr[g]], chunk_start[group_chunk_ptr[g + 1]]
-        same = True
-        for v in range(first, last):
-            if thickness[v] != seen[v]:
-                same = False
-                break
-        if same:
-            continue
-        # unsigned bounds: numba wraps a signed index it cannot prove non-negative, which made
-        # this copy a gather and a scatter
-        for v in range(np.uint64(first), np.uint64(last)):
-            seen[v] = thickness[v]
-        _group_spheres(g, group_chunk_ptr, chunk_start, vertices, center, radius, group_center, group_radius)
-        moved_log[moved_count] = g
-        moved_count += 1
+        moved = False
+        for c in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
+            first, last = chunk_start[c], chunk_start[c + 1]
+            same = True
+            for v in range(first, last):
+                if thickness[v] != seen[v]:
+                    same = False
+                    break
+            if same:
+                continue
+            # unsigned bounds: numba wraps a signed index it cannot prove non-negative, which
+            # made this copy a gather and a scatter
+            for v in range(np.uint64(first), np.uint64(last)):
+                seen[v] = thickness[v]
+            _chunk_sphere(c, chunk_start, vertices, center, radius, chunk_box)
+            moved = True
+        if moved:
+            _group_sphere(g, group_chunk_ptr, center, radius, chunk_box, group_center, group_radius)
+            moved_log[moved_count] = g
+            moved_count += 1
     return moved_count
 
 
@@ -290,27 +299,34 @@ def drop_read(moved_log, count, memo_seen, list_ints):
 
 
 @njit(cache=True)
-def _group_spheres(g, group_chunk_ptr, chunk_start, vertices, center, radius, group_center, group_radius):
-    """Fit the bounding spheres of group g's chunks and of the group (around its chunks' spheres)."""
+def _chunk_sphere(c, chunk_start, vertices, center, radius, chunk_box):
+    """Fit chunk c's box (chunk_box[c]: lo then hi) and bounding sphere (around the box's centre)."""
+    lo0 = lo1 = lo2 = np.inf
+    hi0 = hi1 = hi2 = -np.inf
+    for v in range(chunk_start[c], chunk_start[c + 1]):
+        lo0, hi0 = min(lo0, vertices[v, 0]), max(hi0, vertices[v, 0])
+        lo1, hi1 = min(lo1, vertices[v, 1]), max(hi1, vertices[v, 1])
+        lo2, hi2 = min(lo2, vertices[v, 2]), max(hi2, vertices[v, 2])
+    c0, c1, c2 = (lo0 + hi0) / 2, (lo1 + hi1) / 2, (lo2 + hi2) / 2
+    r2 = 0.0
+    for v in range(chunk_start[c], chunk_start[c + 1]):
+        d0, d1, d2 = vertices[v, 0] - c0, vertices[v, 1] - c1, vertices[v, 2] - c2
+        r2 = max(r2, d0 * d0 + d1 * d1 + d2 * d2)
+    center[c, 0], center[c, 1], center[c, 2] = c0, c1, c2
+    radius[c] = np.sqrt(r2)
+    chunk_box[c, 0], chunk_box[c, 1], chunk_box[c, 2] = lo0, lo1, lo2
+    chunk_box[c, 3], chunk_box[c, 4], chunk_box[c, 5] = hi0, hi1, hi2
+
+
+@njit(cache=True)
+def _group_sphere(g, group_chunk_ptr, center, radius, chunk_box, group_center, group_radius):
+    """Fit group g's sphere around its chunks' boxes and spheres."""
     glo0 = glo1 = glo2 = np.inf
     ghi0 = ghi1 = ghi2 = -np.inf
     for c in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):
-        lo0 = lo1 = lo2 = np.inf
-        hi0 = hi1 = hi2 = -np.inf
-        for v in range(chunk_start[c], chunk_start[c + 1]):
-            lo0, hi0 = min(lo0, vertices[v, 0]), max(hi0, vertices[v, 0])
-            lo1, hi1 = min(lo1, vertices[v, 1]), max(hi1, vertices[v, 1])
-            lo2, hi2 = min(lo2, vertices[v, 2]), max(hi2, vertices[v, 2])
-        glo0, ghi0 = min(glo0, lo0), max(ghi0, hi0)
-        glo1, ghi1 = min(glo1, lo1), max(ghi1, hi1)
-        glo2, ghi2 = min(glo2, lo2), max(ghi2, hi2)
-        c0, c1, c2 = (lo0 + hi0) / 2, (lo1 + hi1) / 2, (lo2 + hi2) / 2
-        r2 = 0.0
-        for v in range(chunk_start[c], chunk_start[c + 1]):
-            d0, d1, d2 = vertices[v, 0] - c0, vertices[v, 1] - c1, vertices[v, 2] - c2
-            r2 = max(r2, d0 * d0 + d1 * d1 + d2 * d2)
-        center[c, 0], center[c, 1], center[c, 2] = c0, c1, c2
-        radius[c] = np.sqrt(r2)
+        glo0, ghi0 = min(glo0, chunk_box[c, 0]), max(ghi0, chunk_box[c, 3])
+        glo1, ghi1 = min(glo1, chunk_box[c, 1]), max(ghi1, chunk_box[c, 4])
+        glo2, ghi2 = min(glo2, chunk_box[c, 2]), max(ghi2, chunk_box[c, 5])
     g0, g1, g2 = (glo0 + ghi0) / 2, (glo1 + ghi1) / 2, (glo2 + ghi2) / 2
     reach = 0.0
     for c in range(group_chunk_ptr[g], group_chunk_ptr[g + 1]):

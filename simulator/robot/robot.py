@@ -242,7 +242,7 @@ class Robot:
             shapes.link_slot, shapes.kind, shapes.local_pos, shapes.local_rot, shapes.dims,
             self.spec.warning_m, SCAN_SLACK_M, self.margin_m,
             chunks.version, chunks.seg_group_ptr, chunks.group_chunk_ptr, chunks.chunk_start, chunks.seen,
-            chunks.center, chunks.radius, chunks.group_center, chunks.group_radius, chunks.count,
+            chunks.center, chunks.radius, chunks.chunk_box, chunks.group_center, chunks.group_radius, chunks.count,
             chunks.chunk_group, chunks.mark, chunks.span, chunks.cursor, chunks.vertex_group, chunks.group_mark,
             chunks.candidates,
             self._memo_center, self._memo_rot, self._memo_bound, self._memo_seen, self._memo_candidate,
@@ -675,7 +675,7 @@ def robot_kernel(mode, dt, time_s, compact_at, seg_version, seg_lo, seg_hi, vert
                  parent, kind, origin_xyz, origin_rot, axis, q_index, link_pos, link_rot,
                  jet, nozzle_slot, amplitude, hz, nozzle,
                  shape_slot, shape_kind, local_pos, local_rot, dims, warning, slack, margin,
-                 version, seg_group_ptr, group_chunk_ptr, chunk_start, seen, center, radius, group_center,
+                 version, seg_group_ptr, group_chunk_ptr, chunk_start, seen, center, radius, chunk_box, group_center,
                  group_radius, count, chunk_group, mark, span, cursor, vertex_group, group_mark, candidates,
                  memo_center, memo_rot, memo_bound, memo_seen, memo_candidate, memo_valid, memo_distance,
                  nearest, distance, list_chunks, list_pose, list_ints):
@@ -706,7 +706,8 @@ def robot_kernel(mode, dt, time_s, compact_at, seg_version, seg_lo, seg_hi, vert
     if checked:
         before = count[0]
         after = refresh_groups(seg_version, version, seg_group_ptr, group_chunk_ptr, chunk_start, vertices,
-                               thickness, seen, center, radius, group_center, group_radius, moved_log, before,
+                               thickness, seen, center, radius, chunk_box, group_center, group_radius, moved_log,
+                               before,
                                touched_log, touched_total, touched_epoch, cursor, vertex_group, group_mark,
                                candidates)
         if after < 0:
@@ -824,6 +825,7 @@ class _NoChunks:
         self.seen = np.zeros(0)
         self.center = np.zeros((0, 3))
         self.radius = np.zeros(0)
+        self.chunk_box = np.zeros((0, 6))
         self.group_center = np.zeros((0, 3))
         self.group_radius = np.zeros(0)
         self.count = np.zeros(1, dtype=np.int64)

@@ -8,7 +8,7 @@ import pytest
 
 from simulator.concrete.engine import ConcreteEngine
 from simulator.concrete.model import SpraySettings
-from simulator.robot.contact import VertexChunks, refresh_groups
+from simulator.robot.contact import VertexChunks, _chunk_sphere, _group_sphere, refresh_groups
 
 
 def _refresh(chunks: VertexChunks, env, full: bool) -> None:
@@ -17,7 +17,7 @@ def _refresh(chunks: VertexChunks, env, full: bool) -> None:
     while True:
         count = refresh_groups(env.seg_version, chunks.version, chunks.seg_group_ptr, chunks.group_chunk_ptr,
                                chunks.chunk_start, env.vertices, env.thickness, chunks.seen, chunks.center,
-                               chunks.radius, chunks.group_center, chunks.group_radius, chunks.moved_log,
+                               chunks.radius, chunks.chunk_box, chunks.group_center, chunks.group_radius, chunks.moved_log,
                                chunks.moved_count, env.touched_log, env.touched_total, env.touched_epoch,
                                chunks.cursor, chunks.vertex_group, chunks.group_mark, chunks.candidates)
         if count >= 0:
@@ -29,8 +29,22 @@ def _refresh(chunks: VertexChunks, env, full: bool) -> None:
 def _same(a: VertexChunks, b: VertexChunks) -> None:
     assert a.moved_count == b.moved_count
     np.testing.assert_array_equal(a.moved_log[:a.moved_count], b.moved_log[:b.moved_count])
-    for name in ("seen", "version", "center", "radius", "group_center", "group_radius"):
+    for name in ("seen", "version", "center", "radius", "chunk_box", "group_center", "group_radius"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def _fits_every_chunk_afresh(chunks: VertexChunks, env) -> None:
+    """The spheres a refresh kept (refitting only the chunks that moved) are those of fitting
+    every chunk and every group again on the surface as it is now."""
+    center, radius, box = chunks.center.copy(), chunks.radius.copy(), chunks.chunk_box.copy()
+    group_center, group_radius = chunks.group_center.copy(), chunks.group_radius.copy()
+    for c in range(len(radius)):
+        _chunk_sphere(c, chunks.chunk_start, env.vertices, center, radius, box)
+    for g in range(len(group_radius)):
+        _group_sphere(g, chunks.group_chunk_ptr, center, radius, box, group_center, group_radius)
+    for name, value in (("center", center), ("radius", radius), ("chunk_box", box),
+                        ("group_center", group_center), ("group_radius", group_radius)):
+        np.testing.assert_array_equal(getattr(chunks, name), value, err_msg=name)
 
 
 @pytest.mark.parametrize("log_entries", [None, 4])
@@ -52,6 +66,8 @@ def test_refreshing_from_the_log_finds_the_groups_a_full_comparison_finds(fresh_
             _same(logged, full)
     assert full.moved_count > 0 and env.touched_total[0] > 0
     refreshes_from_the_log = logged.cursor[2]
+    _refresh(logged, env, full=False)  # the last steps' concrete in too
+    _fits_every_chunk_afresh(logged, env)
     if log_entries is None:
         assert refreshes_from_the_log > 30
     else:
