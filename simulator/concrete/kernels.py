@@ -708,7 +708,7 @@ def apply_layer(touched, delta, thickness, fresh, fresh_time, now, set_time, res
 
 @njit(cache=True)
 def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, stale, stale_mark, stale_count, face_cluster,
-                     cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
+                     cluster_vertex_ptr, cluster_vertex, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
                      block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
                      seg_lo, seg_hi, seg_version, vertex_mark, cluster_mark, segment_mark, stamp):
     """Bring cluster and segment bounds and versions up to date after ``touched`` moved, and
@@ -770,15 +770,15 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, stale, stale_mark
         c = clusters[k]
         lo0 = lo1 = lo2 = np.inf
         hi0 = hi1 = hi2 = -np.inf
-        for f in range(cluster_face_ptr[c], cluster_face_ptr[c + 1]):
-            for j in range(3):
-                w = faces[f, j]
-                lo0 = min(lo0, vertices[w, 0])
-                lo1 = min(lo1, vertices[w, 1])
-                lo2 = min(lo2, vertices[w, 2])
-                hi0 = max(hi0, vertices[w, 0])
-                hi1 = max(hi1, vertices[w, 1])
-                hi2 = max(hi2, vertices[w, 2])
+        # the cluster's vertices, each once (its triangles' corners, a vertex up to six times)
+        for e in range(cluster_vertex_ptr[c], cluster_vertex_ptr[c + 1]):
+            w = cluster_vertex[e]
+            lo0 = min(lo0, vertices[w, 0])
+            lo1 = min(lo1, vertices[w, 1])
+            lo2 = min(lo2, vertices[w, 2])
+            hi0 = max(hi0, vertices[w, 0])
+            hi1 = max(hi1, vertices[w, 1])
+            hi2 = max(hi2, vertices[w, 2])
         cluster_lo[c, 0], cluster_lo[c, 1], cluster_lo[c, 2] = lo0, lo1, lo2
         cluster_hi[c, 0], cluster_hi[c, 1], cluster_hi[c, 2] = hi0, hi1, hi2
 
@@ -965,7 +965,7 @@ def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg
 def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
                  rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain,
                  residual, removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster,
-                 cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr, block_lo,
+                 cluster_vertex_ptr, cluster_vertex, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr, block_lo,
                  block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose, seg_lo, seg_hi,
                  seg_version, visit, cluster_mark, segment_mark, refresh_stamp, touched_log, touched_total):
     """The new layer and sag (:func:`apply_layer`), sums[8:11], then, if anything moved, the
@@ -991,7 +991,7 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
         touched_total[0] = total + n_touched
         refresh_geometry(touched[:n_touched], faces, vf_ptr, vf_idx, vertices, stale, stale_mark, stale_count,
                          face_cluster,
-                         cluster_face_ptr, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
+                         cluster_vertex_ptr, cluster_vertex, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
                          block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
                          seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark, refresh_stamp)
     return n_fell
@@ -1053,7 +1053,7 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
     n_fell = _spray_layer(
         n_touched, out_side, touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
         rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain, residual,
-        removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster, cluster_face_ptr,
+        removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster, cluster_vertex_ptr, cluster_vertex,
         cluster_lo,
         cluster_hi, cluster_block, block_cluster_ptr, block_lo, block_hi, vertex_segment, seg_block_ptr,
         seg_loose_ptr, seg_loose, seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark,
