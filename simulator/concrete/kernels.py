@@ -114,6 +114,53 @@ def _box_in_disc(lo, hi, i, origin, axis, e1, e2, limit) -> bool:
     return nu * nu + nv * nv <= limit * limit
 
 
+@njit(cache=True, inline="always")
+def triangle_terms(vertices, faces, f, origin):
+    """The parts of triangle f's Möller–Trumbore test that do not depend on the ray: its edges
+    from corner 0 (f1, f2), origin - corner 0 (s), s x f1 (q) and the distance numerator f2 . q."""
+    a0 = faces[f, 0]
+    a1 = faces[f, 1]
+    a2 = faces[f, 2]
+    ax, ay, az = vertices[a0, 0], vertices[a0, 1], vertices[a0, 2]
+    f1x, f1y, f1z = vertices[a1, 0] - ax, vertices[a1, 1] - ay, vertices[a1, 2] - az
+    f2x, f2y, f2z = vertices[a2, 0] - ax, vertices[a2, 1] - ay, vertices[a2, 2] - az
+    sx, sy, sz = origin[0] - ax, origin[1] - ay, origin[2] - az
+    qx = sy * f1z - sz * f1y
+    qy = sz * f1x - sx * f1z
+    qz = sx * f1y - sy * f1x
+    return f1x, f1y, f1z, f2x, f2y, f2z, sx, sy, sz, qx, qy, qz, f2x * qx + f2y * qy + f2z * qz
+
+
+@njit(cache=True, inline="always")
+def exact_hit(dx, dy, dz, f1x, f1y, f1z, f2x, f2y, f2z, sx, sy, sz, qx, qy, qz, tn):
+    """The float64 Möller–Trumbore test of the unit direction (dx, dy, dz) against a triangle's
+    :func:`triangle_terms` (f1, f2, s, q, tn): (whether it passes inside the closed triangle,
+    distance, barycentrics of corners 1 and 2, det: positive on the front face)."""
+    px = dy * f2z - dz * f2y
+    py = dz * f2x - dx * f2z
+    pz = dx * f2y - dy * f2x
+    det = f1x * px + f1y * py + f1z * pz
+    if det == 0.0:
+        return False, 0.0, 0.0, 0.0, det
+    nu = sx * px + sy * py + sz * pz
+    nv = dx * qx + dy * qy + dz * qz
+    inv = 1.0 / det
+    bu = nu * inv
+    if bu < 0.0 or bu > 1.0:
+        return False, 0.0, bu, 0.0, det
+    bv = nv * inv
+    if bv < 0.0 or bu + bv > 1.0:
+        return False, 0.0, bu, bv, det
+    return True, tn * inv, bu, bv, det
+
+
+@njit(cache=True, inline="always")
+def _row_terms(local, k):
+    """Row k of the cast's table of :func:`triangle_terms`, as the tuple."""
+    return (local[k, 0], local[k, 1], local[k, 2], local[k, 3], local[k, 4], local[k, 5], local[k, 6],
+            local[k, 7], local[k, 8], local[k, 9], local[k, 10], local[k, 11], local[k, 12])
+
+
 @njit(cache=True)
 def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo, seg_hi,
               seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
@@ -237,21 +284,10 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
     for k in range(n_local):
         f = face_id[k] if k < n_in else straddle[k - n_in]
         local_face[k] = f
-        a0 = faces[f, 0]
-        a1 = faces[f, 1]
-        a2 = faces[f, 2]
-        ax, ay, az = vertices[a0, 0], vertices[a0, 1], vertices[a0, 2]
-        f1x, f1y, f1z = vertices[a1, 0] - ax, vertices[a1, 1] - ay, vertices[a1, 2] - az
-        f2x, f2y, f2z = vertices[a2, 0] - ax, vertices[a2, 1] - ay, vertices[a2, 2] - az
-        sx, sy, sz = origin[0] - ax, origin[1] - ay, origin[2] - az
-        qx = sy * f1z - sz * f1y
-        qy = sz * f1x - sx * f1z
-        qz = sx * f1y - sy * f1x
-        local[k, 0], local[k, 1], local[k, 2] = f1x, f1y, f1z
-        local[k, 3], local[k, 4], local[k, 5] = f2x, f2y, f2z
-        local[k, 6], local[k, 7], local[k, 8] = sx, sy, sz
-        local[k, 9], local[k, 10], local[k, 11] = qx, qy, qz
-        local[k, 12] = f2x * qx + f2y * qy + f2z * qz
+        f1x, f1y, f1z, f2x, f2y, f2z, sx, sy, sz, qx, qy, qz, tn = triangle_terms(vertices, faces, f, origin)
+        local[k, 0], local[k, 1], local[k, 2], local[k, 3], local[k, 4], local[k, 5] = f1x, f1y, f1z, f2x, f2y, f2z
+        local[k, 6], local[k, 7], local[k, 8], local[k, 9], local[k, 10], local[k, 11] = sx, sy, sz, qx, qy, qz
+        local[k, 12] = tn
 
     # Each ray is a point of the gnomonic plane, and a triangle wholly in front of the nozzle is
     # the triangle of its corners' points there (the projection keeps straight lines straight),
@@ -328,11 +364,7 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
             m2 = -EDGE_MARGIN * size * (abs(a2) + abs(b2))
         else:
             m0 = m1 = m2 = -np.inf
-        f2x, f2y, f2z = local[k, 3], local[k, 4], local[k, 5]
-        f1x, f1y, f1z = local[k, 0], local[k, 1], local[k, 2]
-        sx, sy, sz = local[k, 6], local[k, 7], local[k, 8]
-        qx, qy, qz = local[k, 9], local[k, 10], local[k, 11]
-        tn = local[k, 12]
+        f1x, f1y, f1z, f2x, f2y, f2z, sx, sy, sz, qx, qy, qz, tn = _row_terms(local, k)
         f = local_face[k]
         for j in range(j0, j1 + 1):
             for p in range(ray_start[j * grid + i0], ray_start[j * grid + i1 + 1]):
@@ -341,50 +373,19 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
                         or a2 * u0 + b2 * v0 + c2 < m2):
                     continue
                 pairs += 1
-                dx, dy, dz = ray[p, 2], ray[p, 3], ray[p, 4]
-                px = dy * f2z - dz * f2y
-                py = dz * f2x - dx * f2z
-                pz = dx * f2y - dy * f2x
-                det = f1x * px + f1y * py + f1z * pz
-                if det == 0.0:
-                    continue
-                nu = sx * px + sy * py + sz * pz
-                nv = dx * qx + dy * qy + dz * qz
-                inv = 1.0 / det
-                bu = nu * inv
-                if bu < 0.0 or bu > 1.0:
-                    continue
-                bv = nv * inv
-                if bv < 0.0 or bu + bv > 1.0:
-                    continue
-                t = tn * inv
-                if T_MIN < t <= max_range and (t < best[p, 0] or (t == best[p, 0] and f < best_f[p])):
+                hit, t, bu, bv, det = exact_hit(ray[p, 2], ray[p, 3], ray[p, 4], f1x, f1y, f1z, f2x, f2y, f2z,
+                                                sx, sy, sz, qx, qy, qz, tn)
+                if hit and T_MIN < t <= max_range and (t < best[p, 0] or (t == best[p, 0] and f < best_f[p])):
                     best[p, 0], best[p, 1], best[p, 2], best[p, 3] = t, bu, bv, det
                     best_f[p] = f
     # the triangles reaching behind the nozzle's plane: every ray
     for q in range(n_straddle):
-        k = n_in + q
-        f2x, f2y, f2z = local[k, 3], local[k, 4], local[k, 5]
-        f = local_face[k]
+        f1x, f1y, f1z, f2x, f2y, f2z, sx, sy, sz, qx, qy, qz, tn = _row_terms(local, n_in + q)
+        f = local_face[n_in + q]
         for p in range(n_rays):
-            dx, dy, dz = ray[p, 2], ray[p, 3], ray[p, 4]
-            px = dy * f2z - dz * f2y
-            py = dz * f2x - dx * f2z
-            pz = dx * f2y - dy * f2x
-            det = local[k, 0] * px + local[k, 1] * py + local[k, 2] * pz
-            if det == 0.0:
-                continue
-            nu = local[k, 6] * px + local[k, 7] * py + local[k, 8] * pz
-            nv = dx * local[k, 9] + dy * local[k, 10] + dz * local[k, 11]
-            inv = 1.0 / det
-            bu = nu * inv
-            if bu < 0.0 or bu > 1.0:
-                continue
-            bv = nv * inv
-            if bv < 0.0 or bu + bv > 1.0:
-                continue
-            t = local[k, 12] * inv
-            if T_MIN < t <= max_range and (t < best[p, 0] or (t == best[p, 0] and f < best_f[p])):
+            hit, t, bu, bv, det = exact_hit(ray[p, 2], ray[p, 3], ray[p, 4], f1x, f1y, f1z, f2x, f2y, f2z,
+                                            sx, sy, sz, qx, qy, qz, tn)
+            if hit and T_MIN < t <= max_range and (t < best[p, 0] or (t == best[p, 0] and f < best_f[p])):
                 best[p, 0], best[p, 1], best[p, 2], best[p, 3] = t, bu, bv, det
                 best_f[p] = f
     stats[3] = pairs + n_straddle * n_rays
@@ -768,17 +769,10 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, stale, stale_mark
 
     for k in range(n_clusters):
         c = clusters[k]
-        lo0 = lo1 = lo2 = np.inf
-        hi0 = hi1 = hi2 = -np.inf
         # the cluster's vertices, each once (its triangles' corners, a vertex up to six times)
-        for e in range(cluster_vertex_ptr[c], cluster_vertex_ptr[c + 1]):
-            w = cluster_vertex[e]
-            lo0 = min(lo0, vertices[w, 0])
-            lo1 = min(lo1, vertices[w, 1])
-            lo2 = min(lo2, vertices[w, 2])
-            hi0 = max(hi0, vertices[w, 0])
-            hi1 = max(hi1, vertices[w, 1])
-            hi2 = max(hi2, vertices[w, 2])
+        lo0, lo1, lo2, hi0, hi1, hi2 = _box_over(vertices, cluster_vertex, cluster_vertex_ptr[c],
+                                                 cluster_vertex_ptr[c + 1], np.inf, np.inf, np.inf,
+                                                 -np.inf, -np.inf, -np.inf)
         cluster_lo[c, 0], cluster_lo[c, 1], cluster_lo[c, 2] = lo0, lo1, lo2
         cluster_hi[c, 0], cluster_hi[c, 1], cluster_hi[c, 2] = hi0, hi1, hi2
 
@@ -814,17 +808,25 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, stale, stale_mark
             hi0 = max(hi0, block_hi[b, 0])
             hi1 = max(hi1, block_hi[b, 1])
             hi2 = max(hi2, block_hi[b, 2])
-        for e in range(seg_loose_ptr[s], seg_loose_ptr[s + 1]):
-            w = seg_loose[e]
-            lo0 = min(lo0, vertices[w, 0])
-            lo1 = min(lo1, vertices[w, 1])
-            lo2 = min(lo2, vertices[w, 2])
-            hi0 = max(hi0, vertices[w, 0])
-            hi1 = max(hi1, vertices[w, 1])
-            hi2 = max(hi2, vertices[w, 2])
+        lo0, lo1, lo2, hi0, hi1, hi2 = _box_over(vertices, seg_loose, seg_loose_ptr[s], seg_loose_ptr[s + 1],
+                                                 lo0, lo1, lo2, hi0, hi1, hi2)
         seg_lo[s, 0], seg_lo[s, 1], seg_lo[s, 2] = lo0, lo1, lo2
         seg_hi[s, 0], seg_hi[s, 1], seg_hi[s, 2] = hi0, hi1, hi2
     return n_ring, n_clusters, n_segments
+
+
+@njit(cache=True, inline="always")
+def _box_over(vertices, index, start, end, lo0, lo1, lo2, hi0, hi1, hi2):
+    """The box (lo0, lo1, lo2, hi0, hi1, hi2) grown over the vertices ``index[start:end]``."""
+    for e in range(start, end):
+        w = index[e]
+        lo0 = min(lo0, vertices[w, 0])
+        lo1 = min(lo1, vertices[w, 1])
+        lo2 = min(lo2, vertices[w, 2])
+        hi0 = max(hi0, vertices[w, 0])
+        hi1 = max(hi1, vertices[w, 1])
+        hi2 = max(hi2, vertices[w, 2])
+    return lo0, lo1, lo2, hi0, hi1, hi2
 
 
 def loose_vertices(faces: np.ndarray, vertex_segment: np.ndarray, face_segment: np.ndarray,

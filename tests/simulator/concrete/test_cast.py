@@ -10,6 +10,7 @@ from numba import njit
 
 from simulator.concrete.engine import ConcreteEngine
 from simulator.concrete.jet import orthonormal_basis, sample_jet
+from simulator.concrete.kernels import exact_hit, triangle_terms
 from simulator.concrete.model import SpraySettings
 
 from .meshes import brute_force_cast, directions, panel, tunnel
@@ -93,8 +94,8 @@ def _gnomonic(points: np.ndarray, nozzle: np.ndarray, axis: np.ndarray) -> np.nd
 
 @njit(cache=True)
 def _every_triangle(origin, axis, e1, e2, ray_uv, vertices, faces):
-    """The caster's own Möller–Trumbore arithmetic, term for term, on every ray and every
-    triangle: the nearest hit (lower triangle on a tie) without any culling or refusal."""
+    """The caster's exact test (``exact_hit``) on every ray and every triangle, with no
+    culling, grid or refusal: the nearest hit (the lower triangle on a tie)."""
     n = ray_uv.shape[0]
     tri = np.full(n, -1, dtype=np.int32)
     dist = np.full(n, np.inf)
@@ -103,33 +104,11 @@ def _every_triangle(origin, axis, e1, e2, ray_uv, vertices, faces):
         dy = axis[1] + ray_uv[r, 0] * e1[1] + ray_uv[r, 1] * e2[1]
         dz = axis[2] + ray_uv[r, 0] * e1[2] + ray_uv[r, 1] * e2[2]
         norm = 1.0 / math.sqrt(dx * dx + dy * dy + dz * dz)
-        dx *= norm
-        dy *= norm
-        dz *= norm
         for f in range(faces.shape[0]):
-            a0, a1, a2 = faces[f, 0], faces[f, 1], faces[f, 2]
-            ax, ay, az = vertices[a0, 0], vertices[a0, 1], vertices[a0, 2]
-            f1x, f1y, f1z = vertices[a1, 0] - ax, vertices[a1, 1] - ay, vertices[a1, 2] - az
-            f2x, f2y, f2z = vertices[a2, 0] - ax, vertices[a2, 1] - ay, vertices[a2, 2] - az
-            sx, sy, sz = origin[0] - ax, origin[1] - ay, origin[2] - az
-            qx = sy * f1z - sz * f1y
-            qy = sz * f1x - sx * f1z
-            qz = sx * f1y - sy * f1x
-            px = dy * f2z - dz * f2y
-            py = dz * f2x - dx * f2z
-            pz = dx * f2y - dy * f2x
-            det = f1x * px + f1y * py + f1z * pz
-            if det == 0.0:
-                continue
-            inv = 1.0 / det
-            bu = (sx * px + sy * py + sz * pz) * inv
-            if bu < 0.0 or bu > 1.0:
-                continue
-            bv = (dx * qx + dy * qy + dz * qz) * inv
-            if bv < 0.0 or bu + bv > 1.0:
-                continue
-            t = (f2x * qx + f2y * qy + f2z * qz) * inv
-            if 1e-9 < t and (t < dist[r] or (t == dist[r] and f < tri[r])):
+            f1x, f1y, f1z, f2x, f2y, f2z, sx, sy, sz, qx, qy, qz, tn = triangle_terms(vertices, faces, f, origin)
+            hit, t, _, _, _ = exact_hit(dx * norm, dy * norm, dz * norm, f1x, f1y, f1z, f2x, f2y, f2z,
+                                        sx, sy, sz, qx, qy, qz, tn)
+            if hit and 1e-9 < t and (t < dist[r] or (t == dist[r] and f < tri[r])):
                 tri[r], dist[r] = f, t
     return tri, dist
 
