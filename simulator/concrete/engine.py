@@ -193,10 +193,13 @@ class _ThreadGuard:
     region waits for every thread, and where another process holds the cores that is a time
     slice each step (measured in a replay of a 10-minute session on a loaded two-core machine:
     3.8 ms a spraying step on two threads against 0.45 ms on one). Threaded and serial phases
-    alternate, and at the end of each the medians of the last TRIAL threaded and PROBE serial
-    step times decide the next: while threads win, RECHECK threaded steps between PROBE serial
-    ones (the run cut short at any multiple of TRIAL steps where threads lose); while they lose, TRIAL threaded steps between serial stretches that double each time
-    (from RECHECK to MAX_SERIAL). The choice changes only the time a step takes."""
+    alternate, and at the end of each the means of the last TRIAL threaded and PROBE serial
+    step times decide the next (means, not medians: what a run costs is the sum of its steps,
+    and a threaded step stalled now and then by a busy core costs it whole): while threads
+    win, RECHECK threaded steps between PROBE serial ones (the run cut short at any multiple of
+    TRIAL steps where threads lose); while they lose, TRIAL threaded steps between serial
+    stretches that double each time (from RECHECK to MAX_SERIAL). The choice changes only the
+    time a step takes."""
 
     TRIAL = 16
     PROBE = 8
@@ -218,7 +221,7 @@ class _ThreadGuard:
         # a long threaded run is checked every TRIAL steps and cut short once threads lose
         if self.left > 0 and not (self.use_threads and known and self.left % self.TRIAL == 0):
             return
-        threads_win = known and statistics.median(self.threaded_s) < statistics.median(self.serial_s)
+        threads_win = known and statistics.fmean(self.threaded_s) < statistics.fmean(self.serial_s)
         if self.left > 0 and threads_win:
             return
         if self.use_threads:
