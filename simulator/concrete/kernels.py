@@ -785,29 +785,16 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, stale, stale_mark
             n_blocks += 1
     for k in range(n_blocks):
         b = clusters[k]
-        lo0 = lo1 = lo2 = np.inf
-        hi0 = hi1 = hi2 = -np.inf
-        for c in range(block_cluster_ptr[b], block_cluster_ptr[b + 1]):
-            lo0 = min(lo0, cluster_lo[c, 0])
-            lo1 = min(lo1, cluster_lo[c, 1])
-            lo2 = min(lo2, cluster_lo[c, 2])
-            hi0 = max(hi0, cluster_hi[c, 0])
-            hi1 = max(hi1, cluster_hi[c, 1])
-            hi2 = max(hi2, cluster_hi[c, 2])
+        lo0, lo1, lo2, hi0, hi1, hi2 = _box_over_boxes(cluster_lo, cluster_hi, block_cluster_ptr[b],
+                                                       block_cluster_ptr[b + 1], np.inf, np.inf, np.inf,
+                                                       -np.inf, -np.inf, -np.inf)
         block_lo[b, 0], block_lo[b, 1], block_lo[b, 2] = lo0, lo1, lo2
         block_hi[b, 0], block_hi[b, 1], block_hi[b, 2] = hi0, hi1, hi2
 
     for k in range(n_segments):
         s = segments[k]
-        lo0 = lo1 = lo2 = np.inf
-        hi0 = hi1 = hi2 = -np.inf
-        for b in range(seg_block_ptr[s], seg_block_ptr[s + 1]):
-            lo0 = min(lo0, block_lo[b, 0])
-            lo1 = min(lo1, block_lo[b, 1])
-            lo2 = min(lo2, block_lo[b, 2])
-            hi0 = max(hi0, block_hi[b, 0])
-            hi1 = max(hi1, block_hi[b, 1])
-            hi2 = max(hi2, block_hi[b, 2])
+        lo0, lo1, lo2, hi0, hi1, hi2 = _box_over_boxes(block_lo, block_hi, seg_block_ptr[s], seg_block_ptr[s + 1],
+                                                       np.inf, np.inf, np.inf, -np.inf, -np.inf, -np.inf)
         lo0, lo1, lo2, hi0, hi1, hi2 = _box_over(vertices, seg_loose, seg_loose_ptr[s], seg_loose_ptr[s + 1],
                                                  lo0, lo1, lo2, hi0, hi1, hi2)
         seg_lo[s, 0], seg_lo[s, 1], seg_lo[s, 2] = lo0, lo1, lo2
@@ -826,6 +813,19 @@ def _box_over(vertices, index, start, end, lo0, lo1, lo2, hi0, hi1, hi2):
         hi0 = max(hi0, vertices[w, 0])
         hi1 = max(hi1, vertices[w, 1])
         hi2 = max(hi2, vertices[w, 2])
+    return lo0, lo1, lo2, hi0, hi1, hi2
+
+
+@njit(cache=True, inline="always")
+def _box_over_boxes(lo, hi, start, end, lo0, lo1, lo2, hi0, hi1, hi2):
+    """The box (lo0, lo1, lo2, hi0, hi1, hi2) grown over the boxes ``lo[start:end]``, ``hi[start:end]``."""
+    for e in range(start, end):
+        lo0 = min(lo0, lo[e, 0])
+        lo1 = min(lo1, lo[e, 1])
+        lo2 = min(lo2, lo[e, 2])
+        hi0 = max(hi0, hi[e, 0])
+        hi1 = max(hi1, hi[e, 1])
+        hi2 = max(hi2, hi[e, 2])
     return lo0, lo1, lo2, hi0, hi1, hi2
 
 
