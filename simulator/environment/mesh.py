@@ -695,9 +695,11 @@ def _read_stored(handle: Any, mapped: mmap.mmap, info: zipfile.ZipInfo) -> np.nd
     header_length = handle.tell() - start
     count = math.prod(shape)
     nbytes = count * dtype.itemsize
-    if header_length + nbytes != info.file_size or start + info.file_size > len(mapped):
+    if header_length + nbytes != info.file_size:
         raise ValueError(f"member {info.filename!r} is {info.file_size} bytes, its header describes "
                          f"{header_length + nbytes}")
+    if start + info.file_size > len(mapped):
+        raise EOFError(f"member {info.filename!r} is cut short")
     at = start + header_length
     with memoryview(mapped) as view:
         crc = zlib.crc32(view[at:at + nbytes], zlib.crc32(view[start:at]))
