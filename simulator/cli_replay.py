@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
         session, reader = replay_log(args.log, environment=environment, threads=args.threads,
-                                     progress=(lambda steps: bar.update(steps - bar.n)) if bar else None)
+                                     progress=None if bar is None else (lambda steps: bar.update(steps - bar.n)))
     except (LogError, ScenarioError, SessionError) as error:
         raise CommandError(str(error)) from None
     finally:

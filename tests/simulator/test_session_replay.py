@@ -82,6 +82,16 @@ def test_verify_passes_on_the_real_statistics(recorded, capsys):
     assert "bit-identical" in capsys.readouterr().err
 
 
+def test_verify_with_the_progress_bar(recorded, capsys):
+    # the command as the README gives it, without --quiet: the bar counts the steps replayed
+    status = main(["replay", str(recorded["log"]), "--verify", str(recorded["stats_path"]),
+                   "--environment", str(recorded["env_path"])])
+    assert status == 0
+    err = capsys.readouterr().err
+    assert "bit-identical" in err
+    assert "replay" in err and "step" in err
+
+
 def test_verify_names_the_tampered_metric(recorded, tmp_path, capsys):
     stats = dict(recorded["stats"])
     stats[metrics.ADHESION_RATIO.name] += 0.01
