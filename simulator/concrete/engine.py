@@ -156,20 +156,24 @@ class SprayTotals:
         return self.angle_weight_deg / self.hit_weight if self.hit_weight > 0 else math.nan
 
 
-def _vector(value: np.ndarray, name: str) -> np.ndarray:
+def _floats(value: np.ndarray, name: str) -> tuple[np.ndarray, float, float, float]:
+    """``value`` as a (3,) float64 array of finite numbers, and those numbers."""
     array = value if type(value) is np.ndarray and value.dtype == np.float64 else np.asarray(value, dtype=np.float64)
     if array.shape != (3,):
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
     x, y, z = array.tolist()
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
-    return array
+    return array, x, y, z
+
+
+def _vector(value: np.ndarray, name: str) -> np.ndarray:
+    return _floats(value, name)[0]
 
 
 def _checked_direction(value: np.ndarray) -> np.ndarray:
     """``value`` as a (3,) float64 array, checked to be a usable direction (not normalised)."""
-    array = _vector(value, "jet_dir")
-    x, y, z = array.tolist()
+    array, x, y, z = _floats(value, "jet_dir")
     if math.hypot(x, y, z) < 1e-12:
         raise ValueError("jet_dir must not be the zero vector")
     return array
@@ -292,6 +296,7 @@ class ConcreteEngine:
                                                               env.seg_vertex_ptr)
         self._cluster_buf = np.empty(env.n_clusters, dtype=np.int32)
         self._everything = np.ones(n, dtype=bool)
+        self._vertex_shape = (n,)
         self._visit = np.zeros(n, dtype=np.int64)
         self._touched_mark = np.zeros(n, dtype=np.int64)
         self._touched = np.empty(n, dtype=np.int32)
@@ -318,7 +323,7 @@ class ConcreteEngine:
         self._golden = golden_table(rays)
         self._draws = np.empty(rays + 1)
         self._basis = np.zeros((3, 3))
-        self._aim_out = np.zeros(5)
+        self._aim_out = np.zeros(7)
         self._sums = np.zeros(11)
         self._stats = np.zeros(4, dtype=np.int64)
         self._fell = np.empty(n, dtype=np.int32)
@@ -477,7 +482,7 @@ class ConcreteEngine:
         env = self.env
         if assessed is None:
             assessed = self._everything
-        elif assessed.shape != (env.n_vertices,) or assessed.dtype != np.bool_:
+        elif assessed.shape != self._vertex_shape or assessed.dtype != np.bool_:
             raise ValueError(f"assessed must be a ({env.n_vertices},) bool array")
 
         self.time_s += dt
@@ -525,15 +530,14 @@ class ConcreteEngine:
             blocked_rays = self._sums.tolist()
         hit_rays, blocked_rays = int(hit_rays), int(blocked_rays)
         missed_rays = n_rays - hit_rays - blocked_rays
-        axis_side, axis_distance, _, axis_angle, _ = self._aim_out.tolist()
+        axis_side, axis_distance, _, axis_angle, hx, hy, hz = self._aim_out.tolist()
         front = axis_side == FRONT_SIDE
-        axis_point = nozzle + axis_distance * self._basis[2] if front else None
         in_rock = axis_side == BACK_SIDE or blocked > BLOCKED_SHARE * volume
         adhered = stuck - fallout
         split = StepSplit(
             sprayed_m3=volume, adhered_m3=adhered, rebound_m3=rebound,
             overspray_m3=overspray, fallout_m3=fallout, hit_rays=hit_rays,
-            hit_point=axis_point,
+            hit_point=np.array((hx, hy, hz)) if front else None,
             mean_distance_m=distance_sum / hit_share if hit_share > 0 else math.nan,
             mean_angle_deg=angle_sum / hit_share if hit_share > 0 else math.nan,
             fallout_events=events, missed_rays=missed_rays, blocked_rays=blocked_rays,

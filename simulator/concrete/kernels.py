@@ -948,8 +948,8 @@ def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg
     aim[0] = out_side[n]
     aim[2] = out_tri[n]
     if out_side[n] == MISS:
-        aim[1] = np.nan
-        aim[3] = np.nan
+        aim[1] = aim[3] = np.nan
+        aim[4] = aim[5] = aim[6] = np.nan
         return
     f = out_tri[n]
     w1, w2 = out_u[n], out_v[n]
@@ -961,6 +961,8 @@ def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg
     cos_inc = -(axis[0] * nx + axis[1] * ny + axis[2] * nz) / math.sqrt(nx * nx + ny * ny + nz * nz)
     aim[1] = out_t[n]
     aim[3] = math.degrees(math.acos(min(max(cos_inc, -1.0), 1.0)))
+    for j in range(3):  # the point: the arithmetic of nozzle + distance * axis, element by element
+        aim[4 + j] = origin[j] + out_t[n] * axis[j]
 
 
 @njit(cache=True)
@@ -1024,8 +1026,9 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
     (3, 3) the jet's e1, e2 and unit axis, out_tri ... out_side (N + 1,) and ray_dir (N + 1, 3)
     the cast of every row (row N: the axis, without a range limit where it misses within
     reach), stats (4,) int64 the
-    cone cast's statistics, aim (5,) float64: the axis's side, distance m, triangle, angle off
-    the rock's perpendicular (deg; nan on a miss); sums (11,) float64: shade_deposit's eight
+    cone cast's statistics, aim (7,) float64: the axis's side, distance m, triangle, angle off
+    the rock's perpendicular (deg), and where it meets the surface (m; all nan on a miss but
+    the side and triangle); sums (11,) float64: shade_deposit's eight
     totals, then fall-out m³, change in overspray m³ and back-face hits.
     The axis ray lies inside the cone, so where it hits within reach the cone's cast already
     holds its nearest hit (the nearest overall).
