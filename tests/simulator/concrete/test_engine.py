@@ -250,6 +250,19 @@ def test_split_reports_the_hit_point_distance_and_angle():
     assert 0.0 < split.mean_angle_deg < SpraySettings().half_angle_deg
 
 
+def test_an_oblique_jet_s_hit_point_lies_on_its_axis_at_its_distance():
+    env = panel()
+    engine = ConcreteEngine(env)
+    nozzle = np.array([1.3, 0.07, -0.11])
+    direction = np.array([-1.0, 0.23, -0.17])
+    split = engine.step(nozzle, direction, SpraySettings(), 1 / 60, True, 0.05)
+    unit = direction / math.sqrt(direction[0] ** 2 + direction[1] ** 2 + direction[2] ** 2)
+    # the point the axis reaches, to the bit, and on the wall (the plane x = 0)
+    np.testing.assert_array_equal(split.hit_point, nozzle + split.axis_distance_m * unit)
+    assert split.hit_point[0] == pytest.approx(0.0, abs=1e-9)
+    assert split.axis_distance_m == pytest.approx(1.3 / -unit[0], rel=1e-9)
+
+
 def test_a_jet_hitting_more_triangles_than_the_deposit_workspace_holds_deposits_the_same(monkeypatch):
     import simulator.concrete.engine as engine_module
 
