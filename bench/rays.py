@@ -30,19 +30,17 @@ import json
 import math
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.replay import BENCH_REGION  # noqa: E402
+from bench.replay import bench_scenario, timed_replay  # noqa: E402
 from simulator import metrics  # noqa: E402
 from simulator.cli_run import autopilot_operator  # noqa: E402
-from simulator.scenario import load_scenario, validate_scenario  # noqa: E402
 from simulator.session import Session  # noqa: E402
-from simulator.sessionlog import LogReader, verify_stats  # noqa: E402
+from simulator.sessionlog import verify_stats  # noqa: E402
 
 # The thickness metrics printed one by one: what a thickness map and a certificate show.
 THICKNESS = (metrics.THICKNESS_MEAN_MM, metrics.THICKNESS_P10_MM, metrics.THICKNESS_CV,
@@ -59,18 +57,10 @@ def _run(scenario, seed: int, rays: int, folder: Path, repeat: int) -> dict:
         while not session.ended:
             session.step(operator(session))
     live = session.snapshot()
-    walls, identical = [], True
-    for _ in range(repeat):
-        start = time.perf_counter()
-        reader = LogReader(log_path)
-        replayed = Session.from_log_header(reader.header, threads=1)
-        for controls in reader:
-            replayed.step(controls)
-        stats = replayed.snapshot()
-        walls.append(time.perf_counter() - start)
-        identical = identical and not verify_stats(live, stats, rtol=0.0, atol=0.0)
+    replays = sorted((timed_replay(log_path, 1) for _ in range(repeat)), key=lambda replay: replay["wall"])
+    identical = all(not verify_stats(live, replay["stats"], rtol=0.0, atol=0.0) for replay in replays)
     return {"rays": rays, "stats": live, "thickness": session.env.thickness.copy(), "path": session.path.copy(),
-            "sim_seconds": session.time_s, "wall": sorted(walls)[repeat // 2], "identical": identical}
+            "sim_seconds": session.time_s, "wall": replays[repeat // 2]["wall"], "identical": identical}
 
 
 def _relative(value: float, reference: float) -> float:
@@ -94,9 +84,7 @@ def main() -> None:
     if len(set(args.rays)) != len(args.rays) or min(args.rays) < 1:
         parser.error("--rays must be distinct positive counts")
 
-    doc = load_scenario("practice").to_dict()
-    doc.update(time_limit_s=args.seconds, assessed_region=BENCH_REGION, requirements=[], ending_conditions=[])
-    scenario = validate_scenario(doc)
+    scenario = bench_scenario(seconds=args.seconds)
     with tempfile.TemporaryDirectory() as folder:
         runs = {rays: _run(scenario, args.seed, rays, Path(folder), args.repeat) for rays in args.rays}
 
@@ -117,7 +105,7 @@ def main() -> None:
         p99_mm = float(np.percentile(np.abs(delta_mm), 99)) if delta_mm.size else 0.0
         mean_mm = float(reference["thickness"][sprayed].mean() * MM_PER_M) if delta_mm.size else 0.0
         share = rms_mm / mean_mm if mean_mm > 0 else 0.0
-        same_path = run["path"].shape == reference["path"].shape and bool(np.array_equal(run["path"], reference["path"]))
+        same_path = bool(np.array_equal(run["path"], reference["path"]))
         factor = run["sim_seconds"] / run["wall"]
         print(f"{rays:5d} rays: replay {run['wall']:.2f} s, {factor:.1f}x real time "
               f"({reference['wall'] / run['wall']:.2f}x the reference's speed), "

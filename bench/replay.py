@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from simulator.cli_run import autopilot_operator  # noqa: E402
 from simulator.concrete.engine import MAX_THREADS  # noqa: E402
-from simulator.scenario import load_scenario, validate_scenario  # noqa: E402
+from simulator.scenario import Scenario, load_scenario, validate_scenario  # noqa: E402
 from simulator.session import Session  # noqa: E402
 from simulator.sessionlog import LogReader, verify_stats  # noqa: E402
 
@@ -69,9 +69,7 @@ def main() -> None:
     if args.repeat < 1:
         parser.error("--repeat must be at least 1")
 
-    doc = load_scenario(args.scenario).to_dict()
-    doc.update(time_limit_s=args.seconds, assessed_region=args.region, requirements=[], ending_conditions=[])
-    scenario = validate_scenario(doc)
+    scenario = bench_scenario(args.scenario, args.seconds, args.region)
 
     with tempfile.TemporaryDirectory() as folder:
         log_path = Path(folder) / "bench.soelog"
@@ -100,7 +98,7 @@ def main() -> None:
         runs: dict[int, list[dict]] = {threads: [] for threads in counts}
         for _ in range(args.repeat):  # alternating, so a change in the machine's load hits both
             for threads in counts:
-                runs[threads].append(_replay(log_path, threads))
+                runs[threads].append(timed_replay(log_path, threads))
 
     for replay in (replay for threads in counts for replay in runs[threads]):
         differences = verify_stats(live, replay["stats"], rtol=0.0, atol=0.0)
@@ -134,7 +132,14 @@ def main() -> None:
     print(json.dumps(result))
 
 
-def _replay(log_path: Path, threads: int) -> dict:
+def bench_scenario(name: str = "practice", seconds: float = 600.0, region: str = BENCH_REGION) -> Scenario:
+    """The bench's scenario: ``name`` for ``seconds`` on ``region``, with no rules to end it early."""
+    doc = load_scenario(name).to_dict()
+    doc.update(time_limit_s=seconds, assessed_region=region, requirements=[], ending_conditions=[])
+    return validate_scenario(doc)
+
+
+def timed_replay(log_path: Path, threads: int) -> dict:
     """Replay the log as simulator.sessionlog.replay_log does, timing its parts."""
     start = time.perf_counter()
     reader = LogReader(log_path)
