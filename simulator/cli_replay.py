@@ -4,7 +4,9 @@ Prints the replayed final statistics and the rules' verdict. With ``--verify`` i
 them with a statistics file (``stats.json`` from ``python -m simulator run``, or a flat JSON
 object of metric keys) and exits 1 naming every metric that differs beyond the tolerance
 (:data:`simulator.sessionlog.VERIFY_RTOL` relative plus :data:`~simulator.sessionlog.VERIFY_ATOL`
-absolute; counts exactly). A damaged or altered log is an error (exit 2).
+absolute; counts exactly). A damaged or altered log is an error (exit 2). A log recorded by
+another build of the simulation (:mod:`simulator.build`) gets a warning on stderr, since a
+difference may then come from the changed code.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import time
 from pathlib import Path
 
 from simulator import __version__
+from simulator.build import build_id
 from simulator.cli import CommandError, load_environment_file
 from simulator.sessionlog import VERIFY_ATOL, VERIFY_RTOL, LogError, verify_stats
 
@@ -48,6 +51,22 @@ def _expected_stats(path: Path) -> dict[str, float]:
         raise CommandError(f"{path} holds no statistics (expected an object of metric keys, "
                            "or stats.json from `python -m simulator run`)")
     return stats
+
+
+def _other_build(header: dict) -> str | None:
+    """What to tell the user when the log was recorded by another build of the simulation
+    (see :mod:`simulator.build`); None on this build."""
+    software = header.get("software")
+    software = software if isinstance(software, dict) else {}
+    recorded, version = software.get("build"), software.get("simulator")
+    this = f"this is build {build_id()} ({__version__})"
+    if recorded == build_id():
+        return None
+    if recorded is None:
+        return (f"the log does not say which build of the simulator recorded it (simulator {version}); {this}, "
+                "so a difference may come from changed code rather than from an altered log")
+    return (f"the log was recorded by build {recorded} of the simulator ({version}), {this}: "
+            "a difference may come from the changed code rather than from an altered log")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -83,14 +102,14 @@ def run(args: argparse.Namespace) -> int:
               f"({session.time_s / wall if wall > 0 else float('inf'):.0f}x real time)")
         if not reader.complete:
             print(f"warning: incomplete log: {reader.problem}")
-        recorded = reader.header.get("software", {}).get("simulator")
-        if recorded != __version__:
-            print(f"warning: the log was recorded by simulator {recorded}, this is {__version__}")
         for key in sorted(stats):
             print(f"  {key:34s} {stats[key]:.6g}")
         verdict = "passed" if evaluation.passed else "not passed"
         print(f"score {evaluation.score:.0f}/100, {verdict}" + (f" ({evaluation.reason})" if evaluation.reason else ""))
 
+    other_build = _other_build(reader.header)
+    if other_build:
+        print(f"warning: {other_build}", file=sys.stderr)
     status = 0
     if reader.complete and reader.final_stats:
         differences = verify_stats(reader.final_stats, stats, rtol=args.rtol, atol=args.atol)
@@ -105,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"verification FAILED against {args.verify}:", file=sys.stderr)
             for line in differences:
                 print(f"  {line}", file=sys.stderr)
+            if other_build:
+                print("  (the log comes from another build of the simulator: see the warning above)", file=sys.stderr)
             status = 1
         else:
             exact = all(stats.get(k) == v for k, v in expected.items())

@@ -23,6 +23,7 @@ import numpy as np
 
 from assignments.rules import OPS, Evaluation, RequirementState
 from simulator import __version__, metrics
+from simulator.build import build_id
 from simulator.concrete.fill import CornerGauge
 from simulator.concrete.washing import WashingTracker
 from simulator.controls.state import AXES, BUTTONS, LAYOUT_VERSION, ControlState, button_bit
@@ -308,7 +309,7 @@ class Session:
             "model": asdict(self.model),
             "spray_settings": asdict(self.settings),
             "controls": {"layout": LAYOUT_VERSION, "axes": list(AXES), "buttons": list(BUTTONS)},
-            "software": {"simulator": __version__, "python": platform.python_version(),
+            "software": {"simulator": __version__, "build": build_id(), "python": platform.python_version(),
                          "numpy": np.__version__, "numba": numba.__version__},
         }
 

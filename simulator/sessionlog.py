@@ -1,8 +1,8 @@
 """Session logs: a header and every step's controls, binary and compressed, replayable headless.
 
 A session is a pure function of (scenario, seed, controls), so the log holds just those: a
-header (the scenario, the seed, the software version, dt, the concrete model's parameters, the
-control layout) and one :class:`~simulator.controls.state.ControlState` record per step. The
+header (the scenario, the seed, the software versions and build (:mod:`simulator.build`), dt,
+the concrete model's parameters, the control layout) and one :class:`~simulator.controls.state.ControlState` record per step. The
 file is a sequence of records, each framed as::
 
     tag (4 bytes) | count (u32) | payload length (u32) | CRC-32 (u32) | payload

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from simulator import metrics
+from simulator.build import build_id
 from simulator.cli import main
 from simulator.cli_run import autopilot_operator
 from simulator.concrete.engine import MAX_THREADS
@@ -71,6 +72,7 @@ def test_the_log_header_holds_what_the_session_depends_on(recorded):
     assert header["scenario"]["requirements"][0]["metric"] == "adhesion_ratio"
     assert header["model"]["optimum_distance_m"] > 0
     assert header["software"]["simulator"]
+    assert header["software"]["build"] == build_id()
     assert header["environment_hash"] == small_tunnel().content_hash
     assert sum(1 for _ in reader) == round(recorded["stats"][metrics.TIME_S.name] * 60)
 
@@ -79,7 +81,9 @@ def test_verify_passes_on_the_real_statistics(recorded, capsys):
     status = main(["replay", str(recorded["log"]), "--verify", str(recorded["stats_path"]),
                    "--environment", str(recorded["env_path"]), "--quiet"])
     assert status == 0
-    assert "bit-identical" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "bit-identical" in err
+    assert "another build" not in err and "warning" not in err
 
 
 def test_verify_with_the_progress_bar(recorded, capsys):
@@ -147,3 +151,33 @@ def test_a_crashed_session_replays_up_to_its_last_block(recorded, tmp_path):
     assert not reader.complete and reader.problem
     assert reader.steps == 120
     assert session.time_s == pytest.approx(reader.steps / 60)
+
+
+def test_a_log_from_another_build_of_the_simulator_says_so(tmp_path, monkeypatch, capsys):
+    """The header names the build that recorded it; a replay on another build warns, and a
+    failed verification there points at it (the difference may come from the changed code)."""
+    env = small_tunnel()
+    path = tmp_path / "other-build.soelog"
+    with monkeypatch.context() as patch:
+        patch.setattr("simulator.session.build_id", lambda: "0123456789abcdef")
+        session = Session(scenario_on(env, **RULES), seed=11, environment=env, log_path=path)
+        for step in range(120):
+            session.step(_pattern(step))
+        session.close()
+    assert read_log(path)[0]["software"]["build"] == "0123456789abcdef"
+    stats = session.snapshot()
+    stats_path, env_path = tmp_path / "stats.json", env.save(tmp_path / "tunnel.npz")
+    stats_path.write_text(json.dumps({"stats": stats}))
+
+    # the same physics on both builds: it still verifies, with the warning
+    status = main(["replay", str(path), "--verify", str(stats_path), "--environment", str(env_path), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 0
+    assert "recorded by build 0123456789abcdef of the simulator" in err and f"this is build {build_id()}" in err
+
+    stats[metrics.SPRAYED_M3.name] *= 2
+    stats_path.write_text(json.dumps({"stats": stats}))
+    status = main(["replay", str(path), "--verify", str(stats_path), "--environment", str(env_path), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 1
+    assert "sprayed_m3" in err and "another build of the simulator" in err
