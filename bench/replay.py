@@ -2,10 +2,11 @@
 
 Runs the shipped ``practice`` scenario (the default ``drift`` tunnel) for 600 s with the
 autopilot spraying both walls near the face, recording its session log, on one engine thread
-as a station does; then replays the log on every core, as ``python -m simulator replay`` does,
-and again on one thread (``--no-serial`` skips that), each ``--repeat`` times (default 3,
-alternating; the figures are the median run's, of an even count the slower middle one, as the
-machine's load moves single runs), and checks that every replay reproduces the live statistics
+as a station does; then, after an untimed replay of the log's start on each thread count (the
+kernels compile on their first call), replays the log on every core, as ``python -m
+simulator replay`` does, and again on one thread (``--no-serial`` skips that), each
+``--repeat`` times (default 3, alternating; the figures are the median run's, of an even
+count the slower middle one, as the machine's load moves single runs), and checks that every replay reproduces the live statistics
 bit for bit. Prints the live and replay timings with the share of a replay step spent in the
 robot, the concrete engine and the session itself, and as its last line a JSON object with
 ``sim_seconds``, ``replay_wall_seconds`` (the whole replay: reading the log, building the
@@ -95,6 +96,8 @@ def main() -> None:
         # simulator replay` runs), with the robot's and the engine's steps timed; then the same
         # on one thread, the station's setting, for comparison.
         counts = [MAX_THREADS] + ([1] if args.serial and MAX_THREADS > 1 else [])
+        for threads in counts:
+            warm_up(log_path, threads)
         runs: dict[int, list[dict]] = {threads: [] for threads in counts}
         for _ in range(args.repeat):  # alternating, so a change in the machine's load hits both
             for threads in counts:
@@ -137,6 +140,19 @@ def bench_scenario(name: str = "practice", seconds: float = 600.0, region: str =
     doc = load_scenario(name).to_dict()
     doc.update(time_limit_s=seconds, assessed_region=region, requirements=[], ending_conditions=[])
     return validate_scenario(doc)
+
+
+def warm_up(log_path: Path, threads: int, spray_steps: int = 64) -> None:
+    """Replay the log's start on ``threads`` until ``spray_steps`` steps have sprayed, untimed:
+    the threaded kernels compile on their first call (a minute after any change to the
+    sources), and the live session, on one thread, never calls them. A verifying server has
+    compiled them with its first log."""
+    reader = LogReader(log_path)
+    session = Session.from_log_header(reader.header, threads=threads)
+    for controls in reader:
+        session.step(controls)
+        if session.engine.running_totals.spray_steps >= spray_steps:
+            break
 
 
 def timed_replay(log_path: Path, threads: int) -> dict:
