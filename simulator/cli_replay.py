@@ -17,10 +17,10 @@ import sys
 import time
 from pathlib import Path
 
-from simulator import __version__
-from simulator.build import build_id
 from simulator.cli import CommandError, load_environment_file
-from simulator.sessionlog import VERIFY_ATOL, VERIFY_RTOL, LogError, verify_stats
+from simulator.sessionlog import VERIFY_ATOL, VERIFY_RTOL, LogError, other_build, verify_stats
+
+ANOTHER_BUILD = "  (the log comes from another build of the simulator: see the warning above)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -51,22 +51,6 @@ def _expected_stats(path: Path) -> dict[str, float]:
         raise CommandError(f"{path} holds no statistics (expected an object of metric keys, "
                            "or stats.json from `python -m simulator run`)")
     return stats
-
-
-def _other_build(header: dict) -> str | None:
-    """What to tell the user when the log was recorded by another build of the simulation
-    (see :mod:`simulator.build`); None on this build."""
-    software = header.get("software")
-    software = software if isinstance(software, dict) else {}
-    recorded, version = software.get("build"), software.get("simulator")
-    this = f"this is build {build_id()} ({__version__})"
-    if recorded == build_id():
-        return None
-    if recorded is None:
-        return (f"the log does not say which build of the simulator recorded it (simulator {version}); {this}, "
-                "so a difference may come from changed code rather than from an altered log")
-    return (f"the log was recorded by build {recorded} of the simulator ({version}), {this}: "
-            "a difference may come from the changed code rather than from an altered log")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -107,9 +91,9 @@ def run(args: argparse.Namespace) -> int:
         verdict = "passed" if evaluation.passed else "not passed"
         print(f"score {evaluation.score:.0f}/100, {verdict}" + (f" ({evaluation.reason})" if evaluation.reason else ""))
 
-    other_build = _other_build(reader.header)
-    if other_build:
-        print(f"warning: {other_build}", file=sys.stderr)
+    another_build = other_build(reader.header)
+    if another_build:
+        print(f"warning: {another_build}", file=sys.stderr)
     status = 0
     if reader.complete and reader.final_stats:
         differences = verify_stats(reader.final_stats, stats, rtol=args.rtol, atol=args.atol)
@@ -117,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
             print("the log's own final statistics disagree with its replay:", file=sys.stderr)
             for line in differences:
                 print(f"  {line}", file=sys.stderr)
+            if another_build:
+                print(ANOTHER_BUILD, file=sys.stderr)
             status = 1
     if expected is not None:
         differences = verify_stats(expected, stats, rtol=args.rtol, atol=args.atol)
@@ -124,8 +110,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"verification FAILED against {args.verify}:", file=sys.stderr)
             for line in differences:
                 print(f"  {line}", file=sys.stderr)
-            if other_build:
-                print("  (the log comes from another build of the simulator: see the warning above)", file=sys.stderr)
+            if another_build:
+                print(ANOTHER_BUILD, file=sys.stderr)
             status = 1
         else:
             exact = all(stats.get(k) == v for k, v in expected.items())

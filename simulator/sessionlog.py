@@ -30,6 +30,8 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
+from simulator import __version__
+from simulator.build import build_id
 from simulator.controls.state import RECORD_SIZE, ControlState
 
 if TYPE_CHECKING:
@@ -280,6 +282,24 @@ def replay_log(path: str | Path, *, environment: Any = None, progress: Any = Non
     if reader.stopped is not None and not session.ended:
         session.stop(reader.stopped)
     return session, reader
+
+
+def other_build(header: Mapping[str, Any]) -> str | None:
+    """A sentence for the user when the log was recorded by another build of the simulation
+    than this one (``software.build`` in its header, see :mod:`simulator.build`), where a
+    difference may come from the changed code rather than from an altered log; None on this
+    build."""
+    software = header.get("software")
+    software = software if isinstance(software, Mapping) else {}
+    recorded, version = software.get("build"), software.get("simulator")
+    if recorded == build_id():
+        return None
+    this = f"this is build {build_id()} ({__version__})"
+    if recorded is None:
+        return (f"the log does not say which build of the simulator recorded it (simulator {version}); "
+                f"{this}, so a difference may come from changed code rather than from an altered log")
+    return (f"the log was recorded by build {recorded} of the simulator ({version}), {this}: "
+            "a difference may come from the changed code rather than from an altered log")
 
 
 # Verification: how close a replay must come to the statistics a station reported. The session

@@ -46,3 +46,13 @@ def test_a_moved_source_is_another_build_and_a_shader_is_not(tmp_path):
 def test_this_build_has_one_fingerprint():
     assert build.build_id() == build.fingerprint(build.PACKAGE)
     assert re.fullmatch(r"[0-9a-f]{16}", build.build_id())
+
+
+def test_a_header_names_this_build_another_or_none():
+    from simulator.sessionlog import other_build
+
+    assert other_build({"software": {"simulator": "0.1.0", "build": build.build_id()}}) is None
+    another = other_build({"software": {"simulator": "0.1.0", "build": "ffffffffffffffff"}})
+    assert "build ffffffffffffffff" in another and f"this is build {build.build_id()}" in another
+    for header in ({"software": {"simulator": "0.1.0"}}, {"software": "garbage"}, {}):
+        assert "does not say which build" in other_build(header)
