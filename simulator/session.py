@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import platform
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -25,6 +26,7 @@ from assignments.rules import OPS, Evaluation, RequirementState
 from simulator import __version__, metrics
 from simulator.build import build_id
 from simulator.concrete.fill import CornerGauge
+from simulator.concrete.stats import FIELD_NAMES, RegionGauge
 from simulator.concrete.washing import WashingTracker
 from simulator.controls.state import AXES, BUTTONS, LAYOUT_VERSION, ControlState, button_bit
 from simulator.procedures import ProcedureMonitor
@@ -153,19 +155,14 @@ def _model_from_doc(cls: type, doc: dict[str, Any] | None) -> Any:
     return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc.items()})
 
 
-def _average_ranks(values: np.ndarray) -> np.ndarray:
-    """(k,) float64 ranks of ``values`` (k,), 1 to k, ties sharing the mean of their ranks: what
-    ``scipy.stats.rankdata`` gives, without importing scipy.stats (about a second)."""
-    order = np.argsort(values, kind="stable")
-    ordered = values[order]
-    first = np.empty(len(values), dtype=bool)
-    first[:1] = True
-    np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
-    group = np.cumsum(first) - 1  # each sorted value's run of ties
-    bounds = np.append(np.flatnonzero(first), len(values))  # each run's first and past-last rank - 1
-    ranks = np.empty(len(values))
-    ranks[order] = 0.5 * (bounds[group] + bounds[group + 1] + 1)
-    return ranks
+def _group_ranks(group: np.ndarray, groups: int) -> np.ndarray:
+    """(k,) float64 ranks, 1 to k, of k values given by their groups (k,) int (each value's place
+    among ``groups`` distinct values in ascending order, 0 the smallest), ties sharing the mean
+    of their ranks: what ``scipy.stats.rankdata`` gives for the values themselves, by counting
+    rather than sorting (and without importing scipy.stats, about a second)."""
+    counts = np.bincount(group, minlength=groups)
+    past = np.cumsum(counts)  # each group's past-last rank
+    return 0.5 * (past - counts + past + 1)[group]
 
 
 class Session:
@@ -271,14 +268,28 @@ class Session:
         nozzle, _ = self.robot.nozzle_pose()
         self._nozzle: list[float] = np.asarray(nozzle, dtype=np.float64).tolist()
         self._path: list[tuple[float, float, float, bool]] = [(*self._nozzle, False)]
-        self._reach_time = np.full(self.env.n_vertices, np.nan)
+        # the step each assessed vertex first reached the target (-1: not yet), and each one's
+        # height as its place among the assessed vertices' distinct heights, for bottom_up_score
+        self._reach_step = np.full(self.env.n_vertices, -1, dtype=np.int64)
+        self._assessed_index = np.flatnonzero(self.assessed)
+        heights, self._height_group = np.unique(self.env.rest_vertices[self._assessed_index, 2], return_inverse=True)
+        self._height_groups = len(heights)
         self._seen_version = self.env.seg_version.copy()
         # per segment, its assessed vertices that have not reached the target yet (int64 indices)
         waiting = np.flatnonzero(self.assessed)
         bounds = np.searchsorted(waiting, self.env.seg_vertex_ptr).tolist()
         self._waiting = [waiting[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
         self._refresh_steps = max(1, round(FIELD_REFRESH_S / self.dt))
-        self._field_keys = [k for k in self.rules.keys() if metrics.split_qualified(k)[0].name in _FIELD_METRICS]
+        # what the rules read of the field: per region (None: the assessed one), the metrics
+        self._gauges: dict[str | None, RegionGauge] = {}
+        self._field_names: dict[str | None, set[str]] = {}
+        self._reads_bottom_up = False
+        for key in self.rules.keys():
+            metric, region = metrics.split_qualified(key)
+            if metric.name == metrics.BOTTOM_UP_SCORE.name:
+                self._reads_bottom_up = True
+            elif metric.name in _FIELD_METRICS and not (region is None and metric.name == metrics.ADHERED_M3.name):
+                self._field_names.setdefault(region, set()).add(metric.name)
         self._field_cache: dict[str, float] = {}
         self._checks = [(rule.key, OPS[rule.op], rule.value)
                         for rule in self.rules.requirements + self.rules.ending_conditions]
@@ -572,47 +583,54 @@ class Session:
                 continue
             reached = thickness[left] >= target
             if reached.any():
-                self._reach_time[left[reached]] = self.time_s
+                self._reach_step[left[reached]] = self.steps
                 waiting[segment] = left[~reached]
 
     def _bottom_up(self) -> float:
         """Rank correlation of height with the time each assessed vertex reached target, -1..1."""
-        reached = np.flatnonzero(~np.isnan(self._reach_time))
-        if len(reached) < 2:
+        steps = self._reach_step[self._assessed_index]
+        reached = steps >= 0
+        if np.count_nonzero(reached) < 2:
             return 0.0
-        times = _average_ranks(self._reach_time[reached])
-        heights = _average_ranks(self.env.rest_vertices[reached, 2])
+        times = _group_ranks(steps[reached], self.steps + 1)
+        heights = _group_ranks(self._height_group[reached], self._height_groups)
         if times.std() == 0 or heights.std() == 0:
             return 0.0
         return float(np.clip(np.corrcoef(heights, times)[0, 1], -1.0, 1.0))
 
-    def _field(self, mask: np.ndarray, region: str | None) -> dict[str, float]:
-        """The thickness metrics over ``mask``, keyed for ``region`` (None: bare names)."""
-        from simulator.concrete.stats import thickness_stats
+    def _gauge(self, region: str | None) -> RegionGauge:
+        """The gauge of ``region`` (a region name or selector; None: the assessed region), made
+        on first use: the regions are fixed for the session."""
+        gauge = self._gauges.get(region)
+        if gauge is None:
+            if region is None:
+                mask = self.assessed
+            else:
+                mask = self._rule_regions.get(region)
+                mask = self._mask(region, "region") if mask is None else mask
+            gauge = self._gauges[region] = RegionGauge(self.env, mask)
+        return gauge
 
-        target = self.scenario.target_thickness_m
-        values = dict(thickness_stats(self.env, mask, target))
-        if region is not None:  # the bare adhered_m3 is the engine's running total
-            values[metrics.ADHERED_M3.name] = self.env.concrete_volume(mask)
-        stats = {metrics.qualified(name, region): float(value) for name, value in values.items()
-                 if metrics.get(name).per_region}
-        stats.update(self.washing.stats(mask, region))
-        stats.update(self.corners.stats(mask, target, region))
-        return stats
+    def _field(self, region: str | None, names: Iterable[str] | None = None) -> dict[str, float]:
+        """The field metrics ``names`` (default: all of them) over ``region`` (None: the
+        assessed region, keyed by bare names; there adhered_m3 is the engine's running total)."""
+        wanted = set(FIELD_NAMES if names is None else names)
+        if region is None:
+            wanted.discard(metrics.ADHERED_M3.name)
+        values = self._gauge(region).figures(self.scenario.target_thickness_m, wanted, washed=self.washing.washed)
+        return {metrics.qualified(name, region): value for name, value in values.items()}
 
     def _refresh_field(self) -> None:
-        """Bring the summary of the field the rules read up to date (every FIELD_REFRESH_S)."""
+        """Bring the summary of the field the rules read up to date (every FIELD_REFRESH_S):
+        only the metrics they name, over the regions they name."""
         self._track_reach()
-        if not self._field_keys:
+        if not self._field_names:
             return
         stats: dict[str, float] = {}
-        bare = [k for k in self._field_keys if metrics.REGION_SEPARATOR not in k]
-        if any(k != metrics.BOTTOM_UP_SCORE.name for k in bare):
-            stats.update(self._field(self.assessed, None))
-        if metrics.BOTTOM_UP_SCORE.name in bare:
+        for region, names in self._field_names.items():
+            stats.update(self._field(region, names))
+        if self._reads_bottom_up:
             stats[metrics.BOTTOM_UP_SCORE.name] = self._bottom_up()
-        for region, mask in self._rule_regions.items():
-            stats.update(self._field(mask, region))
         self._field_cache = stats
         self._split_checks()
 
@@ -630,9 +648,9 @@ class Session:
         """
         self._track_reach()
         if region is not None:
-            return self._field(self._mask(region, "region"), region)
+            return self._field(region)
         stats = self._counters()
-        stats.update(self._field(self.assessed, None))
+        stats.update(self._field(None))
         stats[metrics.BOTTOM_UP_SCORE.name] = self._bottom_up()
         return stats
 
@@ -641,9 +659,8 @@ class Session:
         environment and every region the rules name."""
         stats = self.stats()
         for region in dict.fromkeys((*self.env.region_names, *self._rule_regions)):
-            mask = self._mask(region, "region")
-            if mask.any():
-                stats.update(self._field(mask, region))
+            if len(self._gauge(region).index):
+                stats.update(self._field(region))
         return stats
 
     @property

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from simulator import metrics
+from simulator.concrete.stats import area_share
 from simulator.environment.corners import CORNER_BAND_M, CORNER_PAIRS, corner_mask
 from simulator.environment.mesh import Environment
 
@@ -36,8 +37,7 @@ class CornerGauge:
         concrete, 0..1 (0 when ``mask`` holds no corner)."""
         select = mask & self.corners
         area = self.env.vertex_area[select]
-        total = float(area.sum())
-        return float(area[self.env.thickness[select] >= target_m].sum()) / total if total > 0 else 0.0
+        return area_share(area, float(area.sum()), self.env.thickness[select] >= target_m)
 
     def stats(self, mask: np.ndarray, target_m: float, region: str | None = None) -> dict[str, float]:
         """``corner_coverage_ratio`` over ``mask``, keyed for ``region`` (None: the bare name)."""

@@ -16,6 +16,7 @@ import numpy as np
 
 from simulator import metrics
 from simulator.concrete import kernels
+from simulator.concrete.stats import area_share
 from simulator.environment.mesh import Environment
 
 # The water jet: a cone of this half-angle (degrees), sampled by WASH_RAYS rays (a golden-angle
@@ -71,8 +72,7 @@ class WashingTracker:
     def ratio(self, mask: np.ndarray) -> float:
         """Washed share of the area of the vertices in ``mask`` (n,) bool, 0..1."""
         area = self.env.vertex_area[mask]
-        total = float(area.sum())
-        return float(area[self.washed[mask]].sum()) / total if total > 0 else 0.0
+        return area_share(area, float(area.sum()), self.washed[mask])
 
     def stats(self, mask: np.ndarray, region: str | None = None) -> dict[str, float]:
         """``washed_ratio`` over ``mask``, keyed for ``region`` (None: the bare name)."""

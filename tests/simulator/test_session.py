@@ -240,13 +240,16 @@ def test_scenario_errors_found_on_the_environment_name_the_field(fields, field_p
 def test_the_bottom_up_ranks_are_scipys_average_ranks(ties):
     from scipy.stats import rankdata
 
-    from simulator.session import _average_ranks
+    from simulator.session import _group_ranks
 
     rng = np.random.default_rng(3)
     for n in (1, 2, 7, 500):
         # ties: reach times are whole steps, and many vertices reach target on the same one
         values = rng.integers(0, max(1, n // 4), n) / 60.0 if ties else rng.random(n)
-        assert np.array_equal(_average_ranks(values), rankdata(values))
+        distinct, group = np.unique(values, return_inverse=True)
+        assert np.array_equal(_group_ranks(group, len(distinct)), rankdata(values))
+        # groups with gaps between them (reach steps on which no vertex reached target)
+        assert np.array_equal(_group_ranks(3 * group + 1, 3 * len(distinct) + 1), rankdata(values))
 
 
 @pytest.mark.parametrize(("order", "sign"), [("bottom_up", 1.0), ("top_down", -1.0)])
