@@ -8,6 +8,7 @@ values are in millimetres there (the registry's unit), ratios in 0..1.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from simulator import metrics
 from simulator.environment.mesh import Environment
@@ -21,11 +22,121 @@ def weighted_quantile(values: np.ndarray, weights: np.ndarray, q: float) -> floa
     """The smallest value at or below which a share ``q`` (0..1) of the total weight lies.
 
     values, weights : (k,) float64, k >= 1, weights >= 0 with a positive sum
+    A weighted selection (:func:`_weighted_select`), linear in k where a sort is k log k: the
+    10th percentile of a region's thickness is read twice a second while a rule names it.
     """
-    order = np.argsort(values, kind="stable")
-    cumulative = np.cumsum(weights[order])
-    index = int(np.searchsorted(cumulative, q * cumulative[-1], side="left"))
-    return float(values[order][min(index, len(values) - 1)])
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    weights = np.ascontiguousarray(weights, dtype=np.float64)
+    if values.ndim != 1 or values.shape != weights.shape or len(values) == 0:
+        raise ValueError(f"values and weights must be two (k,) arrays, k >= 1, got {values.shape} and {weights.shape}")
+    return float(_weighted_select(values, weights, float(q)))
+
+
+# The selection first sorts the values into this many bins of equal width between the smallest
+# and the largest, and goes on only with the bin where the running weight reaches the target.
+SELECT_BINS = 1024
+# Below this many values the selection sorts what is left.
+SELECT_SORT_BELOW = 32
+
+
+@njit(cache=True)
+def _weighted_select(values, weights, q):
+    """:func:`weighted_quantile`: the bin of equal-width value bins where the running weight
+    reaches ``q`` times the total (one pass), then a three-way quickselect over that bin's
+    values carrying their weights. The bins keep the values' order (a bin's values all lie
+    below the next bin's), and every sum runs in a fixed order, so the answer is the same on
+    every run: the sorted definition's, but where the target falls within rounding of a
+    running sum, possibly the value on the other side of it."""
+    k = values.shape[0]
+    total = 0.0
+    smallest = largest = values[0]
+    for i in range(k):
+        total += weights[i]
+        smallest = min(smallest, values[i])
+        largest = max(largest, values[i])
+    target = q * total
+    if smallest == largest:
+        return smallest
+    scale = SELECT_BINS / (largest - smallest)
+    bin_weight = np.zeros(SELECT_BINS)
+    bin_count = np.zeros(SELECT_BINS, dtype=np.int64)
+    bins = np.empty(k, dtype=np.int32)
+    for i in range(k):
+        b = min(int((values[i] - smallest) * scale), SELECT_BINS - 1)
+        bins[i] = b
+        bin_weight[b] += weights[i]
+        bin_count[b] += 1
+    below = 0.0
+    chosen = -1
+    for b in range(SELECT_BINS):
+        if bin_count[b] == 0:
+            continue
+        chosen = b
+        if below + bin_weight[b] >= target:
+            break
+        below += bin_weight[b]
+    else:  # the running weight fell short of the target by rounding: the largest values
+        below -= bin_weight[chosen]
+    v = np.empty(bin_count[chosen])
+    w = np.empty(bin_count[chosen])
+    n = 0
+    for i in range(k):
+        if bins[i] == chosen:
+            v[n] = values[i]
+            w[n] = weights[i]
+            n += 1
+    return _select_in(v, w, below, target)
+
+
+@njit(cache=True)
+def _select_in(v, w, below, target):
+    """The smallest of ``v`` at which ``below`` plus the running weight of ``w`` in ascending
+    order of ``v`` reaches ``target`` (the largest if it never does); reorders both arrays."""
+    lo, hi = 0, v.shape[0]
+    while hi - lo > SELECT_SORT_BELOW:
+        a, b, c = v[lo], v[(lo + hi) // 2], v[hi - 1]
+        pivot = max(min(a, b), min(max(a, b), c))
+        less_end, i, more_start = lo, lo, hi
+        while i < more_start:
+            x = v[i]
+            if x < pivot:
+                v[i], v[less_end] = v[less_end], x
+                w[i], w[less_end] = w[less_end], w[i]
+                less_end += 1
+                i += 1
+            elif x > pivot:
+                more_start -= 1
+                v[i], v[more_start] = v[more_start], x
+                w[i], w[more_start] = w[more_start], w[i]
+            else:
+                i += 1
+        less = 0.0
+        for j in range(lo, less_end):
+            less += w[j]
+        equal = 0.0
+        for j in range(less_end, more_start):
+            equal += w[j]
+        if less_end > lo and below + less >= target:
+            hi = less_end
+        elif below + less + equal >= target or more_start == hi:
+            return pivot
+        else:
+            below += less + equal
+            lo = more_start
+    # the few left, in ascending order (an insertion sort)
+    for i in range(lo + 1, hi):
+        x, y = v[i], w[i]
+        j = i - 1
+        while j >= lo and v[j] > x:
+            v[j + 1], w[j + 1] = v[j], w[j]
+            j -= 1
+        v[j + 1], w[j + 1] = x, y
+    run = below
+    for j in range(lo, hi):
+        run += w[j]
+        if run >= target:
+            return v[j]
+    return v[hi - 1]
 
 
 # The metrics of one region's field, in the order RegionGauge.figures gives them: the thickness

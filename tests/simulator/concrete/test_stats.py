@@ -51,6 +51,45 @@ def test_weighted_quantile_counts_area_not_vertices():
     assert weighted_quantile(values, np.array([1.0, 1.0, 1.0]), 0.5) == 2.0
 
 
+def _sorted_quantile(values, weights, q):
+    """The definition, by sorting: the first value in ascending order whose running weight
+    reaches q times the total."""
+    order = np.argsort(values, kind="stable")
+    running = np.cumsum(weights[order])
+    return float(values[order][min(int(np.searchsorted(running, q * running[-1])), len(values) - 1)])
+
+
+def _values(kind, rng, k):
+    if kind == "spread":
+        return rng.random(k)
+    if kind == "half_bare":  # half the region unsprayed
+        return np.where(rng.random(k) < 0.5, 0.0, rng.gamma(2.0, 0.02, k))
+    if kind == "few_levels":  # ties
+        return rng.integers(0, 5, k).astype(float)
+    if kind == "ascending":  # vertex order following the thickness
+        return np.sort(rng.random(k))
+    if kind == "clustered":  # all but one in the same bin, where the selection goes on alone
+        values = 0.05 + 1e-9 * rng.random(k)
+        values[rng.integers(0, k)] = 0.2
+        return values
+    return np.where(rng.random(k) < 0.9, 0.0, rng.random(k) * 1e-300)  # tiny
+
+
+@pytest.mark.parametrize("kind", ["spread", "half_bare", "few_levels", "ascending", "clustered", "tiny"])
+def test_weighted_quantile_selects_what_sorting_would(kind):
+    rng = np.random.default_rng(5)
+    for trial in range(300):
+        k = int(rng.integers(1, 2000))
+        values = _values(kind, rng, k)
+        weights = rng.random(k) if trial % 3 else np.ones(k)
+        for q in (0.0, 0.1, 0.5, 0.9):
+            assert weighted_quantile(values, weights, q) == _sorted_quantile(values, weights, q)
+    assert weighted_quantile(np.array([0.2, 0.1, 0.3]), np.ones(3), 0.0) == 0.1  # the smallest
+    assert weighted_quantile(np.full(9, 0.07), np.ones(9), 0.1) == 0.07
+    with pytest.raises(ValueError, match="two"):
+        weighted_quantile(np.zeros(0), np.zeros(0), 0.1)
+
+
 def test_thickness_map_shows_thin_blue_on_target_green_and_thick_red(tmp_path):
     env = tunnel()
     chainage = env.chainage
