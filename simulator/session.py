@@ -291,6 +291,7 @@ class Session:
             elif metric.name in _FIELD_METRICS and not (region is None and metric.name == metrics.ADHERED_M3.name):
                 self._field_names.setdefault(region, set()).add(metric.name)
         self._field_cache: dict[str, float] = {}
+        self._field_state: tuple[int, int] | None = None  # the field's state at the last summary
         self._checks = [(rule.key, OPS[rule.op], rule.value)
                         for rule in self.rules.requirements + self.rules.ending_conditions]
         counters = self._counter_values()
@@ -624,8 +625,14 @@ class Session:
         """Bring the summary of the field the rules read up to date (every FIELD_REFRESH_S):
         only the metrics they name, over the regions they name."""
         self._track_reach()
-        if not self._field_names:
+        if not self._field_names and not self._reads_bottom_up:
             return
+        # the field moves only with the concrete (every change bumps a segment's version) and
+        # the water jet: where neither did since the last summary, it still holds
+        state = (int(self.env.seg_version.sum()), self.washing.washed_count)
+        if state == self._field_state:
+            return
+        self._field_state = state
         stats: dict[str, float] = {}
         for region, names in self._field_names.items():
             stats.update(self._field(region, names))

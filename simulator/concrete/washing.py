@@ -42,7 +42,7 @@ class WashingTracker:
 
     env  : the session's Environment;  cast : the concrete engine's ``cast`` (same surface,
            same ray caster as the concrete jet)
-    washed : (n,) bool per vertex
+    washed : (n,) bool per vertex;  washed_count : how many of them :meth:`step` has marked
     """
 
     def __init__(self, env: Environment, cast) -> None:
@@ -51,6 +51,7 @@ class WashingTracker:
         self._tan_half = math.tan(math.radians(WASH_HALF_ANGLE_DEG))
         self._ray_uv = _disc(WASH_RAYS, self._tan_half)
         self.washed = np.zeros(env.n_vertices, dtype=bool)
+        self.washed_count = 0
 
     def step(self, nozzle: np.ndarray, jet_dir: np.ndarray, water: bool) -> int:
         """Wash for one step if ``water`` is on; returns how many vertices became washed.
@@ -67,6 +68,7 @@ class WashingTracker:
         corners = np.unique(self.env.faces[tri[hit]].ravel())
         fresh = corners[~self.washed[corners]]
         self.washed[fresh] = True
+        self.washed_count += len(fresh)
         return int(len(fresh))
 
     def ratio(self, mask: np.ndarray) -> float:

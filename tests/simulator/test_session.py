@@ -154,6 +154,39 @@ def test_a_rule_on_the_field_follows_it_at_each_refresh_and_one_on_a_total_at_ea
                                                                   RequirementState.NOT_YET, RequirementState.MET]
 
 
+def test_a_rule_on_bottom_up_alone_or_on_the_water_is_summarised_too():
+    """The summary is kept while neither the concrete nor the water moved; a rule reading only
+    bottom_up_score, or only washed_ratio, still sees every change at the next refresh."""
+    env = small_tunnel()
+    scenario = scenario_on(env, assessed_region="left_wall", target_thickness_mm=20,
+                           requirements=[{"metric": "bottom_up_score", "op": ">=", "value": 0.5}])
+    session = Session(scenario, environment=env)
+    wall = session.env.region_mask("left_wall")
+    height = session.env.rest_vertices[:, 2]
+    layer = np.zeros(env.n_vertices)
+    for edge in np.quantile(height[wall], [0.25, 0.5, 0.75, 1.0]):
+        layer[wall & (height <= edge)] = 0.03
+        session.env.set_thickness(layer)
+        _run(session, IDLE, 60)
+    result = session.evaluation.requirements[0]
+    assert result.state is RequirementState.MET
+    assert result.value == session.stats()[metrics.BOTTOM_UP_SCORE.name] > 0.8
+
+    scenario = scenario_on(env, assessed_region="left_wall",
+                           requirements=[{"metric": "washed_ratio", "op": ">=", "value": 0.001}])
+    session = Session(scenario, environment=env)
+    refresh = round(FIELD_REFRESH_S / session.dt)
+    _run(session, IDLE, refresh + 1)
+    assert session.evaluation.requirements[0].value == 0.0
+    spot = np.flatnonzero(session.env.region_mask("left_wall"))[0]
+    normal = session.env.rest_normals[spot]
+    assert session.washing.step(session.env.rest_vertices[spot] + 1.5 * normal, -normal, water=True) > 0
+    _run(session, IDLE, refresh)
+    result = session.evaluation.requirements[0]
+    assert result.value == session.stats()[metrics.WASHED_RATIO.name] > 0.001
+    assert result.state is RequirementState.MET
+
+
 def test_time_limit_and_the_end_button_truncate():
     env = small_tunnel()
     session = Session(scenario_on(env, time_limit_s=1.0), environment=env)
