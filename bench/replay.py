@@ -13,9 +13,14 @@ robot, the concrete engine and the session itself, and as its last line a JSON o
 environment and robot, every step, and the final statistics that a verification compares),
 ``realtime_factor`` (sim_seconds / replay_wall_seconds; the design asks for at least 100),
 ``threads``, ``realtime_factor_one_thread`` and each run's factor (``realtime_factors``,
-``realtime_factors_one_thread``).
+``realtime_factors_one_thread``), and ``rules``.
 
-    python bench/replay.py [--seconds 600] [--scenario practice] [--region SELECTOR] [--seed 0] [--repeat 3] [--no-serial]
+The session is judged as a verification judges an attempt (``--rules course``, the default):
+by requirements of the built-in course (:data:`COURSE_RULES`), which the session summarises
+the thickness field for twice a second; ``--rules none`` runs it without rules.
+
+    python bench/replay.py [--seconds 600] [--scenario practice] [--region SELECTOR] [--rules course|none]
+                           [--seed 0] [--repeat 3] [--no-serial]
 """
 
 from __future__ import annotations
@@ -38,6 +43,18 @@ from simulator.sessionlog import LogReader, verify_stats  # noqa: E402
 # The stretch the autopilot sprays: five metres of both walls near the face, more than ten
 # minutes of work, from one carrier position.
 BENCH_REGION = "left_wall&chainage:13-18+right_wall&chainage:13-18"
+# The rules a verification judges (--rules course): the requirements of the built-in course's
+# "overbreak" and "final-test" assignments that no single event can fail for good, without
+# their ending conditions, so that the session runs its ten minutes. The field ones
+# (coverage_ratio, thickness_p10_mm, bottom_up_score) are summarised twice a second.
+COURSE_RULES = [
+    {"metric": "coverage_ratio", "op": ">=", "value": 0.9},
+    {"metric": "thickness_p10_mm", "op": ">=", "value": 45},
+    {"metric": "bottom_up_score", "op": ">=", "value": 0.3},
+    {"metric": "adhesion_ratio", "op": ">=", "value": 0.75},
+    {"metric": "mean_angle_deg", "op": "<=", "value": 15},
+    {"metric": "good_pose_ratio", "op": ">=", "value": 0.75},
+]
 
 
 class _Timed:
@@ -62,6 +79,8 @@ def main() -> None:
     parser.add_argument("--scenario", default="practice", help="scenario file or shipped name")
     parser.add_argument("--region", default=BENCH_REGION,
                         help=f"region the autopilot sprays (default {BENCH_REGION!r})")
+    parser.add_argument("--rules", choices=("course", "none"), default="course",
+                        help="judge the built-in course's requirements as a verification does (default), or none")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeat", type=int, default=3, help="replays of each kind; the median is reported")
     parser.add_argument("--no-serial", dest="serial", action="store_false",
@@ -70,7 +89,8 @@ def main() -> None:
     if args.repeat < 1:
         parser.error("--repeat must be at least 1")
 
-    scenario = bench_scenario(args.scenario, args.seconds, args.region)
+    scenario = bench_scenario(args.scenario, args.seconds, args.region,
+                              requirements=COURSE_RULES if args.rules == "course" else [])
 
     with tempfile.TemporaryDirectory() as folder:
         log_path = Path(folder) / "bench.soelog"
@@ -85,7 +105,8 @@ def main() -> None:
         live_wall = time.perf_counter() - start
         live = session.snapshot()
         print(f"environment {scenario.environment!r}: {session.env.n_vertices:,} vertices, "
-              f"{session.env.n_faces:,} triangles, {session.rays} rays per step")
+              f"{session.env.n_faces:,} triangles, {session.rays} rays per step; rules: "
+              + (", ".join(rule.describe() for rule in scenario.rules.requirements) or "none"))
         print(f"live:   set-up {setup:.2f} s, {session.steps:,} steps in {live_wall:.2f} s "
               f"({session.time_s / live_wall:.1f}x real time, operator included); sprayed "
               f"{live['sprayed_m3']:.2f} m3, adhesion {live['adhesion_ratio']:.3f}, "
@@ -126,6 +147,7 @@ def main() -> None:
         "steps": main_replay["steps"],
         "bit_identical": all(replay["bit_identical"] for threads in counts for replay in runs[threads]),
         "realtime_factors": [round(r["sim_seconds"] / r["wall"], 2) for r in runs[counts[0]]],
+        "rules": args.rules,
     }
     if len(replays) > 1:
         result["realtime_factor_one_thread"] = round(replays[1]["sim_seconds"] / replays[1]["wall"], 2)
@@ -135,10 +157,13 @@ def main() -> None:
     print(json.dumps(result))
 
 
-def bench_scenario(name: str = "practice", seconds: float = 600.0, region: str = BENCH_REGION) -> Scenario:
-    """The bench's scenario: ``name`` for ``seconds`` on ``region``, with no rules to end it early."""
+def bench_scenario(name: str = "practice", seconds: float = 600.0, region: str = BENCH_REGION,
+                   requirements: list[dict] | None = None) -> Scenario:
+    """The bench's scenario: ``name`` for ``seconds`` on ``region``, judged by ``requirements``
+    (default none), with no ending condition to end it early."""
     doc = load_scenario(name).to_dict()
-    doc.update(time_limit_s=seconds, assessed_region=region, requirements=[], ending_conditions=[])
+    doc.update(time_limit_s=seconds, assessed_region=region, requirements=requirements or [],
+               ending_conditions=[])
     return validate_scenario(doc)
 
 
