@@ -161,8 +161,8 @@ def _group_ranks(group: np.ndarray, groups: int) -> np.ndarray:
     of their ranks: what ``scipy.stats.rankdata`` gives for the values themselves, by counting
     rather than sorting (and without importing scipy.stats, about a second)."""
     counts = np.bincount(group, minlength=groups)
-    past = np.cumsum(counts)  # each group's past-last rank
-    return 0.5 * (past - counts + past + 1)[group]
+    past = np.cumsum(counts)[group]  # each value's group's past-last rank
+    return 0.5 * (2 * past - counts[group] + 1)
 
 
 class Session:
@@ -268,17 +268,18 @@ class Session:
         nozzle, _ = self.robot.nozzle_pose()
         self._nozzle: list[float] = np.asarray(nozzle, dtype=np.float64).tolist()
         self._path: list[tuple[float, float, float, bool]] = [(*self._nozzle, False)]
-        # the step each assessed vertex first reached the target (-1: not yet), and each one's
-        # height as its place among the assessed vertices' distinct heights, for bottom_up_score
-        self._reach_step = np.full(self.env.n_vertices, -1, dtype=np.int64)
-        self._assessed_index = np.flatnonzero(self.assessed)
-        heights, self._height_group = np.unique(self.env.rest_vertices[self._assessed_index, 2], return_inverse=True)
+        # for bottom_up_score, by the assessed vertices' places in vertex order: the step each
+        # first reached the target (-1: not yet), how many have, and each one's height as its
+        # place among their distinct heights
+        self._assessed_index = assessed_index = np.flatnonzero(self.assessed)
+        self._reach_step = np.full(len(assessed_index), -1, dtype=np.int64)
+        self._reached_count = 0
+        heights, self._height_group = np.unique(self.env.rest_vertices[assessed_index, 2], return_inverse=True)
         self._height_groups = len(heights)
         self._seen_version = self.env.seg_version.copy()
-        # per segment, its assessed vertices that have not reached the target yet (int64 indices)
-        waiting = np.flatnonzero(self.assessed)
-        bounds = np.searchsorted(waiting, self.env.seg_vertex_ptr).tolist()
-        self._waiting = [waiting[lo:hi] for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+        # per segment, the places of its assessed vertices that have not reached the target yet
+        bounds = np.searchsorted(assessed_index, self.env.seg_vertex_ptr).tolist()
+        self._waiting = [np.arange(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
         self._refresh_steps = max(1, round(FIELD_REFRESH_S / self.dt))
         # what the rules read of the field: per region (None: the assessed one), the metrics
         self._gauges: dict[str | None, RegionGauge] = {}
@@ -577,25 +578,26 @@ class Session:
         if not len(changed):
             return
         self._seen_version[:] = version
-        thickness, target, waiting = self.env.thickness, self._target_m, self._waiting
+        thickness, target, waiting, index = self.env.thickness, self._target_m, self._waiting, self._assessed_index
         for segment in changed.tolist():
             left = waiting[segment]
             if not len(left):
                 continue
-            reached = thickness[left] >= target
+            reached = thickness[index[left]] >= target
             if reached.any():
-                self._reach_step[left[reached]] = self.steps
+                newly = left[reached]
+                self._reach_step[newly] = self.steps
+                self._reached_count += len(newly)
                 waiting[segment] = left[~reached]
 
     def _bottom_up(self) -> float:
         """Rank correlation of height with the time each assessed vertex reached target, -1..1."""
-        steps = self._reach_step[self._assessed_index]
-        reached = steps >= 0
-        if np.count_nonzero(reached) < 2:
+        if self._reached_count < 2:
             return 0.0
-        times = _group_ranks(steps[reached], self.steps + 1)
+        reached = self._reach_step >= 0
+        times = _group_ranks(self._reach_step[reached], self.steps + 1)
         heights = _group_ranks(self._height_group[reached], self._height_groups)
-        if times.std() == 0 or heights.std() == 0:
+        if np.ptp(times) == 0 or np.ptp(heights) == 0:  # all tied
             return 0.0
         return float(np.clip(np.corrcoef(heights, times)[0, 1], -1.0, 1.0))
 
