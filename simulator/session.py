@@ -602,8 +602,10 @@ class Session:
         return float(np.clip(np.corrcoef(heights, times)[0, 1], -1.0, 1.0))
 
     def _gauge(self, region: str | None) -> RegionGauge:
-        """The gauge of ``region`` (a region name or selector; None: the assessed region), made
-        on first use: the regions are fixed for the session."""
+        """The gauge of ``region`` (a region name or selector; None: the assessed region). Those
+        of the assessed region, the rules' regions and the environment's named ones are made
+        once and kept (the regions are fixed for the session); any other selector's is made
+        for the call."""
         gauge = self._gauges.get(region)
         if gauge is None:
             if region is None:
@@ -611,7 +613,9 @@ class Session:
             else:
                 mask = self._rule_regions.get(region)
                 mask = self._mask(region, "region") if mask is None else mask
-            gauge = self._gauges[region] = RegionGauge(self.env, mask)
+            gauge = RegionGauge(self.env, mask)
+            if region is None or region in self._rule_regions or region in self.env.region_names:
+                self._gauges[region] = gauge
         return gauge
 
     def _field(self, region: str | None, names: Iterable[str] | None = None) -> dict[str, float]:

@@ -7,7 +7,7 @@ import pytest
 from PIL import Image
 
 from simulator import metrics
-from simulator.concrete.stats import thickness_stats, weighted_quantile
+from simulator.concrete.stats import FIELD_NAMES, RegionGauge, thickness_stats, weighted_quantile
 from simulator.concrete.thickness_map import STOPS, thickness_map_png
 
 from .meshes import panel, tunnel
@@ -88,6 +88,45 @@ def test_weighted_quantile_selects_what_sorting_would(kind):
     assert weighted_quantile(np.full(9, 0.07), np.ones(9), 0.1) == 0.07
     with pytest.raises(ValueError, match="two"):
         weighted_quantile(np.zeros(0), np.zeros(0), 0.1)
+
+
+def test_a_region_gauge_gives_what_masks_over_the_whole_surface_give():
+    """The session's field summary reads a region's own vertices; its numbers are those of the
+    masks over every vertex it replaces, to the bit, and it computes only what is asked."""
+    env = tunnel()
+    rng = np.random.default_rng(2)
+    env.set_thickness(np.where(rng.random(env.n_vertices) < 0.3, 0.0, rng.gamma(2.0, 0.02, env.n_vertices)))
+    washed = rng.random(env.n_vertices) < 0.4
+    mask = env.region_mask("left_wall+face")
+    target = 0.05
+    thickness, area = env.thickness[mask], env.vertex_area[mask]
+    total = float(area.sum())
+    mean = float((thickness * area).sum() / total)
+    corners = mask & env.corners
+    corner_area = env.vertex_area[corners]
+    expected = {
+        metrics.THICKNESS_MEAN_MM.name: 1e3 * mean,
+        metrics.THICKNESS_MIN_MM.name: 1e3 * float(thickness.min()),
+        metrics.THICKNESS_P10_MM.name: 1e3 * _sorted_quantile(thickness, area, 0.10),
+        metrics.THICKNESS_MAX_MM.name: 1e3 * float(thickness.max()),
+        metrics.THICKNESS_CV.name: float(np.sqrt(float((area * (thickness - mean) ** 2).sum() / total)) / mean),
+        metrics.COVERAGE_RATIO.name: float(area[thickness >= target].sum() / total),
+        metrics.OVERTHICK_RATIO.name: float(area[thickness > 1.5 * target].sum() / total),
+        metrics.ADHERED_M3.name: float((env.thickness * env.vertex_area)[mask].sum()),
+        metrics.WASHED_RATIO.name: float(area[washed[mask]].sum()) / total,
+        metrics.CORNER_COVERAGE_RATIO.name: float(corner_area[env.thickness[corners] >= target].sum())
+        / float(corner_area.sum()),
+    }
+    assert corners.any() and 0.0 < expected[metrics.COVERAGE_RATIO.name] < 1.0
+    gauge = RegionGauge(env, mask)
+    assert gauge.figures(target, washed=washed) == expected
+    assert list(expected) == list(FIELD_NAMES)
+    assert gauge.figures(target, [metrics.COVERAGE_RATIO.name]) == {
+        metrics.COVERAGE_RATIO.name: expected[metrics.COVERAGE_RATIO.name]}
+    with pytest.raises(ValueError, match="not a field metric"):
+        gauge.figures(target, [metrics.SPRAYED_M3.name])
+    with pytest.raises(ValueError, match="washed"):
+        gauge.figures(target, [metrics.WASHED_RATIO.name])
 
 
 def test_thickness_map_shows_thin_blue_on_target_green_and_thick_red(tmp_path):
