@@ -13,8 +13,9 @@ and the environment are in the log header already (the environment by its conten
 from __future__ import annotations
 
 import functools
-import hashlib
 from pathlib import Path
+
+from simulator.compiled_cache import sources_hash
 
 # What the fingerprint covers, as glob patterns under the package folder.
 BUILD_FILES = ("**/*.py", "robot/models/*.urdf", "robot/models/*.toml")
@@ -24,14 +25,7 @@ PACKAGE = Path(__file__).resolve().parent
 def fingerprint(root: Path) -> str:
     """A hash of the files under ``root`` that :data:`BUILD_FILES` names (their paths and
     contents), 16 hex digits."""
-    digest = hashlib.sha256()
-    paths = sorted({path for pattern in BUILD_FILES for path in root.glob(pattern) if path.is_file()})
-    for path in paths:
-        name = path.relative_to(root).as_posix().encode()
-        content = path.read_bytes()
-        digest.update(len(name).to_bytes(4, "little") + name)
-        digest.update(len(content).to_bytes(8, "little") + content)
-    return digest.hexdigest()[:16]
+    return sources_hash(root, BUILD_FILES)
 
 
 @functools.cache

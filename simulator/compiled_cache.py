@@ -21,10 +21,11 @@ from pathlib import Path
 STALE_S = 24 * 3600.0  # a folder of other sources unused this long is removed, s
 
 
-def sources_hash(root: Path) -> str:
-    """A hash of every ``.py`` file under ``root`` (names and contents), 16 hex digits."""
+def sources_hash(root: Path, patterns: tuple[str, ...] = ("**/*.py",)) -> str:
+    """A hash of the files under ``root`` that the glob ``patterns`` name (every ``.py`` file by
+    default; their names and contents), 16 hex digits."""
     digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
+    for path in sorted({path for pattern in patterns for path in root.glob(pattern) if path.is_file()}):
         digest.update(path.relative_to(root).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
