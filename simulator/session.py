@@ -25,7 +25,6 @@ import numpy as np
 from assignments.rules import OPS, Evaluation, RequirementState
 from simulator import __version__, metrics
 from simulator.build import build_id
-from simulator.concrete.fill import CornerGauge
 from simulator.concrete.stats import FIELD_NAMES, RegionGauge
 from simulator.concrete.washing import WashingTracker
 from simulator.controls.state import AXES, BUTTONS, LAYOUT_VERSION, ControlState, button_bit
@@ -244,7 +243,6 @@ class Session:
         self.rays = self.engine.rays
         self.procedure = ProcedureMonitor()
         self.washing = WashingTracker(self.env, self.engine.cast)
-        self.corners = CornerGauge(self.env)
 
         self.steps = 0
         self.time_s = 0.0

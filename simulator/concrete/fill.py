@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from simulator import metrics
 from simulator.concrete.stats import area_share
 from simulator.environment.corners import CORNER_BAND_M, CORNER_PAIRS, corner_mask
 from simulator.environment.mesh import Environment
@@ -38,7 +37,3 @@ class CornerGauge:
         select = mask & self.corners
         area = self.env.vertex_area[select]
         return area_share(area, float(area.sum()), self.env.thickness[select] >= target_m)
-
-    def stats(self, mask: np.ndarray, target_m: float, region: str | None = None) -> dict[str, float]:
-        """``corner_coverage_ratio`` over ``mask``, keyed for ``region`` (None: the bare name)."""
-        return {metrics.qualified(metrics.CORNER_COVERAGE_RATIO.name, region): self.coverage(mask, target_m)}

@@ -14,7 +14,6 @@ import math
 
 import numpy as np
 
-from simulator import metrics
 from simulator.concrete import kernels
 from simulator.concrete.stats import area_share
 from simulator.environment.mesh import Environment
@@ -75,10 +74,6 @@ class WashingTracker:
         """Washed share of the area of the vertices in ``mask`` (n,) bool, 0..1."""
         area = self.env.vertex_area[mask]
         return area_share(area, float(area.sum()), self.washed[mask])
-
-    def stats(self, mask: np.ndarray, region: str | None = None) -> dict[str, float]:
-        """``washed_ratio`` over ``mask``, keyed for ``region`` (None: the bare name)."""
-        return {metrics.qualified(metrics.WASHED_RATIO.name, region): self.ratio(mask)}
 
 
 class WaterOperator:

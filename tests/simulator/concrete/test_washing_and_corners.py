@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from simulator import metrics
 from simulator.concrete.engine import ConcreteEngine
 from simulator.concrete.fill import CORNER_BAND_M, CORNER_PAIRS, CornerGauge, corner_mask
 from simulator.concrete.washing import WASH_REACH_M, WashingTracker
@@ -42,8 +41,7 @@ def test_a_sweep_washes_the_whole_panel(panel):
     for y in np.arange(-1.5, 1.51, 0.1):
         for z in np.arange(-1.0, 1.01, 0.2):
             washing.step(np.array([1.2, y, z]), np.array([-1.0, 0.0, 0.0]), water=True)
-    stats = washing.stats(everything, "panel")
-    assert stats[metrics.qualified(metrics.WASHED_RATIO.name, "panel")] > 0.97
+    assert washing.ratio(everything) > 0.97
 
 
 def test_the_jet_does_not_wash_beyond_its_reach(panel):
