@@ -6,9 +6,10 @@ as a station does; then, after an untimed replay of the log's start on each thre
 kernels compile on their first call), replays the log on every core, as ``python -m
 simulator replay`` does, and again on one thread (``--no-serial`` skips that), each
 ``--repeat`` times (default 3, alternating; the figures are the median run's, of an even
-count the slower middle one, as the machine's load moves single runs), and checks that every replay reproduces the live statistics
-bit for bit. Prints the live and replay timings with the share of a replay step spent in the
-robot, the concrete engine and the session itself, and as its last line a JSON object with
+count the slower middle one, as the machine's load moves single runs), and checks that every
+replay reproduces the live statistics bit for bit. Prints the live and replay timings with the
+share of a replay step spent in the robot, the concrete engine and the session itself, and as
+its last line a JSON object with
 ``sim_seconds``, ``replay_wall_seconds`` (the whole replay: reading the log, building the
 environment and robot, every step, and the final statistics that a verification compares),
 ``realtime_factor`` (sim_seconds / replay_wall_seconds; the design asks for at least 100),
