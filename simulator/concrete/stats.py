@@ -192,13 +192,15 @@ class RegionGauge:
         if unknown:
             raise ValueError(f"not a field metric: {', '.join(sorted(unknown))}")
         env, area, total = self.env, self.area, self.total
-        thickness = env.thickness[self.index]
         out: dict[str, float] = {}
+        if wanted.intersection(THICKNESS_NAMES) or metrics.ADHERED_M3.name in wanted:
+            thickness = env.thickness[self.index]
         if wanted.intersection(THICKNESS_NAMES):
             if len(thickness) == 0 or total <= 0.0:
                 raise ValueError("the region selects no surface")
             tolerance = OVERTHICK_TOLERANCE_SHARE * target_m if tolerance_m is None else tolerance_m
-            mean = float((thickness * area).sum() / total)
+            if metrics.THICKNESS_MEAN_MM.name in wanted or metrics.THICKNESS_CV.name in wanted:
+                mean = float((thickness * area).sum() / total)
             if metrics.THICKNESS_MEAN_MM.name in wanted:
                 out[metrics.THICKNESS_MEAN_MM.name] = 1e3 * mean
             if metrics.THICKNESS_MIN_MM.name in wanted:
