@@ -25,7 +25,7 @@ import numpy as np
 from assignments.rules import OPS, Evaluation, RequirementState
 from simulator import __version__, metrics
 from simulator.build import build_id
-from simulator.concrete.stats import FIELD_NAMES, RegionGauge
+from simulator.concrete.stats import FIELD_NAMES, RegionGauge, group_rank_correlation
 from simulator.concrete.washing import WashingTracker
 from simulator.controls.state import AXES, BUTTONS, LAYOUT_VERSION, ControlState, button_bit
 from simulator.procedures import ProcedureMonitor
@@ -152,16 +152,6 @@ def _model_from_doc(cls: type, doc: dict[str, Any] | None) -> Any:
         raise SessionError(f"the log's {cls.__name__} has parameters this simulator does not know: "
                            f"{', '.join(unknown)}")
     return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc.items()})
-
-
-def _group_ranks(group: np.ndarray, groups: int) -> np.ndarray:
-    """(k,) float64 ranks, 1 to k, of k values given by their groups (k,) int (each value's place
-    among ``groups`` distinct values in ascending order, 0 the smallest), ties sharing the mean
-    of their ranks: what ``scipy.stats.rankdata`` gives for the values themselves, by counting
-    rather than sorting (and without importing scipy.stats, about a second)."""
-    counts = np.bincount(group, minlength=groups)
-    past = np.cumsum(counts)[group]  # each value's group's past-last rank
-    return 0.5 * (2 * past - counts[group] + 1)
 
 
 class Session:
@@ -592,12 +582,8 @@ class Session:
         """Rank correlation of height with the time each assessed vertex reached target, -1..1."""
         if self._reached_count < 2:
             return 0.0
-        reached = self._reach_step >= 0
-        times = _group_ranks(self._reach_step[reached], self.steps + 1)
-        heights = _group_ranks(self._height_group[reached], self._height_groups)
-        if np.ptp(times) == 0 or np.ptp(heights) == 0:  # all tied
-            return 0.0
-        return float(np.clip(np.corrcoef(heights, times)[0, 1], -1.0, 1.0))
+        return group_rank_correlation(self._height_group, self._height_groups, self._reach_step, self.steps + 1,
+                                      self._reach_step >= 0)
 
     def _gauge(self, region: str | None) -> RegionGauge:
         """The gauge of ``region`` (a region name or selector; None: the assessed region). Those

@@ -7,6 +7,8 @@ values are in millimetres there (the registry's unit), ratios in 0..1.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -41,8 +43,9 @@ SELECT_SORT_BELOW = 32
 
 @njit(cache=True)
 def _weighted_select(values, weights, q):
-    """:func:`weighted_quantile`: the bin of equal-width value bins where the running weight
-    reaches ``q`` times the total (one pass), then a three-way quickselect over that bin's
+    """:func:`weighted_quantile`: the smallest value where its own weight reaches ``q`` times
+    the total; else the bin of equal-width value bins where the running weight reaches it (one
+    pass), then a three-way quickselect over that bin's
     values carrying their weights. The bins keep the values' order (a bin's values all lie
     below the next bin's), and every sum runs in a fixed order, so the answer is the same on
     every run: the sorted definition's, but where the target falls within rounding of a
@@ -50,12 +53,19 @@ def _weighted_select(values, weights, q):
     k = values.shape[0]
     total = 0.0
     smallest = largest = values[0]
+    at_smallest = 0.0  # the weight of the values equal to the smallest so far
     for i in range(k):
-        total += weights[i]
-        smallest = min(smallest, values[i])
-        largest = max(largest, values[i])
+        x, w = values[i], weights[i]
+        total += w
+        if x < smallest:
+            smallest, at_smallest = x, w
+        elif x == smallest:
+            at_smallest += w
+        largest = max(largest, x)
     target = q * total
-    if smallest == largest:
+    if smallest == largest or at_smallest >= target:
+        # the smallest value holds the share on its own: on a region still half bare, the
+        # 10th percentile is 0 without a bin
         return smallest
     scale = SELECT_BINS / (largest - smallest)
     bin_weight = np.zeros(SELECT_BINS)
@@ -137,6 +147,98 @@ def _select_in(v, w, below, target):
         if run >= target:
             return v[j]
     return v[hi - 1]
+
+
+def group_rank_correlation(a: np.ndarray, a_groups: int, b: np.ndarray, b_groups: int,
+                           selected: np.ndarray | None = None) -> float:
+    """Spearman's rank correlation, -1..1, of two paired series given by their groups: ``a[i]``
+    is the i-th value's place among ``a_groups`` distinct values in ascending order (0 the
+    smallest; places no value takes are allowed), ``b`` likewise; ``selected`` (bool, as a and
+    b) picks the pairs that count (default all). Tied values share the mean of their ranks, as
+    ``scipy.stats.spearmanr`` ranks them. 0 when fewer than two pairs count or either series
+    is all tied.
+
+    The ranks are counted (no sort), doubled to whole numbers, and every sum is exact (whole
+    numbers, with a carry past 2**62), so the only rounding is the final division: the value
+    does not depend on the order of the pairs.
+    """
+    a = np.ascontiguousarray(a, dtype=np.int64)
+    b = np.ascontiguousarray(b, dtype=np.int64)
+    if a.ndim != 1 or a.shape != b.shape:
+        raise ValueError(f"a and b must be two (k,) arrays, got {a.shape} and {b.shape}")
+    if selected is None:
+        selected = np.ones(a.shape, dtype=np.bool_)
+    elif selected.shape != a.shape or selected.dtype != np.bool_:
+        raise ValueError(f"selected must be a {a.shape} bool array")
+    n, ab_high, ab, aa_high, aa, bb_high, bb = _doubled_rank_sums(a, a_groups, b, b_groups, selected)
+    if n < 0:
+        raise ValueError(f"pair {-n - 1}: its groups ({a[-n - 1]}, {b[-n - 1]}) must lie in 0 .. "
+                         f"{a_groups - 1} and 0 .. {b_groups - 1}")
+    if n < 2:
+        return 0.0
+    carry = 1 << _CARRY_BITS
+    sum_ab, sum_aa, sum_bb = ab_high * carry + ab, aa_high * carry + aa, bb_high * carry + bb
+    total = n * (n + 1)  # the doubled ranks' sum, either series
+    cross = n * sum_ab - total * total
+    spread_a = n * sum_aa - total * total
+    spread_b = n * sum_bb - total * total
+    if spread_a == 0 or spread_b == 0:  # all tied
+        return 0.0
+    return min(max(cross / math.sqrt(spread_a * spread_b), -1.0), 1.0)
+
+
+# The exact sums of group_rank_correlation carry into a second word past this many bits.
+_CARRY_BITS = 62
+
+
+@njit(cache=True)
+def _doubled_rank_sums(a, a_groups, b, b_groups, selected):
+    """For the selected pairs: their count and the sums of A*B, A*A and B*B, where A and B are
+    twice the pairs' average ranks (whole numbers), each sum as (high, low) with the value
+    high * 2**62 + low. A selected pair i with a group out of range gives the count -i - 1
+    and zero sums."""
+    rank_a = np.zeros(a_groups, dtype=np.int64)
+    rank_b = np.zeros(b_groups, dtype=np.int64)
+    n = 0
+    for i in range(a.shape[0]):
+        if selected[i]:
+            if not (0 <= a[i] < a_groups and 0 <= b[i] < b_groups):
+                return -i - 1, 0, 0, 0, 0, 0, 0
+            rank_a[a[i]] += 1
+            rank_b[b[i]] += 1
+            n += 1
+    _double_mid_ranks(rank_a)
+    _double_mid_ranks(rank_b)
+    carry = np.int64(1) << _CARRY_BITS
+    ab_high = ab = aa_high = aa = bb_high = bb = 0
+    for i in range(a.shape[0]):
+        if not selected[i]:
+            continue
+        x, y = rank_a[a[i]], rank_b[b[i]]
+        ab += x * y
+        aa += x * x
+        bb += y * y
+        if ab >= carry:
+            ab -= carry
+            ab_high += 1
+        if aa >= carry:
+            aa -= carry
+            aa_high += 1
+        if bb >= carry:
+            bb -= carry
+            bb_high += 1
+    return n, ab_high, ab, aa_high, aa, bb_high, bb
+
+
+@njit(cache=True, inline="always")
+def _double_mid_ranks(counts):
+    """Each group's count in place to twice its values' average rank: 2 * (values below) +
+    count + 1."""
+    below = 0
+    for g in range(counts.shape[0]):
+        count = counts[g]
+        counts[g] = 2 * below + count + 1
+        below += count
 
 
 # The metrics of one region's field, in the order RegionGauge.figures gives them: the thickness

@@ -269,22 +269,6 @@ def test_scenario_errors_found_on_the_environment_name_the_field(fields, field_p
     assert caught.value.field_path == field_path
 
 
-@pytest.mark.parametrize("ties", [False, True])
-def test_the_bottom_up_ranks_are_scipys_average_ranks(ties):
-    from scipy.stats import rankdata
-
-    from simulator.session import _group_ranks
-
-    rng = np.random.default_rng(3)
-    for n in (1, 2, 7, 500):
-        # ties: reach times are whole steps, and many vertices reach target on the same one
-        values = rng.integers(0, max(1, n // 4), n) / 60.0 if ties else rng.random(n)
-        distinct, group = np.unique(values, return_inverse=True)
-        assert np.array_equal(_group_ranks(group, len(distinct)), rankdata(values))
-        # groups with gaps between them (reach steps on which no vertex reached target)
-        assert np.array_equal(_group_ranks(3 * group + 1, 3 * len(distinct) + 1), rankdata(values))
-
-
 @pytest.mark.parametrize(("order", "sign"), [("bottom_up", 1.0), ("top_down", -1.0)])
 def test_bottom_up_score_follows_the_order_the_wall_reached_target(order, sign):
     env = small_tunnel()

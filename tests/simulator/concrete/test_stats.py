@@ -7,7 +7,13 @@ import pytest
 from PIL import Image
 
 from simulator import metrics
-from simulator.concrete.stats import FIELD_NAMES, RegionGauge, thickness_stats, weighted_quantile
+from simulator.concrete.stats import (
+    FIELD_NAMES,
+    RegionGauge,
+    group_rank_correlation,
+    thickness_stats,
+    weighted_quantile,
+)
 from simulator.concrete.thickness_map import STOPS, thickness_map_png
 
 from .meshes import panel, tunnel
@@ -88,6 +94,38 @@ def test_weighted_quantile_selects_what_sorting_would(kind):
     assert weighted_quantile(np.full(9, 0.07), np.ones(9), 0.1) == 0.07
     with pytest.raises(ValueError, match="two"):
         weighted_quantile(np.zeros(0), np.zeros(0), 0.1)
+
+
+@pytest.mark.parametrize("ties", [False, True])
+def test_the_group_rank_correlation_is_spearmans(ties):
+    """bottom_up_score ranks heights and reach steps by counting: the value is scipy's
+    Spearman correlation of the pairs it selects, ties sharing their mean rank."""
+    from scipy.stats import spearmanr
+
+    rng = np.random.default_rng(3)
+    for n in (2, 3, 7, 500, 5000):
+        for _ in range(10):
+            # ties: reach steps are whole steps, and many vertices reach target on the same one
+            x = rng.integers(0, max(2, n // 4), n) if ties else rng.random(n)
+            y = rng.integers(0, max(2, n // 3), n) if ties else rng.random(n) + 0.3 * x
+            selected = rng.random(n) < 0.7
+            selected[:2] = True
+            distinct_x, group_x = np.unique(x, return_inverse=True)
+            distinct_y, group_y = np.unique(y, return_inverse=True)
+            expected = spearmanr(x[selected], y[selected]).statistic
+            # groups with gaps between them (steps on which no vertex reached target) rank alike
+            got = group_rank_correlation(group_x, len(distinct_x), 3 * group_y + 1, 3 * len(distinct_y) + 1,
+                                         selected)
+            if np.isnan(expected):  # one series all tied
+                assert got == 0.0
+            else:
+                assert got == pytest.approx(expected, abs=1e-12)
+    # the pairs left out do not count, whatever their groups
+    assert group_rank_correlation(np.array([0, 1, -7]), 2, np.array([1, 0, -1]), 2,
+                                  np.array([True, True, False])) == -1.0
+    assert group_rank_correlation(np.array([0]), 1, np.array([0]), 1) == 0.0  # one pair
+    with pytest.raises(ValueError, match="pair 1"):
+        group_rank_correlation(np.array([0, 5]), 3, np.array([0, 1]), 2)
 
 
 def test_a_region_gauge_gives_what_masks_over_the_whole_surface_give():
