@@ -25,7 +25,7 @@ import numpy as np
 from assignments.rules import OPS, Evaluation, RequirementState
 from simulator import __version__, metrics
 from simulator.build import build_id
-from simulator.concrete.stats import FIELD_NAMES, RegionGauge, group_rank_correlation
+from simulator.concrete.stats import FIELD_NAMES, ArrivalCorrelation, RegionGauge
 from simulator.concrete.washing import WashingTracker
 from simulator.controls.state import AXES, BUTTONS, LAYOUT_VERSION, ControlState, button_bit
 from simulator.procedures import ProcedureMonitor
@@ -256,14 +256,12 @@ class Session:
         nozzle, _ = self.robot.nozzle_pose()
         self._nozzle: list[float] = np.asarray(nozzle, dtype=np.float64).tolist()
         self._path: list[tuple[float, float, float, bool]] = [(*self._nozzle, False)]
-        # for bottom_up_score, by the assessed vertices' places in vertex order: the step each
-        # first reached the target (-1: not yet), how many have, and each one's height as its
-        # place among their distinct heights
+        # for bottom_up_score, by the assessed vertices' places in vertex order: each one's
+        # height as its place among their distinct heights, against the step it first reached
+        # the target
         self._assessed_index = assessed_index = np.flatnonzero(self.assessed)
-        self._reach_step = np.full(len(assessed_index), -1, dtype=np.int64)
-        self._reached_count = 0
-        heights, self._height_group = np.unique(self.env.rest_vertices[assessed_index, 2], return_inverse=True)
-        self._height_groups = len(heights)
+        heights, height_group = np.unique(self.env.rest_vertices[assessed_index, 2], return_inverse=True)
+        self._reach = ArrivalCorrelation(height_group, len(heights))
         self._seen_version = self.env.seg_version.copy()
         # per segment, the places of its assessed vertices that have not reached the target yet
         bounds = np.searchsorted(assessed_index, self.env.seg_vertex_ptr).tolist()
@@ -567,23 +565,21 @@ class Session:
             return
         self._seen_version[:] = version
         thickness, target, waiting, index = self.env.thickness, self._target_m, self._waiting, self._assessed_index
+        newly = []
         for segment in changed.tolist():
             left = waiting[segment]
             if not len(left):
                 continue
             reached = thickness[index[left]] >= target
             if reached.any():
-                newly = left[reached]
-                self._reach_step[newly] = self.steps
-                self._reached_count += len(newly)
+                newly.append(left[reached])
                 waiting[segment] = left[~reached]
+        if newly:
+            self._reach.arrive(np.concatenate(newly), self.steps)
 
     def _bottom_up(self) -> float:
         """Rank correlation of height with the time each assessed vertex reached target, -1..1."""
-        if self._reached_count < 2:
-            return 0.0
-        return group_rank_correlation(self._height_group, self._height_groups, self._reach_step, self.steps + 1,
-                                      self._reach_step >= 0)
+        return self._reach.value()
 
     def _gauge(self, region: str | None) -> RegionGauge:
         """The gauge of ``region`` (a region name or selector; None: the assessed region). Those

@@ -149,96 +149,149 @@ def _select_in(v, w, below, target):
     return v[hi - 1]
 
 
-def group_rank_correlation(a: np.ndarray, a_groups: int, b: np.ndarray, b_groups: int,
-                           selected: np.ndarray | None = None) -> float:
-    """Spearman's rank correlation, -1..1, of two paired series given by their groups: ``a[i]``
-    is the i-th value's place among ``a_groups`` distinct values in ascending order (0 the
-    smallest; places no value takes are allowed), ``b`` likewise; ``selected`` (bool, as a and
-    b) picks the pairs that count (default all). Tied values share the mean of their ranks, as
-    ``scipy.stats.spearmanr`` ranks them. 0 when fewer than two pairs count or either series
-    is all tied.
+class ArrivalCorrelation:
+    """Spearman's rank correlation, -1..1, between a fixed value of each item and the time it
+    arrives, kept up to date as items arrive: bottom_up_score, the height of each assessed
+    vertex against the step it first reached the target.
 
-    The ranks are counted (no sort), doubled to whole numbers, and every sum is exact (whole
-    numbers, with a carry past 2**62), so the only rounding is the final division: the value
-    does not depend on the order of the pairs.
+    item_group : (k,) int, each item's value as its place among ``groups`` distinct values in
+                 ascending order (0 the smallest; places no item takes are allowed)
+    Items arrive in batches (:meth:`arrive`); a batch arrives at one time, later than the
+    last, and its items tie. Tied values share the mean of their ranks, as
+    ``scipy.stats.spearmanr`` ranks them.
+
+    Every sum is kept exact, on twice the ranks (whole numbers): each arriving item raises
+    the rank of those above it, and a Fenwick tree over the groups gives the sum of their
+    arrival ranks, so an arrival costs a few steps in log(groups) and :meth:`value` costs
+    nothing, where ranking every arrived item again on each summary read the whole region.
+    The only rounding is the final division, so the value does not depend on the order of
+    the items within a batch.
     """
-    a = np.ascontiguousarray(a, dtype=np.int64)
-    b = np.ascontiguousarray(b, dtype=np.int64)
-    if a.ndim != 1 or a.shape != b.shape:
-        raise ValueError(f"a and b must be two (k,) arrays, got {a.shape} and {b.shape}")
-    if selected is None:
-        selected = np.ones(a.shape, dtype=np.bool_)
-    elif selected.shape != a.shape or selected.dtype != np.bool_:
-        raise ValueError(f"selected must be a {a.shape} bool array")
-    n, ab_high, ab, aa_high, aa, bb_high, bb = _doubled_rank_sums(a, a_groups, b, b_groups, selected)
-    if n < 0:
-        raise ValueError(f"pair {-n - 1}: its groups ({a[-n - 1]}, {b[-n - 1]}) must lie in 0 .. "
-                         f"{a_groups - 1} and 0 .. {b_groups - 1}")
-    if n < 2:
-        return 0.0
-    carry = 1 << _CARRY_BITS
-    sum_ab, sum_aa, sum_bb = ab_high * carry + ab, aa_high * carry + aa, bb_high * carry + bb
-    total = n * (n + 1)  # the doubled ranks' sum, either series
-    cross = n * sum_ab - total * total
-    spread_a = n * sum_aa - total * total
-    spread_b = n * sum_bb - total * total
-    if spread_a == 0 or spread_b == 0:  # all tied
-        return 0.0
-    return min(max(cross / math.sqrt(spread_a * spread_b), -1.0), 1.0)
+
+    def __init__(self, item_group: np.ndarray, groups: int) -> None:
+        group = np.ascontiguousarray(item_group, dtype=np.int64)
+        if group.ndim != 1 or (len(group) and (group.min() < 0 or group.max() >= groups)):
+            raise ValueError(f"item_group must be a (k,) array of places 0 .. {groups - 1}")
+        self._group = group
+        self._groups = int(groups)
+        self.arrived_at = np.full(len(group), -1, dtype=np.int64)  # each item's arrival time (-1: not yet)
+        self._last: int | None = None
+        self._reset()
+
+    def _reset(self) -> None:
+        groups = self._groups
+        self._count = np.zeros(groups, dtype=np.int64)  # arrived items per group
+        self._rank_sum = np.zeros(groups, dtype=np.int64)  # the sum of their doubled arrival ranks
+        self._count_tree = np.zeros(groups + 1, dtype=np.int64)  # Fenwick trees of the two
+        self._rank_tree = np.zeros(groups + 1, dtype=np.int64)
+        # arrived, the doubled arrival ranks' sum, then (high, low) words of the sums of
+        # H*T, of c**3 - c over the groups, and of T*T (H, T: doubled ranks; c: a group's count)
+        self._state = np.zeros(8, dtype=np.int64)
+
+    @property
+    def arrived(self) -> int:
+        """How many items have arrived."""
+        return int(self._state[0])
+
+    def arrive(self, items: np.ndarray, time: int) -> None:
+        """Items (their indices, each not arrived yet) arrive together at ``time``, not earlier
+        than the last batch; a batch at the same time as the last joins it."""
+        items = np.ascontiguousarray(items, dtype=np.int64)
+        if not len(items):
+            return
+        if self._last is not None and time < self._last:
+            raise ValueError(f"a batch cannot arrive at {time}, before the last one ({self._last})")
+        if (self.arrived_at[items] >= 0).any() or len(np.unique(items)) != len(items):
+            raise ValueError("an item can arrive only once")
+        self.arrived_at[items] = time
+        if time == self._last:
+            # the last batch grows, and the ranks of its items with it: count everything again
+            self._reset()
+            arrived = np.flatnonzero(self.arrived_at >= 0)
+            order = arrived[np.argsort(self.arrived_at[arrived], kind="stable")]
+            bounds = np.flatnonzero(np.diff(self.arrived_at[order])) + 1
+            for batch in np.split(order, bounds):
+                self._arrive(batch)
+        else:
+            self._arrive(items)
+        self._last = time
+
+    def _arrive(self, items: np.ndarray) -> None:
+        _arrive(items, self._group, self._count, self._rank_sum, self._count_tree, self._rank_tree, self._state)
+
+    def value(self) -> float:
+        """The correlation now: 0 while fewer than two items arrived or where either the values
+        or the arrival times of those arrived all tie."""
+        state = self._state.tolist()
+        n = state[0]
+        if n < 2:
+            return 0.0
+        carry = 1 << _CARRY_BITS
+        cross, ties, arrival = (state[2] * carry + state[3], state[4] * carry + state[5],
+                                state[6] * carry + state[7])
+        total = n * (n + 1)  # the doubled ranks' sum, either series
+        squares = (2 * n * (n + 1) * (2 * n + 1) - ties) // 3  # sum of H*H: the tie-corrected sum
+        spread_value = n * squares - total * total
+        spread_arrival = n * arrival - total * total
+        if spread_value == 0 or spread_arrival == 0:
+            return 0.0
+        return min(max((n * cross - total * total) / math.sqrt(spread_value * spread_arrival), -1.0), 1.0)
 
 
-# The exact sums of group_rank_correlation carry into a second word past this many bits.
+# The exact sums of ArrivalCorrelation carry into a second word past this many bits.
 _CARRY_BITS = 62
 
 
-@njit(cache=True)
-def _doubled_rank_sums(a, a_groups, b, b_groups, selected):
-    """For the selected pairs: their count and the sums of A*B, A*A and B*B, where A and B are
-    twice the pairs' average ranks (whole numbers), each sum as (high, low) with the value
-    high * 2**62 + low. A selected pair i with a group out of range gives the count -i - 1
-    and zero sums."""
-    rank_a = np.zeros(a_groups, dtype=np.int64)
-    rank_b = np.zeros(b_groups, dtype=np.int64)
-    n = 0
-    for i in range(a.shape[0]):
-        if selected[i]:
-            if not (0 <= a[i] < a_groups and 0 <= b[i] < b_groups):
-                return -i - 1, 0, 0, 0, 0, 0, 0
-            rank_a[a[i]] += 1
-            rank_b[b[i]] += 1
-            n += 1
-    _double_mid_ranks(rank_a)
-    _double_mid_ranks(rank_b)
-    carry = np.int64(1) << _CARRY_BITS
-    ab_high = ab = aa_high = aa = bb_high = bb = 0
-    for i in range(a.shape[0]):
-        if not selected[i]:
-            continue
-        x, y = rank_a[a[i]], rank_b[b[i]]
-        ab += x * y
-        aa += x * x
-        bb += y * y
-        if ab >= carry:
-            ab -= carry
-            ab_high += 1
-        if aa >= carry:
-            aa -= carry
-            aa_high += 1
-        if bb >= carry:
-            bb -= carry
-            bb_high += 1
-    return n, ab_high, ab, aa_high, aa, bb_high, bb
+@njit(cache=True, inline="always")
+def _add_exact(state, high, value):
+    """state[high] * 2**62 + state[high + 1] += value (value >= 0, below 2**62)."""
+    low = state[high + 1] + value
+    if low >= np.int64(1) << _CARRY_BITS:
+        low -= np.int64(1) << _CARRY_BITS
+        state[high] += 1
+    state[high + 1] = low
 
 
 @njit(cache=True, inline="always")
-def _double_mid_ranks(counts):
-    """Each group's count in place to twice its values' average rank: 2 * (values below) +
-    count + 1."""
-    below = 0
-    for g in range(counts.shape[0]):
-        count = counts[g]
-        counts[g] = 2 * below + count + 1
-        below += count
+def _tree_add(tree, g, value):
+    i = g + 1
+    while i < tree.shape[0]:
+        tree[i] += value
+        i += i & -i
+
+
+@njit(cache=True, inline="always")
+def _tree_prefix(tree, g):
+    """The sum over groups 0 .. g - 1."""
+    total = 0
+    i = g
+    while i > 0:
+        total += tree[i]
+        i -= i & -i
+    return total
+
+
+@njit(cache=True)
+def _arrive(items, group, count, rank_sum, count_tree, rank_tree, state):
+    """One batch into :class:`ArrivalCorrelation`'s sums (see there), in place."""
+    k = items.shape[0]
+    arrival = 2 * state[0] + k + 1  # the batch's doubled arrival rank, T
+    for j in range(k):
+        g = group[items[j]]
+        c = count[g]
+        above = state[1] - _tree_prefix(rank_tree, g + 1)  # T summed over the arrived above g
+        below = _tree_prefix(count_tree, g)
+        own = 2 * below + c + 2  # the item's doubled value rank, H, with it counted in
+        # those above rise by two in H, those in g by one, and the item brings its own H * T
+        _add_exact(state, 2, 2 * above + rank_sum[g] + own * arrival)
+        _add_exact(state, 4, 3 * c * c + 3 * c)
+        _add_exact(state, 6, arrival * arrival)
+        count[g] = c + 1
+        rank_sum[g] += arrival
+        _tree_add(count_tree, g, 1)
+        _tree_add(rank_tree, g, arrival)
+        state[1] += arrival
+    state[0] += k
 
 
 # The metrics of one region's field, in the order RegionGauge.figures gives them: the thickness

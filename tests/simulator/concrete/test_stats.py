@@ -9,8 +9,8 @@ from PIL import Image
 from simulator import metrics
 from simulator.concrete.stats import (
     FIELD_NAMES,
+    ArrivalCorrelation,
     RegionGauge,
-    group_rank_correlation,
     thickness_stats,
     weighted_quantile,
 )
@@ -97,35 +97,51 @@ def test_weighted_quantile_selects_what_sorting_would(kind):
 
 
 @pytest.mark.parametrize("ties", [False, True])
-def test_the_group_rank_correlation_is_spearmans(ties):
-    """bottom_up_score ranks heights and reach steps by counting: the value is scipy's
-    Spearman correlation of the pairs it selects, ties sharing their mean rank."""
+def test_the_arrival_correlation_is_spearmans_at_every_batch(ties):
+    """bottom_up_score keeps its rank correlation as vertices reach target: after every batch
+    it is scipy's Spearman correlation of the arrived items' values and arrival times, tied
+    values and a batch's items sharing their mean rank, a batch at the time of the last one
+    joining it."""
     from scipy.stats import spearmanr
 
     rng = np.random.default_rng(3)
-    for n in (2, 3, 7, 500, 5000):
-        for _ in range(10):
-            # ties: reach steps are whole steps, and many vertices reach target on the same one
-            x = rng.integers(0, max(2, n // 4), n) if ties else rng.random(n)
-            y = rng.integers(0, max(2, n // 3), n) if ties else rng.random(n) + 0.3 * x
-            selected = rng.random(n) < 0.7
-            selected[:2] = True
-            distinct_x, group_x = np.unique(x, return_inverse=True)
-            distinct_y, group_y = np.unique(y, return_inverse=True)
-            expected = spearmanr(x[selected], y[selected]).statistic
-            # groups with gaps between them (steps on which no vertex reached target) rank alike
-            got = group_rank_correlation(group_x, len(distinct_x), 3 * group_y + 1, 3 * len(distinct_y) + 1,
-                                         selected)
-            if np.isnan(expected):  # one series all tied
-                assert got == 0.0
-            else:
-                assert got == pytest.approx(expected, abs=1e-12)
-    # the pairs left out do not count, whatever their groups
-    assert group_rank_correlation(np.array([0, 1, -7]), 2, np.array([1, 0, -1]), 2,
-                                  np.array([True, True, False])) == -1.0
-    assert group_rank_correlation(np.array([0]), 1, np.array([0]), 1) == 0.0  # one pair
-    with pytest.raises(ValueError, match="pair 1"):
-        group_rank_correlation(np.array([0, 5]), 3, np.array([0, 1]), 2)
+    for n in (2, 3, 7, 500, 3000):
+        for _ in range(4):
+            values = rng.integers(0, max(2, n // 4), n) if ties else rng.random(n)
+            distinct, group = np.unique(values, return_inverse=True)
+            # groups with gaps between them (heights no assessed vertex has) rank alike
+            correlation = ArrivalCorrelation(3 * group + 1, 3 * len(distinct) + 1)
+            waiting, time = rng.permutation(n), 0
+            while len(waiting):
+                # mostly later batches, some at the same time as the last (a second summary
+                # on the same step), some of one item, many of several
+                time += int(rng.integers(0, 3))
+                size = min(len(waiting), int(rng.integers(1, max(2, n // 5))))
+                batch, waiting = waiting[:size], waiting[size:]
+                correlation.arrive(batch, time)
+                arrived = np.flatnonzero(correlation.arrived_at >= 0)
+                assert correlation.arrived == len(arrived)
+                expected = spearmanr(values[arrived], correlation.arrived_at[arrived]).statistic \
+                    if len(arrived) > 1 else np.nan
+                if np.isnan(expected):  # fewer than two, or either series all tied
+                    assert correlation.value() == 0.0
+                else:
+                    assert correlation.value() == pytest.approx(expected, abs=1e-12)
+
+
+def test_the_arrival_correlation_refuses_what_it_cannot_rank():
+    correlation = ArrivalCorrelation(np.array([0, 1, 2]), 3)
+    correlation.arrive(np.array([2]), 5)
+    for items, time, message in ((np.array([1]), 4, "before the last"), (np.array([2]), 6, "only once"),
+                                 (np.array([0, 0]), 6, "only once")):
+        with pytest.raises(ValueError, match=message):
+            correlation.arrive(items, time)
+    assert correlation.arrived == 1 and correlation.arrived_at.tolist() == [-1, -1, 5]  # unchanged
+    correlation.arrive(np.array([1]), 6)
+    correlation.arrive(np.array([0]), 7)
+    assert correlation.value() == -1.0  # the highest first
+    with pytest.raises(ValueError, match="places"):
+        ArrivalCorrelation(np.array([0, 3]), 3)
 
 
 def test_a_region_gauge_gives_what_masks_over_the_whole_surface_give():
