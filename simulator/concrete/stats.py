@@ -2,8 +2,9 @@
 
 Every vertex counts with its Voronoi area, so a finely meshed patch does not outweigh a coarse
 one. The keys of the returned dict are the metric names of :mod:`simulator.metrics`; thickness
-values are in millimetres there (the registry's unit), ratios in 0..1. :class:`ArrivalCorrelation` keeps the rank correlation behind
-bottom_up_score as the vertices reach the target.
+values are in millimetres there (the registry's unit), ratios in 0..1.
+:class:`ArrivalCorrelation` keeps the rank correlation behind bottom_up_score as the vertices
+reach the target.
 """
 
 from __future__ import annotations
