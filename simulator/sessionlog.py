@@ -2,8 +2,9 @@
 
 A session is a pure function of (scenario, seed, controls), so the log holds just those: a
 header (the scenario, the seed, the software versions and build (:mod:`simulator.build`), dt,
-the concrete model's parameters, the control layout) and one :class:`~simulator.controls.state.ControlState` record per step. The
-file is a sequence of records, each framed as::
+the concrete model's parameters, the control layout) and one
+:class:`~simulator.controls.state.ControlState` record per step. The file is a sequence of
+records, each framed as::
 
     tag (4 bytes) | count (u32) | payload length (u32) | CRC-32 (u32) | payload
 
