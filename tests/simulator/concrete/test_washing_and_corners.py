@@ -6,9 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from simulator import metrics
 from simulator.concrete.engine import ConcreteEngine
-from simulator.concrete.fill import CORNER_BAND_M, CORNER_PAIRS, CornerGauge, corner_mask
+from simulator.concrete.stats import RegionGauge
 from simulator.concrete.washing import WASH_REACH_M, WashingTracker
+from simulator.environment.corners import CORNER_BAND_M, CORNER_PAIRS, corner_mask
 from simulator.environment.mesh import Environment
 from simulator.environment.panel import flat_panel
 from simulator.environment.procedural import horseshoe_tunnel
@@ -56,8 +58,7 @@ def drift() -> Environment:
 
 
 def test_corners_lie_along_the_face_and_the_wall_feet(drift):
-    gauge = CornerGauge(drift)
-    corners = gauge.corners
+    corners = drift.corners
     face = drift.region_mask("face")
     walls = drift.region_mask("left_wall+right_wall")
     crown_middle = drift.region_mask("crown") & drift.region_mask("chainage:2-4")
@@ -106,13 +107,16 @@ def test_the_corner_mask_holds_a_point_just_inside_the_band_and_not_one_just_out
 
 
 def test_corner_coverage_counts_concrete_at_target_in_the_corners_only(drift):
-    gauge = CornerGauge(drift)
-    everything = np.ones(drift.n_vertices, dtype=bool)
-    assert gauge.coverage(everything, 0.05) == 0.0
-    thickness = np.where(gauge.corners, 0.06, 0.0)
+    gauge = RegionGauge(drift, np.ones(drift.n_vertices, dtype=bool))
+
+    def coverage(target_m):
+        return gauge.figures(target_m, [metrics.CORNER_COVERAGE_RATIO.name])[metrics.CORNER_COVERAGE_RATIO.name]
+
+    assert coverage(0.05) == 0.0
+    thickness = np.where(drift.corners, 0.06, 0.0)
     drift.set_thickness(thickness)
-    assert gauge.coverage(everything, 0.05) == pytest.approx(1.0)
-    assert gauge.coverage(everything, 0.08) == 0.0
-    drift.set_thickness(np.where(gauge.corners, 0.0, 0.06))
-    assert gauge.coverage(everything, 0.05) == 0.0
+    assert coverage(0.05) == pytest.approx(1.0)
+    assert coverage(0.08) == 0.0
+    drift.set_thickness(np.where(drift.corners, 0.0, 0.06))
+    assert coverage(0.05) == 0.0
     drift.reset_concrete()
