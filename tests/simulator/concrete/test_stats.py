@@ -121,12 +121,13 @@ def test_the_arrival_correlation_is_spearmans_at_every_batch(ties):
                 correlation.arrive(batch, time)
                 arrived = np.flatnonzero(correlation.arrived_at >= 0)
                 assert correlation.arrived == len(arrived)
-                expected = spearmanr(values[arrived], correlation.arrived_at[arrived]).statistic \
-                    if len(arrived) > 1 else np.nan
-                if np.isnan(expected):  # fewer than two, or either series all tied
+                heights, times = values[arrived], correlation.arrived_at[arrived]
+                # fewer than two, or either series all tied: no correlation is defined
+                if len(arrived) < 2 or np.ptp(heights) == 0 or np.ptp(times) == 0:
                     assert correlation.value() == 0.0
-                else:
-                    assert correlation.value() == pytest.approx(expected, abs=1e-12)
+                    continue
+                expected = spearmanr(heights, times).statistic
+                assert correlation.value() == pytest.approx(expected, abs=1e-12)
 
 
 def test_the_arrival_correlation_refuses_what_it_cannot_rank():
