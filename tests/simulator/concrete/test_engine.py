@@ -8,12 +8,22 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from numba import njit
 
 from simulator.concrete.engine import ConcreteEngine
+from simulator.concrete.kernels import incidence_angle_deg
 from simulator.concrete.model import AdhesionModel, SpraySettings
 from simulator.environment.mesh import vertex_normals
 
 from .meshes import panel, tunnel
+
+
+@njit(cache=False)
+def _angles(cosines):
+    out = np.empty_like(cosines)
+    for i in range(cosines.shape[0]):
+        out[i] = incidence_angle_deg(cosines[i])
+    return out
 
 WALL_NOZZLE = np.array([1.5, 0.0, 0.0])
 TOWARDS_WALL = np.array([-1.0, 0.0, 0.0])
@@ -248,6 +258,28 @@ def test_split_reports_the_hit_point_distance_and_angle():
     np.testing.assert_allclose(split.hit_point, [0.0, 0.0, 0.0], atol=1e-9)
     assert split.mean_distance_m == pytest.approx(1.5, rel=0.01)
     assert 0.0 < split.mean_angle_deg < SpraySettings().half_angle_deg
+
+
+def test_the_angle_of_incidence_agrees_with_the_library_acos():
+    cosines = np.concatenate([np.linspace(-1.0, 1.0, 200_001), [-1.5, -1.0, -0.0, 0.0, 1.0, 1.5]])
+    ours = _angles(cosines)
+    reference = np.degrees(np.arccos(np.clip(cosines, -1.0, 1.0)))
+    assert np.abs(ours - reference).max() < 1.3e-6
+    assert ours[-1] == 0.0 and ours[-6] == pytest.approx(180.0, abs=1e-12)
+
+
+def test_a_step_s_mean_angle_is_the_share_weighted_angle_of_its_rays():
+    env = panel()
+    engine = ConcreteEngine(env)
+    direction = np.array([-1.0, 0.31, 0.12])
+    split = engine.step(WALL_NOZZLE, direction, SpraySettings(), 1 / 60, True, 0.05)
+    assert split.hit_rays == engine.rays
+    # the panel is the plane x = 0 facing +x: each ray's angle is that of its direction with -x
+    rays = engine._ray_dir[:engine.rays]
+    angles = np.degrees(np.arccos(np.clip(-rays[:, 0], -1.0, 1.0)))
+    expected = float((angles * engine._shares).sum() / engine._shares.sum())
+    assert split.mean_angle_deg == pytest.approx(expected, abs=1e-5)
+    assert expected == pytest.approx(math.degrees(math.acos(1.0 / np.linalg.norm(direction))), abs=1.0)
 
 
 def test_an_oblique_jet_s_hit_point_lies_on_its_axis_at_its_distance():
