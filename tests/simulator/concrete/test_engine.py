@@ -17,14 +17,6 @@ from simulator.environment.mesh import vertex_normals
 
 from .meshes import panel, tunnel
 
-
-@njit(cache=False)
-def _angles(cosines):
-    out = np.empty_like(cosines)
-    for i in range(cosines.shape[0]):
-        out[i] = incidence_angle_deg(cosines[i])
-    return out
-
 WALL_NOZZLE = np.array([1.5, 0.0, 0.0])
 TOWARDS_WALL = np.array([-1.0, 0.0, 0.0])
 
@@ -258,6 +250,15 @@ def test_split_reports_the_hit_point_distance_and_angle():
     np.testing.assert_allclose(split.hit_point, [0.0, 0.0, 0.0], atol=1e-9)
     assert split.mean_distance_m == pytest.approx(1.5, rel=0.01)
     assert 0.0 < split.mean_angle_deg < SpraySettings().half_angle_deg
+
+
+@njit(cache=False)
+def _angles(cosines):
+    """The kernel's angle of each of ``cosines``, degrees."""
+    out = np.empty_like(cosines)
+    for i in range(cosines.shape[0]):
+        out[i] = incidence_angle_deg(cosines[i])
+    return out
 
 
 def test_the_angle_of_incidence_agrees_with_the_library_acos():
