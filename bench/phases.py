@@ -144,9 +144,10 @@ def stamped_spray_step(slots: dict[str, int]):
     return scope["spray_step_stamped"]
 
 
-def stamped_replay(log_path: Path, stamped, ticks: np.ndarray) -> tuple[dict, int, float]:
-    """Replay the log on one thread with the stamped kernel; (final statistics, spraying
-    steps, seconds in the kernel)."""
+def stamped_replay(log_path: Path, stamped, ticks: np.ndarray, spray_steps: int | None = None
+                   ) -> tuple[dict, int, float]:
+    """Replay the log on one thread with the stamped kernel (only until ``spray_steps``
+    spraying steps, if given); (final statistics, spraying steps, seconds in the kernel)."""
     reader = LogReader(log_path)
     session = Session.from_log_header(reader.header, threads=1)
     calls, seconds = 0, 0.0
@@ -164,6 +165,8 @@ def stamped_replay(log_path: Path, stamped, ticks: np.ndarray) -> tuple[dict, in
     try:
         for controls in reader:
             session.step(controls)
+            if spray_steps is not None and calls >= spray_steps:
+                break
     finally:
         kernels.spray_step = original
     return session.snapshot(), calls, seconds
@@ -195,7 +198,7 @@ def main() -> None:
                 while not session.ended:
                     session.step(operator(session))
             live = session.snapshot()
-        stamped_replay(log_path, stamped, np.zeros_like(ticks))  # compiles the copies, untimed
+        stamped_replay(log_path, stamped, np.zeros_like(ticks), spray_steps=1)  # compiles the copies, untimed
         identical, calls, seconds = True, 0, 0.0
         for _ in range(args.repeat):
             stats, replay_calls, replay_seconds = stamped_replay(log_path, stamped, ticks)
