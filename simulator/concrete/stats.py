@@ -352,12 +352,14 @@ class RegionGauge:
         out: dict[str, float] = {}
         if wanted.intersection(THICKNESS_NAMES) or metrics.ADHERED_M3.name in wanted:
             thickness = env.thickness[self.index]
+        if {metrics.THICKNESS_MEAN_MM.name, metrics.THICKNESS_CV.name, metrics.ADHERED_M3.name} & wanted:
+            volume = float((thickness * area).sum())  # m³
         if wanted.intersection(THICKNESS_NAMES):
             if len(thickness) == 0 or total <= 0.0:
                 raise ValueError("the region selects no surface")
             tolerance = OVERTHICK_TOLERANCE_SHARE * target_m if tolerance_m is None else tolerance_m
             if metrics.THICKNESS_MEAN_MM.name in wanted or metrics.THICKNESS_CV.name in wanted:
-                mean = float((thickness * area).sum() / total)
+                mean = volume / total
             if metrics.THICKNESS_MEAN_MM.name in wanted:
                 out[metrics.THICKNESS_MEAN_MM.name] = 1e3 * mean
             if metrics.THICKNESS_MIN_MM.name in wanted:
@@ -374,7 +376,7 @@ class RegionGauge:
             if metrics.OVERTHICK_RATIO.name in wanted:
                 out[metrics.OVERTHICK_RATIO.name] = float(area[thickness > target_m + tolerance].sum() / total)
         if metrics.ADHERED_M3.name in wanted:
-            out[metrics.ADHERED_M3.name] = float((thickness * area).sum())  # m³
+            out[metrics.ADHERED_M3.name] = volume
         if metrics.WASHED_RATIO.name in wanted:
             if washed is None:
                 raise ValueError("washed_ratio needs the washed vertices")
