@@ -15,7 +15,6 @@ import math
 import numpy as np
 
 from simulator.concrete import kernels
-from simulator.concrete.stats import area_share
 from simulator.environment.mesh import Environment
 
 # The water jet: a cone of this half-angle (degrees), sampled by WASH_RAYS rays (a golden-angle
@@ -69,11 +68,6 @@ class WashingTracker:
         self.washed[fresh] = True
         self.washed_count += len(fresh)
         return int(len(fresh))
-
-    def ratio(self, mask: np.ndarray) -> float:
-        """Washed share of the area of the vertices in ``mask`` (n,) bool, 0..1."""
-        area = self.env.vertex_area[mask]
-        return area_share(area, float(area.sum()), self.washed[mask])
 
 
 class WaterOperator:

@@ -25,6 +25,12 @@ def tracker(env: Environment) -> WashingTracker:
     return WashingTracker(env, ConcreteEngine(env, rays=16).cast)
 
 
+def washed_ratio(env: Environment, washing: WashingTracker) -> float:
+    """The washed share of the whole surface, as a session's washed_ratio reads it."""
+    gauge = RegionGauge(env, np.ones(env.n_vertices, dtype=bool))
+    return gauge.figures(0.05, [metrics.WASHED_RATIO.name], washed=washing.washed)[metrics.WASHED_RATIO.name]
+
+
 def test_the_jet_washes_the_patch_it_points_at_and_nothing_else(panel):
     washing = tracker(panel)
     nozzle, towards_wall = np.array([1.5, -1.0, 0.0]), np.array([-1.0, 0.0, 0.0])
@@ -33,17 +39,15 @@ def test_the_jet_washes_the_patch_it_points_at_and_nothing_else(panel):
     washed = panel.rest_vertices[washing.washed]
     radius = np.hypot(washed[:, 1] + 1.0, washed[:, 2])
     assert radius.max() < 1.5 * np.tan(np.radians(10.0)) + 0.1
-    everything = np.ones(panel.n_vertices, dtype=bool)
-    assert 0.0 < washing.ratio(everything) < 0.1
+    assert 0.0 < washed_ratio(panel, washing) < 0.1
 
 
 def test_a_sweep_washes_the_whole_panel(panel):
     washing = tracker(panel)
-    everything = np.ones(panel.n_vertices, dtype=bool)
     for y in np.arange(-1.5, 1.51, 0.1):
         for z in np.arange(-1.0, 1.01, 0.2):
             washing.step(np.array([1.2, y, z]), np.array([-1.0, 0.0, 0.0]), water=True)
-    assert washing.ratio(everything) > 0.97
+    assert washed_ratio(panel, washing) > 0.97
 
 
 def test_the_jet_does_not_wash_beyond_its_reach(panel):
