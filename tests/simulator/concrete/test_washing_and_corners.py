@@ -25,10 +25,14 @@ def tracker(env: Environment) -> WashingTracker:
     return WashingTracker(env, ConcreteEngine(env, rays=16).cast)
 
 
-def washed_ratio(env: Environment, washing: WashingTracker) -> float:
-    """The washed share of the whole surface, as a session's washed_ratio reads it."""
+def whole_surface(env: Environment, name: str, target_m: float = 0.05, **kwargs) -> float:
+    """Field metric ``name`` over the whole surface, as a session's RegionGauge reads it."""
     gauge = RegionGauge(env, np.ones(env.n_vertices, dtype=bool))
-    return gauge.figures(0.05, [metrics.WASHED_RATIO.name], washed=washing.washed)[metrics.WASHED_RATIO.name]
+    return gauge.figures(target_m, [name], **kwargs)[name]
+
+
+def washed_ratio(env: Environment, washing: WashingTracker) -> float:
+    return whole_surface(env, metrics.WASHED_RATIO.name, washed=washing.washed)
 
 
 def test_the_jet_washes_the_patch_it_points_at_and_nothing_else(panel):
@@ -111,10 +115,8 @@ def test_the_corner_mask_holds_a_point_just_inside_the_band_and_not_one_just_out
 
 
 def test_corner_coverage_counts_concrete_at_target_in_the_corners_only(drift):
-    gauge = RegionGauge(drift, np.ones(drift.n_vertices, dtype=bool))
-
     def coverage(target_m):
-        return gauge.figures(target_m, [metrics.CORNER_COVERAGE_RATIO.name])[metrics.CORNER_COVERAGE_RATIO.name]
+        return whole_surface(drift, metrics.CORNER_COVERAGE_RATIO.name, target_m)
 
     assert coverage(0.05) == 0.0
     thickness = np.where(drift.corners, 0.06, 0.0)
