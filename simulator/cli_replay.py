@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -37,6 +38,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--threads", type=int, default=None, metavar="N",
                         help="the concrete engine's threads (default: every core; the result is the same for any N)")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="processes to replay a log's stretches between its checkpoints side by side "
+                             "(default: every core; 1: from the start in one; the result is the same)")
 
 
 def _expected_stats(path: Path) -> dict[str, float]:
@@ -58,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
     from simulator.session import SessionError
     from simulator.sessionlog import replay_log
 
+    if args.workers is not None and args.workers < 1:
+        raise CommandError(f"--workers must be at least 1, not {args.workers}")
     expected = _expected_stats(args.verify) if args.verify else None
     environment = load_environment_file(args.environment)
 
@@ -69,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
         session, reader = replay_log(args.log, environment=environment, threads=args.threads,
+                                     workers=(os.cpu_count() or 1) if args.workers is None else args.workers,
                                      progress=None if bar is None else (lambda steps: bar.update(steps - bar.n)))
     except (LogError, ScenarioError, SessionError) as error:
         raise CommandError(str(error)) from None
@@ -84,6 +91,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"replayed {reader.steps} steps ({session.time_s:.1f} s simulated) in {wall:.2f} s "
               f"({session.time_s / wall if wall > 0 else float('inf'):.0f}x real time)")
+        if reader.stretches:
+            print(f"  in {len(reader.stretches)} stretches side by side, each ending in its checkpoint's state: "
+                  + ", ".join(f"steps {first + 1}-{last}" for first, last in reader.stretches))
+        elif reader.stretch_problem:
+            print(f"  from the start: {reader.stretch_problem}")
         if not reader.complete:
             print(f"warning: incomplete log: {reader.problem}")
         for key in sorted(stats):

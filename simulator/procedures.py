@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from simulator import metrics
+from simulator.checkpoint import CheckpointError, StateReader, StateWriter
 
 # The air counts as on from 3 bar: below about half the 6-7 bar working pressure of wet-mix
 # nozzles [NORMET] the air cannot open up the jet or carry the accelerator (a design choice of
@@ -50,6 +51,23 @@ class ProcedureMonitor:
         self._spray_time = 0.0
         self._pump_time = 0.0
         self._accelerator_time = 0.0
+
+    def save_state(self, out: StateWriter) -> None:
+        """Write the monitor's counters, clocks and latches (all plain numbers and flags)."""
+        out.value("procedure", dict(vars(self)))
+
+    def load_state(self, state: StateReader) -> None:
+        """Take what :meth:`save_state` wrote: the same fields, each of the same type."""
+        saved = state.raw("procedure")
+        mine = vars(self)
+        if not (isinstance(saved, dict) and set(saved) == set(mine) and all(
+                type(saved[name]) is type(value) or (type(value) is float and type(saved[name]) is int)
+                for name, value in mine.items())):
+            raise CheckpointError("procedure", f"expected the fields {sorted(mine)} with their types")
+        for name, value in saved.items():
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and (value < 0 or value != value):
+                raise CheckpointError(f"procedure.{name}", f"{value!r} is out of range")
+            setattr(self, name, type(mine[name])(value))
 
     def step(self, *, time_s: float, dt: float, air_pressure_bar: float, accelerator_pct: float,
              pump_m3h: float, concrete: bool) -> list[SequenceError]:

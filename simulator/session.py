@@ -22,9 +22,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from assignments.rules import OPS, Evaluation, RequirementState
+from assignments.rules import OPS, Evaluation, RequirementResult, RequirementState
 from simulator import __version__, metrics
 from simulator.build import build_id
+from simulator.checkpoint import CheckpointError, StateReader, StateWriter
 from simulator.concrete.stats import FIELD_NAMES, ArrivalCorrelation, RegionGauge
 from simulator.concrete.washing import WashingTracker
 from simulator.controls.state import AXES, BUTTONS, LAYOUT_VERSION, ControlState, button_bit
@@ -36,6 +37,13 @@ from simulator.sessionlog import LogWriter
 # simulated time (a design choice: the HUD panel refreshes at 2 Hz; the counters, which end
 # most attempts, are evaluated every step). Final statistics are always computed fresh.
 FIELD_REFRESH_S = 0.5
+# A logged session writes its state into the log every this many seconds of simulated time,
+# so that a verifier can replay the stretches between them side by side (see
+# simulator.sessionlog.replay_log): a trade between the log's size (a checkpoint of the
+# default tunnel after five minutes of spraying is 0.6 MB, the controls of ten minutes 0.5
+# MB) and how many cores can share a replay (four stretches in ten minutes). Writing one
+# took 15 ms after 20 s of spraying and 90 ms after five minutes on the bench machine.
+CHECKPOINT_EVERY_S = 150.0
 
 # Metrics summarised from the thickness field, the costly part of a snapshot.
 _FIELD_METRICS = frozenset(m.name for m in metrics.METRICS if m.per_region) | {metrics.BOTTOM_UP_SCORE.name}
@@ -166,6 +174,8 @@ class Session:
                      scenario's concrete settings applied)
     rays           : rays per step of the spray cone (None: the engine's default)
     log_path       : record the session to this log file (see :mod:`simulator.sessionlog`)
+    checkpoint_every_s : with a log, write the session's state into it this often (simulated
+                     seconds; None: never), see :data:`CHECKPOINT_EVERY_S`
     threads        : the concrete engine's threads (results are bit-identical for any
                      count, so it is not logged): 1 on a station, where the renderer shares
                      the cores; headless replays and runs use the machine's cores
@@ -185,6 +195,7 @@ class Session:
         rays: int | None = None,
         log_path: str | Path | None = None,
         log_fsync: bool = False,
+        checkpoint_every_s: float | None = CHECKPOINT_EVERY_S,
         threads: int = 1,
     ) -> None:
         from simulator.concrete.engine import ConcreteEngine
@@ -290,6 +301,9 @@ class Session:
         self._last_signature = (self._counter_signature(), self._field_signature)
 
         self.log: LogWriter | None = None
+        if checkpoint_every_s is not None and not (math.isfinite(checkpoint_every_s) and checkpoint_every_s > 0):
+            raise SessionError(f"checkpoint_every_s must be a positive number of seconds, not {checkpoint_every_s!r}")
+        self._checkpoint_steps = 0 if checkpoint_every_s is None else max(1, round(checkpoint_every_s / self.dt))
         if log_path is not None:
             self.log = LogWriter(log_path, self.log_header(), fsync=log_fsync)
 
@@ -340,6 +354,169 @@ class Session:
             raise SessionError(f"the log was recorded on environment {logged_hash}; "
                                f"{scenario.environment!r} is now {session.env.content_hash}")
         return session
+
+    # --- checkpoints ------------------------------------------------------------------------
+
+    def checkpoint(self) -> bytes:
+        """The session's state now, for :meth:`from_checkpoint` (see :mod:`simulator.checkpoint`).
+        Reads only: the session goes on exactly as it would have."""
+        out = StateWriter()
+        out.value("session.steps", self.steps)
+        out.value("session.time_s", self.time_s)
+        out.value("session.ended", self.ended)
+        out.value("session.stopped", self._stopped)
+        out.value("session.held_bits", self._held_bits)
+        out.value("session.flags", {"lost": self._lost, "colliding": self._colliding, "near": self._near})
+        out.value("session.good_time_s", self._good_time)
+        out.value("session.path_length_m", self._path_length)
+        out.value("session.counts", {"collisions": self._collisions, "fallout_events": self._fallout_events,
+                                     "popped": self._popped_count})
+        out.value("session.popped", self._popped.tolist())
+        out.value("session.nozzle", list(self._nozzle))
+        out.value("session.settings", asdict(self.settings))
+        out.value("session.field_cache", dict(self._field_cache))
+        counter_part, field_part = self._last_signature
+        out.value("session.last_signature", [[list(pair) for pair in counter_part],
+                                             [None if pair is None else list(pair) for pair in field_part]])
+        evaluation = self.evaluation
+        reached = self.rules.ending_conditions
+        out.value("session.evaluation", {
+            "states": [result.state.value for result in evaluation.requirements],
+            "values": [result.value for result in evaluation.requirements],
+            "reached": [next(i for i, c in enumerate(reached) if c is condition) for condition in evaluation.reached],
+            "terminated": evaluation.terminated, "truncated": evaluation.truncated, "reason": evaluation.reason,
+            "score": evaluation.score, "passed": evaluation.passed,
+        })
+        out.sparse("session.arrived_at", self._reach.arrived_at, rest=-1)
+        out.sparse("env.thickness", self.env.thickness)
+        self.robot.save_state(out)
+        self.engine.save_state(out)
+        self.procedure.save_state(out)
+        self.washing.save_state(out)
+        return out.encode()
+
+    @classmethod
+    def from_checkpoint(cls, header: dict[str, Any], data: bytes, *, environment: Any = None,
+                        threads: int = 1) -> Session:
+        """The session of the log whose ``header`` this is, as it was when it wrote the
+        checkpoint ``data``: its next :meth:`step` gives what the session's did, bit for bit.
+        The path (:attr:`path`) starts at the checkpoint. A checkpoint that does not fit the
+        header raises :class:`~simulator.checkpoint.CheckpointError` (naming the field)."""
+        session = cls.from_log_header(header, environment=environment, threads=threads)
+        session._load_state(StateReader(data))
+        return session
+
+    def _load_state(self, state: StateReader) -> None:
+        """Take a checkpoint's state (on a session just set up: a field that fails its check
+        raises, and the session is not handed out)."""
+        from simulator.concrete.model import SpraySettings
+
+        steps = state.whole("session.steps")
+        time_s = state.number("session.time_s", low=0.0)
+        if time_s != steps * self.dt:
+            raise CheckpointError("session.time_s", f"{time_s!r} is not {steps} steps of {self.dt!r} s")
+        ended = state.flag("session.ended")
+        stopped = state.text("session.stopped", optional=True)
+        held_bits = state.whole("session.held_bits", high=(1 << len(BUTTONS)) - 1)
+        flags = state.raw("session.flags")
+        if not (isinstance(flags, dict) and set(flags) == {"lost", "colliding", "near"}
+                and all(isinstance(v, bool) for v in flags.values())):
+            raise CheckpointError("session.flags", f"expected lost, colliding and near: {flags!r}")
+        good_time = state.number("session.good_time_s", low=0.0, high=time_s)
+        path_length = state.number("session.path_length_m", low=0.0)
+        counts = state.raw("session.counts")
+        if not (isinstance(counts, dict) and set(counts) == {"collisions", "fallout_events", "popped"}
+                and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in counts.values())):
+            raise CheckpointError("session.counts", f"expected three counts: {counts!r}")
+        popped = state.raw("session.popped")
+        if not (isinstance(popped, list) and len(popped) == len(self._popped)
+                and all(isinstance(v, bool) for v in popped) and sum(popped) == counts["popped"]):
+            raise CheckpointError("session.popped", f"expected {len(self._popped)} flags, as many set as popped")
+        nozzle = state.numbers("session.nozzle", 3)
+        try:
+            settings = SpraySettings(**state.raw("session.settings"))
+        except (TypeError, ValueError) as error:
+            raise CheckpointError("session.settings", str(error)) from None
+        cache = state.raw("session.field_cache")
+        summarised = {metrics.qualified(name, region) for region, names in self._field_names.items() for name in names}
+        if self._reads_bottom_up:
+            summarised.add(metrics.BOTTOM_UP_SCORE.name)
+        if not (isinstance(cache, dict) and set(cache) <= summarised and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in cache.values())):
+            raise CheckpointError("session.field_cache", f"expected numbers for some of {sorted(summarised)}")
+        arrived_at = state.sparse("session.arrived_at", np.int64, len(self._reach.arrived_at), rest=-1, low=0,
+                                  high=steps)
+        thickness = state.sparse("env.thickness", np.float64, self.env.n_vertices, low=0.0)
+        evaluation = self._saved_evaluation(state)
+
+        self.env.set_thickness(thickness)
+        self.robot.load_state(state)
+        self.engine.load_state(state)
+        self.procedure.load_state(state)
+        self.washing.load_state(state)
+        self.steps, self.time_s, self.ended, self._stopped = steps, time_s, ended, stopped
+        self._held_bits = held_bits
+        self._held = frozenset(name for i, name in enumerate(BUTTONS) if held_bits >> i & 1)
+        self._lost, self._colliding, self._near = flags["lost"], flags["colliding"], flags["near"]
+        self._good_time, self._path_length = good_time, path_length
+        self._collisions, self._fallout_events = counts["collisions"], counts["fallout_events"]
+        self._popped[:] = popped
+        self._popped_count = counts["popped"]
+        self._nozzle = nozzle
+        self._path = [(*nozzle, False)]
+        self.settings = settings
+        self._reach.restore(arrived_at)
+        places = np.flatnonzero(arrived_at < 0)
+        bounds = np.searchsorted(self._assessed_index, self.env.seg_vertex_ptr)
+        self._waiting = [places[np.searchsorted(places, lo):np.searchsorted(places, hi)]
+                         for lo, hi in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True)]
+        # every segment is looked at again for arrivals at the next summary, which finds those
+        # and only those the session would have found (a segment that did not change holds no
+        # new one), and the summary is made afresh: the same figures from the same field
+        self._seen_version[:] = self.env.seg_version - 1
+        self._field_state = None
+        self._field_cache = {key: float(value) for key, value in cache.items()}
+        self._split_checks()
+        self._last_signature = self._saved_signature(state)
+        self.evaluation = evaluation
+
+    def _saved_signature(self, state: StateReader) -> tuple[list[tuple[bool, bool]], tuple]:
+        saved = state.raw("session.last_signature")
+
+        def pairs(items: Any, count: int, optional: bool) -> bool:
+            return isinstance(items, list) and len(items) == count and all(
+                (item is None and optional) or (isinstance(item, list) and len(item) == 2
+                                                and all(isinstance(v, bool) for v in item)) for item in items)
+
+        if not (isinstance(saved, list) and len(saved) == 2 and pairs(saved[0], len(self._counter_checks), False)
+                and pairs(saved[1], len(self._field_signature), True)):
+            raise CheckpointError("session.last_signature", "does not fit the rules' checks")
+        return ([tuple(pair) for pair in saved[0]], tuple(None if pair is None else tuple(pair) for pair in saved[1]))
+
+    def _saved_evaluation(self, state: StateReader) -> Evaluation:
+        saved = state.raw("session.evaluation")
+        requirements, conditions = self.rules.requirements, self.rules.ending_conditions
+        try:
+            if set(saved) != {"states", "values", "reached", "terminated", "truncated", "reason", "score", "passed"}:
+                raise ValueError("fields")
+            states, values, reached = saved["states"], saved["values"], saved["reached"]
+            if len(states) != len(requirements) or len(values) != len(requirements):
+                raise ValueError("one state and value per requirement")
+            if not all(v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)) for v in values):
+                raise ValueError("values")
+            if not all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i < len(conditions) for i in reached):
+                raise ValueError("reached")
+            flags = (saved["terminated"], saved["truncated"], saved["passed"])
+            score = saved["score"]
+            if not all(isinstance(v, bool) for v in flags) or not isinstance(saved["reason"], str) \
+                    or isinstance(score, bool) or not isinstance(score, (int, float)) or not 0 <= score <= 100:
+                raise ValueError("flags, reason or score")
+            results = tuple(RequirementResult(rule, RequirementState(state_), None if value is None else float(value))
+                            for rule, state_, value in zip(requirements, states, values, strict=True))
+        except (TypeError, ValueError, AttributeError) as error:
+            raise CheckpointError("session.evaluation", f"does not fit the rules ({error})") from None
+        return Evaluation(results, tuple(conditions[i] for i in reached), flags[0], flags[1], saved["reason"],
+                          float(score), flags[2])
 
     # --- stepping ---------------------------------------------------------------------------
 
@@ -422,6 +599,8 @@ class Session:
         judged = self._judge(OPERATOR_ENDED if "end" in pressed else None)
         if judged:
             events.extend(judged)
+        if self.log is not None and self._checkpoint_steps and steps % self._checkpoint_steps == 0:
+            self.log.checkpoint(self.checkpoint())
         return StepResult(steps, time_s, tuple(events), self.ended, self.evaluation,
                           split, robot_step, nozzle, jet_dir)
 

@@ -11,8 +11,11 @@ records, each framed as::
 after an 8-byte signature. ``HEAD`` holds the header as zlib-compressed JSON; each ``STEP``
 holds ``count`` control records, compressed by one zlib stream that is sync-flushed at every
 block, so each block can be read as soon as it is written and the dictionary carries across
-blocks; ``END_`` (written on a clean close) holds the step count, why the session stopped, its
-final statistics and the SHA-256 of every byte before it. A writer flushes a block every
+blocks; ``CKPT`` (format 2) holds the session's state after ``count`` steps
+(:mod:`simulator.checkpoint`), written between blocks every ``CHECKPOINT_EVERY_S`` of a
+session, so a verifier can replay the stretches between them side by side
+(:func:`replay_log` with ``workers``); ``END_`` (written on a clean close) holds the step
+count, why the session stopped, its final statistics and the SHA-256 of every byte before it. A writer flushes a block every
 ``block_steps`` steps, so a station that crashes loses at most that many steps: the reader
 returns everything up to the last complete block and reports the log incomplete. A checksum
 that fails anywhere but in a torn last block means the file was altered, and reading stops
@@ -39,9 +42,11 @@ if TYPE_CHECKING:
     from simulator.session import Session
 
 SIGNATURE = b"SOELOG\x00\x01"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+# Formats this reader takes: 1 is format 2 without checkpoints.
+READABLE_FORMATS = (1, 2)
 _FRAME = struct.Struct("<4sIII")
-_HEAD, _STEP, _END = b"HEAD", b"STEP", b"END_"
+_HEAD, _STEP, _CKPT, _END = b"HEAD", b"STEP", b"CKPT", b"END_"
 # A block a second at the default 60 Hz: a crash loses at most a second of controls.
 BLOCK_STEPS = 60
 # Bound on one record's payload so a corrupt length cannot make the reader allocate gigabytes.
@@ -101,6 +106,15 @@ class LogWriter:
         data += self._compressor.flush(zlib.Z_SYNC_FLUSH)
         self._write(_frame(_STEP, len(self._pending), data))
         self._pending.clear()
+        self._sync()
+
+    def checkpoint(self, data: bytes) -> None:
+        """Record the session's state after the steps recorded so far (its checkpoint bytes,
+        :meth:`simulator.session.Session.checkpoint`), after a block of those steps."""
+        if self._file is None:
+            raise ValueError(f"log {self.path} is closed")
+        self.flush()
+        self._write(_frame(_CKPT, self.steps, data))
         self._sync()
 
     def close(self, *, stopped: str | None = None, stats: Mapping[str, float] | None = None) -> None:
@@ -177,10 +191,11 @@ class LogReader:
         except (zlib.error, ValueError):
             self._file.close()
             raise LogError(f"{self.path}: the header is not readable") from None
-        if self.header.get("format") != FORMAT_VERSION:
+        if self.header.get("format") not in READABLE_FORMATS:
             self._file.close()
-            raise LogError(f"{self.path}: log format {self.header.get('format')!r} is not "
-                           f"{FORMAT_VERSION}, which this simulator reads")
+            raise LogError(f"{self.path}: log format {self.header.get('format')!r} is not one this "
+                           f"simulator reads ({', '.join(map(str, READABLE_FORMATS))})")
+        self.checkpoint_steps: list[int] = []
 
     def _record(self) -> tuple[bytes, int, bytes, str] | None:
         """The next record (tag, count, payload, SHA-256 of the file before it: only for the
@@ -194,7 +209,7 @@ class LogReader:
             self.problem = f"the log ends inside a record at byte {start}"
             return None
         tag, count, length, crc = _FRAME.unpack(frame)
-        if tag not in (_HEAD, _STEP, _END) or length > _MAX_PAYLOAD:
+        if tag not in (_HEAD, _STEP, _CKPT, _END) or length > _MAX_PAYLOAD:
             raise LogError(f"{self.path}: damaged record at byte {start}")
         payload = self._file.read(length)
         if len(payload) < length:
@@ -211,6 +226,11 @@ class LogReader:
         return tag, count, payload, digest_before
 
     def __iter__(self) -> Iterator[ControlState]:
+        return self.controls()
+
+    def controls(self, start: int = 0) -> Iterator[ControlState]:
+        """The controls of the steps after the first ``start`` (those are read, checked and
+        counted in ``steps``, not decoded): where a replay from a checkpoint begins."""
         decompressor = zlib.decompressobj()
         try:
             while (record := self._record()) is not None:
@@ -218,13 +238,24 @@ class LogReader:
                 if tag == _END:
                     self._finish(count, payload, digest_before)
                     return
+                if tag == _CKPT:
+                    if count != self.steps or self.header.get("format") == 1:
+                        raise LogError(f"{self.path}: a checkpoint says {count} steps after step {self.steps} "
+                                       "(altered)")
+                    self.checkpoint_steps.append(count)
+                    continue
                 if tag != _STEP:
                     raise LogError(f"{self.path}: a second header inside the log")
                 data = decompressor.decompress(payload)
                 if len(data) != count * RECORD_SIZE:
                     raise LogError(f"{self.path}: a block says {count} steps but holds "
                                    f"{len(data)} bytes (altered)")
-                states, problem = ControlState.decode_block(data)
+                if self.steps + count <= start:
+                    self.steps += count
+                    continue
+                skip = max(start - self.steps, 0)
+                self.steps += skip
+                states, problem = ControlState.decode_block(data[skip * RECORD_SIZE:])
                 for controls in states:
                     self.steps += 1
                     yield controls
@@ -260,28 +291,158 @@ def read_log(path: str | Path) -> tuple[dict[str, Any], LogReader]:
     return reader.header, reader
 
 
+def log_checkpoints(path: str | Path) -> tuple[dict[int, bytes], int]:
+    """The checkpoints of the log at ``path`` by the step they follow, and the steps its
+    blocks hold (every record's checksum checked; the controls are not decompressed)."""
+    reader = LogReader(path)
+    found: dict[int, bytes] = {}
+    steps = 0
+    try:
+        while (record := reader._record()) is not None:
+            tag, count, payload, _ = record
+            if tag == _STEP:
+                steps += count
+            elif tag == _CKPT:
+                if count != steps or reader.header.get("format") == 1:
+                    raise LogError(f"{reader.path}: a checkpoint says {count} steps after step {steps} (altered)")
+                found[count] = payload
+            elif tag == _END:
+                break
+            else:
+                raise LogError(f"{reader.path}: a second header inside the log")
+    finally:
+        reader._file.close()
+    return found, steps
+
+
 def replay_log(path: str | Path, *, environment: Any = None, progress: Any = None,
-               threads: int | None = None) -> tuple[Session, LogReader]:
+               threads: int | None = None, workers: int = 1) -> tuple[Session, LogReader]:
     """Re-simulate the log at ``path`` headless; the session after the last recorded step.
 
     environment : the Environment for a scenario that names a content hash (None: built-in)
     progress    : optional callable(steps_done) called every block, for progress bars
     threads     : the concrete engine's threads (None: every core numba may use; the result
                   is the same for any count)
-    Returns the session and the reader (``complete``, ``stopped``, ``final_stats``).
+    workers     : processes to replay with. Above 1, and where the log holds checkpoints, the
+                  log is cut at up to ``workers - 1`` of them into stretches of about equal
+                  length, replayed side by side (each on one engine thread): every stretch
+                  but the last starts where the one before it ends and must end in exactly
+                  the state the log's checkpoint there holds, which the next stretch started
+                  from, so the last one, replayed here, ends as a replay from the start would.
+                  Where any does not, the log is replayed from the start instead (and
+                  ``reader.stretches`` says why).
+    Returns the session and the reader (``complete``, ``stopped``, ``final_stats``;
+    ``stretches``: the (first, last) steps of each stretch replayed side by side, empty for
+    a replay from the start, and ``stretch_problem``). After a replay in stretches the
+    session's :attr:`~simulator.session.Session.path` starts at the last stretch.
     """
     from simulator.concrete.engine import MAX_THREADS
+
+    threads = MAX_THREADS if threads is None else threads
+    problem = ""
+    if workers > 1:
+        checkpoints, total = log_checkpoints(path)
+        cuts = _cuts(sorted(checkpoints), total, workers)
+        if cuts:
+            result = _replay_in_stretches(path, environment, progress, checkpoints, cuts)
+            if isinstance(result, tuple):
+                return result
+            problem = result
+    session, reader = _replay(path, environment, progress, threads, 0, None)
+    reader.stretch_problem = problem
+    return session, reader
+
+
+def _cuts(steps: list[int], total: int, workers: int) -> list[int]:
+    """Up to ``workers - 1`` of the checkpoints' ``steps``, each the nearest to an equal share
+    of ``total``, rising."""
+    cuts: list[int] = []
+    for k in range(1, workers):
+        inside = [step for step in steps if (cuts[-1] if cuts else 0) < step < total]
+        if inside:
+            best = min(inside, key=lambda step: abs(step - k * total / workers))
+            if best not in cuts:
+                cuts.append(best)
+    return sorted(set(cuts))
+
+
+def _replay(path: str | Path, environment: Any, progress: Any, threads: int, start: int,
+            checkpoint: bytes | None, until: int | None = None) -> tuple[Session, LogReader]:
+    """Replay the log's steps after ``start`` (from ``checkpoint``, the state there; from the
+    set-up where None) up to step ``until`` (None: its end)."""
     from simulator.session import Session
 
     reader = LogReader(path)
-    session = Session.from_log_header(reader.header, environment=environment,
-                                      threads=MAX_THREADS if threads is None else threads)
-    for controls in reader:
-        session.step(controls)
+    reader.stretches = []
+    reader.stretch_problem = ""
+    if checkpoint is None:
+        session = Session.from_log_header(reader.header, environment=environment, threads=threads)
+    else:
+        session = Session.from_checkpoint(reader.header, checkpoint, environment=environment, threads=threads)
+    controls = reader.controls(start)
+    for state in controls:
+        session.step(state)
         if progress is not None and reader.steps % BLOCK_STEPS == 0:
             progress(reader.steps)
+        if until is not None and reader.steps >= until:
+            controls.close()
+            return session, reader
     if reader.stopped is not None and not session.ended:
         session.stop(reader.stopped)
+    return session, reader
+
+
+def _replay_stretch(path: str | Path, environment: Any, start: int, checkpoint: bytes | None, until: int,
+                    expected: bytes, connection: Any) -> None:
+    """In a worker process: replay steps ``start`` to ``until`` and send whether the state
+    reached is the log's checkpoint ``expected`` (a sentence where it is not)."""
+    try:
+        session, reader = _replay(path, environment, None, 1, start, checkpoint, until)
+        if reader.steps != until:
+            answer = f"the stretch from step {start} ended at step {reader.steps}, not {until}"
+        elif session.checkpoint() != expected:
+            answer = f"the replay from step {start} does not reach the log's checkpoint at step {until}"
+        else:
+            answer = ""
+    except Exception as error:  # noqa: BLE001 - any failure sends the verifier back to the start
+        answer = f"the stretch from step {start} failed: {error}"
+    connection.send(answer)
+    connection.close()
+
+
+def _replay_in_stretches(path: str | Path, environment: Any, progress: Any, checkpoints: dict[int, bytes],
+                         cuts: list[int]) -> tuple[Session, LogReader] | str:
+    """Replay the stretches between ``cuts`` side by side (see :func:`replay_log`); the
+    session and reader of the last, or why the stretches could not be trusted."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("fork")
+    bounds = [0, *cuts]
+    running = []
+    for start, until in zip(bounds[:-1], bounds[1:], strict=True):
+        receive, send = context.Pipe(duplex=False)
+        worker = context.Process(target=_replay_stretch, daemon=True,
+                                 args=(path, environment, start, checkpoints.get(start), until, checkpoints[until],
+                                       send))
+        worker.start()
+        send.close()
+        running.append((worker, receive))
+    try:
+        session, reader = _replay(path, environment, progress, 1, cuts[-1], checkpoints[cuts[-1]])
+    except Exception as error:  # noqa: BLE001 - any failure sends the verifier back to the start
+        session, reader, problem = None, None, f"the last stretch failed: {error}"
+    else:
+        problem = ""
+    for worker, receive in running:
+        try:
+            answer = receive.recv()
+        except EOFError:
+            answer = "a stretch's process ended without an answer"
+        worker.join()
+        problem = problem or answer
+    if problem or session is None:
+        return problem
+    reader.stretches = [(start, until) for start, until in zip(bounds, [*cuts, reader.steps], strict=True)]
     return session, reader
 
 

@@ -37,6 +37,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from simulator.checkpoint import CheckpointError, StateReader, StateWriter
 from simulator.concrete import kernels
 from simulator.concrete.jet import golden_table, orthonormal_basis
 from simulator.concrete.model import AdhesionModel, SpraySettings
@@ -356,6 +357,74 @@ class ConcreteEngine:
         self._last_stats = np.zeros(4, dtype=np.int64)
         self._last_nozzle: np.ndarray | None = None
         self._last_jet_shape: tuple[float, float] = (0.0, 0.0)
+
+    def save_state(self, out: StateWriter) -> None:
+        """Write what :meth:`load_state` needs to go on exactly as this engine would (the
+        concrete itself is the Environment's)."""
+        # the vertices concrete ever reached (each then has a time it was brought up to date,
+        # one of the steps' times), their fresh layer, and that time as a place in a table
+        touched = np.flatnonzero(self.fresh_time)
+        times, codes = np.unique(self.fresh_time[touched], return_inverse=True)
+        out.array("engine.touched", touched.astype(np.int32))
+        out.array("engine.fresh", self.fresh[touched])
+        out.array("engine.fresh_times", times)
+        out.array("engine.fresh_time_code", codes.astype(np.int32))
+        out.value("engine.rng", self._rng.bit_generator.state)
+        out.value("engine.time_s", self.time_s)
+        out.value("engine.stamp", self._stamp)
+        out.value("engine.totals", dict(self._totals.__dict__))
+        out.array("engine.last_stats", self._last_stats)
+        out.value("engine.last_nozzle", None if self._last_nozzle is None else self._last_nozzle.tolist())
+        out.value("engine.last_jet_shape", list(self._last_jet_shape))
+        out.array("engine.basis", self._basis)
+        out.array("engine.ray_uv", self._ray_uv)
+
+    def load_state(self, state: StateReader) -> None:
+        """Take the state :meth:`save_state` wrote (checked in full before anything changes).
+        The workspaces and the kept candidate lists start afresh: they change no result."""
+        n = self.env.n_vertices
+        touched = state.index("engine.touched", n)
+        fresh_values = state.array("engine.fresh", np.float64, touched.shape)
+        times = state.array("engine.fresh_times", np.float64)
+        codes = state.array("engine.fresh_time_code", np.int32, touched.shape)
+        if len(fresh_values) and fresh_values.min() < 0.0:
+            raise CheckpointError("engine.fresh", "a fresh layer below zero")
+        if len(codes) and (codes.min() < 0 or codes.max() >= len(times)):
+            raise CheckpointError("engine.fresh_time_code", f"places must lie within 0 .. {len(times) - 1}")
+        fresh, fresh_time = np.zeros(n), np.zeros(n)
+        fresh[touched] = fresh_values
+        fresh_time[touched] = times[codes]
+        rng = np.random.default_rng()
+        try:
+            rng.bit_generator.state = state.raw("engine.rng")
+        except (TypeError, ValueError, KeyError) as error:
+            raise CheckpointError("engine.rng", f"not this engine's generator state ({error})") from None
+        time_s = state.number("engine.time_s", low=0.0)
+        stamp = state.whole("engine.stamp", low=1, high=2 ** 60)
+        totals = state.raw("engine.totals")
+        fields = SprayTotals.__dataclass_fields__
+        if not isinstance(totals, dict) or set(totals) != set(fields) or not all(
+                isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                and isinstance(value, int) == (fields[name].type == "int") for name, value in totals.items()):
+            raise CheckpointError("engine.totals", f"expected the numbers {sorted(fields)}")
+        last_stats = state.array("engine.last_stats", np.int64, (4,))
+        nozzle = None if state.raw("engine.last_nozzle") is None else np.array(state.numbers("engine.last_nozzle", 3))
+        shape = state.numbers("engine.last_jet_shape", 2, finite=False)
+        basis = state.array("engine.basis", np.float64, self._basis.shape)
+        ray_uv = state.array("engine.ray_uv", np.float64, self._ray_uv.shape)
+
+        self.fresh, self.fresh_time = fresh, fresh_time
+        self._rng = rng
+        self.time_s = time_s
+        self._stamp = stamp
+        # in place: a session reads the running totals through the object it was handed
+        self._totals.__dict__.update(totals)
+        self._last_stats = last_stats
+        self._last_nozzle = nozzle
+        self._last_jet_shape = (shape[0], shape[1])
+        self._basis[:] = basis
+        self._ray_uv[:] = ray_uv
+        self._settings = None
 
     @property
     def threads(self) -> int:

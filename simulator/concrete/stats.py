@@ -218,6 +218,22 @@ class ArrivalCorrelation:
             self._arrive(items)
         self._last = time
 
+    def restore(self, arrived_at: np.ndarray) -> None:
+        """Start over from each item's arrival time (-1: not yet), as :attr:`arrived_at` held
+        them: the batches arrive again in order of time, which gives every sum exactly as
+        they were (whole numbers). ValueError for a wrong shape or a time below -1."""
+        arrived_at = np.ascontiguousarray(arrived_at, dtype=np.int64)
+        if arrived_at.shape != self.arrived_at.shape or (len(arrived_at) and arrived_at.min() < -1):
+            raise ValueError(f"expected ({len(self.arrived_at)},) arrival times of -1 or more")
+        self.arrived_at[:] = -1
+        self._last = None
+        self._reset()
+        arrived = np.flatnonzero(arrived_at >= 0)
+        order = arrived[np.argsort(arrived_at[arrived], kind="stable")]
+        for batch in np.split(order, np.flatnonzero(np.diff(arrived_at[order])) + 1):
+            if len(batch):
+                self.arrive(batch, int(arrived_at[batch[0]]))
+
     def _arrive(self, items: np.ndarray) -> None:
         _arrive(items, self._group, self._count, self._rank_sum, self._count_tree, self._rank_tree, self._state)
 

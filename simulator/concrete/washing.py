@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from simulator.checkpoint import CheckpointError, StateReader, StateWriter
 from simulator.concrete import kernels
 from simulator.environment.mesh import Environment
 
@@ -50,6 +51,19 @@ class WashingTracker:
         self._ray_uv = _disc(WASH_RAYS, self._tan_half)
         self.washed = np.zeros(env.n_vertices, dtype=bool)
         self.washed_count = 0
+
+    def save_state(self, out: StateWriter) -> None:
+        """Write the washed vertices."""
+        out.array("washing.washed", np.flatnonzero(self.washed).astype(np.int64))
+
+    def load_state(self, state: StateReader) -> None:
+        """Take the washed vertices :meth:`save_state` wrote."""
+        index = state.array("washing.washed", np.int64)
+        if len(index) and (index[0] < 0 or index[-1] >= len(self.washed) or (np.diff(index) <= 0).any()):
+            raise CheckpointError("washing.washed", f"indices must rise within 0 .. {len(self.washed) - 1}")
+        self.washed[:] = False
+        self.washed[index] = True
+        self.washed_count = len(index)
 
     def step(self, nozzle: np.ndarray, jet_dir: np.ndarray, water: bool) -> int:
         """Wash for one step if ``water`` is on; returns how many vertices became washed.

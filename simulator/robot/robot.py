@@ -32,7 +32,8 @@ from types import SimpleNamespace
 import numpy as np
 from numba import njit
 
-from simulator.controls.state import ControlState, axis_indices
+from simulator.checkpoint import CheckpointError, StateReader, StateWriter
+from simulator.controls.state import BUTTONS, ControlState, axis_indices
 from simulator.robot.contact import (
     LIST_CAP,
     SCAN_SLACK_M,
@@ -310,6 +311,97 @@ class Robot:
         self._carrier[:] = (x, y, heading)
         self._carrier_state[MOTION, 0] = 0.0
         self._pose_and_measure(self._q, self._carrier)
+
+    # --- checkpoints --------------------------------------------------------------------
+
+    def save_state(self, out: StateWriter) -> None:
+        """Write what :meth:`load_state` needs to go on exactly as this robot would."""
+        out.array("robot.joints", self._joints)
+        out.array("robot.carrier", self._carrier_state)
+        out.value("robot.flags", {"pose_count": int(self._flags[POSE_COUNT]), "posed": int(self._flags[POSED]),
+                                  "floor_set": int(self._flags[FLOOR_SET]),
+                                  "nearest_shape": int(self._flags[NEAREST_SHAPE])})
+        out.array("robot.nozzle", self._nozzle)
+        out.value("robot.nozzle_time", self._nozzle_time)
+        out.array("robot.link_pos", self._link_pos)
+        out.array("robot.link_rot", self._link_rot)
+        out.array("robot.distance", self._distance)
+        out.value("robot.time_s", self.time_s)
+        out.value("robot.oscillating", self.oscillating)
+        out.value("robot.lights_on", self.lights_on)
+        out.value("robot.collisions", self.collisions)
+        out.value("robot.held_bits", self._held_bits)
+        out.value("robot.was_blocked", self._was_blocked)
+        out.value("robot.latched", dict(self._latched))
+        near = self._near_step
+        out.value("robot.near_step", {"collision": near.collision, "near_rock": near.near_rock,
+                                      "min_clearance_m": near.min_clearance_m, "nearest_link": near.nearest_link,
+                                      "blocked": list(near.blocked)})
+
+    def load_state(self, state: StateReader) -> None:
+        """Take the state :meth:`save_state` wrote (checked in full before anything changes).
+        The contact check's memo starts afresh, so the next step scans every shape: its
+        answers are exact either way (see :func:`~simulator.robot.contact.cached_clearances`)."""
+        joints = state.array("robot.joints", np.float64, self._joints.shape)
+        carrier = state.array("robot.carrier", np.float64, self._carrier_state.shape)
+        flags = state.raw("robot.flags")
+        n_shapes = len(self._distance)
+        if not (isinstance(flags, dict) and set(flags) == {"pose_count", "posed", "floor_set", "nearest_shape"}
+                and all(isinstance(v, int) and not isinstance(v, bool) for v in flags.values())
+                and flags["pose_count"] >= 0 and flags["posed"] in (0, 1) and flags["floor_set"] in (0, 1)
+                and 0 <= flags["nearest_shape"] < max(n_shapes, 1)):
+            raise CheckpointError("robot.flags", f"not this robot's flags: {flags!r}")
+        nozzle = state.array("robot.nozzle", np.float64, self._nozzle.shape)
+        nozzle_time = state.number("robot.nozzle_time", finite=False)
+        link_pos = state.array("robot.link_pos", np.float64, self._link_pos.shape)
+        link_rot = state.array("robot.link_rot", np.float64, self._link_rot.shape)
+        distance = state.array("robot.distance", np.float64, self._distance.shape)
+        time_s = state.number("robot.time_s", low=0.0)
+        oscillating, lights_on = state.flag("robot.oscillating"), state.flag("robot.lights_on")
+        collisions = state.whole("robot.collisions")
+        held_bits = state.whole("robot.held_bits", high=(1 << len(BUTTONS)) - 1)
+        was_blocked = state.flag("robot.was_blocked")
+        latched = state.raw("robot.latched")
+        movable = set(self._joint_slot) | {"carrier"}
+        if not (isinstance(latched, dict) and set(latched) <= movable
+                and all(v in (-1.0, 1.0) and not isinstance(v, bool) for v in latched.values())):
+            raise CheckpointError("robot.latched", f"expected joints (or carrier) and a sign, got {latched!r}")
+        near = state.raw("robot.near_step")
+        shapes = set(self._shapes.names)
+        if not (isinstance(near, dict) and set(near) == {"collision", "near_rock", "min_clearance_m",
+                                                         "nearest_link", "blocked"}
+                and isinstance(near["collision"], bool) and isinstance(near["near_rock"], bool)
+                and isinstance(near["min_clearance_m"], (int, float)) and not isinstance(near["min_clearance_m"], bool)
+                and (near["nearest_link"] is None or near["nearest_link"] in shapes)
+                and isinstance(near["blocked"], list) and set(near["blocked"]) <= movable):
+            raise CheckpointError("robot.near_step", f"not a step of this robot: {near!r}")
+
+        self._joints[:] = joints
+        self._carrier_state[:] = carrier
+        self._flags[POSE_COUNT] = flags["pose_count"]
+        self._flags[POSED] = flags["posed"]
+        self._flags[FLOOR_SET] = flags["floor_set"]
+        self._flags[NEAREST_SHAPE] = flags["nearest_shape"]
+        self._flags[SCANNED] = 0
+        self._nozzle[:] = nozzle
+        self._nozzle_time = nozzle_time
+        self._link_pos[:] = link_pos
+        self._link_rot[:] = link_rot
+        self._distance[:] = distance
+        self.time_s = time_s
+        self.oscillating, self.lights_on = oscillating, lights_on
+        self.collisions = collisions
+        self._held_bits = held_bits
+        self._held = frozenset(name for i, name in enumerate(BUTTONS) if held_bits >> i & 1)
+        self._was_blocked = was_blocked
+        self._latched = {name: float(sign) for name, sign in latched.items()}
+        self._mark_latches()
+        step = RobotStep(near["collision"], near["near_rock"], float(near["min_clearance_m"]), near["nearest_link"],
+                         tuple(near["blocked"]))
+        self._near_step = self._clear_step if step == self._clear_step else step
+        self._bullet_pose = -1
+        self._forget_scans()
+        self._flags[REPOSED] = 1
 
     # --- stepping -----------------------------------------------------------------------
 

@@ -8,7 +8,7 @@ import zlib
 import pytest
 
 from simulator.controls.state import AXES, BUTTONS, RECORD_SIZE, ControlState
-from simulator.sessionlog import SIGNATURE, LogError, LogWriter, read_log
+from simulator.sessionlog import SIGNATURE, LogError, LogWriter, log_checkpoints, read_log
 
 HEADER = {"seed": 7, "dt": 1 / 60, "scenario": {"environment": "drift"}}
 
@@ -154,3 +154,63 @@ def test_not_a_log(tmp_path):
         read_log(path)
     with pytest.raises(LogError, match="cannot read"):
         read_log(tmp_path / "missing.soelog")
+
+
+def _write_with_checkpoints(path, states, every=25):
+    writer = LogWriter(path, HEADER, block_steps=10)
+    for i, state in enumerate(states, 1):
+        writer.append(state)
+        if i % every == 0:
+            writer.checkpoint(f"state after {i}".encode())
+    writer.close(stats={"time_s": 1.5})
+
+
+def test_checkpoints_sit_between_blocks_at_their_step(tmp_path):
+    path = tmp_path / "a.soelog"
+    states = _controls(100)
+    _write_with_checkpoints(path, states)
+    found, steps = log_checkpoints(path)
+    assert found == {25: b"state after 25", 50: b"state after 50", 75: b"state after 75",
+                     100: b"state after 100"} and steps == 100
+    header, reader = read_log(path)
+    assert header["format"] == 2
+    assert list(reader) == states and reader.complete
+    assert reader.checkpoint_steps == [25, 50, 75, 100]
+
+
+def test_the_controls_after_a_step_are_read_from_the_middle_of_a_block(tmp_path):
+    path = tmp_path / "a.soelog"
+    states = _controls(100)
+    _write_with_checkpoints(path, states)
+    for start in (0, 25, 33, 99, 100):
+        reader = read_log(path)[1]
+        assert list(reader.controls(start)) == states[start:]
+        assert reader.steps == 100 and reader.complete
+
+
+def test_a_checkpoint_moved_to_another_step_is_caught(tmp_path):
+    """A checkpoint frame claiming another step than the one it follows (checksum made anew)."""
+    path = tmp_path / "a.soelog"
+    _write_with_checkpoints(path, _controls(60))
+    data = path.read_bytes()
+    offset, tag, count, length = [f for f in _frames(data) if f[1] == b"CKPT"][0]
+    payload = data[offset + 16:offset + 16 + length]
+    head = struct.pack("<4sII", tag, count + 1, len(payload))
+    frame = head + struct.pack("<I", zlib.crc32(payload, zlib.crc32(head))) + payload
+    path.write_bytes(data[:offset] + frame + data[offset + 16 + length:])
+    with pytest.raises(LogError, match="a checkpoint says 26 steps after step 25"):
+        list(read_log(path)[1])
+    with pytest.raises(LogError, match="a checkpoint says 26 steps after step 25"):
+        log_checkpoints(path)
+
+
+def test_a_log_of_format_1_still_reads(tmp_path):
+    """Logs written before checkpoints (format 1) replay as they did."""
+    path = tmp_path / "a.soelog"
+    states = _controls(30)
+    writer = LogWriter(path, {**HEADER, "format": 1}, block_steps=10)
+    for state in states:
+        writer.append(state)
+    writer.close()
+    header, reader = read_log(path)
+    assert header["format"] == 1 and list(reader) == states and reader.complete
