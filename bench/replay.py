@@ -1,20 +1,26 @@
 """Replay speed: a ten-minute autopilot session on the default tunnel, then its headless replay.
 
 Runs the shipped ``practice`` scenario (the default ``drift`` tunnel) for 600 s with the
-autopilot spraying both walls near the face, recording its session log, on one engine thread
-as a station does; then, after an untimed replay of the log's start on each thread count (the
-kernels compile on their first call), replays the log on every core, as ``python -m
-simulator replay`` does, and again on one thread (``--no-serial`` skips that), each
-``--repeat`` times (default 3, alternating; the figures are the median run's, of an even
-count the slower middle one, as the machine's load moves single runs), and checks that every
-replay reproduces the live statistics bit for bit. Prints the live and replay timings with the
-share of a replay step spent in the robot, the concrete engine and the session itself, and as
-its last line a JSON object with
-``sim_seconds``, ``replay_wall_seconds`` (the whole replay: reading the log, building the
-environment and robot, every step, and the final statistics that a verification compares),
-``realtime_factor`` (sim_seconds / replay_wall_seconds; the design asks for at least 100),
-``threads``, ``realtime_factor_one_thread`` and each run's factor (``realtime_factors``,
-``realtime_factors_one_thread``), and ``rules``.
+autopilot spraying both walls near the face, recording its session log (with a checkpoint
+every ``CHECKPOINT_EVERY_S``, as a station writes it), on one engine thread as a station does;
+then, after an untimed replay of the log's start on each thread count (the kernels compile on
+their first call), replays the log as ``python -m simulator replay`` does: its stretches
+between checkpoints side by side, one process per core (``replay_log(workers=...)``, each
+stretch checked to end in the state of the checkpoint the next one starts from). For
+comparison it replays the log from the start in one process, on every core and on one thread
+(``--no-serial`` skips that), each kind ``--repeat`` times (default 3, alternating; the
+figures are the median run's, of an even count the slower middle one, as the machine's load
+moves single runs), and checks that every replay reproduces the live statistics bit for bit.
+Prints the live and replay timings with the share of a one-process replay step spent in the
+robot, the concrete engine and the session itself, and as its last line a JSON object with
+``sim_seconds``, ``replay_wall_seconds`` (the whole verifying replay: reading the log,
+building the environment and robot in each process, every step, the checks of the stretches'
+ends and the final statistics that a verification compares), ``realtime_factor``
+(sim_seconds / replay_wall_seconds; the design asks for at least 100), ``workers`` and
+``stretches``, ``log_bytes`` and ``checkpoints``, ``realtime_factor_one_process`` (from the
+start, ``threads`` engine threads) and ``realtime_factor_one_thread``, each run's factor
+(``realtime_factors``, ``realtime_factors_one_process``, ``realtime_factors_one_thread``),
+and ``rules``.
 
 The session is judged as a verification judges an attempt (``--rules course``, the default):
 by requirements of the built-in course (:data:`COURSE_RULES`), which the session summarises
@@ -28,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -39,7 +46,7 @@ from simulator.cli_run import autopilot_operator  # noqa: E402
 from simulator.concrete.engine import MAX_THREADS  # noqa: E402
 from simulator.scenario import Scenario, load_scenario, validate_scenario  # noqa: E402
 from simulator.session import Session  # noqa: E402
-from simulator.sessionlog import LogReader, verify_stats  # noqa: E402
+from simulator.sessionlog import LogReader, log_checkpoints, replay_log, verify_stats  # noqa: E402
 
 # The stretch the autopilot sprays: five metres of both walls near the face, more than ten
 # minutes of work, from one carrier position.
@@ -112,7 +119,9 @@ def main() -> None:
               f"({session.time_s / live_wall:.1f}x real time, operator included); sprayed "
               f"{live['sprayed_m3']:.2f} m3, adhesion {live['adhesion_ratio']:.3f}, "
               f"coverage {live['coverage_ratio']:.3f}")
-        print(f"log:    {log_path.stat().st_size:,} bytes")
+        checkpoints = len(log_checkpoints(log_path)[0])
+        log_bytes = log_path.stat().st_size
+        print(f"log:    {log_bytes:,} bytes, {checkpoints} checkpoints")
 
         # The replay loop of simulator.sessionlog.replay_log (every core, as `python -m
         # simulator replay` runs), with the robot's and the engine's steps timed; then the same
@@ -120,11 +129,22 @@ def main() -> None:
         counts = [MAX_THREADS] + ([1] if args.serial and MAX_THREADS > 1 else [])
         for threads in counts:
             warm_up(log_path, threads)
+        workers = os.cpu_count() or 1
+        stretched: list[dict] = []
         runs: dict[int, list[dict]] = {threads: [] for threads in counts}
-        for _ in range(args.repeat):  # alternating, so a change in the machine's load hits both
+        for _ in range(args.repeat):  # alternating, so a change in the machine's load hits every kind
+            stretched.append(timed_stretches(log_path, workers))
             for threads in counts:
                 runs[threads].append(timed_replay(log_path, threads))
 
+    for replay in stretched:
+        differences = verify_stats(live, replay["stats"], rtol=0.0, atol=0.0)
+        replay["bit_identical"] = not differences
+        print(f"replay in {len(replay['stretches'])} stretches side by side ({workers} processes): "
+              f"{replay['wall']:.2f} s, {replay['sim_seconds'] / replay['wall']:.1f}x real time "
+              f"(steps {', '.join(f'{a + 1}-{b}' for a, b in replay['stretches'])}"
+              + (f"; from the start: {replay['problem']}" if replay["problem"] else "") + "); statistics "
+              + ("bit-identical to the live session" if not differences else f"DIFFER: {'; '.join(differences)}"))
     for replay in (replay for threads in counts for replay in runs[threads]):
         differences = verify_stats(live, replay["stats"], rtol=0.0, atol=0.0)
         replay["bit_identical"] = not differences
@@ -137,24 +157,38 @@ def main() -> None:
               f"set-up {replay['setup']:.2f} s, final statistics {replay['stats_s']:.2f} s); statistics "
               + ("bit-identical to the live session" if not differences
                  else f"DIFFER: {'; '.join(differences)}"))
-    replays = [sorted(runs[threads], key=lambda replay: replay["wall"])[args.repeat // 2] for threads in counts]
-    main_replay = replays[0]
+    def median(kind: list[dict]) -> dict:
+        return sorted(kind, key=lambda replay: replay["wall"])[args.repeat // 2]
+
+    def factor(replay: dict) -> float:
+        return round(replay["sim_seconds"] / replay["wall"], 2)
+
+    verifying, replays = median(stretched), [median(runs[threads]) for threads in counts]
     result = {
-        "sim_seconds": round(main_replay["sim_seconds"], 6),
-        "replay_wall_seconds": round(main_replay["wall"], 3),
-        "realtime_factor": round(main_replay["sim_seconds"] / main_replay["wall"], 2),
-        "threads": main_replay["threads"],
+        "sim_seconds": round(verifying["sim_seconds"], 6),
+        "replay_wall_seconds": round(verifying["wall"], 3),
+        "realtime_factor": factor(verifying),
+        "workers": workers,
+        "stretches": len(verifying["stretches"]),
+        "log_bytes": log_bytes,
+        "checkpoints": checkpoints,
+        "threads": replays[0]["threads"],
         "live_wall_seconds": round(live_wall, 3),
-        "steps": main_replay["steps"],
-        "bit_identical": all(replay["bit_identical"] for threads in counts for replay in runs[threads]),
-        "realtime_factors": [round(r["sim_seconds"] / r["wall"], 2) for r in runs[counts[0]]],
+        "steps": replays[0]["steps"],
+        "bit_identical": all(replay["bit_identical"] for replay in stretched)
+        and all(replay["bit_identical"] for threads in counts for replay in runs[threads]),
+        "realtime_factors": [factor(r) for r in stretched],
+        "realtime_factor_one_process": factor(replays[0]),
+        "realtime_factors_one_process": [factor(r) for r in runs[counts[0]]],
         "rules": args.rules,
     }
     if len(replays) > 1:
-        result["realtime_factor_one_thread"] = round(replays[1]["sim_seconds"] / replays[1]["wall"], 2)
-        result["realtime_factors_one_thread"] = [round(r["sim_seconds"] / r["wall"], 2) for r in runs[1]]
-    print(f"median of {args.repeat}: {result['realtime_factor']}x real time on {main_replay['threads']} threads"
-          + (f", {result['realtime_factor_one_thread']}x on one" if len(replays) > 1 else ""))
+        result["realtime_factor_one_thread"] = factor(replays[1])
+        result["realtime_factors_one_thread"] = [factor(r) for r in runs[1]]
+    print(f"median of {args.repeat}: {result['realtime_factor']}x real time in {result['stretches']} stretches "
+          f"side by side; from the start in one process {result['realtime_factor_one_process']}x on "
+          f"{replays[0]['threads']} threads" + (f", {result['realtime_factor_one_thread']}x on one" if len(replays) > 1
+                                                 else ""))
     print(json.dumps(result))
 
 
@@ -179,6 +213,16 @@ def warm_up(log_path: Path, threads: int, spray_steps: int = 64) -> None:
         session.step(controls)
         if session.engine.running_totals.spray_steps >= spray_steps:
             break
+
+
+def timed_stretches(log_path: Path, workers: int) -> dict:
+    """Replay the log as ``python -m simulator replay`` does: its stretches side by side."""
+    start = time.perf_counter()
+    replayed, reader = replay_log(log_path, workers=workers, threads=1)
+    stats = replayed.snapshot()
+    wall = time.perf_counter() - start
+    return {"wall": wall, "sim_seconds": replayed.time_s, "stats": stats, "stretches": reader.stretches,
+            "problem": reader.stretch_problem}
 
 
 def timed_replay(log_path: Path, threads: int) -> dict:
