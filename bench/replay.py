@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 import time
@@ -46,7 +45,7 @@ from simulator.cli_run import autopilot_operator  # noqa: E402
 from simulator.concrete.engine import MAX_THREADS  # noqa: E402
 from simulator.scenario import Scenario, load_scenario, validate_scenario  # noqa: E402
 from simulator.session import Session  # noqa: E402
-from simulator.sessionlog import LogReader, log_checkpoints, replay_log, verify_stats  # noqa: E402
+from simulator.sessionlog import LogReader, log_checkpoints, replay_log, usable_cores, verify_stats  # noqa: E402
 
 # The stretch the autopilot sprays: five metres of both walls near the face, more than ten
 # minutes of work, from one carrier position.
@@ -129,7 +128,7 @@ def main() -> None:
         counts = [MAX_THREADS] + ([1] if args.serial and MAX_THREADS > 1 else [])
         for threads in counts:
             warm_up(log_path, threads)
-        workers = os.cpu_count() or 1
+        workers = usable_cores()
         stretched: list[dict] = []
         runs: dict[int, list[dict]] = {threads: [] for threads in counts}
         for _ in range(args.repeat):  # alternating, so a change in the machine's load hits every kind

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -60,7 +59,7 @@ def _expected_stats(path: Path) -> dict[str, float]:
 def run(args: argparse.Namespace) -> int:
     from simulator.scenario import ScenarioError
     from simulator.session import SessionError
-    from simulator.sessionlog import replay_log
+    from simulator.sessionlog import replay_log, usable_cores
 
     if args.workers is not None and args.workers < 1:
         raise CommandError(f"--workers must be at least 1, not {args.workers}")
@@ -75,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
         session, reader = replay_log(args.log, environment=environment, threads=args.threads,
-                                     workers=(os.cpu_count() or 1) if args.workers is None else args.workers,
+                                     workers=usable_cores() if args.workers is None else args.workers,
                                      progress=None if bar is None else (lambda steps: bar.update(steps - bar.n)))
     except (LogError, ScenarioError, SessionError) as error:
         raise CommandError(str(error)) from None

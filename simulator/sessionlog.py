@@ -34,9 +34,11 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
+import numpy as np
+
 from simulator import __version__
 from simulator.build import build_id
-from simulator.controls.state import RECORD_SIZE, ControlState
+from simulator.controls.state import RECORD_SIZE, ControlState, held_in_records
 
 if TYPE_CHECKING:
     from simulator.session import Session
@@ -49,6 +51,9 @@ _FRAME = struct.Struct("<4sIII")
 _HEAD, _STEP, _CKPT, _END = b"HEAD", b"STEP", b"CKPT", b"END_"
 # A block a second at the default 60 Hz: a crash loses at most a second of controls.
 BLOCK_STEPS = 60
+# What a step that sprays costs a replay against one that does not, for cutting a log into
+# stretches of equal cost: 390 against 43 us in the bench's replay (docs/session.md).
+SPRAY_STEP_COST = 9.0
 # Bound on one record's payload so a corrupt length cannot make the reader allocate gigabytes.
 _MAX_PAYLOAD = 64 * 1024 * 1024
 
@@ -291,16 +296,26 @@ def read_log(path: str | Path) -> tuple[dict[str, Any], LogReader]:
     return reader.header, reader
 
 
-def log_checkpoints(path: str | Path) -> tuple[dict[int, bytes], int]:
-    """The checkpoints of the log at ``path`` by the step they follow, and the steps its
-    blocks hold (every record's checksum checked; the controls are not decompressed)."""
+def log_checkpoints(path: str | Path) -> tuple[dict[int, bytes], np.ndarray]:
+    """The checkpoints of the log at ``path`` by the step they follow, and whether each of its
+    steps sprayed (the spray button held: (steps,) bool), every record's checksum checked and
+    the controls not decoded."""
     reader = LogReader(path)
     found: dict[int, bytes] = {}
+    sprays: list[np.ndarray] = []
     steps = 0
+    decompressor = zlib.decompressobj()
     try:
         while (record := reader._record()) is not None:
             tag, count, payload, _ = record
             if tag == _STEP:
+                try:
+                    data = decompressor.decompress(payload)
+                except zlib.error:
+                    raise LogError(f"{reader.path}: a block does not decompress (altered)") from None
+                if len(data) != count * RECORD_SIZE:
+                    raise LogError(f"{reader.path}: a block says {count} steps but holds {len(data)} bytes (altered)")
+                sprays.append(held_in_records(data, "spray"))
                 steps += count
             elif tag == _CKPT:
                 if count != steps or reader.header.get("format") == 1:
@@ -312,7 +327,16 @@ def log_checkpoints(path: str | Path) -> tuple[dict[int, bytes], int]:
                 raise LogError(f"{reader.path}: a second header inside the log")
     finally:
         reader._file.close()
-    return found, steps
+    return found, np.concatenate(sprays) if sprays else np.zeros(0, dtype=bool)
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity; a container's limit, where the
+    machine's count is larger): the default number of stretches a replay runs side by side."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def replay_log(path: str | Path, *, environment: Any = None, progress: Any = None,
@@ -325,7 +349,7 @@ def replay_log(path: str | Path, *, environment: Any = None, progress: Any = Non
                   is the same for any count)
     workers     : processes to replay with. Above 1, and where the log holds checkpoints, the
                   log is cut at up to ``workers - 1`` of them into stretches of about equal
-                  length, replayed side by side (each on one engine thread): every stretch
+                  work (:data:`SPRAY_STEP_COST`), replayed side by side (each on one engine thread): every stretch
                   but the last starts where the one before it ends and must end in exactly
                   the state the log's checkpoint there holds, which the next stretch started
                   from, so the last one, replayed here, ends as a replay from the start would.
@@ -341,8 +365,8 @@ def replay_log(path: str | Path, *, environment: Any = None, progress: Any = Non
     threads = MAX_THREADS if threads is None else threads
     problem = ""
     if workers > 1:
-        checkpoints, total = log_checkpoints(path)
-        cuts = _cuts(sorted(checkpoints), total, workers)
+        checkpoints, spraying = log_checkpoints(path)
+        cuts = _cuts(sorted(checkpoints), spraying, workers)
         if cuts:
             result = _replay_in_stretches(path, environment, progress, checkpoints, cuts)
             if isinstance(result, tuple):
@@ -353,16 +377,17 @@ def replay_log(path: str | Path, *, environment: Any = None, progress: Any = Non
     return session, reader
 
 
-def _cuts(steps: list[int], total: int, workers: int) -> list[int]:
-    """Up to ``workers - 1`` of the checkpoints' ``steps``, each the nearest to an equal share
-    of ``total``, rising."""
+def _cuts(steps: list[int], spraying: np.ndarray, workers: int) -> list[int]:
+    """Up to ``workers - 1`` of the checkpoints' ``steps``, rising, that cut the log into
+    stretches of about equal cost: each the nearest to an equal share of the whole, a step
+    that sprays costing ``SPRAY_STEP_COST`` times one that does not."""
+    cost = np.concatenate([[0.0], np.cumsum(np.where(spraying, SPRAY_STEP_COST, 1.0))])
+    total = len(spraying)
     cuts: list[int] = []
     for k in range(1, workers):
         inside = [step for step in steps if (cuts[-1] if cuts else 0) < step < total]
         if inside:
-            best = min(inside, key=lambda step: abs(step - k * total / workers))
-            if best not in cuts:
-                cuts.append(best)
+            cuts.append(min(inside, key=lambda step: abs(cost[step] - k * cost[-1] / workers)))
     return sorted(set(cuts))
 
 

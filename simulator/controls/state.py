@@ -87,6 +87,12 @@ def button_bit(name: str) -> int:
     return 1 << _button_index(name)
 
 
+def held_in_records(data: bytes, name: str) -> np.ndarray:
+    """(k,) bool: whether button ``name`` is held in each of the consecutive control records
+    ``data`` (len(data) a multiple of :data:`RECORD_SIZE`), without decoding them."""
+    return (np.frombuffer(data, dtype=_RECORD_DTYPE)["buttons"] & button_bit(name)) != 0
+
+
 def axis_indices(names: Iterable[str]) -> tuple[int, ...]:
     """The positions of axes ``names`` in :data:`AXES`, for :meth:`ControlState.axis_values`;
     ValueError for an unknown name."""

@@ -97,8 +97,10 @@ def test_writing_checkpoints_changes_nothing(recorded, tmp_path):
     plain = _run(small_tunnel(), tmp_path, every_s=None)
     assert plain["stats"] == recorded["stats"]
     assert log_checkpoints(plain["log"])[0] == {}
-    found, steps = log_checkpoints(recorded["log"])
-    assert sorted(found) == list(range(120, recorded["steps"], 120)) and steps == recorded["steps"]
+    found, spraying = log_checkpoints(recorded["log"])
+    assert sorted(found) == list(range(120, recorded["steps"], 120))
+    assert len(spraying) == recorded["steps"]
+    assert list(spraying) == [controls.button("spray") for controls in recorded["controls"]]
 
 
 @pytest.mark.parametrize("workers", [2, 3, 8])
@@ -172,6 +174,17 @@ def test_a_checkpoint_that_does_not_read_sends_the_replay_back_to_the_start(reco
                     lambda tag, count, payload: zlib.compress(b"junk") if tag == b"CKPT" else payload)
     session, reader = replay_log(forged, environment=small_tunnel(), workers=2)
     assert reader.stretches == [] and "checkpoint data" in reader.stretch_problem
+    assert session.snapshot() == recorded["stats"]
+
+
+def test_a_stretch_whose_process_dies_sends_the_replay_back_to_the_start(recorded, monkeypatch):
+    import os
+
+    import simulator.sessionlog as sessionlog
+
+    monkeypatch.setattr(sessionlog, "_replay_stretch", lambda *args: os._exit(3))
+    session, reader = replay_log(recorded["log"], environment=small_tunnel(), workers=2)
+    assert reader.stretches == [] and "ended without an answer" in reader.stretch_problem
     assert session.snapshot() == recorded["stats"]
 
 
