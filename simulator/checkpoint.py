@@ -119,7 +119,7 @@ class StateReader:
             raise CheckpointError("data", "the document runs past the end")
         try:
             document = json.loads(raw[_LENGTH.size:_LENGTH.size + length])
-        except (UnicodeDecodeError, ValueError):
+        except (UnicodeDecodeError, ValueError, RecursionError):
             raise CheckpointError("data", "the document is not JSON") from None
         if not isinstance(document, dict) or document.get("format") != CHECKPOINT_FORMAT:
             raise CheckpointError("format", f"not format {CHECKPOINT_FORMAT}")

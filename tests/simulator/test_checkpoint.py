@@ -318,3 +318,9 @@ def test_an_array_table_pointing_outside_the_data_is_refused():
     forged = zlib.compress(struct.pack("<Q", len(text)) + text + raw[8 + length:])
     with pytest.raises(CheckpointError, match="a: the array's bytes are not where the table says"):
         StateReader(forged).array("a", np.float64)
+
+
+@pytest.mark.parametrize("document", [b"[" * 100_000 + b"]" * 100_000, b"{not json", b'{"format": 9}', b"[]"])
+def test_a_document_that_is_not_a_checkpoint_is_refused(document):
+    with pytest.raises(CheckpointError, match="checkpoint (data|format)"):
+        StateReader(zlib.compress(struct.pack("<Q", len(document)) + document))
