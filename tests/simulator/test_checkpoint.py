@@ -13,7 +13,7 @@ from simulator import metrics
 from simulator.checkpoint import CheckpointError, StateReader, StateWriter
 from simulator.cli import main
 from simulator.cli_run import autopilot_operator
-from simulator.session import Session
+from simulator.session import Session, SessionError
 from simulator.sessionlog import SIGNATURE, LogReader, log_checkpoints, replay_log
 from tests.simulator.session_helpers import scenario_on, small_tunnel
 
@@ -324,3 +324,11 @@ def test_an_array_table_pointing_outside_the_data_is_refused():
 def test_a_document_that_is_not_a_checkpoint_is_refused(document):
     with pytest.raises(CheckpointError, match="checkpoint (data|format)"):
         StateReader(zlib.compress(struct.pack("<Q", len(document)) + document))
+
+
+@pytest.mark.parametrize("every_s", [0, -1.0, float("nan"), float("inf")])
+def test_a_checkpoint_interval_that_is_no_time_is_refused(every_s, tmp_path):
+    with pytest.raises(SessionError, match="checkpoint_every_s must be a positive number of seconds"):
+        Session(scenario_on(small_tunnel(), **RULES), environment=small_tunnel(), log_path=tmp_path / "a.soelog",
+                checkpoint_every_s=every_s)
+    assert not (tmp_path / "a.soelog").exists()
