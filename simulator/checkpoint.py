@@ -155,10 +155,6 @@ class StateReader:
             raise CheckpointError(name, f"{value!r} is out of range")
         return value
 
-    def optional_number(self, name: str) -> float | None:
-        """A float, nan or inf allowed, or None."""
-        return None if self._get(name) is None else self.number(name, finite=False)
-
     def numbers(self, name: str, count: int, *, finite: bool = True) -> list[float]:
         """A list of ``count`` floats (nan and inf allowed unless ``finite``)."""
         value = self._get(name)
@@ -187,14 +183,6 @@ class StateReader:
             return None
         if not isinstance(value, str):
             raise CheckpointError(name, f"expected text, got {value!r}")
-        return value
-
-    def names(self, name: str, allowed: Any) -> list[str]:
-        """A list of distinct strings, each one of ``allowed``."""
-        value = self._get(name)
-        if not isinstance(value, list) or not all(isinstance(v, str) and v in allowed for v in value) \
-                or len(set(value)) != len(value):
-            raise CheckpointError(name, f"expected distinct names among {sorted(allowed)}, got {value!r}")
         return value
 
     def raw(self, name: str) -> Any:

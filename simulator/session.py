@@ -28,7 +28,14 @@ from simulator.build import build_id
 from simulator.checkpoint import CheckpointError, StateReader, StateWriter
 from simulator.concrete.stats import FIELD_NAMES, ArrivalCorrelation, RegionGauge
 from simulator.concrete.washing import WashingTracker
-from simulator.controls.state import AXES, BUTTONS, LAYOUT_VERSION, ControlState, button_bit
+from simulator.controls.state import (
+    AXES,
+    BUTTONS,
+    LAYOUT_VERSION,
+    ControlState,
+    button_bit,
+    held_buttons,
+)
 from simulator.procedures import ProcedureMonitor
 from simulator.scenario import Scenario, ScenarioError, validate_scenario
 from simulator.sessionlog import LogWriter
@@ -456,7 +463,7 @@ class Session:
         self.washing.load_state(state)
         self.steps, self.time_s, self.ended, self._stopped = steps, time_s, ended, stopped
         self._held_bits = held_bits
-        self._held = frozenset(name for i, name in enumerate(BUTTONS) if held_bits >> i & 1)
+        self._held = held_buttons(held_bits)
         self._lost, self._colliding, self._near = flags["lost"], flags["colliding"], flags["near"]
         self._good_time, self._path_length = good_time, path_length
         self._collisions, self._fallout_events = counts["collisions"], counts["fallout_events"]

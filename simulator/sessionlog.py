@@ -236,25 +236,11 @@ class LogReader:
     def controls(self, start: int = 0) -> Iterator[ControlState]:
         """The controls of the steps after the first ``start`` (those are read, checked and
         counted in ``steps``, not decoded): where a replay from a checkpoint begins."""
-        decompressor = zlib.decompressobj()
+        blocks = self._blocks()
         try:
-            while (record := self._record()) is not None:
-                tag, count, payload, digest_before = record
-                if tag == _END:
-                    self._finish(count, payload, digest_before)
-                    return
-                if tag == _CKPT:
-                    if count != self.steps or self.header.get("format") == 1:
-                        raise LogError(f"{self.path}: a checkpoint says {count} steps after step {self.steps} "
-                                       "(altered)")
-                    self.checkpoint_steps.append(count)
-                    continue
+            for tag, count, data in blocks:
                 if tag != _STEP:
-                    raise LogError(f"{self.path}: a second header inside the log")
-                data = decompressor.decompress(payload)
-                if len(data) != count * RECORD_SIZE:
-                    raise LogError(f"{self.path}: a block says {count} steps but holds "
-                                   f"{len(data)} bytes (altered)")
+                    continue
                 if self.steps + count <= start:
                     self.steps += count
                     continue
@@ -266,6 +252,35 @@ class LogReader:
                     yield controls
                 if problem is not None:
                     raise LogError(f"{self.path}: step {self.steps}: {problem}")
+        finally:
+            blocks.close()
+
+    def _blocks(self) -> Iterator[tuple[bytes, int, bytes]]:
+        """Each block as (STEP, its step count, its records decompressed) and each checkpoint
+        as (CKPT, the steps before it, its payload), in order and checked; then the end record,
+        checked against them (``complete``, ``stopped``, ``final_stats``), or ``problem``."""
+        decompressor = zlib.decompressobj()
+        steps = 0
+        try:
+            while (record := self._record()) is not None:
+                tag, count, payload, digest_before = record
+                if tag == _END:
+                    self._finish(count, payload, digest_before, steps)
+                    return
+                if tag == _CKPT:
+                    if count != steps or self.header.get("format") == 1:
+                        raise LogError(f"{self.path}: a checkpoint says {count} steps after step {steps} (altered)")
+                    self.checkpoint_steps.append(count)
+                    yield tag, count, payload
+                    continue
+                if tag != _STEP:
+                    raise LogError(f"{self.path}: a second header inside the log")
+                data = decompressor.decompress(payload)
+                if len(data) != count * RECORD_SIZE:
+                    raise LogError(f"{self.path}: a block says {count} steps but holds "
+                                   f"{len(data)} bytes (altered)")
+                steps += count
+                yield tag, count, data
             if not self.problem:
                 self.problem = "the log has no end record (the session did not close)"
         except zlib.error:
@@ -273,14 +288,14 @@ class LogReader:
         finally:
             self._file.close()
 
-    def _finish(self, count: int, payload: bytes, digest_before: str) -> None:
+    def _finish(self, count: int, payload: bytes, digest_before: str, steps: int) -> None:
         try:
             end = json.loads(zlib.decompress(payload))
         except (zlib.error, ValueError):
             raise LogError(f"{self.path}: the end record is not readable") from None
-        if end.get("steps") != self.steps or count != self.steps:
+        if end.get("steps") != steps or count != steps:
             raise LogError(f"{self.path}: the end record counts {end.get('steps')} steps, "
-                           f"the blocks hold {self.steps} (altered)")
+                           f"the blocks hold {steps} (altered)")
         if end.get("sha256") != digest_before:
             raise LogError(f"{self.path}: the content hash in the end record does not match (altered)")
         if self._file.read(1):
@@ -298,35 +313,16 @@ def read_log(path: str | Path) -> tuple[dict[str, Any], LogReader]:
 
 def log_checkpoints(path: str | Path) -> tuple[dict[int, bytes], np.ndarray]:
     """The checkpoints of the log at ``path`` by the step they follow, and whether each of its
-    steps sprayed (the spray button held: (steps,) bool), every record's checksum checked and
-    the controls not decoded."""
+    steps sprayed (the spray button held: (steps,) bool), every record checked as a replay
+    checks it and the controls not decoded."""
     reader = LogReader(path)
     found: dict[int, bytes] = {}
     sprays: list[np.ndarray] = []
-    steps = 0
-    decompressor = zlib.decompressobj()
-    try:
-        while (record := reader._record()) is not None:
-            tag, count, payload, _ = record
-            if tag == _STEP:
-                try:
-                    data = decompressor.decompress(payload)
-                except zlib.error:
-                    raise LogError(f"{reader.path}: a block does not decompress (altered)") from None
-                if len(data) != count * RECORD_SIZE:
-                    raise LogError(f"{reader.path}: a block says {count} steps but holds {len(data)} bytes (altered)")
-                sprays.append(held_in_records(data, "spray"))
-                steps += count
-            elif tag == _CKPT:
-                if count != steps or reader.header.get("format") == 1:
-                    raise LogError(f"{reader.path}: a checkpoint says {count} steps after step {steps} (altered)")
-                found[count] = payload
-            elif tag == _END:
-                break
-            else:
-                raise LogError(f"{reader.path}: a second header inside the log")
-    finally:
-        reader._file.close()
+    for tag, count, data in reader._blocks():
+        if tag == _CKPT:
+            found[count] = data
+        else:
+            sprays.append(held_in_records(data, "spray"))
     return found, np.concatenate(sprays) if sprays else np.zeros(0, dtype=bool)
 
 

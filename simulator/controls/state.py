@@ -87,6 +87,14 @@ def button_bit(name: str) -> int:
     return 1 << _button_index(name)
 
 
+def held_buttons(bits: int) -> frozenset[str]:
+    """The names of the buttons whose bits (:attr:`ControlState.button_bits`) are set."""
+    held = _HELD.get(bits)
+    if held is None:
+        held = _HELD[bits] = frozenset(name for i, name in enumerate(BUTTONS) if bits >> i & 1)
+    return held
+
+
 def held_in_records(data: bytes, name: str) -> np.ndarray:
     """(k,) bool: whether button ``name`` is held in each of the consecutive control records
     ``data`` (len(data) a multiple of :data:`RECORD_SIZE`), without decoding them."""
@@ -159,10 +167,7 @@ class ControlState:
     @property
     def buttons(self) -> frozenset[str]:
         """The names of the buttons held."""
-        held = _HELD.get(self._buttons)
-        if held is None:
-            held = _HELD[self._buttons] = frozenset(name for i, name in enumerate(BUTTONS) if self._buttons >> i & 1)
-        return held
+        return held_buttons(self._buttons)
 
     @property
     def button_bits(self) -> int:

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from simulator.checkpoint import CheckpointError, StateReader, StateWriter
-from simulator.controls.state import BUTTONS, ControlState, axis_indices
+from simulator.controls.state import BUTTONS, ControlState, axis_indices, held_buttons
 from simulator.robot.contact import (
     LIST_CAP,
     SCAN_SLACK_M,
@@ -392,7 +392,7 @@ class Robot:
         self.oscillating, self.lights_on = oscillating, lights_on
         self.collisions = collisions
         self._held_bits = held_bits
-        self._held = frozenset(name for i, name in enumerate(BUTTONS) if held_bits >> i & 1)
+        self._held = held_buttons(held_bits)
         self._was_blocked = was_blocked
         self._latched = {name: float(sign) for name, sign in latched.items()}
         self._mark_latches()

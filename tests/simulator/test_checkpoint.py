@@ -281,7 +281,7 @@ def test_values_and_arrays_come_back_as_written():
     assert np.isnan(state.number("a.nan", finite=False))
     with pytest.raises(CheckpointError, match="a.nan: nan is out of range"):
         state.number("a.nan")
-    assert state.names("a.names", {"spray", "water", "air"}) == ["spray", "water"]
+    assert state.raw("a.names") == ["spray", "water"]
     for name, array in arrays.items():
         got = state.array(name, array.dtype, array.shape)
         assert got.dtype == array.dtype and np.array_equal(got, array) and got.tobytes() == array.tobytes()
