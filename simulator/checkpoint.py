@@ -14,9 +14,10 @@ candidate lists and every workspace) is built again from them, so a checkpoint o
 ten-minute session on the default tunnel is about a megabyte.
 
 A checkpoint comes from a station, so it is untrusted input: it is a zlib-compressed JSON
-document and raw little-endian arrays, byte-shuffled (never pickle), every value is checked for its type,
-range and shape before anything is changed, and nothing that indexes memory in a compiled
-kernel is taken from it. A bad one raises :class:`CheckpointError`, naming the field.
+document and raw little-endian arrays, byte-shuffled (never pickle); every value is checked
+for its type, range and shape before it is used, on a session just set up that is handed out
+only once all of them passed, and nothing that indexes memory in a compiled kernel is taken
+from it. A bad one raises :class:`CheckpointError`, naming the field.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from simulator.checkpoint import CheckpointError, StateReader, StateWriter
+from simulator.checkpoint import StateReader, StateWriter
 from simulator.concrete import kernels
 from simulator.environment.mesh import Environment
 
@@ -54,13 +54,11 @@ class WashingTracker:
 
     def save_state(self, out: StateWriter) -> None:
         """Write the washed vertices."""
-        out.array("washing.washed", np.flatnonzero(self.washed).astype(np.int64))
+        out.array("washing.washed", np.flatnonzero(self.washed).astype(np.int32))
 
     def load_state(self, state: StateReader) -> None:
         """Take the washed vertices :meth:`save_state` wrote."""
-        index = state.array("washing.washed", np.int64)
-        if len(index) and (index[0] < 0 or index[-1] >= len(self.washed) or (np.diff(index) <= 0).any()):
-            raise CheckpointError("washing.washed", f"indices must rise within 0 .. {len(self.washed) - 1}")
+        index = state.index("washing.washed", len(self.washed))
         self.washed[:] = False
         self.washed[index] = True
         self.washed_count = len(index)
