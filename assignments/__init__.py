@@ -1,4 +1,5 @@
 """Assignments: scenarios, requirements, ending conditions, attempts and grading.
 
-``assignments.rules`` is pure Python (no Django import): the station evaluates the same rules.
+The rules themselves are evaluated by :mod:`simulator.rules` (pure Python), so the station
+judges an attempt live with exactly the code the LMS grades it with.
 """

@@ -2,7 +2,7 @@
 
 Requirements and ending conditions are edited inline, with the metrics of
 :mod:`simulator.metrics` offered with their units and every threshold checked by
-:mod:`assignments.rules` (an impossible value is refused with the reason). Actions publish,
+:mod:`simulator.rules` (an impossible value is refused with the reason). Actions publish,
 unpublish and duplicate. What an instructor sees is scoped to the organisations they teach plus
 the shared catalogue, which they can read and duplicate but not change.
 """

@@ -17,8 +17,8 @@ from django.core.exceptions import ValidationError
 from django.db import models
 from django.db.models import F, Q
 
-from assignments import rules
 from assignments.wording import metric_choices
+from simulator import rules
 from simulator import scenario as scenario_schema
 
 OPERATOR_CHOICES = [(op, op) for op in rules.OPS]
@@ -136,7 +136,7 @@ class Requirement(RuleRow):
         ]
 
     def to_rule(self) -> rules.Requirement:
-        """The pure rule; raises :class:`assignments.rules.RuleError` for an impossible one."""
+        """The pure rule; raises :class:`simulator.rules.RuleError` for an impossible one."""
         return rules.Requirement(self.metric, self.op, self.value, self.region or None, self.weight)
 
 

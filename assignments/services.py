@@ -2,7 +2,7 @@
 
 Authoring: duplicate, publish and unpublish an assignment; freeze its scenario into a version.
 Attempts: launch (which freezes the version it will run), start, finish (grading with
-:mod:`assignments.rules` on the final statistics), record the verification, cancel.
+:mod:`simulator.rules` on the final statistics), record the verification, cancel.
 Grades: an override writes an audit row with who, when, why and what it replaced.
 Every function is keyword-only and atomic; bad input raises ValidationError and changes nothing.
 """

@@ -3,7 +3,7 @@
 Each metric has a stable name (stored in the database by the LMS, so never renamed), a unit, a
 plain-words description, which direction is better, whether it can be computed per assessed
 region, and the range of values it can physically take (so an instructor cannot set an
-impossible threshold). The session computes them, ``assignments.rules`` evaluates them, the
+impossible threshold). The session computes them, ``simulator.rules`` evaluates them, the
 admin offers them, the HUD and the reports print them. Code refers to a metric through the
 module-level constants below (``metrics.ADHESION_RATIO.name``), never by retyping the string.
 

@@ -3,7 +3,7 @@
 A scenario names the environment (a built-in name or an environment's content hash), the robot,
 the concrete settings, the target thickness and the region assessed against it, a time limit,
 targets to pop (manoeuvring drills), the band of good nozzle poses, and the rules (requirements
-and ending conditions of :mod:`assignments.rules`). :func:`validate_scenario` is the one
+and ending conditions of :mod:`simulator.rules`). :func:`validate_scenario` is the one
 validator, used by the station, the LMS and the tests; every error names the field path
 (``requirements[1].op``) and what was wrong with it. Example documents live in
 ``simulator/scenarios/``; docs/session.md lists every field.
@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from assignments.rules import EndingCondition, Requirement, RuleError, Rules
 from simulator import metrics
+from simulator.rules import EndingCondition, Requirement, RuleError, Rules
 
 SCHEMA_VERSION = 1
 

@@ -7,7 +7,7 @@ observe it without reaching inside. A session is a pure function of (scenario, s
 nothing reads a clock or a global random state, so a session log (:mod:`simulator.sessionlog`)
 replays to bit-identical statistics. Each step drives the robot, pumps concrete through the
 concrete engine, accumulates the technique metrics of :mod:`simulator.metrics`, pops targets
-the nozzle tip touches and evaluates the rules of :mod:`assignments.rules`; what happened comes
+the nozzle tip touches and evaluates the rules of :mod:`simulator.rules`; what happened comes
 back as events. The statistics snapshot is available at any time, overall and per region.
 """
 
@@ -22,7 +22,6 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from assignments.rules import OPS, Evaluation, RequirementResult, RequirementState
 from simulator import __version__, metrics
 from simulator.build import build_id
 from simulator.checkpoint import CheckpointError, StateReader, StateWriter
@@ -37,6 +36,7 @@ from simulator.controls.state import (
     held_buttons,
 )
 from simulator.procedures import ProcedureMonitor
+from simulator.rules import OPS, Evaluation, RequirementResult, RequirementState
 from simulator.scenario import Scenario, ScenarioError, validate_scenario
 from simulator.sessionlog import LogWriter
 

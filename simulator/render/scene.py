@@ -107,7 +107,7 @@ def _format(metric_name: str, value: float | None) -> str:
 
 
 def requirement_lines(evaluation) -> tuple[RequirementLine, ...]:
-    """The requirement panel's lines from an :class:`assignments.rules.Evaluation`."""
+    """The requirement panel's lines from an :class:`simulator.rules.Evaluation`."""
     states = {"met": "met", "not_yet": "pending", "failed": "failed"}
     lines = []
     for result in evaluation.requirements:

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from assignments.rules import RequirementState
 from simulator import metrics
 from simulator.controls.state import ControlState
+from simulator.rules import RequirementState
 from simulator.scenario import ScenarioError
 from simulator.session import (
     COLLISION,

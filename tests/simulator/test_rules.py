@@ -2,7 +2,8 @@
 
 import pytest
 
-from assignments.rules import (
+from simulator import metrics
+from simulator.rules import (
     EndingCondition,
     Requirement,
     RequirementState,
@@ -10,7 +11,6 @@ from assignments.rules import (
     Rules,
     evaluate,
 )
-from simulator import metrics
 
 MET, NOT_YET, FAILED = RequirementState.MET, RequirementState.NOT_YET, RequirementState.FAILED
 ADHESION = metrics.ADHESION_RATIO.name
