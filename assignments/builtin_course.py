@@ -17,7 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from simulator import metrics
+from simulator import metrics, operators
+from simulator.operators import Operator
 
 COURSE_KEY = "nozzleman-basic"
 COURSE_TITLE = "Shotcrete nozzleman — basic"
@@ -201,34 +202,23 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
 )
 
 
-def demonstrator(spec: BuiltinAssignment, session: Any, *, sloppy: bool = False, seed: int = 0) -> Any:
-    """The operator that shows ``spec`` done well (or, ``sloppy``, badly) in ``session``.
+def demonstrator(spec: BuiltinAssignment, *, sloppy: bool = False, seed: int = 0) -> Operator:
+    """The operator that shows ``spec`` done well (or, ``sloppy``, badly), from the simulator's
+    registry (:mod:`simulator.operators`); reset it on the assignment's session.
 
-    The autopilot of :mod:`simulator.controls.autopilot` sprays (its sloppy parameters for the
-    bad demonstration); the drills add what the assignment asks beyond spraying: the balloon
-    pilot for targets, the water jet for washing, the start-up and shutdown sequence with the
-    working settings for the machine drills. Returns ``operator(session) -> ControlState | None``.
+    The autopilot sprays (the sloppy one for the bad demonstration); the drills add what the
+    assignment asks beyond spraying: the balloon pilot for targets, the water jet for washing,
+    the start-up and shutdown sequence with the working settings for the machine drills.
     """
-    from simulator.concrete.washing import WaterOperator
-    from simulator.controls.autopilot import Autopilot, AutopilotParams
-    from simulator.drills import BalloonPilot
-    from simulator.procedures import SequencedOperator
-
     if spec.scenario.get("targets"):
-        return BalloonPilot(session, careless=sloppy)
-    scenario = session.scenario
+        return operators.create("balloons", careless=sloppy)
     sequenced = "procedure" in spec.tags
     # The sequence sets the pump before the autopilot sprays: its sweeps are paced for that rate.
-    pump = WORKING["pump_m3h"] if sequenced and not sloppy else session.settings.pump_m3h
-    pilot = Autopilot(session.robot, session.env, scenario.assessed_region, scenario.target_thickness_m,
-                      pump_m3h=pump, params=AutopilotParams.sloppy(seed) if sloppy else AutopilotParams(seed=seed),
-                      model=session.model, dt=session.dt)
-
-    def autopilot(_session: Any) -> Any:
-        return pilot.poll()
-
+    pump = WORKING["pump_m3h"] if sequenced and not sloppy else None
+    sprayer = operators.create("sloppy" if sloppy else "autopilot", seed=seed, pump_m3h=pump)
     if "washing" in spec.tags:
-        return WaterOperator(autopilot, careless=sloppy)
+        return operators.create("washing", inner=sprayer, careless=sloppy)
     if sequenced:
-        return SequencedOperator(autopilot, WORKING, until_sprayed_m3=spec.burst_m3, careless=sloppy)
-    return autopilot
+        return operators.create("procedure", inner=sprayer, working=WORKING, until_sprayed_m3=spec.burst_m3,
+                                careless=sloppy)
+    return sprayer

@@ -39,10 +39,11 @@ from numba.extending import intrinsic
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.replay import COURSE_RULES, bench_scenario  # noqa: E402
-from simulator.cli_run import autopilot_operator  # noqa: E402
+from simulator import operators  # noqa: E402
 from simulator.concrete import kernels  # noqa: E402
+from simulator.replay import compare_stats  # noqa: E402
 from simulator.session import Session  # noqa: E402
-from simulator.sessionlog import LogReader, verify_stats  # noqa: E402
+from simulator.sessionlog import LogReader  # noqa: E402
 
 # For each kernel copied: the lines before which the counter is read, and the phase that ends
 # at each reading (None: the first reading, where the kernel's own count starts). A kernel
@@ -193,10 +194,11 @@ def main() -> None:
             log_path = Path(folder) / "bench.soelog"
             session = Session(bench_scenario(seconds=args.seconds, requirements=COURSE_RULES), 0,
                               log_path=log_path, threads=1)
-            operator = autopilot_operator(session)
+            operator = operators.create("autopilot")
+            operator.reset(session)
             with session:
                 while not session.ended:
-                    session.step(operator(session))
+                    session.step(operator.controls(session))
             live = session.snapshot()
         stamped_replay(log_path, stamped, np.zeros_like(ticks), spray_steps=1)  # compiles the copies, untimed
         identical, calls, seconds = True, 0, 0.0
@@ -205,10 +207,10 @@ def main() -> None:
             calls += replay_calls
             seconds += replay_seconds
             if live is not None:
-                differences = verify_stats(live, stats, rtol=0.0, atol=0.0)
+                differences = compare_stats(live, stats, rtol=0.0, atol=0.0)
                 identical = identical and not differences
                 if differences:
-                    print("replay DIFFERS from the live session: " + "; ".join(differences))
+                    print("replay DIFFERS from the live session: " + "; ".join(map(str, differences)))
 
     us = {phase: 1e6 * ticks[slots[phase]] / hz / max(calls, 1) for phase in phases}
     kernel_us = 1e6 * seconds / max(calls, 1)

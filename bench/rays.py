@@ -37,10 +37,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.replay import bench_scenario, timed_replay  # noqa: E402
-from simulator import metrics  # noqa: E402
-from simulator.cli_run import autopilot_operator  # noqa: E402
+from simulator import (
+    metrics,  # noqa: E402
+    operators,  # noqa: E402
+)
+from simulator.replay import compare_stats  # noqa: E402
 from simulator.session import Session  # noqa: E402
-from simulator.sessionlog import verify_stats  # noqa: E402
 
 # The thickness metrics printed one by one: what a thickness map and a certificate show.
 THICKNESS = (metrics.THICKNESS_MEAN_MM, metrics.THICKNESS_P10_MM, metrics.THICKNESS_CV,
@@ -52,13 +54,14 @@ def _run(scenario, seed: int, rays: int, folder: Path, repeat: int) -> dict:
     """The live session at ``rays`` and its replays; what the comparison needs."""
     log_path = folder / f"rays-{rays}.soelog"
     session = Session(scenario, seed, log_path=log_path, threads=1, rays=rays)
-    operator = autopilot_operator(session)
+    operator = operators.create("autopilot")
+    operator.reset(session)
     with session:
         while not session.ended:
-            session.step(operator(session))
+            session.step(operator.controls(session))
     live = session.snapshot()
     replays = sorted((timed_replay(log_path, 1) for _ in range(repeat)), key=lambda replay: replay["wall"])
-    identical = all(not verify_stats(live, replay["stats"], rtol=0.0, atol=0.0) for replay in replays)
+    identical = all(not compare_stats(live, replay["stats"], rtol=0.0, atol=0.0) for replay in replays)
     return {"rays": rays, "stats": live, "thickness": session.env.thickness.copy(), "path": session.path.copy(),
             "sim_seconds": session.time_s, "wall": replays[repeat // 2]["wall"], "identical": identical}
 

@@ -41,11 +41,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from simulator.cli_run import autopilot_operator  # noqa: E402
+from simulator import operators  # noqa: E402
 from simulator.concrete.engine import MAX_THREADS  # noqa: E402
+from simulator.replay import compare_stats, replay_log, usable_cores  # noqa: E402
 from simulator.scenario import Scenario, load_scenario, validate_scenario  # noqa: E402
 from simulator.session import Session  # noqa: E402
-from simulator.sessionlog import LogReader, log_checkpoints, replay_log, usable_cores, verify_stats  # noqa: E402
+from simulator.sessionlog import LogReader, log_checkpoints  # noqa: E402
 
 # The stretch the autopilot sprays: five metres of both walls near the face, more than ten
 # minutes of work, from one carrier position.
@@ -104,11 +105,12 @@ def main() -> None:
         start = time.perf_counter()
         session = Session(scenario, args.seed, log_path=log_path, threads=1)  # as on a station
         setup = time.perf_counter() - start
-        operator = autopilot_operator(session)
+        operator = operators.create("autopilot")
+        operator.reset(session)
         start = time.perf_counter()
         with session:
             while not session.ended:
-                session.step(operator(session))
+                session.step(operator.controls(session))
         live_wall = time.perf_counter() - start
         live = session.snapshot()
         print(f"environment {scenario.environment!r}: {session.env.n_vertices:,} vertices, "
@@ -122,7 +124,7 @@ def main() -> None:
         log_bytes = log_path.stat().st_size
         print(f"log:    {log_bytes:,} bytes, {checkpoints} checkpoints")
 
-        # The replay loop of simulator.sessionlog.replay_log (every core, as `python -m
+        # The replay loop of simulator.replay.replay_log (every core, as `python -m
         # simulator replay` runs), with the robot's and the engine's steps timed; then the same
         # on one thread, the station's setting, for comparison.
         counts = [MAX_THREADS] + ([1] if args.serial and MAX_THREADS > 1 else [])
@@ -137,15 +139,15 @@ def main() -> None:
                 runs[threads].append(timed_replay(log_path, threads))
 
     for replay in stretched:
-        differences = verify_stats(live, replay["stats"], rtol=0.0, atol=0.0)
+        differences = compare_stats(live, replay["stats"], rtol=0.0, atol=0.0)
         replay["bit_identical"] = not differences
         print(f"replay in {len(replay['stretches'])} stretches side by side ({workers} processes): "
               f"{replay['wall']:.2f} s, {replay['sim_seconds'] / replay['wall']:.1f}x real time "
               f"(steps {', '.join(f'{a + 1}-{b}' for a, b in replay['stretches'])}"
               + (f"; from the start: {replay['problem']}" if replay["problem"] else "") + "); statistics "
-              + ("bit-identical to the live session" if not differences else f"DIFFER: {'; '.join(differences)}"))
+              + ("bit-identical to the live session" if not differences else f"DIFFER: {'; '.join(map(str, differences))}"))
     for replay in (replay for threads in counts for replay in runs[threads]):
-        differences = verify_stats(live, replay["stats"], rtol=0.0, atol=0.0)
+        differences = compare_stats(live, replay["stats"], rtol=0.0, atol=0.0)
         replay["bit_identical"] = not differences
         steps, wall = replay["steps"], replay["wall"]
         robot_s, engine_s = replay["robot_s"], replay["engine_s"]
@@ -155,7 +157,7 @@ def main() -> None:
               f"session and log {(wall - robot_s - engine_s - replay['setup'] - replay['stats_s']) / steps * 1e3:.3f}; "
               f"set-up {replay['setup']:.2f} s, final statistics {replay['stats_s']:.2f} s); statistics "
               + ("bit-identical to the live session" if not differences
-                 else f"DIFFER: {'; '.join(differences)}"))
+                 else f"DIFFER: {'; '.join(map(str, differences))}"))
     def median(kind: list[dict]) -> dict:
         return sorted(kind, key=lambda replay: replay["wall"])[args.repeat // 2]
 
@@ -217,15 +219,14 @@ def warm_up(log_path: Path, threads: int, spray_steps: int = 64) -> None:
 def timed_stretches(log_path: Path, workers: int) -> dict:
     """Replay the log as ``python -m simulator replay`` does: its stretches side by side."""
     start = time.perf_counter()
-    replayed, reader = replay_log(log_path, workers=workers, threads=1)
-    stats = replayed.snapshot()
+    replay = replay_log(log_path, workers=workers, threads=1)
     wall = time.perf_counter() - start
-    return {"wall": wall, "sim_seconds": replayed.time_s, "stats": stats, "stretches": reader.stretches,
-            "problem": reader.stretch_problem}
+    return {"wall": wall, "sim_seconds": replay.session.time_s, "stats": replay.stats, "stretches": replay.stretches,
+            "problem": replay.stretch_problem}
 
 
 def timed_replay(log_path: Path, threads: int) -> dict:
-    """Replay the log as simulator.sessionlog.replay_log does, timing its parts."""
+    """Replay the log as simulator.replay.replay_log does, timing its parts."""
     start = time.perf_counter()
     reader = LogReader(log_path)
     replayed = Session.from_log_header(reader.header, threads=threads)

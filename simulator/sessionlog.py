@@ -1,4 +1,7 @@
-"""Session logs: a header and every step's controls, binary and compressed, replayable headless.
+"""The session log format: a header and every step's controls, binary and compressed.
+
+This module reads and writes the format only; :mod:`simulator.replay` re-simulates logs and
+verifies their statistics.
 
 A session is a pure function of (scenario, seed, controls), so the log holds just those: a
 header (the scenario, the seed, the software versions and build (:mod:`simulator.build`), dt,
@@ -13,10 +16,9 @@ holds ``count`` control records, compressed by one zlib stream that is sync-flus
 block, so each block can be read as soon as it is written and the dictionary carries across
 blocks; ``CKPT`` (format 2) holds the session's state after ``count`` steps
 (:mod:`simulator.checkpoint`), written between blocks every ``CHECKPOINT_EVERY_S`` of a
-session, so a verifier can replay the stretches between them side by side
-(:func:`replay_log` with ``workers``); ``END_`` (written on a clean close) holds the step
-count, why the session stopped, its final statistics and the SHA-256 of every byte before it. A writer flushes a block every
-``block_steps`` steps, so a station that crashes loses at most that many steps: the reader
+session, so a verifier can replay the stretches between them side by side; ``END_`` (written
+on a clean close) holds the step count, why the session stopped, its final statistics and the
+SHA-256 of every byte before it. A writer flushes a block every ``block_steps`` steps, so a station that crashes loses at most that many steps: the reader
 returns everything up to the last complete block and reports the log incomplete. A checksum
 that fails anywhere but in a torn last block means the file was altered, and reading stops
 with :class:`LogError`. The checksums show corruption, not authorship: the LMS trusts an
@@ -32,16 +34,11 @@ import struct
 import zlib
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import IO, Any
 
 import numpy as np
 
-from simulator import __version__
-from simulator.build import build_id
 from simulator.controls.state import RECORD_SIZE, ControlState, held_in_records
-
-if TYPE_CHECKING:
-    from simulator.session import Session
 
 SIGNATURE = b"SOELOG\x00\x01"
 FORMAT_VERSION = 2
@@ -51,9 +48,6 @@ _FRAME = struct.Struct("<4sIII")
 _HEAD, _STEP, _CKPT, _END = b"HEAD", b"STEP", b"CKPT", b"END_"
 # A block a second at the default 60 Hz: a crash loses at most a second of controls.
 BLOCK_STEPS = 60
-# What a step that sprays costs a replay against one that does not, for cutting a log into
-# stretches of equal cost: 390 against 43 us in the bench's replay (docs/session.md).
-SPRAY_STEP_COST = 9.0
 # Bound on one record's payload so a corrupt length cannot make the reader allocate gigabytes.
 _MAX_PAYLOAD = 64 * 1024 * 1024
 
@@ -324,204 +318,3 @@ def log_checkpoints(path: str | Path) -> tuple[dict[int, bytes], np.ndarray]:
         else:
             sprays.append(held_in_records(data, "spray"))
     return found, np.concatenate(sprays) if sprays else np.zeros(0, dtype=bool)
-
-
-def usable_cores() -> int:
-    """The cores this process may run on (its affinity; a container's limit, where the
-    machine's count is larger): the default number of stretches a replay runs side by side."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
-def replay_log(path: str | Path, *, environment: Any = None, progress: Any = None,
-               threads: int | None = None, workers: int = 1) -> tuple[Session, LogReader]:
-    """Re-simulate the log at ``path`` headless; the session after the last recorded step.
-
-    environment : the Environment for a scenario that names a content hash (None: built-in)
-    progress    : optional callable(steps_done) called every block, for progress bars
-    threads     : the concrete engine's threads (None: every core numba may use; the result
-                  is the same for any count)
-    workers     : processes to replay with. Above 1, and where the log holds checkpoints, the
-                  log is cut at up to ``workers - 1`` of them into stretches of about equal
-                  work (:data:`SPRAY_STEP_COST`), replayed side by side (each on one engine thread): every stretch
-                  but the last starts where the one before it ends and must end in exactly
-                  the state the log's checkpoint there holds, which the next stretch started
-                  from, so the last one, replayed here, ends as a replay from the start would.
-                  Where any does not, the log is replayed from the start instead (and
-                  ``reader.stretches`` says why).
-    Returns the session and the reader (``complete``, ``stopped``, ``final_stats``;
-    ``stretches``: the (first, last) steps of each stretch replayed side by side, empty for
-    a replay from the start, and ``stretch_problem``). After a replay in stretches the
-    session's :attr:`~simulator.session.Session.path` starts at the last stretch.
-    """
-    from simulator.concrete.engine import MAX_THREADS
-
-    threads = MAX_THREADS if threads is None else threads
-    problem = ""
-    if workers > 1:
-        checkpoints, spraying = log_checkpoints(path)
-        cuts = _cuts(sorted(checkpoints), spraying, workers)
-        if cuts:
-            result = _replay_in_stretches(path, environment, progress, checkpoints, cuts)
-            if isinstance(result, tuple):
-                return result
-            problem = result
-    session, reader = _replay(path, environment, progress, threads, 0, None)
-    reader.stretch_problem = problem
-    return session, reader
-
-
-def _cuts(steps: list[int], spraying: np.ndarray, workers: int) -> list[int]:
-    """Up to ``workers - 1`` of the checkpoints' ``steps``, rising, that cut the log into
-    stretches of about equal cost: each the nearest to an equal share of the whole, a step
-    that sprays costing ``SPRAY_STEP_COST`` times one that does not."""
-    cost = np.concatenate([[0.0], np.cumsum(np.where(spraying, SPRAY_STEP_COST, 1.0))])
-    total = len(spraying)
-    cuts: list[int] = []
-    for k in range(1, workers):
-        inside = [step for step in steps if (cuts[-1] if cuts else 0) < step < total]
-        if inside:
-            cuts.append(min(inside, key=lambda step: abs(cost[step] - k * cost[-1] / workers)))
-    return sorted(set(cuts))
-
-
-def _replay(path: str | Path, environment: Any, progress: Any, threads: int, start: int,
-            checkpoint: bytes | None, until: int | None = None) -> tuple[Session, LogReader]:
-    """Replay the log's steps after ``start`` (from ``checkpoint``, the state there; from the
-    set-up where None) up to step ``until`` (None: its end)."""
-    from simulator.session import Session
-
-    reader = LogReader(path)
-    reader.stretches = []
-    reader.stretch_problem = ""
-    if checkpoint is None:
-        session = Session.from_log_header(reader.header, environment=environment, threads=threads)
-    else:
-        session = Session.from_checkpoint(reader.header, checkpoint, environment=environment, threads=threads)
-    controls = reader.controls(start)
-    for state in controls:
-        session.step(state)
-        if progress is not None and reader.steps % BLOCK_STEPS == 0:
-            progress(reader.steps)
-        if until is not None and reader.steps >= until:
-            controls.close()
-            return session, reader
-    if reader.stopped is not None and not session.ended:
-        session.stop(reader.stopped)
-    return session, reader
-
-
-def _replay_stretch(path: str | Path, environment: Any, start: int, checkpoint: bytes | None, until: int,
-                    expected: bytes, connection: Any) -> None:
-    """In a worker process: replay steps ``start`` to ``until`` and send whether the state
-    reached is the log's checkpoint ``expected`` (a sentence where it is not)."""
-    try:
-        session, reader = _replay(path, environment, None, 1, start, checkpoint, until)
-        if reader.steps != until:
-            answer = f"the stretch from step {start} ended at step {reader.steps}, not {until}"
-        elif session.checkpoint() != expected:
-            answer = f"the replay from step {start} does not reach the log's checkpoint at step {until}"
-        else:
-            answer = ""
-    except Exception as error:  # noqa: BLE001 - any failure sends the verifier back to the start
-        answer = f"the stretch from step {start} failed: {error}"
-    connection.send(answer)
-    connection.close()
-
-
-def _replay_in_stretches(path: str | Path, environment: Any, progress: Any, checkpoints: dict[int, bytes],
-                         cuts: list[int]) -> tuple[Session, LogReader] | str:
-    """Replay the stretches between ``cuts`` side by side (see :func:`replay_log`); the
-    session and reader of the last, or why the stretches could not be trusted."""
-    import multiprocessing
-
-    context = multiprocessing.get_context("fork")
-    bounds = [0, *cuts]
-    running = []
-    for start, until in zip(bounds[:-1], bounds[1:], strict=True):
-        receive, send = context.Pipe(duplex=False)
-        worker = context.Process(target=_replay_stretch, daemon=True,
-                                 args=(path, environment, start, checkpoints.get(start), until, checkpoints[until],
-                                       send))
-        worker.start()
-        send.close()
-        running.append((worker, receive))
-    try:
-        session, reader = _replay(path, environment, progress, 1, cuts[-1], checkpoints[cuts[-1]])
-    except Exception as error:  # noqa: BLE001 - any failure sends the verifier back to the start
-        session, reader, problem = None, None, f"the last stretch failed: {error}"
-    else:
-        problem = ""
-    for worker, receive in running:
-        try:
-            answer = receive.recv()
-        except EOFError:
-            answer = "a stretch's process ended without an answer"
-        worker.join()
-        problem = problem or answer
-    if problem or session is None:
-        return problem
-    reader.stretches = [(start, until) for start, until in zip(bounds, [*cuts, reader.steps], strict=True)]
-    return session, reader
-
-
-def other_build(header: Mapping[str, Any]) -> str | None:
-    """A sentence for the user when the log was recorded by another build of the simulation
-    than this one (``software.build`` in its header, see :mod:`simulator.build`), where a
-    difference may come from the changed code rather than from an altered log; None on this
-    build."""
-    software = header.get("software")
-    software = software if isinstance(software, Mapping) else {}
-    recorded, version = software.get("build"), software.get("simulator")
-    if recorded == build_id():
-        return None
-    this = f"this is build {build_id()} ({__version__})"
-    if recorded is None:
-        return (f"the log does not say which build of the simulator recorded it (simulator {version}); "
-                f"{this}, so a difference may come from changed code rather than from an altered log")
-    return (f"the log was recorded by build {recorded} of the simulator ({version}), {this}: "
-            "a difference may come from the changed code rather than from an altered log")
-
-
-# Verification: how close a replay must come to the statistics a station reported. The session
-# is deterministic, so a replay on the same build is bit-identical; the tolerance absorbs only
-# last-digit differences of float sums across machines. Counts must match exactly.
-VERIFY_RTOL = 1e-9
-VERIFY_ATOL = 1e-9
-
-
-def verify_stats(
-    expected: Mapping[str, float],
-    replayed: Mapping[str, float],
-    *,
-    rtol: float = VERIFY_RTOL,
-    atol: float = VERIFY_ATOL,
-) -> list[str]:
-    """Every metric of ``expected`` that ``replayed`` does not reproduce, one sentence each.
-
-    A value matches when ``|replayed - expected| <= atol + rtol * |expected|`` (counts: exactly).
-    Keys are statistics keys (``coverage_ratio@crown``); an unknown or missing key differs.
-    """
-    from simulator import metrics
-
-    differences = []
-    for key, want in expected.items():
-        try:
-            metric, _ = metrics.split_qualified(key)
-        except KeyError:
-            differences.append(f"{key}: not a metric")
-            continue
-        if key not in replayed:
-            differences.append(f"{key}: the replay does not compute it")
-            continue
-        got = replayed[key]
-        if not isinstance(want, (int, float)) or isinstance(want, bool):
-            differences.append(f"{key}: reported value {want!r} is not a number")
-            continue
-        close = got == want if metric.integer else abs(got - want) <= atol + rtol * abs(want)
-        if not close:
-            differences.append(f"{key}: reported {want!r}, replay gives {got!r} "
-                               f"(difference {got - want:.3g} {metric.unit})")
-    return differences

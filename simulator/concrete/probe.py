@@ -1,6 +1,6 @@
-"""``python -m simulator probe``: spray a test panel from a fixed nozzle and print the split.
+"""The calibration probe: spray a test panel from a fixed nozzle and measure the split.
 
-A calibration tool for instructors: it answers "what does the model do at 2 m and 20° off
+A calibration tool for instructors (``python -m simulator probe``): it answers "what does the model do at 2 m and 20° off
 perpendicular, overhead, with a dry mix?" A flat panel (a wall or a ceiling) is sprayed with a
 given volume from a nozzle held still at a given distance and angle, optionally onto an existing
 layer of concrete (already set: it acts as a cushion but does not sag with the new layer). The
@@ -10,19 +10,16 @@ the mean thickness over the footprint (where at least 1 mm of new concrete lande
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 
-from simulator.cli import CommandError
 from simulator.concrete.engine import ConcreteEngine
-from simulator.concrete.model import MIXES, AdhesionModel, SpraySettings
+from simulator.concrete.model import AdhesionModel, SpraySettings
 from simulator.environment.mesh import Environment
-from simulator.environment.panel import ORIENTATIONS, flat_panel
+from simulator.environment.panel import flat_panel
 
 FOOTPRINT_MIN_M = 0.001
 """New concrete a vertex must get to count in the footprint's mean thickness, m."""
@@ -93,34 +90,3 @@ def run_probe(volume_m3: float = 0.005, distance_m: float = 1.5, angle_deg: floa
         "setup": {"distance_m": distance_m, "angle_deg": angle_deg, "orientation": orientation,
                   "layer_mm": 1e3 * layer_m, "volume_m3": volume_m3, **asdict(settings)},
     }
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    """The probe's setup; defaults are good technique with a wet mix on a wall."""
-    defaults = SpraySettings()
-    parser.add_argument("--volume-l", type=float, default=5.0, help="concrete to spray, litres (default 5)")
-    parser.add_argument("--distance-m", type=float, default=1.5, help="nozzle distance, m (default 1.5)")
-    parser.add_argument("--angle-deg", type=float, default=0.0, help="jet off perpendicular, degrees (default 0)")
-    parser.add_argument("--orientation", choices=ORIENTATIONS, default="wall", help="panel: wall or overhead")
-    parser.add_argument("--mix", choices=MIXES, default=defaults.mix, help="wet or dry mix")
-    parser.add_argument("--pump-m3h", type=float, default=defaults.pump_m3h, help="pump rate, m³/h")
-    parser.add_argument("--air-bar", type=float, default=defaults.air_pressure_bar, help="nozzle air, bar")
-    parser.add_argument("--accelerator-pct", type=float, default=defaults.accelerator_pct,
-                        help="accelerator dosage, %% of cement")
-    parser.add_argument("--half-angle-deg", type=float, default=defaults.half_angle_deg, help="jet half-angle, degrees")
-    parser.add_argument("--layer-mm", type=float, default=0.0, help="existing concrete layer, mm (default 0: bare rock)")
-    parser.add_argument("--rays", type=int, default=1024, help="rays per step")
-    parser.add_argument("--seed", type=int, default=0, help="jitter seed")
-
-
-def run(args: argparse.Namespace) -> int:
-    try:
-        settings = SpraySettings(mix=args.mix, pump_m3h=args.pump_m3h, air_pressure_bar=args.air_bar,
-                                 accelerator_pct=args.accelerator_pct, half_angle_deg=args.half_angle_deg)
-        result = run_probe(volume_m3=args.volume_l / 1e3, distance_m=args.distance_m,
-                           angle_deg=args.angle_deg, orientation=args.orientation, settings=settings,
-                           layer_m=args.layer_mm / 1e3, rays=args.rays, seed=args.seed)
-    except ValueError as error:
-        raise CommandError(str(error)) from None
-    print(json.dumps(result))
-    return 0

@@ -80,21 +80,3 @@ class WashingTracker:
         self.washed[fresh] = True
         self.washed_count += len(fresh)
         return int(len(fresh))
-
-
-class WaterOperator:
-    """Washes with another operator's passes: its spray button becomes the water button.
-
-    inner    : an operator that covers the region, ``inner(session) -> ControlState | None``
-    careless : the beginner's way: skip the washing and spray concrete at once
-    """
-
-    def __init__(self, inner, *, careless: bool = False) -> None:
-        self.inner = inner
-        self.careless = careless
-
-    def __call__(self, session):
-        controls = self.inner(session)
-        if controls is None or self.careless or not controls.button("spray"):
-            return controls
-        return controls.replace(buttons={"spray": False, "water": True})

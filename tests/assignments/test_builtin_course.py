@@ -37,18 +37,13 @@ def installed(settings, tmp_path):
 
 def run_headless(spec, version, drift, *, sloppy: bool):
     """Run the frozen scenario of ``version`` to its end; the session."""
+    from simulator import operators
     from simulator.session import Session
 
     session = Session(version.to_scenario(), 0, environment=drift)
-    operator = builtin_course.demonstrator(spec, session, sloppy=sloppy)
-    limit = round(version.to_scenario().time_limit_s / session.dt) + 1
+    limit = round(version.to_scenario().time_limit_s / session.dt) + 2
     with session:
-        while not session.ended and session.steps <= limit:
-            controls = operator(session)
-            if controls is None:
-                session.stop("the operator stopped")
-                break
-            session.step(controls)
+        operators.drive(session, builtin_course.demonstrator(spec, sloppy=sloppy), max_steps=limit)
     return session
 
 

@@ -49,7 +49,7 @@ def test_this_build_has_one_fingerprint():
 
 
 def test_a_header_names_this_build_another_or_none():
-    from simulator.sessionlog import other_build
+    from simulator.replay import other_build
 
     assert other_build({"software": {"simulator": "0.1.0", "build": build.build_id()}}) is None
     another = other_build({"software": {"simulator": "0.1.0", "build": "ffffffffffffffff"}})

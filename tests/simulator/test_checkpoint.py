@@ -9,12 +9,12 @@ import zlib
 import numpy as np
 import pytest
 
-from simulator import metrics
+from simulator import metrics, operators
 from simulator.checkpoint import CheckpointError, StateReader, StateWriter
 from simulator.cli import main
-from simulator.cli_run import autopilot_operator
+from simulator.replay import replay_log
 from simulator.session import Session, SessionError
-from simulator.sessionlog import SIGNATURE, LogReader, log_checkpoints, replay_log
+from simulator.sessionlog import SIGNATURE, LogReader, log_checkpoints
 from tests.simulator.session_helpers import scenario_on, small_tunnel
 
 # Field rules (coverage, a percentile, bottom-up order) keep a summary and arrival ranks across
@@ -31,18 +31,21 @@ RULES = {
 CHECKPOINT_AT = 701  # not a step on which the field is summarised
 
 
-def _operator(session):
+class _Operator:
     """The autopilot, with the oscillation switched on and the pump turned up early on."""
-    autopilot = autopilot_operator(session)
 
-    def operate(session):
-        controls = autopilot(session)
+    def __init__(self) -> None:
+        self.autopilot = operators.create("autopilot")
+
+    def reset(self, session) -> None:
+        self.autopilot.reset(session)
+
+    def controls(self, session):
+        controls = self.autopilot.controls(session)
         extra = {40: "oscillation", 90: "pump_up"}.get(session.steps)
         if extra:
             controls = controls.replace(buttons={extra: True})
         return controls
-
-    return operate
 
 
 def _run(env, folder, every_s=2.0, checkpoint_at=None):
@@ -51,12 +54,13 @@ def _run(env, folder, every_s=2.0, checkpoint_at=None):
     log_path = folder / "session.soelog"
     session = Session(scenario_on(env, **RULES), seed=5, environment=env, log_path=log_path,
                       checkpoint_every_s=every_s)
-    operator = _operator(session)
+    operator = _Operator()
+    operator.reset(session)
     controls, results, checkpoint = [], [], None
     while not session.ended:
         if session.steps == checkpoint_at:
             checkpoint = session.checkpoint()
-        controls.append(operator(session))
+        controls.append(operator.controls(session))
         results.append(session.step(controls[-1]))
     session.close()
     return {"log": log_path, "controls": controls, "results": results, "stats": session.snapshot(),
@@ -105,14 +109,14 @@ def test_writing_checkpoints_changes_nothing(recorded, tmp_path):
 
 @pytest.mark.parametrize("workers", [2, 3, 8])
 def test_a_log_replays_in_stretches_side_by_side_to_the_same_result(recorded, workers):
-    session, reader = replay_log(recorded["log"], environment=small_tunnel(), workers=workers)
-    assert len(reader.stretches) == min(workers, len(log_checkpoints(recorded["log"])[0]) + 1)
-    assert reader.stretches[0][0] == 0 and reader.stretches[-1][1] == recorded["steps"]
-    assert all(a[1] == b[0] for a, b in zip(reader.stretches, reader.stretches[1:], strict=False))
-    assert reader.complete and not reader.stretch_problem
-    assert session.snapshot() == recorded["stats"]
-    assert session.evaluation.to_dict() == recorded["evaluation"]
-    assert np.array_equal(session.env.thickness, recorded["thickness"])
+    replay = replay_log(recorded["log"], environment=small_tunnel(), workers=workers)
+    assert len(replay.stretches) == min(workers, len(log_checkpoints(recorded["log"])[0]) + 1)
+    assert replay.stretches[0][0] == 0 and replay.stretches[-1][1] == recorded["steps"]
+    assert all(a[1] == b[0] for a, b in zip(replay.stretches, replay.stretches[1:], strict=False))
+    assert replay.complete and not replay.stretch_problem
+    assert replay.stats == recorded["stats"]
+    assert replay.session.evaluation.to_dict() == recorded["evaluation"]
+    assert np.array_equal(replay.session.env.thickness, recorded["thickness"])
 
 
 # --- forged and broken checkpoints ---------------------------------------------------------
@@ -163,29 +167,29 @@ def test_a_forged_checkpoint_sends_the_replay_back_to_the_start(recorded, tmp_pa
     does not end where it starts, so the log is replayed from the start, to the true result."""
     forged = _forge(recorded["log"], tmp_path / "forged.soelog",
                     lambda tag, count, payload: _edit(payload, _more_adhered) if tag == b"CKPT" else payload)
-    session, reader = replay_log(forged, environment=small_tunnel(), workers=2)
-    assert reader.stretches == []
-    assert "does not reach the log's checkpoint at step" in reader.stretch_problem
-    assert session.snapshot() == recorded["stats"]
+    replay = replay_log(forged, environment=small_tunnel(), workers=2)
+    assert replay.stretches == ()
+    assert "does not reach the log's checkpoint at step" in replay.stretch_problem
+    assert replay.stats == recorded["stats"]
 
 
 def test_a_checkpoint_that_does_not_read_sends_the_replay_back_to_the_start(recorded, tmp_path):
     forged = _forge(recorded["log"], tmp_path / "junk.soelog",
                     lambda tag, count, payload: zlib.compress(b"junk") if tag == b"CKPT" else payload)
-    session, reader = replay_log(forged, environment=small_tunnel(), workers=2)
-    assert reader.stretches == [] and "checkpoint data" in reader.stretch_problem
-    assert session.snapshot() == recorded["stats"]
+    replay = replay_log(forged, environment=small_tunnel(), workers=2)
+    assert replay.stretches == () and "checkpoint data" in replay.stretch_problem
+    assert replay.stats == recorded["stats"]
 
 
 def test_a_stretch_whose_process_dies_sends_the_replay_back_to_the_start(recorded, monkeypatch):
     import os
 
-    import simulator.sessionlog as sessionlog
+    import simulator.replay as replay_module
 
-    monkeypatch.setattr(sessionlog, "_replay_stretch", lambda *args: os._exit(3))
-    session, reader = replay_log(recorded["log"], environment=small_tunnel(), workers=2)
-    assert reader.stretches == [] and "ended without an answer" in reader.stretch_problem
-    assert session.snapshot() == recorded["stats"]
+    monkeypatch.setattr(replay_module, "_replay_stretch", lambda *args: os._exit(3))
+    replay = replay_log(recorded["log"], environment=small_tunnel(), workers=2)
+    assert replay.stretches == () and "ended without an answer" in replay.stretch_problem
+    assert replay.stats == recorded["stats"]
 
 
 def _set(name, value):

@@ -3,8 +3,7 @@ passes them, the sloppy operator fails them."""
 
 import pytest
 
-from simulator import metrics
-from simulator.cli_run import autopilot_operator
+from simulator import metrics, operators
 from simulator.scenario import load_scenario
 from simulator.session import Session
 from tests.simulator.session_helpers import scenario_on, small_tunnel
@@ -27,9 +26,7 @@ def _adhesion_and_coverage():
 
 def _run(sloppy: bool) -> Session:
     session = Session(_adhesion_and_coverage(), seed=0, environment=small_tunnel())
-    operator = autopilot_operator(session, sloppy=sloppy)
-    while not session.ended:
-        session.step(operator(session))
+    operators.drive(session, operators.create("sloppy" if sloppy else "autopilot"))
     return session
 
 

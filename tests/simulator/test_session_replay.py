@@ -6,14 +6,14 @@ import struct
 import numpy as np
 import pytest
 
-from simulator import metrics
+from simulator import metrics, operators
 from simulator.build import build_id
 from simulator.cli import main
-from simulator.cli_run import autopilot_operator
 from simulator.concrete.engine import MAX_THREADS
 from simulator.controls.state import ControlState
+from simulator.replay import compare_stats, replay_log
 from simulator.session import Session
-from simulator.sessionlog import SIGNATURE, read_log, replay_log, verify_stats
+from simulator.sessionlog import SIGNATURE, read_log
 from tests.simulator.session_helpers import scenario_on, small_tunnel
 
 RULES = {
@@ -39,9 +39,7 @@ def recorded(tmp_path_factory):
     folder = tmp_path_factory.mktemp("replay")
     log_path = folder / "session.soelog"
     session = Session(scenario_on(env, **RULES), seed=11, environment=env, log_path=log_path)
-    operator = autopilot_operator(session)
-    while not session.ended:
-        session.step(operator(session))
+    operators.drive(session, operators.create("autopilot"))
     session.close()
     stats = session.snapshot()
     stats_path = folder / "stats.json"
@@ -54,13 +52,13 @@ def recorded(tmp_path_factory):
 @pytest.mark.parametrize("threads", sorted({1, MAX_THREADS, None}, key=str))
 def test_replay_is_bit_identical(recorded, threads):
     """Recorded on one engine thread (as a station runs); replayed on any number of them."""
-    session, reader = replay_log(recorded["log"], environment=small_tunnel(), threads=threads)
-    assert session.engine.threads == (MAX_THREADS if threads is None else threads)
-    assert reader.complete
-    assert session.snapshot() == recorded["stats"]
-    assert np.array_equal(session.env.thickness, recorded["thickness"])
-    assert session.evaluation.to_dict() == recorded["evaluation"].to_dict()
-    assert reader.final_stats == recorded["stats"]
+    replay = replay_log(recorded["log"], environment=small_tunnel(), threads=threads)
+    assert replay.session.engine.threads == (MAX_THREADS if threads is None else threads)
+    assert replay.complete
+    assert replay.stats == recorded["stats"]
+    assert np.array_equal(replay.session.env.thickness, recorded["thickness"])
+    assert replay.session.evaluation.to_dict() == recorded["evaluation"].to_dict()
+    assert replay.final_stats == recorded["stats"]
     assert recorded["stats"][metrics.SPRAYED_M3.name] >= 0.05
     assert recorded["stats"][metrics.GOOD_POSE_RATIO.name] > 0.5  # the autopilot really sprayed
 
@@ -133,10 +131,12 @@ def test_a_log_with_other_controls_does_not_verify(recorded, tmp_path):
     session = Session(scenario_on(env, **RULES), seed=11, environment=env, log_path=path)
     while not session.ended:
         session.step(_pattern(session.steps + 45))
-    replayed, reader = replay_log(path, environment=env)
-    assert reader.complete
-    differences = verify_stats(recorded["stats"], replayed.snapshot())
-    assert any(line.startswith("adhered_m3:") for line in differences)
+    replay = replay_log(path, environment=env)
+    assert replay.complete
+    differences = compare_stats(recorded["stats"], replay.stats)
+    adhered = next(d for d in differences if d.key == "adhered_m3")
+    assert adhered.reported == recorded["stats"]["adhered_m3"] and adhered.replayed == replay.stats["adhered_m3"]
+    assert str(adhered).startswith("adhered_m3: reported ")
 
 
 def test_a_crashed_session_replays_up_to_its_last_block(recorded, tmp_path):
@@ -147,10 +147,10 @@ def test_a_crashed_session_replays_up_to_its_last_block(recorded, tmp_path):
         offset += 16 + struct.unpack_from("<I", data, offset + 8)[0]
     path = tmp_path / "crashed.soelog"
     path.write_bytes(data[: offsets[3] + 20])  # the header, two blocks, and a torn third
-    session, reader = replay_log(path, environment=small_tunnel())
-    assert not reader.complete and reader.problem
-    assert reader.steps == 120
-    assert session.time_s == pytest.approx(reader.steps / 60)
+    replay = replay_log(path, environment=small_tunnel())
+    assert not replay.complete and replay.problem
+    assert replay.steps == 120
+    assert replay.session.time_s == pytest.approx(replay.steps / 60)
 
 
 def test_a_log_from_another_build_of_the_simulator_says_so(tmp_path, monkeypatch, capsys):

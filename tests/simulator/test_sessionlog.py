@@ -5,7 +5,6 @@ import subprocess
 import sys
 import zlib
 
-import numpy as np
 import pytest
 
 from simulator.controls.state import AXES, BUTTONS, RECORD_SIZE, ControlState
@@ -216,17 +215,3 @@ def test_a_log_of_format_1_still_reads(tmp_path):
     writer.close()
     header, reader = read_log(path)
     assert header["format"] == 1 and list(reader) == states and reader.complete
-
-
-def test_a_log_is_cut_into_stretches_of_equal_work_not_equal_steps():
-    """A session that sprays only in its second half is cut within that half: a spraying step
-    costs a replay about nine times one that does not."""
-    from simulator.sessionlog import _cuts
-
-    spraying = np.repeat([False, True], 1000)
-    assert _cuts([500, 1000, 1500], spraying, 2) == [1500]
-    assert _cuts([500, 1000, 1500], np.zeros(2000, dtype=bool), 2) == [1000]
-    # more workers than checkpoints: no cut splits the cheap half, which would not shorten the longest stretch
-    assert _cuts([500, 1000, 1500], spraying, 8) == [1000, 1500]
-    assert _cuts([500, 1000, 1500], np.zeros(2000, dtype=bool), 8) == [500, 1000, 1500]
-    assert _cuts([], spraying, 4) == []

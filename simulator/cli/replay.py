@@ -3,7 +3,7 @@
 Prints the replayed final statistics and the rules' verdict. With ``--verify`` it compares
 them with a statistics file (``stats.json`` from ``python -m simulator run``, or a flat JSON
 object of metric keys) and exits 1 naming every metric that differs beyond the tolerance
-(:data:`simulator.sessionlog.VERIFY_RTOL` relative plus :data:`~simulator.sessionlog.VERIFY_ATOL`
+(:data:`simulator.replay.VERIFY_RTOL` relative plus :data:`~simulator.replay.VERIFY_ATOL`
 absolute; counts exactly). A damaged or altered log is an error (exit 2). A log recorded by
 another build of the simulation (:mod:`simulator.build`) gets a warning on stderr, since a
 difference may then come from the changed code.
@@ -14,11 +14,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 from simulator.cli import CommandError, load_environment_file
-from simulator.sessionlog import VERIFY_ATOL, VERIFY_RTOL, LogError, other_build, verify_stats
+from simulator.replay import VERIFY_ATOL, VERIFY_RTOL
 
 ANOTHER_BUILD = "  (the log comes from another build of the simulator: see the warning above)"
 
@@ -57,13 +56,14 @@ def _expected_stats(path: Path) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from simulator.replay import usable_cores, verify
     from simulator.scenario import ScenarioError
     from simulator.session import SessionError
-    from simulator.sessionlog import replay_log, usable_cores
+    from simulator.sessionlog import LogError
 
     if args.workers is not None and args.workers < 1:
         raise CommandError(f"--workers must be at least 1, not {args.workers}")
-    expected = _expected_stats(args.verify) if args.verify else None
+    expected = _expected_stats(args.verify) if args.verify else {}
     environment = load_environment_file(args.environment)
 
     bar = None
@@ -71,62 +71,51 @@ def run(args: argparse.Namespace) -> int:
         from tqdm import tqdm
 
         bar = tqdm(unit="step", desc="replay", file=sys.stderr, leave=False)
-    start = time.perf_counter()
     try:
-        session, reader = replay_log(args.log, environment=environment, threads=args.threads,
-                                     workers=usable_cores() if args.workers is None else args.workers,
-                                     progress=None if bar is None else (lambda steps: bar.update(steps - bar.n)))
+        verification = verify(args.log, expected, rtol=args.rtol, atol=args.atol, environment=environment,
+                              threads=args.threads,
+                              workers=usable_cores() if args.workers is None else args.workers,
+                              progress=None if bar is None else (lambda steps: bar.update(steps - bar.n)))
     except (LogError, ScenarioError, SessionError) as error:
         raise CommandError(str(error)) from None
     finally:
         if bar is not None:
             bar.close()
-    wall = time.perf_counter() - start
-    stats = session.snapshot()
-    evaluation = session.evaluation
+    replay = verification.replay
+    stats = replay.stats
+    evaluation = replay.session.evaluation
 
     if args.json:
         print(json.dumps(stats, sort_keys=True))
     else:
-        print(f"replayed {reader.steps} steps ({session.time_s:.1f} s simulated) in {wall:.2f} s "
-              f"({session.time_s / wall if wall > 0 else float('inf'):.0f}x real time)")
-        if reader.stretches:
-            print(f"  in {len(reader.stretches)} stretches side by side, each ending in its checkpoint's state: "
-                  + ", ".join(f"steps {first + 1}-{last}" for first, last in reader.stretches))
-        elif reader.stretch_problem:
-            print(f"  from the start: {reader.stretch_problem}")
-        if not reader.complete:
-            print(f"warning: incomplete log: {reader.problem}")
+        print(f"replayed {replay.steps} steps ({replay.session.time_s:.1f} s simulated) in {replay.wall_s:.2f} s "
+              f"({replay.realtime_factor:.0f}x real time)")
+        if replay.stretches:
+            print(f"  in {len(replay.stretches)} stretches side by side, each ending in its checkpoint's state: "
+                  + ", ".join(f"steps {first + 1}-{last}" for first, last in replay.stretches))
+        elif replay.stretch_problem:
+            print(f"  from the start: {replay.stretch_problem}")
+        if not replay.complete:
+            print(f"warning: incomplete log: {replay.problem}")
         for key in sorted(stats):
             print(f"  {key:34s} {stats[key]:.6g}")
         verdict = "passed" if evaluation.passed else "not passed"
         print(f"score {evaluation.score:.0f}/100, {verdict}" + (f" ({evaluation.reason})" if evaluation.reason else ""))
 
-    another_build = other_build(reader.header)
-    if another_build:
-        print(f"warning: {another_build}", file=sys.stderr)
+    if verification.other_build:
+        print(f"warning: {verification.other_build}", file=sys.stderr)
     status = 0
-    if reader.complete and reader.final_stats:
-        differences = verify_stats(reader.final_stats, stats, rtol=args.rtol, atol=args.atol)
+    for differences, heading in ((verification.log_differences, "the log's own final statistics disagree with its replay:"),
+                                 (verification.differences, f"verification FAILED against {args.verify}:")):
         if differences:
-            print("the log's own final statistics disagree with its replay:", file=sys.stderr)
-            for line in differences:
-                print(f"  {line}", file=sys.stderr)
-            if another_build:
+            print(heading, file=sys.stderr)
+            for difference in differences:
+                print(f"  {difference}", file=sys.stderr)
+            if verification.other_build:
                 print(ANOTHER_BUILD, file=sys.stderr)
             status = 1
-    if expected is not None:
-        differences = verify_stats(expected, stats, rtol=args.rtol, atol=args.atol)
-        if differences:
-            print(f"verification FAILED against {args.verify}:", file=sys.stderr)
-            for line in differences:
-                print(f"  {line}", file=sys.stderr)
-            if another_build:
-                print(ANOTHER_BUILD, file=sys.stderr)
-            status = 1
-        else:
-            exact = all(stats.get(k) == v for k, v in expected.items())
-            print(f"verified against {args.verify}: {len(expected)} metrics "
-                  f"{'bit-identical' if exact else f'within rtol {args.rtol:g}, atol {args.atol:g}'}",
-                  file=sys.stderr)
+    if args.verify and not verification.differences:
+        print(f"verified against {args.verify}: {len(expected)} metrics "
+              f"{'bit-identical' if verification.exact else f'within rtol {args.rtol:g}, atol {args.atol:g}'}",
+              file=sys.stderr)
     return status

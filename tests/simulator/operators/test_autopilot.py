@@ -16,10 +16,10 @@ from simulator import metrics
 from simulator.concrete.engine import ConcreteEngine
 from simulator.concrete.model import SpraySettings
 from simulator.concrete.stats import thickness_stats
-from simulator.controls.autopilot import Autopilot, AutopilotParams
 from simulator.controls.state import ControlState
 from simulator.environment.mesh import Environment
 from simulator.environment.procedural import horseshoe_tunnel
+from simulator.operators.autopilot import Autopilot, AutopilotParams
 from simulator.robot.robot import Robot
 
 DT = 1 / 60

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
-import json
 import os
 import time
 from dataclasses import dataclass, field, replace
@@ -33,6 +32,7 @@ from simulator.render.gl import RenderError, check_errors
 from simulator.render.renderer import Renderer
 from simulator.render.scene import SessionView
 from simulator.render.stereo import StereoMode
+from simulator.station.results import results_lines, write_results
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
@@ -333,19 +333,11 @@ class PracticeApp:
 
     def _finish(self) -> None:
         """End the session and prepare the results screen (and the results files)."""
-        from simulator.concrete.thickness_map import thickness_map_png
-
         session = self.session
-        evaluation = session.evaluation if session.ended else session.stop()
-        stats = session.snapshot()
         out = self.options.out_dir or Path(os.environ.get("TMPDIR", "/tmp")) / f"soe-practice-{os.getpid()}"
-        out.mkdir(parents=True, exist_ok=True)
-        map_path = thickness_map_png(session.env, out / "thickness_map.png",
-                                     session.scenario.target_thickness_mm / 1000.0, mask=None)
-        self.results = {"stats": stats, "evaluation": evaluation.to_dict(), "thickness_map": str(map_path)}
-        (out / "results.json").write_text(json.dumps(self.results, indent=2, default=float), encoding="utf-8")
-        self.results_lines = _results_lines(stats, evaluation)
-        self.map_path = str(map_path)
+        self.results = write_results(session, out)
+        self.results_lines = results_lines(self.results["stats"], session.evaluation)
+        self.map_path = self.results["thickness_map"]
         self.shown_results = True
 
     def _draw(self, frame_dt: float, look, click, next_view: bool, controls: ControlState | None) -> None:
@@ -399,26 +391,3 @@ class PracticeApp:
             Image.fromarray(self.renderer.image()).save(
                 Path(self.results["thickness_map"]).parent / "results_screen.png")
             self._captured = True
-
-
-def _results_lines(stats: dict[str, float], evaluation) -> list[str]:
-    from simulator import metrics
-
-    def value(metric, scale: float = 1.0, digits: int = 1) -> str:
-        v = stats.get(metric.name)
-        return "--" if v is None or v != v else f"{v * scale:.{digits}f}"
-
-    lines = [
-        f"time            {value(metrics.TIME_S)} s",
-        f"concrete used   {value(metrics.SPRAYED_M3, 1.0, 3)} m³",
-        f"adhesion        {value(metrics.ADHESION_RATIO, 100, 0)} %",
-        f"waste           {value(metrics.WASTE_RATIO, 100, 0)} %",
-        f"thickness mean  {value(metrics.THICKNESS_MEAN_MM)} mm   min {value(metrics.THICKNESS_MIN_MM)} mm",
-        f"coverage        {value(metrics.COVERAGE_RATIO, 100, 0)} %",
-        f"collisions      {value(metrics.COLLISIONS, 1.0, 0)}",
-    ]
-    if evaluation.requirements:
-        lines.append(f"score           {evaluation.score:.0f} / 100")
-    if evaluation.reason:
-        lines.append(f"ended: {evaluation.reason}")
-    return lines

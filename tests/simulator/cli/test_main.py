@@ -10,7 +10,7 @@ import pytest
 
 from simulator.cli import COMMANDS
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def simulator(*args: str) -> subprocess.CompletedProcess:

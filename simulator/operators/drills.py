@@ -1,4 +1,4 @@
-"""Operators for the manoeuvring drill: touch each balloon with the nozzle tip.
+"""The manoeuvring drill's operator: touch each balloon with the nozzle tip.
 
 :class:`BalloonPilot` visits a scenario's targets nearest first and drives the nozzle tip into
 each: task-space control of the tip position only (the jet may point anywhere), with damped
@@ -27,18 +27,26 @@ TARGET_TIMEOUT_S = 30.0    # a balloon not reached in this time is given up
 class BalloonPilot:
     """Drives the nozzle tip to each of the session's targets in turn, then presses ``end``.
 
-    session  : the Session (its robot, scenario targets and ``targets_popped`` are read)
     careless : stop short of every balloon
+    It reads the session's robot, its scenario's targets and ``targets_popped``.
     A target is left when it pops, when the careless pilot has arrived where it means to stop,
     or after TARGET_TIMEOUT_S.
     """
 
-    def __init__(self, session, *, careless: bool = False) -> None:
+    def __init__(self, *, careless: bool = False) -> None:
         self.careless = careless
-        self._robot = session.robot
-        self._targets = [np.array(t.position, dtype=np.float64) for t in session.scenario.targets]
+        self._robot = None
+        self._targets: list[np.ndarray] = []
         self._visited: set[int] = set()
         self._current: int | None = None
+        self._since = 0.0
+        self.done = False
+
+    def reset(self, session) -> None:
+        self._robot = session.robot
+        self._targets = [np.array(t.position, dtype=np.float64) for t in session.scenario.targets]
+        self._visited = set()
+        self._current = None
         self._since = 0.0
         self.done = False
 
@@ -50,7 +58,7 @@ class BalloonPilot:
             return goal + away / distance * CARELESS_SHORT_M
         return goal
 
-    def __call__(self, session) -> ControlState:
+    def controls(self, session) -> ControlState:
         if self.done:
             return ControlState()
         tip, _ = self._robot.nozzle_pose(oscillation=False)

@@ -8,8 +8,8 @@ import time
 
 import pytest
 
+from simulator.cli import controls as command
 from simulator.cli import main
-from simulator.controls import command
 from simulator.controls.mapping import RawInput, load_mapping
 from tests.simulator.controls.emulator import EmulatedRemote
 

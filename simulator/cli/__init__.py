@@ -1,6 +1,7 @@
 """The ``python -m simulator`` command line: one table of subcommands, each in its own module.
 
-A subcommand module exposes ``configure(parser)`` (adds its arguments, or its own
+Each module of this package holds one subcommand's argument parsing and output, and nothing
+else: the work is done by the library packages it calls. A subcommand module exposes ``configure(parser)`` (adds its arguments, or its own
 subcommands) and ``run(args) -> int`` (the exit status). The module is imported only when its
 command runs, so ``--help`` stays fast and a missing optional dependency only affects its own
 command. Expected failures (bad input files, bad settings) raise :class:`CommandError`; the
@@ -21,14 +22,14 @@ if TYPE_CHECKING:
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "version": ("simulator.cli_version", "print the simulator version"),
-    "run": ("simulator.cli_run", "run a scenario headless with the autopilot, the sloppy operator or a script"),
-    "replay": ("simulator.cli_replay", "re-simulate a session log headless; --verify checks its statistics"),
-    "controls": ("simulator.controls.command", "serial remote tools: learn a mapping, monitor live values"),
-    "env": ("simulator.environment.command", "build, inspect and list tunnel environments"),
-    "probe": ("simulator.concrete.probe", "spray a test panel from a fixed nozzle and print the rebound split"),
-    "practice": ("simulator.cli_practice", "practice in a window: a free session with the HUD and a results screen"),
-    "snapshot": ("simulator.cli_snapshot", "render one frame of a recorded session headless (PNG)"),
+    "version": ("simulator.cli.version", "print the simulator version"),
+    "run": ("simulator.cli.run", "run a scenario headless with the autopilot, the sloppy operator or a script"),
+    "replay": ("simulator.cli.replay", "re-simulate a session log headless; --verify checks its statistics"),
+    "controls": ("simulator.cli.controls", "serial remote tools: learn a mapping, monitor live values"),
+    "env": ("simulator.cli.env", "build, inspect and list tunnel environments"),
+    "probe": ("simulator.cli.probe", "spray a test panel from a fixed nozzle and print the rebound split"),
+    "practice": ("simulator.cli.practice", "practice in a window: a free session with the HUD and a results screen"),
+    "snapshot": ("simulator.cli.snapshot", "render one frame of a recorded session headless (PNG)"),
 }
 
 
@@ -49,6 +50,17 @@ def load_environment_file(path: str | os.PathLike | None) -> Environment | None:
         return Environment.load(path)
     except MeshError as error:
         raise CommandError(str(error)) from None
+
+
+def window_size(text: str) -> tuple[int, int]:
+    """An argparse type: ``WIDTHxHEIGHT`` in pixels, each 64..8192."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, e.g. 1280x720, not {text!r}") from None
+    if not (64 <= width <= 8192 and 64 <= height <= 8192):
+        raise argparse.ArgumentTypeError(f"window size {text} is outside 64..8192 pixels")
+    return width, height
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,7 +1,7 @@
 """``python -m simulator practice``: a free spraying session in a window, with a results screen.
 
 ``python -m simulator practice [--env NAME|FILE.npz] [--robot NAME] [--device keyboard|gamepad|serial:PORT]``
-opens the station's 3D view (see :mod:`simulator.render.practice` for the keys) on the free
+opens the station's 3D view (see :mod:`simulator.station.practice` for the keys) on the free
 practice scenario, or on ``--scenario FILE``. Nothing is sent anywhere; the results (statistics,
 thickness map) are written to ``--out DIR`` when given.
 """
@@ -12,19 +12,7 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from simulator.cli import CommandError
-
-PRACTICE_SCENARIO = Path(__file__).with_name("scenarios") / "practice.json"
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        width, height = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, e.g. 1280x720, not {text!r}") from None
-    if not (64 <= width <= 8192 and 64 <= height <= 8192):
-        raise argparse.ArgumentTypeError(f"window size {text} is outside 64..8192 pixels")
-    return width, height
+from simulator.cli import CommandError, window_size
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -35,8 +23,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="built-in environment name or environment file (default: the scenario's)")
     parser.add_argument("--robot", default=None, help="robot model (default: the scenario's)")
     parser.add_argument("--device", default="keyboard", help="keyboard, gamepad or serial:PORT")
-    parser.add_argument("--scenario", type=Path, default=PRACTICE_SCENARIO, help="scenario file")
-    parser.add_argument("--size", type=_size, default=(1280, 720), help="window size, WIDTHxHEIGHT")
+    parser.add_argument("--scenario", default="practice",
+                        help="scenario file, or the name of a shipped one (default: practice)")
+    parser.add_argument("--size", type=window_size, default=(1280, 720), help="window size, WIDTHxHEIGHT")
     parser.add_argument("--stereo", default="mono", choices=[m.value for m in StereoMode])
     parser.add_argument("--eye-separation-mm", type=float, default=None, help="stereo eye separation")
     parser.add_argument("--focal-m", type=float, default=None, help="stereo focal (screen) distance")
@@ -53,11 +42,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from simulator.render.practice import KeyPress, PracticeApp, PracticeError, PracticeOptions
     from simulator.render.scene import load_environment
     from simulator.render.stereo import StereoMode
     from simulator.scenario import ScenarioError, load_scenario
     from simulator.session import Session, SessionError
+    from simulator.station.practice import KeyPress, PracticeApp, PracticeError, PracticeOptions
 
     try:
         scenario = load_scenario(args.scenario)

@@ -1,4 +1,4 @@
-"""The autopilot: a control device that sprays like a skilled operator, or a sloppy one.
+"""The autopilot: an operator that sprays like a skilled operator, or a sloppy one.
 
 It drives the robot through the same :class:`ControlState` a student produces (so a session it
 drives logs and replays like any other), deciding each step from what an operator sees: where
@@ -24,6 +24,8 @@ direction; links near the rock pushed away from it; the redundant joints pulled 
 compact boom posture), scaled into the axes' [-1, 1].
 :class:`AutopilotParams` holds the technique and the deliberate faults (distance error, angle
 error, erratic path, top-down order) that make the demo student who fails.
+:class:`AutopilotOperator` is the autopilot as an :class:`~simulator.operators.Operator`,
+registered as ``autopilot`` (:func:`skilled`) and ``sloppy`` (:func:`sloppy`).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from simulator.controls.state import ControlState
+from simulator.operators import OperatorError
 from simulator.robot.robot import Robot, axis_point
 
 PART_ORDER = ("left_wall", "right_wall", "crown", "face", "invert")
@@ -657,3 +660,42 @@ def _perpendicular(direction: np.ndarray) -> np.ndarray:
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product of two (3,) vectors (numpy's is slow for single vectors)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+class AutopilotOperator:
+    """The :class:`Autopilot` as an operator: planned on the session at :meth:`reset`.
+
+    params   : technique and sloppiness (None: a skilled operator)
+    pump_m3h : the pump rate its sweeps are paced for, m³/h (None: the session's setting at
+               reset; give the working rate where another operator sets the pump first)
+    """
+
+    def __init__(self, params: AutopilotParams | None = None, *, pump_m3h: float | None = None) -> None:
+        self.params = params or AutopilotParams()
+        self.pump_m3h = pump_m3h
+        self.pilot: Autopilot | None = None
+
+    def reset(self, session) -> None:
+        scenario = session.scenario
+        pump = session.settings.pump_m3h if self.pump_m3h is None else self.pump_m3h
+        try:
+            self.pilot = Autopilot(session.robot, session.env, scenario.assessed_region,
+                                   scenario.target_thickness_m, pump_m3h=pump, params=self.params,
+                                   model=session.model, dt=session.dt)
+        except ValueError as error:
+            raise OperatorError(f"the autopilot cannot spray this scenario: {error}") from None
+
+    def controls(self, session) -> ControlState:
+        if self.pilot is None:
+            raise OperatorError("the autopilot was not reset on a session")
+        return self.pilot.poll()
+
+
+def skilled(*, seed: int = 0, pump_m3h: float | None = None) -> AutopilotOperator:
+    """The autopilot spraying as a skilled operator (``seed``: its wandering's seed)."""
+    return AutopilotOperator(AutopilotParams(seed=seed), pump_m3h=pump_m3h)
+
+
+def sloppy(*, seed: int = 0, pump_m3h: float | None = None) -> AutopilotOperator:
+    """The autopilot spraying as a careless operator (:meth:`AutopilotParams.sloppy`)."""
+    return AutopilotOperator(AutopilotParams.sloppy(seed), pump_m3h=pump_m3h)

@@ -10,11 +10,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from simulator.cli import CommandError
+from simulator.cli import CommandError, window_size
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    from simulator.cli_practice import _size
     from simulator.render.cameras import MODES
     from simulator.render.stereo import StereoMode
 
@@ -23,7 +22,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--at", type=float, required=True, metavar="SECONDS", help="session time to show")
     parser.add_argument("--camera", default="tracking", choices=MODES)
     parser.add_argument("--out", type=Path, required=True, help="PNG to write")
-    parser.add_argument("--size", type=_size, default=(1280, 720), help="WIDTHxHEIGHT")
+    parser.add_argument("--size", type=window_size, default=(1280, 720), help="WIDTHxHEIGHT")
     parser.add_argument("--stereo", default="mono", choices=[m.value for m in StereoMode])
     parser.add_argument("--environment", default=None, metavar="NAME|FILE.npz",
                         help="environment (default: the scenario's built-in)")
@@ -34,9 +33,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from PIL import Image
 
-    from simulator.render.snapshot import SnapshotError, snapshot
     from simulator.render.stereo import StereoMode
     from simulator.scenario import ScenarioError, load_scenario
+    from simulator.snapshot import SnapshotError, snapshot
 
     if not args.at >= 0:
         raise CommandError("--at must be a time in seconds, 0 or more")

@@ -1,0 +1,52 @@
+"""The results screen of a station session: its headline figures, and the files it leaves.
+
+When a session ends the station shows the time, the concrete used, adhesion and waste, the
+thickness reached, coverage and collisions, the score where the scenario has requirements and
+why it ended, beside the thickness map; :func:`write_results` leaves ``results.json`` (the
+statistics and the rules' verdict) and ``thickness_map.png`` in the session's folder.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from simulator import metrics
+from simulator.concrete.thickness_map import thickness_map_png
+from simulator.rules import Evaluation
+
+
+def write_results(session: Any, out: Path) -> dict[str, Any]:
+    """End ``session`` if it still runs and write its results into the folder ``out`` (made if
+    missing); what was written: ``stats``, ``evaluation`` (as a dict) and ``thickness_map`` (its path)."""
+    evaluation = session.evaluation if session.ended else session.stop()
+    stats = session.snapshot()
+    out.mkdir(parents=True, exist_ok=True)
+    map_path = thickness_map_png(session.env, out / "thickness_map.png",
+                                 session.scenario.target_thickness_mm / 1000.0, mask=None)
+    results = {"stats": stats, "evaluation": evaluation.to_dict(), "thickness_map": str(map_path)}
+    (out / "results.json").write_text(json.dumps(results, indent=2, default=float), encoding="utf-8")
+    return results
+
+
+def results_lines(stats: dict[str, float], evaluation: Evaluation) -> list[str]:
+    """The results screen's lines: the headline figures, the score where rules judge it, why it ended."""
+    def value(metric, scale: float = 1.0, digits: int = 1) -> str:
+        v = stats.get(metric.name)
+        return "--" if v is None or v != v else f"{v * scale:.{digits}f}"
+
+    lines = [
+        f"time            {value(metrics.TIME_S)} s",
+        f"concrete used   {value(metrics.SPRAYED_M3, 1.0, 3)} m³",
+        f"adhesion        {value(metrics.ADHESION_RATIO, 100, 0)} %",
+        f"waste           {value(metrics.WASTE_RATIO, 100, 0)} %",
+        f"thickness mean  {value(metrics.THICKNESS_MEAN_MM)} mm   min {value(metrics.THICKNESS_MIN_MM)} mm",
+        f"coverage        {value(metrics.COVERAGE_RATIO, 100, 0)} %",
+        f"collisions      {value(metrics.COLLISIONS, 1.0, 0)}",
+    ]
+    if evaluation.requirements:
+        lines.append(f"score           {evaluation.score:.0f} / 100")
+    if evaluation.reason:
+        lines.append(f"ended: {evaluation.reason}")
+    return lines
