@@ -19,6 +19,7 @@ from django.utils.html import format_html, format_html_join
 from assignments import services
 from assignments.forms import AssignmentAdminForm, RuleRowFormSet
 from assignments.models import Assignment, Attempt, EndingCondition, GradeOverride, Requirement
+from assignments.scenario_columns import GOOD_POSE_COLUMN_NAMES, SETTINGS_COLUMN_NAMES
 from assignments.selectors import assignments_of, attempts_of_students
 from assignments.wording import ending_sentence, requirement_sentence
 from lms.accounts.scoped_admin import ScopedAdmin, ScopedInlineMixin
@@ -39,6 +40,13 @@ class EndingConditionInline(ScopedInlineMixin, admin.TabularInline):
     fields = ["position", "metric", "op", "value", "region"]
 
 
+def _settings_with_preview() -> list[str]:
+    """The scenario's settings columns, with the environment's preview right under it."""
+    fields = list(SETTINGS_COLUMN_NAMES)
+    fields.insert(fields.index("environment") + 1, "environment_preview")
+    return fields
+
+
 @admin.register(Assignment)
 class AssignmentAdmin(ScopedAdmin):
     form = AssignmentAdminForm
@@ -50,10 +58,8 @@ class AssignmentAdmin(ScopedAdmin):
     readonly_fields = ["environment_preview", "rules_in_words", "versions_summary"]
     fieldsets = [
         (None, {"fields": ["title", "organisation", "goal", "published"]}),
-        ("Scenario", {"fields": ["environment", "environment_preview", "robot", "mix", "pump_m3h",
-                                 "accelerator_pct", "air_pressure_bar", "target_thickness_mm",
-                                 "assessed_region", "time_limit_s", "step_hz", "targets"]}),
-        ("Good technique", {"fields": ["good_distance_min_m", "good_distance_max_m", "good_angle_max_deg"]}),
+        ("Scenario", {"fields": _settings_with_preview()}),
+        ("Good technique", {"fields": list(GOOD_POSE_COLUMN_NAMES)}),
         ("As the student reads it", {"fields": ["rules_in_words", "versions_summary"]}),
     ]
 

@@ -9,7 +9,11 @@ from django.core.exceptions import ValidationError
 from django.forms import BaseInlineFormSet
 
 from assignments.models import Assignment
-from assignments.selectors import assignment_scenario_document
+from assignments.scenario_columns import (
+    SCENARIO_COLUMN_NAMES,
+    assignment_scenario_document,
+    scenario_column_of_path,
+)
 from simulator.environment import builtin
 from simulator.environment.regions import REGION_NAMES
 from simulator.scenario import ScenarioError, validate_scenario
@@ -43,25 +47,6 @@ def selector_error(selector: str, environment: str) -> str | None:
                 return f"{factor!r}: {environment} runs from chainage 0 to {length:g} m (A <= B)"
     return None
 
-# Where a scenario validation error lands in the admin form: the first part of its field path.
-_SCENARIO_FIELDS = {
-    "environment": "environment", "robot": "robot", "target_thickness_mm": "target_thickness_mm",
-    "assessed_region": "assessed_region", "time_limit_s": "time_limit_s", "step_hz": "step_hz",
-    "targets": "targets", "concrete.mix": "mix", "concrete.pump_m3h": "pump_m3h",
-    "concrete.accelerator_pct": "accelerator_pct", "concrete.air_pressure_bar": "air_pressure_bar",
-    "good_pose.distance_min_m": "good_distance_min_m", "good_pose.distance_max_m": "good_distance_max_m",
-    "good_pose.angle_max_deg": "good_angle_max_deg",
-}
-
-
-def scenario_error_field(error: ScenarioError) -> str | None:
-    """The form field a scenario error is about (None: the form as a whole)."""
-    path = error.field_path
-    for prefix, name in _SCENARIO_FIELDS.items():
-        if path == prefix or path.startswith(prefix + "[") or path.startswith(prefix + "."):
-            return name
-    return None
-
 
 class AssignmentAdminForm(forms.ModelForm):
     """Checks the scenario fields with the simulator's own validator; rules are checked per row."""
@@ -87,12 +72,11 @@ class AssignmentAdminForm(forms.ModelForm):
                 self.add_error(field, problem)
         if self.errors:
             return cleaned
-        instance = Assignment(**{name: cleaned.get(name) for name in _SCENARIO_FIELDS.values()
-                                 if name in cleaned})
+        instance = Assignment(**{name: cleaned.get(name) for name in SCENARIO_COLUMN_NAMES if name in cleaned})
         try:
             validate_scenario(assignment_scenario_document(instance, with_rules=False))
         except ScenarioError as error:
-            field = scenario_error_field(error)
+            field = scenario_column_of_path(error.field_path)
             if field is not None and field in self.fields:
                 self.add_error(field, error.message)
             else:

@@ -1,13 +1,13 @@
 """Assignments (a scenario plus its rules), their frozen versions, attempts, results and overrides.
 
-An :class:`Assignment` holds the scenario fields of :mod:`simulator.scenario` as columns and
-its requirements and ending conditions as rows, so instructors edit them in the admin. Each
-time it is published or launched, its scenario document is frozen into an
-:class:`AssignmentVersion` (one per distinct document); an :class:`Attempt` points at the
-version it ran, so later edits never change how an old attempt reads or grades. A
-:class:`Result` holds the final statistics and the grade; a :class:`GradeOverride` row records
-every change an instructor makes to a grade — who, when, why, and what it was before — and is
-never edited or deleted.
+An :class:`Assignment` holds the scenario fields of :mod:`simulator.scenario` as columns (the
+table between the two is :mod:`assignments.scenario_columns`) and its requirements and ending
+conditions as rows, so instructors edit them in the admin. Each time it is published or
+launched, its scenario document is frozen into an :class:`AssignmentVersion` (one per distinct
+document); an :class:`Attempt` points at the version it ran, so later edits never change how an
+old attempt reads or grades. A :class:`Result` holds the final statistics and the grade; a
+:class:`GradeOverride` row records every change an instructor makes to a grade — who, when,
+why, and what it was before — and is never edited or deleted.
 """
 
 from __future__ import annotations

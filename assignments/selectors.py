@@ -13,49 +13,8 @@ from django.core.exceptions import ValidationError
 from django.db.models import Count, Max, Q, QuerySet
 
 from assignments.models import Assignment, Attempt, AttemptStatus, Result
+from assignments.scenario_columns import assignment_scenario_document
 from simulator.scenario import Scenario, ScenarioError, validate_scenario
-
-
-def assignment_scenario_document(assignment: Assignment, *, with_rules: bool = True) -> dict[str, Any]:
-    """The scenario document (:mod:`simulator.scenario`) the assignment's fields and rows make.
-
-    with_rules : False leaves the requirements and ending conditions out (an unsaved assignment
-                 has no rows yet)
-    """
-    concrete: dict[str, Any] = {"mix": assignment.mix}
-    for name in ("pump_m3h", "accelerator_pct", "air_pressure_bar"):
-        value = getattr(assignment, name)
-        if value is not None:
-            concrete[name] = value
-    doc = {
-        "name": assignment.title,
-        "description": assignment.goal,
-        "environment": assignment.environment,
-        "robot": assignment.robot,
-        "concrete": concrete,
-        "target_thickness_mm": assignment.target_thickness_mm,
-        "assessed_region": assignment.assessed_region or None,
-        "time_limit_s": assignment.time_limit_s,
-        "step_hz": assignment.step_hz,
-        "targets": assignment.targets or [],
-        "good_pose": {
-            "distance_min_m": assignment.good_distance_min_m,
-            "distance_max_m": assignment.good_distance_max_m,
-            "angle_max_deg": assignment.good_angle_max_deg,
-        },
-        "requirements": [],
-        "ending_conditions": [],
-    }
-    if with_rules:
-        doc["requirements"] = [
-            {"metric": r.metric, "op": r.op, "value": r.value, "region": r.region or None, "weight": r.weight}
-            for r in assignment.requirements.all()
-        ]
-        doc["ending_conditions"] = [
-            {"metric": c.metric, "op": c.op, "value": c.value, "region": c.region or None}
-            for c in assignment.ending_conditions.all()
-        ]
-    return doc
 
 
 def assignment_scenario(assignment: Assignment) -> Scenario:

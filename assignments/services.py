@@ -28,12 +28,12 @@ from assignments.models import (
     Attempt,
     AttemptStatus,
     GradeOverride,
-    Mix,
     Result,
 )
+from assignments.scenario_columns import SCENARIO_COLUMN_NAMES, assignment_columns_from_scenario
 from assignments.selectors import assignment_scenario
 from simulator import metrics
-from simulator.scenario import Scenario, ScenarioError, validate_scenario
+from simulator.scenario import ScenarioError, validate_scenario
 
 SEED_RANGE = 2**31
 
@@ -80,22 +80,6 @@ def assignment_unpublish(*, assignment: Assignment) -> Assignment:
     return assignment
 
 
-def _scenario_fields(scenario: Scenario) -> dict[str, Any]:
-    """The Assignment columns holding a validated scenario's settings."""
-    concrete = scenario.concrete
-    return {
-        "title": scenario.name, "goal": scenario.description, "environment": scenario.environment,
-        "robot": scenario.robot, "mix": concrete.mix or Mix.WET, "pump_m3h": concrete.pump_m3h,
-        "accelerator_pct": concrete.accelerator_pct, "air_pressure_bar": concrete.air_pressure_bar,
-        "target_thickness_mm": scenario.target_thickness_mm, "assessed_region": scenario.assessed_region or "",
-        "time_limit_s": scenario.time_limit_s, "step_hz": scenario.step_hz,
-        "targets": [{"position": list(t.position), "radius_m": t.radius_m} for t in scenario.targets],
-        "good_distance_min_m": scenario.good_pose.distance_min_m,
-        "good_distance_max_m": scenario.good_pose.distance_max_m,
-        "good_angle_max_deg": scenario.good_pose.angle_max_deg,
-    }
-
-
 @transaction.atomic
 def assignment_sync_from_document(*, key: str, document: Mapping[str, Any], organisation=None) -> Assignment:
     """Create or update the assignment known by ``key`` from a scenario document, published.
@@ -107,8 +91,9 @@ def assignment_sync_from_document(*, key: str, document: Mapping[str, Any], orga
         scenario = validate_scenario(document)
     except ScenarioError as error:
         raise ValidationError(f"{key}: {error}") from None
+    columns = assignment_columns_from_scenario(scenario.to_dict())
     assignment, _ = Assignment.objects.update_or_create(
-        builtin_key=key, defaults={**_scenario_fields(scenario), "organisation": organisation})
+        builtin_key=key, defaults={**columns, "organisation": organisation})
     rows = [(r.metric, r.op, r.value, r.region or "", r.weight) for r in scenario.rules.requirements]
     if rows != [(r.metric, r.op, r.value, r.region, r.weight) for r in assignment.requirements.all()]:
         assignment.requirements.all().delete()
@@ -124,18 +109,13 @@ def assignment_sync_from_document(*, key: str, document: Mapping[str, Any], orga
     return assignment
 
 
-_COPIED_FIELDS = ("goal", "environment", "robot", "mix", "pump_m3h", "accelerator_pct",
-                  "air_pressure_bar", "target_thickness_mm", "assessed_region", "time_limit_s",
-                  "step_hz", "targets", "good_distance_min_m", "good_distance_max_m", "good_angle_max_deg")
-
-
 @transaction.atomic
 def assignment_duplicate(*, assignment: Assignment, organisation, by: AbstractBaseUser | None,
                          title: str = "") -> Assignment:
     """An unpublished copy with the same scenario and rules, owned by ``organisation``."""
-    copy = Assignment(title=title or f"{assignment.title} (copy)", organisation=organisation,
-                      created_by=by, published=False,
-                      **{name: getattr(assignment, name) for name in _COPIED_FIELDS})
+    scenario = {name: getattr(assignment, name) for name in SCENARIO_COLUMN_NAMES}
+    copy = Assignment(**{**scenario, "title": title or f"{assignment.title} (copy)"},
+                      organisation=organisation, created_by=by, published=False)
     copy.full_clean()
     copy.save()
     for row in assignment.requirements.all():
