@@ -23,7 +23,7 @@ from assignments.scenario_columns import GOOD_POSE_COLUMN_NAMES, SETTINGS_COLUMN
 from assignments.selectors import assignments_of, attempts_of_students
 from assignments.wording import ending_sentence, requirement_sentence
 from lms.accounts.scoped_admin import ScopedAdmin, ScopedInlineMixin
-from lms.accounts.selectors import organisations_taught_by, students_visible_to
+from lms.accounts.selectors import students_visible_to
 
 
 class RequirementInline(ScopedInlineMixin, admin.TabularInline):
@@ -49,6 +49,7 @@ def _settings_with_preview() -> list[str]:
 
 @admin.register(Assignment)
 class AssignmentAdmin(ScopedAdmin):
+    organisation_field = "organisation"
     form = AssignmentAdminForm
     list_display = ["title", "organisation", "environment", "published", "version_count", "updated_at"]
     list_filter = ["published", "organisation"]
@@ -66,21 +67,15 @@ class AssignmentAdmin(ScopedAdmin):
     def visible(self, request: HttpRequest) -> QuerySet:
         if request.user.is_superuser:
             return Assignment.objects.all()
-        return assignments_of(organisations_taught_by(request.user), catalogue=True)
+        return assignments_of(self.taught_organisations(request), catalogue=True)
 
     def editable(self, request: HttpRequest) -> QuerySet:
         if request.user.is_superuser:
             return Assignment.objects.all()
-        return assignments_of(organisations_taught_by(request.user), catalogue=False)
+        return assignments_of(self.taught_organisations(request), catalogue=False)
 
     def get_queryset(self, request: HttpRequest) -> QuerySet:
         return super().get_queryset(request).annotate(_versions=Count("versions"))
-
-    def formfield_for_foreignkey(self, db_field, request, **kwargs):
-        if db_field.name == "organisation" and not request.user.is_superuser:
-            kwargs["queryset"] = organisations_taught_by(request.user)
-            kwargs["required"] = True
-        return super().formfield_for_foreignkey(db_field, request, **kwargs)
 
     def save_model(self, request: HttpRequest, obj: Assignment, form, change: bool) -> None:
         if not change:
@@ -152,7 +147,7 @@ class AssignmentAdmin(ScopedAdmin):
     @admin.action(description="Duplicate the selected assignments")
     def duplicate(self, request: HttpRequest, queryset: QuerySet) -> None:
         editable = set(self.editable(request).values_list("pk", flat=True))
-        home = organisations_taught_by(request.user).first() if not request.user.is_superuser else None
+        home = self.taught_organisations(request).first() if not request.user.is_superuser else None
         for assignment in queryset:
             owner = assignment.organisation if assignment.pk in editable else home
             if owner is None and not request.user.is_superuser:

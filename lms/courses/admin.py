@@ -24,13 +24,6 @@ from lms.courses.forms import EnrolmentCsvForm, OptionFormSet
 from lms.courses.models import Course, CourseAssignment, Enrollment, Option, Question, Quiz
 
 
-def _organisation_field(db_field, request, kwargs) -> None:
-    """Instructors pick one of the organisations they teach; only superusers leave it blank."""
-    if db_field.name == "organisation" and not request.user.is_superuser:
-        kwargs["queryset"] = organisations_taught_by(request.user)
-        kwargs["required"] = True
-
-
 class CourseAssignmentInline(ScopedInlineMixin, admin.TabularInline):
     model = CourseAssignment
     extra = 1
@@ -44,6 +37,7 @@ class CourseAssignmentInline(ScopedInlineMixin, admin.TabularInline):
 
 @admin.register(Course)
 class CourseAdmin(ScopedAdmin):
+    organisation_field = "organisation"
     list_display = ["title", "organisation", "published", "assignment_count", "enrolled", "pages"]
     list_filter = ["published", "organisation"]
     search_fields = ["title"]
@@ -59,7 +53,6 @@ class CourseAdmin(ScopedAdmin):
         return selectors.courses_editable_by(request.user)
 
     def formfield_for_foreignkey(self, db_field, request, **kwargs):
-        _organisation_field(db_field, request, kwargs)
         if db_field.name == "quiz":
             kwargs["queryset"] = selectors.quizzes_taught_by(request.user)
         return super().formfield_for_foreignkey(db_field, request, **kwargs)
@@ -91,7 +84,7 @@ class CourseAdmin(ScopedAdmin):
     def enrol_csv_view(self, request: HttpRequest, course_id: int) -> HttpResponse:
         """Upload a CSV of students; show the report of what was enrolled and what was refused."""
         course = self.visible(request).filter(pk=course_id).first()
-        organisations = organisations_taught_by(request.user)
+        organisations = self.taught_organisations(request)
         if course is None or not self._allowed(request):
             raise Http404("No such course.")
         report = None
@@ -154,6 +147,7 @@ class QuestionInline(ScopedInlineMixin, admin.TabularInline):
 
 @admin.register(Quiz)
 class QuizAdmin(ScopedAdmin):
+    organisation_field = "organisation"
     list_display = ["title", "organisation", "pass_mark_pct", "question_count"]
     search_fields = ["title"]
     inlines = [QuestionInline]
@@ -164,10 +158,6 @@ class QuizAdmin(ScopedAdmin):
 
     def editable(self, request: HttpRequest) -> QuerySet:
         return selectors.quizzes_editable_by(request.user)
-
-    def formfield_for_foreignkey(self, db_field, request, **kwargs):
-        _organisation_field(db_field, request, kwargs)
-        return super().formfield_for_foreignkey(db_field, request, **kwargs)
 
     @admin.display(description="questions")
     def question_count(self, obj: Quiz) -> int:

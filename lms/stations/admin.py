@@ -9,7 +9,6 @@ from django.http import HttpRequest
 from django.utils.html import format_html
 
 from lms.accounts.scoped_admin import ScopedAdmin
-from lms.accounts.selectors import organisations_taught_by
 from lms.stations import selectors, services
 from lms.stations.models import Station
 
@@ -25,6 +24,7 @@ class StationForm(forms.ModelForm):
 
 @admin.register(Station)
 class StationAdmin(ScopedAdmin):
+    organisation_field = "organisation"
     form = StationForm
     list_display = ["name", "organisation", "online", "last_seen_at", "key_prefix"]
     list_filter = ["online", "organisation"]
@@ -40,11 +40,6 @@ class StationAdmin(ScopedAdmin):
 
     def get_fields(self, request: HttpRequest, obj: Station | None = None) -> list[str]:
         return ["name", "organisation"] if obj is None else ["name", "organisation", *self.readonly_fields]
-
-    def formfield_for_foreignkey(self, db_field, request, **kwargs):
-        if db_field.name == "organisation" and not request.user.is_superuser:
-            kwargs["queryset"] = organisations_taught_by(request.user)
-        return super().formfield_for_foreignkey(db_field, request, **kwargs)
 
     def save_model(self, request: HttpRequest, obj: Station, form, change: bool) -> None:
         if change:
