@@ -81,6 +81,7 @@ INSTALLED_APPS = [
     "lms.stations",
     "lms.courses",
     "assignments",
+    "lms.demo",
 ]
 
 MIDDLEWARE = [

@@ -12,9 +12,9 @@ from django.urls import reverse
 
 from assignments.builtin_course import ASSIGNMENTS, COURSE_TITLE
 from assignments.models import AssignmentVersion
-from lms.accounts.management.commands.demo_data import PEOPLE
 from lms.courses.models import Course, Option
 from lms.courses.services import builtin_course_install
+from lms.demo.management.commands.demo_data import PEOPLE
 from simulator.scenario import validate_scenario
 
 pytestmark = pytest.mark.django_db
