@@ -7,7 +7,7 @@ cone cast and its deposit) that read the processor's cycle counter between their
 copies are the kernels' own source with a reading added before each line named in
 :data:`STAMPS`, so they do the same arithmetic in the same order: the replay is checked to be
 bit-identical to the live session. The counter is converted to time by timing it against the
-clock; a reading costs about 11 ns on the 2-core machine, some 0.2 us of a step.
+clock; a reading costs a few nanoseconds, well under a microsecond of a step (bench/RESULTS.md).
 
 Prints each phase's mean time per spraying step (us) and its share of the kernel, and as its
 last line a JSON object: ``spray_steps``, ``kernel_us`` (the instrumented kernel's mean per

@@ -37,9 +37,9 @@ _DTYPES = {"<f8": np.float64, "<i8": np.int64, "<i4": np.int32, "|b1": np.bool_}
 # holds about 100 MB; a corrupt or hostile one must not make the reader allocate more.
 MAX_CHECKPOINT_BYTES = 256 * 1024 * 1024
 _LENGTH = struct.Struct("<Q")
-# zlib's level: the arrays are mostly float64, which no level packs much; at five minutes into
-# the bench's session level 1 wrote 735 kB in 22 ms where level 6 wrote 720 kB in 79 ms, and a
-# station writes its checkpoints between two steps.
+# zlib's level: the arrays are mostly float64, which no level packs much, and a station writes
+# its checkpoints between two steps; level 1 measured several times quicker than level 6 for
+# about 2 % more bytes (bench/RESULTS.md).
 COMPRESSION_LEVEL = 1
 
 

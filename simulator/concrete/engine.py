@@ -46,8 +46,9 @@ from simulator.environment.mesh import Environment
 # Share of the jet's mass hitting the back of the surface above which the nozzle is reported
 # as inside the rock.
 BLOCKED_SHARE = 0.5
-# Bins per square root of candidate triangles in the caster's gnomonic grid (measured on the
-# replay of a 10-minute drift session: 2.0-3.0 is flat, 1.5 8 % and 1.0 20 % slower; 2.0 chosen).
+# Bins per square root of candidate triangles in the caster's gnomonic grid: on the replay of a
+# 10-minute drift session 2.0 to 3.0 measured equally fast and coarser grids slower, so the
+# coarsest of the fast ones (bench/RESULTS.md).
 GRID_SCALE = 2.0
 # Triangles whose deposit candidates the engine gathers before it flushes them onto the layer
 # (a 1024-ray jet hits a few hundred; more only bounds the workspace for very large jets).
@@ -196,8 +197,7 @@ class _ThreadGuard:
     """Chooses, phase by phase, between the threaded and the serial spray kernel by their recent
     step times (both give the same bits). Threads pay only while a core is free: a parallel
     region waits for every thread, and where another process holds the cores that is a time
-    slice each step (measured in a replay of a 10-minute session on a loaded two-core machine:
-    3.8 ms a spraying step on two threads against 0.45 ms on one). Threaded and serial phases
+    slice each step, many times the serial step (bench/RESULTS.md). Threaded and serial phases
     alternate, and at the end of each the means of the last TRIAL threaded and PROBE serial
     step times decide the next (means, not medians: what a run costs is the sum of its steps,
     and a threaded step stalled now and then by a busy core costs it whole): while threads

@@ -28,9 +28,9 @@ two). Every sum over rays or candidates stays a serial loop in the
 serial order, so the twins give the same bits for any thread count
 (``numba.set_num_threads``). The engine runs the serial kernels unless told otherwise: on a
 two-core station the renderer has the other core, and a parallel region waits for every
-thread, so one descheduled thread stalls the step for a time slice (measured in
-bench/concrete.py on a loaded two-core machine: 23 ms a step on two threads against 0.35 ms on
-one). Where a core is free they pay (see docs/concrete.md).
+thread, so one descheduled thread stalls the step for a time slice, many times the serial
+step on a loaded machine (bench/RESULTS.md). Where a core is free they pay (see
+docs/concrete.md).
 """
 
 from __future__ import annotations
@@ -76,8 +76,8 @@ ACOS_COEFFICIENTS = (1.5707963050, -0.2145988016, 0.0889789874, -0.0501743046, 0
 def incidence_angle_deg(cos_incidence: float) -> float:
     """The angle whose cosine is ``cos_incidence`` (clamped to [-1, 1]), in degrees, within
     1.25e-6 degrees (:data:`ACOS_COEFFICIENTS`): each ray's angle for the step's mean angle.
-    Alone it is about six times cheaper than the library's acos (1.3 against 8.2 ns a ray), and
-    it saves about 3 % of a spray step."""
+    A polynomial and a square root rather than the library's acos, which measured several times
+    dearer a ray (bench/RESULTS.md)."""
     x = min(max(cos_incidence, -1.0), 1.0)
     a = abs(x)
     c = ACOS_COEFFICIENTS
@@ -869,8 +869,8 @@ def loose_vertices(faces: np.ndarray, vertex_segment: np.ndarray, face_segment: 
 @njit(cache=True)
 def _mark_own_corners(faces, vertex_segment, face_segment, used):
     """Set ``used`` for every corner of a triangle drawn by the corner's own segment: one pass
-    over the triangles (numpy's gather, compare and masked scatter over the whole (m, 3) took
-    0.15 s of every engine's construction on the drift tunnel)."""
+    over the triangles, rather than numpy's gather, compare and masked scatter over the whole
+    (m, 3), which measured about ten times slower (bench/RESULTS.md)."""
     for f in range(faces.shape[0]):
         s = face_segment[f]
         for j in range(3):

@@ -141,9 +141,9 @@ class VertexChunks:
 # rounding of the distances, about 1e-15 m here)
 CERTAIN_M = 1e-9
 # how much farther than the warning distance a scan looks, m, so that a link moving a few
-# millimetres a step can skip the next scans; on the replay bench's 36,000 steps, 0.1, 0.25
-# and 0.5 m gave 43,023, 35,877 and 36,320 shape scans and 4.9, 4.3 and 5.1 s in the robot
-# (a farther look costs every scan more)
+# millimetres a step can skip the next scans; a farther look costs every scan more, a nearer
+# one makes more scans: of 0.1, 0.25 and 0.5 m, 0.25 measured the fewest scans and the least
+# robot time on the replay bench (bench/RESULTS.md)
 SCAN_SLACK_M = 0.25
 # how much farther than its nearest vertex a full scan lists the chunks to look at first next
 # time, m (a shape moving up to half of this since keeps finding its answer among them), and

@@ -2,8 +2,8 @@
 
 A step of the robot poses the body once or more (a blocked motion is retried joint by joint),
 so the link frames are computed here, in one compiled call, rather than by setting each joint
-of the pybullet body and reading its link states back (about 0.1 ms a pose through the Python
-API, most of a robot step). pybullet still loads the model and answers the Jacobian; the
+of the pybullet body and reading its link states back (through the Python API that was most of
+a robot step; bench/RESULTS.md). pybullet still loads the model and answers the Jacobian; the
 frames agree with its ``getLinkStates`` to rounding (tests/simulator/robot/test_kinematics.py).
 
 Frames are the URDF link frames. For joint j with parent link frame (P, R): the child's frame
