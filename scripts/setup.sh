@@ -1,6 +1,7 @@
 # Shared set-up for scripts/run.sh and scripts/test.sh (sourced, not run).
 # Creates .venv with Python 3.11 and installs the project with the pinned versions of
-# constraints.txt. A stamp file skips the install when nothing changed since the last one.
+# constraints.txt. A stamp file per extras skips the install when nothing changed since the
+# last one; the test install also serves the system, so run.sh after test.sh installs nothing.
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -18,6 +19,17 @@ soe_python() {
     return 1
 }
 
+# soe_installed HASH EXTRAS: whether .venv holds the install of EXTRAS pinned by HASH. Every
+# install with extras includes the base one, so for no extras any stamp of HASH will do.
+soe_installed() {
+    local hash=$1 extras=$2
+    if [ -n "$extras" ]; then
+        [ -f ".venv/.soe-installed-${hash}-${extras}" ]
+    else
+        compgen -G ".venv/.soe-installed-${hash}-*" >/dev/null
+    fi
+}
+
 # soe_setup EXTRAS: EXTRAS is "" for the system, "test" for the test suite.
 soe_setup() {
     local extras=$1
@@ -27,14 +39,25 @@ soe_setup() {
     fi
     local spec="."
     [ -n "$extras" ] && spec=".[${extras}]"
-    local stamp
-    stamp=$(cat pyproject.toml constraints.txt | sha256sum | cut -c1-16)-${extras:-base}
-    if [ ! -f ".venv/.soe-installed-${stamp}" ]; then
+    # One stamp per extras, named after the hash of what pins the install:
+    # .venv/.soe-installed-HASH-EXTRAS ("base" for none).
+    local hash stamp
+    hash=$(cat pyproject.toml constraints.txt | sha256sum | cut -c1-16)
+    stamp=".venv/.soe-installed-${hash}-${extras:-base}"
+    if ! soe_installed "$hash" "$extras"; then
         echo "== installing dependencies (${spec}, pinned by constraints.txt)"
         .venv/bin/python -m pip install --quiet --disable-pip-version-check --upgrade pip
         .venv/bin/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e "${spec}"
-        rm -f .venv/.soe-installed-*
-        touch ".venv/.soe-installed-${stamp}"
+        # stamps of another hash are stale; the other extras' stamps of this hash still hold
+        local old
+        for old in .venv/.soe-installed-*; do
+            [ -e "$old" ] || continue
+            case "$old" in
+                ".venv/.soe-installed-${hash}-"*) ;;
+                *) rm -f "$old" ;;
+            esac
+        done
+        touch "$stamp"
     fi
     # shellcheck disable=SC1091
     source .venv/bin/activate
