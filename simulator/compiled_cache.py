@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+from simulator import paths
+
 STALE_S = 24 * 3600.0  # a folder of other sources unused this long is removed, s
 
 
@@ -37,8 +39,7 @@ def cache_folder(root: Path) -> Path:
     if configured:
         base = Path(configured)
     else:
-        soe = os.environ.get("SOE_CACHE_DIR")
-        base = (Path(soe) if soe else Path.home() / ".cache" / "soe") / "numba"
+        base = paths.numba_dir()
     return base / sources_hash(root)
 
 

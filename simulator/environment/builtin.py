@@ -20,6 +20,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from simulator import paths
 from simulator.environment import profiles, regions
 from simulator.environment.surface import Surface
 
@@ -112,16 +113,10 @@ def recipe_hash(spec: dict[str, Any]) -> str:
     return digest.hexdigest()
 
 
-def cache_dir() -> Path:
-    """Where built environments are cached: ``$SOE_CACHE_DIR`` or ``~/.cache/soe``."""
-    configured = os.environ.get("SOE_CACHE_DIR")
-    return Path(configured) if configured else Path.home() / ".cache" / "soe"
-
-
 def cache_path(name: str, **overrides: Any) -> Path:
     """The cache file of a built-in (whether or not it exists yet)."""
     spec = recipe(name, **overrides)
-    return cache_dir() / "environments" / f"{name}-{recipe_hash(spec)[:16]}.npz"
+    return paths.environments_dir() / f"{name}-{recipe_hash(spec)[:16]}.npz"
 
 
 def environment(name: str, **overrides: Any) -> Environment:

@@ -203,12 +203,13 @@ def _build(args: argparse.Namespace) -> int:
         partial.unlink(missing_ok=True)
         raise CommandError(f"cannot write {out}: {error.strerror}") from None
     progress("save", 1, 1)
+    from simulator import paths
     from simulator.environment import store
 
     try:
         store.add(out, env)
     except OSError as error:
-        print(f"warning: not kept in the station's store {store.store_dir()} ({error.strerror})", file=sys.stderr)
+        print(f"warning: not kept in the station's store {paths.store_dir()} ({error.strerror})", file=sys.stderr)
     preview_path = None
     if not args.no_preview:
         preview_path = Path(args.preview) if args.preview else out.with_suffix(".png")
@@ -325,6 +326,7 @@ def _list() -> int:
 
 
 def _add(args: argparse.Namespace) -> int:
+    from simulator import paths
     from simulator.environment import store
     from simulator.environment.mesh import MeshError
 
@@ -333,7 +335,7 @@ def _add(args: argparse.Namespace) -> int:
     except MeshError as error:
         raise CommandError(str(error)) from None
     except OSError as error:
-        raise CommandError(f"cannot write the store {store.store_dir()}: {error.strerror}") from None
+        raise CommandError(f"cannot write the store {paths.store_dir()}: {error.strerror}") from None
     print(f"{args.file}: stored as environment {content_hash}")
     return 0
 

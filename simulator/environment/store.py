@@ -21,24 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
+from simulator import paths
 from simulator.environment.mesh import Environment, MeshError
 
 HASH_LENGTH = 64  # hex digits of a sha256 content hash
 
 
-def store_dir() -> Path:
-    """The folder of the store (whether or not it exists yet): ``$SOE_STORE_DIR``, or
-    ``environments/by-hash`` in the cache folder."""
-    from simulator.environment.builtin import cache_dir
-
-    configured = os.environ.get("SOE_STORE_DIR")
-    return Path(configured) if configured else cache_dir() / "environments" / "by-hash"
-
-
 def _path(content_hash: str) -> Path:
     if len(content_hash) != HASH_LENGTH or any(c not in "0123456789abcdef" for c in content_hash):
         raise ValueError(f"{content_hash!r} is not a {HASH_LENGTH}-hex content hash")
-    return store_dir() / f"{content_hash}.npz"
+    return paths.store_dir() / f"{content_hash}.npz"
 
 
 def add(source: Path, env: Environment | None = None) -> str:

@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from simulator import paths
 from simulator.environment import builtin, store
 from simulator.environment.mesh import Environment, MeshError
 from simulator.environment.procedural import horseshoe_tunnel
@@ -63,14 +64,14 @@ def test_an_altered_file_is_refused_and_nothing_is_stored(station, tmp_path):
     np.savez(altered, **arrays)
     with pytest.raises(MeshError, match="content hash mismatch"):
         store.add(altered)
-    assert not store.store_dir().exists() or not any(store.store_dir().iterdir())
+    assert not paths.store_dir().exists() or not any(paths.store_dir().iterdir())
 
 
 def test_a_stored_file_under_the_wrong_hash_is_refused_then_repaired_by_adding_again(station):
     env, path = station
     other = Environment.from_surface(horseshoe_tunnel(length=5.0, spacing=0.25, seed=5))
-    store.store_dir().mkdir(parents=True)
-    other.save(store.store_dir() / f"{env.content_hash}.npz")  # a file posing as env
+    paths.store_dir().mkdir(parents=True)
+    other.save(paths.store_dir() / f"{env.content_hash}.npz")  # a file posing as env
     with pytest.raises(MeshError, match="not " + env.content_hash):
         store.find(env.content_hash)
     store.add(path)  # the real file replaces the impostor
@@ -79,7 +80,7 @@ def test_a_stored_file_under_the_wrong_hash_is_refused_then_repaired_by_adding_a
 
 def test_a_built_in_resolves_by_its_content_hash_once_built(station):
     env = builtin.environment("drift", spacing=0.3, length=6.0)
-    assert store.store_dir().parent.parent == builtin.cache_dir()
+    assert paths.store_dir().parent.parent == paths.cache_root()
     assert store.find(env.content_hash).content_hash == env.content_hash
     header = store.header_hash(builtin.cache_path("drift", spacing=0.3, length=6.0))
     assert header == env.content_hash
@@ -95,4 +96,4 @@ def test_env_add_command_stores_a_file_and_refuses_a_broken_one(station, tmp_pat
     broken.write_bytes(b"not an environment")
     assert main(["env", "add", str(broken)]) == 2
     assert "not a readable environment file" in capsys.readouterr().err
-    assert json.dumps(sorted(p.name for p in store.store_dir().iterdir())) == json.dumps([f"{env.content_hash}.npz"])
+    assert json.dumps(sorted(p.name for p in paths.store_dir().iterdir())) == json.dumps([f"{env.content_hash}.npz"])
