@@ -169,7 +169,7 @@ def preview_image(env: Any, size: tuple[int, int] = (1200, 1000), title: str | N
     from PIL import Image, ImageDraw, ImageFont
 
     from simulator.environment import regions
-    from simulator.environment.mesh import vertex_normals
+    from simulator.environment.geometry import vertex_normals
 
     vertices = np.asarray(env.rest_vertices if hasattr(env, "rest_vertices") else env.vertices)
     faces = np.asarray(env.faces)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from simulator.environment.mesh import morton_codes
+from simulator.environment.geometry import morton_codes
 from simulator.robot.spec import Shape
 
 KIND = {"box": 0, "cylinder": 1, "sphere": 2}

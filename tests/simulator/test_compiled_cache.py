@@ -47,9 +47,9 @@ def test_installing_prunes_folders_of_other_sources_left_unused(tmp_path, monkey
 
 def test_the_simulators_kernels_cache_in_the_folder_of_its_sources():
     import simulator
-    from simulator.environment.mesh import _edge_lengths
+    from simulator.environment.geometry import edge_lengths
 
     folder = compiled_cache.cache_folder(compiled_cache.Path(simulator.__file__).resolve().parent)
     assert os.environ["NUMBA_CACHE_DIR"] == str(folder)
-    _edge_lengths(np.zeros((2, 3)), np.array([0, 1, 2], dtype=np.int64), np.array([1, 0], dtype=np.int32))
+    edge_lengths(np.zeros((2, 3)), np.array([0, 1, 2], dtype=np.int64), np.array([1, 0], dtype=np.int32))
     assert any(folder.rglob("*edge_lengths*.nbi"))

@@ -13,7 +13,7 @@ from numba import njit
 from simulator.concrete.engine import ConcreteEngine
 from simulator.concrete.kernels import incidence_angle_deg
 from simulator.concrete.model import AdhesionModel, SpraySettings
-from simulator.environment.mesh import vertex_normals
+from simulator.environment.geometry import vertex_normals
 
 from .meshes import panel, tunnel
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from simulator.concrete.engine import ConcreteEngine
 from simulator.concrete.model import SpraySettings
-from simulator.environment.mesh import vertex_normals
+from simulator.environment.geometry import vertex_normals
 
 from .meshes import tunnel
 

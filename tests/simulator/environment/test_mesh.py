@@ -10,12 +10,12 @@ import pytest
 
 from simulator.environment import procedural
 from simulator.environment.corners import corner_mask
+from simulator.environment.geometry import morton_codes
 from simulator.environment.mesh import (
     Environment,
     MeshError,
     SelectorError,
     _read_arrays,
-    morton_codes,
 )
 from simulator.environment.panel import flat_panel
 from simulator.environment.surface import Surface
