@@ -20,19 +20,15 @@ import functools
 import hashlib
 import json
 import math
-import mmap
-import os
 import re
-import struct
 import zipfile
-import zlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from simulator.environment import corners as _corners
-from simulator.environment import geometry
+from simulator.environment import geometry, npzfile
 from simulator.environment.geometry import (
     cluster_bounds,
     cluster_vertices,
@@ -64,21 +60,6 @@ three hundred steps of a 1024-ray jet, for readers that look every step or so.""
 BLOCK_CLUSTERS = 8
 """Clusters per block, the level between segments and clusters in the culling hierarchy."""
 
-FILE_FORMAT = "soe-environment"
-FILE_VERSION = 1
-
-# The per-vertex structures derived from the geometry that a cache file may carry along
-# (Environment.save(derived=True)), with their dtypes and whether they are per vertex (n),
-# (n, 3), or a CSR (ptr, idx) pair.
-_DERIVED_ARRAYS = {
-    "rest_normals": np.float64, "vertex_area": np.float64, "vf_ptr": np.int64, "vf_idx": np.int32,
-    "vv_ptr": np.int64, "vv_idx": np.int32, "seg_touch_ptr": np.int64, "seg_touch_idx": np.int32,
-}
-# The bounds kept current with the vertices, (c, 3) per cluster, (b, 3) per block, (k, 3) per
-# segment, float64 m. A cache file with no concrete also carries them for its bare rock, as
-# "rest_" + name, among its derived structures.
-_BOUNDS = ("cluster_lo", "cluster_hi", "block_lo", "block_hi", "seg_lo", "seg_hi")
-
 
 class MeshError(ValueError):
     """A mesh that cannot become an Environment; the message says what is wrong and where."""
@@ -86,112 +67,6 @@ class MeshError(ValueError):
 
 class SelectorError(ValueError):
     """A region selector that does not parse or names an unknown region."""
-
-
-# the fixed part of a zip member's local header (APPNOTE.TXT 4.3.7): signature, 22 bytes of
-# versions, flags, dates, CRC and sizes (the central directory's copies are used), name length
-# and extra field length
-_LOCAL_HEADER = struct.Struct("<4s22xHH")
-
-# Where a stored member's array data starts in a file written by :func:`_save_stored`: a
-# multiple of this many bytes (the .npy header is padded to 64 bytes too), so the array can be
-# used where it lies in the mapped file.
-_ALIGN = 64
-# The zip extra-field record that pads a local header to that boundary (an ID no zip tool
-# assigns, as Android's zipalign uses; readers skip records they do not know).
-_PAD_RECORD = 0xD935
-# zipfile's zip64 record in every local header of a member written with force_zip64 (id, size,
-# two 8-byte sizes).
-_ZIP64_LOCAL = 20
-
-
-def _save_stored(handle: Any, arrays: dict[str, np.ndarray]) -> None:
-    """``numpy.savez`` to the open binary file ``handle``: an uncompressed ``.npz`` that numpy
-    and every zip reader read as usual, with each member's array data starting on an
-    :data:`_ALIGN`-byte boundary of the file (a padding record in its local header's extra
-    field), where :func:`_read_arrays` maps it instead of reading it."""
-    with zipfile.ZipFile(handle, mode="w", compression=zipfile.ZIP_STORED, allowZip64=True) as archive:
-        for key, value in arrays.items():
-            array = np.ascontiguousarray(value)
-            info = zipfile.ZipInfo(key + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_STORED
-            data_at = handle.tell() + _LOCAL_HEADER.size + len(info.filename.encode()) + _ZIP64_LOCAL + 4
-            pad = -data_at % _ALIGN
-            info.extra = struct.pack("<HH", _PAD_RECORD, pad) + bytes(pad)
-            with archive.open(info, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, array, allow_pickle=False)
-
-
-def _read_arrays(path: Path) -> dict[str, np.ndarray]:
-    """Every array of the ``.npz`` at ``path``, by name, as :func:`numpy.load` gives them.
-
-    The file is mapped (privately: writing to an array changes only this process's copy of
-    the pages written). A member stored uncompressed whose data lies on its dtype's alignment
-    (every member of a file :func:`_save_stored` wrote) is used where it lies, and one that
-    does not is copied out of the mapping; either way its CRC-32 is checked against the zip
-    directory as zipfile checks it. Any other member goes through numpy.load. Raises what
-    numpy.load raises for a file that is not a sound ``.npz``, and ValueError for a member
-    whose CRC or size is wrong.
-    """
-    arrays = {}
-    with np.load(path, allow_pickle=False) as data:
-        stored = {info.filename: info for info in data.zip.infolist()}
-        size = os.fstat(data.fid.fileno()).st_size
-        mapped = mmap.mmap(data.fid.fileno(), 0, access=mmap.ACCESS_COPY) if size else None
-        for key in data.files:
-            info = stored.get(key + ".npy")
-            array = _read_stored(data.fid, mapped, info) if info is not None and mapped is not None else None
-            arrays[key] = data[key] if array is None else array
-    return arrays
-
-
-def _read_stored(handle: Any, mapped: mmap.mmap, info: zipfile.ZipInfo) -> np.ndarray | None:
-    """The array of the stored ``.npy`` member ``info`` of the open zip ``handle``, mapped as
-    ``mapped``, its CRC-32 checked; None for a member this does not read (compressed,
-    encrypted, Fortran-ordered, an object or an unusual ``.npy`` version), which numpy.load
-    then reads."""
-    if info.compress_type != zipfile.ZIP_STORED or info.flag_bits & 0x1:
-        return None
-    handle.seek(info.header_offset)
-    signature, name_length, extra_length = _LOCAL_HEADER.unpack(handle.read(_LOCAL_HEADER.size))
-    if signature != b"PK\x03\x04":
-        raise zipfile.BadZipFile(f"bad local header of member {info.filename!r}")
-    handle.seek(name_length + extra_length, 1)
-    start = handle.tell()
-    version = np.lib.format.read_magic(handle)
-    if version == (1, 0):
-        shape, fortran_order, dtype = np.lib.format.read_array_header_1_0(handle)
-    elif version == (2, 0):
-        shape, fortran_order, dtype = np.lib.format.read_array_header_2_0(handle)
-    else:
-        return None
-    if fortran_order or dtype.hasobject or dtype.itemsize == 0:
-        return None
-    header_length = handle.tell() - start
-    count = math.prod(shape)
-    nbytes = count * dtype.itemsize
-    if header_length + nbytes != info.file_size:
-        raise ValueError(f"member {info.filename!r} is {info.file_size} bytes, its header describes "
-                         f"{header_length + nbytes}")
-    if start + info.file_size > len(mapped):
-        raise EOFError(f"member {info.filename!r} is cut short")
-    at = start + header_length
-    with memoryview(mapped) as view:
-        crc = zlib.crc32(view[at:at + nbytes], zlib.crc32(view[start:at]))
-    if crc != info.CRC:
-        raise zipfile.BadZipFile(f"bad CRC-32 for member {info.filename!r}")
-    array = np.frombuffer(mapped, dtype=dtype, count=count, offset=at).reshape(shape)
-    return array if array.flags.aligned else array.copy()
-
-
-def _hash_geometry(surface: Surface) -> str:
-    digest = hashlib.sha256()
-    digest.update(f"{FILE_FORMAT}/{FILE_VERSION}".encode())
-    for array in (surface.vertices, surface.faces, surface.region_id, surface.chainage, surface.girth):
-        digest.update(str(array.shape).encode())
-        digest.update(np.ascontiguousarray(array))  # its bytes, without a copy
-    digest.update(json.dumps(list(surface.region_names)).encode())
-    return digest.hexdigest()
 
 
 def _cluster_counts(seg_face_ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -205,55 +80,10 @@ def derived_key() -> str:
     """sha256 of the file format and of the source of this module, of the geometry kernels'
     and of the corner strips', hex: what marks the derived structures a cache file carries, so
     a change to the code that builds them is never served structures built by the old code."""
-    digest = hashlib.sha256(f"{FILE_FORMAT}/{FILE_VERSION}".encode())
+    digest = hashlib.sha256(f"{npzfile.FILE_FORMAT}/{npzfile.FILE_VERSION}".encode())
     for module in (__file__, geometry.__file__, _corners.__file__):
         digest.update(Path(module).read_bytes())
     return digest.hexdigest()
-
-
-def _checked_derived(info: Any, arrays: dict[str, np.ndarray], n: int, m: int, seg_face_ptr: np.ndarray
-                     ) -> dict[str, Any] | None:
-    """The derived structures of a file when they were built by this code and are whole and in
-    range (so no kernel can index outside an array), with its bare rock's bounds (finite, lo <=
-    hi) under "rest_bounds" when it has them; None to rebuild them."""
-    k = len(seg_face_ptr) - 1
-    if not isinstance(info, dict) or info.get("key") != derived_key() or any(a not in arrays for a in _DERIVED_ARRAYS):
-        return None
-    out = {name: arrays[name] for name in _DERIVED_ARRAYS}
-    if any(out[name].dtype != dtype for name, dtype in _DERIVED_ARRAYS.items()):
-        return None
-    if (out["rest_normals"].shape != (n, 3) or out["vertex_area"].shape != (n,)
-            or not np.isfinite(out["rest_normals"]).all() or not np.isfinite(out["vertex_area"]).all()):
-        return None
-    for ptr, idx, rows, bound in (("vf_ptr", "vf_idx", n, m), ("vv_ptr", "vv_idx", n, n),
-                                  ("seg_touch_ptr", "seg_touch_idx", k, m)):
-        p, i = out[ptr], out[idx]
-        if (p.shape != (rows + 1,) or i.ndim != 1 or p[0] != 0 or p[-1] != len(i) or (np.diff(p) < 0).any()
-                or (len(i) and (i.min() < 0 or i.max() >= bound))):
-            return None
-    corners = arrays.get("corners")
-    if corners is None or corners.dtype != np.bool_ or corners.shape != (n,):
-        return None
-    out["corners"] = corners
-    lengths = info.get("edge_length")
-    if (not isinstance(lengths, dict) or set(lengths) != {"min", "median", "mean", "max"}
-            or not all(isinstance(x, float) and math.isfinite(x) for x in lengths.values())):
-        return None
-    out["edge_length"] = lengths
-    saved = ["rest_" + name in arrays for name in _BOUNDS]
-    if all(saved):
-        clusters, blocks = _cluster_counts(seg_face_ptr)
-        rows = (int(clusters.sum()),) * 2 + (int(blocks.sum()),) * 2 + (k,) * 2
-        bounds = tuple(arrays["rest_" + name] for name in _BOUNDS)
-        if any(b.dtype != np.float64 or b.shape != (r, 3) or not np.isfinite(b).all()
-               for b, r in zip(bounds, rows, strict=True)):
-            return None
-        if any((bounds[i] > bounds[i + 1]).any() for i in (0, 2, 4)):
-            return None
-        out["rest_bounds"] = bounds
-    elif any(saved):
-        return None
-    return out
 
 
 _CHAINAGE = re.compile(r"^chainage:\s*(-?\d+(?:\.\d*)?)\s*-\s*(-?\d+(?:\.\d*)?)$")
@@ -325,14 +155,14 @@ class Environment:
         self.girth = surface.girth
         self.seg_vertex_ptr = np.ascontiguousarray(seg_vertex_ptr, dtype=np.int64)
         self.seg_face_ptr = np.ascontiguousarray(seg_face_ptr, dtype=np.int64)
-        self.content_hash = content_hash if content_hash is not None else _hash_geometry(surface)
+        self.content_hash = content_hash if content_hash is not None else npzfile.hash_geometry(surface)
         n, m, k = self.n_vertices, self.n_faces, self.n_segments
 
         self.vertex_segment = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.seg_vertex_ptr))
         self.face_segment = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.seg_face_ptr))
         self.derived_from_file = derived is not None
         if derived is not None:
-            for name in _DERIVED_ARRAYS:
+            for name in npzfile.DERIVED_ARRAYS:
                 setattr(self, name, derived[name])
             self.edge_length = dict(derived["edge_length"])
             self._corners: np.ndarray | None = derived["corners"]
@@ -431,17 +261,17 @@ class Environment:
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
         header = {
-            "format": FILE_FORMAT, "version": FILE_VERSION, "content_hash": self.content_hash,
+            "format": npzfile.FILE_FORMAT, "version": npzfile.FILE_VERSION, "content_hash": self.content_hash,
             "region_names": list(self.region_names), "segment_size": self.segment_size, "meta": self.meta,
         }
         extra = {}
         if derived:
             header["derived"] = {"key": derived_key(), "edge_length": self.edge_length}
-            extra = {name: getattr(self, name) for name in _DERIVED_ARRAYS}
+            extra = {name: getattr(self, name) for name in npzfile.DERIVED_ARRAYS}
             extra["corners"] = self.corners
             if not self.thickness.any():  # the bounds set_thickness gives this thickness
                 at = self.rest_vertices + self.thickness[:, None] * self.rest_normals
-                bounds = zip(_BOUNDS, self._bounds_of(at), strict=True)
+                bounds = zip(npzfile.BOUNDS, self._bounds_of(at), strict=True)
                 extra.update({"rest_" + name: value for name, value in bounds})
         arrays = dict(
             header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
@@ -449,18 +279,7 @@ class Environment:
             chainage=self.chainage, girth=self.girth, seg_vertex_ptr=self.seg_vertex_ptr,
             seg_face_ptr=self.seg_face_ptr, thickness=self.thickness, **extra,
         )
-        # written beside it and renamed over it: a file is never seen half written, and a
-        # process that has the old one mapped (see load) keeps reading the old one whole
-        partial = path.with_name(f".{path.name}.{os.getpid()}.part")
-        try:
-            with open(partial, "wb") as handle:
-                if compress:
-                    np.savez_compressed(handle, **arrays)
-                else:
-                    _save_stored(handle, arrays)
-            os.replace(partial, path)
-        finally:
-            partial.unlink(missing_ok=True)
+        npzfile.write(path, arrays, compress)
         return path
 
     @classmethod
@@ -468,7 +287,7 @@ class Environment:
         """Read an environment written by :meth:`save`; MeshError if it is not one or is corrupt."""
         path = Path(path)
         try:
-            arrays = _read_arrays(path)
+            arrays = npzfile.read_arrays(path)
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
             raise MeshError(f"{path}: not a readable environment file ({error})") from None
         needed = ("header", "rest_vertices", "faces", "region_id", "chainage", "girth",
@@ -478,7 +297,7 @@ class Environment:
             raise MeshError(f"{path}: not an environment file (missing {', '.join(missing)})")
         try:
             header = json.loads(arrays["header"].tobytes().decode())
-            if header.get("format") != FILE_FORMAT or header.get("version") != FILE_VERSION:
+            if header.get("format") != npzfile.FILE_FORMAT or header.get("version") != npzfile.FILE_VERSION:
                 raise MeshError(
                     f"{path}: unsupported file format {header.get('format')!r} version {header.get('version')!r}"
                 )
@@ -495,7 +314,7 @@ class Environment:
             raise MeshError(str(error)) from None
         if not np.isfinite(surface.vertices).all():
             raise MeshError(f"{path}: vertices contain NaN or infinite values")
-        actual = _hash_geometry(surface)
+        actual = npzfile.hash_geometry(surface)
         if actual != header.get("content_hash"):
             raise MeshError(
                 f"{path}: content hash mismatch (header says {header.get('content_hash')}, the geometry "
@@ -510,7 +329,9 @@ class Environment:
             raise MeshError(f"{path}: seg_vertex_ptr and seg_face_ptr disagree on the segment count")
         if thickness.shape != (n,) or not np.isfinite(thickness).all():
             raise MeshError(f"{path}: thickness must be {n} finite values")
-        derived = _checked_derived(header.get("derived"), arrays, n, m, fptr)
+        clusters, blocks = _cluster_counts(fptr)
+        derived = npzfile.checked_derived(header.get("derived"), arrays, derived_key(), n, m, len(fptr) - 1,
+                                          int(clusters.sum()), int(blocks.sum()))
         return cls(surface, vptr, fptr, segment_size, thickness=thickness, content_hash=actual,
                    derived=derived)
 
@@ -567,7 +388,7 @@ class Environment:
         self._set_thickness(thickness, None)
 
     def _set_thickness(self, thickness: np.ndarray | float, rest_bounds: tuple[np.ndarray, ...] | None) -> None:
-        """:meth:`set_thickness`, taking the bounds from ``rest_bounds`` (the :data:`_BOUNDS`
+        """:meth:`set_thickness`, taking the bounds from ``rest_bounds`` (the :data:`~simulator.environment.npzfile.BOUNDS`
         arrays, this Environment's own, checked) when the thickness is zero everywhere: the
         bounds :meth:`refresh_bounds` gives then, saved with a cache file."""
         values = np.broadcast_to(np.asarray(thickness, dtype=np.float64), (self.n_vertices,))
@@ -581,7 +402,7 @@ class Environment:
         else:
             self.normals = self.rest_normals.copy()
         if bare and rest_bounds is not None:
-            for name, value in zip(_BOUNDS, rest_bounds, strict=True):
+            for name, value in zip(npzfile.BOUNDS, rest_bounds, strict=True):
                 setattr(self, name, value)
         else:
             self.refresh_bounds()
@@ -594,11 +415,11 @@ class Environment:
 
     def refresh_bounds(self) -> None:
         """Recompute every cluster's, block's and segment's bounds from the current vertices."""
-        for name, value in zip(_BOUNDS, self._bounds_of(self.vertices), strict=True):
+        for name, value in zip(npzfile.BOUNDS, self._bounds_of(self.vertices), strict=True):
             setattr(self, name, value)
 
     def _bounds_of(self, vertices: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The :data:`_BOUNDS` arrays of this mesh with its vertices at ``vertices`` (n, 3), m."""
+        """The :data:`~simulator.environment.npzfile.BOUNDS` arrays of this mesh with its vertices at ``vertices`` (n, 3), m."""
         cluster_lo, cluster_hi = cluster_bounds(vertices, self.faces, self.cluster_face_ptr)
         block_lo = np.minimum.reduceat(cluster_lo, self.block_cluster_ptr[:-1], axis=0)
         block_hi = np.maximum.reduceat(cluster_hi, self.block_cluster_ptr[:-1], axis=0)

@@ -11,12 +11,8 @@ import pytest
 from simulator.environment import procedural
 from simulator.environment.corners import corner_mask
 from simulator.environment.geometry import morton_codes
-from simulator.environment.mesh import (
-    Environment,
-    MeshError,
-    SelectorError,
-    _read_arrays,
-)
+from simulator.environment.mesh import Environment, MeshError, SelectorError
+from simulator.environment.npzfile import read_arrays
 from simulator.environment.panel import flat_panel
 from simulator.environment.surface import Surface
 
@@ -195,7 +191,7 @@ def test_derived_structures_that_are_damaged_or_stale_are_rebuilt(tunnel_env, tm
 @pytest.mark.parametrize("compress", [False, True])
 def test_files_read_as_numpy_reads_them(tunnel_env, tmp_path, compress):
     path = tunnel_env.save(tmp_path / "env.npz", compress=compress, derived=True)
-    arrays = _read_arrays(path)
+    arrays = read_arrays(path)
     with np.load(path) as data:
         assert sorted(arrays) == sorted(data.files)
         for name in data.files:
@@ -224,14 +220,14 @@ def test_an_uncompressed_file_lays_its_arrays_on_64_byte_boundaries_and_loads_th
     assert len(offsets) > 15 and all(at % 64 == 0 for at in offsets.values()), offsets
     with zipfile.ZipFile(path) as archive:
         assert archive.testzip() is None
-    arrays = _read_arrays(path)
+    arrays = read_arrays(path)
     assert not any(array.flags.owndata for array in arrays.values())  # views of the mapped file
     # a file numpy wrote itself, its arrays wherever they fall, loads the same
     plain = tmp_path / "plain.npz"
     with np.load(path) as data:
         np.savez(plain, **{key: data[key] for key in data.files})
     assert any(at % 8 for at in _data_offsets(plain).values())
-    again = _read_arrays(plain)
+    again = read_arrays(plain)
     for name, array in arrays.items():
         assert np.array_equal(again[name], array) and again[name].flags.aligned, name
     assert Environment.load(plain).derived_from_file
