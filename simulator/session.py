@@ -697,7 +697,7 @@ class Session:
     # --- statistics -------------------------------------------------------------------------
 
     def _mask(self, selector: str | None, field_path: str) -> np.ndarray:
-        from simulator.environment.mesh import SelectorError
+        from simulator.environment.selectors import SelectorError
 
         try:
             return self.env.region_mask(selector)

@@ -20,7 +20,6 @@ import functools
 import hashlib
 import json
 import math
-import re
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -28,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from simulator.environment import corners as _corners
-from simulator.environment import geometry, npzfile
+from simulator.environment import geometry, npzfile, selectors
 from simulator.environment.geometry import (
     cluster_bounds,
     cluster_vertices,
@@ -65,10 +64,6 @@ class MeshError(ValueError):
     """A mesh that cannot become an Environment; the message says what is wrong and where."""
 
 
-class SelectorError(ValueError):
-    """A region selector that does not parse or names an unknown region."""
-
-
 def _cluster_counts(seg_face_ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """How many clusters and how many blocks each segment has, (k,) int64 each."""
     clusters = -(-np.diff(seg_face_ptr) // CLUSTER_FACES)
@@ -84,9 +79,6 @@ def derived_key() -> str:
     for module in (__file__, geometry.__file__, _corners.__file__):
         digest.update(Path(module).read_bytes())
     return digest.hexdigest()
-
-
-_CHAINAGE = re.compile(r"^chainage:\s*(-?\d+(?:\.\d*)?)\s*-\s*(-?\d+(?:\.\d*)?)$")
 
 
 # ------------------------------------------------------------------------------------------
@@ -476,38 +468,11 @@ class Environment:
         return float(volume.sum() if mask is None else volume[mask].sum())
 
     def region_mask(self, selector: str | None) -> np.ndarray:
-        """Vertices selected by ``selector``, (n,) bool.
-
-        Grammar: terms joined by ``+`` (union), each term factors joined by ``&`` (intersection);
-        a factor is a region name, ``all``, or ``chainage:A-B`` (metres, inclusive).
-        Examples: ``"left_wall"``, ``"left_wall+crown"``, ``"left_wall&chainage:2-6"``;
-        None or ``""`` selects everything. Raises SelectorError naming the known regions.
-        """
-        if selector is None or not selector.strip():
-            return np.ones(self.n_vertices, dtype=bool)
-        result = np.zeros(self.n_vertices, dtype=bool)
-        for term in selector.split("+"):
-            part = np.ones(self.n_vertices, dtype=bool)
-            for factor in term.split("&"):
-                part &= self._factor_mask(factor.strip(), selector)
-            result |= part
-        return result
-
-    def _factor_mask(self, factor: str, selector: str) -> np.ndarray:
-        if factor == "all":
-            return np.ones(self.n_vertices, dtype=bool)
-        if factor in self.region_names:
-            return self.region_id == self.region_names.index(factor)
-        match = _CHAINAGE.match(factor)
-        if match:
-            a, b = float(match.group(1)), float(match.group(2))
-            if a > b:
-                raise SelectorError(f"bad region selector {selector!r}: chainage range {a:g}-{b:g} is reversed")
-            return (self.chainage >= a) & (self.chainage <= b)
-        raise SelectorError(
-            f"bad region selector {selector!r}: {factor!r} is not a region "
-            f"(known: {', '.join(self.region_names)}, all, chainage:A-B)"
-        )
+        """Vertices selected by ``selector``, (n,) bool (the grammar of
+        :mod:`simulator.environment.selectors`: e.g. ``"left_wall"``, ``"left_wall+crown"``,
+        ``"left_wall&chainage:2-6"``; None or ``""`` selects everything). Raises
+        :class:`~simulator.environment.selectors.SelectorError` naming the known regions."""
+        return selectors.region_mask(selector, self.region_names, self.region_id, self.chainage)
 
     def summary(self) -> dict[str, Any]:
         """Sizes, spacing and bounds as a JSON-friendly dict (for CLI output and logs)."""

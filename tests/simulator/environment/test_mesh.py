@@ -11,9 +11,10 @@ import pytest
 from simulator.environment import procedural
 from simulator.environment.corners import corner_mask
 from simulator.environment.geometry import morton_codes
-from simulator.environment.mesh import Environment, MeshError, SelectorError
+from simulator.environment.mesh import Environment, MeshError
 from simulator.environment.npzfile import read_arrays
 from simulator.environment.panel import flat_panel
+from simulator.environment.selectors import SelectorError
 from simulator.environment.surface import Surface
 
 
