@@ -43,10 +43,13 @@ def load_environment_file(path: str | os.PathLike | None) -> Environment | None:
     """
     if path is None:
         return None
-    from simulator.environment.mesh import Environment, MeshError
+    from pathlib import Path
+
+    from simulator.environment.mesh import MeshError
+    from simulator.environment.resolve import resolve
 
     try:
-        return Environment.load(path)
+        return resolve(Path(path))  # a path object: always a file, never a name or a hash
     except MeshError as error:
         raise CommandError(str(error)) from None
 

@@ -128,7 +128,8 @@ class StepResult(NamedTuple):
 
 
 def _build_environment(scenario: Scenario, environment: Any) -> Any:
-    """The scenario's environment, fresh (no concrete): the one given, or the built-in."""
+    """The scenario's environment, fresh (no concrete): the one given, or the one it names
+    (from the station's store by content hash, or the built-in)."""
     if environment is not None:
         if scenario.environment_is_hash and environment.content_hash != scenario.environment:
             raise ScenarioError("environment", f"the scenario names environment {scenario.environment}, "
@@ -136,25 +137,18 @@ def _build_environment(scenario: Scenario, environment: Any) -> Any:
         env = environment.copy()
         env.reset_concrete()
         return env
-    if scenario.environment_is_hash:
-        from simulator.environment import store
-        from simulator.environment.mesh import MeshError
-
-        try:
-            found = store.find(scenario.environment)
-        except MeshError as error:
-            raise ScenarioError("environment", f"the stored file is unusable: {error}") from None
-        if found is None:
-            raise ScenarioError("environment", f"environment {scenario.environment} is not on this station; "
-                                               "add its file (python -m simulator env add ENV.npz) or pass it "
-                                               "(--environment ENV.npz)")
-        return found
-    from simulator.environment import builtin
+    from simulator.environment.builtin import BuiltinError
+    from simulator.environment.mesh import MeshError
+    from simulator.environment.resolve import EnvironmentNotFound, resolve
 
     try:
-        return builtin.environment(scenario.environment)
-    except builtin.BuiltinError as error:
+        return resolve(scenario.environment)
+    except (EnvironmentNotFound, BuiltinError) as error:
         raise ScenarioError("environment", str(error)) from None
+    except MeshError as error:
+        if not scenario.environment_is_hash:
+            raise
+        raise ScenarioError("environment", f"the stored file is unusable: {error}") from None
 
 
 def _model_from_doc(cls: type, doc: dict[str, Any] | None) -> Any:

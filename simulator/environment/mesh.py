@@ -11,6 +11,13 @@ current, displaced geometry (``rest + thickness * rest_normal``). Segment and cl
 ``seg_version`` are kept current by whoever moves vertices (the concrete engine updates only
 what it touched; :meth:`Environment.set_thickness` redoes everything). Files are one ``.npz``
 with the arrays and a JSON header that carries the metadata and a sha256 content hash.
+
+This module holds the class and :class:`MeshError`; what it is built with lives beside it:
+the checks and repairs of a surface in :mod:`~simulator.environment.repair`, the geometry
+kernels in :mod:`~simulator.environment.geometry`, the file format in
+:mod:`~simulator.environment.npzfile` and the region-selector grammar in
+:mod:`~simulator.environment.selectors`. Finding an environment by file, content hash or
+built-in name is :mod:`~simulator.environment.resolve`.
 """
 
 from __future__ import annotations
@@ -79,10 +86,6 @@ def derived_key() -> str:
     for module in (__file__, geometry.__file__, _corners.__file__):
         digest.update(Path(module).read_bytes())
     return digest.hexdigest()
-
-
-# ------------------------------------------------------------------------------------------
-# the Environment
 
 
 class Environment:

@@ -12,7 +12,6 @@ running totals, the requirement panel from the latest evaluation, warnings).
 from __future__ import annotations
 
 import math
-import os
 from collections import deque
 from dataclasses import dataclass
 
@@ -33,22 +32,20 @@ WARNING_TEXT = {"collision": "COLLISION: boom against the rock", "near_rock": "n
 
 
 def load_environment(source: str):
-    """An Environment from a ``.npz`` file path or a built-in name (``drift``, ``curved``, ...).
+    """An Environment from a ``.npz`` file path, a content hash the station's store holds or a
+    built-in name (``drift``, ``curved``, ...): :func:`simulator.environment.resolve.resolve`.
 
-    Raises ValueError with a clear message for an unknown name or an unreadable file.
+    Raises ValueError with a clear message for an unknown name or hash or an unreadable file.
     """
-    from simulator.environment import builtin
-    from simulator.environment.mesh import Environment, MeshError
+    from simulator.environment.mesh import MeshError
+    from simulator.environment.resolve import EnvironmentNotFound, resolve
 
-    if source.endswith(".npz") or os.sep in source:
-        try:
-            return Environment.load(source)
-        except (OSError, MeshError) as error:
-            raise ValueError(f"cannot load environment {source}: {error}") from None
-    if source not in builtin.names():
-        raise ValueError(f"unknown environment {source!r}; built-in ones: {', '.join(builtin.names())}, "
-                         "or give an environment file (.npz)")
-    return builtin.environment(source)
+    try:
+        return resolve(source)
+    except EnvironmentNotFound as error:
+        raise ValueError(str(error)) from None
+    except (OSError, MeshError) as error:
+        raise ValueError(f"cannot load environment {source}: {error}") from None
 
 
 def quaternion_matrix(q: np.ndarray) -> np.ndarray:
