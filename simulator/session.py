@@ -46,10 +46,10 @@ from simulator.sessionlog import LogWriter
 FIELD_REFRESH_S = 0.5
 # A logged session writes its state into the log every this many seconds of simulated time,
 # so that a verifier can replay the stretches between them side by side (see
-# simulator.sessionlog.replay_log): a trade between the log's size (on the bench's session a
-# checkpoint after five minutes of spraying is 0.51 MB, the controls of ten minutes 0.5 MB)
-# and how many cores can share a replay (four stretches in ten minutes). Writing that one
-# took 26-44 ms on the bench machine (docs/session.md, "Checkpoints").
+# simulator.sessionlog.replay_log): a trade between the log's size (one checkpoint is as large
+# as minutes of controls) and how many cores can share a replay (four stretches in ten
+# minutes); writing one also holds the session up for a moment (docs/session.md,
+# "Checkpoints").
 CHECKPOINT_EVERY_S = 150.0
 
 # Metrics summarised from the thickness field, the costly part of a snapshot.

@@ -56,8 +56,9 @@ DEFAULT_SEGMENT_SIZE_M = 2.0
 per segment at 1-3 cm spacing, so a jet touches a handful of segments)."""
 
 CLUSTER_FACES = 16
-"""Triangles per culling cluster inside a segment (measured on the 1M-vertex benchmark tunnel:
-16 gave the fastest cone cast among 16, 32 and 64, by 5-10 %)."""
+"""Triangles per culling cluster inside a segment. The cone cast tests a cluster's box before
+its triangles: smaller clusters have tighter boxes that cull more, larger ones need fewer box
+tests; this size made the cone cast fastest on the million-vertex tunnel of bench/concrete.py."""
 
 TOUCHED_LOG = 1 << 16
 """Entries of the log of vertices the concrete engine moved (Environment.touched_log): about
@@ -245,12 +246,12 @@ class Environment:
 
         One ``.npz`` (the suffix is added when missing) holding the arrays and a JSON header
         with the metadata and the content hash; ``compress`` False stores the arrays as they are
-        (about twice the size, read several times faster: for caches that are loaded often).
+        (larger, but mapped on load instead of inflated: for caches that are loaded often).
         ``derived`` also stores the normals, areas, adjacency and corner strips built from the geometry and,
         when there is no concrete, the bounds of the bare rock's clusters, blocks and segments,
         marked with :func:`derived_key` (the code that builds them): :meth:`load` takes them
-        instead of rebuilding them while that code is unchanged (for caches; about 0.3 s of a
-        750,000-vertex tunnel's 0.4 s load, and the bounds 0.04 s more). Returns the path written.
+        instead of rebuilding them while that code is unchanged (for caches: rebuilding them is
+        most of the work of a load, which every session start pays). Returns the path written.
         """
         path = Path(path)
         if path.suffix != ".npz":
@@ -336,7 +337,8 @@ class Environment:
         crown meet the face and the walls the invert
         (:func:`simulator.environment.corners.corner_mask`). They depend only on the rest
         geometry and the regions: found on first use, or read from a cache file, which carries
-        them with its other derived structures (finding them takes about 0.3 s on drift)."""
+        them with its other derived structures (finding them is slow next to a cached load, so
+        only an environment that uses them pays for it)."""
         if self._corners is None:
             mask = _corners.corner_mask(self)
             mask.flags.writeable = False

@@ -98,8 +98,8 @@ class VertexChunks:
 
     def __init__(self, env) -> None:
         rest = env.rest_vertices
-        # min and max column by column: the same values, a tenth of the time of reducing (n, 3)
-        # over axis 0
+        # min and max column by column: the same values as reducing (n, 3) over axis 0, which
+        # numpy does far more slowly
         lo = np.array([rest[:, axis].min() for axis in range(3)])
         hi = np.array([rest[:, axis].max() for axis in range(3)])
         codes = morton_codes(rest, lo, hi).view(np.int64)  # 63 bits: the same values as int64
@@ -141,9 +141,9 @@ class VertexChunks:
 # rounding of the distances, about 1e-15 m here)
 CERTAIN_M = 1e-9
 # how much farther than the warning distance a scan looks, m, so that a link moving a few
-# millimetres a step can skip the next scans; on the replay bench's 36,000 steps, 0.1, 0.25
-# and 0.5 m gave 43,023, 35,877 and 36,320 shape scans and 4.9, 4.3 and 5.1 s in the robot
-# (a farther look costs every scan more)
+# millimetres a step can skip the next scans: a nearer look has the scans come round more
+# often, a farther one makes every scan cost more; this one made the robot fastest on the
+# replay bench (bench/replay.py)
 SCAN_SLACK_M = 0.25
 # how much farther than its nearest vertex a full scan lists the chunks to look at first next
 # time, m (a shape moving up to half of this since keeps finding its answer among them), and
