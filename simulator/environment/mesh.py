@@ -11,6 +11,13 @@ current, displaced geometry (``rest + thickness * rest_normal``). Segment and cl
 ``seg_version`` are kept current by whoever moves vertices (the concrete engine updates only
 what it touched; :meth:`Environment.set_thickness` redoes everything). Files are one ``.npz``
 with the arrays and a JSON header that carries the metadata and a sha256 content hash.
+
+This module holds the class and :class:`MeshError`; what it is built with lives beside it:
+the checks and repairs of a surface in :mod:`~simulator.environment.repair`, the geometry
+kernels in :mod:`~simulator.environment.geometry`, the file format in
+:mod:`~simulator.environment.npzfile` and the region-selector grammar in
+:mod:`~simulator.environment.selectors`. Finding an environment by file, content hash or
+built-in name is :mod:`~simulator.environment.resolve`.
 """
 
 from __future__ import annotations
@@ -20,19 +27,28 @@ import functools
 import hashlib
 import json
 import math
-import mmap
-import os
-import re
-import struct
 import zipfile
-import zlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from simulator.environment import corners as _corners
+from simulator.environment import geometry, npzfile, selectors
+from simulator.environment.geometry import (
+    cluster_bounds,
+    cluster_vertices,
+    edge_lengths,
+    mixed_vertex_areas,
+    range_bounds,
+    renormalise,
+    segment_and_order,
+    segment_touch,
+    vertex_faces,
+    vertex_neighbours,
+    vertex_normals,
+)
+from simulator.environment.repair import SurfaceError, check_shapes, repair_surface
 from simulator.environment.surface import Surface
 
 DEFAULT_SEGMENT_SIZE_M = 2.0
@@ -40,8 +56,9 @@ DEFAULT_SEGMENT_SIZE_M = 2.0
 per segment at 1-3 cm spacing, so a jet touches a handful of segments)."""
 
 CLUSTER_FACES = 16
-"""Triangles per culling cluster inside a segment (measured on the 1M-vertex benchmark tunnel:
-16 gave the fastest cone cast among 16, 32 and 64, by 5-10 %)."""
+"""Triangles per culling cluster inside a segment. The cone cast tests a cluster's box before
+its triangles: smaller clusters have tighter boxes that cull more, larger ones need fewer box
+tests; this size made the cone cast fastest on the million-vertex tunnel of bench/concrete.py."""
 
 TOUCHED_LOG = 1 << 16
 """Entries of the log of vertices the concrete engine moved (Environment.touched_log): about
@@ -50,711 +67,9 @@ three hundred steps of a 1024-ray jet, for readers that look every step or so.""
 BLOCK_CLUSTERS = 8
 """Clusters per block, the level between segments and clusters in the culling hierarchy."""
 
-MAX_REPAIRED_FACE_SHARE = 0.10
-"""A mesh that would lose more than this share of its triangles to repairs is refused."""
-
-FILE_FORMAT = "soe-environment"
-FILE_VERSION = 1
-
-# The per-vertex structures derived from the geometry that a cache file may carry along
-# (Environment.save(derived=True)), with their dtypes and whether they are per vertex (n),
-# (n, 3), or a CSR (ptr, idx) pair.
-_DERIVED_ARRAYS = {
-    "rest_normals": np.float64, "vertex_area": np.float64, "vf_ptr": np.int64, "vf_idx": np.int32,
-    "vv_ptr": np.int64, "vv_idx": np.int32, "seg_touch_ptr": np.int64, "seg_touch_idx": np.int32,
-}
-# The bounds kept current with the vertices, (c, 3) per cluster, (b, 3) per block, (k, 3) per
-# segment, float64 m. A cache file with no concrete also carries them for its bare rock, as
-# "rest_" + name, among its derived structures.
-_BOUNDS = ("cluster_lo", "cluster_hi", "block_lo", "block_hi", "seg_lo", "seg_hi")
-
 
 class MeshError(ValueError):
     """A mesh that cannot become an Environment; the message says what is wrong and where."""
-
-
-class SelectorError(ValueError):
-    """A region selector that does not parse or names an unknown region."""
-
-
-# ------------------------------------------------------------------------------------------
-# validation and repair
-
-
-def _plural(count: int, word: str) -> str:
-    if count == 1:
-        return f"{count} {word}"
-    return f"{count} {word[:-1] + 'ices' if word.endswith('vertex') else word + 's'}"
-
-
-def _edge_keys(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
-    """Directed edges of ``faces`` as (3m,) int64 keys of the sorted pair, and the direction.
-
-    Returns (key, forward): ``key = lo * n + hi`` and ``forward`` True where the edge runs
-    lo -> hi in the face's winding. Edge ``3 * f + j`` runs from corner j to corner j + 1.
-    """
-    a = faces.astype(np.int64)
-    b = np.roll(a, -1, axis=1)
-    lo = np.minimum(a, b).ravel()
-    hi = np.maximum(a, b).ravel()
-    return lo * n_vertices + hi, (a.ravel() == lo)
-
-
-def _check_shapes(surface: Surface) -> None:
-    v, f = surface.vertices, surface.faces
-    if v.ndim != 2 or v.shape[1] != 3:
-        raise MeshError(f"vertices must have shape (n, 3), got {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3:
-        raise MeshError(f"faces must have shape (m, 3), got {f.shape}")
-    n = len(v)
-    if n < 3 or len(f) == 0:
-        raise MeshError(f"the mesh is empty ({_plural(n, 'vertex')}, {_plural(len(f), 'triangle')})")
-    for name in ("region_id", "chainage", "girth"):
-        shape = getattr(surface, name).shape
-        if shape != (n,):
-            raise MeshError(f"{name} must have one value per vertex, shape ({n},), got {shape}")
-    names = surface.region_names
-    if not names or any(not isinstance(x, str) or not x for x in names) or len(set(names)) != len(names):
-        raise MeshError(f"region_names must be distinct non-empty strings, got {names!r}")
-    bad_region = (surface.region_id < 0) | (surface.region_id >= len(names))
-    if bad_region.any():
-        raise MeshError(
-            f"{_plural(int(bad_region.sum()), 'vertex')} have a region id outside 0..{len(names) - 1} "
-            f"(first: vertex {int(np.flatnonzero(bad_region)[0])})"
-        )
-    if f.min() < 0 or f.max() >= n:
-        bad = int(np.flatnonzero((f < 0).any(axis=1) | (f >= n).any(axis=1))[0])
-        raise MeshError(
-            f"triangle {bad} refers to vertex {f[bad].tolist()}, but there are only {n} vertices; "
-            "the file is corrupt"
-        )
-
-
-def _fix_winding(faces: np.ndarray, n_vertices: int) -> tuple[np.ndarray, int]:
-    """Make adjacent triangles agree in winding; each connected part keeps its majority's.
-
-    faces : (m, 3) int32, manifold (every edge in at most two triangles)
-    Returns the faces (flipped where needed) and how many were flipped.
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import breadth_first_order, connected_components
-
-    m = len(faces)
-    key, forward = _edge_keys(faces, n_vertices)
-    order = np.argsort(key, kind="stable")
-    skey = key[order]
-    pair = np.flatnonzero(skey[1:] == skey[:-1])
-    fa, fb = order[pair] // 3, order[pair + 1] // 3
-    # adjacent triangles are consistent when they run their shared edge in opposite directions
-    same_direction = forward[order[pair]] == forward[order[pair + 1]]
-    if not same_direction.any():
-        return faces, 0
-    graph = coo_matrix(
-        (np.where(same_direction, 2, 1).astype(np.int8), (fa, fb)), shape=(m, m)
-    ).tocsr()
-    graph = graph + graph.T
-    n_parts, part = connected_components(graph, directed=False)
-    # the flip of a triangle is the parity of disagreeing edges on its BFS-tree path to the root
-    parent = np.arange(m)
-    for root in np.unique(part, return_index=True)[1]:
-        visit, pred = breadth_first_order(graph, root, directed=False, return_predecessors=True)
-        parent[visit[1:]] = pred[visit[1:]]
-    child = np.flatnonzero(parent != np.arange(m))
-    flip = np.zeros(m, dtype=bool)
-    flip[child] = np.asarray(graph[child, parent[child]]).ravel() == 2
-    ancestor = parent.copy()
-    while True:
-        further = ancestor[ancestor]
-        if (further == ancestor).all():
-            break
-        flip = flip ^ flip[ancestor]
-        ancestor = further
-    for p in range(n_parts):
-        members = part == p
-        if flip[members].sum() * 2 > members.sum():
-            flip[members] = ~flip[members]
-    fixed = faces.copy()
-    fixed[flip] = fixed[flip][:, ::-1]
-    return fixed, int(flip.sum())
-
-
-def repair_surface(surface: Surface) -> tuple[Surface, list[str]]:
-    """Validate ``surface`` and repair what can be repaired safely.
-
-    Removed: triangles touching non-finite vertices, degenerate triangles (a repeated corner or
-    zero area), duplicate triangles (same three corners in any order), triangles beyond the
-    first two on a non-manifold edge, and vertices no triangle uses. Flipped: triangles whose
-    winding disagrees with their neighbours'. Refused with :class:`MeshError`: wrong shapes,
-    out-of-range indices or region ids, non-finite chainage or girth, an empty result, or a mesh
-    that would lose more than ``MAX_REPAIRED_FACE_SHARE`` of its triangles.
-
-    Returns the repaired surface and one plain sentence per repair made.
-    """
-    _check_shapes(surface)
-    vertices, faces = surface.vertices, surface.faces
-    n, m0 = len(vertices), len(faces)
-    repairs: list[str] = []
-
-    finite = np.isfinite(vertices).all(axis=1)
-    keep = finite[faces].all(axis=1)
-    if not keep.all():
-        repairs.append(
-            f"removed {_plural(int((~keep).sum()), 'triangle')} touching "
-            f"{_plural(int((~finite).sum()), 'vertex')} with NaN or infinite coordinates"
-        )
-        faces = faces[keep]
-
-    first_edge = np.linalg.norm(vertices[faces[:, 1]] - vertices[faces[:, 0]], axis=1)
-    scale = float(np.median(first_edge)) if len(faces) else 1.0
-    repeated = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
-    degenerate = repeated | (_face_areas(vertices, faces) <= 1e-10 * scale * scale)
-    if degenerate.any():
-        repairs.append(
-            f"removed {_plural(int(degenerate.sum()), 'degenerate triangle')} (zero area or a repeated corner)"
-        )
-        faces = faces[~degenerate]
-
-    import trimesh  # here, not at the top: a station loading a stored environment never needs it
-
-    unique = np.sort(trimesh.grouping.unique_rows(np.sort(faces, axis=1))[0])
-    if len(unique) < len(faces):
-        repairs.append(f"removed {_plural(len(faces) - len(unique), 'duplicate triangle')}")
-        faces = faces[unique]
-
-    key, _ = _edge_keys(faces, n)
-    order = np.argsort(key, kind="stable")
-    skey = key[order]
-    starts = np.r_[0, np.flatnonzero(skey[1:] != skey[:-1]) + 1]
-    rank = np.arange(len(skey)) - np.repeat(starts, np.diff(np.r_[starts, len(skey)]))
-    extra = np.zeros(len(faces), dtype=bool)
-    extra[order[rank >= 2] // 3] = True
-    if extra.any():
-        n_edges = int(np.unique(skey[rank >= 2]).size)
-        repairs.append(
-            f"removed {_plural(int(extra.sum()), 'triangle')} beyond the first two on "
-            f"{_plural(n_edges, 'non-manifold edge')}"
-        )
-        faces = faces[~extra]
-
-    if len(faces) == 0 or len(faces) < (1.0 - MAX_REPAIRED_FACE_SHARE) * m0:
-        raise MeshError(
-            f"the mesh is too broken to use: repairs would remove {m0 - len(faces)} of {m0} triangles "
-            f"({'; '.join(repairs)})"
-        )
-
-    faces, flipped = _fix_winding(np.ascontiguousarray(faces, dtype=np.int32), n)
-    if flipped:
-        repairs.append(f"flipped {_plural(flipped, 'triangle')} whose winding disagreed with their neighbours")
-
-    used = np.zeros(n, dtype=bool)
-    used[faces.ravel()] = True
-    if not used.all():
-        repairs.append(f"removed {_plural(int((~used).sum()), 'unreferenced vertex')}")
-    remap = np.cumsum(used) - 1
-    faces = remap[faces].astype(np.int32)
-    for name in ("chainage", "girth"):
-        values = getattr(surface, name)[used]
-        if not np.isfinite(values).all():
-            raise MeshError(f"{name} is NaN or infinite at {_plural(int((~np.isfinite(values)).sum()), 'vertex')}")
-    repaired = Surface(
-        vertices[used], faces, surface.region_id[used], surface.region_names,
-        surface.chainage[used], surface.girth[used], dict(surface.meta),
-    )
-    return repaired, repairs
-
-
-# ------------------------------------------------------------------------------------------
-# segments and ordering
-
-
-MORTON_BITS = 21
-"""Bits per axis of the Morton codes (three axes interleaved fill 63 bits of an int64)."""
-
-
-def morton_codes(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """63-bit Morton codes of ``points`` (k, 3) quantised over the box lo..hi, (k,) uint64.
-
-    Each axis is quantised to ``floor((p - lo) / (hi - lo) * (2**21 - 1))``, clipped to
-    0..2**21 - 1 (an empty extent counts as 1e-12 m); bit ``3 * i + axis`` of the code is bit
-    ``i`` of the axis' value.
-    """
-    points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-    lo = np.ascontiguousarray(lo, dtype=np.float64).reshape(3)
-    span = np.maximum(np.asarray(hi, dtype=np.float64).reshape(3) - lo, 1e-12)
-    return _morton_codes(points, lo, span).view(np.uint64)
-
-
-@njit(cache=True)
-def _morton_codes(points, lo, span):
-    top = (1 << MORTON_BITS) - 1
-    out = np.empty(points.shape[0], dtype=np.int64)
-    for i in range(points.shape[0]):
-        code = 0
-        for axis in range(3):
-            x = (points[i, axis] - lo[axis]) / span[axis] * top
-            if x >= top:
-                q = top
-            elif x >= 1.0:
-                q = int(x)
-            else:  # below the box, or NaN
-                q = 0
-            code |= _spread3(q) << axis
-        out[i] = code
-    return out
-
-
-@njit(cache=True, inline="always")
-def _spread3(x):
-    """The low 21 bits of ``x`` spread three apart (bit i to bit 3 i)."""
-    x = (x | (x << 32)) & 0x1F00000000FFFF
-    x = (x | (x << 16)) & 0x1F0000FF0000FF
-    x = (x | (x << 8)) & 0x100F00F00F00F00F
-    x = (x | (x << 4)) & 0x10C30C30C30C30C3
-    x = (x | (x << 2)) & 0x1249249249249249
-    return x
-
-
-def _segment_and_order(surface: Surface, segment_size: float) -> tuple[Surface, np.ndarray, np.ndarray]:
-    """Cut the surface into segment boxes and reorder it so segments are contiguous.
-
-    Returns the reordered surface, seg_vertex_ptr (k+1,) int64 and seg_face_ptr (k+1,) int64.
-    A triangle is drawn by the segment holding most of its corners (the lowest on a three-way
-    tie). Segments are numbered along the tunnel (y), then across (x), then up (z).
-    """
-    v = surface.vertices
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    cell = np.floor((v - lo) / segment_size).astype(np.int64)
-    dims = cell.max(axis=0) + 1
-    key = (cell[:, 1] * dims[0] + cell[:, 0]) * dims[2] + cell[:, 2]
-    cells, vertex_segment = np.unique(key, return_inverse=True)
-    morton = morton_codes(v, lo, hi)
-    vorder = np.lexsort((morton, vertex_segment))
-    new_index = np.empty(len(v), dtype=np.int64)
-    new_index[vorder] = np.arange(len(v))
-    faces = new_index[surface.faces].astype(np.int32)
-    vseg = vertex_segment[vorder]
-    s = vseg[faces]
-    face_segment = np.where(
-        (s[:, 0] == s[:, 1]) | (s[:, 0] == s[:, 2]), s[:, 0],
-        np.where(s[:, 1] == s[:, 2], s[:, 1], s.min(axis=1)),
-    )
-    vs = v[vorder]
-    fmorton = morton_codes(vs[faces].mean(axis=1), lo, hi)
-    forder = np.lexsort((fmorton, face_segment))
-    k = len(cells)
-    seg_vertex_ptr = np.r_[0, np.cumsum(np.bincount(vseg, minlength=k))].astype(np.int64)
-    seg_face_ptr = np.r_[0, np.cumsum(np.bincount(face_segment, minlength=k))].astype(np.int64)
-    ordered = Surface(
-        vs, faces[forder], surface.region_id[vorder], surface.region_names,
-        surface.chainage[vorder], surface.girth[vorder], surface.meta,
-    )
-    return ordered, seg_vertex_ptr, seg_face_ptr
-
-
-# ------------------------------------------------------------------------------------------
-# geometry helpers (whole-mesh, numpy; the concrete engine updates incrementally in numba)
-
-
-@njit(cache=True)
-def face_cross(vertices, a, b, c):
-    """(b − a) × (c − a) of one triangle: its normal scaled by twice its area, m².
-
-    vertices : (n, 3) float64 m;  a, b, c : vertex indices, counter-clockwise
-    """
-    ux = vertices[b, 0] - vertices[a, 0]
-    uy = vertices[b, 1] - vertices[a, 1]
-    uz = vertices[b, 2] - vertices[a, 2]
-    vx = vertices[c, 0] - vertices[a, 0]
-    vy = vertices[c, 1] - vertices[a, 1]
-    vz = vertices[c, 2] - vertices[a, 2]
-    return uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals.
-
-    vertices : (n, 3) float64, metres;  faces : (m, 3) int32
-    Returns (n, 3) float64 unit vectors (0, 0, 1 where a vertex's triangles cancel out).
-    """
-    return _vertex_normals(np.ascontiguousarray(vertices, dtype=np.float64),
-                           np.ascontiguousarray(faces, dtype=np.int32))
-
-
-@njit(cache=True)
-def _vertex_normals(vertices, faces):
-    out = np.zeros(vertices.shape)
-    for f in range(faces.shape[0]):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        nx, ny, nz = face_cross(vertices, a, b, c)
-        for corner in (a, b, c):
-            out[corner, 0] += nx
-            out[corner, 1] += ny
-            out[corner, 2] += nz
-    for v in range(out.shape[0]):
-        length = math.sqrt(out[v, 0] ** 2 + out[v, 1] ** 2 + out[v, 2] ** 2)
-        if length > 0.0:
-            out[v, 0] /= length
-            out[v, 1] /= length
-            out[v, 2] /= length
-        else:
-            out[v, 0], out[v, 1], out[v, 2] = 0.0, 0.0, 1.0
-    return out
-
-
-@njit(cache=True)
-def _renormalise(vertices, faces, vf_ptr, vf_idx, normals, stale, stale_mark, count):
-    """Recompute the area-weighted unit normals of the vertices ``stale[:count]`` from the
-    current positions (a vertex whose triangles cancel out keeps its normal) and clear their
-    ``stale_mark``."""
-    for k in range(count):
-        w = stale[k]
-        nx = ny = nz = 0.0
-        for e in range(vf_ptr[w], vf_ptr[w + 1]):
-            f = vf_idx[e]
-            fx, fy, fz = face_cross(vertices, faces[f, 0], faces[f, 1], faces[f, 2])
-            nx += fx
-            ny += fy
-            nz += fz
-        length = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if length > 0.0:
-            normals[w, 0], normals[w, 1], normals[w, 2] = nx / length, ny / length, nz / length
-        stale_mark[w] = False
-
-
-def mixed_vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Voronoi (mixed) area of each vertex, after Meyer et al. (2003), m².
-
-    vertices : (n, 3) float64, metres;  faces : (m, 3) int32
-    Returns (n,) float64; the areas add up to the mesh's area. A non-obtuse triangle gives each
-    corner its Voronoi share; an obtuse one gives half to the obtuse corner, a quarter to each
-    of the others.
-    """
-    return _mixed_areas(np.ascontiguousarray(vertices, dtype=np.float64),
-                        np.ascontiguousarray(faces, dtype=np.int32))
-
-
-@njit(cache=True)
-def _mixed_areas(vertices, faces):
-    out = np.zeros(vertices.shape[0])
-    edge = np.empty((3, 3))
-    length2 = np.empty(3)
-    cot = np.empty(3)
-    for f in range(faces.shape[0]):
-        for i in range(3):  # edge i is opposite corner i
-            p, q = faces[f, (i + 1) % 3], faces[f, (i + 2) % 3]
-            for axis in range(3):
-                edge[i, axis] = vertices[q, axis] - vertices[p, axis]
-            length2[i] = edge[i, 0] ** 2 + edge[i, 1] ** 2 + edge[i, 2] ** 2
-        cx = edge[1, 1] * edge[2, 2] - edge[1, 2] * edge[2, 1]
-        cy = edge[1, 2] * edge[2, 0] - edge[1, 0] * edge[2, 2]
-        cz = edge[1, 0] * edge[2, 1] - edge[1, 1] * edge[2, 0]
-        double = math.sqrt(cx * cx + cy * cy + cz * cz)
-        area = 0.5 * double
-        obtuse = -1
-        for i in range(3):
-            j, k = (i + 1) % 3, (i + 2) % 3
-            dot = edge[j, 0] * edge[k, 0] + edge[j, 1] * edge[k, 1] + edge[j, 2] * edge[k, 2]
-            cot[i] = -dot / max(double, 1e-300)
-            if cot[i] < 0.0:
-                obtuse = i
-        for i in range(3):
-            j, k = (i + 1) % 3, (i + 2) % 3
-            if obtuse < 0:
-                share = (length2[j] * cot[j] + length2[k] * cot[k]) / 8.0
-            else:
-                share = area * (0.5 if obtuse == i else 0.25)
-            out[faces[f, i]] += share
-    return out
-
-
-@njit(cache=True)
-def _face_areas(vertices, faces):
-    """Area of each triangle, m² (m,)."""
-    out = np.empty(faces.shape[0])
-    for f in range(faces.shape[0]):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        nx, ny, nz = face_cross(vertices, a, b, c)
-        out[f] = 0.5 * math.sqrt(nx * nx + ny * ny + nz * nz)
-    return out
-
-
-@njit(cache=True)
-def _vertex_faces(faces, n):
-    """CSR of the triangles around each vertex, ascending: (ptr (n+1,) int64, idx (3m,) int32)."""
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    for f in range(faces.shape[0]):
-        for j in range(3):
-            ptr[faces[f, j] + 1] += 1
-    for v in range(n):
-        ptr[v + 1] += ptr[v]
-    fill = ptr[:-1].copy()
-    idx = np.empty(ptr[n], dtype=np.int32)
-    for f in range(faces.shape[0]):
-        for j in range(3):
-            v = faces[f, j]
-            idx[fill[v]] = f
-            fill[v] += 1
-    return ptr, idx
-
-
-@njit(cache=True)
-def _vertex_neighbours(faces, vf_ptr, vf_idx):
-    """CSR of each vertex's neighbours over the triangle edges, ascending."""
-    n = vf_ptr.shape[0] - 1
-    mark = np.full(n, -1, dtype=np.int64)
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    for v in range(n):
-        count = 0
-        for e in range(vf_ptr[v], vf_ptr[v + 1]):
-            for j in range(3):
-                w = faces[vf_idx[e], j]
-                if w != v and mark[w] != v:
-                    mark[w] = v
-                    count += 1
-        ptr[v + 1] = ptr[v] + count
-    mark[:] = -1
-    idx = np.empty(ptr[n], dtype=np.int32)
-    for v in range(n):
-        at = ptr[v]
-        for e in range(vf_ptr[v], vf_ptr[v + 1]):
-            for j in range(3):
-                w = faces[vf_idx[e], j]
-                if w != v and mark[w] != v:
-                    mark[w] = v
-                    idx[at] = w
-                    at += 1
-        _insertion_sort(idx, ptr[v], ptr[v + 1])
-    return ptr, idx
-
-
-@njit(cache=True, inline="always")
-def _insertion_sort(values, start, stop):
-    """Sort values[start:stop] in place; for the few neighbours of one vertex, where it beats
-    a general sort's set-up many times over."""
-    for i in range(start + 1, stop):
-        value = values[i]
-        j = i - 1
-        while j >= start and values[j] > value:
-            values[j + 1] = values[j]
-            j -= 1
-        values[j + 1] = value
-
-
-@njit(cache=True)
-def _edge_lengths(vertices, vv_ptr, vv_idx):
-    """Length of every edge once (from its lower-numbered end), m."""
-    out = np.empty(vv_idx.shape[0] // 2 + 1)
-    count = 0
-    for v in range(vv_ptr.shape[0] - 1):
-        for e in range(vv_ptr[v], vv_ptr[v + 1]):
-            w = vv_idx[e]
-            if w > v:
-                dx = vertices[w, 0] - vertices[v, 0]
-                dy = vertices[w, 1] - vertices[v, 1]
-                dz = vertices[w, 2] - vertices[v, 2]
-                out[count] = math.sqrt(dx * dx + dy * dy + dz * dz)
-                count += 1
-    return out[:count]
-
-
-@njit(cache=True)
-def _segment_touch(vf_ptr, vf_idx, seg_vertex_ptr, n_faces):
-    """CSR of the triangles touching each segment's vertices, ascending."""
-    k = seg_vertex_ptr.shape[0] - 1
-    mark = np.full(n_faces, -1, dtype=np.int64)
-    ptr = np.zeros(k + 1, dtype=np.int64)
-    for s in range(k):
-        count = 0
-        for v in range(seg_vertex_ptr[s], seg_vertex_ptr[s + 1]):
-            for e in range(vf_ptr[v], vf_ptr[v + 1]):
-                if mark[vf_idx[e]] != s:
-                    mark[vf_idx[e]] = s
-                    count += 1
-        ptr[s + 1] = ptr[s] + count
-    mark[:] = -1
-    idx = np.empty(ptr[k], dtype=np.int32)
-    for s in range(k):
-        at = ptr[s]
-        for v in range(seg_vertex_ptr[s], seg_vertex_ptr[s + 1]):
-            for e in range(vf_ptr[v], vf_ptr[v + 1]):
-                if mark[vf_idx[e]] != s:
-                    mark[vf_idx[e]] = s
-                    idx[at] = vf_idx[e]
-                    at += 1
-        idx[ptr[s]:ptr[s + 1]].sort()
-    return ptr, idx
-
-
-@njit(cache=True)
-def _cluster_bounds(vertices, faces, cluster_face_ptr):
-    """Current (lo, hi) (c, 3) of each cluster's triangles."""
-    c = cluster_face_ptr.shape[0] - 1
-    lo = np.full((c, 3), np.inf)
-    hi = np.full((c, 3), -np.inf)
-    for i in range(c):
-        for f in range(cluster_face_ptr[i], cluster_face_ptr[i + 1]):
-            for j in range(3):
-                v = faces[f, j]
-                for axis in range(3):
-                    lo[i, axis] = min(lo[i, axis], vertices[v, axis])
-                    hi[i, axis] = max(hi[i, axis], vertices[v, axis])
-    return lo, hi
-
-
-def _range_bounds(points: np.ndarray, ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-range min and max of ``points`` (p, 3) over the ranges ptr[i]:ptr[i+1] (empty -> +-inf)."""
-    count = len(ptr) - 1
-    lo = np.full((count, 3), np.inf)
-    hi = np.full((count, 3), -np.inf)
-    full = np.flatnonzero(ptr[1:] > ptr[:-1])
-    if len(full):
-        lo[full] = np.minimum.reduceat(points, ptr[full], axis=0)
-        hi[full] = np.maximum.reduceat(points, ptr[full], axis=0)
-    return lo, hi
-
-
-# the fixed part of a zip member's local header (APPNOTE.TXT 4.3.7): signature, 22 bytes of
-# versions, flags, dates, CRC and sizes (the central directory's copies are used), name length
-# and extra field length
-_LOCAL_HEADER = struct.Struct("<4s22xHH")
-
-# Where a stored member's array data starts in a file written by :func:`_save_stored`: a
-# multiple of this many bytes (the .npy header is padded to 64 bytes too), so the array can be
-# used where it lies in the mapped file.
-_ALIGN = 64
-# The zip extra-field record that pads a local header to that boundary (an ID no zip tool
-# assigns, as Android's zipalign uses; readers skip records they do not know).
-_PAD_RECORD = 0xD935
-# zipfile's zip64 record in every local header of a member written with force_zip64 (id, size,
-# two 8-byte sizes).
-_ZIP64_LOCAL = 20
-
-
-def _save_stored(handle: Any, arrays: dict[str, np.ndarray]) -> None:
-    """``numpy.savez`` to the open binary file ``handle``: an uncompressed ``.npz`` that numpy
-    and every zip reader read as usual, with each member's array data starting on an
-    :data:`_ALIGN`-byte boundary of the file (a padding record in its local header's extra
-    field), where :func:`_read_arrays` maps it instead of reading it."""
-    with zipfile.ZipFile(handle, mode="w", compression=zipfile.ZIP_STORED, allowZip64=True) as archive:
-        for key, value in arrays.items():
-            array = np.ascontiguousarray(value)
-            info = zipfile.ZipInfo(key + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_STORED
-            data_at = handle.tell() + _LOCAL_HEADER.size + len(info.filename.encode()) + _ZIP64_LOCAL + 4
-            pad = -data_at % _ALIGN
-            info.extra = struct.pack("<HH", _PAD_RECORD, pad) + bytes(pad)
-            with archive.open(info, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, array, allow_pickle=False)
-
-
-def _read_arrays(path: Path) -> dict[str, np.ndarray]:
-    """Every array of the ``.npz`` at ``path``, by name, as :func:`numpy.load` gives them.
-
-    The file is mapped (privately: writing to an array changes only this process's copy of
-    the pages written). A member stored uncompressed whose data lies on its dtype's alignment
-    (every member of a file :func:`_save_stored` wrote) is used where it lies, and one that
-    does not is copied out of the mapping; either way its CRC-32 is checked against the zip
-    directory as zipfile checks it. Any other member goes through numpy.load. Raises what
-    numpy.load raises for a file that is not a sound ``.npz``, and ValueError for a member
-    whose CRC or size is wrong.
-    """
-    arrays = {}
-    with np.load(path, allow_pickle=False) as data:
-        stored = {info.filename: info for info in data.zip.infolist()}
-        size = os.fstat(data.fid.fileno()).st_size
-        mapped = mmap.mmap(data.fid.fileno(), 0, access=mmap.ACCESS_COPY) if size else None
-        for key in data.files:
-            info = stored.get(key + ".npy")
-            array = _read_stored(data.fid, mapped, info) if info is not None and mapped is not None else None
-            arrays[key] = data[key] if array is None else array
-    return arrays
-
-
-def _read_stored(handle: Any, mapped: mmap.mmap, info: zipfile.ZipInfo) -> np.ndarray | None:
-    """The array of the stored ``.npy`` member ``info`` of the open zip ``handle``, mapped as
-    ``mapped``, its CRC-32 checked; None for a member this does not read (compressed,
-    encrypted, Fortran-ordered, an object or an unusual ``.npy`` version), which numpy.load
-    then reads."""
-    if info.compress_type != zipfile.ZIP_STORED or info.flag_bits & 0x1:
-        return None
-    handle.seek(info.header_offset)
-    signature, name_length, extra_length = _LOCAL_HEADER.unpack(handle.read(_LOCAL_HEADER.size))
-    if signature != b"PK\x03\x04":
-        raise zipfile.BadZipFile(f"bad local header of member {info.filename!r}")
-    handle.seek(name_length + extra_length, 1)
-    start = handle.tell()
-    version = np.lib.format.read_magic(handle)
-    if version == (1, 0):
-        shape, fortran_order, dtype = np.lib.format.read_array_header_1_0(handle)
-    elif version == (2, 0):
-        shape, fortran_order, dtype = np.lib.format.read_array_header_2_0(handle)
-    else:
-        return None
-    if fortran_order or dtype.hasobject or dtype.itemsize == 0:
-        return None
-    header_length = handle.tell() - start
-    count = math.prod(shape)
-    nbytes = count * dtype.itemsize
-    if header_length + nbytes != info.file_size:
-        raise ValueError(f"member {info.filename!r} is {info.file_size} bytes, its header describes "
-                         f"{header_length + nbytes}")
-    if start + info.file_size > len(mapped):
-        raise EOFError(f"member {info.filename!r} is cut short")
-    at = start + header_length
-    with memoryview(mapped) as view:
-        crc = zlib.crc32(view[at:at + nbytes], zlib.crc32(view[start:at]))
-    if crc != info.CRC:
-        raise zipfile.BadZipFile(f"bad CRC-32 for member {info.filename!r}")
-    array = np.frombuffer(mapped, dtype=dtype, count=count, offset=at).reshape(shape)
-    return array if array.flags.aligned else array.copy()
-
-
-def _hash_geometry(surface: Surface) -> str:
-    digest = hashlib.sha256()
-    digest.update(f"{FILE_FORMAT}/{FILE_VERSION}".encode())
-    for array in (surface.vertices, surface.faces, surface.region_id, surface.chainage, surface.girth):
-        digest.update(str(array.shape).encode())
-        digest.update(np.ascontiguousarray(array))  # its bytes, without a copy
-    digest.update(json.dumps(list(surface.region_names)).encode())
-    return digest.hexdigest()
-
-
-def _cluster_vertices(faces: np.ndarray, cluster_face_ptr: np.ndarray, n: int
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each cluster's vertices, each once, in order of first use by its triangles, and each
-    triangle's corners as places in its cluster's list: (ptr (c+1,) int64, vertices int32, the
-    cluster's in ``vertices[ptr[c]:ptr[c + 1]]``; corners (m, 3) uint8). The cone cast projects
-    a cluster's vertices once rather than each triangle's corners (a vertex is a corner of up
-    to six of the cluster's triangles)."""
-    if 3 * CLUSTER_FACES > 256:
-        raise ValueError("a cluster's corners must fit in uint8 places")
-    ptr = np.empty(len(cluster_face_ptr), dtype=np.int64)
-    vertices = np.empty(3 * len(faces), dtype=np.int32)  # pages past the end are never touched
-    corners = np.empty((len(faces), 3), dtype=np.uint8)
-    used = _fill_cluster_vertices(faces, cluster_face_ptr, np.zeros(n, dtype=np.int32),
-                                  np.empty(n, dtype=np.uint8), ptr, vertices, corners)
-    return ptr, vertices[:used], corners
-
-
-@njit(cache=True)
-def _fill_cluster_vertices(faces, cluster_face_ptr, mark, place, ptr, vertices, corners):
-    """The arrays of :func:`_cluster_vertices` (mark, zeros, and place: (n,) workspaces);
-    returns how many vertex entries there are."""
-    ptr[0] = 0
-    used = 0
-    for c in range(cluster_face_ptr.shape[0] - 1):
-        first = used
-        for f in range(cluster_face_ptr[c], cluster_face_ptr[c + 1]):
-            for j in range(3):
-                v = faces[f, j]
-                if mark[v] != c + 1:
-                    mark[v] = c + 1
-                    place[v] = used - first
-                    vertices[used] = v
-                    used += 1
-                corners[f, j] = place[v]
-        ptr[c + 1] = used
-    return used
 
 
 def _cluster_counts(seg_face_ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -765,65 +80,13 @@ def _cluster_counts(seg_face_ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @functools.cache
 def derived_key() -> str:
-    """sha256 of the file format and of the source of this module and of the corner strips',
-    hex: what marks the derived structures a cache file carries, so a change to the code that
-    builds them is never served structures built by the old code."""
-    digest = hashlib.sha256(f"{FILE_FORMAT}/{FILE_VERSION}".encode())
-    digest.update(Path(__file__).read_bytes())
-    digest.update(Path(_corners.__file__).read_bytes())
+    """sha256 of the file format and of the source of this module, of the geometry kernels'
+    and of the corner strips', hex: what marks the derived structures a cache file carries, so
+    a change to the code that builds them is never served structures built by the old code."""
+    digest = hashlib.sha256(f"{npzfile.FILE_FORMAT}/{npzfile.FILE_VERSION}".encode())
+    for module in (__file__, geometry.__file__, _corners.__file__):
+        digest.update(Path(module).read_bytes())
     return digest.hexdigest()
-
-
-def _checked_derived(info: Any, arrays: dict[str, np.ndarray], n: int, m: int, seg_face_ptr: np.ndarray
-                     ) -> dict[str, Any] | None:
-    """The derived structures of a file when they were built by this code and are whole and in
-    range (so no kernel can index outside an array), with its bare rock's bounds (finite, lo <=
-    hi) under "rest_bounds" when it has them; None to rebuild them."""
-    k = len(seg_face_ptr) - 1
-    if not isinstance(info, dict) or info.get("key") != derived_key() or any(a not in arrays for a in _DERIVED_ARRAYS):
-        return None
-    out = {name: arrays[name] for name in _DERIVED_ARRAYS}
-    if any(out[name].dtype != dtype for name, dtype in _DERIVED_ARRAYS.items()):
-        return None
-    if (out["rest_normals"].shape != (n, 3) or out["vertex_area"].shape != (n,)
-            or not np.isfinite(out["rest_normals"]).all() or not np.isfinite(out["vertex_area"]).all()):
-        return None
-    for ptr, idx, rows, bound in (("vf_ptr", "vf_idx", n, m), ("vv_ptr", "vv_idx", n, n),
-                                  ("seg_touch_ptr", "seg_touch_idx", k, m)):
-        p, i = out[ptr], out[idx]
-        if (p.shape != (rows + 1,) or i.ndim != 1 or p[0] != 0 or p[-1] != len(i) or (np.diff(p) < 0).any()
-                or (len(i) and (i.min() < 0 or i.max() >= bound))):
-            return None
-    corners = arrays.get("corners")
-    if corners is None or corners.dtype != np.bool_ or corners.shape != (n,):
-        return None
-    out["corners"] = corners
-    lengths = info.get("edge_length")
-    if (not isinstance(lengths, dict) or set(lengths) != {"min", "median", "mean", "max"}
-            or not all(isinstance(x, float) and math.isfinite(x) for x in lengths.values())):
-        return None
-    out["edge_length"] = lengths
-    saved = ["rest_" + name in arrays for name in _BOUNDS]
-    if all(saved):
-        clusters, blocks = _cluster_counts(seg_face_ptr)
-        rows = (int(clusters.sum()),) * 2 + (int(blocks.sum()),) * 2 + (k,) * 2
-        bounds = tuple(arrays["rest_" + name] for name in _BOUNDS)
-        if any(b.dtype != np.float64 or b.shape != (r, 3) or not np.isfinite(b).all()
-               for b, r in zip(bounds, rows, strict=True)):
-            return None
-        if any((bounds[i] > bounds[i + 1]).any() for i in (0, 2, 4)):
-            return None
-        out["rest_bounds"] = bounds
-    elif any(saved):
-        return None
-    return out
-
-
-_CHAINAGE = re.compile(r"^chainage:\s*(-?\d+(?:\.\d*)?)\s*-\s*(-?\d+(?:\.\d*)?)$")
-
-
-# ------------------------------------------------------------------------------------------
-# the Environment
 
 
 class Environment:
@@ -888,14 +151,14 @@ class Environment:
         self.girth = surface.girth
         self.seg_vertex_ptr = np.ascontiguousarray(seg_vertex_ptr, dtype=np.int64)
         self.seg_face_ptr = np.ascontiguousarray(seg_face_ptr, dtype=np.int64)
-        self.content_hash = content_hash if content_hash is not None else _hash_geometry(surface)
+        self.content_hash = content_hash if content_hash is not None else npzfile.hash_geometry(surface)
         n, m, k = self.n_vertices, self.n_faces, self.n_segments
 
         self.vertex_segment = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.seg_vertex_ptr))
         self.face_segment = np.repeat(np.arange(k, dtype=np.int32), np.diff(self.seg_face_ptr))
         self.derived_from_file = derived is not None
         if derived is not None:
-            for name in _DERIVED_ARRAYS:
+            for name in npzfile.DERIVED_ARRAYS:
                 setattr(self, name, derived[name])
             self.edge_length = dict(derived["edge_length"])
             self._corners: np.ndarray | None = derived["corners"]
@@ -904,14 +167,14 @@ class Environment:
             self._corners = None  # found on first use (see corners)
             self.rest_normals = vertex_normals(self.rest_vertices, self.faces)
             self.vertex_area = mixed_vertex_areas(self.rest_vertices, self.faces)
-            self.vf_ptr, self.vf_idx = _vertex_faces(self.faces, n)
-            self.vv_ptr, self.vv_idx = _vertex_neighbours(self.faces, self.vf_ptr, self.vf_idx)
-            lengths = _edge_lengths(self.rest_vertices, self.vv_ptr, self.vv_idx)
+            self.vf_ptr, self.vf_idx = vertex_faces(self.faces, n)
+            self.vv_ptr, self.vv_idx = vertex_neighbours(self.faces, self.vf_ptr, self.vf_idx)
+            lengths = edge_lengths(self.rest_vertices, self.vv_ptr, self.vv_idx)
             self.edge_length = {
                 "min": float(lengths.min()), "median": float(np.median(lengths)),
                 "mean": float(lengths.mean()), "max": float(lengths.max()),
             }
-            self.seg_touch_ptr, self.seg_touch_idx = _segment_touch(self.vf_ptr, self.vf_idx,
+            self.seg_touch_ptr, self.seg_touch_idx = segment_touch(self.vf_ptr, self.vf_idx,
                                                                     self.seg_vertex_ptr, m)
 
         clusters, blocks = _cluster_counts(self.seg_face_ptr)
@@ -928,7 +191,7 @@ class Environment:
         self.cluster_block = np.repeat(
             np.arange(len(self.block_cluster_ptr) - 1, dtype=np.int32), np.diff(self.block_cluster_ptr)
         )
-        self.cluster_vertex_ptr, self.cluster_vertex, self.face_corner = _cluster_vertices(
+        self.cluster_vertex_ptr, self.cluster_vertex, self.face_corner = cluster_vertices(
             self.faces, self.cluster_face_ptr, n)
         self.seg_lod_faces: list[tuple[np.ndarray, np.ndarray]] = []
 
@@ -969,8 +232,11 @@ class Environment:
         """
         if not (isinstance(segment_size, (int, float)) and math.isfinite(segment_size) and segment_size > 0):
             raise MeshError(f"segment_size must be a positive number of metres, got {segment_size!r}")
-        repaired, repairs = repair_surface(surface)
-        ordered, seg_vertex_ptr, seg_face_ptr = _segment_and_order(repaired, float(segment_size))
+        try:
+            repaired, repairs = repair_surface(surface)
+        except SurfaceError as error:
+            raise MeshError(str(error)) from None
+        ordered, seg_vertex_ptr, seg_face_ptr = segment_and_order(repaired, float(segment_size))
         ordered.meta = {**ordered.meta, "repairs": repairs}
         return cls(ordered, seg_vertex_ptr, seg_face_ptr, segment_size)
 
@@ -980,28 +246,28 @@ class Environment:
 
         One ``.npz`` (the suffix is added when missing) holding the arrays and a JSON header
         with the metadata and the content hash; ``compress`` False stores the arrays as they are
-        (about twice the size, read several times faster: for caches that are loaded often).
+        (larger, but mapped on load instead of inflated: for caches that are loaded often).
         ``derived`` also stores the normals, areas, adjacency and corner strips built from the geometry and,
         when there is no concrete, the bounds of the bare rock's clusters, blocks and segments,
         marked with :func:`derived_key` (the code that builds them): :meth:`load` takes them
-        instead of rebuilding them while that code is unchanged (for caches; about 0.3 s of a
-        750,000-vertex tunnel's 0.4 s load, and the bounds 0.04 s more). Returns the path written.
+        instead of rebuilding them while that code is unchanged (for caches: rebuilding them is
+        most of the work of a load, which every session start pays). Returns the path written.
         """
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
         header = {
-            "format": FILE_FORMAT, "version": FILE_VERSION, "content_hash": self.content_hash,
+            "format": npzfile.FILE_FORMAT, "version": npzfile.FILE_VERSION, "content_hash": self.content_hash,
             "region_names": list(self.region_names), "segment_size": self.segment_size, "meta": self.meta,
         }
         extra = {}
         if derived:
             header["derived"] = {"key": derived_key(), "edge_length": self.edge_length}
-            extra = {name: getattr(self, name) for name in _DERIVED_ARRAYS}
+            extra = {name: getattr(self, name) for name in npzfile.DERIVED_ARRAYS}
             extra["corners"] = self.corners
             if not self.thickness.any():  # the bounds set_thickness gives this thickness
                 at = self.rest_vertices + self.thickness[:, None] * self.rest_normals
-                bounds = zip(_BOUNDS, self._bounds_of(at), strict=True)
+                bounds = zip(npzfile.BOUNDS, self._bounds_of(at), strict=True)
                 extra.update({"rest_" + name: value for name, value in bounds})
         arrays = dict(
             header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
@@ -1009,18 +275,7 @@ class Environment:
             chainage=self.chainage, girth=self.girth, seg_vertex_ptr=self.seg_vertex_ptr,
             seg_face_ptr=self.seg_face_ptr, thickness=self.thickness, **extra,
         )
-        # written beside it and renamed over it: a file is never seen half written, and a
-        # process that has the old one mapped (see load) keeps reading the old one whole
-        partial = path.with_name(f".{path.name}.{os.getpid()}.part")
-        try:
-            with open(partial, "wb") as handle:
-                if compress:
-                    np.savez_compressed(handle, **arrays)
-                else:
-                    _save_stored(handle, arrays)
-            os.replace(partial, path)
-        finally:
-            partial.unlink(missing_ok=True)
+        npzfile.write(path, arrays, compress)
         return path
 
     @classmethod
@@ -1028,7 +283,7 @@ class Environment:
         """Read an environment written by :meth:`save`; MeshError if it is not one or is corrupt."""
         path = Path(path)
         try:
-            arrays = _read_arrays(path)
+            arrays = npzfile.read_arrays(path)
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
             raise MeshError(f"{path}: not a readable environment file ({error})") from None
         needed = ("header", "rest_vertices", "faces", "region_id", "chainage", "girth",
@@ -1038,7 +293,7 @@ class Environment:
             raise MeshError(f"{path}: not an environment file (missing {', '.join(missing)})")
         try:
             header = json.loads(arrays["header"].tobytes().decode())
-            if header.get("format") != FILE_FORMAT or header.get("version") != FILE_VERSION:
+            if header.get("format") != npzfile.FILE_FORMAT or header.get("version") != npzfile.FILE_VERSION:
                 raise MeshError(
                     f"{path}: unsupported file format {header.get('format')!r} version {header.get('version')!r}"
                 )
@@ -1049,10 +304,13 @@ class Environment:
             segment_size = float(header["segment_size"])
         except (KeyError, TypeError, UnicodeDecodeError, json.JSONDecodeError) as error:
             raise MeshError(f"{path}: damaged header ({error})") from None
-        _check_shapes(surface)
+        try:
+            check_shapes(surface)
+        except SurfaceError as error:
+            raise MeshError(str(error)) from None
         if not np.isfinite(surface.vertices).all():
             raise MeshError(f"{path}: vertices contain NaN or infinite values")
-        actual = _hash_geometry(surface)
+        actual = npzfile.hash_geometry(surface)
         if actual != header.get("content_hash"):
             raise MeshError(
                 f"{path}: content hash mismatch (header says {header.get('content_hash')}, the geometry "
@@ -1067,7 +325,9 @@ class Environment:
             raise MeshError(f"{path}: seg_vertex_ptr and seg_face_ptr disagree on the segment count")
         if thickness.shape != (n,) or not np.isfinite(thickness).all():
             raise MeshError(f"{path}: thickness must be {n} finite values")
-        derived = _checked_derived(header.get("derived"), arrays, n, m, fptr)
+        clusters, blocks = _cluster_counts(fptr)
+        derived = npzfile.checked_derived(header.get("derived"), arrays, derived_key(), n, m, len(fptr) - 1,
+                                          int(clusters.sum()), int(blocks.sum()))
         return cls(surface, vptr, fptr, segment_size, thickness=thickness, content_hash=actual,
                    derived=derived)
 
@@ -1077,7 +337,8 @@ class Environment:
         crown meet the face and the walls the invert
         (:func:`simulator.environment.corners.corner_mask`). They depend only on the rest
         geometry and the regions: found on first use, or read from a cache file, which carries
-        them with its other derived structures (finding them takes about 0.3 s on drift)."""
+        them with its other derived structures (finding them is slow next to a cached load, so
+        only an environment that uses them pays for it)."""
         if self._corners is None:
             mask = _corners.corner_mask(self)
             mask.flags.writeable = False
@@ -1104,7 +365,7 @@ class Environment:
         engine only lists them, since nothing in a spray step reads them."""
         count = int(self.normal_stale_count[0])
         if count:
-            _renormalise(self.vertices, self.faces, self.vf_ptr, self.vf_idx, self._normals, self.normal_stale,
+            renormalise(self.vertices, self.faces, self.vf_ptr, self.vf_idx, self._normals, self.normal_stale,
                          self.normal_stale_mark, count)
             self.normal_stale_count[0] = 0
         return self._normals
@@ -1124,7 +385,7 @@ class Environment:
         self._set_thickness(thickness, None)
 
     def _set_thickness(self, thickness: np.ndarray | float, rest_bounds: tuple[np.ndarray, ...] | None) -> None:
-        """:meth:`set_thickness`, taking the bounds from ``rest_bounds`` (the :data:`_BOUNDS`
+        """:meth:`set_thickness`, taking the bounds from ``rest_bounds`` (the :data:`~simulator.environment.npzfile.BOUNDS`
         arrays, this Environment's own, checked) when the thickness is zero everywhere: the
         bounds :meth:`refresh_bounds` gives then, saved with a cache file."""
         values = np.broadcast_to(np.asarray(thickness, dtype=np.float64), (self.n_vertices,))
@@ -1138,7 +399,7 @@ class Environment:
         else:
             self.normals = self.rest_normals.copy()
         if bare and rest_bounds is not None:
-            for name, value in zip(_BOUNDS, rest_bounds, strict=True):
+            for name, value in zip(npzfile.BOUNDS, rest_bounds, strict=True):
                 setattr(self, name, value)
         else:
             self.refresh_bounds()
@@ -1151,17 +412,17 @@ class Environment:
 
     def refresh_bounds(self) -> None:
         """Recompute every cluster's, block's and segment's bounds from the current vertices."""
-        for name, value in zip(_BOUNDS, self._bounds_of(self.vertices), strict=True):
+        for name, value in zip(npzfile.BOUNDS, self._bounds_of(self.vertices), strict=True):
             setattr(self, name, value)
 
     def _bounds_of(self, vertices: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The :data:`_BOUNDS` arrays of this mesh with its vertices at ``vertices`` (n, 3), m."""
-        cluster_lo, cluster_hi = _cluster_bounds(vertices, self.faces, self.cluster_face_ptr)
+        """The :data:`~simulator.environment.npzfile.BOUNDS` arrays of this mesh with its vertices at ``vertices`` (n, 3), m."""
+        cluster_lo, cluster_hi = cluster_bounds(vertices, self.faces, self.cluster_face_ptr)
         block_lo = np.minimum.reduceat(cluster_lo, self.block_cluster_ptr[:-1], axis=0)
         block_hi = np.maximum.reduceat(cluster_hi, self.block_cluster_ptr[:-1], axis=0)
-        vlo, vhi = _range_bounds(vertices, self.seg_vertex_ptr)
-        blo, _ = _range_bounds(block_lo, self.seg_block_ptr)
-        _, bhi = _range_bounds(block_hi, self.seg_block_ptr)
+        vlo, vhi = range_bounds(vertices, self.seg_vertex_ptr)
+        blo, _ = range_bounds(block_lo, self.seg_block_ptr)
+        _, bhi = range_bounds(block_hi, self.seg_block_ptr)
         return cluster_lo, cluster_hi, block_lo, block_hi, np.minimum(vlo, blo), np.maximum(vhi, bhi)
 
     # --- queries --------------------------------------------------------------------------
@@ -1212,38 +473,11 @@ class Environment:
         return float(volume.sum() if mask is None else volume[mask].sum())
 
     def region_mask(self, selector: str | None) -> np.ndarray:
-        """Vertices selected by ``selector``, (n,) bool.
-
-        Grammar: terms joined by ``+`` (union), each term factors joined by ``&`` (intersection);
-        a factor is a region name, ``all``, or ``chainage:A-B`` (metres, inclusive).
-        Examples: ``"left_wall"``, ``"left_wall+crown"``, ``"left_wall&chainage:2-6"``;
-        None or ``""`` selects everything. Raises SelectorError naming the known regions.
-        """
-        if selector is None or not selector.strip():
-            return np.ones(self.n_vertices, dtype=bool)
-        result = np.zeros(self.n_vertices, dtype=bool)
-        for term in selector.split("+"):
-            part = np.ones(self.n_vertices, dtype=bool)
-            for factor in term.split("&"):
-                part &= self._factor_mask(factor.strip(), selector)
-            result |= part
-        return result
-
-    def _factor_mask(self, factor: str, selector: str) -> np.ndarray:
-        if factor == "all":
-            return np.ones(self.n_vertices, dtype=bool)
-        if factor in self.region_names:
-            return self.region_id == self.region_names.index(factor)
-        match = _CHAINAGE.match(factor)
-        if match:
-            a, b = float(match.group(1)), float(match.group(2))
-            if a > b:
-                raise SelectorError(f"bad region selector {selector!r}: chainage range {a:g}-{b:g} is reversed")
-            return (self.chainage >= a) & (self.chainage <= b)
-        raise SelectorError(
-            f"bad region selector {selector!r}: {factor!r} is not a region "
-            f"(known: {', '.join(self.region_names)}, all, chainage:A-B)"
-        )
+        """Vertices selected by ``selector``, (n,) bool (the grammar of
+        :mod:`simulator.environment.selectors`: e.g. ``"left_wall"``, ``"left_wall+crown"``,
+        ``"left_wall&chainage:2-6"``; None or ``""`` selects everything). Raises
+        :class:`~simulator.environment.selectors.SelectorError` naming the known regions."""
+        return selectors.region_mask(selector, self.region_names, self.region_id, self.chainage)
 
     def summary(self) -> dict[str, Any]:
         """Sizes, spacing and bounds as a JSON-friendly dict (for CLI output and logs)."""

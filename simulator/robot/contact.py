@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from simulator.environment.mesh import morton_codes
+from simulator.environment.geometry import morton_codes
 from simulator.robot.spec import Shape
 
 KIND = {"box": 0, "cylinder": 1, "sphere": 2}
@@ -98,8 +98,8 @@ class VertexChunks:
 
     def __init__(self, env) -> None:
         rest = env.rest_vertices
-        # min and max column by column: the same values, a tenth of the time of reducing (n, 3)
-        # over axis 0
+        # min and max column by column: the same values as reducing (n, 3) over axis 0, which
+        # numpy does far more slowly
         lo = np.array([rest[:, axis].min() for axis in range(3)])
         hi = np.array([rest[:, axis].max() for axis in range(3)])
         codes = morton_codes(rest, lo, hi).view(np.int64)  # 63 bits: the same values as int64
