@@ -88,19 +88,15 @@ def create(name: str, /, **options: Any) -> Operator:
     return factory(name)(**options)
 
 
-def from_spec(spec: str, **options: Any) -> Operator:
-    """The operator a command line names: ``autopilot``, ``sloppy``, ``balloons`` or
-    ``script:FILE``; ``options`` go to its factory (``seed`` is taken only by the autopilots)."""
+def from_spec(spec: str) -> Operator:
+    """The operator a command line names, with its defaults: ``autopilot``, ``sloppy``,
+    ``balloons`` or ``script:FILE``."""
     name, _, argument = spec.partition(":")
     registered = REGISTRY.get(name)
     if registered is None or not registered.spec or (name == "script") != bool(argument):
         usable = ", ".join("script:FILE" if n == "script" else n for n, r in REGISTRY.items() if r.spec)
         raise OperatorError(f"unknown operator {spec!r}; use {usable}")
-    if name == "script":
-        return create(name, path=argument)
-    if name == "balloons":
-        options.pop("seed", None)
-    return create(name, **options)
+    return create(name, path=argument) if name == "script" else create(name)
 
 
 def drive(session: Session, operator: Operator, *, max_steps: int | None = None,
