@@ -10,12 +10,9 @@ geometry and regions. They depend on nothing else, so an environment finds them 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from simulator.environment.mesh import Environment
 
 # Width of a corner strip on each side of the line where two surfaces meet, metres: about the
 # radius of the jet's footprint at the working distance (a design choice of SOE).
@@ -24,20 +21,23 @@ CORNER_BAND_M = 0.5
 CORNER_PAIRS = (("face", ("left_wall", "crown", "right_wall")), ("invert", ("left_wall", "right_wall")))
 
 
-def corner_mask(env: Environment) -> np.ndarray:
-    """(n,) bool: vertices within CORNER_BAND_M of a line where two corner regions meet."""
-    mask = np.zeros(env.n_vertices, dtype=bool)
-    names = env.region_names
+def corner_mask(rest_vertices: np.ndarray, region_id: np.ndarray, region_names: Sequence[str]) -> np.ndarray:
+    """(n,) bool: vertices within CORNER_BAND_M of a line where two corner regions meet.
+
+    rest_vertices : (n, 3) float64, metres;  region_id : (n,) index into ``region_names``
+    """
+    mask = np.zeros(len(rest_vertices), dtype=bool)
+    names = list(region_names)
     cells = None
     for one, others in CORNER_PAIRS:
         if one not in names:
             continue
-        first = env.region_id == names.index(one)
-        second = np.isin(env.region_id, [names.index(o) for o in others if o in names])
+        first = region_id == names.index(one)
+        second = np.isin(region_id, [names.index(o) for o in others if o in names])
         if not first.any() or not second.any():
             continue
         if cells is None:
-            cells = _Cells(env.rest_vertices, CORNER_BAND_M)
+            cells = _Cells(rest_vertices, CORNER_BAND_M)
         for found in cells.within_each_other(np.flatnonzero(first), np.flatnonzero(second)):
             mask[found] = True
     return mask

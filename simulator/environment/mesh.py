@@ -340,7 +340,7 @@ class Environment:
         them with its other derived structures (finding them is slow next to a cached load, so
         only an environment that uses them pays for it)."""
         if self._corners is None:
-            mask = _corners.corner_mask(self)
+            mask = _corners.corner_mask(self.rest_vertices, self.region_id, self.region_names)
             mask.flags.writeable = False
             self._corners = mask
         return self._corners

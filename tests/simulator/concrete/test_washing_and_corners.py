@@ -94,7 +94,7 @@ def _corners_by_definition(env: Environment) -> np.ndarray:
 
 
 def test_the_corner_mask_is_every_vertex_within_the_band_of_the_other_surface(drift):
-    assert np.array_equal(corner_mask(drift), _corners_by_definition(drift))
+    assert np.array_equal(corner_mask(drift.rest_vertices, drift.region_id, drift.region_names), _corners_by_definition(drift))
 
 
 def test_the_corner_mask_holds_a_point_just_inside_the_band_and_not_one_just_outside():
@@ -109,7 +109,7 @@ def test_the_corner_mask_holds_a_point_just_inside_the_band_and_not_one_just_out
         moved.rest_vertices = moved.rest_vertices.copy()
         moved.rest_vertices[lone] = (49.9, 50.0, 50.0)
         moved.rest_vertices[wall] = (49.9 + offset, 50.0, 50.0)
-        mask = corner_mask(moved)
+        mask = corner_mask(moved.rest_vertices, moved.region_id, moved.region_names)
         assert mask[lone] == expected and mask[wall] == expected
         assert np.array_equal(mask, _corners_by_definition(moved))
 

@@ -123,7 +123,7 @@ def test_a_cache_file_carries_the_derived_structures_and_loads_the_same_environm
     assert cached.edge_length == plain.edge_length
     # the corner strips come from the file too, as the geometry gives them
     assert cached._corners is not None and not cached.corners.flags.writeable
-    assert cached.corners.any() and np.array_equal(cached.corners, corner_mask(plain))
+    assert cached.corners.any() and np.array_equal(cached.corners, corner_mask(plain.rest_vertices, plain.region_id, plain.region_names))
     assert not cached.vv_idx.flags.writeable
     # the bare rock's bounds come from the file, and stay the concrete engine's to update
     with np.load(tunnel_env.save(tmp_path / "cached.npz", derived=True)) as data:
