@@ -1,6 +1,6 @@
 """Preview images of environments for the admin, rendered once and cached on disk.
 
-The picture is the environments' own preview (:mod:`simulator.environment.preview`): a view
+The picture is the environments' own preview (:mod:`simulator.render.preview`): a view
 down the tunnel and the unwrapped region map with each region's area, so an instructor sees
 what an assessed-region selector such as ``left_wall&chainage:2-6`` covers. Built-in
 environments are built (or loaded from their cache) on the first request; the PNG is then
@@ -26,7 +26,7 @@ def environment_preview_png(name: str) -> bytes:
     if path.exists():
         return path.read_bytes()
     from simulator.environment import builtin
-    from simulator.environment.preview import write_preview
+    from simulator.render.preview import write_preview
 
     if name not in builtin.names():
         raise PreviewUnavailable(f"{name!r} is not a built-in environment; the LMS keeps no environment "

@@ -215,8 +215,8 @@ def _build(args: argparse.Namespace) -> int:
         preview_path = Path(args.preview) if args.preview else out.with_suffix(".png")
         progress("preview", 0, 1)
         try:
-            from simulator.environment.preview import write_preview
             from simulator.render.gl import RenderError
+            from simulator.render.preview import write_preview
 
             try:
                 write_preview(env, preview_path, title=env.meta.get("name"))

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image
 
-from simulator.environment import preview, procedural
+from simulator.environment import procedural
 from simulator.environment.mesh import Environment
+from simulator.render import preview
 
 
 def colour_share(pixels: np.ndarray, colour: tuple[int, int, int]) -> float:
