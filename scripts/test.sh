@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Set up and run the whole test suite: once on the embedded defaults (SQLite, in-memory
-# channel layer), and again against PostgreSQL and Redis when they answer on 127.0.0.1.
+# Set up and run the whole test suite: ruff, the import contracts, then pytest once on the
+# embedded defaults (SQLite, in-memory channel layer), and again against PostgreSQL and Redis
+# when they answer on 127.0.0.1.
 # Extra arguments go to pytest. Fails when a test fails or when no test ran.
 source "$(dirname "$0")/setup.sh"
 soe_setup "test"
@@ -8,4 +9,6 @@ soe_apt xvfb Xvfb
 
 echo "== ruff"
 ruff check .
+echo "== import contracts (docs/architecture.md)"
+lint-imports --no-cache
 exec python scripts/run_tests.py "$@"
