@@ -1,4 +1,5 @@
-"""Forms of the assignments app: the admin's assignment form and the grade override form."""
+"""Forms of the assignments app: the admin's assignment form, the grade override form and the
+cancel form of an attempt."""
 
 from __future__ import annotations
 
@@ -110,4 +111,17 @@ class GradeOverrideForm(forms.Form):
         reason = self.cleaned_data["reason"].strip()
         if not reason:
             raise ValidationError("Give the reason for changing the grade.")
+        return reason
+
+
+class AttemptCancelForm(forms.Form):
+    """Cancel a launched attempt; the reason is kept on the attempt."""
+
+    reason = forms.CharField(label="Why cancel it", max_length=500,
+                             help_text="Kept with the attempt, with your name and the time.")
+
+    def clean_reason(self) -> str:
+        reason = self.cleaned_data["reason"].strip()
+        if not reason:
+            raise ValidationError("Give the reason for cancelling.")
         return reason

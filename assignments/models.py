@@ -5,12 +5,16 @@ table between the two is :mod:`assignments.scenario_columns`) and its requiremen
 conditions as rows, so instructors edit them in the admin. Each time it is published or
 launched, its scenario document is frozen into an :class:`AssignmentVersion` (one per distinct
 document); an :class:`Attempt` points at the version it ran, so later edits never change how an
-old attempt reads or grades. A :class:`Result` holds the final statistics and the grade; a
+old attempt reads or grades. A student holds at most one open (launched or running) attempt,
+and so does a station; a launched attempt that is not started within :data:`LAUNCH_EXPIRY`
+expires. A :class:`Result` holds the final statistics and the grade; a
 :class:`GradeOverride` row records every change an instructor makes to a grade — who, when,
 why, and what it was before — and is never edited or deleted.
 """
 
 from __future__ import annotations
+
+from datetime import timedelta
 
 from django.conf import settings
 from django.core.exceptions import ValidationError
@@ -185,11 +189,21 @@ class AttemptStatus(models.TextChoices):
     VERIFIED = "verified", "Verified"
     REJECTED = "rejected", "Rejected"
     CANCELLED = "cancelled", "Cancelled"
+    EXPIRED = "expired", "Expired (never started)"
+
+
+# An open attempt holds its student and its station: neither may have a second one.
+OPEN_STATUSES = (AttemptStatus.LAUNCHED, AttemptStatus.RUNNING)
+
+# How long a launched attempt waits for its station to start it. Long enough to walk to the
+# station, sign in there and load the scenario (fetching an environment takes a minute or two);
+# short enough that a student who walked away does not keep the station from the next one.
+LAUNCH_EXPIRY = timedelta(minutes=15)
 
 
 class Attempt(models.Model):
     """One run of one assignment version by one student (launched → running → finished →
-    verified or rejected; or cancelled before it finished)."""
+    verified or rejected; or, before it finished, cancelled by a person or expired unstarted)."""
 
     student = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.PROTECT, related_name="attempts")
     version = models.ForeignKey(AssignmentVersion, on_delete=models.PROTECT, related_name="attempts")
@@ -197,21 +211,42 @@ class Attempt(models.Model):
                                 related_name="attempts")
     status = models.CharField(max_length=10, choices=AttemptStatus.choices, default=AttemptStatus.LAUNCHED)
     seed = models.PositiveIntegerField(default=0)
-    note = models.TextField(blank=True, help_text="Why it was rejected or cancelled.")
+    note = models.TextField(blank=True, help_text="Why it was rejected, cancelled or expired.")
     launched_at = models.DateTimeField(auto_now_add=True)
     started_at = models.DateTimeField(null=True, blank=True)
     finished_at = models.DateTimeField(null=True, blank=True)
+    closed_at = models.DateTimeField(null=True, blank=True, help_text="When it was cancelled or expired.")
+    cancelled_by = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.PROTECT, null=True, blank=True,
+                                     related_name="+")
 
     class Meta:
         ordering = ["-launched_at", "-pk"]
+        indexes = [models.Index(fields=["status", "launched_at"], name="attempt_status_launched")]
         constraints = [
             models.CheckConstraint(condition=Q(status__in=AttemptStatus.values), name="attempt_status_known"),
             models.CheckConstraint(condition=Q(finished_at__isnull=True) | Q(finished_at__gte=F("launched_at")),
                                    name="attempt_finishes_after_launch"),
+            models.CheckConstraint(
+                condition=Q(closed_at__isnull=True)
+                | (Q(status__in=[AttemptStatus.CANCELLED, AttemptStatus.EXPIRED]) & Q(closed_at__gte=F("launched_at"))),
+                name="attempt_closed_only_when_cancelled_or_expired"),
+            models.CheckConstraint(condition=Q(cancelled_by__isnull=True) | Q(status=AttemptStatus.CANCELLED),
+                                   name="attempt_cancelled_by_only_when_cancelled"),
+            models.UniqueConstraint(fields=["student"], condition=Q(status__in=OPEN_STATUSES),
+                                    name="attempt_one_open_per_student"),
+            models.UniqueConstraint(fields=["station"], condition=Q(status__in=OPEN_STATUSES),
+                                    name="attempt_one_open_per_station"),
         ]
 
     def __str__(self) -> str:
         return f"{self.version} by {self.student} ({self.get_status_display()})"
+
+    @property
+    def expires_at(self):
+        """When a launched attempt expires if its station has not started it (None otherwise)."""
+        if self.status != AttemptStatus.LAUNCHED or self.launched_at is None:
+            return None
+        return self.launched_at + LAUNCH_EXPIRY
 
 
 class Result(models.Model):

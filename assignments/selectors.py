@@ -1,7 +1,8 @@
 """Reads of assignments, versions, attempts and results.
 
 Scoping by organisation and role is the LMS's business (``lms.accounts.selectors``); these
-functions read what they are asked for, by student or by assignment.
+functions read what they are asked for, by student or by assignment, and who may cancel an
+attempt (the service and the attempt page both ask).
 """
 
 from __future__ import annotations
@@ -12,8 +13,15 @@ from typing import Any
 from django.core.exceptions import ValidationError
 from django.db.models import Count, Max, Q, QuerySet
 
-from assignments.models import Assignment, Attempt, AttemptStatus, Result
+from assignments.models import (
+    OPEN_STATUSES,
+    Assignment,
+    Attempt,
+    AttemptStatus,
+    Result,
+)
 from assignments.scenario_columns import assignment_scenario_document
+from lms.accounts.selectors import AnyUser, students_taught_by
 from simulator.scenario import Scenario, ScenarioError, validate_scenario
 
 
@@ -73,3 +81,22 @@ def attempts_of_students(students) -> QuerySet[Attempt]:
     """Attempts of the students in ``students`` (a queryset of users)."""
     return (Attempt.objects.filter(student__in=students)
             .select_related("student", "version__assignment", "station", "result"))
+
+
+def attempt_open_of(student) -> Attempt | None:
+    """The student's launched or running attempt, if there is one (there is at most one)."""
+    return attempts_of(student).filter(status__in=OPEN_STATUSES).first()
+
+
+def station_ids_busy(stations) -> set[int]:
+    """The ids of those of ``stations`` (a queryset) that hold an open attempt."""
+    return set(Attempt.objects.filter(station__in=stations, status__in=OPEN_STATUSES)
+               .values_list("station_id", flat=True))
+
+
+def attempt_cancellable_by(attempt: Attempt, user: AnyUser) -> bool:
+    """Whether ``user`` may cancel ``attempt``: its student, or an instructor of the student's
+    organisation (any superuser). Company admins watch; they do not cancel."""
+    if not user.is_authenticated:
+        return False
+    return attempt.student_id == user.pk or students_taught_by(user).filter(pk=attempt.student_id).exists()

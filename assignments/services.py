@@ -2,7 +2,11 @@
 
 Authoring: duplicate, publish and unpublish an assignment; freeze its scenario into a version.
 Attempts: launch (which freezes the version it will run), start, finish (grading with
-:mod:`simulator.rules` on the final statistics), record the verification, cancel.
+:mod:`simulator.rules` on the final statistics), record the verification, cancel, expire.
+A launch needs an online station that is free, and a student without another open attempt
+(the database holds both rules too); a launched attempt not started within
+:data:`~assignments.models.LAUNCH_EXPIRY` expires, checked whenever attempts are launched,
+started, cancelled or read (no job queue runs it; ``manage.py attempts_expire`` can).
 Grades: an override writes an audit row with who, when, why and what it replaced.
 Every function is keyword-only and atomic; bad input raises ValidationError and changes nothing.
 """
@@ -13,16 +17,19 @@ import hashlib
 import math
 import secrets
 from collections.abc import Mapping, Sequence
+from datetime import datetime
 from typing import Any
 
 from django.contrib.auth.models import AbstractBaseUser
-from django.core.exceptions import ValidationError
+from django.core.exceptions import PermissionDenied, ValidationError
 from django.core.files.base import ContentFile
-from django.db import transaction
+from django.db import IntegrityError, transaction
 from django.db.models import Max
 from django.utils import timezone
 
 from assignments.models import (
+    LAUNCH_EXPIRY,
+    OPEN_STATUSES,
     Assignment,
     AssignmentVersion,
     Attempt,
@@ -31,11 +38,17 @@ from assignments.models import (
     Result,
 )
 from assignments.scenario_columns import SCENARIO_COLUMN_NAMES, assignment_columns_from_scenario
-from assignments.selectors import assignment_scenario
+from assignments.selectors import (
+    assignment_scenario,
+    attempt_cancellable_by,
+    attempt_open_of,
+)
 from simulator import metrics
 from simulator.scenario import ScenarioError, validate_scenario
 
 SEED_RANGE = 2**31
+
+EXPIRED_NOTE = f"Not started at the station within {int(LAUNCH_EXPIRY.total_seconds() // 60)} minutes of its launch."
 
 # Statistics of a finished attempt may carry at most this many keys and series this many points
 # (a 10-minute session sampled at 2 Hz is 1,200): more is a malformed upload, not a session.
@@ -128,22 +141,63 @@ def assignment_duplicate(*, assignment: Assignment, organisation, by: AbstractBa
 
 
 @transaction.atomic
+def attempts_expire(*, now: datetime | None = None) -> int:
+    """Expire every launched attempt older than ``LAUNCH_EXPIRY``; returns how many expired."""
+    now = now or timezone.now()
+    return (Attempt.objects.filter(status=AttemptStatus.LAUNCHED, launched_at__lt=now - LAUNCH_EXPIRY)
+            .update(status=AttemptStatus.EXPIRED, note=EXPIRED_NOTE, closed_at=now))
+
+
+def _open_attempt_words(attempt: Attempt) -> str:
+    station = f" on {attempt.station.name}" if attempt.station else ""
+    return (f"{attempt.version.assignment.title}{station}, "
+            f"{attempt.get_status_display().lower()} {timezone.localtime(attempt.launched_at):%H:%M}")
+
+
+@transaction.atomic
 def attempt_launch(*, student: AbstractBaseUser, assignment: Assignment, station=None,
                    seed: int | None = None) -> Attempt:
-    """Create an attempt of the assignment's current version (frozen now) for ``student``."""
+    """Create an attempt of the assignment's current version (frozen now) for ``student``.
+
+    station : the student's organisation's station, online and free; None only for runs with no
+              station (the headless check of the built-in course)
+    Refused with ValidationError when the student already has an open attempt, or the station
+    is offline or busy with another one.
+    """
     if not assignment.published:
         raise ValidationError("This assignment is not published.")
     if station is not None and station.organisation_id not in set(
             student.memberships.values_list("organisation_id", flat=True)):
         raise ValidationError("That station belongs to another organisation.")
+    attempts_expire()
+    mine = attempt_open_of(student)
+    if mine is not None:
+        raise ValidationError(f"You already have an open attempt ({_open_attempt_words(mine)}): "
+                              "finish it at the station or cancel it on its page first.")
+    if station is not None:
+        if not station.is_online:
+            raise ValidationError(f"{station.name} is offline: start the station program there, "
+                                  "or choose a station that is online.")
+        if Attempt.objects.filter(station=station, status__in=OPEN_STATUSES).exists():
+            raise ValidationError(f"{station.name} is busy with another attempt: choose another station "
+                                  "or wait until it is free.")
     version = assignment_version_freeze(assignment=assignment)
-    return Attempt.objects.create(student=student, version=version, station=station,
-                                  seed=secrets.randbelow(SEED_RANGE) if seed is None else seed)
+    try:
+        # Two launches at the same moment both pass the checks above; the database's
+        # one-open-attempt constraints let only one of them in.
+        with transaction.atomic():
+            return Attempt.objects.create(student=student, version=version, station=station,
+                                          seed=secrets.randbelow(SEED_RANGE) if seed is None else seed)
+    except IntegrityError:
+        raise ValidationError("Another attempt was launched at the same moment, for you or on that "
+                              "station: open it from your results, or try again.") from None
 
 
 @transaction.atomic
 def attempt_start(*, attempt: Attempt) -> Attempt:
-    """The station has begun the session."""
+    """The station has begun the session (refused once the launch has expired)."""
+    attempts_expire()
+    attempt.refresh_from_db(fields=["status", "note", "closed_at"])
     if attempt.status != AttemptStatus.LAUNCHED:
         raise ValidationError(f"Only a launched attempt can start; this one is {attempt.status}.")
     attempt.status = AttemptStatus.RUNNING
@@ -201,7 +255,11 @@ def attempt_finish(*, attempt: Attempt, stats: Mapping[str, float],
     stopped : why the session was stopped from outside, if it was; a session that ended
               without reaching an ending condition is graded as stopped all the same
     """
-    if attempt.status not in (AttemptStatus.LAUNCHED, AttemptStatus.RUNNING):
+    attempts_expire()
+    attempt.refresh_from_db(fields=["status", "note", "closed_at"])
+    if attempt.status in (AttemptStatus.CANCELLED, AttemptStatus.EXPIRED):
+        raise ValidationError(f"This attempt is {attempt.get_status_display().lower()}; it cannot finish.")
+    if attempt.status not in OPEN_STATUSES:
         raise ValidationError(f"This attempt is {attempt.get_status_display().lower()}; it cannot finish again.")
     clean = _checked_stats(stats)
     clean_series = _checked_series(series)
@@ -237,13 +295,33 @@ def attempt_verification_record(*, attempt: Attempt, verified: bool, note: str =
 
 
 @transaction.atomic
-def attempt_cancel(*, attempt: Attempt, reason: str) -> Attempt:
-    """Cancel an attempt that has not finished (the station never ran it, or it was abandoned)."""
-    if attempt.status not in (AttemptStatus.LAUNCHED, AttemptStatus.RUNNING):
-        raise ValidationError("Only an attempt that has not finished can be cancelled.")
+def attempt_cancel(*, attempt: Attempt, by: AbstractBaseUser, reason: str) -> Attempt:
+    """Cancel a launched attempt (the student changed their mind, the station is needed elsewhere);
+    the reason is kept with who and when.
+
+    by : the attempt's student or an instructor of the student's organisation; anyone else is
+         refused with PermissionDenied
+    """
+    reason = (reason or "").strip()
+    if not reason:
+        raise ValidationError({"reason": "Give the reason for cancelling."})
+    if not attempt_cancellable_by(attempt, by):
+        raise PermissionDenied("Only the student and their instructors may cancel an attempt.")
+    attempts_expire()
+    attempt = Attempt.objects.select_for_update().get(pk=attempt.pk)
+    if attempt.status != AttemptStatus.LAUNCHED:
+        reasons = {
+            AttemptStatus.RUNNING: "It is running at the station: end it there.",
+            AttemptStatus.CANCELLED: "It is already cancelled.",
+            AttemptStatus.EXPIRED: "It has already expired.",
+        }
+        raise ValidationError("Only a launched attempt can be cancelled. " + reasons.get(
+            attempt.status, "A finished attempt keeps its result."))
     attempt.status = AttemptStatus.CANCELLED
     attempt.note = reason
-    attempt.save(update_fields=["status", "note"])
+    attempt.cancelled_by = by
+    attempt.closed_at = timezone.now()
+    attempt.save(update_fields=["status", "note", "cancelled_by", "closed_at"])
     return attempt
 
 

@@ -11,5 +11,6 @@ urlpatterns = [
     path("attempts/<int:attempt_id>/", views.attempt_detail, name="attempt_detail"),
     path("attempts/<int:attempt_id>/thickness-map.png", views.attempt_thickness_map, name="thickness_map"),
     path("attempts/<int:attempt_id>/override/", views.attempt_override, name="attempt_override"),
+    path("attempts/<int:attempt_id>/cancel/", views.attempt_cancel, name="attempt_cancel"),
     path("environments/<slug:name>/preview.png", views.environment_preview, name="environment_preview"),
 ]

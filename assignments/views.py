@@ -1,9 +1,12 @@
 """Attempt pages: my results, an attempt (the student's view and the instructor's review),
-its thickness map, the grade override, and environment previews for the admin.
+its thickness map, the grade override, cancelling a launched attempt, and environment previews
+for the admin.
 
 Who may open an attempt: its student, and the instructors and company admins of the student's
 organisations (``lms.accounts.selectors.students_visible_to``); anyone else gets 404. Only the
-instructors of the student's organisations may override the grade.
+instructors of the student's organisations may override the grade; the student and those
+instructors may cancel a launched attempt (anyone else who may see it gets 403).
+Launched attempts past their expiry are expired before any of these pages reads them.
 """
 
 from __future__ import annotations
@@ -17,12 +20,20 @@ from django.views.decorators.cache import cache_control
 from django.views.decorators.http import require_GET, require_POST
 
 from assignments import previews, services
-from assignments.forms import GradeOverrideForm
-from assignments.models import Attempt
+from assignments.forms import AttemptCancelForm, GradeOverrideForm
+from assignments.models import Attempt, AttemptStatus
 from assignments.plots import charts_for
-from assignments.selectors import attempts_of_students, results_of
+from assignments.selectors import (
+    attempt_cancellable_by,
+    attempts_of_students,
+    results_of,
+)
 from assignments.wording import format_value, metric_title, requirement_sentence
-from lms.accounts.selectors import students_taught_by, students_visible_to, user_is_instructor
+from lms.accounts.selectors import (
+    students_taught_by,
+    students_visible_to,
+    user_is_instructor,
+)
 from simulator import metrics
 
 
@@ -41,6 +52,7 @@ def _may_grade(request: HttpRequest, attempt: Attempt) -> bool:
 @require_GET
 def result_list(request: HttpRequest) -> HttpResponse:
     """My graded attempts, newest first."""
+    services.attempts_expire()
     return render(request, "assignments/result_list.html", {"results": results_of(request.user)})
 
 
@@ -68,12 +80,16 @@ def _stat_rows(stats: dict[str, float]) -> list[dict]:
 @require_GET
 def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
     """An attempt: status, per-requirement outcome, thickness map; for instructors the full
-    statistics, plots over time and the grade override form."""
+    statistics, plots over time and the grade override form; while it is launched, its expiry
+    and, for its student and their instructors, the cancel form."""
+    services.attempts_expire()
     attempt = _attempt_or_404(request, attempt_id)
     result = getattr(attempt, "result", None)
     reviewer = attempt.student_id != request.user.pk
     context = {"attempt": attempt, "result": result, "reviewer": reviewer,
                "may_grade": _may_grade(request, attempt), "scenario": attempt.version.to_scenario()}
+    if attempt.status == AttemptStatus.LAUNCHED and attempt_cancellable_by(attempt, request.user):
+        context["cancel_form"] = AttemptCancelForm()
     if result is not None:
         context["outcomes"] = _outcome_rows(result)
         context["overrides"] = result.overrides.select_related("by")
@@ -119,6 +135,27 @@ def attempt_override(request: HttpRequest, attempt_id: int) -> HttpResponse:
     else:
         messages.error(request, "The grade was not changed: " + " ".join(
             f"{name}: {' '.join(errors)}" for name, errors in form.errors.items()))
+    return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
+
+
+@login_required
+@require_POST
+def attempt_cancel(request: HttpRequest, attempt_id: int) -> HttpResponse:
+    """Cancel a launched attempt, with a reason (kept with who and when)."""
+    attempt = _attempt_or_404(request, attempt_id)
+    if not attempt_cancellable_by(attempt, request.user):
+        raise PermissionDenied("Only the student and their instructors may cancel an attempt.")
+    form = AttemptCancelForm(request.POST)
+    if not form.is_valid():
+        messages.error(request, "The attempt was not cancelled: " + " ".join(form.errors.get("reason", [])))
+        return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
+    try:
+        services.attempt_cancel(attempt=attempt, by=request.user, reason=form.cleaned_data["reason"])
+    except ValidationError as error:
+        messages.error(request, "The attempt was not cancelled. " + " ".join(error.messages))
+    else:
+        free = f"; {attempt.station.name} is free again" if attempt.station else ""
+        messages.success(request, f"Attempt cancelled{free}.")
     return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
 
 

@@ -15,7 +15,12 @@ from django.views.decorators.http import require_http_methods, require_POST
 
 from assignments import services as assignment_services
 from assignments.models import Attempt
-from assignments.selectors import assignment_scenario, attempts_of
+from assignments.selectors import (
+    assignment_scenario,
+    attempt_open_of,
+    attempts_of,
+    station_ids_busy,
+)
 from assignments.wording import ending_sentence, requirement_sentence
 from lms.accounts.models import Role
 from lms.accounts.selectors import (
@@ -64,7 +69,8 @@ def _rules_in_words(scenario) -> tuple[list[str], list[str]]:
 
 @login_required
 def assignment_page(request: HttpRequest, course_id: int, assignment_id: int) -> HttpResponse:
-    """The goal, the requirements in plain words with units, how it ends, and Start."""
+    """The goal, the requirements in plain words with units, how it ends, and Start (on a station
+    that is online and free, for a student without another open attempt)."""
     item = selectors.course_item_for_student(request.user, course_id, assignment_id)
     if item is None:
         raise Http404("No such assignment in your courses.")
@@ -74,11 +80,14 @@ def assignment_page(request: HttpRequest, course_id: int, assignment_id: int) ->
     except ValidationError:
         raise Http404("This assignment cannot be run at the moment.") from None
     requirements, endings = _rules_in_words(scenario)
+    assignment_services.attempts_expire()
     attempts = attempts_of(request.user).filter(version__assignment=assignment)[:10]
+    stations = stations_visible_to(request.user)
     return render(request, "courses/assignment_page.html", {
         "course": item.course, "item": item, "assignment": assignment, "scenario": scenario,
         "requirements": requirements, "endings": endings, "attempts": attempts,
-        "stations": stations_visible_to(request.user),
+        "stations": stations, "busy_station_ids": station_ids_busy(stations),
+        "open_attempt": attempt_open_of(request.user),
     })
 
 

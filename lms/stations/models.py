@@ -3,14 +3,23 @@
 A station authenticates with a key that is shown once, when it is registered or rotated, and
 stored only as a SHA-256 hash. The key is ``soe_<prefix>_<secret>``: the prefix is stored in
 clear to find the row, the whole key is compared by hash in constant time. Presence (online,
-last seen) is kept here for the instructor's monitor; the live link updates it.
+last seen) is kept here for the instructor's monitor and the launch of attempts; the live link
+updates it, and :attr:`Station.is_online` reads it.
 """
 
 from __future__ import annotations
 
 import hashlib
+from datetime import timedelta
 
 from django.db import models
+from django.utils import timezone
+
+# A station not heard from for this long is offline, whatever its flag says: the flag is set by
+# the live link, which cannot clear it when a station loses power or its network. Three
+# heartbeats at a 30 s interval, so that one or two messages lost on a poor network do not
+# drop a station that is still there.
+PRESENCE_TIMEOUT = timedelta(seconds=90)
 
 
 def station_key_hash(key: str) -> str:
@@ -36,3 +45,9 @@ class Station(models.Model):
 
     def __str__(self) -> str:
         return f"{self.name} ({self.organisation})"
+
+    @property
+    def is_online(self) -> bool:
+        """Marked online and seen within :data:`PRESENCE_TIMEOUT`."""
+        return (self.online and self.last_seen_at is not None
+                and timezone.now() - self.last_seen_at <= PRESENCE_TIMEOUT)

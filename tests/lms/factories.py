@@ -21,7 +21,7 @@ from lms.accounts.services import organisation_create, user_create
 from lms.courses.models import Course, CourseAssignment, Option, Question, Quiz
 from lms.courses.services import enrollment_create
 from lms.stations.models import Station
-from lms.stations.services import station_register
+from lms.stations.services import station_presence_set, station_register
 from simulator import metrics
 
 PASSWORD = "test-password-1"
@@ -115,6 +115,7 @@ def company(letter: str) -> Company:
     instructor = person(f"instructor_{letter}", organisation, Role.INSTRUCTOR)
     admin = person(f"admin_{letter}", organisation, Role.COMPANY_ADMIN)
     station, _ = station_register(name=f"Station {letter.upper()}", organisation=organisation)
+    station_presence_set(station=station, online=True)  # as if its station program were connected
     made = assignment(f"Wall {letter.upper()}", organisation)
     quiz_ = quiz(f"Theory {letter.upper()}", organisation)
     course_ = course(f"Course {letter.upper()}", organisation, [made], quiz_)

@@ -1,0 +1,19 @@
+"""``manage.py attempts_expire``: expire launched attempts their stations never started.
+
+The pages expire them too, whenever they read attempts; a scheduler (cron, a systemd timer)
+runs this so that a station is freed even while nobody opens a page.
+"""
+
+from django.core.management.base import BaseCommand
+
+from assignments.models import LAUNCH_EXPIRY
+from assignments.services import attempts_expire
+
+
+class Command(BaseCommand):
+    help = (f"Expire launched attempts not started within {int(LAUNCH_EXPIRY.total_seconds() // 60)} "
+            "minutes (for a scheduler; the pages do it as they read attempts).")
+
+    def handle(self, *args, **options) -> None:
+        count = attempts_expire()
+        self.stdout.write(f"{count} launched attempt{'' if count == 1 else 's'} expired.")
