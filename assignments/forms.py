@@ -9,12 +9,13 @@ from django import forms
 from django.core.exceptions import ValidationError
 from django.forms import BaseInlineFormSet
 
-from assignments.models import Assignment
+from assignments.models import Assignment, AttemptStatus, Result
 from assignments.scenario_columns import (
     SCENARIO_COLUMN_NAMES,
     assignment_scenario_document,
     scenario_column_of_path,
 )
+from assignments.selectors import result_override_problem
 from simulator.environment import builtin
 from simulator.environment.regions import REGION_NAMES
 from simulator.scenario import ScenarioError, validate_scenario
@@ -100,18 +101,42 @@ class RuleRowFormSet(BaseInlineFormSet):
 
 
 class GradeOverrideForm(forms.Form):
-    passed = forms.TypedChoiceField(label="Final grade", choices=[("1", "Passed"), ("0", "Not passed")],
+    """A change of a result's final grade, with its reason.
+
+    Given the ``result``, it refuses what :func:`assignments.selectors.result_override_problem`
+    refuses (a result without the station's statistics, a rejected attempt made a pass) and
+    offers a rejected attempt only "Not passed"; the service checks the same again.
+    """
+
+    PASSED_CHOICES = [("1", "Passed"), ("0", "Not passed")]
+
+    passed = forms.TypedChoiceField(label="Final grade", choices=PASSED_CHOICES,
                                     coerce=lambda value: value == "1", widget=forms.RadioSelect)
     score = forms.FloatField(label="Final score (0–100)", min_value=0, max_value=100, required=False,
                              help_text="Blank keeps the current score.")
     reason = forms.CharField(widget=forms.Textarea(attrs={"rows": 3}), max_length=2000,
                              help_text="Required: it is kept with your name and the time.")
 
+    def __init__(self, *args, result: Result | None = None, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.result = result
+        if result is not None and result.attempt.status == AttemptStatus.REJECTED:
+            self.fields["passed"].choices = [("0", "Not passed")]
+            self.fields["passed"].help_text = "A rejected attempt cannot be made a pass."
+
     def clean_reason(self) -> str:
         reason = self.cleaned_data["reason"].strip()
         if not reason:
             raise ValidationError("Give the reason for changing the grade.")
         return reason
+
+    def clean(self) -> dict:
+        cleaned = super().clean()
+        if self.result is not None:
+            problem = result_override_problem(self.result, passed=cleaned.get("passed"))
+            if problem is not None:
+                self.add_error(*problem)
+        return cleaned
 
 
 class AttemptCancelForm(forms.Form):

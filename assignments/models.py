@@ -194,6 +194,8 @@ class AttemptStatus(models.TextChoices):
 
 # An open attempt holds its student and its station: neither may have a second one.
 OPEN_STATUSES = (AttemptStatus.LAUNCHED, AttemptStatus.RUNNING)
+# A finished attempt has its result from the station; only these can be graded again.
+FINISHED_STATUSES = (AttemptStatus.FINISHED, AttemptStatus.VERIFIED, AttemptStatus.REJECTED)
 
 # How long a launched attempt waits for its station to start it. Long enough to walk to the
 # station, sign in there and load the scenario (fetching an environment takes a minute or two);

@@ -1,8 +1,9 @@
 """Reads of assignments, versions, attempts and results.
 
 Scoping by organisation and role is the LMS's business (``lms.accounts.selectors``); these
-functions read what they are asked for, by student or by assignment, and who may cancel an
-attempt (the service and the attempt page both ask).
+functions read what they are asked for, by student or by assignment. Two rules are read here
+because the services and the forms both need them: who may cancel an attempt, and what stands
+in the way of a grade override.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from django.core.exceptions import ValidationError
 from django.db.models import Count, Max, Q, QuerySet
 
 from assignments.models import (
+    FINISHED_STATUSES,
     OPEN_STATUSES,
     Assignment,
     Attempt,
@@ -45,9 +47,11 @@ def results_of(student) -> QuerySet[Result]:
 
 
 def counted_results() -> QuerySet[Result]:
-    """Results that count towards a course: of verified attempts, or confirmed by an instructor's
-    override (DESIGN §3: only verified attempts count)."""
-    return Result.objects.filter(Q(attempt__status=AttemptStatus.VERIFIED) | Q(overrides__isnull=False))
+    """Results that count towards a course: of verified attempts, or of finished attempts awaiting
+    verification that an instructor's override confirmed (DESIGN §3: only verified attempts count;
+    the replay check does not run in the LMS yet). A rejected attempt never counts."""
+    return Result.objects.filter(Q(attempt__status=AttemptStatus.VERIFIED)
+                                 | Q(attempt__status=AttemptStatus.FINISHED, overrides__isnull=False))
 
 
 def pass_counts(student, assignment_ids: Iterable[int]) -> dict[int, int]:
@@ -100,3 +104,20 @@ def attempt_cancellable_by(attempt: Attempt, user: AnyUser) -> bool:
     if not user.is_authenticated:
         return False
     return attempt.student_id == user.pk or students_taught_by(user).filter(pk=attempt.student_id).exists()
+
+
+def result_override_problem(result: Result, *, passed: bool | None = None) -> tuple[str | None, str] | None:
+    """Why ``result`` cannot be overridden (to ``passed``, when given), as ``(form field or None,
+    message)``; None when it can. A grade is changed only on an attempt that finished with its
+    station's statistics, and a rejected attempt (its replay did not reproduce them) is never
+    made a pass."""
+    status = result.attempt.status
+    if status not in FINISHED_STATUSES:
+        return None, (f"This attempt is {result.attempt.get_status_display().lower()}: "
+                      "only a finished attempt's grade can be changed.")
+    if not result.stats:
+        return None, "This attempt has no statistics from its station: there is nothing to grade."
+    if passed and status == AttemptStatus.REJECTED:
+        return "passed", ("This attempt was rejected (its replay did not reproduce its statistics): "
+                          "it cannot be made a pass.")
+    return None

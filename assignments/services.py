@@ -7,7 +7,8 @@ A launch needs an online station that is free, and a student without another ope
 (the database holds both rules too); a launched attempt not started within
 :data:`~assignments.models.LAUNCH_EXPIRY` expires, checked whenever attempts are launched,
 started, cancelled or read (no job queue runs it; ``manage.py attempts_expire`` can).
-Grades: an override writes an audit row with who, when, why and what it replaced.
+Grades: an override writes an audit row with who, when, why and what it replaced; it needs a
+finished attempt with the station's statistics, and never makes a rejected attempt a pass.
 Every function is keyword-only and atomic; bad input raises ValidationError and changes nothing.
 """
 
@@ -42,6 +43,7 @@ from assignments.selectors import (
     assignment_scenario,
     attempt_cancellable_by,
     attempt_open_of,
+    result_override_problem,
 )
 from simulator import metrics
 from simulator.scenario import ScenarioError, validate_scenario
@@ -331,6 +333,8 @@ def result_override(*, result: Result, by: AbstractBaseUser, passed: bool, reaso
     """Set the final grade of ``result``; ``reason`` is required and kept with who and when.
 
     score : the new final score, 0..100; None keeps the current one
+    Refused when the attempt has not finished with the station's statistics, and when it would
+    make a rejected attempt a pass (:func:`assignments.selectors.result_override_problem`).
     """
     reason = (reason or "").strip()
     if not reason:
@@ -338,7 +342,11 @@ def result_override(*, result: Result, by: AbstractBaseUser, passed: bool, reaso
     if score is not None and (isinstance(score, bool) or not isinstance(score, (int, float))
                               or not 0.0 <= score <= 100.0):
         raise ValidationError({"score": "A score is a number from 0 to 100."})
-    result = Result.objects.select_for_update().get(pk=result.pk)
+    result = Result.objects.select_for_update().select_related("attempt").get(pk=result.pk)
+    problem = result_override_problem(result, passed=bool(passed))
+    if problem is not None:
+        field, message = problem
+        raise ValidationError({field: message} if field else message)
     override = GradeOverride.objects.create(
         result=result, by=by, reason=reason, passed=bool(passed),
         score=result.final_score if score is None else float(score),

@@ -26,6 +26,7 @@ from assignments.plots import charts_for
 from assignments.selectors import (
     attempt_cancellable_by,
     attempts_of_students,
+    result_override_problem,
     results_of,
 )
 from assignments.wording import format_value, metric_title, requirement_sentence
@@ -96,8 +97,9 @@ def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
         if reviewer:
             context["stats"] = _stat_rows(result.stats)
             context["charts"] = charts_for(result.series)
-        if context["may_grade"]:
-            context["override_form"] = GradeOverrideForm(initial={"passed": "1" if result.final_passed else "0"})
+        if context["may_grade"] and result_override_problem(result) is None:
+            context["override_form"] = GradeOverrideForm(
+                result=result, initial={"passed": "1" if result.final_passed else "0"})
     return render(request, "assignments/attempt_detail.html", context)
 
 
@@ -122,7 +124,7 @@ def attempt_override(request: HttpRequest, attempt_id: int) -> HttpResponse:
     result = getattr(attempt, "result", None)
     if result is None:
         raise Http404("This attempt has no result to change.")
-    form = GradeOverrideForm(request.POST)
+    form = GradeOverrideForm(request.POST, result=result)
     if form.is_valid():
         try:
             services.result_override(result=result, by=request.user, passed=form.cleaned_data["passed"],
@@ -134,7 +136,8 @@ def attempt_override(request: HttpRequest, attempt_id: int) -> HttpResponse:
             return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
     else:
         messages.error(request, "The grade was not changed: " + " ".join(
-            f"{name}: {' '.join(errors)}" for name, errors in form.errors.items()))
+            f"{name}: {' '.join(errors)}" if name != "__all__" else " ".join(errors)
+            for name, errors in form.errors.items()))
     return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
 
 
