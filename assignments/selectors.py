@@ -20,6 +20,7 @@ from assignments.models import (
     Assignment,
     Attempt,
     AttemptStatus,
+    GradeOverride,
     Result,
 )
 from assignments.scenario_columns import assignment_scenario_document
@@ -44,6 +45,20 @@ def attempts_of(student) -> QuerySet[Attempt]:
 def results_of(student) -> QuerySet[Result]:
     """A student's graded results, newest first."""
     return Result.objects.filter(attempt__student=student).select_related("attempt__version__assignment")
+
+
+def results_of_students(students) -> QuerySet[Result]:
+    """The results of the students in ``students`` (a queryset of users), newest first, with
+    how many times an instructor changed each grade."""
+    return (Result.objects.filter(attempt__student__in=students)
+            .select_related("attempt__student", "attempt__version__assignment")
+            .annotate(override_count=Count("overrides")))
+
+
+def overrides_of_students(students) -> QuerySet[GradeOverride]:
+    """Every grade change on the results of ``students``, newest first."""
+    return (GradeOverride.objects.filter(result__attempt__student__in=students)
+            .select_related("by", "result__attempt__student", "result__attempt__version__assignment"))
 
 
 def counted_results() -> QuerySet[Result]:

@@ -1,6 +1,6 @@
-"""Attempt pages: my results, an attempt (the student's view and the instructor's review),
-its thickness map, the grade override, cancelling a launched attempt, and environment previews
-for the admin.
+"""Attempt pages: results (mine, or my students' and their grade changes), an attempt (the
+student's view and the instructor's review), its thickness map, the grade override, cancelling
+a launched attempt, and environment previews for the admin.
 
 Who may open an attempt: its student, and the instructors and company admins of the student's
 organisations (``lms.accounts.selectors.students_visible_to``); anyone else gets 404. Only the
@@ -26,16 +26,24 @@ from assignments.plots import charts_for
 from assignments.selectors import (
     attempt_cancellable_by,
     attempts_of_students,
+    overrides_of_students,
     result_override_problem,
     results_of,
+    results_of_students,
 )
 from assignments.wording import format_value, metric_title, requirement_sentence
+from lms.accounts.models import Role
 from lms.accounts.selectors import (
     students_taught_by,
     students_visible_to,
+    user_has_role,
+    user_is_company_admin,
     user_is_instructor,
 )
 from simulator import metrics
+
+# The results page lists this many of the students' latest results and grade changes.
+RESULTS_SHOWN = 50
 
 
 def _attempt_or_404(request: HttpRequest, attempt_id: int) -> Attempt:
@@ -52,9 +60,20 @@ def _may_grade(request: HttpRequest, attempt: Attempt) -> bool:
 @login_required
 @require_GET
 def result_list(request: HttpRequest) -> HttpResponse:
-    """My graded attempts, newest first."""
+    """A student's own graded attempts; for instructors and company admins, the latest results of
+    the students they may see and the grade changes on them."""
     services.attempts_expire()
-    return render(request, "assignments/result_list.html", {"results": results_of(request.user)})
+    user = request.user
+    student = user_has_role(user, Role.STUDENT)
+    instructor = user_is_instructor(user)
+    company_admin = user_is_company_admin(user)
+    context = {"student": student, "instructor": instructor, "company_admin": company_admin,
+               "results": results_of(user) if student else []}
+    if instructor or company_admin:
+        students = students_visible_to(user).exclude(pk=user.pk)
+        context["student_results"] = results_of_students(students)[:RESULTS_SHOWN]
+        context["grade_changes"] = overrides_of_students(students)[:RESULTS_SHOWN]
+    return render(request, "assignments/result_list.html", context)
 
 
 def _outcome_rows(result) -> list[dict]:

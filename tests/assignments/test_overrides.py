@@ -89,3 +89,21 @@ def test_the_override_form_gives_the_services_reasons(world):
     form = GradeOverrideForm({"passed": "0", "reason": "  "}, result=attempt.result)
     assert not form.is_valid() and form.errors["reason"] == ["This field is required."]
     assert GradeOverrideForm({"passed": "0", "reason": "zero"}, result=attempt.result).is_valid()
+
+
+def test_grade_changes_are_listed_for_the_instructor(client, world):
+    attempt = finished_attempt(world.a.student, world.a.assignment, POOR_STATS, verified=False)
+    services.result_override(result=attempt.result, by=world.a.instructor, passed=True, score=80,
+                             reason="nozzle camera froze")
+    other = finished_attempt(world.b.student, world.b.assignment, POOR_STATS, verified=False)
+    services.result_override(result=other.result, by=world.b.instructor, passed=True, reason="company B's reason")
+
+    client.force_login(world.a.instructor)
+    page = client.get(reverse("assignments:results")).content.decode()
+    assert "Grade changes" in page and "“nozzle camera froze”" in page
+    assert "instructor_a" in page and "0, not passed" in page and "80, passed" in page
+    assert "(changed by an instructor)" in page
+    assert "company B" not in page and "Stu DentB" not in page
+
+    report = client.get(reverse("assignments:attempt_detail", args=[attempt.pk])).content.decode()
+    assert "not passed (0) → passed (80). Reason: “nozzle camera froze”" in report and "instructor_a" in report

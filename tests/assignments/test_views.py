@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 from django.urls import reverse
 
+from assignments.models import Result
 from tests.lms.factories import POOR_STATS, finished_attempt
 
 pytestmark = pytest.mark.django_db
@@ -63,3 +64,31 @@ def test_a_launched_attempt_says_where_to_go(client, world):
                            {"station": world.a.station.pk}, follow=True)
     page = response.content.decode()
     assert "Attempt launched on Station A" in page and "go to Station A and begin" in page
+
+
+@pytest.mark.parametrize(("actor", "heading"), [
+    ("instructor", "My students' results"),
+    ("admin", "My organisation's results"),
+])
+def test_the_results_page_fits_instructors_and_company_admins(client, world, actor, heading):
+    client.force_login(getattr(world.a, actor))
+    page = client.get(reverse("assignments:results")).content.decode()
+    assert "start an assignment" not in page and "My results" not in page
+    assert heading in page and "Stu DentA" in page and "Wall A" in page and "Review" in page
+    assert "Stu DentB" not in page and "Wall B" not in page
+
+
+def test_the_results_page_when_nobody_has_a_result(client, world):
+    Result.objects.all().delete()
+    client.force_login(world.a.instructor)
+    page = client.get(reverse("assignments:results")).content.decode()
+    assert "None of your students has a result yet" in page and "start an assignment" not in page
+    client.force_login(world.a.admin)
+    page = client.get(reverse("assignments:results")).content.decode()
+    assert "Nobody in your organisation has a result yet" in page and "start an assignment" not in page
+    client.force_login(world.plain_staff)
+    page = client.get(reverse("assignments:results")).content.decode()
+    assert "holds no role in an organisation" in page and "start an assignment" not in page
+    client.force_login(world.a.student)
+    page = client.get(reverse("assignments:results")).content.decode()
+    assert "No results yet. Open one of" in page and "start an assignment" in page
