@@ -25,6 +25,7 @@ from assignments.models import (
 )
 from assignments.scenario_columns import assignment_scenario_document
 from lms.accounts.selectors import AnyUser, students_taught_by
+from simulator.rules import EndingCondition, Requirement, RequirementState
 from simulator.scenario import Scenario, ScenarioError, validate_scenario
 
 
@@ -100,6 +101,22 @@ def attempts_of_students(students) -> QuerySet[Attempt]:
     """Attempts of the students in ``students`` (a queryset of users)."""
     return (Attempt.objects.filter(student__in=students)
             .select_related("student", "version__assignment", "station", "result"))
+
+
+def result_end_causes(result: Result) -> tuple[list[tuple[Requirement, float | None]], list[EndingCondition], str]:
+    """Why the attempt ended, as its version's rules judge the stored statistics: the requirements
+    that failed for good (with the value that settled it), the ending conditions reached, and
+    what the stored reason says beyond them (a stop from outside, already in words)."""
+    session_rules = result.attempt.version.to_scenario().session_rules()
+    # Judged as the session judged them while it ran (not ended): a requirement not met at the
+    # end is failed, but only one past an upper bound of a growing metric failed for good.
+    failed = [(r, result.stats.get(r.key)) for r in session_rules.requirements
+              if r.state(result.stats.get(r.key), ended=False) is RequirementState.FAILED]
+    reached = [c for c in session_rules.ending_conditions if c.reached(result.stats.get(c.key))]
+    # The stored reason lists the same causes in the same order (simulator.rules.evaluate), then
+    # the stop; what follows them is the stop's own text.
+    parts = result.reason.split("; ") if result.reason else []
+    return failed, reached, "; ".join(parts[len(failed) + len(reached):])
 
 
 def attempt_open_of(student) -> Attempt | None:

@@ -78,3 +78,24 @@ def ending_sentence(metric_name: str, op: str, value: float, region: str | None 
     title = metric_title(metric_name)
     return (f"Ends when {title[0].lower()}{title[1:]}{_region_words(region)} "
             f"{_ENDING_WORDS[op]} {format_value(metric_name, value)}")
+
+
+_ENDED_WORDS = {">=": "reached", ">": "passed", "<=": "fell to", "<": "fell below", "==": "reached"}
+
+
+def ended_sentence(metric_name: str, op: str, value: float, region: str | None = None) -> str:
+    """An ending condition that was reached: ``"Concrete pumped out of the nozzle reached 2 m³"``."""
+    return f"{metric_title(metric_name)}{_region_words(region)} {_ENDED_WORDS[op]} {format_value(metric_name, value)}"
+
+
+def failed_for_good_sentence(metric_name: str, op: str, value: float, region: str | None,
+                             current: float | None) -> str:
+    """A requirement that could no longer be met, and the value that settled it:
+    ``"Times the boom ran into the rock: none — could no longer be met (reached 2)"``."""
+    return (f"{requirement_sentence(metric_name, op, value, region)} — could no longer be met "
+            f"(reached {format_value(metric_name, current)})")
+
+
+def stop_sentence(stopped: str) -> str:
+    """A stop from outside, already in words (``"ended by the operator"``), as a sentence."""
+    return stopped[:1].upper() + stopped[1:]

@@ -6,8 +6,10 @@ from __future__ import annotations
 import pytest
 from django.urls import reverse
 
+from assignments import services
 from assignments.models import Result
-from tests.lms.factories import POOR_STATS, finished_attempt
+from simulator import metrics
+from tests.lms.factories import GOOD_STATS, POOR_STATS, assignment, finished_attempt
 
 pytestmark = pytest.mark.django_db
 
@@ -92,3 +94,26 @@ def test_the_results_page_when_nobody_has_a_result(client, world):
     client.force_login(world.a.student)
     page = client.get(reverse("assignments:results")).content.decode()
     assert "No results yet. Open one of" in page and "start an assignment" in page
+
+
+def test_how_an_attempt_ended_reads_in_words(client, world):
+    made = assignment("Careful boom", world.a.organisation, publish=False)
+    made.requirements.create(position=3, metric=metrics.COLLISIONS.name, op="<=", value=0)
+    services.assignment_publish(assignment=made)
+    attempt = services.attempt_launch(student=world.a.student, assignment=made)
+    services.attempt_finish(attempt=attempt, stats={**GOOD_STATS, metrics.COLLISIONS.name: 2.0},
+                            stopped="ended by the operator")
+    client.force_login(world.a.student)
+    page = client.get(reverse("assignments:attempt_detail", args=[attempt.pk])).content.decode()
+    assert "<li>Times the boom ran into the rock: none — could no longer be met (reached 2)</li>" in page
+    assert "<li>Concrete pumped out of the nozzle reached 2 m³</li>" in page
+    assert "<li>Ended by the operator</li>" in page
+    assert "collisions &lt;= 0" not in page and "sprayed_m3 &gt;= 2" not in page and "collisions <= 0" not in page
+
+
+def test_requirements_not_met_at_the_end_are_not_called_failed_for_good(client, world):
+    attempt = finished_attempt(world.a.student, world.a.assignment, POOR_STATS)
+    client.force_login(world.a.student)
+    page = client.get(reverse("assignments:attempt_detail", args=[attempt.pk])).content.decode()
+    assert "How it ended:</p><ul" in page and "<li>Concrete pumped out of the nozzle reached 2 m³</li>" in page
+    assert "could no longer be met" not in page and "sprayed_m3" not in page

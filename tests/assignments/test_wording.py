@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import pytest
 
-from assignments.wording import ending_sentence, format_value, requirement_sentence
+from assignments.wording import (
+    ended_sentence,
+    ending_sentence,
+    failed_for_good_sentence,
+    format_value,
+    requirement_sentence,
+    stop_sentence,
+)
 from simulator import metrics
 
 
@@ -28,3 +35,13 @@ def test_sentences():
     assert requirement_sentence(metrics.COLLISIONS.name, "<=", 0) == "Times the boom ran into the rock: none"
     assert requirement_sentence(metrics.COLLISIONS.name, "<=", 2) == "Times the boom ran into the rock: at most 2"
     assert ending_sentence(metrics.TIME_S.name, ">=", 600) == "Ends when time since the session started reaches 600 s"
+
+
+def test_how_it_ended_in_words():
+    assert ended_sentence(metrics.SPRAYED_M3.name, ">=", 2) == "Concrete pumped out of the nozzle reached 2 m³"
+    assert ended_sentence(metrics.TIME_S.name, ">=", 600) == "Time since the session started reached 600 s"
+    assert failed_for_good_sentence(metrics.COLLISIONS.name, "<=", 0, None, 3) == (
+        "Times the boom ran into the rock: none — could no longer be met (reached 3)")
+    assert failed_for_good_sentence(metrics.FALLOUT_M3.name, "<=", 0.05, None, 0.2).endswith(
+        "at most 0.05 m³ — could no longer be met (reached 0.2 m³)")
+    assert stop_sentence("ended by the operator") == "Ended by the operator"
