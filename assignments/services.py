@@ -146,8 +146,12 @@ def assignment_duplicate(*, assignment: Assignment, organisation, by: AbstractBa
 def attempts_expire(*, now: datetime | None = None) -> int:
     """Expire every launched attempt older than ``LAUNCH_EXPIRY``; returns how many expired."""
     now = now or timezone.now()
-    return (Attempt.objects.filter(status=AttemptStatus.LAUNCHED, launched_at__lt=now - LAUNCH_EXPIRY)
-            .update(status=AttemptStatus.EXPIRED, note=EXPIRED_NOTE, closed_at=now))
+    stale = Attempt.objects.filter(status=AttemptStatus.LAUNCHED, launched_at__lt=now - LAUNCH_EXPIRY)
+    # Pages call this on every read: look first, so that a read writes (and, on SQLite, locks
+    # the whole database) only when something has expired.
+    if not stale.exists():
+        return 0
+    return stale.update(status=AttemptStatus.EXPIRED, note=EXPIRED_NOTE, closed_at=now)
 
 
 def _open_attempt_words(attempt: Attempt) -> str:
