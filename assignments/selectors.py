@@ -1,7 +1,9 @@
 """Reads of assignments, versions, attempts and results.
 
 Scoping by organisation and role is the LMS's business (``lms.accounts.selectors``); these
-functions read what they are asked for, by student or by assignment.
+functions read what they are asked for, by student or by assignment. Two rules are read here
+because the services and the forms both need them: who may cancel an attempt, and what stands
+in the way of a grade override.
 """
 
 from __future__ import annotations
@@ -12,8 +14,18 @@ from typing import Any
 from django.core.exceptions import ValidationError
 from django.db.models import Count, Max, Q, QuerySet
 
-from assignments.models import Assignment, Attempt, AttemptStatus, Result
+from assignments.models import (
+    FINISHED_STATUSES,
+    OPEN_STATUSES,
+    Assignment,
+    Attempt,
+    AttemptStatus,
+    GradeOverride,
+    Result,
+)
 from assignments.scenario_columns import assignment_scenario_document
+from lms.accounts.selectors import AnyUser, students_taught_by
+from simulator.rules import EndingCondition, Requirement, RequirementState
 from simulator.scenario import Scenario, ScenarioError, validate_scenario
 
 
@@ -36,10 +48,26 @@ def results_of(student) -> QuerySet[Result]:
     return Result.objects.filter(attempt__student=student).select_related("attempt__version__assignment")
 
 
+def results_of_students(students) -> QuerySet[Result]:
+    """The results of the students in ``students`` (a queryset of users), newest first, with
+    how many times an instructor changed each grade."""
+    return (Result.objects.filter(attempt__student__in=students)
+            .select_related("attempt__student", "attempt__version__assignment")
+            .annotate(override_count=Count("overrides")))
+
+
+def overrides_of_students(students) -> QuerySet[GradeOverride]:
+    """Every grade change on the results of ``students``, newest first."""
+    return (GradeOverride.objects.filter(result__attempt__student__in=students)
+            .select_related("by", "result__attempt__student", "result__attempt__version__assignment"))
+
+
 def counted_results() -> QuerySet[Result]:
-    """Results that count towards a course: of verified attempts, or confirmed by an instructor's
-    override (DESIGN §3: only verified attempts count)."""
-    return Result.objects.filter(Q(attempt__status=AttemptStatus.VERIFIED) | Q(overrides__isnull=False))
+    """Results that count towards a course: of verified attempts, or of finished attempts awaiting
+    verification that an instructor's override confirmed (DESIGN §3: only verified attempts count;
+    the replay check does not run in the LMS yet). A rejected attempt never counts."""
+    return Result.objects.filter(Q(attempt__status=AttemptStatus.VERIFIED)
+                                 | Q(attempt__status=AttemptStatus.FINISHED, overrides__isnull=False))
 
 
 def pass_counts(student, assignment_ids: Iterable[int]) -> dict[int, int]:
@@ -73,3 +101,55 @@ def attempts_of_students(students) -> QuerySet[Attempt]:
     """Attempts of the students in ``students`` (a queryset of users)."""
     return (Attempt.objects.filter(student__in=students)
             .select_related("student", "version__assignment", "station", "result"))
+
+
+def result_end_causes(result: Result) -> tuple[list[tuple[Requirement, float | None]], list[EndingCondition], str]:
+    """Why the attempt ended, as its version's rules judge the stored statistics: the requirements
+    that failed for good (with the value that settled it), the ending conditions reached, and
+    what the stored reason says beyond them (a stop from outside, already in words)."""
+    session_rules = result.attempt.version.to_scenario().session_rules()
+    # Judged as the session judged them while it ran (not ended): a requirement not met at the
+    # end is failed, but only one past an upper bound of a growing metric failed for good.
+    failed = [(r, result.stats.get(r.key)) for r in session_rules.requirements
+              if r.state(result.stats.get(r.key), ended=False) is RequirementState.FAILED]
+    reached = [c for c in session_rules.ending_conditions if c.reached(result.stats.get(c.key))]
+    # The stored reason lists the same causes in the same order (simulator.rules.evaluate), then
+    # the stop; what follows them is the stop's own text.
+    parts = result.reason.split("; ") if result.reason else []
+    return failed, reached, "; ".join(parts[len(failed) + len(reached):])
+
+
+def attempt_open_of(student) -> Attempt | None:
+    """The student's launched or running attempt, if there is one (there is at most one)."""
+    return attempts_of(student).filter(status__in=OPEN_STATUSES).first()
+
+
+def station_ids_busy(stations) -> set[int]:
+    """The ids of those of ``stations`` (a queryset) that hold an open attempt."""
+    return set(Attempt.objects.filter(station__in=stations, status__in=OPEN_STATUSES)
+               .values_list("station_id", flat=True))
+
+
+def attempt_cancellable_by(attempt: Attempt, user: AnyUser) -> bool:
+    """Whether ``user`` may cancel ``attempt``: its student, or an instructor of the student's
+    organisation (any superuser). Company admins watch; they do not cancel."""
+    if not user.is_authenticated:
+        return False
+    return attempt.student_id == user.pk or students_taught_by(user).filter(pk=attempt.student_id).exists()
+
+
+def result_override_problem(result: Result, *, passed: bool | None = None) -> tuple[str | None, str] | None:
+    """Why ``result`` cannot be overridden (to ``passed``, when given), as ``(form field or None,
+    message)``; None when it can. A grade is changed only on an attempt that finished with its
+    station's statistics, and a rejected attempt (its replay did not reproduce them) is never
+    made a pass."""
+    status = result.attempt.status
+    if status not in FINISHED_STATUSES:
+        return None, (f"This attempt is {result.attempt.get_status_display().lower()}: "
+                      "only a finished attempt's grade can be changed.")
+    if not result.stats:
+        return None, "This attempt has no statistics from its station: there is nothing to grade."
+    if passed and status == AttemptStatus.REJECTED:
+        return "passed", ("This attempt was rejected (its replay did not reproduce its statistics): "
+                          "it cannot be made a pass.")
+    return None

@@ -1,9 +1,12 @@
-"""Attempt pages: my results, an attempt (the student's view and the instructor's review),
-its thickness map, the grade override, and environment previews for the admin.
+"""Attempt pages: results (mine, or my students' and their grade changes), an attempt (the
+student's view and the instructor's review), its thickness map, the grade override, cancelling
+a launched attempt, and environment previews for the admin.
 
 Who may open an attempt: its student, and the instructors and company admins of the student's
 organisations (``lms.accounts.selectors.students_visible_to``); anyone else gets 404. Only the
-instructors of the student's organisations may override the grade.
+instructors of the student's organisations may override the grade; the student and those
+instructors may cancel a launched attempt (anyone else who may see it gets 403).
+Launched attempts past their expiry are expired before any of these pages reads them.
 """
 
 from __future__ import annotations
@@ -17,13 +20,38 @@ from django.views.decorators.cache import cache_control
 from django.views.decorators.http import require_GET, require_POST
 
 from assignments import previews, services
-from assignments.forms import GradeOverrideForm
-from assignments.models import Attempt
+from assignments.forms import AttemptCancelForm, GradeOverrideForm
+from assignments.models import Attempt, AttemptStatus
 from assignments.plots import charts_for
-from assignments.selectors import attempts_of_students, results_of
-from assignments.wording import format_value, metric_title, requirement_sentence
-from lms.accounts.selectors import students_taught_by, students_visible_to, user_is_instructor
+from assignments.selectors import (
+    attempt_cancellable_by,
+    attempts_of_students,
+    overrides_of_students,
+    result_end_causes,
+    result_override_problem,
+    results_of,
+    results_of_students,
+)
+from assignments.wording import (
+    ended_sentence,
+    failed_for_good_sentence,
+    format_value,
+    metric_title,
+    requirement_sentence,
+    stop_sentence,
+)
+from lms.accounts.models import Role
+from lms.accounts.selectors import (
+    students_taught_by,
+    students_visible_to,
+    user_has_role,
+    user_is_company_admin,
+    user_is_instructor,
+)
 from simulator import metrics
+
+# The results page lists this many of the students' latest results and grade changes.
+RESULTS_SHOWN = 50
 
 
 def _attempt_or_404(request: HttpRequest, attempt_id: int) -> Attempt:
@@ -40,8 +68,20 @@ def _may_grade(request: HttpRequest, attempt: Attempt) -> bool:
 @login_required
 @require_GET
 def result_list(request: HttpRequest) -> HttpResponse:
-    """My graded attempts, newest first."""
-    return render(request, "assignments/result_list.html", {"results": results_of(request.user)})
+    """A student's own graded attempts; for instructors and company admins, the latest results of
+    the students they may see and the grade changes on them."""
+    services.attempts_expire()
+    user = request.user
+    student = user_has_role(user, Role.STUDENT)
+    instructor = user_is_instructor(user)
+    company_admin = user_is_company_admin(user)
+    context = {"student": student, "instructor": instructor, "company_admin": company_admin,
+               "results": results_of(user) if student else []}
+    if instructor or company_admin:
+        students = students_visible_to(user).exclude(pk=user.pk)
+        context["student_results"] = results_of_students(students)[:RESULTS_SHOWN]
+        context["grade_changes"] = overrides_of_students(students)[:RESULTS_SHOWN]
+    return render(request, "assignments/result_list.html", context)
 
 
 def _outcome_rows(result) -> list[dict]:
@@ -53,6 +93,15 @@ def _outcome_rows(result) -> list[dict]:
             "state": outcome["state"],
         })
     return rows
+
+
+def _end_sentences(result) -> list[str]:
+    failed, reached, stopped = result_end_causes(result)
+    sentences = [failed_for_good_sentence(r.metric, r.op, r.value, r.region, value) for r, value in failed]
+    sentences += [ended_sentence(c.metric, c.op, c.value, c.region) for c in reached]
+    if stopped:
+        sentences.append(stop_sentence(stopped))
+    return sentences
 
 
 def _stat_rows(stats: dict[str, float]) -> list[dict]:
@@ -68,20 +117,26 @@ def _stat_rows(stats: dict[str, float]) -> list[dict]:
 @require_GET
 def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
     """An attempt: status, per-requirement outcome, thickness map; for instructors the full
-    statistics, plots over time and the grade override form."""
+    statistics, plots over time and the grade override form; while it is launched, its expiry
+    and, for its student and their instructors, the cancel form."""
+    services.attempts_expire()
     attempt = _attempt_or_404(request, attempt_id)
     result = getattr(attempt, "result", None)
     reviewer = attempt.student_id != request.user.pk
     context = {"attempt": attempt, "result": result, "reviewer": reviewer,
                "may_grade": _may_grade(request, attempt), "scenario": attempt.version.to_scenario()}
+    if attempt.status == AttemptStatus.LAUNCHED and attempt_cancellable_by(attempt, request.user):
+        context["cancel_form"] = AttemptCancelForm()
     if result is not None:
         context["outcomes"] = _outcome_rows(result)
+        context["ended"] = _end_sentences(result)
         context["overrides"] = result.overrides.select_related("by")
         if reviewer:
             context["stats"] = _stat_rows(result.stats)
             context["charts"] = charts_for(result.series)
-        if context["may_grade"]:
-            context["override_form"] = GradeOverrideForm(initial={"passed": "1" if result.final_passed else "0"})
+        if context["may_grade"] and result_override_problem(result) is None:
+            context["override_form"] = GradeOverrideForm(
+                result=result, initial={"passed": "1" if result.final_passed else "0"})
     return render(request, "assignments/attempt_detail.html", context)
 
 
@@ -106,7 +161,7 @@ def attempt_override(request: HttpRequest, attempt_id: int) -> HttpResponse:
     result = getattr(attempt, "result", None)
     if result is None:
         raise Http404("This attempt has no result to change.")
-    form = GradeOverrideForm(request.POST)
+    form = GradeOverrideForm(request.POST, result=result)
     if form.is_valid():
         try:
             services.result_override(result=result, by=request.user, passed=form.cleaned_data["passed"],
@@ -118,7 +173,29 @@ def attempt_override(request: HttpRequest, attempt_id: int) -> HttpResponse:
             return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
     else:
         messages.error(request, "The grade was not changed: " + " ".join(
-            f"{name}: {' '.join(errors)}" for name, errors in form.errors.items()))
+            f"{name}: {' '.join(errors)}" if name != "__all__" else " ".join(errors)
+            for name, errors in form.errors.items()))
+    return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
+
+
+@login_required
+@require_POST
+def attempt_cancel(request: HttpRequest, attempt_id: int) -> HttpResponse:
+    """Cancel a launched attempt, with a reason (kept with who and when)."""
+    attempt = _attempt_or_404(request, attempt_id)
+    if not attempt_cancellable_by(attempt, request.user):
+        raise PermissionDenied("Only the student and their instructors may cancel an attempt.")
+    form = AttemptCancelForm(request.POST)
+    if not form.is_valid():
+        messages.error(request, "The attempt was not cancelled: " + " ".join(form.errors.get("reason", [])))
+        return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
+    try:
+        services.attempt_cancel(attempt=attempt, by=request.user, reason=form.cleaned_data["reason"])
+    except ValidationError as error:
+        messages.error(request, "The attempt was not cancelled. " + " ".join(error.messages))
+    else:
+        free = f"; {attempt.station.name} is free again" if attempt.station else ""
+        messages.success(request, f"Attempt cancelled{free}.")
     return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
 
 
