@@ -11,10 +11,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from django.db.models import Max, Q, QuerySet
+from django.contrib.auth import get_user_model
+from django.db.models import Count, Max, Q, QuerySet
 
 from assignments.models import Attempt
 from assignments.selectors import attempt_summaries, pass_counts
+from lms.accounts.models import Role
 from lms.accounts.selectors import (
     AnyUser,
     organisations_administered_by,
@@ -187,3 +189,29 @@ def courses_of_company(viewer: AnyUser) -> QuerySet[Course]:
     organisations = organisations_administered_by(viewer)
     return Course.objects.filter(
         enrollments__student__memberships__organisation__in=organisations).distinct()
+
+
+@dataclass(frozen=True)
+class CompanyCourse:
+    """A course as a company admin's list shows it: how many of their people take it and have
+    completed it."""
+
+    course: Course
+    enrolled: int
+    complete: int
+
+
+def company_courses(viewer: AnyUser) -> list[CompanyCourse]:
+    """The courses the people of the organisations ``viewer`` administers take, each with the
+    count of those people enrolled and of those who have completed it (never other companies')."""
+    people = get_user_model().objects.filter(memberships__role=Role.STUDENT,
+                                             memberships__organisation__in=organisations_administered_by(viewer))
+    courses = (courses_of_company(viewer)
+               .annotate(_enrolled=Count("enrollments", filter=Q(enrollments__student__in=people), distinct=True))
+               .filter(_enrolled__gt=0).select_related("quiz").order_by("title", "pk"))
+    summaries = []
+    for course in courses:
+        enrollments = course.enrollments.filter(student__in=people).select_related("student")
+        complete = sum(1 for e in enrollments if course_progress(course, e.student).complete)
+        summaries.append(CompanyCourse(course=course, enrolled=course._enrolled, complete=complete))
+    return summaries

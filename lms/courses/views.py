@@ -32,11 +32,12 @@ from lms.stations.selectors import stations_visible_to
 
 @login_required
 def course_list(request: HttpRequest) -> HttpResponse:
-    """The courses I take, with my progress; and the courses I teach."""
+    """The courses I take, with my progress; the courses I teach; the courses my people take."""
     enrolled = [(e, selectors.course_progress(e.course, request.user))
                 for e in selectors.enrollments_of(request.user)]
     taught = selectors.courses_taught_by(request.user).filter(published=True) if user_is_instructor(request.user) else []
-    return render(request, "courses/course_list.html", {"enrolled": enrolled, "taught": taught})
+    company = selectors.company_courses(request.user) if user_is_company_admin(request.user) else []
+    return render(request, "courses/course_list.html", {"enrolled": enrolled, "taught": taught, "company": company})
 
 
 def _enrollment_or_404(request: HttpRequest, course_id: int):
