@@ -2,7 +2,8 @@
 
 Who sees which course: a student the published courses they are enrolled in; an instructor the
 shared catalogue and the courses of the organisations they teach; a company admin the courses
-their people are enrolled in; a superuser everything. Rosters list only the students the viewer
+their people are enrolled in; a superuser everything. An instructor who may see a course may
+open its pages as a preview (:func:`course_for_preview`). Rosters list only the students the viewer
 may see (``lms.accounts.selectors.students_visible_to``). Progress is computed here from counted
 attempt results and quiz submissions (:func:`course_progress`).
 """
@@ -75,6 +76,20 @@ def course_item_for_student(student: AnyUser, course_id: int, assignment_id: int
         return None
     return (CourseAssignment.objects.filter(course_id=course_id, assignment_id=assignment_id,
                                             assignment__published=True)
+            .select_related("course", "assignment").first())
+
+
+def course_for_preview(viewer: AnyUser, course_id: int) -> Course | None:
+    """A course ``viewer`` may preview as its students see it: one they teach (the shared
+    catalogue, or their organisations'), published or not."""
+    return courses_taught_by(viewer).filter(pk=course_id).first()
+
+
+def course_item_for_preview(viewer: AnyUser, course_id: int, assignment_id: int) -> CourseAssignment | None:
+    """An assignment of a course ``viewer`` may preview, published or not, or None."""
+    if course_for_preview(viewer, course_id) is None:
+        return None
+    return (CourseAssignment.objects.filter(course_id=course_id, assignment_id=assignment_id)
             .select_related("course", "assignment").first())
 
 

@@ -2,6 +2,8 @@
 
 Views stay thin: they ask the selectors what the user may see (another organisation's course,
 student or roster answers 404, a page for another role 403) and call the services to write.
+An instructor who teaches a course sees its course and assignment pages as a preview: the
+student's page, marked as such, with nothing to start or submit.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from lms.accounts.selectors import (
 )
 from lms.courses import selectors
 from lms.courses.forms import QuizForm
+from lms.courses.models import Course
 from lms.courses.services import quiz_submit
 from lms.stations.selectors import stations_visible_to
 
@@ -35,7 +38,7 @@ def course_list(request: HttpRequest) -> HttpResponse:
     """The courses I take, with my progress; the courses I teach; the courses my people take."""
     enrolled = [(e, selectors.course_progress(e.course, request.user))
                 for e in selectors.enrollments_of(request.user)]
-    taught = selectors.courses_taught_by(request.user).filter(published=True) if user_is_instructor(request.user) else []
+    taught = selectors.courses_taught_by(request.user) if user_is_instructor(request.user) else []
     company = selectors.company_courses(request.user) if user_is_company_admin(request.user) else []
     return render(request, "courses/course_list.html", {"enrolled": enrolled, "taught": taught, "company": company})
 
@@ -47,12 +50,25 @@ def _enrollment_or_404(request: HttpRequest, course_id: int):
     return enrollment
 
 
+def _course_or_404(request: HttpRequest, course_id: int) -> tuple[Course, bool]:
+    """The course as ``request.user`` may see its pages, and whether it is a preview: an enrolled
+    student's own course, or one an instructor teaches; 404 for anyone else."""
+    enrollment = selectors.enrollment_get(request.user, course_id)
+    if enrollment is not None:
+        return enrollment.course, False
+    course = selectors.course_for_preview(request.user, course_id)
+    if course is None:
+        raise Http404("You are not enrolled in this course.")
+    return course, True
+
+
 @login_required
 def course_detail(request: HttpRequest, course_id: int) -> HttpResponse:
-    """A course I am enrolled in: its assignments in order with my progress, and the quiz."""
-    enrollment = _enrollment_or_404(request, course_id)
-    progress = selectors.course_progress(enrollment.course, request.user)
-    return render(request, "courses/course_detail.html", {"course": enrollment.course, "progress": progress})
+    """A course I am enrolled in (or, for its instructors, a preview): its assignments in order
+    with my progress, and the quiz."""
+    course, preview = _course_or_404(request, course_id)
+    progress = selectors.course_progress(course, request.user)
+    return render(request, "courses/course_detail.html", {"course": course, "progress": progress, "preview": preview})
 
 
 def _rules_in_words(scenario) -> tuple[list[str], list[str]]:
@@ -65,8 +81,13 @@ def _rules_in_words(scenario) -> tuple[list[str], list[str]]:
 
 @login_required
 def assignment_page(request: HttpRequest, course_id: int, assignment_id: int) -> HttpResponse:
-    """The goal, the requirements in plain words with units, how it ends, and Start."""
+    """The goal, the requirements in plain words with units, how it ends, and Start (for its
+    instructors a preview, without Start)."""
+    preview = False
     item = selectors.course_item_for_student(request.user, course_id, assignment_id)
+    if item is None:
+        item = selectors.course_item_for_preview(request.user, course_id, assignment_id)
+        preview = True
     if item is None:
         raise Http404("No such assignment in your courses.")
     assignment = item.assignment
@@ -75,11 +96,11 @@ def assignment_page(request: HttpRequest, course_id: int, assignment_id: int) ->
     except ValidationError:
         raise Http404("This assignment cannot be run at the moment.") from None
     requirements, endings = _rules_in_words(scenario)
-    attempts = attempts_of(request.user).filter(version__assignment=assignment)[:10]
+    attempts = [] if preview else attempts_of(request.user).filter(version__assignment=assignment)[:10]
     return render(request, "courses/assignment_page.html", {
         "course": item.course, "item": item, "assignment": assignment, "scenario": scenario,
-        "requirements": requirements, "endings": endings, "attempts": attempts,
-        "stations": stations_visible_to(request.user),
+        "requirements": requirements, "endings": endings, "attempts": attempts, "preview": preview,
+        "stations": [] if preview else stations_visible_to(request.user),
     })
 
 
@@ -138,6 +159,7 @@ def course_roster(request: HttpRequest, course_id: int) -> HttpResponse:
         "course": course, "items": list(selectors.course_items(course)),
         "roster": selectors.course_roster(course, request.user),
         "attempts": selectors.course_recent_attempts(course, request.user),
+        "can_preview": selectors.course_for_preview(request.user, course.pk) is not None,
     })
 
 

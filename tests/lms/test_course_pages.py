@@ -1,5 +1,6 @@
-"""The course pages as company admins see them: a company admin's course list shows the courses
-their people take, with counts."""
+"""The course pages as instructors and company admins see them: an instructor previews a course
+and an assignment as a student sees them, marked as a preview, with nothing to start; a company
+admin's course list shows the courses their people take, with counts."""
 
 from __future__ import annotations
 
@@ -8,10 +9,67 @@ import re
 import pytest
 from django.urls import reverse
 
+from assignments.models import Attempt
+from assignments.services import assignment_unpublish
 from lms.courses.services import enrollment_create
-from tests.lms.factories import assignment, course, finished_attempt
+from tests.lms.factories import assignment, course, finished_attempt, quiz
 
 pytestmark = pytest.mark.django_db
+
+PREVIEW = "<strong>Preview</strong>"
+
+
+def test_an_instructor_previews_a_course_and_its_assignment_as_a_student_sees_them(client, world):
+    client.force_login(world.a.instructor)
+    page = client.get(reverse("courses:detail", args=[world.a.course.pk])).content.decode()
+    assert PREVIEW in page and "Nothing can be started or submitted" in page
+    assert "Course A" in page and "Wall A" in page and "Theory quiz" in page
+    assignment_url = reverse("courses:assignment", args=[world.a.course.pk, world.a.assignment.pk])
+    assert assignment_url in page
+
+    page = client.get(assignment_url).content.decode()
+    assert PREVIEW in page and "Goal" in page and "To pass" in page
+    assert "Start on this station</button>" not in page and "<form" not in page.split("<main", 1)[1].replace(
+        '<form method="post" action="/logout/"', "")
+    assert "A preview cannot start an attempt" in page
+    launch = reverse("courses:launch", args=[world.a.course.pk, world.a.assignment.pk])
+    assert client.post(launch, {"station": world.a.station.pk}).status_code == 404
+    assert Attempt.objects.filter(student=world.a.instructor).count() == 0
+
+
+def test_a_preview_of_another_organisations_course_is_404_and_the_catalogue_is_open_to_all(client, world):
+    client.force_login(world.b.instructor)
+    assert client.get(reverse("courses:detail", args=[world.a.course.pk])).status_code == 404
+    assert client.get(reverse("courses:assignment", args=[world.a.course.pk, world.a.assignment.pk])).status_code == 404
+    shared = assignment("Shared wall", None)
+    catalogue = course("Shared course", None, [shared], quiz("Shared theory", None))
+    for instructor in (world.a.instructor, world.b.instructor):
+        client.force_login(instructor)
+        assert PREVIEW in client.get(reverse("courses:detail", args=[catalogue.pk])).content.decode()
+    for outsider in (world.a.admin, world.b.student):
+        client.force_login(outsider)
+        assert client.get(reverse("courses:detail", args=[catalogue.pk])).status_code == 404
+
+
+def test_an_unpublished_course_and_assignment_can_be_previewed_and_say_so(client, world):
+    world.a.course.published = False
+    world.a.course.save()
+    assignment_unpublish(assignment=world.a.assignment)
+    client.force_login(world.a.instructor)
+    page = client.get(reverse("courses:detail", args=[world.a.course.pk])).content.decode()
+    assert PREVIEW in page and "once the course is published (it is not yet)" in page
+    page = client.get(reverse("courses:assignment", args=[world.a.course.pk, world.a.assignment.pk])).content.decode()
+    assert "This assignment is not published" in page
+    page = client.get(reverse("courses:list")).content.decode()
+    assert "not published" in page and reverse("courses:detail", args=[world.a.course.pk]) in page
+    client.force_login(world.a.student)  # the student still cannot open either
+    assert client.get(reverse("courses:detail", args=[world.a.course.pk])).status_code == 404
+
+
+def test_the_enrolled_student_gets_the_real_page_not_a_preview(client, world):
+    client.force_login(world.a.student)
+    page = client.get(reverse("courses:assignment", args=[world.a.course.pk, world.a.assignment.pk])).content.decode()
+    assert PREVIEW not in page and "Start on this station</button>" in page
 
 
 def test_a_company_admins_course_list_shows_their_peoples_courses_with_counts(client, world):

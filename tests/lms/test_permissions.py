@@ -35,14 +35,16 @@ def expect(default: int, **overrides: int) -> dict[str, int]:
 
 
 ENROLLED_ONLY = expect(404, student_a=200)
+# Its instructors (and superusers) see a student's page as a preview, with nothing to submit.
+ENROLLED_OR_PREVIEW = expect(404, student_a=200, instructor_a=200, superuser=200)
 ADMIN_VIEW = dict(anon=302, student_a=302, student_b=302, admin_a=302, admin_b=302, plain_staff=403)
 
 CASES = [
     # --- student pages
     Case("my courses", lambda w: reverse("courses:list"), expect(200)),
-    Case("course page", lambda w: reverse("courses:detail", args=[w.a.course.pk]), ENROLLED_ONLY),
+    Case("course page", lambda w: reverse("courses:detail", args=[w.a.course.pk]), ENROLLED_OR_PREVIEW),
     Case("assignment page", lambda w: reverse("courses:assignment", args=[w.a.course.pk, w.a.assignment.pk]),
-         ENROLLED_ONLY),
+         ENROLLED_OR_PREVIEW),
     Case("launch", lambda w: reverse("courses:launch", args=[w.a.course.pk, w.a.assignment.pk]),
          expect(404, student_a=302), method="post", data=lambda w: {"station": w.a.station.pk}),
     Case("quiz", lambda w: reverse("courses:quiz", args=[w.a.course.pk]), ENROLLED_ONLY),
