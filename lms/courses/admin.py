@@ -20,6 +20,7 @@ from assignments.selectors import assignments_of
 from lms.accounts.scoped_admin import ScopedAdmin, ScopedInlineMixin
 from lms.accounts.selectors import organisations_taught_by, students_visible_to
 from lms.courses import selectors, services
+from lms.courses.admin_tries import QuizAttemptInline
 from lms.courses.forms import EnrolmentCsvForm, OptionFormSet
 from lms.courses.models import Course, CourseAssignment, Enrollment, Option, Question, Quiz
 
@@ -43,8 +44,8 @@ class CourseAdmin(ScopedAdmin):
     search_fields = ["title"]
     actions = ["publish", "unpublish"]
     inlines = [CourseAssignmentInline]
-    fields = ["title", "organisation", "description", "quiz", "quiz_min_score_pct",
-              "certificate_validity_months", "published"]
+    fields = ["title", "organisation", "description", "quiz", "quiz_min_score_pct", "quiz_max_tries",
+              "quiz_cooldown_hours", "certificate_validity_months", "published"]
 
     def visible(self, request: HttpRequest) -> QuerySet:
         return selectors.courses_taught_by(request.user)
@@ -141,7 +142,7 @@ class EnrollmentAdmin(ScopedAdmin):
 class QuestionInline(ScopedInlineMixin, admin.TabularInline):
     model = Question
     extra = 0
-    fields = ["position", "text"]
+    fields = ["position", "text", "topic", "pool"]
     show_change_link = True
 
 
@@ -150,8 +151,9 @@ class QuizAdmin(ScopedAdmin):
     organisation_field = "organisation"
     list_display = ["title", "organisation", "pass_mark_pct", "question_count"]
     search_fields = ["title"]
-    inlines = [QuestionInline]
-    fields = ["title", "organisation", "description", "pass_mark_pct"]
+    inlines = [QuestionInline, QuizAttemptInline]
+    fields = ["title", "organisation", "description", "pass_mark_pct", "final_question_count",
+              "practice_question_count"]
 
     def visible(self, request: HttpRequest) -> QuerySet:
         return selectors.quizzes_taught_by(request.user)
@@ -176,7 +178,7 @@ class QuestionAdmin(ScopedAdmin):
     list_display = ["__str__", "quiz", "position"]
     list_filter = ["quiz"]
     inlines = [OptionInline]
-    fields = ["quiz", "position", "text", "explanation"]
+    fields = ["quiz", "position", "text", "topic", "pool", "explanation"]
 
     def visible(self, request: HttpRequest) -> QuerySet:
         return Question.objects.filter(quiz__in=selectors.quizzes_taught_by(request.user)).select_related("quiz")

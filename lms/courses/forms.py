@@ -6,8 +6,8 @@ from django import forms
 from django.core.exceptions import ValidationError
 from django.forms import BaseInlineFormSet
 
-from lms.courses.models import Quiz
-from lms.courses.services import CSV_COLUMNS, CSV_MAX_BYTES
+from lms.courses.selectors import PaperQuestion
+from lms.courses.services import CSV_COLUMNS, CSV_MAX_BYTES, NOT_ON_PAPER
 
 
 class EnrolmentCsvForm(forms.Form):
@@ -40,18 +40,44 @@ class OptionFormSet(BaseInlineFormSet):
             raise ValidationError(f"Mark exactly one option as correct ({correct} are marked).")
 
 
-class QuizForm(forms.Form):
-    """One radio group per question; the field of question ``q`` is ``question_<q.pk>``."""
+NOT_OPEN = ("This paper is no longer open: it was submitted already, or a newer one was drawn. "
+            "Nothing was recorded.")
 
-    def __init__(self, *args, quiz: Quiz, **kwargs) -> None:
+
+class QuizForm(forms.Form):
+    """One radio group per question of a paper, in the paper's order; the field of question ``q``
+    is ``question_<q.pk>``, and the hidden ``paper`` names the try the answers are for.
+
+    paper : the questions drawn (``lms.courses.selectors.PaperQuestion``)
+    attempt_id : the open try; a form posted for another is refused
+    disabled : render only, for an instructor's preview
+    """
+
+    paper = forms.IntegerField(widget=forms.HiddenInput, required=False)
+
+    def __init__(self, *args, paper: list[PaperQuestion], attempt_id: int | None = None,
+                 disabled: bool = False, **kwargs) -> None:
         super().__init__(*args, **kwargs)
-        self.questions = list(quiz.questions.prefetch_related("options"))
-        for number, question in enumerate(self.questions, 1):
-            self.fields[f"question_{question.pk}"] = forms.TypedChoiceField(
-                label=f"{number}. {question.text}", coerce=int, widget=forms.RadioSelect,
-                choices=[(option.pk, option.text) for option in question.options.all()],
-                error_messages={"required": "Choose one answer."},
+        self.questions = [entry.question for entry in paper]
+        self.attempt_id = attempt_id
+        self.fields["paper"].initial = attempt_id
+        for number, entry in enumerate(paper, 1):
+            self.fields[f"question_{entry.question.pk}"] = forms.TypedChoiceField(
+                label=f"{number}. {entry.question.text}", coerce=int, widget=forms.RadioSelect,
+                choices=[(option.pk, option.text) for option in entry.options], disabled=disabled,
+                error_messages={"required": "Choose one answer.",
+                                "invalid_choice": "That is not one of this question's answers."},
             )
+
+    def clean(self) -> dict:
+        cleaned = super().clean()
+        # Django ignores fields it does not know; a forged answer to another question must not
+        # pass unnoticed.
+        if any(key.startswith("question_") and key not in self.fields for key in self.data):
+            raise ValidationError(NOT_ON_PAPER)
+        if self.attempt_id is None or cleaned.get("paper") != self.attempt_id:
+            raise ValidationError(NOT_OPEN)
+        return cleaned
 
     def answers(self) -> dict[int, int]:
         """Question id -> chosen option id (after ``is_valid()``)."""

@@ -3,17 +3,20 @@
 Who sees which course: a student the published courses they are enrolled in; an instructor the
 shared catalogue and the courses of the organisations they teach; a company admin the courses
 their people are enrolled in; a superuser everything. An instructor who may see a course may
-open its pages as a preview (:func:`course_for_preview`). Rosters list only the students the viewer
-may see (``lms.accounts.selectors.students_visible_to``). Progress is computed here from counted
-attempt results and quiz submissions (:func:`course_progress`).
+open its pages as a preview (:func:`course_for_preview`). Rosters list only the students the
+viewer may see (``lms.accounts.selectors.students_visible_to``). Progress is computed here from
+counted attempt results and final-test tries (:func:`course_progress`); where a student stands
+on a quiz (tries left, the cool-down, the open paper) is :func:`quiz_standing`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import datetime, timedelta
 
 from django.contrib.auth import get_user_model
 from django.db.models import Count, Max, Q, QuerySet
+from django.utils import timezone
 
 from assignments.models import Attempt
 from assignments.selectors import attempt_summaries, pass_counts
@@ -25,7 +28,17 @@ from lms.accounts.selectors import (
     students_visible_to,
     user_is_instructor,
 )
-from lms.courses.models import Course, CourseAssignment, Enrollment, Quiz, QuizAttempt
+from lms.courses.models import (
+    Course,
+    CourseAssignment,
+    Enrollment,
+    Option,
+    Question,
+    QuestionPool,
+    Quiz,
+    QuizAttempt,
+)
+from lms.courses.papers import paper_draw
 
 
 def courses_taught_by(user: AnyUser) -> QuerySet[Course]:
@@ -116,14 +129,15 @@ class CourseProgress:
     """Where a student stands on a course.
 
     A course is complete when every required assignment has its passes and, if it has a quiz,
-    the best quiz score reaches the score the course needs. ``percent`` counts the required
-    assignments and the quiz as equal steps.
+    the best final-test score reaches the score the course needs (practice never counts).
+    ``percent`` counts the required assignments and the quiz as equal steps.
     """
 
     course: Course
     items: tuple[ItemProgress, ...]
     quiz_best_pct: float | None
     quiz_needed_pct: int | None
+    quiz_tries_used: int = 0
 
     @property
     def quiz_passed(self) -> bool:
@@ -154,8 +168,136 @@ class CourseProgress:
         return next((p for p in self.items if p.item.required and not p.done), None)
 
 
-def quiz_best_score(student: AnyUser, quiz: Quiz) -> float | None:
-    return QuizAttempt.objects.filter(student=student, quiz=quiz).aggregate(best=Max("score_pct"))["best"]
+def quiz_tries(course: Course, student: AnyUser, kind: QuestionPool) -> QuerySet[QuizAttempt]:
+    """The submitted tries of ``kind`` on ``course``'s current quiz by ``student``, newest first."""
+    return QuizAttempt.objects.filter(course=course, quiz=course.quiz, student=student, kind=kind,
+                                      submitted_at__isnull=False).order_by("-submitted_at", "-pk")
+
+
+def quiz_best_score(course: Course, student: AnyUser) -> float | None:
+    """The student's best final-test score on ``course``'s quiz: the only score that counts."""
+    if course.quiz is None:
+        return None
+    return quiz_tries(course, student, QuestionPool.FINAL).aggregate(best=Max("score_pct"))["best"]
+
+
+def quiz_pool(quiz: Quiz, kind: QuestionPool) -> QuerySet[Question]:
+    """The questions of one pool of ``quiz``, with their options."""
+    return quiz.questions.filter(pool=kind).prefetch_related("options")
+
+
+@dataclass(frozen=True)
+class PaperQuestion:
+    """A question as a paper shows it: its options in the paper's order."""
+
+    question: Question
+    options: tuple[Option, ...]
+
+
+def paper_questions(quiz: Quiz, paper: list[dict]) -> list[PaperQuestion] | None:
+    """The questions of ``paper`` (``QuizAttempt.paper``'s shape) with their options, in the order
+    drawn; None when ``quiz``'s bank has changed since the draw (a question or an option gone, or
+    options added), so that the paper can no longer be shown or graded as it was drawn."""
+    ids = [entry["question"] for entry in paper]
+    questions = {q.pk: q for q in Question.objects.filter(quiz=quiz, pk__in=ids).prefetch_related("options")}
+    resolved = []
+    for entry in paper:
+        question = questions.get(entry["question"])
+        if question is None:
+            return None
+        options = {option.pk: option for option in question.options.all()}
+        if sorted(options) != sorted(entry["options"]):
+            return None
+        resolved.append(PaperQuestion(question, tuple(options[pk] for pk in entry["options"])))
+    return resolved
+
+
+def quiz_paper(attempt: QuizAttempt) -> list[PaperQuestion] | None:
+    """The paper of ``attempt`` as :func:`paper_questions` resolves it."""
+    return paper_questions(attempt.quiz, attempt.paper)
+
+
+def quiz_sample_paper(quiz: Quiz, kind: QuestionPool) -> list[PaperQuestion]:
+    """A paper drawn as a student's would be, but not stored: what an instructor's preview shows."""
+    return paper_questions(quiz, paper_draw(list(quiz_pool(quiz, kind)), quiz.paper_size(kind))) or []
+
+
+def quiz_open_attempt(course: Course, student: AnyUser, kind: QuestionPool) -> QuizAttempt | None:
+    """The student's paper of ``kind`` on ``course`` that is drawn but not yet submitted."""
+    return QuizAttempt.objects.filter(course=course, student=student, kind=kind, submitted_at__isnull=True).first()
+
+
+@dataclass(frozen=True)
+class QuizStanding:
+    """Where a student stands on one test (practice or final) of a course's quiz.
+
+    max_tries : the course's limit on final-test tries; None for practice (no limit)
+    next_try_at : when the cool-down after the last failed final-test try ends, if it has not
+    pool_size : how many questions the pool holds (0: this test cannot be taken)
+    """
+
+    course: Course
+    kind: QuestionPool
+    tries_used: int
+    max_tries: int | None
+    best_pct: float | None
+    needed_pct: int | None
+    next_try_at: datetime | None
+    open_attempt: QuizAttempt | None
+    last_try: QuizAttempt | None
+    pool_size: int
+
+    @property
+    def passed(self) -> bool:
+        return (self.kind == QuestionPool.FINAL and self.best_pct is not None and self.needed_pct is not None
+                and self.best_pct >= self.needed_pct)
+
+    @property
+    def tries_left(self) -> int | None:
+        return None if self.max_tries is None else max(0, self.max_tries - self.tries_used)
+
+    @property
+    def refusal(self) -> str | None:
+        """Why a new paper cannot be drawn now, in words for the student; None when it can."""
+        if self.pool_size == 0:
+            return f"This quiz has no {self.kind.label} questions yet."
+        if self.kind == QuestionPool.PRACTICE:
+            return None
+        if self.passed:
+            return "You have passed the final test: there is nothing more to take."
+        if self.tries_left == 0:
+            return (f"You have used all {self.max_tries} tries of the final test. "
+                    "Talk to your instructor about what to do next.")
+        if self.next_try_at is not None:
+            at = timezone.localtime(self.next_try_at)
+            return (f"Your next try of the final test is possible from {at:%d %B %Y, %H:%M} {at.tzname()}, "
+                    f"{self.course.quiz_cooldown_hours} h after your last try. Revise the topics below meanwhile.")
+        return None
+
+
+def quiz_standing(course: Course, student: AnyUser, kind: QuestionPool) -> QuizStanding:
+    """How many tries ``student`` has used and has left on ``course``'s quiz, whether the cool-down
+    holds, and their open paper (callers check that ``course`` has a quiz)."""
+    tries = quiz_tries(course, student, kind)
+    last = tries.first()
+    next_try_at = None
+    if kind == QuestionPool.FINAL and last is not None and not last.passed and course.quiz_cooldown_hours:
+        ends = last.submitted_at + timedelta(hours=course.quiz_cooldown_hours)
+        next_try_at = ends if ends > timezone.now() else None
+    return QuizStanding(
+        course=course, kind=kind, tries_used=tries.count(),
+        max_tries=course.quiz_max_tries if kind == QuestionPool.FINAL else None,
+        best_pct=tries.aggregate(best=Max("score_pct"))["best"], needed_pct=course.quiz_score_needed,
+        next_try_at=next_try_at, open_attempt=quiz_open_attempt(course, student, kind), last_try=last,
+        pool_size=course.quiz.questions.filter(pool=kind).count(),
+    )
+
+
+def quiz_tries_in_course(course: Course, viewer: AnyUser) -> QuerySet[QuizAttempt]:
+    """Every quiz try on ``course`` (practice and final, open or submitted) by the students
+    ``viewer`` may see, newest first: what the roster shows the instructor."""
+    return (QuizAttempt.objects.filter(course=course, student__in=students_visible_to(viewer))
+            .select_related("student", "quiz").order_by("-started_at", "-pk"))
 
 
 def course_progress(course: Course, student: AnyUser) -> CourseProgress:
@@ -170,9 +312,9 @@ def course_progress(course: Course, student: AnyUser) -> CourseProgress:
                      best_score=summaries.get(item.assignment_id, {}).get("best_score"))
         for item in items
     )
-    best = quiz_best_score(student, course.quiz) if course.quiz is not None else None
-    return CourseProgress(course=course, items=progress, quiz_best_pct=best,
-                          quiz_needed_pct=course.quiz_score_needed)
+    tries = quiz_tries(course, student, QuestionPool.FINAL).count() if course.quiz is not None else 0
+    return CourseProgress(course=course, items=progress, quiz_best_pct=quiz_best_score(course, student),
+                          quiz_needed_pct=course.quiz_score_needed, quiz_tries_used=tries)
 
 
 def course_roster(course: Course, viewer: AnyUser) -> list[tuple[Enrollment, CourseProgress]]:

@@ -1,5 +1,5 @@
-"""Writes of courses: enrolment (one student, or a CSV file of them), quiz submission, and the
-installation of the built-in course."""
+"""Writes of courses: enrolment (one student, or a CSV file of them), quiz tries (drawing a paper
+and grading it), and the installation of the built-in course."""
 
 from __future__ import annotations
 
@@ -14,21 +14,25 @@ from django.contrib.auth import get_user_model
 from django.contrib.auth.models import AbstractBaseUser
 from django.core.exceptions import ValidationError
 from django.core.validators import validate_email
-from django.db import transaction
+from django.db import IntegrityError, transaction
+from django.utils import timezone
 
 from assignments import builtin_course, builtin_quiz
 from assignments.services import assignment_sync_from_document
 from lms.accounts.models import Membership, Organisation, Role
 from lms.accounts.services import user_create
+from lms.courses import selectors
 from lms.courses.models import (
     Course,
     CourseAssignment,
     Enrollment,
     Option,
     Question,
+    QuestionPool,
     Quiz,
     QuizAttempt,
 )
+from lms.courses.papers import paper_draw
 
 CSV_COLUMNS = ("username", "email", "first_name", "last_name")
 CSV_MAX_BYTES = 1_000_000
@@ -160,53 +164,131 @@ def enrollment_bulk_from_csv(*, course: Course, organisation: Organisation, data
     return report
 
 
-@transaction.atomic
-def quiz_submit(*, quiz: Quiz, student: AbstractBaseUser, answers: Mapping[int, int]) -> QuizAttempt:
-    """Score one submission: every question answered with one of its own options.
+NOT_ON_PAPER = "An answer was given to a question that is not on your paper; nothing was recorded."
+STALE = "The quiz has changed since this paper was drawn; open the quiz again for a new paper."
 
-    answers : question id -> chosen option id. Raises ValidationError naming the unanswered
-              question numbers, or for an option that is not one of the question's.
+
+def _refuse(message: str) -> ValidationError:
+    """A refusal by the rules of the course (tries used up, cool-down, passed): code "refused"."""
+    return ValidationError(message, code="refused")
+
+
+@transaction.atomic
+def quiz_attempt_start(*, course: Course, student: AbstractBaseUser, kind: QuestionPool,
+                       rng: random.Random | None = None) -> QuizAttempt:
+    """The student's open paper of ``kind`` on ``course``'s quiz, drawn now if none is open.
+
+    The paper is drawn from the pool of ``kind`` (``lms.courses.papers``) and stored with the try.
+    A final-test paper is refused (ValidationError, code "refused") once the test is passed,
+    when the course's tries are used up, or during the cool-down after a failed try; any paper
+    for a student not enrolled, a course without a quiz, or an empty pool. An open paper that the
+    bank no longer matches (a question or option deleted or added) is withdrawn and drawn anew:
+    it was never submitted, so it is not a try.
     """
-    questions = list(quiz.questions.prefetch_related("options"))
-    if not questions:
-        raise ValidationError("This quiz has no questions yet.")
-    missing = [str(number) for number, q in enumerate(questions, 1) if q.pk not in answers]
+    if course.quiz is None:
+        raise ValidationError("This course has no quiz.")
+    if not Enrollment.objects.filter(course=course, student=student).exists():
+        raise ValidationError("You are not enrolled in this course.")
+    open_attempt = selectors.quiz_open_attempt(course, student, kind)
+    if open_attempt is not None:
+        if open_attempt.quiz_id == course.quiz_id and selectors.quiz_paper(open_attempt) is not None:
+            return open_attempt
+        open_attempt.delete()
+    standing = selectors.quiz_standing(course, student, kind)
+    if standing.refusal is not None:
+        raise _refuse(standing.refusal)
+    quiz = course.quiz
+    paper = paper_draw(list(selectors.quiz_pool(quiz, kind)), quiz.paper_size(kind), rng)
+    try:
+        with transaction.atomic():
+            return QuizAttempt.objects.create(quiz=quiz, course=course, student=student, kind=kind,
+                                              paper=paper, total=len(paper))
+    except IntegrityError:
+        # Two requests drew at once; the database kept one open paper (quiz_attempt_one_open_paper).
+        return selectors.quiz_open_attempt(course, student, kind)
+
+
+@transaction.atomic
+def quiz_attempt_submit(*, attempt: QuizAttempt, student: AbstractBaseUser,
+                        answers: Mapping[int, int]) -> QuizAttempt:
+    """Grade the open paper ``attempt`` with ``answers`` and close it.
+
+    answers : question id -> chosen option id, for exactly the questions on the paper. Raises
+              ValidationError, changing nothing, for another student's or a submitted paper, an
+              answer to a question not on the paper, an option that is not one of its question's,
+              an unanswered question (naming the numbers), a paper the bank no longer matches; and
+              with code "refused" when the final test may no longer be taken (see
+              :func:`quiz_attempt_start`). The score counts the right answers; ``passed`` compares
+              it with what the course needs; ``topics_missed`` names the topics of the wrong ones.
+    """
+    attempt = QuizAttempt.objects.select_for_update().get(pk=attempt.pk)
+    if attempt.student_id != student.pk:
+        raise ValidationError("This paper is not yours.")
+    if attempt.submitted_at is not None:
+        raise ValidationError("This paper has been submitted already.")
+    course = attempt.course
+    if attempt.kind == QuestionPool.FINAL:
+        standing = selectors.quiz_standing(course, student, QuestionPool.FINAL)
+        if standing.refusal is not None:
+            raise _refuse(standing.refusal)
+    paper = selectors.quiz_paper(attempt)
+    if paper is None or attempt.quiz_id != course.quiz_id:
+        raise ValidationError(STALE)
+    on_paper = {entry.question.pk for entry in paper}
+    if set(answers) - on_paper:
+        raise ValidationError(NOT_ON_PAPER)
+    missing = [str(number) for number, entry in enumerate(paper, 1) if entry.question.pk not in answers]
     if missing:
         raise ValidationError(f"Answer every question; not answered: {', '.join(missing)}.")
     correct = 0
-    for number, question in enumerate(questions, 1):
-        options = {option.pk: option for option in question.options.all()}
-        chosen = options.get(answers[question.pk])
+    asked: dict[str, int] = {}
+    wrong: dict[str, int] = {}
+    for number, entry in enumerate(paper, 1):
+        chosen = next((option for option in entry.options if option.pk == answers[entry.question.pk]), None)
         if chosen is None:
             raise ValidationError(f"The answer to question {number} is not one of its options.")
-        correct += chosen.correct
-    total = len(questions)
-    score = 100.0 * correct / total
-    return QuizAttempt.objects.create(
-        quiz=quiz, student=student, answers={str(q.pk): answers[q.pk] for q in questions},
-        correct=correct, total=total, score_pct=score, passed=score >= quiz.pass_mark_pct,
-    )
+        topic = entry.question.topic
+        asked[topic] = asked.get(topic, 0) + 1
+        if chosen.correct:
+            correct += 1
+        else:
+            wrong[topic] = wrong.get(topic, 0) + 1
+    score = 100.0 * correct / len(paper)
+    attempt.answers = {str(entry.question.pk): answers[entry.question.pk] for entry in paper}
+    attempt.correct = correct
+    attempt.score_pct = score
+    attempt.passed = score >= course.quiz_score_needed
+    # Most wrong first: what to revise before the next try.
+    attempt.topics_missed = [{"topic": topic, "wrong": count, "asked": asked[topic]}
+                             for topic, count in sorted(wrong.items(), key=lambda item: (-item[1], item[0]))]
+    attempt.submitted_at = timezone.now()
+    attempt.save(update_fields=["answers", "correct", "score_pct", "passed", "topics_missed", "submitted_at"])
+    return attempt
 
 
 def _builtin_quiz() -> Quiz:
     """The built-in theory quiz, created or brought up to date (options in a fixed shuffled order,
-    so that the right answer is not always in the same place)."""
+    so that the right answer is not always in the same place even before a paper shuffles them)."""
     quiz, _ = Quiz.objects.update_or_create(
         builtin_key=builtin_quiz.QUIZ_KEY,
         defaults={"title": builtin_quiz.QUIZ_TITLE, "description": builtin_quiz.QUIZ_DESCRIPTION,
-                  "pass_mark_pct": builtin_quiz.PASS_MARK_PCT, "organisation": None})
+                  "pass_mark_pct": builtin_quiz.PASS_MARK_PCT, "organisation": None,
+                  "final_question_count": builtin_quiz.FINAL_QUESTION_COUNT,
+                  "practice_question_count": builtin_quiz.PRACTICE_QUESTION_COUNT})
     wanted = []
     for number, question in enumerate(builtin_quiz.QUESTIONS, 1):
         order = list(range(len(question.options)))
         random.Random(f"{builtin_quiz.QUIZ_KEY}:{number}").shuffle(order)
-        wanted.append((question.text, question.explanation,
+        pool = QuestionPool.PRACTICE if question.practice else QuestionPool.FINAL
+        wanted.append((question.text, question.topic, pool, question.explanation,
                        [(question.options[i], i == question.correct) for i in order]))
-    present = [(q.text, q.explanation, [(o.text, o.correct) for o in q.options.all()])
+    present = [(q.text, q.topic, q.pool, q.explanation, [(o.text, o.correct) for o in q.options.all()])
                for q in quiz.questions.prefetch_related("options")]
     if present != wanted:
         quiz.questions.all().delete()
-        for number, (text, explanation, options) in enumerate(wanted, 1):
-            question = Question.objects.create(quiz=quiz, position=number, text=text, explanation=explanation)
+        for number, (text, topic, pool, explanation, options) in enumerate(wanted, 1):
+            question = Question.objects.create(quiz=quiz, position=number, text=text, topic=topic, pool=pool,
+                                               explanation=explanation)
             Option.objects.bulk_create([Option(question=question, position=position, text=option, correct=correct)
                                         for position, (option, correct) in enumerate(options, 1)])
     return quiz

@@ -2,8 +2,8 @@
 
 Views stay thin: they ask the selectors what the user may see (another organisation's course,
 student or roster answers 404, a page for another role 403) and call the services to write.
-An instructor who teaches a course sees its course and assignment pages as a preview: the
-student's page, marked as such, with nothing to start or submit.
+An instructor who teaches a course sees its course, assignment and quiz pages as a preview:
+the student's page, marked as such, with nothing to start or submit.
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ from lms.accounts.selectors import (
     user_is_instructor,
 )
 from lms.courses import selectors
-from lms.courses.forms import QuizForm
-from lms.courses.models import Course
-from lms.courses.services import quiz_submit
+from lms.courses.forms import NOT_OPEN, QuizForm
+from lms.courses.models import Course, QuestionPool
+from lms.courses.services import STALE, quiz_attempt_start, quiz_attempt_submit
 from lms.stations.selectors import stations_visible_to
 
 
@@ -41,13 +41,6 @@ def course_list(request: HttpRequest) -> HttpResponse:
     taught = selectors.courses_taught_by(request.user) if user_is_instructor(request.user) else []
     company = selectors.company_courses(request.user) if user_is_company_admin(request.user) else []
     return render(request, "courses/course_list.html", {"enrolled": enrolled, "taught": taught, "company": company})
-
-
-def _enrollment_or_404(request: HttpRequest, course_id: int):
-    enrollment = selectors.enrollment_get(request.user, course_id)
-    if enrollment is None:
-        raise Http404("You are not enrolled in this course.")
-    return enrollment
 
 
 def _course_or_404(request: HttpRequest, course_id: int) -> tuple[Course, bool]:
@@ -62,13 +55,22 @@ def _course_or_404(request: HttpRequest, course_id: int) -> tuple[Course, bool]:
     return course, True
 
 
+def _quiz_standings(course: Course, user) -> dict[str, selectors.QuizStanding]:
+    if course.quiz is None:
+        return {}
+    return {kind.value: selectors.quiz_standing(course, user, kind) for kind in QuestionPool}
+
+
 @login_required
 def course_detail(request: HttpRequest, course_id: int) -> HttpResponse:
     """A course I am enrolled in (or, for its instructors, a preview): its assignments in order
     with my progress, and the quiz."""
     course, preview = _course_or_404(request, course_id)
     progress = selectors.course_progress(course, request.user)
-    return render(request, "courses/course_detail.html", {"course": course, "progress": progress, "preview": preview})
+    return render(request, "courses/course_detail.html", {
+        "course": course, "progress": progress, "preview": preview,
+        "standings": _quiz_standings(course, request.user),
+    })
 
 
 def _rules_in_words(scenario) -> tuple[list[str], list[str]]:
@@ -125,26 +127,69 @@ def assignment_launch(request: HttpRequest, course_id: int, assignment_id: int) 
     return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
 
 
+def _status_of(refusal: ValidationError) -> int:
+    """403 for what the course's rules refuse (tries, cool-down, passed), 400 for bad input."""
+    return 403 if getattr(refusal, "code", None) == "refused" else 400
+
+
 @login_required
 @require_http_methods(["GET", "POST"])
-def quiz_take(request: HttpRequest, course_id: int) -> HttpResponse:
-    """The course's theory quiz; after submitting, the score and each question's right answer."""
-    enrollment = _enrollment_or_404(request, course_id)
-    course = enrollment.course
+def quiz_take(request: HttpRequest, course_id: int, kind: str) -> HttpResponse:
+    """The course's final or practice test: where I stand (tries left, the next possible try),
+    my last score and the topics to revise, and my paper.
+
+    POST ``action=start`` draws my paper (redirects back to it); any other POST submits it
+    (redirects back to the score). A POST the course's rules refuse (tries used up, the
+    cool-down, already passed) answers 403 with the reason; a bad form 400; a preview 403.
+    """
+    course, preview = _course_or_404(request, course_id)
     if course.quiz is None:
         raise Http404("This course has no quiz.")
-    form = QuizForm(request.POST or None, quiz=course.quiz)
-    submission = None
-    if request.method == "POST" and form.is_valid():
+    pool = QuestionPool(kind)
+    context = {"course": course, "quiz": course.quiz, "kind": pool, "preview": preview,
+               "needed": course.quiz_score_needed,
+               "has_practice": selectors.quiz_pool(course.quiz, QuestionPool.PRACTICE).exists()}
+    if preview:
+        if request.method == "POST":
+            raise PermissionDenied("A preview cannot be started or submitted.")
+        return render(request, "courses/quiz.html", {
+            **context, "standing": selectors.quiz_standing(course, request.user, pool), "tries": [],
+            "form": QuizForm(paper=selectors.quiz_sample_paper(course.quiz, pool), disabled=True)})
+
+    status, error, form = 200, None, None
+    action = request.POST.get("action") if request.method == "POST" else None
+    if action == "start":
         try:
-            submission = quiz_submit(quiz=course.quiz, student=request.user, answers=form.answers())
-        except ValidationError as error:
-            form.add_error(None, error)
-    best = selectors.quiz_best_score(request.user, course.quiz)
+            quiz_attempt_start(course=course, student=request.user, kind=pool)
+            return redirect(request.path)
+        except ValidationError as refusal:
+            error, status = " ".join(refusal.messages), _status_of(refusal)
+    standing = selectors.quiz_standing(course, request.user, pool)
+    attempt = standing.open_attempt
+    paper = selectors.quiz_paper(attempt) if attempt is not None else None
+    if request.method == "POST" and action != "start":
+        if paper is None:
+            # Nothing open to grade: during the cool-down or past the limit, say which.
+            error = standing.refusal or (STALE if attempt is not None else NOT_OPEN)
+            status = 403 if standing.refusal else 400
+        else:
+            form = QuizForm(request.POST, paper=paper, attempt_id=attempt.pk)
+            status = 400
+            if form.is_valid():
+                try:
+                    done = quiz_attempt_submit(attempt=attempt, student=request.user, answers=form.answers())
+                    messages.success(request, f"Your answers are in: {done.score_pct:.0f} %.")
+                    return redirect(request.path)
+                except ValidationError as refusal:
+                    form.add_error(None, refusal)
+                    status = _status_of(refusal)
+    if form is None and paper is not None:
+        form = QuizForm(paper=paper, attempt_id=attempt.pk)
     return render(request, "courses/quiz.html", {
-        "course": course, "quiz": course.quiz, "form": form, "submission": submission, "best": best,
-        "needed": course.quiz_score_needed,
-    }, status=400 if request.method == "POST" and submission is None else 200)
+        **context, "standing": standing, "form": form, "error": error,
+        "stale": attempt is not None and paper is None,
+        "tries": selectors.quiz_tries(course, request.user, pool),
+    }, status=status)
 
 
 @login_required
@@ -159,6 +204,7 @@ def course_roster(request: HttpRequest, course_id: int) -> HttpResponse:
         "course": course, "items": list(selectors.course_items(course)),
         "roster": selectors.course_roster(course, request.user),
         "attempts": selectors.course_recent_attempts(course, request.user),
+        "quiz_tries": selectors.quiz_tries_in_course(course, request.user) if course.quiz is not None else [],
         "can_preview": selectors.course_for_preview(request.user, course.pk) is not None,
     })
 

@@ -58,7 +58,8 @@ def test_an_assignment_and_course_authored_in_the_admin_reach_the_students_page(
 
     response = client.post(reverse("admin:courses_course_add"), {
         "title": "Wall course", "organisation": world.a.organisation.pk, "description": "Walls only.",
-        "quiz": "", "quiz_min_score_pct": "", "certificate_validity_months": "24", "published": "on",
+        "quiz": "", "quiz_min_score_pct": "", "quiz_max_tries": "3", "quiz_cooldown_hours": "24",
+        "certificate_validity_months": "24", "published": "on",
         **inline("items", [{"position": "1", "assignment": made.pk, "required": "on", "passes_required": "2"}]),
     })
     assert response.status_code == 302, response.content.decode()[:3000]

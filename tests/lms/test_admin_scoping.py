@@ -24,8 +24,8 @@ FORGED = "Forged"
 
 def _course(world, organisation) -> dict:
     return {"title": FORGED, "organisation": organisation, "description": "", "quiz": "",
-            "quiz_min_score_pct": "", "certificate_validity_months": "24",
-            "items-TOTAL_FORMS": "0", "items-INITIAL_FORMS": "0"}
+            "quiz_min_score_pct": "", "quiz_max_tries": "3", "quiz_cooldown_hours": "24",
+            "certificate_validity_months": "24", "items-TOTAL_FORMS": "0", "items-INITIAL_FORMS": "0"}
 
 
 def _quiz(world, organisation) -> dict:

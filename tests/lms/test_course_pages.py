@@ -1,6 +1,6 @@
-"""The course pages as instructors and company admins see them: an instructor previews a course
-and an assignment as a student sees them, marked as a preview, with nothing to start; a company
-admin's course list shows the courses their people take, with counts."""
+"""The course pages as instructors and company admins see them: an instructor previews a course,
+an assignment and the quiz as a student sees them, marked as a preview, with nothing to start or
+submit; a company admin's course list shows the courses their people take, with counts."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from django.urls import reverse
 
 from assignments.models import Attempt
 from assignments.services import assignment_unpublish
+from lms.courses.models import QuizAttempt
 from lms.courses.services import enrollment_create
 from tests.lms.factories import assignment, course, finished_attempt, quiz
 
@@ -37,6 +38,20 @@ def test_an_instructor_previews_a_course_and_its_assignment_as_a_student_sees_th
     assert Attempt.objects.filter(student=world.a.instructor).count() == 0
 
 
+def test_an_instructor_previews_the_quiz_without_being_able_to_start_or_submit_it(client, world):
+    client.force_login(world.a.instructor)
+    url = reverse("courses:quiz", args=[world.a.course.pk])
+    page = client.get(url).content.decode()
+    main = page.split("<main", 1)[1]
+    assert PREVIEW in page and "A paper as a student gets it" in page
+    assert len(re.findall(r"Theory A: question \d\?", page)) == 4
+    assert main.count('type="radio"') == 8 and main.count("disabled") >= 8
+    assert 'name="action"' not in main and "Submit answers" not in main and "Start the final test</button>" not in main
+    for data in ({"action": "start"}, {"action": "submit"}):
+        assert client.post(url, data).status_code == 403
+    assert not QuizAttempt.objects.exists()
+
+
 def test_a_preview_of_another_organisations_course_is_404_and_the_catalogue_is_open_to_all(client, world):
     client.force_login(world.b.instructor)
     assert client.get(reverse("courses:detail", args=[world.a.course.pk])).status_code == 404
@@ -46,6 +61,7 @@ def test_a_preview_of_another_organisations_course_is_404_and_the_catalogue_is_o
     for instructor in (world.a.instructor, world.b.instructor):
         client.force_login(instructor)
         assert PREVIEW in client.get(reverse("courses:detail", args=[catalogue.pk])).content.decode()
+        assert PREVIEW in client.get(reverse("courses:quiz", args=[catalogue.pk])).content.decode()
     for outsider in (world.a.admin, world.b.student):
         client.force_login(outsider)
         assert client.get(reverse("courses:detail", args=[catalogue.pk])).status_code == 404

@@ -1,14 +1,15 @@
 """Course progress: required assignments need their count of counted (verified or overridden)
-passes, the quiz needs the course's score; optional assignments never block completion."""
+passes, the quiz's final test needs the course's score; optional assignments never block
+completion."""
 
 from __future__ import annotations
 
 import pytest
 
 from assignments import services
-from lms.courses.models import CourseAssignment
+from lms.courses.models import CourseAssignment, Option, QuestionPool
 from lms.courses.selectors import course_progress
-from lms.courses.services import quiz_submit
+from lms.courses.services import enrollment_create, quiz_attempt_start, quiz_attempt_submit
 from tests.lms.factories import POOR_STATS, assignment, course, finished_attempt, quiz
 
 pytestmark = pytest.mark.django_db
@@ -20,16 +21,20 @@ def setup(world):
     first, second, extra = (assignment(title, organisation) for title in ("First", "Second", "Extra"))
     quiz_ = quiz("Basics", organisation, questions=4, pass_mark=75)
     made = course("Progress course", organisation, [first, second, extra], quiz_, passes=2)
+    made.quiz_cooldown_hours = 0  # the tries here follow each other at once
+    made.save()
+    enrollment_create(course=made, student=world.a.student)
     CourseAssignment.objects.filter(course=made, assignment=extra).update(required=False)
     CourseAssignment.objects.filter(course=made, assignment=second).update(passes_required=1)
     return made, first, second, extra, quiz_, world.a.student
 
 
-def submit(quiz_, student, right: int) -> None:
-    chosen = {}
-    for index, question in enumerate(quiz_.questions.all()):
-        chosen[question.pk] = question.options.get(correct=index < right).pk
-    quiz_submit(quiz=quiz_, student=student, answers=chosen)
+def submit(course_, student, right: int) -> None:
+    """A final-test try of ``course_`` with ``right`` questions answered right."""
+    attempt = quiz_attempt_start(course=course_, student=student, kind=QuestionPool.FINAL)
+    chosen = {entry["question"]: Option.objects.get(question_id=entry["question"], correct=index < right).pk
+              for index, entry in enumerate(attempt.paper)}
+    quiz_attempt_submit(attempt=attempt, student=student, answers=chosen)
 
 
 def test_nothing_done(setup):
@@ -49,9 +54,9 @@ def test_progress_step_by_step_to_completion(setup):
     progress = course_progress(made, student)
     assert [p.done for p in progress.items] == [True, True, False]
     assert (progress.steps_done, progress.percent, progress.complete) == (2, 66, False)
-    submit(quiz_, student, right=2)  # 50 %: not enough
+    submit(made, student, right=2)  # 50 %: not enough
     assert not course_progress(made, student).quiz_passed
-    submit(quiz_, student, right=3)  # 75 %: the pass mark
+    submit(made, student, right=3)  # 75 %: the pass mark
     progress = course_progress(made, student)
     assert progress.quiz_passed and progress.quiz_best_pct == 75.0
     assert progress.complete and progress.percent == 100 and progress.next_item is None
@@ -85,9 +90,9 @@ def test_the_course_can_demand_more_than_the_quiz_pass_mark(setup):
     made, first, second, extra, quiz_, student = setup
     made.quiz_min_score_pct = 100
     made.save()
-    submit(quiz_, student, right=3)
+    submit(made, student, right=3)
     assert not course_progress(made, student).quiz_passed
-    submit(quiz_, student, right=4)
+    submit(made, student, right=4)
     assert course_progress(made, student).quiz_passed
 
 
@@ -100,9 +105,6 @@ def test_a_course_of_optional_items_without_a_quiz_is_complete_at_once(world):
 
 def test_the_roster_shows_each_students_progress(client, world, setup):
     made, first, second, extra, quiz_, student = setup
-    from lms.courses.services import enrollment_create
-
-    enrollment_create(course=made, student=student)
     finished_attempt(student, first)
     client.force_login(world.a.instructor)
     from django.urls import reverse
