@@ -2,6 +2,8 @@
 
 Views stay thin: they ask the selectors what the user may see (another organisation's course,
 student or roster answers 404, a page for another role 403) and call the services to write.
+An instructor who teaches a course sees its course, assignment and quiz pages as a preview:
+the student's page, marked as such, with nothing to start or submit.
 """
 
 from __future__ import annotations
@@ -30,33 +32,50 @@ from lms.accounts.selectors import (
     user_is_instructor,
 )
 from lms.courses import selectors
-from lms.courses.forms import QuizForm
-from lms.courses.services import quiz_submit
+from lms.courses.forms import NOT_OPEN, QuizForm
+from lms.courses.models import Course, QuestionPool
+from lms.courses.services import STALE, quiz_attempt_start, quiz_attempt_submit
 from lms.stations.selectors import stations_visible_to
 
 
 @login_required
 def course_list(request: HttpRequest) -> HttpResponse:
-    """The courses I take, with my progress; and the courses I teach."""
+    """The courses I take, with my progress; the courses I teach; the courses my people take."""
     enrolled = [(e, selectors.course_progress(e.course, request.user))
                 for e in selectors.enrollments_of(request.user)]
-    taught = selectors.courses_taught_by(request.user).filter(published=True) if user_is_instructor(request.user) else []
-    return render(request, "courses/course_list.html", {"enrolled": enrolled, "taught": taught})
+    taught = selectors.courses_taught_by(request.user) if user_is_instructor(request.user) else []
+    company = selectors.company_courses(request.user) if user_is_company_admin(request.user) else []
+    return render(request, "courses/course_list.html", {"enrolled": enrolled, "taught": taught, "company": company})
 
 
-def _enrollment_or_404(request: HttpRequest, course_id: int):
+def _course_or_404(request: HttpRequest, course_id: int) -> tuple[Course, bool]:
+    """The course as ``request.user`` may see its pages, and whether it is a preview: an enrolled
+    student's own course, or one an instructor teaches; 404 for anyone else."""
     enrollment = selectors.enrollment_get(request.user, course_id)
-    if enrollment is None:
+    if enrollment is not None:
+        return enrollment.course, False
+    course = selectors.course_for_preview(request.user, course_id)
+    if course is None:
         raise Http404("You are not enrolled in this course.")
-    return enrollment
+    return course, True
+
+
+def _quiz_standings(course: Course, user) -> dict[str, selectors.QuizStanding]:
+    if course.quiz is None:
+        return {}
+    return {kind.value: selectors.quiz_standing(course, user, kind) for kind in QuestionPool}
 
 
 @login_required
 def course_detail(request: HttpRequest, course_id: int) -> HttpResponse:
-    """A course I am enrolled in: its assignments in order with my progress, and the quiz."""
-    enrollment = _enrollment_or_404(request, course_id)
-    progress = selectors.course_progress(enrollment.course, request.user)
-    return render(request, "courses/course_detail.html", {"course": enrollment.course, "progress": progress})
+    """A course I am enrolled in (or, for its instructors, a preview): its assignments in order
+    with my progress, and the quiz."""
+    course, preview = _course_or_404(request, course_id)
+    progress = selectors.course_progress(course, request.user)
+    return render(request, "courses/course_detail.html", {
+        "course": course, "progress": progress, "preview": preview,
+        "standings": _quiz_standings(course, request.user),
+    })
 
 
 def _rules_in_words(scenario) -> tuple[list[str], list[str]]:
@@ -70,8 +89,13 @@ def _rules_in_words(scenario) -> tuple[list[str], list[str]]:
 @login_required
 def assignment_page(request: HttpRequest, course_id: int, assignment_id: int) -> HttpResponse:
     """The goal, the requirements in plain words with units, how it ends, and Start (on a station
-    that is online and free, for a student without another open attempt)."""
+    that is online and free, for a student without another open attempt; for its instructors a
+    preview, without Start)."""
+    preview = False
     item = selectors.course_item_for_student(request.user, course_id, assignment_id)
+    if item is None:
+        item = selectors.course_item_for_preview(request.user, course_id, assignment_id)
+        preview = True
     if item is None:
         raise Http404("No such assignment in your courses.")
     assignment = item.assignment
@@ -81,13 +105,13 @@ def assignment_page(request: HttpRequest, course_id: int, assignment_id: int) ->
         raise Http404("This assignment cannot be run at the moment.") from None
     requirements, endings = _rules_in_words(scenario)
     assignment_services.attempts_expire()
-    attempts = attempts_of(request.user).filter(version__assignment=assignment)[:10]
-    stations = stations_visible_to(request.user)
+    attempts = [] if preview else attempts_of(request.user).filter(version__assignment=assignment)[:10]
+    stations = [] if preview else stations_visible_to(request.user)
     return render(request, "courses/assignment_page.html", {
         "course": item.course, "item": item, "assignment": assignment, "scenario": scenario,
-        "requirements": requirements, "endings": endings, "attempts": attempts,
-        "stations": stations, "busy_station_ids": station_ids_busy(stations),
-        "open_attempt": attempt_open_of(request.user),
+        "requirements": requirements, "endings": endings, "attempts": attempts, "preview": preview,
+        "stations": stations, "busy_station_ids": station_ids_busy(stations) if stations else set(),
+        "open_attempt": None if preview else attempt_open_of(request.user),
     })
 
 
@@ -112,26 +136,69 @@ def assignment_launch(request: HttpRequest, course_id: int, assignment_id: int) 
     return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
 
 
+def _status_of(refusal: ValidationError) -> int:
+    """403 for what the course's rules refuse (tries, cool-down, passed), 400 for bad input."""
+    return 403 if getattr(refusal, "code", None) == "refused" else 400
+
+
 @login_required
 @require_http_methods(["GET", "POST"])
-def quiz_take(request: HttpRequest, course_id: int) -> HttpResponse:
-    """The course's theory quiz; after submitting, the score and each question's right answer."""
-    enrollment = _enrollment_or_404(request, course_id)
-    course = enrollment.course
+def quiz_take(request: HttpRequest, course_id: int, kind: str) -> HttpResponse:
+    """The course's final or practice test: where I stand (tries left, the next possible try),
+    my last score and the topics to revise, and my paper.
+
+    POST ``action=start`` draws my paper (redirects back to it); any other POST submits it
+    (redirects back to the score). A POST the course's rules refuse (tries used up, the
+    cool-down, already passed) answers 403 with the reason; a bad form 400; a preview 403.
+    """
+    course, preview = _course_or_404(request, course_id)
     if course.quiz is None:
         raise Http404("This course has no quiz.")
-    form = QuizForm(request.POST or None, quiz=course.quiz)
-    submission = None
-    if request.method == "POST" and form.is_valid():
+    pool = QuestionPool(kind)
+    context = {"course": course, "quiz": course.quiz, "kind": pool, "preview": preview,
+               "needed": course.quiz_score_needed,
+               "has_practice": selectors.quiz_pool(course.quiz, QuestionPool.PRACTICE).exists()}
+    if preview:
+        if request.method == "POST":
+            raise PermissionDenied("A preview cannot be started or submitted.")
+        return render(request, "courses/quiz.html", {
+            **context, "standing": selectors.quiz_standing(course, request.user, pool), "tries": [],
+            "form": QuizForm(paper=selectors.quiz_sample_paper(course.quiz, pool), disabled=True)})
+
+    status, error, form = 200, None, None
+    action = request.POST.get("action") if request.method == "POST" else None
+    if action == "start":
         try:
-            submission = quiz_submit(quiz=course.quiz, student=request.user, answers=form.answers())
-        except ValidationError as error:
-            form.add_error(None, error)
-    best = selectors.quiz_best_score(request.user, course.quiz)
+            quiz_attempt_start(course=course, student=request.user, kind=pool)
+            return redirect(request.path)
+        except ValidationError as refusal:
+            error, status = " ".join(refusal.messages), _status_of(refusal)
+    standing = selectors.quiz_standing(course, request.user, pool)
+    attempt = standing.open_attempt
+    paper = selectors.quiz_paper(attempt) if attempt is not None else None
+    if request.method == "POST" and action != "start":
+        if paper is None:
+            # Nothing open to grade: during the cool-down or past the limit, say which.
+            error = standing.refusal or (STALE if attempt is not None else NOT_OPEN)
+            status = 403 if standing.refusal else 400
+        else:
+            form = QuizForm(request.POST, paper=paper, attempt_id=attempt.pk)
+            status = 400
+            if form.is_valid():
+                try:
+                    done = quiz_attempt_submit(attempt=attempt, student=request.user, answers=form.answers())
+                    messages.success(request, f"Your answers are in: {done.score_pct:.0f} %.")
+                    return redirect(request.path)
+                except ValidationError as refusal:
+                    form.add_error(None, refusal)
+                    status = _status_of(refusal)
+    if form is None and paper is not None:
+        form = QuizForm(paper=paper, attempt_id=attempt.pk)
     return render(request, "courses/quiz.html", {
-        "course": course, "quiz": course.quiz, "form": form, "submission": submission, "best": best,
-        "needed": course.quiz_score_needed,
-    }, status=400 if request.method == "POST" and submission is None else 200)
+        **context, "standing": standing, "form": form, "error": error,
+        "stale": attempt is not None and paper is None,
+        "tries": selectors.quiz_tries(course, request.user, pool),
+    }, status=status)
 
 
 @login_required
@@ -146,6 +213,8 @@ def course_roster(request: HttpRequest, course_id: int) -> HttpResponse:
         "course": course, "items": list(selectors.course_items(course)),
         "roster": selectors.course_roster(course, request.user),
         "attempts": selectors.course_recent_attempts(course, request.user),
+        "quiz_tries": selectors.quiz_tries_in_course(course, request.user) if course.quiz is not None else [],
+        "can_preview": selectors.course_for_preview(request.user, course.pk) is not None,
     })
 
 
