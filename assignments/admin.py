@@ -11,14 +11,21 @@ from __future__ import annotations
 
 from django.contrib import admin, messages
 from django.core.exceptions import ValidationError
-from django.db.models import Count, QuerySet
+from django.db.models import Count, Prefetch, Q, QuerySet
 from django.http import HttpRequest
 from django.urls import reverse
 from django.utils.html import format_html, format_html_join
 
 from assignments import services
 from assignments.forms import AssignmentAdminForm, RuleRowFormSet
-from assignments.models import Assignment, Attempt, EndingCondition, GradeOverride, Requirement
+from assignments.models import (
+    Assignment,
+    AssignmentVersion,
+    Attempt,
+    EndingCondition,
+    GradeOverride,
+    Requirement,
+)
 from assignments.scenario_columns import GOOD_POSE_COLUMN_NAMES, SETTINGS_COLUMN_NAMES
 from assignments.selectors import assignments_of, attempts_of_students
 from assignments.wording import ending_sentence, requirement_sentence
@@ -75,7 +82,13 @@ class AssignmentAdmin(ScopedAdmin):
         return assignments_of(self.taught_organisations(request), catalogue=False)
 
     def get_queryset(self, request: HttpRequest) -> QuerySet:
-        return super().get_queryset(request).annotate(_versions=Count("versions"))
+        # A catalogue assignment's versions are run by every organisation: count only the
+        # attempts of the students this user may see.
+        yours = Q(attempts__student__in=students_visible_to(request.user))
+        versions = AssignmentVersion.objects.annotate(n=Count("attempts", filter=yours)).order_by("-number")
+        return (super().get_queryset(request).annotate(_versions=Count("versions"))
+                .order_by(*Assignment._meta.ordering)  # a grouped query keeps no default order
+                .prefetch_related(Prefetch("versions", queryset=versions, to_attr="versions_seen")))
 
     def save_model(self, request: HttpRequest, obj: Assignment, form, change: bool) -> None:
         if not change:
@@ -117,19 +130,19 @@ class AssignmentAdmin(ScopedAdmin):
             return "—"
         return format_html("<ul>{}</ul>", format_html_join("", "<li>{}</li>", ((line,) for line in lines)))
 
-    @admin.display(description="frozen versions")
+    @admin.display(description="frozen versions (attempts of your students)")
     def versions_summary(self, obj: Assignment) -> str:
         if obj.pk is None:
             return "—"
-        versions = list(obj.versions.annotate(n=Count("attempts")).order_by("-number")[:5])
+        versions = obj.versions_seen[:5]
         if not versions:
             return "none yet (a version is frozen when it is published or launched)"
         return ", ".join(f"v{v.number} ({v.n} attempts)" for v in versions)
 
-    @admin.action(description="Publish the selected assignments")
+    @admin.action(description="Publish the selected assignments", permissions=["change"])
     def publish(self, request: HttpRequest, queryset: QuerySet) -> None:
         done = 0
-        for assignment in queryset.filter(pk__in=self.editable(request).values("pk")):
+        for assignment in queryset:
             try:
                 services.assignment_publish(assignment=assignment)
                 done += 1
@@ -137,14 +150,13 @@ class AssignmentAdmin(ScopedAdmin):
                 self.message_user(request, f"{assignment}: {' '.join(error.messages)}", messages.ERROR)
         self.message_user(request, f"Published {done} assignment(s).")
 
-    @admin.action(description="Unpublish the selected assignments")
+    @admin.action(description="Unpublish the selected assignments", permissions=["change"])
     def unpublish(self, request: HttpRequest, queryset: QuerySet) -> None:
-        editable = queryset.filter(pk__in=self.editable(request).values("pk"))
-        for assignment in editable:
+        for assignment in queryset:
             services.assignment_unpublish(assignment=assignment)
-        self.message_user(request, f"Unpublished {editable.count()} assignment(s).")
+        self.message_user(request, f"Unpublished {queryset.count()} assignment(s).")
 
-    @admin.action(description="Duplicate the selected assignments")
+    @admin.action(description="Duplicate the selected assignments", permissions=["add"])
     def duplicate(self, request: HttpRequest, queryset: QuerySet) -> None:
         editable = set(self.editable(request).values_list("pk", flat=True))
         home = self.taught_organisations(request).first() if not request.user.is_superuser else None

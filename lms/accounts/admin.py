@@ -1,10 +1,16 @@
-"""Admin of organisations and memberships (superusers; instructors get no access here)."""
+"""Admin of organisations, people, memberships and groups: superusers only.
+
+These span every organisation, so no Django model permission opens them to anyone else
+(:class:`~lms.accounts.scoped_admin.SuperuserOnlyAdmin`); instructors get 403 here.
+"""
 
 from django.contrib import admin
 from django.contrib.auth import get_user_model
-from django.contrib.auth.admin import UserAdmin
+from django.contrib.auth.admin import GroupAdmin, UserAdmin
+from django.contrib.auth.models import Group
 
 from lms.accounts.models import Membership, Organisation, Role
+from lms.accounts.scoped_admin import SuperuserOnlyAdmin
 from lms.accounts.services import membership_grant
 
 
@@ -26,7 +32,7 @@ class MembershipInline(admin.TabularInline):
 
 
 @admin.register(Organisation)
-class OrganisationAdmin(MembershipFormsetMixin, admin.ModelAdmin):
+class OrganisationAdmin(SuperuserOnlyAdmin, MembershipFormsetMixin, admin.ModelAdmin):
     list_display = ["name", "slug", "created_at"]
     search_fields = ["name", "slug"]
     prepopulated_fields = {"slug": ["name"]}
@@ -41,8 +47,14 @@ class UserMembershipInline(admin.TabularInline):
 
 User = get_user_model()
 admin.site.unregister(User)
+admin.site.unregister(Group)
 
 
 @admin.register(User)
-class SoeUserAdmin(MembershipFormsetMixin, UserAdmin):
+class SoeUserAdmin(SuperuserOnlyAdmin, MembershipFormsetMixin, UserAdmin):
     inlines = [UserMembershipInline]
+
+
+@admin.register(Group)
+class SoeGroupAdmin(SuperuserOnlyAdmin, GroupAdmin):
+    pass

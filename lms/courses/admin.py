@@ -2,8 +2,8 @@
 
 Courses list their assignments inline, in order, with the passes each needs. Actions publish and
 unpublish; a course's page links to the CSV enrolment form, which reports every row refused and
-why. Scoping as everywhere: the organisations an instructor teaches, plus the shared catalogue
-read-only.
+why. Scoping as everywhere (``lms.accounts.scoped_admin``): the organisations an instructor
+teaches, plus the shared catalogue read-only.
 """
 
 from __future__ import annotations
@@ -16,9 +16,8 @@ from django.shortcuts import render
 from django.urls import path, reverse
 from django.utils.html import format_html
 
-from assignments.selectors import assignments_of
 from lms.accounts.scoped_admin import ScopedAdmin, ScopedInlineMixin
-from lms.accounts.selectors import organisations_taught_by, students_visible_to
+from lms.accounts.selectors import students_taught_by, students_visible_to
 from lms.courses import selectors, services
 from lms.courses.forms import EnrolmentCsvForm, OptionFormSet
 from lms.courses.models import Course, CourseAssignment, Enrollment, Option, Question, Quiz
@@ -28,11 +27,6 @@ class CourseAssignmentInline(ScopedInlineMixin, admin.TabularInline):
     model = CourseAssignment
     extra = 1
     fields = ["position", "assignment", "required", "passes_required"]
-
-    def formfield_for_foreignkey(self, db_field, request, **kwargs):
-        if db_field.name == "assignment" and not request.user.is_superuser:
-            kwargs["queryset"] = assignments_of(organisations_taught_by(request.user), catalogue=True)
-        return super().formfield_for_foreignkey(db_field, request, **kwargs)
 
 
 @admin.register(Course)
@@ -52,11 +46,6 @@ class CourseAdmin(ScopedAdmin):
     def editable(self, request: HttpRequest) -> QuerySet:
         return selectors.courses_editable_by(request.user)
 
-    def formfield_for_foreignkey(self, db_field, request, **kwargs):
-        if db_field.name == "quiz":
-            kwargs["queryset"] = selectors.quizzes_taught_by(request.user)
-        return super().formfield_for_foreignkey(db_field, request, **kwargs)
-
     @admin.display(description="assignments", ordering="_items")
     def assignment_count(self, obj: Course) -> int:
         return obj._items
@@ -65,7 +54,7 @@ class CourseAdmin(ScopedAdmin):
         yours = Q(enrollments__student__in=students_visible_to(request.user))
         return super().get_queryset(request).annotate(
             _enrolled=Count("enrollments", filter=yours, distinct=True),
-            _items=Count("items", distinct=True))
+            _items=Count("items", distinct=True)).order_by(*Course._meta.ordering)  # grouped: no default order
 
     @admin.display(description="enrolled (yours)", ordering="_enrolled")
     def enrolled(self, obj: Course) -> int:
@@ -100,22 +89,30 @@ class CourseAdmin(ScopedAdmin):
                    "form": form, "report": report, "title": f"Enrol students in {course}"}
         return render(request, "admin/courses/course/enrol_csv.html", context)
 
-    @admin.action(description="Publish the selected courses")
+    @admin.action(description="Publish the selected courses", permissions=["change"])
     def publish(self, request: HttpRequest, queryset: QuerySet) -> None:
-        count = queryset.filter(pk__in=self.editable(request).values("pk")).update(published=True)
+        count = queryset.update(published=True)
         self.message_user(request, f"Published {count} course(s).")
 
-    @admin.action(description="Unpublish the selected courses")
+    @admin.action(description="Unpublish the selected courses", permissions=["change"])
     def unpublish(self, request: HttpRequest, queryset: QuerySet) -> None:
-        count = queryset.filter(pk__in=self.editable(request).values("pk")).update(published=False)
+        count = queryset.update(published=False)
         self.message_user(request, f"Unpublished {count} course(s).", messages.INFO)
 
 
 @admin.register(Enrollment)
 class EnrollmentAdmin(ScopedAdmin):
+    """Enrolments of the students one teaches; who enrolled them is recorded, never chosen."""
+
     list_display = ["student", "course", "enrolled_at", "enrolled_by"]
     list_filter = ["course"]
     search_fields = ["student__username", "student__last_name"]
+    fields = ["course", "student", "enrolled_by", "enrolled_at"]
+    readonly_fields = ["enrolled_by", "enrolled_at"]
+    choices = {"student": students_taught_by}
+
+    def get_fields(self, request: HttpRequest, obj: Enrollment | None = None) -> list[str]:
+        return self.fields if obj is not None else ["course", "student"]
 
     def visible(self, request: HttpRequest) -> QuerySet:
         return (Enrollment.objects.filter(student__in=students_visible_to(request.user),
@@ -123,14 +120,9 @@ class EnrollmentAdmin(ScopedAdmin):
                 .select_related("student", "course", "enrolled_by"))
 
     def editable(self, request: HttpRequest) -> QuerySet:
-        return self.visible(request)
-
-    def formfield_for_foreignkey(self, db_field, request, **kwargs):
-        if db_field.name == "student":
-            kwargs["queryset"] = students_visible_to(request.user)
-        elif db_field.name == "course":
-            kwargs["queryset"] = selectors.courses_taught_by(request.user)
-        return super().formfield_for_foreignkey(db_field, request, **kwargs)
+        # Students seen as a company admin are not the instructor's to enrol or unenrol.
+        return Enrollment.objects.filter(student__in=students_taught_by(request.user),
+                                         course__in=selectors.courses_taught_by(request.user))
 
     def save_model(self, request: HttpRequest, obj: Enrollment, form, change: bool) -> None:
         if not change:
@@ -177,6 +169,7 @@ class QuestionAdmin(ScopedAdmin):
     list_filter = ["quiz"]
     inlines = [OptionInline]
     fields = ["quiz", "position", "text", "explanation"]
+    choices = {"quiz": selectors.quizzes_editable_by}  # not the catalogue's, which is read-only
 
     def visible(self, request: HttpRequest) -> QuerySet:
         return Question.objects.filter(quiz__in=selectors.quizzes_taught_by(request.user)).select_related("quiz")
@@ -186,8 +179,3 @@ class QuestionAdmin(ScopedAdmin):
 
     def has_module_permission(self, request: HttpRequest) -> bool:
         return False  # reached from its quiz
-
-    def formfield_for_foreignkey(self, db_field, request, **kwargs):
-        if db_field.name == "quiz":
-            kwargs["queryset"] = selectors.quizzes_editable_by(request.user)
-        return super().formfield_for_foreignkey(db_field, request, **kwargs)

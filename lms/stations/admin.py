@@ -51,8 +51,9 @@ class StationAdmin(ScopedAdmin):
         obj._state.adding = False
         self.message_user(request, format_html(KEY_NOTICE, station.name, key), messages.WARNING)
 
-    @admin.action(description="Give the selected stations new keys (the old ones stop working)")
+    @admin.action(description="Give the selected stations new keys (the old ones stop working)",
+                  permissions=["change"])
     def rotate_keys(self, request: HttpRequest, queryset: QuerySet) -> None:
-        for station in queryset.filter(pk__in=self.editable(request).values("pk")):
+        for station in queryset:
             key = services.station_key_rotate(station=station)
             self.message_user(request, format_html(KEY_NOTICE, station.name, key), messages.WARNING)
