@@ -1,9 +1,10 @@
 """The admin where instructors author courses and quizzes and enrol students.
 
 Courses list their assignments inline, in order, with the passes each needs. Actions publish and
-unpublish; a course's page links to the CSV enrolment form, which reports every row refused and
-why. Scoping as everywhere (``lms.accounts.scoped_admin``): the organisations an instructor
-teaches, plus the shared catalogue read-only.
+unpublish; a course's page links to the CSV enrolment: the file is previewed row by row (enrol,
+create an account, or refuse, and why), and only the confirmation of that preview writes.
+Scoping as everywhere (``lms.accounts.scoped_admin``): the organisations an instructor teaches,
+plus the shared catalogue read-only.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from django.utils.html import format_html
 from lms.accounts.scoped_admin import ScopedAdmin, ScopedInlineMixin
 from lms.accounts.selectors import students_taught_by, students_visible_to
 from lms.courses import selectors, services
-from lms.courses.forms import EnrolmentCsvForm, OptionFormSet
+from lms.courses.forms import EnrolmentCsvConfirmForm, EnrolmentCsvForm, OptionFormSet
 from lms.courses.models import Course, CourseAssignment, Enrollment, Option, Question, Quiz
 
 
@@ -71,23 +72,66 @@ class CourseAdmin(ScopedAdmin):
                      name="courses_course_enrol_csv"), *super().get_urls()]
 
     def enrol_csv_view(self, request: HttpRequest, course_id: int) -> HttpResponse:
-        """Upload a CSV of students; show the report of what was enrolled and what was refused."""
+        """Upload a CSV of students and see what each row would do (nothing is written); confirm
+        that preview to carry it out, and see the report with the new accounts' passwords."""
         course = self.visible(request).filter(pk=course_id).first()
-        organisations = self.taught_organisations(request)
         if course is None or not self._allowed(request):
             raise Http404("No such course.")
-        report = None
-        form = EnrolmentCsvForm(request.POST or None, request.FILES or None, organisations=organisations)
-        if request.method == "POST" and form.is_valid():
+        organisations = self.taught_organisations(request)
+        confirming = request.method == "POST" and "confirm" in request.POST
+        uploading = request.method == "POST" and not confirming
+        only = organisations.first() if organisations.count() == 1 else None
+        form = EnrolmentCsvForm(request.POST if uploading else None, request.FILES if uploading else None,
+                                organisations=organisations, initial={"organisation": only})
+        plan = report = None
+        if confirming:
+            plan, report = self._enrol_csv_confirm(request, course, organisations)
+        elif uploading and form.is_valid():
+            organisation, data = form.cleaned_data["organisation"], form.cleaned_data["file"].read()
             try:
-                report = services.enrollment_bulk_from_csv(
-                    course=course, organisation=form.cleaned_data["organisation"],
-                    data=form.cleaned_data["file"].read(), by=request.user)
+                plan = services.enrollment_csv_plan(course=course, organisation=organisation, data=data)
             except ValidationError as error:
                 form.add_error("file", error)
+            else:
+                # The file waits in the user's session for the confirmation, which plans it again
+                # and goes ahead only if that plan is still the one shown.
+                request.session[self._pending_key(course)] = {
+                    "organisation": organisation.pk, "csv": data.decode("utf-8-sig"), "digest": plan.digest}
         context = {**self.admin_site.each_context(request), "opts": self.model._meta, "course": course,
-                   "form": form, "report": report, "title": f"Enrol students in {course}"}
+                   "form": form, "plan": plan, "report": report,
+                   "organisation": organisations.filter(pk=plan.organisation_id).first() if plan else None,
+                   "confirm": EnrolmentCsvConfirmForm(initial={"plan": plan.digest}) if plan else None,
+                   "title": f"Enrol students in {course}"}
         return render(request, "admin/courses/course/enrol_csv.html", context)
+
+    @staticmethod
+    def _pending_key(course: Course) -> str:
+        return f"enrol_csv:{course.pk}"
+
+    def _enrol_csv_confirm(self, request: HttpRequest, course: Course, organisations: QuerySet
+                           ) -> tuple[services.EnrolmentPlan | None, services.EnrolmentReport | None]:
+        """Carry out the plan previewed for ``course``: (a new plan to confirm, None) if it changed
+        meanwhile, (None, the report) once done, (None, None) with a message if there is none."""
+        key = self._pending_key(course)
+        pending, confirm = request.session.get(key), EnrolmentCsvConfirmForm(request.POST)
+        organisation = organisations.filter(pk=pending["organisation"]).first() if pending else None
+        if organisation is None or not confirm.is_valid() or confirm.cleaned_data["plan"] != pending["digest"]:
+            self.message_user(request, "That preview is no longer the current one: upload the file again.",
+                              messages.ERROR)
+            return None, None
+        try:
+            report = services.enrollment_csv_apply(course=course, organisation=organisation,
+                                                   data=pending["csv"].encode(), digest=pending["digest"],
+                                                   by=request.user)
+        except services.EnrolmentPlanChanged as changed:
+            request.session[key] = {**pending, "digest": changed.plan.digest}
+            self.message_user(request, changed.messages[0], messages.WARNING)
+            return changed.plan, None
+        except ValidationError as error:
+            self.message_user(request, " ".join(error.messages), messages.ERROR)
+            return None, None
+        del request.session[key]
+        return None, report
 
     @admin.action(description="Publish the selected courses", permissions=["change"])
     def publish(self, request: HttpRequest, queryset: QuerySet) -> None:

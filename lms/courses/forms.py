@@ -11,7 +11,10 @@ from lms.courses.services import CSV_COLUMNS, CSV_MAX_BYTES
 
 
 class EnrolmentCsvForm(forms.Form):
-    organisation = forms.ModelChoiceField(queryset=None, help_text="New accounts are created in this organisation.")
+    """The file to preview, and the organisation whose students it names."""
+
+    organisation = forms.ModelChoiceField(queryset=None, help_text=(
+        "The file names students of this organisation; accounts for the other names are created here."))
     file = forms.FileField(help_text=f"CSV (UTF-8) with a header line; columns: {', '.join(CSV_COLUMNS)} "
                                      "(only username is required).")
 
@@ -24,6 +27,12 @@ class EnrolmentCsvForm(forms.Form):
         if upload.size > CSV_MAX_BYTES:
             raise ValidationError(f"The file is larger than {CSV_MAX_BYTES // 1000} kB.")
         return upload
+
+
+class EnrolmentCsvConfirmForm(forms.Form):
+    """The confirmation of a previewed plan, naming it by its digest."""
+
+    plan = forms.RegexField(regex=r"^[0-9a-f]{64}$", widget=forms.HiddenInput)
 
 
 class OptionFormSet(BaseInlineFormSet):

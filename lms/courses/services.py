@@ -1,10 +1,14 @@
-"""Writes of courses: enrolment (one student, or a CSV file of them), quiz submission, and the
-installation of the built-in course."""
+"""Writes of courses: enrolment (one student, or a CSV file of them: previewed as a plan, then
+confirmed), quiz submission, and the installation of the built-in course."""
 
 from __future__ import annotations
 
 import csv
+import dataclasses
+import enum
+import hashlib
 import io
+import json
 import random
 import secrets
 from collections.abc import Mapping
@@ -14,7 +18,7 @@ from django.contrib.auth import get_user_model
 from django.contrib.auth.models import AbstractBaseUser
 from django.core.exceptions import ValidationError
 from django.core.validators import validate_email
-from django.db import transaction
+from django.db import IntegrityError, transaction
 
 from assignments import builtin_course, builtin_quiz
 from assignments.services import assignment_sync_from_document
@@ -44,32 +48,88 @@ def enrollment_create(*, course: Course, student: AbstractBaseUser,
     return Enrollment.objects.get_or_create(course=course, student=student, defaults={"enrolled_by": by})
 
 
+class CsvAction(enum.StrEnum):
+    """What a row of an enrolment file does."""
+
+    ENROL = "enrol"                 # enrol an existing student of the organisation
+    ALREADY = "already enrolled"    # nothing to do
+    CREATE = "create"               # create a student account in the organisation, and enrol it
+    REFUSE = "refuse"               # nothing: the row cannot be used (``detail`` says why)
+
+
 @dataclass(frozen=True)
 class CsvRow:
-    """One line of an enrolment file and what happened to it."""
+    """One line of an enrolment file and what it does.
+
+    username : as written in the file
+    account : the username of the account enrolled or to be created ("" when refused)
+    """
 
     line: int
     username: str
-    outcome: str          # "enrolled", "already enrolled", "refused"
-    detail: str = ""      # why it was refused, or that the account was created
-    password: str = ""    # the initial password of an account created here (shown once)
+    action: CsvAction
+    account: str = ""
+    detail: str = ""
+    email: str = ""
+    first_name: str = ""
+    last_name: str = ""
 
 
-@dataclass
-class EnrolmentReport:
-    rows: list[CsvRow] = field(default_factory=list)
+@dataclass(frozen=True)
+class EnrolmentPlan:
+    """What an enrolment file would do to one course, row by row; :attr:`digest` names it, so
+    that a confirmation carries out exactly the plan that was shown."""
+
+    course_id: int
+    organisation_id: int
+    rows: tuple[CsvRow, ...]
+
+    def of(self, action: CsvAction) -> list[CsvRow]:
+        return [row for row in self.rows if row.action == action]
 
     @property
-    def enrolled(self) -> list[CsvRow]:
-        return [row for row in self.rows if row.outcome == "enrolled"]
+    def enrol(self) -> list[CsvRow]:
+        return self.of(CsvAction.ENROL)
+
+    @property
+    def create(self) -> list[CsvRow]:
+        return self.of(CsvAction.CREATE)
 
     @property
     def already(self) -> list[CsvRow]:
-        return [row for row in self.rows if row.outcome == "already enrolled"]
+        return self.of(CsvAction.ALREADY)
 
     @property
     def refused(self) -> list[CsvRow]:
-        return [row for row in self.rows if row.outcome == "refused"]
+        return self.of(CsvAction.REFUSE)
+
+    @property
+    def digest(self) -> str:
+        document = [self.course_id, self.organisation_id, [dataclasses.astuple(row) for row in self.rows]]
+        return hashlib.sha256(json.dumps(document).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class EnrolmentReport:
+    """What a confirmed plan did: the plan, and the initial password of each account created
+    (by line; shown once, never stored)."""
+
+    plan: EnrolmentPlan
+    passwords: dict[int, str] = field(default_factory=dict)
+
+    @property
+    def created(self) -> list[tuple[CsvRow, str]]:
+        """Each account created, with its initial password."""
+        return [(row, self.passwords[row.line]) for row in self.plan.create]
+
+
+class EnrolmentPlanChanged(ValidationError):
+    """The file would now do something else than the plan confirmed (someone enrolled a student
+    or created an account in between); ``plan`` is what it would do now. Nothing was done."""
+
+    def __init__(self, plan: EnrolmentPlan) -> None:
+        super().__init__("Something changed since the preview: check the new preview and confirm again.")
+        self.plan = plan
 
 
 def _read_csv(data: bytes) -> list[tuple[int, dict[str, str]]]:
@@ -102,62 +162,121 @@ def _read_csv(data: bytes) -> list[tuple[int, dict[str, str]]]:
     return rows
 
 
-def _enrol_row(*, course: Course, organisation: Organisation, by: AbstractBaseUser | None,
-               line: int, row: dict[str, str]) -> CsvRow:
+def csv_account_name(username: str, organisation: Organisation) -> str:
+    """The username of an account created from an enrolment file: ``<username>@<organisation slug>``.
+
+    Usernames are unique across organisations, so an account created under the name as written
+    would fail exactly when another organisation holds it, and tell so. Qualified by the
+    organisation, the name a new account gets never depends on who else exists.
+    """
+    suffix = f"@{organisation.slug}"
+    return username if username.endswith(suffix) else username + suffix
+
+
+def enrollment_csv_plan(*, course: Course, organisation: Organisation, data: bytes) -> EnrolmentPlan:
+    """What enrolling the students listed in a CSV file into ``course`` would do; writes nothing.
+
+    The file has a header line with ``username`` and optionally ``email``, ``first_name``,
+    ``last_name``. A row naming a student of ``organisation`` (by their username, or by the name
+    it was created under from a file) enrols them; a row naming anyone else creates a new student
+    account in ``organisation`` (:func:`csv_account_name`), whether the name exists in another
+    organisation or not, so that the plan never tells. Rows that cannot be used are refused with
+    the reason: no username, a bad e-mail address, twice in the file, an invalid name, a member
+    of ``organisation`` who is not a student. A file that is not such a CSV raises ValidationError.
+    """
     User = get_user_model()
-    username = row["username"]
-    if not username:
-        return CsvRow(line, username, "refused", "the username is missing")
-    if row["email"]:
-        try:
-            validate_email(row["email"])
-        except ValidationError:
-            return CsvRow(line, username, "refused", f"{row['email']!r} is not an e-mail address")
-    user = User.objects.filter(username=username).first()
-    password = ""
-    if user is None:
-        password = secrets.token_urlsafe(9)
-        try:
-            with transaction.atomic():
-                user = user_create(username=username, organisation=organisation, role=Role.STUDENT,
-                                   password=password, email=row["email"], first_name=row["first_name"],
-                                   last_name=row["last_name"])
-        except ValidationError as error:
-            return CsvRow(line, username, "refused", "; ".join(error.messages))
-    else:
-        membership = Membership.objects.filter(user=user, organisation=organisation).first()
-        if membership is None:
-            # Say nothing of which organisation holds the name: never another company's data.
-            return CsvRow(line, username, "refused", f"this username belongs to an account outside {organisation}")
-        if membership.role != Role.STUDENT:
-            return CsvRow(line, username, "refused", f"not a student: the account's role here is {membership.get_role_display().lower()}")
-    _, created = enrollment_create(course=course, student=user, by=by)
-    if not created:
-        return CsvRow(line, username, "already enrolled")
-    return CsvRow(line, username, "enrolled", "account created" if password else "", password)
+    username_field = User._meta.get_field(User.USERNAME_FIELD)
+    read = _read_csv(data)
+    names = {row["username"] for _, row in read if row["username"]}
+    wanted = names | {csv_account_name(name, organisation) for name in names}
+    members = {m.user.username: m for m in Membership.objects.filter(organisation=organisation,
+                                                                    user__username__in=wanted).select_related("user")}
+    enrolled = set(Enrollment.objects.filter(course=course, student__username__in=wanted)
+                   .values_list("student__username", flat=True))
+    taken = set(User.objects.filter(username__in=wanted).values_list("username", flat=True))
+
+    rows: list[CsvRow] = []
+    lines: dict[str, int] = {}     # username as written -> its first line
+    accounts: dict[str, int] = {}  # account enrolled or created -> its first line
+    for line, row in read:
+        username = row["username"]
+        contact = {"email": row["email"], "first_name": row["first_name"], "last_name": row["last_name"]}
+        if not username:
+            rows.append(CsvRow(line, username, CsvAction.REFUSE, detail="the username is missing"))
+            continue
+        if username in lines:
+            rows.append(CsvRow(line, username, CsvAction.REFUSE,
+                               detail=f"the username is already on line {lines[username]}"))
+            continue
+        lines[username] = line
+        if row["email"]:
+            try:
+                validate_email(row["email"])
+            except ValidationError:
+                rows.append(CsvRow(line, username, CsvAction.REFUSE, detail=f"{row['email']!r} is not an e-mail address"))
+                continue
+        qualified = csv_account_name(username, organisation)
+        found = [members[name] for name in (username, qualified) if name in members]
+        student = next((m for m in found if m.role == Role.STUDENT), None)
+        if student is not None:
+            account = student.user.username
+            action = CsvAction.ALREADY if account in enrolled else CsvAction.ENROL
+        elif found:
+            rows.append(CsvRow(line, username, CsvAction.REFUSE, detail=(
+                f"not a student: the account's role in {organisation} is {found[0].get_role_display().lower()}")))
+            continue
+        else:
+            try:
+                username_field.clean(qualified, None)
+            except ValidationError as error:
+                rows.append(CsvRow(line, username, CsvAction.REFUSE,
+                                   detail=f"{qualified!r} cannot be a username: {' '.join(error.messages)}"))
+                continue
+            if qualified in taken:
+                # Only an account made outside these files can hold a name qualified by this
+                # organisation: the one case where a plan shows that a name is in use.
+                rows.append(CsvRow(line, username, CsvAction.REFUSE, detail=f"the name {qualified!r} is in use"))
+                continue
+            account, action = qualified, CsvAction.CREATE
+        first = accounts.setdefault(account, line)
+        if first != line:
+            rows.append(CsvRow(line, username, CsvAction.REFUSE, detail=f"the same student as line {first}"))
+            continue
+        rows.append(CsvRow(line, username, action, account, **(contact if action == CsvAction.CREATE else {})))
+    return EnrolmentPlan(course_id=course.pk, organisation_id=organisation.pk, rows=tuple(rows))
 
 
 @transaction.atomic
-def enrollment_bulk_from_csv(*, course: Course, organisation: Organisation, data: bytes,
-                             by: AbstractBaseUser | None) -> EnrolmentReport:
-    """Enrol the students listed in a CSV file into ``course``.
+def enrollment_csv_apply(*, course: Course, organisation: Organisation, data: bytes, digest: str,
+                         by: AbstractBaseUser | None) -> EnrolmentReport:
+    """Carry out the plan of :func:`enrollment_csv_plan` for this file, exactly as previewed.
 
-    The file has a header line with ``username`` and optionally ``email``, ``first_name``,
-    ``last_name``. Existing students of ``organisation`` are enrolled; unknown usernames get a new
-    student account in ``organisation`` with an initial password (in the report, shown once).
-    Rows that cannot be used are refused with the reason; the others are applied. A file that
-    is not such a CSV raises ValidationError and changes nothing.
+    digest : the :attr:`EnrolmentPlan.digest` of the plan that was shown and confirmed.
+    The plan is made again; if it is no longer the one confirmed, EnrolmentPlanChanged is raised
+    with the new plan and nothing is done. Otherwise existing students are enrolled and new
+    student accounts created (each with an initial password, returned in the report) and
+    enrolled; refused rows change nothing.
     """
-    report = EnrolmentReport()
-    seen: dict[str, int] = {}
-    for line, row in _read_csv(data):
-        username = row["username"]
-        if username and username in seen:
-            report.rows.append(CsvRow(line, username, "refused", f"the username is already on line {seen[username]}"))
-            continue
-        seen[username] = line
-        report.rows.append(_enrol_row(course=course, organisation=organisation, by=by, line=line, row=row))
-    return report
+    plan = enrollment_csv_plan(course=course, organisation=organisation, data=data)
+    if plan.digest != digest:
+        raise EnrolmentPlanChanged(plan)
+    User = get_user_model()
+    passwords: dict[int, str] = {}
+    try:
+        for row in plan.rows:
+            if row.action == CsvAction.ENROL:
+                enrollment_create(course=course, student=User.objects.get(username=row.account), by=by)
+            elif row.action == CsvAction.CREATE:
+                passwords[row.line] = secrets.token_urlsafe(9)
+                student = user_create(username=row.account, organisation=organisation, role=Role.STUDENT,
+                                      password=passwords[row.line], email=row.email,
+                                      first_name=row.first_name, last_name=row.last_name)
+                enrollment_create(course=course, student=student, by=by)
+    except IntegrityError:
+        # Another enrolment of the same people ran at the same moment; this one undoes itself.
+        raise ValidationError("Another enrolment changed these accounts at the same moment; "
+                              "nothing was done: preview the file again.") from None
+    return EnrolmentReport(plan=plan, passwords=passwords)
 
 
 @transaction.atomic

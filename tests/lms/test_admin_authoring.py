@@ -66,9 +66,11 @@ def test_an_assignment_and_course_authored_in_the_admin_reach_the_students_page(
     assert list(course.items.values_list("assignment", "passes_required")) == [(made.pk, 2)]
 
     upload = SimpleUploadedFile("class.csv", b"username,email\nstudent_a,\nnewcomer,new@example.com\n")
-    response = client.post(reverse("admin:courses_course_enrol_csv", args=[course.pk]),
-                           {"organisation": world.a.organisation.pk, "file": upload})
-    assert response.status_code == 200 and "2 enrolled" in response.content.decode()
+    enrol = reverse("admin:courses_course_enrol_csv", args=[course.pk])
+    response = client.post(enrol, {"organisation": world.a.organisation.pk, "file": upload})
+    assert response.status_code == 200 and "1 to enrol, 1 new account to create" in response.content.decode()
+    response = client.post(enrol, {"plan": response.context["plan"].digest, "confirm": "Confirm"})
+    assert response.status_code == 200 and "1 enrolled, 1 account created" in response.content.decode()
 
     client.force_login(world.a.student)
     page = client.get(reverse("courses:detail", args=[course.pk])).content.decode()
