@@ -7,11 +7,17 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
+# what `secrets.token_urlsafe(50)` gives, as scripts/run.sh makes it
+GOOD_KEY = "kJ3v0x9QeR7pT2mW5sY8uB1nC4fH6gL0aZ-dE_iO3rU7tX2wV9yK5jN8bM1qP4sA6"
+# what the settings read from the environment: cleared for each run, then set by the test
+SETTINGS_VARIABLES = ("SECRET_KEY", "DEBUG", "DJANGO_SETTINGS_MODULE")
 
 
 def settings_in_subprocess(env: dict[str, str], expression: str) -> subprocess.CompletedProcess:
-    clean = {k: v for k, v in os.environ.items() if k not in ("SECRET_KEY", "DEBUG", "DJANGO_SETTINGS_MODULE")}
+    clean = {k: v for k, v in os.environ.items() if k not in SETTINGS_VARIABLES}
     code = (
         "import os; os.environ['DJANGO_SETTINGS_MODULE'] = 'lms.settings';"
         "import django; django.setup(); from django.conf import settings;"
@@ -30,7 +36,7 @@ def test_missing_secret_key_refuses_to_start_with_a_clear_message():
 
 def test_production_settings_are_secure():
     result = settings_in_subprocess(
-        {"DEBUG": "0", "SECRET_KEY": "x" * 50, "ALLOWED_HOSTS": "lms.example.com, stations.example.com"},
+        {"DEBUG": "0", "SECRET_KEY": GOOD_KEY, "ALLOWED_HOSTS": "lms.example.com, stations.example.com"},
         "settings.SESSION_COOKIE_SECURE, settings.CSRF_COOKIE_SECURE, settings.SECURE_HSTS_SECONDS,"
         " settings.ALLOWED_HOSTS, settings.DEBUG",
     )
@@ -38,8 +44,27 @@ def test_production_settings_are_secure():
     assert result.stdout.strip() == "True True 31536000 ['lms.example.com', 'stations.example.com'] False"
 
 
+@pytest.mark.parametrize("key, why", [
+    ("k", "1 characters (1 distinct)"),
+    ("change-me-to-a-long-random-string", "33 characters"),
+    ("ab" * 30, "60 characters (2 distinct)"),
+])
+def test_a_weak_secret_key_refuses_to_start_with_debug_off(key, why):
+    result = settings_in_subprocess({"DEBUG": "0", "SECRET_KEY": key}, "settings.SECRET_KEY")
+    assert result.returncode != 0
+    assert "ImproperlyConfigured: SECRET_KEY is too weak" in result.stderr
+    assert why in result.stderr and "at least 50 characters" in result.stderr
+    if len(key) > 1:
+        assert key not in result.stderr  # the key itself is never printed
+
+
+def test_a_short_secret_key_is_allowed_in_development():
+    result = settings_in_subprocess({"DEBUG": "1", "SECRET_KEY": "k"}, "settings.DEBUG")
+    assert result.returncode == 0, result.stderr
+
+
 def test_debug_flag_must_be_a_boolean_word():
-    result = settings_in_subprocess({"DEBUG": "maybe", "SECRET_KEY": "x" * 50}, "settings.DEBUG")
+    result = settings_in_subprocess({"DEBUG": "maybe", "SECRET_KEY": GOOD_KEY}, "settings.DEBUG")
     assert result.returncode != 0
     assert "DEBUG must be" in result.stderr
 
