@@ -1,7 +1,9 @@
 """The ASGI application: Django for HTTP, Channels consumers for websockets.
 
-Browser websockets are checked against ALLOWED_HOSTS (origin validation) and carry the Django
-session; station sockets authenticate with their own key inside the consumer.
+Browser websockets are checked against ALLOWED_HOSTS (origin validation; a
+socket without an ``Origin`` is refused too) and carry the Django session; a path without a
+consumer is refused (close 4404) rather than failing in the router. Station sockets will
+authenticate with their own key inside their consumer.
 """
 
 import os
@@ -17,7 +19,9 @@ from channels.auth import AuthMiddlewareStack  # noqa: E402
 from channels.routing import ProtocolTypeRouter, URLRouter  # noqa: E402
 from channels.security.websocket import AllowedHostsOriginValidator  # noqa: E402
 from django.conf import settings  # noqa: E402
+from django.urls import re_path  # noqa: E402
 
+from lms.consumers import UnknownPathConsumer  # noqa: E402
 from lms.routing import websocket_urlpatterns  # noqa: E402
 
 http_app = django_asgi_app
@@ -31,7 +35,9 @@ application = ProtocolTypeRouter(
     {
         "http": http_app,
         "websocket": AllowedHostsOriginValidator(
-            AuthMiddlewareStack(URLRouter(websocket_urlpatterns))
+            AuthMiddlewareStack(
+                URLRouter([*websocket_urlpatterns, re_path(r"^", UnknownPathConsumer.as_asgi())])
+            )
         ),
     }
 )

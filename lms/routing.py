@@ -1,4 +1,5 @@
-"""Websocket routes of the LMS (Channels)."""
+"""Websocket routes of the LMS (Channels). ``lms.asgi`` adds a catch-all after them that
+refuses any other path cleanly (``lms.consumers.UnknownPathConsumer``)."""
 
 from django.urls import path
 

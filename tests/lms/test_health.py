@@ -1,4 +1,4 @@
-"""/healthz reports the database and the channel layer; the websocket stack answers too."""
+"""/healthz reports the database and the channel layer; the websocket stack answers staff too."""
 
 from __future__ import annotations
 
@@ -66,9 +66,20 @@ def test_healthz_503_when_database_fails(client, monkeypatch):
     assert body["channel_layer"]["ok"] is True
 
 
-async def test_health_websocket_answers():
+@pytest.fixture
+def staff_cookie(transactional_db) -> bytes:
+    from django.contrib.auth import get_user_model
+    from django.test import Client
+
+    client = Client()
+    client.force_login(get_user_model().objects.create_user("ops", is_staff=True))
+    return f"sessionid={client.cookies['sessionid'].value}".encode()
+
+
+async def test_health_websocket_answers_staff(staff_cookie):
     communicator = WebsocketCommunicator(
-        application, "/ws/health/", headers=[(b"origin", b"http://localhost"), (b"host", b"localhost")]
+        application, "/ws/health/",
+        headers=[(b"origin", b"http://localhost"), (b"host", b"localhost"), (b"cookie", staff_cookie)],
     )
     connected, _ = await communicator.connect()
     assert connected
@@ -76,6 +87,15 @@ async def test_health_websocket_answers():
     reply = await communicator.receive_json_from(timeout=5)
     assert reply["type"] == "health" and reply["status"] == "ok", reply
     await communicator.disconnect()
+
+
+async def test_health_websocket_is_closed_to_anonymous_visitors():
+    """The database and channel-layer report is for staff; /healthz is the open check."""
+    communicator = WebsocketCommunicator(
+        application, "/ws/health/", headers=[(b"origin", b"http://localhost"), (b"host", b"localhost")]
+    )
+    connected, _ = await communicator.connect()
+    assert not connected
 
 
 async def test_websocket_from_foreign_origin_is_refused():
