@@ -14,11 +14,14 @@ Environment variables:
 ``CSRF_TRUSTED_ORIGINS``  comma-separated origins (``https://lms.example.com``)
 ``SECURE_SSL_REDIRECT``   "1" to redirect plain HTTP to HTTPS (behind a TLS proxy); off by default
 ``SOE_DATA_DIR``          where SQLite, uploads and caches live; default ``var/`` in the checkout
+``LOGIN_FAILURE_LIMIT``   failed logins (per username, and per address) before a lockout; 10
+``LOGIN_COOLOFF_MINUTES`` how long a lockout lasts after the last failed try; 15
 """
 
 from __future__ import annotations
 
 import os
+from datetime import timedelta
 from pathlib import Path
 
 import dj_database_url
@@ -38,6 +41,20 @@ def env_flag(name: str, default: bool = False) -> bool:
     if lowered in ("0", "false", "no", "off"):
         return False
     raise ImproperlyConfigured(f"{name} must be 1/true/yes/on or 0/false/no/off, not {value!r}")
+
+
+def env_int(name: str, default: int, *, minimum: int = 1) -> int:
+    """A whole-number environment variable of at least ``minimum``."""
+    value = os.environ.get(name)
+    if value is None or value.strip() == "":
+        return default
+    try:
+        number = int(value)
+    except ValueError:
+        number = minimum - 1
+    if number < minimum:
+        raise ImproperlyConfigured(f"{name} must be a whole number of at least {minimum}, not {value!r}")
+    return number
 
 
 def env_list(name: str, default: list[str]) -> list[str]:
@@ -87,6 +104,7 @@ INSTALLED_APPS = [
     "django.contrib.messages",
     "django.contrib.staticfiles",
     "channels",
+    "axes",
     "lms.accounts",
     "lms.stations",
     "lms.courses",
@@ -102,6 +120,14 @@ MIDDLEWARE = [
     "django.contrib.auth.middleware.AuthenticationMiddleware",
     "django.contrib.messages.middleware.MessageMiddleware",
     "django.middleware.clickjacking.XFrameOptionsMiddleware",
+    # Last, as django-axes requires: it turns a refused login into the lockout page.
+    "axes.middleware.AxesMiddleware",
+]
+
+AUTHENTICATION_BACKENDS = [
+    # First: refuses a locked-out username or address before any password is checked.
+    "axes.backends.AxesStandaloneBackend",
+    "django.contrib.auth.backends.ModelBackend",
 ]
 
 ROOT_URLCONF = "lms.urls"
@@ -185,6 +211,24 @@ if not DEBUG:
     SECURE_HSTS_INCLUDE_SUBDOMAINS = True
     SECURE_SSL_REDIRECT = env_flag("SECURE_SSL_REDIRECT", default=False)
     SECURE_REDIRECT_EXEMPT = [r"^healthz$"]
+
+# Login throttling (django-axes): every login form that goes through Django's authenticate()
+# (/login/, /admin/login/) counts failures per username and, apart, per client address; at the
+# limit both are refused until the cool-off has passed since the last failure. A success resets
+# the count of that username from that address only (lms.throttling). Lockouts are logged
+# (logger "axes", WARNING). Superusers unlock in the admin (Axes > Access attempts) or with
+# ``manage.py axes_reset_username NAME`` / ``axes_reset_ip ADDR``.
+# The client address is REMOTE_ADDR, which daphne's --proxy-headers sets from nginx's
+# X-Forwarded-For (deploy/).
+AXES_FAILURE_LIMIT = env_int("LOGIN_FAILURE_LIMIT", 10)
+AXES_COOLOFF_TIME = timedelta(minutes=env_int("LOGIN_COOLOFF_MINUTES", 15))
+AXES_LOCKOUT_PARAMETERS = ["username", "ip_address"]
+AXES_RESET_ON_SUCCESS = True
+AXES_HANDLER = "lms.throttling.LoginAttemptHandler"
+AXES_LOCKOUT_CALLABLE = "lms.views.login_locked_out"
+# The log names who was locked out and from where, so that an administrator can act on it;
+# passwords are never logged (axes always masks them).
+AXES_SENSITIVE_PARAMETERS: list[str] = []
 
 LOGGING = {
     "version": 1,

@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parents[2]
 # what `secrets.token_urlsafe(50)` gives, as scripts/run.sh makes it
 GOOD_KEY = "kJ3v0x9QeR7pT2mW5sY8uB1nC4fH6gL0aZ-dE_iO3rU7tX2wV9yK5jN8bM1qP4sA6"
 # what the settings read from the environment: cleared for each run, then set by the test
-SETTINGS_VARIABLES = ("SECRET_KEY", "DEBUG", "DJANGO_SETTINGS_MODULE")
+SETTINGS_VARIABLES = ("SECRET_KEY", "DEBUG", "DJANGO_SETTINGS_MODULE", "LOGIN_FAILURE_LIMIT",
+                      "LOGIN_COOLOFF_MINUTES", "SECURE_HSTS_PRELOAD")
 
 
 def settings_in_subprocess(env: dict[str, str], expression: str) -> subprocess.CompletedProcess:
@@ -61,6 +62,32 @@ def test_a_weak_secret_key_refuses_to_start_with_debug_off(key, why):
 def test_a_short_secret_key_is_allowed_in_development():
     result = settings_in_subprocess({"DEBUG": "1", "SECRET_KEY": "k"}, "settings.DEBUG")
     assert result.returncode == 0, result.stderr
+
+
+def test_login_throttling_is_on_in_production():
+    result = settings_in_subprocess(
+        {"DEBUG": "0", "SECRET_KEY": GOOD_KEY},
+        "settings.AXES_ENABLED, settings.AXES_FAILURE_LIMIT, settings.AXES_COOLOFF_TIME,"
+        " settings.AXES_LOCKOUT_PARAMETERS, settings.AXES_RESET_ON_SUCCESS,"
+        " settings.MIDDLEWARE[-1], settings.AUTHENTICATION_BACKENDS[0]",
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == (
+        "True 10 0:15:00 ['username', 'ip_address'] True axes.middleware.AxesMiddleware"
+        " axes.backends.AxesStandaloneBackend"
+    )
+
+
+def test_login_limits_come_from_the_environment():
+    result = settings_in_subprocess(
+        {"DEBUG": "0", "SECRET_KEY": GOOD_KEY, "LOGIN_FAILURE_LIMIT": "25", "LOGIN_COOLOFF_MINUTES": "5"},
+        "settings.AXES_FAILURE_LIMIT, settings.AXES_COOLOFF_TIME",
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "25 0:05:00"
+    bad = settings_in_subprocess({"DEBUG": "1", "LOGIN_FAILURE_LIMIT": "0"}, "settings.AXES_FAILURE_LIMIT")
+    assert bad.returncode != 0
+    assert "LOGIN_FAILURE_LIMIT must be a whole number of at least 1, not '0'" in bad.stderr
 
 
 def test_debug_flag_must_be_a_boolean_word():
