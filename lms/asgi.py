@@ -1,9 +1,10 @@
 """The ASGI application: Django for HTTP, Channels consumers for websockets.
 
-Browser websockets are checked against ALLOWED_HOSTS (origin validation; a
-socket without an ``Origin`` is refused too) and carry the Django session; a path without a
-consumer is refused (close 4404) rather than failing in the router. Station sockets will
-authenticate with their own key inside their consumer.
+HTTP requests pass the body size limit (``lms.middleware.RequestBodyLimit``,
+``settings.REQUEST_BODY_MAX_BYTES``) before Django reads them. Browser websockets are checked
+against ALLOWED_HOSTS (origin validation; a socket without an ``Origin`` is refused too) and
+carry the Django session; a path without a consumer is refused (close 4404) rather than failing
+in the router. Station sockets will authenticate with their own key inside their consumer.
 """
 
 import os
@@ -22,6 +23,7 @@ from django.conf import settings  # noqa: E402
 from django.urls import re_path  # noqa: E402
 
 from lms.consumers import UnknownPathConsumer  # noqa: E402
+from lms.middleware import RequestBodyLimit  # noqa: E402
 from lms.routing import websocket_urlpatterns  # noqa: E402
 
 http_app = django_asgi_app
@@ -33,7 +35,7 @@ if settings.DEBUG:
 
 application = ProtocolTypeRouter(
     {
-        "http": http_app,
+        "http": RequestBodyLimit(http_app, max_bytes=settings.REQUEST_BODY_MAX_BYTES),
         "websocket": AllowedHostsOriginValidator(
             AuthMiddlewareStack(
                 URLRouter([*websocket_urlpatterns, re_path(r"^", UnknownPathConsumer.as_asgi())])

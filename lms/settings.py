@@ -14,6 +14,7 @@ Environment variables:
 ``CSRF_TRUSTED_ORIGINS``  comma-separated origins (``https://lms.example.com``)
 ``SECURE_SSL_REDIRECT``   "1" to redirect plain HTTP to HTTPS (behind a TLS proxy); off by default
 ``SOE_DATA_DIR``          where SQLite, uploads and caches live; default ``var/`` in the checkout
+``SECURE_HSTS_PRELOAD``   "1" to ask browsers to preload HSTS (see deploy/README.md first); off
 ``LOGIN_FAILURE_LIMIT``   failed logins (per username, and per address) before a lockout; 10
 ``LOGIN_COOLOFF_MINUTES`` how long a lockout lasts after the last failed try; 15
 """
@@ -105,6 +106,7 @@ INSTALLED_APPS = [
     "django.contrib.staticfiles",
     "channels",
     "axes",
+    "csp",
     "lms.accounts",
     "lms.stations",
     "lms.courses",
@@ -114,10 +116,13 @@ INSTALLED_APPS = [
 
 MIDDLEWARE = [
     "django.middleware.security.SecurityMiddleware",
+    "csp.middleware.CSPMiddleware",
+    "lms.middleware.PermissionsPolicyMiddleware",
     "django.contrib.sessions.middleware.SessionMiddleware",
     "django.middleware.common.CommonMiddleware",
     "django.middleware.csrf.CsrfViewMiddleware",
     "django.contrib.auth.middleware.AuthenticationMiddleware",
+    "lms.middleware.PrivateCacheMiddleware",
     "django.contrib.messages.middleware.MessageMiddleware",
     "django.middleware.clickjacking.XFrameOptionsMiddleware",
     # Last, as django-axes requires: it turns a refused login into the lockout page.
@@ -209,6 +214,8 @@ if not DEBUG:
     SECURE_PROXY_SSL_HEADER = ("HTTP_X_FORWARDED_PROTO", "https")
     SECURE_HSTS_SECONDS = 31_536_000
     SECURE_HSTS_INCLUDE_SUBDOMAINS = True
+    # Preloading is hard to undo (deploy/README.md): only on request.
+    SECURE_HSTS_PRELOAD = env_flag("SECURE_HSTS_PRELOAD", default=False)
     SECURE_SSL_REDIRECT = env_flag("SECURE_SSL_REDIRECT", default=False)
     SECURE_REDIRECT_EXEMPT = [r"^healthz$"]
 
@@ -229,6 +236,46 @@ AXES_LOCKOUT_CALLABLE = "lms.views.login_locked_out"
 # The log names who was locked out and from where, so that an administrator can act on it;
 # passwords are never logged (axes always masks them).
 AXES_SENSITIVE_PARAMETERS: list[str] = []
+
+# Content-Security-Policy (django-csp): everything from this origin only, no inline script,
+# no inline style, no plugins, no framing. The one inline block any page has is the <style>
+# of Django's admin change list without actions (admin/change_list.html); its hash lets that
+# exact block through and nothing else (tests/lms/test_security.py recomputes it).
+ADMIN_CHANGE_LIST_STYLE_HASH = "'sha256-blvLUW3UscWqsXGByNOqdBboM+ShWAuugp2mC/wbafU='"
+CONTENT_SECURITY_POLICY = {
+    "DIRECTIVES": {
+        "default-src": ["'none'"],
+        "script-src": ["'self'"],
+        "style-src": ["'self'", ADMIN_CHANGE_LIST_STYLE_HASH],
+        "img-src": ["'self'"],
+        "font-src": ["'self'"],
+        "connect-src": ["'self'"],
+        "manifest-src": ["'self'"],
+        "form-action": ["'self'"],
+        "base-uri": ["'none'"],
+        "object-src": ["'none'"],
+        "frame-ancestors": ["'none'"],
+    }
+}
+
+# Permissions-Policy (lms.middleware): no page uses any of these browser features.
+PERMISSIONS_POLICY: dict[str, list[str]] = {
+    feature: []
+    for feature in (
+        "accelerometer", "autoplay", "camera", "display-capture", "geolocation",
+        "gyroscope", "hid", "magnetometer", "microphone", "midi", "payment", "serial", "usb",
+        "xr-spatial-tracking",
+    )
+}
+
+# Request size: lms.asgi refuses a larger body with 413 before Django reads it (nginx's
+# client_max_body_size in deploy/nginx.conf matches). The largest upload is an enrolment CSV of
+# at most 1 MB (lms.courses.services.CSV_MAX_BYTES); the rest is room for the form around it.
+REQUEST_BODY_MAX_BYTES = 2_000_000
+# Form fields other than files may be 1 MB in all (Django answers 400 above it); an uploaded
+# file up to 1 MB is kept in memory, a larger one spooled to a temporary file.
+DATA_UPLOAD_MAX_MEMORY_SIZE = 1_000_000
+FILE_UPLOAD_MAX_MEMORY_SIZE = 1_000_000
 
 LOGGING = {
     "version": 1,

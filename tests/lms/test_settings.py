@@ -90,6 +90,16 @@ def test_login_limits_come_from_the_environment():
     assert "LOGIN_FAILURE_LIMIT must be a whole number of at least 1, not '0'" in bad.stderr
 
 
+def test_csp_and_the_body_limit_are_on_in_production_and_hsts_preload_only_on_request():
+    expression = ("'csp.middleware.CSPMiddleware' in settings.MIDDLEWARE, settings.REQUEST_BODY_MAX_BYTES,"
+                  " settings.SECURE_HSTS_PRELOAD")
+    result = settings_in_subprocess({"DEBUG": "0", "SECRET_KEY": GOOD_KEY}, expression)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "True 2000000 False"
+    asked = settings_in_subprocess({"DEBUG": "0", "SECRET_KEY": GOOD_KEY, "SECURE_HSTS_PRELOAD": "1"}, expression)
+    assert asked.stdout.strip() == "True 2000000 True", asked.stderr
+
+
 def test_debug_flag_must_be_a_boolean_word():
     result = settings_in_subprocess({"DEBUG": "maybe", "SECRET_KEY": GOOD_KEY}, "settings.DEBUG")
     assert result.returncode != 0
