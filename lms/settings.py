@@ -14,11 +14,15 @@ Environment variables:
 ``CSRF_TRUSTED_ORIGINS``  comma-separated origins (``https://lms.example.com``)
 ``SECURE_SSL_REDIRECT``   "1" to redirect plain HTTP to HTTPS (behind a TLS proxy); off by default
 ``SOE_DATA_DIR``          where SQLite, uploads and caches live; default ``var/`` in the checkout
+``SECURE_HSTS_PRELOAD``   "1" to ask browsers to preload HSTS (see deploy/README.md first); off
+``LOGIN_FAILURE_LIMIT``   failed logins (per username, and per address) before a lockout; 10
+``LOGIN_COOLOFF_MINUTES`` how long a lockout lasts after the last failed try; 15
 """
 
 from __future__ import annotations
 
 import os
+from datetime import timedelta
 from pathlib import Path
 
 import dj_database_url
@@ -40,6 +44,20 @@ def env_flag(name: str, default: bool = False) -> bool:
     raise ImproperlyConfigured(f"{name} must be 1/true/yes/on or 0/false/no/off, not {value!r}")
 
 
+def env_int(name: str, default: int, *, minimum: int = 1) -> int:
+    """A whole-number environment variable of at least ``minimum``."""
+    value = os.environ.get(name)
+    if value is None or value.strip() == "":
+        return default
+    try:
+        number = int(value)
+    except ValueError:
+        number = minimum - 1
+    if number < minimum:
+        raise ImproperlyConfigured(f"{name} must be a whole number of at least {minimum}, not {value!r}")
+    return number
+
+
 def env_list(name: str, default: list[str]) -> list[str]:
     """A comma-separated environment variable as a list (blank items dropped)."""
     value = os.environ.get(name)
@@ -59,6 +77,16 @@ if not SECRET_KEY:
             "or set DEBUG=1 for local development."
         )
     SECRET_KEY = "insecure-development-key-do-not-use-in-production"
+# The same bar as Django's deployment check (security.W009), but refused instead of warned.
+SECRET_KEY_MIN_LENGTH = 50
+SECRET_KEY_MIN_DISTINCT = 5
+if not DEBUG and (len(SECRET_KEY) < SECRET_KEY_MIN_LENGTH or len(set(SECRET_KEY)) < SECRET_KEY_MIN_DISTINCT):
+    raise ImproperlyConfigured(
+        f"SECRET_KEY is too weak: it has {len(SECRET_KEY)} characters ({len(set(SECRET_KEY))} distinct); "
+        f"with DEBUG off it needs at least {SECRET_KEY_MIN_LENGTH} characters and "
+        f"{SECRET_KEY_MIN_DISTINCT} distinct ones. Generate one with: "
+        "python -c 'import secrets; print(secrets.token_urlsafe(50))'"
+    )
 
 DATA_DIR = Path(os.environ.get("SOE_DATA_DIR", BASE_DIR / "var"))
 DATA_DIR.mkdir(parents=True, exist_ok=True)
@@ -77,6 +105,8 @@ INSTALLED_APPS = [
     "django.contrib.messages",
     "django.contrib.staticfiles",
     "channels",
+    "axes",
+    "csp",
     "lms.accounts",
     "lms.stations",
     "lms.courses",
@@ -86,12 +116,23 @@ INSTALLED_APPS = [
 
 MIDDLEWARE = [
     "django.middleware.security.SecurityMiddleware",
+    "csp.middleware.CSPMiddleware",
+    "lms.middleware.PermissionsPolicyMiddleware",
     "django.contrib.sessions.middleware.SessionMiddleware",
     "django.middleware.common.CommonMiddleware",
     "django.middleware.csrf.CsrfViewMiddleware",
     "django.contrib.auth.middleware.AuthenticationMiddleware",
+    "lms.middleware.PrivateCacheMiddleware",
     "django.contrib.messages.middleware.MessageMiddleware",
     "django.middleware.clickjacking.XFrameOptionsMiddleware",
+    # Last, as django-axes requires: it turns a refused login into the lockout page.
+    "axes.middleware.AxesMiddleware",
+]
+
+AUTHENTICATION_BACKENDS = [
+    # First: refuses a locked-out username or address before any password is checked.
+    "axes.backends.AxesStandaloneBackend",
+    "django.contrib.auth.backends.ModelBackend",
 ]
 
 ROOT_URLCONF = "lms.urls"
@@ -173,8 +214,68 @@ if not DEBUG:
     SECURE_PROXY_SSL_HEADER = ("HTTP_X_FORWARDED_PROTO", "https")
     SECURE_HSTS_SECONDS = 31_536_000
     SECURE_HSTS_INCLUDE_SUBDOMAINS = True
+    # Preloading is hard to undo (deploy/README.md): only on request.
+    SECURE_HSTS_PRELOAD = env_flag("SECURE_HSTS_PRELOAD", default=False)
     SECURE_SSL_REDIRECT = env_flag("SECURE_SSL_REDIRECT", default=False)
     SECURE_REDIRECT_EXEMPT = [r"^healthz$"]
+
+# Login throttling (django-axes): every login form that goes through Django's authenticate()
+# (/login/, /admin/login/) counts failures per username and, apart, per client address; at the
+# limit both are refused until the cool-off has passed since the last failure. A success resets
+# the count of that username from that address only (lms.throttling). Lockouts are logged
+# (logger "axes", WARNING). Superusers unlock in the admin (Axes > Access attempts) or with
+# ``manage.py axes_reset_username NAME`` / ``axes_reset_ip ADDR``.
+# The client address is REMOTE_ADDR, which daphne's --proxy-headers sets from nginx's
+# X-Forwarded-For (deploy/).
+AXES_FAILURE_LIMIT = env_int("LOGIN_FAILURE_LIMIT", 10)
+AXES_COOLOFF_TIME = timedelta(minutes=env_int("LOGIN_COOLOFF_MINUTES", 15))
+AXES_LOCKOUT_PARAMETERS = ["username", "ip_address"]
+AXES_RESET_ON_SUCCESS = True
+AXES_HANDLER = "lms.throttling.LoginAttemptHandler"
+AXES_LOCKOUT_CALLABLE = "lms.views.login_locked_out"
+# The log names who was locked out and from where, so that an administrator can act on it;
+# passwords are never logged (axes always masks them).
+AXES_SENSITIVE_PARAMETERS: list[str] = []
+
+# Content-Security-Policy (django-csp): everything from this origin only, no inline script,
+# no inline style, no plugins, no framing. The one inline block any page has is the <style>
+# of Django's admin change list without actions (admin/change_list.html); its hash lets that
+# exact block through and nothing else (tests/lms/test_security.py recomputes it).
+ADMIN_CHANGE_LIST_STYLE_HASH = "'sha256-blvLUW3UscWqsXGByNOqdBboM+ShWAuugp2mC/wbafU='"
+CONTENT_SECURITY_POLICY = {
+    "DIRECTIVES": {
+        "default-src": ["'none'"],
+        "script-src": ["'self'"],
+        "style-src": ["'self'", ADMIN_CHANGE_LIST_STYLE_HASH],
+        "img-src": ["'self'"],
+        "font-src": ["'self'"],
+        "connect-src": ["'self'"],
+        "manifest-src": ["'self'"],
+        "form-action": ["'self'"],
+        "base-uri": ["'none'"],
+        "object-src": ["'none'"],
+        "frame-ancestors": ["'none'"],
+    }
+}
+
+# Permissions-Policy (lms.middleware): no page uses any of these browser features.
+PERMISSIONS_POLICY: dict[str, list[str]] = {
+    feature: []
+    for feature in (
+        "accelerometer", "autoplay", "camera", "display-capture", "geolocation",
+        "gyroscope", "hid", "magnetometer", "microphone", "midi", "payment", "serial", "usb",
+        "xr-spatial-tracking",
+    )
+}
+
+# Request size: lms.asgi refuses a larger body with 413 before Django reads it (nginx's
+# client_max_body_size in deploy/nginx.conf matches). The largest upload is an enrolment CSV of
+# at most 1 MB (lms.courses.services.CSV_MAX_BYTES); the rest is room for the form around it.
+REQUEST_BODY_MAX_BYTES = 2_000_000
+# Form fields other than files may be 1 MB in all (Django answers 400 above it); an uploaded
+# file up to 1 MB is kept in memory, a larger one spooled to a temporary file.
+DATA_UPLOAD_MAX_MEMORY_SIZE = 1_000_000
+FILE_UPLOAD_MAX_MEMORY_SIZE = 1_000_000
 
 LOGGING = {
     "version": 1,
