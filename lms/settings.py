@@ -223,8 +223,9 @@ if not DEBUG:
 # (/login/, /admin/login/) counts failures per username and, apart, per client address; at the
 # limit both are refused until the cool-off has passed since the last failure. A success resets
 # the count of that username from that address only (lms.throttling). Lockouts are logged
-# (logger "axes", WARNING). Superusers unlock in the admin (Axes > Access attempts) or with
-# ``manage.py axes_reset_username NAME`` / ``axes_reset_ip ADDR``.
+# (logger "axes", WARNING). An instructor unlocks the students they teach, and a superuser
+# anyone, in the admin (Axes > Access attempts: deleting the row; lms/accounts/admin.py scopes
+# it), or a superuser with ``manage.py axes_reset_username NAME`` / ``axes_reset_ip ADDR``.
 # The client address is REMOTE_ADDR, which daphne's --proxy-headers sets from nginx's
 # X-Forwarded-For (deploy/).
 AXES_FAILURE_LIMIT = env_int("LOGIN_FAILURE_LIMIT", 10)
@@ -236,6 +237,8 @@ AXES_LOCKOUT_CALLABLE = "lms.views.login_locked_out"
 # The log names who was locked out and from where, so that an administrator can act on it;
 # passwords are never logged (axes always masks them).
 AXES_SENSITIVE_PARAMETERS: list[str] = []
+# The admin of these records is SOE's own, scoped (lms/accounts/admin.py), not axes' open one.
+AXES_ENABLE_ADMIN = False
 
 # Content-Security-Policy (django-csp): everything from this origin only, no inline script,
 # no inline style, no plugins, no framing. The one inline block any page has is the <style>

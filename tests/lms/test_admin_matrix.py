@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import pytest
+from axes.models import AccessAttempt, AccessFailureLog, AccessLog
 from django import forms
 from django.apps import apps
 from django.contrib import admin
@@ -67,6 +68,12 @@ TABLE: dict[type[Model], Row] = {
     Attempt: Row(lambda c: c.attempt, addable=False, changeable=False, deletable=False),
     GradeOverride: Row(lambda c: c.attempt.result.overrides.get(), addable=False, changeable=False,
                        deletable=False),
+    AccessAttempt: Row(lambda c: AccessAttempt.objects.get(username=c.student.username), addable=False,
+                       changeable=False),
+    AccessLog: Row(lambda c: AccessLog.objects.get(username=c.student.username), superuser_only=True,
+                   addable=False, changeable=False),
+    AccessFailureLog: Row(lambda c: AccessFailureLog.objects.get(username=c.student.username),
+                          superuser_only=True, addable=False, changeable=False),
 }
 
 # role -> the company whose objects are its own (the superuser's "own" is company A's)
@@ -93,6 +100,11 @@ def shared(django_db_setup, django_db_blocker, tmp_path_factory) -> Iterator[Wor
                 Group.objects.create(name=f"Group of {company.organisation.name}")
                 result_override(result=company.attempt.result, by=company.instructor, passed=False,
                                 reason="the replay showed a boom collision")
+                login = {"username": company.student.username, "ip_address": "192.0.2.7",
+                         "user_agent": "Firefox", "http_accept": "text/html", "path_info": "/login/"}
+                AccessAttempt.objects.create(**login, get_data="", post_data="", failures_since_start=10)
+                AccessLog.objects.create(**login)
+                AccessFailureLog.objects.create(**login, locked_out=True)
             yield world
             transaction.set_rollback(True)
 

@@ -163,13 +163,30 @@ def test_a_superuser_unlocks_in_the_admin(client, world, throttled):
     assert log_in(client, "student_a", PASSWORD).status_code == 302 and logged_in(client)
 
 
-def test_instructors_and_company_admins_cannot_see_or_lift_lockouts(client, world, throttled):
+def test_an_instructor_unlocks_a_student_they_teach_and_the_unlock_is_logged(client, world, throttled, caplog):
+    fail_until_locked(client, "student_a")
+    instructor = type(client)()
+    instructor.force_login(world.a.instructor)
+    listing = instructor.get("/admin/axes/accessattempt/")
+    assert listing.status_code == 200 and "student_a" in listing.content.decode()
+    attempt = AccessAttempt.objects.get(username="student_a")
+    with caplog.at_level(logging.WARNING, logger="axes"):
+        deleted = instructor.post(f"/admin/axes/accessattempt/{attempt.pk}/delete/", {"post": "yes"})
+    assert deleted.status_code == 302
+    assert any("unlocked" in record.getMessage() and "student_a" in record.getMessage()
+               and "instructor_a" in record.getMessage() for record in caplog.records)
+    assert log_in(client, "student_a", PASSWORD).status_code == 302 and logged_in(client)
+
+
+def test_nobody_else_sees_or_lifts_a_lockout(client, world, throttled):
+    """Another organisation's instructor, the student's company admin and staff without a role."""
     fail_until_locked(client, "student_a")
     attempt = AccessAttempt.objects.get(username="student_a")
-    for person in (world.a.instructor, world.a.admin, world.plain_staff):
+    for person in (world.b.instructor, world.a.admin, world.plain_staff):
         other = type(client)()
         other.force_login(person)
-        assert other.get("/admin/axes/accessattempt/").status_code in (302, 403)
+        listing = other.get("/admin/axes/accessattempt/")
+        assert listing.status_code in (302, 403) or "student_a" not in listing.content.decode()
         other.post(f"/admin/axes/accessattempt/{attempt.pk}/delete/", {"post": "yes"})
         assert AccessAttempt.objects.filter(pk=attempt.pk).exists()
 
@@ -323,6 +340,20 @@ def test_every_page_has_a_strict_csp_that_it_passes(client, world, role):
                      for block in page.style_blocks if csp_hash(block) not in policy["style-src"]]
     assert not failures, "\n".join(failures)
     assert html_pages > 10
+
+
+def test_a_refused_form_gets_soes_own_page_which_the_csp_lets_through(world):
+    """A login posted without its CSRF token: Django's stock page has an inline style the CSP
+    blocks, so SOE serves its own (templates/403_csrf.html)."""
+    from django.test import Client
+
+    response = Client(enforce_csrf_checks=True).post("/login/", {"username": "student_a", "password": PASSWORD})
+    assert response.status_code == 403
+    html = response.content.decode()
+    assert "This form has expired" in html and "soe.css" in html
+    page = InlineContent()
+    page.feed(html)
+    assert not page.problems and not page.style_blocks
 
 
 def test_the_one_inline_style_allowed_is_the_admin_change_lists(settings):
