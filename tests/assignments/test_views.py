@@ -80,6 +80,13 @@ def test_the_results_page_fits_instructors_and_company_admins(client, world, act
     assert "Stu DentB" not in page and "Wall B" not in page
 
 
+@pytest.mark.parametrize("actor", ["student", "instructor", "admin"])
+def test_everyone_with_a_role_finds_the_results_page_in_the_navigation(client, world, actor):
+    client.force_login(getattr(world.a, actor))
+    page = client.get(reverse("courses:list")).content.decode()
+    assert f'href="{reverse("assignments:results")}">Results</a>' in page
+
+
 def test_the_results_page_when_nobody_has_a_result(client, world):
     Result.objects.all().delete()
     client.force_login(world.a.instructor)

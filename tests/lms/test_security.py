@@ -471,7 +471,7 @@ async def test_a_body_within_the_limit_reaches_django():
                                            (b"content-length", str(len(body)).encode())])
     exchange = await run(Exchange(chunks=[body]), scope)
     assert exchange.status == 403  # Django's CSRF check: the request was read and handled
-    assert b"CSRF" in exchange.body
+    assert b"This form has expired" in exchange.body
 
 
 async def test_a_malformed_content_length_is_refused():
