@@ -271,7 +271,7 @@ class QuizStanding:
         if self.next_try_at is not None:
             at = timezone.localtime(self.next_try_at)
             return (f"Your next try of the final test is possible from {at:%d %B %Y, %H:%M} {at.tzname()}, "
-                    f"{self.course.quiz_cooldown_hours} h after your last try. Revise the topics below meanwhile.")
+                    f"{self.course.quiz_cooldown_hours} h after your last try. Revise the topics of your last score meanwhile.")
         return None
 
 
