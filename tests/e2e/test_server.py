@@ -5,22 +5,12 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import socket
 import subprocess
 import sys
-import time
 import urllib.error
 import urllib.request
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+from tests.live_server import ROOT, daphne
 
 
 def get(url: str) -> tuple[int, bytes]:
@@ -37,21 +27,8 @@ def test_daphne_serves_home_and_health_and_stops_on_ctrl_c(tmp_path):
     subprocess.run(
         [sys.executable, "manage.py", "migrate", "--no-input", "-v", "0"], cwd=ROOT, env=env, check=True, timeout=120
     )
-    port = free_port()
-    server = subprocess.Popen(
-        [sys.executable, "-m", "daphne", "-b", "127.0.0.1", "-p", str(port), "lms.asgi:application"],
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-    )
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                status, body = get(f"http://127.0.0.1:{port}/")
-                break
-            except (urllib.error.URLError, ConnectionError):
-                assert server.poll() is None, server.stdout.read().decode()
-                assert time.monotonic() < deadline, "server did not answer within 60 s"
-                time.sleep(0.3)
+    with daphne(env, tmp_path / "daphne.log") as port:
+        status, body = get(f"http://127.0.0.1:{port}/")
         assert status == 200
         assert b"Shotcrete operator training" in body
 
@@ -61,11 +38,3 @@ def test_daphne_serves_home_and_health_and_stops_on_ctrl_c(tmp_path):
 
         status, _ = get(f"http://127.0.0.1:{port}/static/css/soe.css")
         assert status == 200
-    finally:
-        server.send_signal(signal.SIGINT)
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            raise
-    assert server.returncode == 0, server.stdout.read().decode()

@@ -8,23 +8,22 @@ import base64
 import json
 import logging
 import os
-import signal
-import socket
-import struct
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 from channels.testing import WebsocketCommunicator
 from django.contrib.auth import get_user_model
 from django.test import Client
+from websockets.exceptions import ConnectionClosed, InvalidStatus
+from websockets.sync.client import connect
 
 from lms.accounts.models import Role
 from lms.accounts.services import organisation_create, user_create
 from lms.asgi import application
 from lms.consumers import CloseCode, GuardedJsonConsumer, HealthConsumer, MessageError, TokenBucket
+from tests.live_server import ROOT, daphne
 
 pytestmark = pytest.mark.django_db(transaction=True)
 
@@ -218,7 +217,6 @@ def test_the_token_bucket_allows_a_burst_then_the_rate():
 
 # ---------------------------------------------------------------- through a real daphne
 
-ROOT = Path(__file__).resolve().parents[2]
 SETUP = """
 import django; django.setup()
 from django.contrib.auth import get_user_model
@@ -235,71 +233,29 @@ print(session.session_key)
 """
 
 
-class RawWebsocket:
-    """Just enough of an RFC 6455 client to send what a browser library would not."""
+def open_socket(port: int, path: str, cookie: str):
+    """A websocket to the server on ``port``, as a logged-in browser page opens one (its origin
+    and session cookie), without compression so that every frame goes as sent."""
+    return connect(f"ws://127.0.0.1:{port}{path}", origin=f"http://127.0.0.1:{port}",
+                   additional_headers={"Cookie": f"sessionid={cookie}"}, compression=None, proxy=None,
+                   open_timeout=10, max_size=None)
 
-    def __init__(self, port: int, path: str, cookie: str) -> None:
-        self.sock = socket.create_connection(("127.0.0.1", port), timeout=10)
-        key = base64.b64encode(os.urandom(16)).decode()
-        self.sock.sendall((
-            f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-            f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\nOrigin: http://127.0.0.1:{port}\r\n"
-            f"Cookie: sessionid={cookie}\r\n\r\n"
-        ).encode())
-        head = b""
-        while b"\r\n\r\n" not in head:
-            data = self.sock.recv(4096)
-            if not data:
-                break
-            head += data
-        self.status = int(head.split(b" ", 2)[1]) if head else 0
-        self.buffer = head.split(b"\r\n\r\n", 1)[1] if b"\r\n\r\n" in head else b""
 
-    def send(self, payload: bytes, opcode: int = 0x1) -> None:
-        mask = os.urandom(4)
-        header = bytes([0x80 | opcode])
-        if len(payload) < 126:
-            header += bytes([0x80 | len(payload)])
-        elif len(payload) < 65_536:
-            header += bytes([0x80 | 126]) + struct.pack("!H", len(payload))
-        else:
-            header += bytes([0x80 | 127]) + struct.pack("!Q", len(payload))
-        self.sock.sendall(header + mask + bytes(byte ^ mask[i % 4] for i, byte in enumerate(payload)))
+def refused_status(port: int, path: str, cookie: str) -> int:
+    """The HTTP status the server refuses a websocket handshake with."""
+    with pytest.raises(InvalidStatus) as refused:
+        open_socket(port, path, cookie)
+    return refused.value.response.status_code
 
-    def _read(self, count: int) -> bytes:
-        while len(self.buffer) < count:
-            data = self.sock.recv(65_536)
-            if not data:
-                raise ConnectionError("the server closed the connection without a close frame")
-            self.buffer += data
-        taken, self.buffer = self.buffer[:count], self.buffer[count:]
-        return taken
 
-    def receive(self) -> tuple[int, bytes]:
-        """The next frame: (opcode, payload)."""
-        first, second = self._read(2)
-        length = second & 0x7F
-        if length == 126:
-            length = struct.unpack("!H", self._read(2))[0]
-        elif length == 127:
-            length = struct.unpack("!Q", self._read(8))[0]
-        return first & 0x0F, self._read(length)
-
-    def close_code(self) -> int:
-        """Read frames until the close frame; its code."""
+def close_code(socket_) -> int:
+    """Read until the server closes the socket; the code it closed with."""
+    try:
         while True:
-            opcode, payload = self.receive()
-            if opcode == 0x8:
-                return struct.unpack("!H", payload[:2])[0]
-
-    def close(self) -> None:
-        self.sock.close()
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+            socket_.recv(timeout=10)
+    except ConnectionClosed as closed:
+        assert closed.rcvd is not None, "the server dropped the connection without a close frame"
+        return closed.rcvd.code
 
 
 def test_daphne_closes_bad_input_cleanly_and_logs_no_traceback(tmp_path):
@@ -310,56 +266,30 @@ def test_daphne_closes_bad_input_cleanly_and_logs_no_traceback(tmp_path):
     assert setup.returncode == 0, setup.stderr
     cookie = setup.stdout.strip().splitlines()[-1]
 
-    port = free_port()
     log_path = tmp_path / "daphne.log"
-    with open(log_path, "w") as log:
-        server = subprocess.Popen([sys.executable, "-m", "daphne", "-b", "127.0.0.1", "-p", str(port), "lms.asgi:application"],
-                                  cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.monotonic() + 60
-        while True:
+    with daphne(env, log_path) as port:
+        assert refused_status(port, "/ws/nothing/", cookie) == 403  # refused at the handshake, not a 500
+        assert refused_status(port, "/ws/health/", "not-a-session") == 403
+
+        with open_socket(port, "/ws/health/", cookie) as socket_:
+            socket_.send('{"type": "ping"}')
+            assert json.loads(socket_.recv(timeout=10))["status"] == "ok"
+            socket_.send("{not json")
+            assert json.loads(socket_.recv(timeout=10))["code"] == "bad_json"
+            socket_.send(b"\x00\xff")  # a binary frame
+            assert close_code(socket_) == CloseCode.UNSUPPORTED_DATA
+
+        with open_socket(port, "/ws/health/", cookie) as big:
+            big.send('{"type": "ping", "pad": "' + "x" * 1_000_000 + '"}')
+            assert close_code(big) == CloseCode.MESSAGE_TOO_BIG
+
+        with open_socket(port, "/ws/health/", cookie) as flood:
             try:
-                socket.create_connection(("127.0.0.1", port), timeout=1).close()
-                break
-            except OSError:
-                assert server.poll() is None, log_path.read_text()
-                assert time.monotonic() < deadline, "daphne did not listen within 60 s"
-                time.sleep(0.2)
-
-        unknown = RawWebsocket(port, "/ws/nothing/", cookie)
-        assert unknown.status == 403  # refused at the handshake, not a 500
-        unknown.close()
-        stranger = RawWebsocket(port, "/ws/health/", "not-a-session")
-        assert stranger.status == 403
-        stranger.close()
-
-        socket_ = RawWebsocket(port, "/ws/health/", cookie)
-        assert socket_.status == 101
-        socket_.send(b'{"type": "ping"}')
-        assert json.loads(socket_.receive()[1])["status"] == "ok"
-        socket_.send(b"{not json")
-        assert json.loads(socket_.receive()[1])["code"] == "bad_json"
-        socket_.send(b"\x00\xff", opcode=0x2)
-        assert socket_.close_code() == CloseCode.UNSUPPORTED_DATA
-        socket_.close()
-
-        big = RawWebsocket(port, "/ws/health/", cookie)
-        big.send(b'{"type": "ping", "pad": "' + b"x" * 1_000_000 + b'"}')
-        assert big.close_code() == CloseCode.MESSAGE_TOO_BIG
-        big.close()
-
-        flood = RawWebsocket(port, "/ws/health/", cookie)
-        for _ in range(100):
-            flood.send(b'{"type": "ping"}')
-        assert flood.close_code() == CloseCode.TOO_MANY_MESSAGES
-        flood.close()
+                for _ in range(100):
+                    flood.send('{"type": "ping"}')
+            except ConnectionClosed:
+                pass  # closed for the flood while still sending
+            assert close_code(flood) == CloseCode.TOO_MANY_MESSAGES
         time.sleep(0.5)  # let daphne write what it logs about the closed sockets
-    finally:
-        server.send_signal(signal.SIGINT)
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            raise
     log = log_path.read_text()
     assert "Traceback" not in log and " ERROR " not in log, log
