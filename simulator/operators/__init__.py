@@ -12,8 +12,7 @@ The operators are registered by name (:data:`REGISTRY`): ``autopilot`` (a skille
 ``sloppy`` (a careless one), ``balloons`` (the manoeuvring drill's pilot), ``washing`` and
 ``procedure`` (wrapping another operator: wash with its passes; start up and shut down around
 its work) and ``script`` (timed control holds from a file). :func:`create` makes one by name,
-:func:`from_spec` from a command-line spec (``autopilot``, ``sloppy``, ``balloons``,
-``script:FILE``), and :func:`drive` runs a session with one to its end.
+:func:`from_spec` from a command-line spec (``autopilot``, ``sloppy``, ``script:FILE``), and :func:`drive` runs a session with one to its end.
 """
 
 from __future__ import annotations
@@ -54,7 +53,7 @@ class Registered:
 
     factory: str  # "module:attribute", imported when the operator is made
     summary: str
-    spec: bool  # whether a command-line spec may name it (it needs no other operator)
+    spec: bool  # whether a command-line spec may name it
 
 
 REGISTRY: dict[str, Registered] = {
@@ -63,7 +62,7 @@ REGISTRY: dict[str, Registered] = {
     "sloppy": Registered("simulator.operators.autopilot:sloppy",
                          "a careless operator: too far, off perpendicular, wandering, top-down", True),
     "balloons": Registered("simulator.operators.drills:BalloonPilot",
-                           "touches each of the scenario's balloons with the nozzle tip", True),
+                           "touches each of the scenario's balloons with the nozzle tip", False),
     "washing": Registered("simulator.operators.washing:WaterOperator",
                           "washes the rock with another operator's passes", False),
     "procedure": Registered("simulator.operators.procedure:SequencedOperator",
@@ -89,8 +88,8 @@ def create(name: str, /, **options: Any) -> Operator:
 
 
 def from_spec(spec: str) -> Operator:
-    """The operator a command line names, with its defaults: ``autopilot``, ``sloppy``,
-    ``balloons`` or ``script:FILE``."""
+    """The operator a command line names, with its defaults: ``autopilot``, ``sloppy`` or
+    ``script:FILE``."""
     name, _, argument = spec.partition(":")
     registered = REGISTRY.get(name)
     if registered is None or not registered.spec or (name == "script") != bool(argument):

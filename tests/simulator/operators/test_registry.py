@@ -51,7 +51,7 @@ def test_every_registered_operator_is_made_by_name_and_follows_the_protocol(name
 def test_a_spec_names_an_operator_a_command_line_may_use(tmp_path):
     assert isinstance(operators.from_spec("autopilot"), Operator)
     assert isinstance(operators.from_spec(f"script:{_script(tmp_path, [{'for_s': 1}])}"), Operator)
-    for spec in ("pilot", "washing", "script", "autopilot:extra", ""):
+    for spec in ("pilot", "washing", "balloons", "script", "autopilot:extra", ""):
         with pytest.raises(OperatorError, match="unknown operator"):
             operators.from_spec(spec)
     with pytest.raises(OperatorError, match="the operators are"):
