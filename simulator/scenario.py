@@ -320,7 +320,7 @@ def load_scenario(path: str | Path) -> Scenario:
     Raises :class:`ScenarioError` for a missing file, bad JSON (with line and column) or a bad field.
     """
     path = Path(path)
-    if not path.suffix and not path.exists():
+    if not path.suffix and not path.is_file():
         path = SCENARIO_DIR / f"{path.name}.json"
     try:
         text = path.read_text(encoding="utf-8")

@@ -123,3 +123,11 @@ def test_shipped_examples_are_valid():
     assert names
     for name in names:
         assert load_scenario(name).environment
+
+
+def test_a_shipped_name_is_found_beside_a_folder_of_that_name(tmp_path, monkeypatch):
+    """``run --out balloons`` leaves a folder ``balloons``; ``--scenario balloons`` still means
+    the shipped scenario."""
+    (tmp_path / "balloons").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("balloons").name == "Manoeuvring: pop the balloons"
