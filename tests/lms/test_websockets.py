@@ -65,12 +65,17 @@ async def open_health(headers) -> WebsocketCommunicator:
     return communicator
 
 
-async def closed_with(communicator: WebsocketCommunicator) -> int:
-    """Read until the server closes; its close code."""
+async def closed_with(communicator: WebsocketCommunicator, timeout: float = 5) -> tuple[int, int]:
+    """Read until the server closes: its close code, and how many frames came before it. Then
+    the consumer is told its socket is gone, as the server tells it, and ends before the test
+    does: a consumer left waiting on the Redis layer when the test's loop closes logs an error."""
+    frames = 0
     while True:
-        output = await communicator.receive_output(timeout=5)
+        output = await communicator.receive_output(timeout=timeout)
         if output["type"] == "websocket.close":
-            return output["code"]
+            await communicator.disconnect(code=output["code"], timeout=5)
+            return output["code"], frames
+        frames += 1
 
 
 # ---------------------------------------------------------------- paths, people and origins
@@ -115,13 +120,13 @@ async def test_a_socket_from_another_origin_is_refused(staff_headers, origin, no
 async def test_a_binary_frame_closes_the_socket_cleanly(staff_headers, no_tracebacks):
     communicator = await open_health(staff_headers)
     await communicator.send_to(bytes_data=b"\x00\x01binary")
-    assert await closed_with(communicator) == CloseCode.UNSUPPORTED_DATA
+    assert (await closed_with(communicator))[0] == CloseCode.UNSUPPORTED_DATA
 
 
 async def test_a_one_megabyte_frame_is_refused(staff_headers, no_tracebacks):
     communicator = await open_health(staff_headers)
     await communicator.send_to(text_data=json.dumps({"type": "ping", "pad": "x" * 1_000_000}))
-    assert await closed_with(communicator) == CloseCode.MESSAGE_TOO_BIG
+    assert (await closed_with(communicator))[0] == CloseCode.MESSAGE_TOO_BIG
 
 
 async def test_a_frame_at_the_limit_is_taken(staff_headers, no_tracebacks):
@@ -168,14 +173,9 @@ async def test_a_flood_is_closed_after_the_burst(staff_headers, no_tracebacks):
     started = time.monotonic()
     for _ in range(200):
         await communicator.send_json_to({"type": "ping"})
-    answers = 0
-    while True:
-        output = await communicator.receive_output(timeout=10)
-        if output["type"] == "websocket.close":
-            break
-        answers += 1
+    code, answers = await closed_with(communicator, timeout=10)
     elapsed = time.monotonic() - started
-    assert output["code"] == CloseCode.TOO_MANY_MESSAGES
+    assert code == CloseCode.TOO_MANY_MESSAGES
     # the burst, plus what the rate refilled while they were answered
     assert HealthConsumer.message_burst <= answers <= HealthConsumer.message_burst + elapsed * HealthConsumer.message_rate_per_s + 1
 
