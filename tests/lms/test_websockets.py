@@ -5,6 +5,7 @@ traceback in the server's log, through Channels' test communicator and through a
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import logging
 import os
@@ -284,11 +285,9 @@ def test_daphne_closes_bad_input_cleanly_and_logs_no_traceback(tmp_path):
             assert close_code(big) == CloseCode.MESSAGE_TOO_BIG
 
         with open_socket(port, "/ws/health/", cookie) as flood:
-            try:
+            with contextlib.suppress(ConnectionClosed):  # closed for the flood while still sending
                 for _ in range(100):
                     flood.send('{"type": "ping"}')
-            except ConnectionClosed:
-                pass  # closed for the flood while still sending
             assert close_code(flood) == CloseCode.TOO_MANY_MESSAGES
         time.sleep(0.5)  # let daphne write what it logs about the closed sockets
     log = log_path.read_text()
