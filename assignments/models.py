@@ -220,6 +220,11 @@ class Attempt(models.Model):
     closed_at = models.DateTimeField(null=True, blank=True, help_text="When it was cancelled or expired.")
     cancelled_by = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.PROTECT, null=True, blank=True,
                                      related_name="+")
+    end_requested_at = models.DateTimeField(null=True, blank=True,
+                                            help_text="When an instructor asked the station to end the session.")
+    end_requested_by = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.PROTECT, null=True,
+                                         blank=True, related_name="+")
+    end_reason = models.CharField(max_length=300, blank=True, help_text="Why the instructor ended it.")
 
     class Meta:
         ordering = ["-launched_at", "-pk"]
@@ -271,6 +276,15 @@ class Result(models.Model):
     final_passed = models.BooleanField()
     series = models.JSONField(default=dict, blank=True)
     thickness_map = models.FileField(upload_to="thickness-maps/%Y/%m/", blank=True)
+    session_log = models.FileField(upload_to="session-logs/%Y/%m/", blank=True,
+                                   help_text="The station's session log: what the replay verifies.")
+    thickness_field = models.FileField(upload_to="thickness-fields/%Y/%m/", blank=True,
+                                       help_text="The concrete thickness per vertex at the end (.npz).")
+    upload_sha256 = models.CharField(max_length=64, blank=True,
+                                     help_text="SHA-256 of the station's result document: a second upload "
+                                               "of the same result is recognised and stored once.")
+    station_version = models.CharField(max_length=40, blank=True)
+    build = models.CharField(max_length=80, blank=True, help_text="The simulation build that ran the session.")
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:

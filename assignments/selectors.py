@@ -138,6 +138,24 @@ def attempt_cancellable_by(attempt: Attempt, user: AnyUser) -> bool:
     return attempt.student_id == user.pk or students_taught_by(user).filter(pk=attempt.student_id).exists()
 
 
+def attempt_watchable_by(attempt: Attempt, user: AnyUser) -> bool:
+    """Whether ``user`` may watch ``attempt`` live: its student, or an instructor of the
+    student's organisation (any superuser). Company admins see records, not live sessions."""
+    return attempt_cancellable_by(attempt, user)
+
+
+def attempt_endable_by(attempt: Attempt, user: AnyUser) -> bool:
+    """Whether ``user`` may end ``attempt`` from the monitor: an instructor of the student's
+    organisation (any superuser); a student ends their session at the station."""
+    return user.is_authenticated and students_taught_by(user).filter(pk=attempt.student_id).exists()
+
+
+def attempt_open_on(station) -> Attempt | None:
+    """The launched or running attempt on ``station``, if any."""
+    return (Attempt.objects.filter(station=station, status__in=OPEN_STATUSES)
+            .select_related("student", "version__assignment").first())
+
+
 def result_override_problem(result: Result, *, passed: bool | None = None) -> tuple[str | None, str] | None:
     """Why ``result`` cannot be overridden (to ``passed``, when given), as ``(form field or None,
     message)``; None when it can. A grade is changed only on an attempt that finished with its

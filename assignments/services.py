@@ -42,9 +42,11 @@ from assignments.scenario_columns import SCENARIO_COLUMN_NAMES, assignment_colum
 from assignments.selectors import (
     assignment_scenario,
     attempt_cancellable_by,
+    attempt_endable_by,
     attempt_open_of,
     result_override_problem,
 )
+from lms.stations.live import station_poke
 from simulator import metrics
 from simulator.scenario import ScenarioError, validate_scenario
 
@@ -192,11 +194,14 @@ def attempt_launch(*, student: AbstractBaseUser, assignment: Assignment, station
         # Two launches at the same moment both pass the checks above; the database's
         # one-open-attempt constraints let only one of them in.
         with transaction.atomic():
-            return Attempt.objects.create(student=student, version=version, station=station,
-                                          seed=secrets.randbelow(SEED_RANGE) if seed is None else seed)
+            attempt = Attempt.objects.create(student=student, version=version, station=station,
+                                             seed=secrets.randbelow(SEED_RANGE) if seed is None else seed)
     except IntegrityError:
         raise ValidationError("Another attempt was launched at the same moment, for you or on that "
                               "station: open it from your results, or try again.") from None
+    if station is not None:
+        station_poke(station.pk, reason="attempt launched")
+    return attempt
 
 
 @transaction.atomic
@@ -328,6 +333,38 @@ def attempt_cancel(*, attempt: Attempt, by: AbstractBaseUser, reason: str) -> At
     attempt.cancelled_by = by
     attempt.closed_at = timezone.now()
     attempt.save(update_fields=["status", "note", "cancelled_by", "closed_at"])
+    if attempt.station_id is not None:
+        station_poke(attempt.station_id, reason="attempt cancelled")  # it may hold the launch
+    return attempt
+
+
+@transaction.atomic
+def attempt_end_request(*, attempt: Attempt, by: AbstractBaseUser, reason: str) -> Attempt:
+    """An instructor ends ``attempt`` from the monitor: a running one is stopped at its station
+    (the session ends cleanly and its results are uploaded and graded as usual, marked as
+    stopped with ``reason``); a launched one that has not started is cancelled.
+
+    by : an instructor of the student's organisation (any superuser); anyone else is refused
+         with PermissionDenied
+    """
+    reason = (reason or "").strip()
+    if not reason:
+        raise ValidationError({"reason": "Give the reason for ending the attempt."})
+    if len(reason) > 300:
+        raise ValidationError({"reason": "Keep the reason under 300 characters."})
+    if not attempt_endable_by(attempt, by):
+        raise PermissionDenied("Only the student's instructors may end an attempt.")
+    attempt = Attempt.objects.select_for_update().get(pk=attempt.pk)
+    if attempt.status == AttemptStatus.LAUNCHED:
+        return attempt_cancel(attempt=attempt, by=by, reason=reason)
+    if attempt.status != AttemptStatus.RUNNING:
+        raise ValidationError(f"This attempt is {attempt.get_status_display().lower()}: there is no session to end.")
+    if attempt.end_requested_at is None:
+        attempt.end_requested_at = timezone.now()
+        attempt.end_requested_by = by
+        attempt.end_reason = reason
+        attempt.save(update_fields=["end_requested_at", "end_requested_by", "end_reason"])
+    station_poke(attempt.station_id, reason="end requested")
     return attempt
 
 

@@ -3,7 +3,7 @@
 A station authenticates with a key that is shown once, when it is registered or rotated, and
 stored only as a SHA-256 hash. The key is ``soe_<prefix>_<secret>``: the prefix is stored in
 clear to find the row, the whole key is compared by hash in constant time. Presence (online,
-last seen) is kept here for the instructor's monitor and the launch of attempts; the live link
+last seen, software version) is kept here for the instructor's monitor and the launch of attempts; the live link
 updates it, and :attr:`Station.is_online` reads it.
 """
 
@@ -17,8 +17,8 @@ from django.utils import timezone
 
 # A station not heard from for this long is offline, whatever its flag says: the flag is set by
 # the live link, which cannot clear it when a station loses power or its network. Three
-# heartbeats at a 30 s interval, so that one or two messages lost on a poor network do not
-# drop a station that is still there.
+# heartbeats at the longest interval the server sets (30 s), so that one or two messages lost
+# on a poor network do not drop a station that is still there.
 PRESENCE_TIMEOUT = timedelta(seconds=90)
 
 
@@ -34,6 +34,12 @@ class Station(models.Model):
     key_hash = models.CharField(max_length=64, editable=False)
     online = models.BooleanField(default=False)
     last_seen_at = models.DateTimeField(null=True, blank=True)
+    software_version = models.CharField(max_length=40, blank=True, editable=False,
+                                        help_text="The station program's version, from its last hello.")
+    build = models.CharField(max_length=80, blank=True, editable=False,
+                             help_text="The simulation build the station runs (a fingerprint of its code).")
+    revoked_at = models.DateTimeField(null=True, blank=True, editable=False,
+                                      help_text="When the station was revoked: its key is refused until it is given a new one.")
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:
@@ -49,5 +55,5 @@ class Station(models.Model):
     @property
     def is_online(self) -> bool:
         """Marked online and seen within :data:`PRESENCE_TIMEOUT`."""
-        return (self.online and self.last_seen_at is not None
+        return (self.online and self.revoked_at is None and self.last_seen_at is not None
                 and timezone.now() - self.last_seen_at <= PRESENCE_TIMEOUT)

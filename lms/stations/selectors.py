@@ -12,12 +12,15 @@ from lms.stations.models import Station, station_key_hash
 
 
 def station_authenticate(key: str) -> Station | None:
-    """The station whose key is ``key``, or None (wrong, malformed or rotated key)."""
+    """The station whose key is ``key``, or None (wrong, malformed or rotated key, or a revoked
+    station)."""
     parts = key.split("_") if isinstance(key, str) else []
     if len(parts) < 3 or parts[0] != "soe":
         return None
     station = Station.objects.filter(key_prefix=parts[1]).select_related("organisation").first()
     if station is None or not hmac.compare_digest(station.key_hash, station_key_hash(key)):
+        return None
+    if station.revoked_at is not None:
         return None
     return station
 

@@ -1,4 +1,4 @@
-"""Writes of stations: registration with a fresh key, key rotation, presence."""
+"""Writes of stations: registration with a fresh key, key rotation, revocation, presence."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from django.db import transaction
 from django.utils import timezone
 
 from lms.accounts.models import Organisation
+from lms.stations.live import station_poke
 from lms.stations.models import Station, station_key_hash
 
 KEY_PREFIX_BYTES = 6    # 12 hex characters: the part stored in clear, to find the row
@@ -35,19 +36,43 @@ def station_register(*, name: str, organisation: Organisation) -> tuple[Station,
 
 @transaction.atomic
 def station_key_rotate(*, station: Station) -> str:
-    """Give ``station`` a new key (the old one stops working at once); returns the new key."""
+    """Give ``station`` a new key (the old one stops working at once, on an open socket too)
+    and lift a revocation; returns the new key."""
     prefix, key = _new_key()
     station.key_prefix = prefix
     station.key_hash = station_key_hash(key)
     station.online = False
-    station.save(update_fields=["key_prefix", "key_hash", "online"])
+    station.revoked_at = None
+    station.save(update_fields=["key_prefix", "key_hash", "online", "revoked_at"])
+    station_poke(station.pk, reason="key rotated")
     return key
 
 
 @transaction.atomic
-def station_presence_set(*, station: Station, online: bool) -> Station:
-    """Mark ``station`` online or offline, and seen now."""
+def station_revoke(*, station: Station) -> Station:
+    """Revoke ``station``: its key is refused from now on, its open socket is closed; a new key
+    (:func:`station_key_rotate`) brings it back."""
+    if station.revoked_at is None:
+        station.revoked_at = timezone.now()
+    station.online = False
+    station.save(update_fields=["revoked_at", "online"])
+    station_poke(station.pk, reason="revoked")
+    return station
+
+
+@transaction.atomic
+def station_presence_set(*, station: Station, online: bool, software_version: str | None = None,
+                         build: str | None = None) -> Station:
+    """Mark ``station`` online or offline, and seen now; a hello also records the software it
+    runs (``software_version``, ``build``)."""
     station.online = online
     station.last_seen_at = timezone.now()
-    station.save(update_fields=["online", "last_seen_at"])
+    fields = ["online", "last_seen_at"]
+    if software_version is not None:
+        station.software_version = software_version[:40]
+        fields.append("software_version")
+    if build is not None:
+        station.build = build[:80]
+        fields.append("build")
+    station.save(update_fields=fields)
     return station
