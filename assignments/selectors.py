@@ -8,7 +8,9 @@ in the way of a grade override.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 from django.core.exceptions import ValidationError
@@ -25,6 +27,7 @@ from assignments.models import (
 )
 from assignments.scenario_columns import assignment_scenario_document
 from lms.accounts.selectors import AnyUser, students_taught_by
+from simulator import paths
 from simulator.rules import EndingCondition, Requirement, RequirementState
 from simulator.scenario import Scenario, ScenarioError, validate_scenario
 
@@ -154,6 +157,20 @@ def attempt_open_on(station) -> Attempt | None:
     """The launched or running attempt on ``station``, if any."""
     return (Attempt.objects.filter(station=station, status__in=OPEN_STATUSES)
             .select_related("student", "version__assignment").first())
+
+
+def environment_file_for_station(station, content_hash: str) -> Path | None:
+    """The server's stored file of the environment ``content_hash`` when an assignment of
+    ``station``'s organisation, or of the shared catalogue, names it; None otherwise (a station
+    gets only the environments of its own training)."""
+    if not re.fullmatch(r"[0-9a-f]{64}", content_hash or ""):
+        return None
+    named = Assignment.objects.filter(Q(organisation=station.organisation_id) | Q(organisation__isnull=True),
+                                      environment=content_hash).exists()
+    if not named:
+        return None
+    path = paths.store_dir() / f"{content_hash}.npz"
+    return path if path.is_file() else None
 
 
 def result_override_problem(result: Result, *, passed: bool | None = None) -> tuple[str | None, str] | None:

@@ -15,6 +15,7 @@ Every function is keyword-only and atomic; bad input raises ValidationError and 
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import secrets
 from collections.abc import Mapping, Sequence
@@ -28,6 +29,7 @@ from django.db import IntegrityError, transaction
 from django.db.models import Max
 from django.utils import timezone
 
+from assignments.live import attempt_status_publish
 from assignments.models import (
     LAUNCH_EXPIRY,
     OPEN_STATUSES,
@@ -49,6 +51,7 @@ from assignments.selectors import (
 from lms.stations.live import station_poke
 from simulator import metrics
 from simulator.scenario import ScenarioError, validate_scenario
+from simulator.station import protocol
 
 SEED_RANGE = 2**31
 
@@ -201,6 +204,7 @@ def attempt_launch(*, student: AbstractBaseUser, assignment: Assignment, station
                               "station: open it from your results, or try again.") from None
     if station is not None:
         station_poke(station.pk, reason="attempt launched")
+        attempt_status_publish(attempt)
     return attempt
 
 
@@ -214,6 +218,7 @@ def attempt_start(*, attempt: Attempt) -> Attempt:
     attempt.status = AttemptStatus.RUNNING
     attempt.started_at = timezone.now()
     attempt.save(update_fields=["status", "started_at"])
+    attempt_status_publish(attempt)
     return attempt
 
 
@@ -291,6 +296,7 @@ def attempt_finish(*, attempt: Attempt, stats: Mapping[str, float],
     attempt.status = AttemptStatus.FINISHED
     attempt.finished_at = timezone.now()
     attempt.save(update_fields=["status", "finished_at"])
+    attempt_status_publish(attempt)
     return result
 
 
@@ -302,6 +308,7 @@ def attempt_verification_record(*, attempt: Attempt, verified: bool, note: str =
     attempt.status = AttemptStatus.VERIFIED if verified else AttemptStatus.REJECTED
     attempt.note = note
     attempt.save(update_fields=["status", "note"])
+    attempt_status_publish(attempt)
     return attempt
 
 
@@ -335,6 +342,7 @@ def attempt_cancel(*, attempt: Attempt, by: AbstractBaseUser, reason: str) -> At
     attempt.save(update_fields=["status", "note", "cancelled_by", "closed_at"])
     if attempt.station_id is not None:
         station_poke(attempt.station_id, reason="attempt cancelled")  # it may hold the launch
+    attempt_status_publish(attempt)
     return attempt
 
 
@@ -397,3 +405,128 @@ def result_override(*, result: Result, by: AbstractBaseUser, passed: bool, reaso
     result.final_score = override.score
     result.save(update_fields=["final_passed", "final_score"])
     return override
+
+
+# --- on behalf of a station -------------------------------------------------------------------
+
+
+class UploadRefused(Exception):
+    """A result upload the server will not store: ``status`` is the HTTP status to answer
+    (400 malformed or a wrong hash, 403 not this station's attempt, 404 no such attempt, 409 a
+    different result is stored already, 410 the attempt was cancelled or expired)."""
+
+    def __init__(self, status: int, detail: str) -> None:
+        super().__init__(detail)
+        self.status = status
+        self.detail = detail
+
+
+def _station_attempt(*, attempt_id: int, station) -> Attempt:
+    """The attempt ``attempt_id`` locked for update, when it was launched on ``station``."""
+    attempt = (Attempt.objects.select_for_update(of=("self",)).select_related("version__assignment", "station")
+               .filter(pk=attempt_id).first())
+    if attempt is None:
+        raise UploadRefused(404, f"There is no attempt {attempt_id}.")
+    if attempt.station_id != station.pk:
+        raise UploadRefused(403, f"Attempt {attempt_id} was not launched on this station.")
+    return attempt
+
+
+@transaction.atomic
+def attempt_start_on_station(*, attempt_id: int, station) -> Attempt:
+    """The station reports it has begun the session of ``attempt_id`` (UploadRefused when the
+    attempt is not this station's; ValidationError when it is not launched)."""
+    return attempt_start(attempt=_station_attempt(attempt_id=attempt_id, station=station))
+
+
+@transaction.atomic
+def attempt_fail_on_station(*, attempt_id: int, station, reason: str) -> Attempt:
+    """The station could not run ``attempt_id`` (its environment would not load, the scenario
+    is too new for it): the attempt is cancelled with the station's reason, so the student
+    may launch again."""
+    attempt = _station_attempt(attempt_id=attempt_id, station=station)
+    if attempt.status not in OPEN_STATUSES:
+        raise ValidationError(f"This attempt is {attempt.get_status_display().lower()}; it cannot fail now.")
+    return _attempt_close(attempt, f"The station could not run it: {reason.strip()[:400] or 'no reason given'}")
+
+
+def _attempt_close(attempt: Attempt, note: str) -> Attempt:
+    attempt.status = AttemptStatus.CANCELLED
+    attempt.note = note
+    attempt.closed_at = timezone.now()
+    attempt.save(update_fields=["status", "note", "closed_at"])
+    attempt_status_publish(attempt)
+    return attempt
+
+
+LOST_NOTE = ("The station restarted during the session and had no result for it: "
+             "the session was lost. Launch it again.")
+
+
+@transaction.atomic
+def attempts_lost_on_station(*, station, running: int | None, holding: Sequence[int]) -> list[Attempt]:
+    """Close the attempts ``station`` was running and no longer has: after it connects again,
+    it says which attempt it is running (``running``) and which results it still holds for
+    delivery (``holding``); a running attempt of the station that is neither was lost with
+    the station (a crash mid-session), and is cancelled with :data:`LOST_NOTE`."""
+    keep = set(holding) | ({running} if running is not None else set())
+    lost = Attempt.objects.select_for_update().filter(station=station, status=AttemptStatus.RUNNING).exclude(
+        pk__in=keep)
+    return [_attempt_close(attempt, LOST_NOTE) for attempt in lost]
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+@transaction.atomic
+def attempt_result_store(*, attempt_id: int, station, document: bytes, sha256: str,
+                         files: Mapping[str, bytes]) -> tuple[Result, bool]:
+    """Store and grade the result a station uploads for ``attempt_id``; ``(result, created)``.
+
+    document : the exact bytes of the upload's statistics document (``protocol.RESULT_DOCUMENT``)
+    sha256   : what the station says their SHA-256 is: the upload's identity, so the same upload
+               sent again is answered with the stored result (created False) and stored once
+    files    : the uploaded parts by name (``log``, ``field``, ``map``), each checked against the
+               SHA-256 the document gives for it
+    Raises UploadRefused, and changes nothing then.
+    """
+    if not isinstance(sha256, str) or _sha256(document) != sha256.lower():
+        raise UploadRefused(400, "The result document does not match its SHA-256.")
+    try:
+        doc = protocol.check_result_document(json.loads(document))
+    except (ValueError, RecursionError) as error:  # ProtocolError is a ValueError
+        raise UploadRefused(400, f"The result document is not valid: {error}") from None
+    if doc["attempt"] != attempt_id:
+        raise UploadRefused(400, f"The result document is for attempt {doc['attempt']}, not {attempt_id}.")
+    attempt = _station_attempt(attempt_id=attempt_id, station=station)
+    existing = Result.objects.filter(attempt=attempt).first()
+    if existing is not None:
+        if existing.upload_sha256 == sha256.lower():
+            return existing, False
+        raise UploadRefused(409, "This attempt has a different result stored already.")
+    if attempt.status in (AttemptStatus.CANCELLED, AttemptStatus.EXPIRED):
+        raise UploadRefused(410, f"This attempt was {attempt.get_status_display().lower()}: "
+                                 "there is nothing to store its result against.")
+    unexpected = sorted(set(files) - set(doc["files"]))
+    if unexpected:
+        raise UploadRefused(400, f"The upload has a part the document does not list: {unexpected[0]}.")
+    for name, digest in doc["files"].items():
+        if name not in files:
+            raise UploadRefused(400, f"The upload lacks the part {name!r} its document lists.")
+        if _sha256(files[name]) != digest:
+            raise UploadRefused(400, f"The part {name!r} does not match its SHA-256.")
+    stats = {key: value for key, value in doc["stats"].items() if value is not None}
+    try:
+        result = attempt_finish(attempt=attempt, stats=stats, series=doc.get("series") or None,
+                                thickness_map_png=files.get("map"), stopped=doc.get("stopped"))
+    except ValidationError as error:
+        raise UploadRefused(400, " ".join(error.messages)) from None
+    result.upload_sha256 = sha256.lower()
+    result.station_version = doc["station_version"]
+    result.build = doc["build"]
+    result.session_log.save(f"attempt-{attempt.pk}.soelog", ContentFile(files["log"]), save=False)
+    if "field" in files:
+        result.thickness_field.save(f"attempt-{attempt.pk}.npz", ContentFile(files["field"]), save=False)
+    result.save()
+    return result, True

@@ -4,7 +4,8 @@ HTTP requests pass the body size limit (``lms.middleware.RequestBodyLimit``,
 ``settings.REQUEST_BODY_MAX_BYTES``) before Django reads them. Browser websockets are checked
 against ALLOWED_HOSTS (origin validation; a socket without an ``Origin`` is refused too) and
 carry the Django session; a path without a consumer is refused (close 4404) rather than failing
-in the router. Station sockets will authenticate with their own key inside their consumer.
+in the router. Station sockets (``/ws/station/``) come from programs, not browsers: they skip
+the Origin check and the session and authenticate with their own key inside their consumer.
 """
 
 import os
@@ -24,7 +25,7 @@ from django.urls import re_path  # noqa: E402
 
 from lms.consumers import UnknownPathConsumer  # noqa: E402
 from lms.middleware import RequestBodyLimit  # noqa: E402
-from lms.routing import websocket_urlpatterns  # noqa: E402
+from lms.routing import station_urlpatterns, websocket_urlpatterns  # noqa: E402
 
 http_app = django_asgi_app
 if settings.DEBUG:
@@ -35,11 +36,15 @@ if settings.DEBUG:
 
 application = ProtocolTypeRouter(
     {
-        "http": RequestBodyLimit(http_app, max_bytes=settings.REQUEST_BODY_MAX_BYTES),
-        "websocket": AllowedHostsOriginValidator(
-            AuthMiddlewareStack(
-                URLRouter([*websocket_urlpatterns, re_path(r"^", UnknownPathConsumer.as_asgi())])
-            )
-        ),
+        "http": RequestBodyLimit(http_app, max_bytes=settings.REQUEST_BODY_MAX_BYTES,
+                                 path_limits=settings.REQUEST_BODY_PATH_MAX_BYTES),
+        "websocket": URLRouter([
+            *station_urlpatterns,
+            re_path(r"^", AllowedHostsOriginValidator(
+                AuthMiddlewareStack(
+                    URLRouter([*websocket_urlpatterns, re_path(r"^", UnknownPathConsumer.as_asgi())])
+                )
+            )),
+        ]),
     }
 )

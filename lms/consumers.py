@@ -40,10 +40,14 @@ class CloseCode(IntEnum):
     3000-4999: RFC 6455's own 1003, 1008 and 1009 would fail there with a traceback.
     """
 
+    UNAUTHORIZED = 4401
     FORBIDDEN = 4403
     NOT_FOUND = 4404
+    TIMEOUT = 4408
+    CONFLICT = 4409
     MESSAGE_TOO_BIG = 4413
     UNSUPPORTED_DATA = 4415
+    UPGRADE_REQUIRED = 4426
     TOO_MANY_MESSAGES = 4429
 
 

@@ -7,7 +7,9 @@
   ``Cache-Control: private, no-store``: a shared proxy or the browser's back button must not
   show one person's results to the next person at the same training-centre computer.
 * :class:`RequestBodyLimit` refuses an HTTP request body larger than
-  ``settings.REQUEST_BODY_MAX_BYTES`` with 413 before the application reads any of it.
+  ``settings.REQUEST_BODY_MAX_BYTES`` (or the larger limit of a path in
+  ``settings.REQUEST_BODY_PATH_MAX_BYTES``: the stations' result uploads) with 413 before the
+  application reads any of it.
 """
 
 from __future__ import annotations
@@ -65,14 +67,22 @@ class RequestBodyLimit:
     lifespan) pass through untouched.
     """
 
-    def __init__(self, app: ASGIApp, *, max_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, *, max_bytes: int, path_limits: dict[str, int] | None = None) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.path_limits = dict(path_limits or {})
+
+    def limit_for(self, path: str) -> int:
+        """The limit for a request to ``path``: that of the longest prefix in ``path_limits``
+        that it starts with, else ``max_bytes``."""
+        prefixes = [prefix for prefix in self.path_limits if path.startswith(prefix)]
+        return self.path_limits[max(prefixes, key=len)] if prefixes else self.max_bytes
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        max_bytes = self.limit_for(scope.get("path", ""))
         declared = [value for name, value in scope.get("headers", []) if name.lower() == b"content-length"]
         if declared:
             try:
@@ -82,8 +92,8 @@ class RequestBodyLimit:
             if length < 0 or len(set(declared)) > 1:
                 await self._refuse(send, 400, "Bad Request: the Content-Length header is not valid.")
                 return
-            if length > self.max_bytes:
-                await self._refuse(send, 413, self._too_large_text())
+            if length > max_bytes:
+                await self._refuse(send, 413, self._too_large_text(max_bytes))
                 return
 
         received = 0
@@ -97,7 +107,7 @@ class RequestBodyLimit:
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
-                if received > self.max_bytes:
+                if received > max_bytes:
                     # Django stops reading at a disconnect and sends nothing; the 413 is ours.
                     cut_off = True
                     return {"type": "http.disconnect"}
@@ -111,10 +121,11 @@ class RequestBodyLimit:
 
         await self.app(scope, limited_receive, tracking_send)
         if cut_off and not response_started:
-            await self._refuse(send, 413, self._too_large_text())
+            await self._refuse(send, 413, self._too_large_text(max_bytes))
 
-    def _too_large_text(self) -> str:
-        return f"Request Entity Too Large: a request body may be at most {self.max_bytes:,} bytes."
+    @staticmethod
+    def _too_large_text(max_bytes: int) -> str:
+        return f"Request Entity Too Large: a request body may be at most {max_bytes:,} bytes."
 
     @staticmethod
     async def _refuse(send: Send, status: int, text: str) -> None:

@@ -28,6 +28,8 @@ from pathlib import Path
 import dj_database_url
 from django.core.exceptions import ImproperlyConfigured
 
+from simulator.station.protocol import MAX_UPLOAD_BYTES as STATION_UPLOAD_MAX_BYTES
+
 BASE_DIR = Path(__file__).resolve().parent.parent
 
 
@@ -275,10 +277,18 @@ PERMISSIONS_POLICY: dict[str, list[str]] = {
 # client_max_body_size in deploy/nginx.conf matches). The largest upload is an enrolment CSV of
 # at most 1 MB (lms.courses.services.CSV_MAX_BYTES); the rest is room for the form around it.
 REQUEST_BODY_MAX_BYTES = 2_000_000
+# A station's result upload (session log, thickness field and map) may be larger: up to the
+# protocol's limit, plus the multipart framing.
+REQUEST_BODY_PATH_MAX_BYTES = {"/station-api/": STATION_UPLOAD_MAX_BYTES + 64 * 1024}
 # Form fields other than files may be 1 MB in all (Django answers 400 above it); an uploaded
 # file up to 1 MB is kept in memory, a larger one spooled to a temporary file.
 DATA_UPLOAD_MAX_MEMORY_SIZE = 1_000_000
 FILE_UPLOAD_MAX_MEMORY_SIZE = 1_000_000
+
+# The station link (lms.live.station): how often a station sends its heartbeat, seconds. Each
+# one also re-checks the station's key and its launches, so it bounds how long a lost
+# notification can delay them; PRESENCE_TIMEOUT (lms.stations.models) allows three missed.
+STATION_HEARTBEAT_S = int(os.environ.get("STATION_HEARTBEAT_S", "15"))
 
 LOGGING = {
     "version": 1,

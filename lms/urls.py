@@ -15,4 +15,5 @@ urlpatterns = [
     path("", include("lms.courses.urls")),
     path("", include("assignments.urls")),
     path("account/", include("lms.accounts.urls")),
+    path("station-api/", include("lms.live.urls")),
 ]

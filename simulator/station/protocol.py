@@ -273,7 +273,8 @@ SERVER_MESSAGES: dict[str, Schema] = {
 #: messages that need an answer (``result``/``error``, or ``accepted``/``rejected`` for hello)
 CALLS = frozenset({"hello", "heartbeat", "attempt.started", "attempt.failed", "attempt.ended",
                    "attempt.launch", "attempt.end"})
-#: answers: they carry the ``id`` of the call they answer
+#: answers: they carry the ``id`` of the call they answer (an ``error`` about a message that
+#: had no id, such as a live frame or text that is not JSON, carries none)
 ANSWERS = frozenset({"result", "error", "accepted", "rejected"})
 
 
@@ -314,7 +315,7 @@ def check(sender: str, document: Any) -> Message:
     if schema is None:
         raise ProtocolError(UNKNOWN_TYPE, f"unknown message type {kind[:40]!r}; known: {', '.join(sorted(schemas))}",
                             message_id)
-    if (kind in CALLS or kind in ANSWERS) and message_id is None:
+    if (kind in CALLS or kind in ANSWERS) and kind != "error" and message_id is None:
         raise ProtocolError(BAD_MESSAGE, f"{kind} needs an id")
     seq = document.get("seq")
     if sender == "station":

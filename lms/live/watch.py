@@ -1,0 +1,105 @@
+"""The browser's live sockets: one attempt (``/ws/attempts/<id>/``) and the monitor (``/ws/monitor/``).
+
+Both are for signed-in people on this site only (``lms.asgi`` checks the Origin and carries
+the session) and only send: a frame from the browser is refused like any unknown message.
+
+* The attempt socket is for the attempt's student and the instructors of the student's
+  organisation (``assignments.selectors.attempt_watchable_by``); anyone else is closed with
+  4403, a missing attempt with 4404. On connect it sends ``attempt.state`` (the records), then
+  the station's live frames (coalesced, :mod:`lms.live.fanout`), events and status changes.
+* The monitor socket is for instructors (and superusers): it watches every station of the
+  organisations they teach, sends ``monitor.state`` on connect and ``monitor.update`` with
+  the stations that changed. Students and company admins are closed with 4403: they see no
+  live data.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from channels.db import database_sync_to_async
+
+from assignments.live import attempt_info, station_info
+from assignments.models import OPEN_STATUSES, Attempt
+from assignments.selectors import attempt_watchable_by
+from lms.accounts.models import Role
+from lms.accounts.selectors import organisations_with_role
+from lms.consumers import CloseCode, GuardedJsonConsumer
+from lms.stations.live import attempt_group, monitor_group
+from lms.stations.models import Station
+
+
+class AttemptWatchConsumer(GuardedJsonConsumer):
+    """The attempt page's socket; see the module docstring."""
+
+    message_rate_per_s = 1.0
+    message_burst = 5
+    group: str | None = None
+
+    def _allowed(self, user: Any, attempt_id: int) -> tuple[dict[str, Any] | None, CloseCode | None]:
+        attempt = (Attempt.objects.select_related("version__assignment", "station", "student")
+                   .filter(pk=attempt_id).first())
+        if attempt is None:
+            return None, CloseCode.NOT_FOUND
+        if not attempt_watchable_by(attempt, user):
+            return None, CloseCode.FORBIDDEN
+        return attempt_info(attempt), None
+
+    async def connect(self) -> None:
+        user = self.scope.get("user")
+        if user is None or not user.is_authenticated:
+            await self.close(code=int(CloseCode.FORBIDDEN))
+            return
+        attempt_id = int(self.scope["url_route"]["kwargs"]["attempt_id"])
+        info, refusal = await database_sync_to_async(self._allowed)(user, attempt_id)
+        if refusal is not None:
+            await self.close(code=int(refusal))
+            return
+        self.group = attempt_group(attempt_id)
+        await self.channel_layer.group_add(self.group, self.channel_name)
+        await self.accept()
+        await self.send_json({"type": "attempt.state", "attempt": info, "live": None})
+
+    async def disconnect(self, code: int) -> None:
+        if self.group is not None:
+            await self.channel_layer.group_discard(self.group, self.channel_name)
+
+    async def attempt_forward(self, event: dict[str, Any]) -> None:
+        await self.send_json(event["frame"])
+
+
+class MonitorConsumer(GuardedJsonConsumer):
+    """The instructor's monitor socket; see the module docstring."""
+
+    message_rate_per_s = 1.0
+    message_burst = 5
+    groups_joined: tuple[str, ...] = ()
+
+    def _stations(self, user: Any) -> tuple[list[int], list[dict[str, Any]]]:
+        organisations = list(organisations_with_role(user, Role.INSTRUCTOR).values_list("pk", flat=True))
+        stations = Station.objects.filter(organisation__in=organisations).select_related("organisation")
+        open_attempts = {a.station_id: a for a in Attempt.objects.filter(station__in=stations, status__in=OPEN_STATUSES)
+                         .select_related("student", "version__assignment")}
+        return organisations, [station_info(s, open_attempts.get(s.pk)) for s in stations]
+
+    async def connect(self) -> None:
+        user = self.scope.get("user")
+        if user is None or not user.is_authenticated:
+            await self.close(code=int(CloseCode.FORBIDDEN))
+            return
+        organisations, stations = await database_sync_to_async(self._stations)(user)
+        if not organisations:
+            await self.close(code=int(CloseCode.FORBIDDEN))
+            return
+        self.groups_joined = tuple(monitor_group(pk) for pk in organisations)
+        for group in self.groups_joined:
+            await self.channel_layer.group_add(group, self.channel_name)
+        await self.accept()
+        await self.send_json({"type": "monitor.state", "stations": stations})
+
+    async def disconnect(self, code: int) -> None:
+        for group in self.groups_joined:
+            await self.channel_layer.group_discard(group, self.channel_name)
+
+    async def monitor_forward(self, event: dict[str, Any]) -> None:
+        await self.send_json(event["frame"])
