@@ -329,8 +329,13 @@ class StationConsumer(GuardedJsonConsumer):
         payload = message.payload
         self._check_running(payload["attempt"])
         frame = {"type": "live", "seq": message.seq, **{k: v for k, v in payload.items() if k != "attempt"}}
+        await self.publish_live(payload["attempt"], frame)
+
+    async def publish_live(self, attempt_id: int, frame: dict[str, Any]) -> None:
+        """Hand a live frame (the browsers' form) to the watchers: through the coalescing
+        fan-out, never one channel-layer message per frame per group."""
         fanout().live(organisation_id=self.station.organisation_id, station_id=self.station.pk,
-                      attempt_id=payload["attempt"], frame=frame)
+                      attempt_id=attempt_id, frame=frame)
 
     async def on_event(self, message: protocol.Message) -> None:
         payload = message.payload
