@@ -22,11 +22,13 @@ def free_port() -> int:
 
 
 @contextmanager
-def daphne(env: dict[str, str], log_path: Path, *, start_timeout_s: float = 60.0) -> Iterator[int]:
-    """Serve ``lms.asgi:application`` with daphne on a free loopback port, its output in
-    ``log_path``; yields the port once it listens, then stops the server with Ctrl-C (SIGINT)
-    and checks that it stopped cleanly."""
-    port = free_port()
+def daphne(env: dict[str, str], log_path: Path, *, start_timeout_s: float = 60.0,
+           port: int | None = None) -> Iterator[int]:
+    """Serve ``lms.asgi:application`` with daphne on a free loopback port (or ``port``: a
+    server restarted where its clients look for it), its output in ``log_path``; yields the
+    port once it listens, then stops the server with Ctrl-C (SIGINT) and checks that it stopped
+    cleanly."""
+    port = port or free_port()
     with open(log_path, "w") as log:
         server = subprocess.Popen(
             [sys.executable, "-m", "daphne", "-b", "127.0.0.1", "-p", str(port), "lms.asgi:application"],

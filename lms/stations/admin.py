@@ -13,7 +13,7 @@ from lms.stations import selectors, services
 from lms.stations.models import Station
 
 KEY_NOTICE = ('Station key of {}: <code>{}</code> — copy it into the station now '
-              '(python -m simulator station --key ...); it is stored hashed and never shown again.')
+              '(python -m simulator station --key-file FILE); it is stored hashed and never shown again.')
 
 
 class StationForm(forms.ModelForm):
@@ -26,11 +26,18 @@ class StationForm(forms.ModelForm):
 class StationAdmin(ScopedAdmin):
     organisation_field = "organisation"
     form = StationForm
-    list_display = ["name", "organisation", "online", "last_seen_at", "key_prefix"]
+    list_display = ["name", "organisation", "presence", "last_seen_at", "software_version", "key_prefix"]
     list_filter = ["online", "organisation"]
     search_fields = ["name"]
-    readonly_fields = ["online", "last_seen_at", "key_prefix", "created_at"]
-    actions = ["rotate_keys"]
+    readonly_fields = ["online", "last_seen_at", "software_version", "build", "revoked_at", "key_prefix",
+                       "created_at"]
+    actions = ["rotate_keys", "revoke"]
+
+    @admin.display(description="presence")
+    def presence(self, station: Station) -> str:
+        if station.revoked_at is not None:
+            return "revoked"
+        return "online" if station.is_online else "offline"
 
     def visible(self, request: HttpRequest) -> QuerySet:
         return selectors.stations_managed_by(request.user)
@@ -57,3 +64,11 @@ class StationAdmin(ScopedAdmin):
         for station in queryset:
             key = services.station_key_rotate(station=station)
             self.message_user(request, format_html(KEY_NOTICE, station.name, key), messages.WARNING)
+
+    @admin.action(description="Revoke the selected stations (their keys stop working; a new key brings one back)",
+                  permissions=["change"])
+    def revoke(self, request: HttpRequest, queryset: QuerySet) -> None:
+        for station in queryset:
+            services.station_revoke(station=station)
+        self.message_user(request, f"Revoked {len(queryset)} station(s): their sockets are closed and their "
+                                   "keys refused until they are given new ones.", messages.SUCCESS)
