@@ -83,3 +83,128 @@ class FakeHTTP:
     @property
     def posts(self) -> list[Received]:
         return [r for r in self.received if r.method == "POST"]
+
+
+class FakeLMS:
+    """A station websocket server (``websockets.asyncio.server.serve``) in a thread, with an HTTP
+    server (:class:`FakeHTTP`) behind the same port: a small proxy sends ``GET /ws/...`` to the
+    websocket side and everything else to the HTTP side, as one LMS origin does.
+
+    It accepts every hello (``heartbeat_s``), answers every call from the station with
+    ``result``, and records every frame it gets (``received``: (connection number, document))
+    and each handshake's headers (``handshakes``). The test sends with :meth:`send` and drops
+    the connection with :meth:`drop`.
+    """
+
+    def __init__(self, heartbeat_s: int = 1, http_statuses=(201,)) -> None:
+        import asyncio
+
+        self.heartbeat_s = heartbeat_s
+        self.http = FakeHTTP(http_statuses)
+        self.received: list[tuple[int, dict]] = []
+        self.handshakes: list = []  # each connection's handshake request headers
+        self.connections: list = []
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
+        self._lock = threading.Lock()
+
+    # --- the test's side -----------------------------------------------------------------
+    def __enter__(self) -> FakeLMS:
+        import asyncio
+
+        self.http.__enter__()
+        self.thread.start()
+        asyncio.run_coroutine_threadsafe(self._start(), self.loop).result(10)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import asyncio
+
+        asyncio.run_coroutine_threadsafe(self._stop(), self.loop).result(10)
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(10)
+        self.http.__exit__(*exc)
+
+    def send(self, text: str) -> None:
+        """Send a frame on the newest connection."""
+        import asyncio
+
+        asyncio.run_coroutine_threadsafe(self.connections[-1].send(text), self.loop).result(10)
+
+    def drop(self) -> None:
+        """Cut the newest connection as a network fault does (no closing handshake)."""
+        self.loop.call_soon_threadsafe(self.connections[-1].transport.abort)
+
+    def frames(self, kind: str | None = None) -> list[dict]:
+        with self._lock:
+            return [d for _, d in self.received if kind is None or d.get("type") == kind]
+
+    def wait_for(self, predicate, timeout: float = 60.0, what: str = "the station"):
+        import time
+
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            value = predicate()
+            if value:
+                return value
+            time.sleep(0.02)
+        raise AssertionError(f"timed out waiting for {what}; got {[d.get('type') for d in self.frames()]}")
+
+    # --- the server ----------------------------------------------------------------------
+    async def _start(self) -> None:
+        import asyncio
+
+        from websockets.asyncio.server import serve
+
+        self.ws_server = await serve(self._handler, "127.0.0.1", 0)
+        self.ws_port = self.ws_server.sockets[0].getsockname()[1]
+        self.proxy = await asyncio.start_server(self._proxy, "127.0.0.1", 0)
+        self.port = self.proxy.sockets[0].getsockname()[1]
+        self.origin = f"http://127.0.0.1:{self.port}"
+
+    async def _stop(self) -> None:
+        self.ws_server.close()
+        self.proxy.close()
+
+    async def _proxy(self, reader, writer) -> None:
+        import asyncio
+
+        first = await reader.readline()
+        port = self.ws_port if first.startswith(b"GET /ws/") else self.http.server.server_address[1]
+        upstream_reader, upstream_writer = await asyncio.open_connection("127.0.0.1", port)
+        upstream_writer.write(first)
+
+        async def pipe(source, sink) -> None:
+            try:
+                while data := await source.read(65536):
+                    sink.write(data)
+                    await sink.drain()
+            except (ConnectionError, OSError):
+                pass
+            finally:
+                sink.close()
+
+        await asyncio.gather(pipe(reader, upstream_writer), pipe(upstream_reader, writer))
+
+    async def _handler(self, ws) -> None:
+        from simulator.station import protocol
+
+        with self._lock:
+            self.connections.append(ws)
+            number = len(self.connections)
+            self.handshakes.append(ws.request.headers)
+        try:
+            async for raw in ws:
+                document = json.loads(raw)
+                with self._lock:
+                    self.received.append((number, document))
+                kind, message_id = document.get("type"), document.get("id")
+                if kind == "hello":
+                    await ws.send(protocol.encode("server", "accepted", {
+                        "station": {"id": 3, "name": "Bay 1", "organisation": "Tunnel Co"},
+                        "heartbeat_s": self.heartbeat_s, "server_time": "2026-01-01T00:00:00Z"},
+                        id=message_id))
+                elif message_id is not None and kind in protocol.CALLS:
+                    await ws.send(protocol.encode("server", "result", {}, id=message_id))
+        except Exception:  # noqa: BLE001 (a dropped connection ends the handler)
+            pass
