@@ -98,7 +98,7 @@ class LinkState:
             return f"online as {self.station['name']} ({self.station['organisation']})"
         if self.phase == OFFLINE and self.retry_at is not None:
             left = max(0.0, self.retry_at - (time.monotonic() if now is None else now))
-            return f"offline, retrying in {left:.0f} s ({self.detail})"
+            return f"offline, retrying in {left:.1f} s ({self.detail})"
         return f"{self.phase} ({self.detail})" if self.detail else self.phase
 
 
@@ -136,6 +136,9 @@ class _Outgoing:
                 if oldest_event is not None:
                     self._queue.remove(oldest_event)
                     self.dropped_events += 1
+                    if self.dropped_events % 500 == 1:  # said once, then now and then: not per event
+                        log.warning("the link has been down long: %d event(s) dropped so far "
+                                    "(results are safe in the outbox)", self.dropped_events)
             self._queue.append(item)
 
     def put_live(self, item: _Queued) -> None:
@@ -187,7 +190,7 @@ class Link:
         self._seq = 0
         self._unanswered: dict[str, _Queued] = {}  # attempt calls sent, by id (loop thread only)
         self._connection = 0
-        self._state = LinkState(CONNECTING)
+        self._state = LinkState(STOPPED)  # until the thread starts: its first try is a change
         self._state_lock = threading.Lock()
         self._state_listeners: list[Callable[[LinkState], None]] = []
         self._loop: asyncio.AbstractEventLoop | None = None

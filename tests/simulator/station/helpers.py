@@ -90,16 +90,19 @@ class FakeLMS:
     server (:class:`FakeHTTP`) behind the same port: a small proxy sends ``GET /ws/...`` to the
     websocket side and everything else to the HTTP side, as one LMS origin does.
 
-    It accepts every hello (``heartbeat_s``), answers every call from the station with
-    ``result``, and records every frame it gets (``received``: (connection number, document))
+    It accepts every hello (``heartbeat_s``; or closes with ``hello_close``), answers every
+    call from the station with ``result`` (heartbeats only with ``answer_heartbeats``), and records every frame it gets (``received``: (connection number, document))
     and each handshake's headers (``handshakes``). The test sends with :meth:`send` and drops
     the connection with :meth:`drop`.
     """
 
-    def __init__(self, heartbeat_s: int = 1, http_statuses=(201,)) -> None:
+    def __init__(self, heartbeat_s: int = 1, http_statuses=(201,), *, hello_close: int | None = None,
+                 answer_heartbeats: bool = True) -> None:
         import asyncio
 
         self.heartbeat_s = heartbeat_s
+        self.hello_close = hello_close  # close with this code instead of accepting a hello
+        self.answer_heartbeats = answer_heartbeats
         self.http = FakeHTTP(http_statuses)
         self.received: list[tuple[int, dict]] = []
         self.handshakes: list = []  # each connection's handshake request headers
@@ -199,7 +202,11 @@ class FakeLMS:
                 with self._lock:
                     self.received.append((number, document))
                 kind, message_id = document.get("type"), document.get("id")
-                if kind == "hello":
+                if kind == "hello" and self.hello_close is not None:
+                    await ws.close(self.hello_close, "refused")
+                elif kind == "heartbeat" and not self.answer_heartbeats:
+                    continue
+                elif kind == "hello":
                     await ws.send(protocol.encode("server", "accepted", {
                         "station": {"id": 3, "name": "Bay 1", "organisation": "Tunnel Co"},
                         "heartbeat_s": self.heartbeat_s, "server_time": "2026-01-01T00:00:00Z"},
