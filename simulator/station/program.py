@@ -274,7 +274,7 @@ class StationProgram:
         speed = self.config.speed
         started = time.monotonic()
         next_live = 0.0
-        next_sample = 0.0
+        next_sample = SERIES_INTERVAL_S
         result = None
         while not session.ended:
             stopped = self._poll(attempt)

@@ -142,7 +142,7 @@ def test_the_results_are_uploaded_once_with_the_session_log_field_and_map(run):
     document = protocol.check_result_document(json.loads(document_bytes))
     assert document["attempt"] == ATTEMPT and document["stopped"] is None
     assert document["stats"]["time_s"] == pytest.approx(2.0)
-    assert document["series"]["time_s"][:3] == [0.5, 1.0, 1.5] or document["series"]["time_s"][0] <= 0.5
+    assert document["series"]["time_s"] == [0.5, 1.0, 1.5, 2.0]
     assert len(document["series"]["sprayed_m3"]) == len(document["series"]["time_s"])
     for name in ("log", "field", "map"):
         assert hashlib.sha256(post.parts[name][1]).hexdigest() == document["files"][name]
