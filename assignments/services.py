@@ -435,8 +435,12 @@ def _station_attempt(*, attempt_id: int, station) -> Attempt:
 @transaction.atomic
 def attempt_start_on_station(*, attempt_id: int, station) -> Attempt:
     """The station reports it has begun the session of ``attempt_id`` (UploadRefused when the
-    attempt is not this station's; ValidationError when it is not launched)."""
-    return attempt_start(attempt=_station_attempt(attempt_id=attempt_id, station=station))
+    attempt is not this station's; ValidationError when it is neither launched nor running).
+    Saying it again (a station repeats an unanswered call after a reconnect) changes nothing."""
+    attempt = _station_attempt(attempt_id=attempt_id, station=station)
+    if attempt.status == AttemptStatus.RUNNING:
+        return attempt
+    return attempt_start(attempt=attempt)
 
 
 @transaction.atomic

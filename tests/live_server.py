@@ -51,4 +51,4 @@ def daphne(env: dict[str, str], log_path: Path, *, start_timeout_s: float = 60.0
         except subprocess.TimeoutExpired:
             server.kill()
             raise
-    assert server.returncode == 0, log_path.read_text()
+    assert server.returncode == 0, f"daphne exited with {server.returncode}:\n" + log_path.read_text()

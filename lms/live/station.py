@@ -34,7 +34,7 @@ from django.utils import timezone
 
 from assignments import services
 from assignments.live import attempt_status_publish, station_status_publish
-from assignments.models import Attempt, AttemptStatus
+from assignments.models import FINISHED_STATUSES, Attempt, AttemptStatus
 from lms.consumers import CloseCode, GuardedJsonConsumer
 from lms.live.fanout import fanout
 from lms.stations import services as station_services
@@ -298,17 +298,15 @@ class StationConsumer(GuardedJsonConsumer):
         logger.warning("station %s could not run attempt %s: %s", self.station.pk, attempt_id,
                        message.payload["reason"])
 
-    def _running_attempt(self, attempt_id: int) -> Attempt:
+    def _ended(self, attempt_id: int, reason: str) -> None:
         attempt = (Attempt.objects.select_related("version__assignment", "station")
                    .filter(pk=attempt_id, station_id=self.station.pk).first())
         if attempt is None:
             raise protocol.ProtocolError(protocol.UNKNOWN_ATTEMPT, f"attempt {attempt_id} was not launched on this station")
+        if attempt.status in FINISHED_STATUSES:
+            return  # said again after a reconnect, and its result is in already
         if attempt.status != AttemptStatus.RUNNING:
             raise protocol.ProtocolError(protocol.WRONG_STATE, f"attempt {attempt_id} is {attempt.status}, not running")
-        return attempt
-
-    def _ended(self, attempt_id: int, reason: str) -> None:
-        attempt = self._running_attempt(attempt_id)
         attempt_status_publish(attempt, ended_reason=reason)
 
     async def on_attempt_ended(self, message: protocol.Message) -> None:

@@ -88,7 +88,7 @@ for letter in "ab":
     assignment = Assignment.objects.create(title=f"Short wall {letter.upper()}", organisation=organisation,
                                            goal="Spray the wall.", environment=env.content_hash,
                                            time_limit_s=time_limit)
-    assignment.requirements.create(position=1, metric=metrics.SPRAYED_M3.name, op=">=", value=0.001)
+    assignment.requirements.create(position=1, metric=metrics.PATH_LENGTH_M.name, op=">=", value=0.5)
     assignment_publish(assignment=assignment)
     course = Course.objects.create(title=f"Course {letter.upper()}", organisation=organisation, published=True)
     CourseAssignment.objects.create(course=course, assignment=assignment, position=1)
@@ -108,7 +108,7 @@ class Server:
         self.env.update(DJANGO_SETTINGS_MODULE="lms.settings", DEBUG="0", SOE_DATA_DIR=str(tmp_path / "server"),
                         SECRET_KEY="stations-e2e-" + uuid.uuid4().hex * 2, ALLOWED_HOSTS="127.0.0.1",
                         SOE_STORE_DIR=str(tmp_path / "server-store"), STATION_HEARTBEAT_S="1",
-                        REDIS_PREFIX=f"soe-e2e-{uuid.uuid4().hex[:8]}")
+                        REDIS_PREFIX=f"soe-e2e-{uuid.uuid4().hex[:8]}", PYTHONFAULTHANDLER="1")
         setup = subprocess.run([sys.executable, "-c", SETUP, str(tmp_path), str(time_limit_s),
                                 self.env["SOE_STORE_DIR"]], cwd=ROOT, env=self.env, capture_output=True,
                                text=True, timeout=300)
@@ -218,6 +218,12 @@ class Station:
 
     def log(self) -> str:
         return "\n".join(p.read_text() for p in sorted(self.data.parent.glob(f"station-{self.letter}-*.log")))
+
+    def wait_log(self, text: str, *, count: int = 1, timeout_s: float = 60) -> None:
+        deadline = time.monotonic() + timeout_s
+        while self.log().count(text) < count:
+            assert time.monotonic() < deadline, f"{text!r} not {count} times in the station's log:\n{self.log()}"
+            time.sleep(0.2)
 
     def outbox(self) -> list[Path]:
         root = self.data / "outbox"
@@ -400,12 +406,14 @@ def test_the_session_goes_on_through_a_dropped_socket_and_a_server_restart(tmp_p
         server.wait_status(attempt_id, {"running"})
         time.sleep(1.5)
         proxy.cut()  # the network drops; the server sees the socket close
-        server.wait_station("a", online=False, timeout_s=20)
-        server.wait_station("a", online=True, timeout_s=60)  # the station came back by itself
+        station.wait_log("online as Bay A", count=2)  # the station came back by itself
+        time.sleep(3)  # and goes on: heartbeats and live frames on its new socket
         assert server.attempt(attempt_id)[0] == "running"
         server.stop()  # and the server restarts while the station is connected
         time.sleep(1.0)
         server.start()
+        station.wait_log("online as Bay A", count=3)
+        assert server.attempt(attempt_id)[0] == "running"
         assert server.wait_status(attempt_id, {"finished"}, timeout_s=120) == "finished"
     finally:
         assert station.stop() == 0
