@@ -1,8 +1,8 @@
-"""Routes of the attempt pages."""
+"""Routes of the attempt pages and the instructor's monitor."""
 
 from django.urls import path
 
-from assignments import views
+from assignments import monitor, views
 
 app_name = "assignments"
 
@@ -12,5 +12,7 @@ urlpatterns = [
     path("attempts/<int:attempt_id>/thickness-map.png", views.attempt_thickness_map, name="thickness_map"),
     path("attempts/<int:attempt_id>/override/", views.attempt_override, name="attempt_override"),
     path("attempts/<int:attempt_id>/cancel/", views.attempt_cancel, name="attempt_cancel"),
+    path("monitor/", monitor.monitor, name="monitor"),
+    path("monitor/attempts/<int:attempt_id>/end/", monitor.monitor_attempt_end, name="monitor_attempt_end"),
     path("environments/<slug:name>/preview.png", views.environment_preview, name="environment_preview"),
 ]
