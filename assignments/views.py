@@ -5,7 +5,8 @@ a launched attempt, and environment previews for the admin.
 Who may open an attempt: its student, and the instructors and company admins of the student's
 organisations (``lms.accounts.selectors.students_visible_to``); anyone else gets 404. Only the
 instructors of the student's organisations may override the grade; the student and those
-instructors may cancel a launched attempt (anyone else who may see it gets 403).
+instructors may cancel a launched attempt (anyone else who may see it gets 403); the same people
+see the live panel of a launched or running attempt (company admins see its status only).
 Launched attempts past their expiry are expired before any of these pages reads them.
 """
 
@@ -21,10 +22,12 @@ from django.views.decorators.http import require_GET, require_POST
 
 from assignments import previews, services
 from assignments.forms import AttemptCancelForm, GradeOverrideForm
-from assignments.models import Attempt, AttemptStatus
+from assignments.live_view import attempt_live_config
+from assignments.models import OPEN_STATUSES, Attempt, AttemptStatus
 from assignments.plots import charts_for
 from assignments.selectors import (
     attempt_cancellable_by,
+    attempt_watchable_by,
     attempts_of_students,
     overrides_of_students,
     result_end_causes,
@@ -118,7 +121,8 @@ def _stat_rows(stats: dict[str, float]) -> list[dict]:
 def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
     """An attempt: status, per-requirement outcome, thickness map; for instructors the full
     statistics, plots over time and the grade override form; while it is launched, its expiry
-    and, for its student and their instructors, the cancel form."""
+    and, for its student and their instructors, the cancel form; while it is launched or
+    running, for them too, the live panel (``static/js/attempt_live.js``)."""
     services.attempts_expire()
     attempt = _attempt_or_404(request, attempt_id)
     result = getattr(attempt, "result", None)
@@ -127,6 +131,8 @@ def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
                "may_grade": _may_grade(request, attempt), "scenario": attempt.version.to_scenario()}
     if attempt.status == AttemptStatus.LAUNCHED and attempt_cancellable_by(attempt, request.user):
         context["cancel_form"] = AttemptCancelForm()
+    if attempt.status in OPEN_STATUSES and attempt_watchable_by(attempt, request.user):
+        context["live_config"] = attempt_live_config(attempt)
     if result is not None:
         context["outcomes"] = _outcome_rows(result)
         context["ended"] = _end_sentences(result)
