@@ -2,7 +2,8 @@
 
 The key figures are the few statistics a student and an instructor watch while a session runs.
 :data:`KEY_FIGURES` is the one list of them: the pages pass it to their scripts with
-:func:`key_figures_json` (the scripts never name a metric themselves), and the monitor's
+:func:`key_figures_json`, as JSON in a ``data-config`` attribute (the scripts never name a
+metric themselves), and the monitor's
 websocket consumer picks the statistics it forwards from the same tuple.
 """
 
@@ -72,7 +73,7 @@ def attempt_requirement_texts(attempt: Attempt) -> list[str]:
 
 
 def attempt_live_config(attempt: Attempt) -> dict[str, Any]:
-    """What the attempt page's script needs (``json_script``): where the socket is, the
+    """What the attempt page's script needs (JSON in the panel's ``data-config``): where the socket is, the
     requirements with how to print their values, the key figures and the statuses in which
     the attempt is still live (any other one reloads the page to show the outcome)."""
     scenario = attempt.version.to_scenario()
@@ -134,6 +135,6 @@ def monitor_rows(user: AnyUser) -> list[MonitorRow]:
 
 
 def monitor_config() -> dict[str, Any]:
-    """What the monitor's script needs (``json_script``): the socket and the key figures."""
+    """What the monitor's script needs (JSON in the table's ``data-config``): the socket and the key figures."""
     return {"socket_path": "/ws/monitor/", "figures": key_figures_json(), "time_key": metrics.TIME_S.name,
             "open_statuses": [str(status) for status in OPEN_STATUSES], "state_labels": STATION_STATE_LABELS}

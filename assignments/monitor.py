@@ -9,6 +9,8 @@ monitor socket.
 
 from __future__ import annotations
 
+import json
+
 from django.contrib import messages
 from django.contrib.auth.decorators import login_required
 from django.core.exceptions import PermissionDenied, ValidationError
@@ -38,7 +40,8 @@ def monitor(request: HttpRequest) -> HttpResponse:
     # The script builds an end form for a station that becomes busy: it puts the attempt's id
     # in place of this 0.
     config = {**monitor_config(), "end_url": reverse("assignments:monitor_attempt_end", args=[0])}
-    return render(request, "monitor/monitor.html", {"rows": monitor_rows(request.user), "config": config})
+    return render(request, "monitor/monitor.html", {"rows": monitor_rows(request.user), "config": config,
+                                                    "config_json": json.dumps(config)})
 
 
 @login_required

@@ -12,6 +12,8 @@ Launched attempts past their expiry are expired before any of these pages reads 
 
 from __future__ import annotations
 
+import json
+
 from django.contrib import messages
 from django.contrib.auth.decorators import login_required
 from django.core.exceptions import PermissionDenied, ValidationError
@@ -133,6 +135,7 @@ def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
         context["cancel_form"] = AttemptCancelForm()
     if attempt.status in OPEN_STATUSES and attempt_watchable_by(attempt, request.user):
         context["live_config"] = attempt_live_config(attempt)
+        context["live_config_json"] = json.dumps(context["live_config"])
     if result is not None:
         context["outcomes"] = _outcome_rows(result)
         context["ended"] = _end_sentences(result)

@@ -9,12 +9,12 @@
         nozzle, spraying}; L.requirements[i] is the page's requirement i. A frame whose seq is
    not above the last one seen is dropped (after a reconnect frames may come out of order).
    When the status leaves the open ones the page reloads once to show the server's outcome.
-   Figures, labels, units and statuses come from the page's json_script config. */
+   Figures, labels, units and statuses come from the panel's data-config (live_view.py). */
 (function () {
   "use strict";
 
   var live = window.SOELive;
-  var config = live && live.config("attempt-live-config");
+  var config = live && live.config("live-panel");
   if (!config) { return; }
 
   var EVENTS_SHOWN = 5;

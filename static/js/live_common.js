@@ -1,6 +1,6 @@
 /* SOE live pages: the socket that reconnects with backoff, and how a live value is printed.
    Shared by attempt_live.js and monitor.js (loaded before them). It names no metric: each page
-   gets its figures, labels and units from the server (json_script, assignments/live_view.py). */
+   gets its figures, labels and units from the server (data-config, assignments/live_view.py). */
 (function () {
   "use strict";
 
@@ -99,10 +99,12 @@
     return display.unit === "°" ? text + display.unit : text + "\u00a0" + display.unit;
   }
 
-  /* The page's configuration from its json_script element. */
+  /* The page's configuration: JSON in the data-config attribute of the element `id` (an
+     attribute, not a <script> block: the pages carry no inline script of any kind). */
   function config(id) {
     var element = document.getElementById(id);
-    return element ? JSON.parse(element.textContent) : null;
+    var text = element && element.getAttribute("data-config");
+    return text ? JSON.parse(text) : null;
   }
 
   /* Put `text` in an aria-live region so that it is announced even when it repeats. */

@@ -7,12 +7,12 @@
         live: {seq, time_s, time_left_s, stats: {...}, requirements: [...]}|null}
    Rows are merged by id; a station's live figures whose seq is not above the last one seen
    for the same attempt are dropped. The figures, their labels and units, the state words and
-   the end form's address come from the page's json_script config. */
+   the end form's address come from the table's data-config (live_view.py). */
 (function () {
   "use strict";
 
   var live = window.SOELive;
-  var config = live && live.config("monitor-config");
+  var config = live && live.config("monitor-table");
   var table = document.getElementById("monitor-table");
   if (!config || !table) { return; }
 
@@ -26,9 +26,13 @@
 
   function cell(row, name) { return row.querySelector('[data-cell="' + name + '"]'); }
 
+  // Today's times as a clock, older ones with the date: the column stays narrow.
   function localTime(element) {
     var when = new Date(element.getAttribute("datetime"));
-    if (!isNaN(when.getTime())) { element.textContent = when.toLocaleString(); }
+    if (isNaN(when.getTime())) { return; }
+    var today = when.toDateString() === new Date().toDateString();
+    element.textContent = today ? when.toLocaleTimeString() : when.toLocaleString();
+    element.title = when.toLocaleString();
   }
 
   function setLastSeen(row, iso) {
@@ -110,11 +114,13 @@
       if (!data) { target.textContent = "—"; return; }
       var value = stats[figure.key];
       if ((value === undefined || value === null) && figure.key === config.time_key) { value = data.time_s; }
-      var text = live.format(value, figure);
+      target.textContent = live.format(value, figure);
       if (figure.key === config.time_key && typeof data.time_left_s === "number") {
-        text += " · " + live.clock(data.time_left_s) + " left";
+        var left = document.createElement("span");
+        left.className = "small muted left";
+        left.textContent = live.clock(data.time_left_s) + " left";
+        target.appendChild(left);
       }
-      target.textContent = text;
     });
   }
 
