@@ -16,8 +16,8 @@ from typing import Any
 
 from django.urls import reverse
 
+from assignments.live_view import attempt_requirement_texts, station_state
 from assignments.models import OPEN_STATUSES, Attempt
-from assignments.wording import requirement_sentence
 from lms.stations.live import attempt_group, monitor_group, publish
 from lms.stations.models import Station
 
@@ -38,8 +38,7 @@ def attempt_info(attempt: Attempt, *, ended_reason: str | None = None) -> dict[s
         "status_display": attempt.get_status_display(),
         "station": attempt.station.name if attempt.station_id else None,
         "assignment": attempt.version.assignment.title,
-        "requirements": [requirement_sentence(r.metric, r.op, r.value, r.region)
-                         for r in scenario.rules.requirements],
+        "requirements": attempt_requirement_texts(attempt),
         "time_limit_s": scenario.time_limit_s,
         "ended_reason": ended_reason,
         "result": _result_info(attempt),
@@ -55,10 +54,7 @@ def station_info(station: Station, attempt: Attempt | None | bool = True) -> dic
     if attempt is True:
         attempt = (Attempt.objects.filter(station=station, status__in=OPEN_STATUSES)
                    .select_related("student", "version__assignment").first())
-    if not station.is_online:
-        state = "offline"
-    else:
-        state = "busy" if attempt is not None else "online"
+    state = station_state(station, attempt)
     return {
         "id": station.pk,
         "name": station.name,
