@@ -50,6 +50,10 @@ FIELD_REFRESH_S = 0.5
 # much as minutes of controls) and how many cores can share a replay (four stretches in ten
 # minutes); a station writes one between two steps (bench/RESULTS.md has what it costs).
 CHECKPOINT_EVERY_S = 150.0
+# A live view (the station's stream to the LMS) sees the field summary over the assessed region
+# at most this stale, in simulated seconds: a summary costs tens of milliseconds on a 1-2 M
+# vertex tunnel, which at 10 live frames a second would take most of a station's time.
+LIVE_FIELD_REFRESH_S = 1.0
 
 # Metrics summarised from the thickness field, the costly part of a snapshot.
 _FIELD_METRICS = frozenset(m.name for m in metrics.METRICS if m.per_region) | {metrics.BOTTOM_UP_SCORE.name}
@@ -289,6 +293,9 @@ class Session:
             elif metric.name in _FIELD_METRICS and not (region is None and metric.name == metrics.ADHERED_M3.name):
                 self._field_names.setdefault(region, set()).add(metric.name)
         self._field_cache: dict[str, float] = {}
+        self._live_field: dict[str, float] | None = None
+        self._live_field_key: tuple[int, int] | None = None
+        self._live_field_time = -math.inf
         self._field_state: tuple[int, int] | None = None  # the field's state at the last summary
         self._checks = [(rule.key, OPS[rule.op], rule.value)
                         for rule in self.rules.requirements + self.rules.ending_conditions]
@@ -824,6 +831,22 @@ class Session:
         stats = self._counters()
         stats.update(self._field(None))
         stats[metrics.BOTTOM_UP_SCORE.name] = self._bottom_up()
+        return stats
+
+    def live_stats(self) -> dict[str, float]:
+        """The statistics a live view shows, cheap enough for every frame: the running totals,
+        exact now, and the field metrics over the assessed region as they were at most
+        :data:`LIVE_FIELD_REFRESH_S` of simulated time ago (summarised again only when the
+        concrete or the washing has changed since). Keyed like :meth:`stats`; final statistics
+        come from :meth:`stats` or :meth:`snapshot`, never from here."""
+        key = (int(self.env.seg_version.sum()), self.washing.washed_count)
+        stale = self.time_s - self._live_field_time >= LIVE_FIELD_REFRESH_S
+        if self._live_field is None or (key != self._live_field_key and stale):
+            self._live_field = self._field(None)
+            self._live_field_key = key
+            self._live_field_time = self.time_s
+        stats = self._counters()
+        stats.update(self._live_field)
         return stats
 
     def snapshot(self) -> dict[str, float]:

@@ -343,7 +343,7 @@ class StationProgram:
         self.link.live({
             "attempt": attempt, "time_s": session.time_s,
             "time_left_s": None if limit is None else max(0.0, limit - session.time_s),
-            "stats": finite_stats(session.snapshot(), keep_none=True), "requirements": requirements,
+            "stats": finite_stats(session.live_stats(), keep_none=True), "requirements": requirements,
             "nozzle": {"position": [float(v) for v in result.nozzle], "direction": [float(v) for v in result.jet_dir]},
             "spraying": bool(result.split.sprayed_m3 > 0),
         })

@@ -3,8 +3,12 @@
 One company with an instructor, a company admin, three students and a station; the built-in
 course "Shotcrete nozzleman — basic", with the three students enrolled. Running it again
 changes nothing except the station's key, which is stored hashed and so is issued anew each
-time to be printed.
+time to be printed; ``--station-key-file FILE`` also writes it into FILE (readable by its owner
+only) for the demo station program that ``scripts/run.sh`` starts.
 """
+
+import os
+from pathlib import Path
 
 from django.contrib.auth import get_user_model
 from django.core.management.base import BaseCommand
@@ -31,6 +35,10 @@ STATION = "Training bay 1"
 
 class Command(BaseCommand):
     help = "Create the demo data used by the README's run command and print the logins."
+
+    def add_arguments(self, parser) -> None:
+        parser.add_argument("--station-key-file", type=Path, metavar="FILE",
+                            help="also write the demo station's new key into FILE (mode 600)")
 
     @transaction.atomic
     def handle(self, *args, **options) -> None:
@@ -65,4 +73,13 @@ class Command(BaseCommand):
         for login, secret, role, _, _ in PEOPLE:
             self.stdout.write(f"  {role.label.lower():13s}  {login} / {secret}")
         self.stdout.write(f"Company: {COMPANY}; course: {course.title} ({course.items.count()} assignments)")
-        self.stdout.write(f"Station {STATION!r} key (new on every run): {key}")
+        key_file = options.get("station_key_file")
+        if key_file is not None:
+            key_file.parent.mkdir(parents=True, exist_ok=True)
+            descriptor = os.open(key_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            with os.fdopen(descriptor, "w") as handle:
+                handle.write(key + "\n")
+            os.chmod(key_file, 0o600)
+            self.stdout.write(f"Station {STATION!r}: a new key is in {key_file}")
+        else:
+            self.stdout.write(f"Station {STATION!r} key (new on every run): {key}")
