@@ -33,10 +33,13 @@ SERVER=$!
 python -m simulator station --server "http://${HOST}:${PORT}" --key-file "$DEMO_STATION_DIR/key" \
     --device autopilot --headless --data-dir "$DEMO_STATION_DIR" &
 STATION=$!
+# Background jobs of a script ignore Ctrl-C (SIGINT), so both are told with SIGTERM, which each
+# takes as "stop cleanly": the station ends a running session into its outbox first.
 stop() {
     kill -TERM "$STATION" 2>/dev/null || true
-    kill -INT "$SERVER" 2>/dev/null || true
-    wait "$STATION" "$SERVER" 2>/dev/null || true
+    wait "$STATION" 2>/dev/null || true
+    kill -TERM "$SERVER" 2>/dev/null || true
+    wait "$SERVER" 2>/dev/null || true
 }
 trap stop INT TERM
 # Either one ending ends the demo: a server that cannot start leaves nothing for the station.

@@ -1,7 +1,8 @@
 /* The instructor's monitor (templates/monitor/monitor.html): keeps the server-rendered stations
    table live from /ws/monitor/ (the browser sends nothing).
      {"type": "monitor.state", "stations": [S, ...]}    on connect: every station
-     {"type": "monitor.update", "stations": [S, ...]}   only the stations that changed
+     {"type": "monitor.update", "stations": [S, ...]}   only the stations that changed, and of
+                                                        them only what changed (merged by id)
    S = {id, name, organisation, state: "offline"|"online"|"busy", last_seen: iso8601|null,
         software_version, attempt: {id, student, assignment, status, status_display, url}|null,
         live: {seq, time_s, time_left_s, stats: {...}, requirements: [...]}|null}
@@ -133,8 +134,16 @@
     return row;
   }
 
-  function applyStation(station) {
-    if (!station || station.id === undefined) { return; }
+  // What the socket has said of each station: an update may carry only some fields (the live
+  // figures arrive alone, a status change without them), so each is merged into what is known.
+  var known = {};
+
+  function applyStation(update) {
+    if (!update || update.id === undefined) { return; }
+    var station = Object.assign({}, known[update.id] || {}, update);
+    if (!station.attempt) { station.live = null; }
+    known[update.id] = station;
+    if (station.name === undefined) { return; }  // nothing to show until its state is known
     var row = rowOf(station.id) || newRow(station);
     cell(row, "name").textContent = station.name;
     cell(row, "organisation").textContent = station.organisation;
