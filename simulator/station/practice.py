@@ -114,6 +114,7 @@ class PracticeApp:
         self.options = options
         self.results: dict | None = None
         self.shown_results = False
+        self.quit_seen = False  # the window's close button was pressed
 
     # --- set-up -------------------------------------------------------------------------------
     def _open_window(self):
@@ -175,8 +176,9 @@ class PracticeApp:
             return SerialRemote(spec.split(":", 1)[1])
         raise PracticeError(f"unknown device {spec!r}; use keyboard, gamepad or serial:PORT")
 
-    def _start_session(self) -> None:
-        self.session = self.make_session()
+    def start_session(self, session) -> None:
+        """Show ``session`` from now on (a fresh camera, no results)."""
+        self.session = session
         self.view = SessionView(self.session, particles_seed=self.options.seed)
         self.renderer.set_environment(self.session.env, self.session.assessed)
         self.rig = CameraRig(mode=self.options.camera)
@@ -195,76 +197,101 @@ class PracticeApp:
     # --- the loop -----------------------------------------------------------------------------
     def run(self) -> int:
         """Open the window, run until the results screen is closed; returns an exit status."""
-        self._open_window()
-        pygame = self.pygame
         try:
-            self.device = self._open_device()
-            self.renderer = Renderer(self.ctx, self.options.size)
-            self._start_session()
-            self._stereo = self.options.stereo
-            self._fly = False
-            self._drag_start = None
+            self.open()
+            self.start_session(self.make_session())
             results_shown_at = None
-            last = time.perf_counter()
+            self.reset_clock()
             running = True
             while running:
-                now = time.perf_counter()
-                frame_dt, last = min(now - last, 0.25), now
-                look = [0.0, 0.0]
-                click = None
-                next_view = False
-                for event in pygame.event.get():
-                    if event.type == pygame.QUIT:
-                        running = False
-                    elif self.ended:
-                        if event.type == pygame.KEYDOWN:
-                            running = False
-                    elif event.type == pygame.KEYDOWN and self._app_key(event.key):
-                        next_view = next_view or event.key == pygame.K_TAB
-                    elif event.type == pygame.MOUSEMOTION:
-                        look[0] += event.rel[0]
-                        look[1] += event.rel[1]
-                    elif event.type == pygame.MOUSEBUTTONDOWN and event.button == 3:
-                        self._set_fly(True)
-                    elif event.type == pygame.MOUSEBUTTONUP and event.button == 3:
-                        self._set_fly(False)
-                    elif event.type == pygame.MOUSEBUTTONDOWN and event.button == 1:
-                        self._drag_start = event.pos
-                    elif event.type == pygame.MOUSEBUTTONUP and event.button == 1:
-                        if self._drag_start is not None and np.hypot(
-                                event.pos[0] - self._drag_start[0],
-                                event.pos[1] - self._drag_start[1]) < CLICK_SLOP_PX:
-                            w, h = self.options.size
-                            click = (event.pos[0] / w * 2 - 1, 1 - event.pos[1] / h * 2)
-                        self._drag_start = None
-                    elif not (self._fly and event.type in (pygame.KEYDOWN, pygame.KEYUP)
-                              and pygame.key.name(event.key) in FLY_KEYS):
-                        handler = getattr(self.device, "handle_pygame_event", None)
-                        if handler is not None:
-                            handler(event)
-                if not running:
+                frame_dt, now = self.tick()
+                if not self.events():
                     break
                 controls = None
                 if not self.ended and not self.paused:
-                    controls = self._advance(frame_dt)
+                    controls = self.advance(frame_dt)
                 if self.ended and results_shown_at is None:
                     results_shown_at = now
                     self._finish()
                 if (results_shown_at is not None and self.options.results_s is not None
                         and now - results_shown_at >= self.options.results_s):
                     running = False
-                self._draw(frame_dt, look, click, next_view, controls)
-                pygame.display.flip()
-                self.options.frames += 1
+                self.draw(frame_dt, controls)
             return 0
         finally:
-            device = getattr(self, "device", None)
-            if device is not None:
-                device.close()
-            session = getattr(self, "session", None)
-            if session is not None:
-                session.close()
-            pygame.display.quit()
+            self.close()
+
+    def open(self) -> None:
+        """Open the window, the device (None for ``device_spec`` "none") and the renderer."""
+        self._open_window()
+        self.device = None if self.device_spec == "none" else self._open_device()
+        self.renderer = Renderer(self.ctx, self.options.size)
+        self._stereo = self.options.stereo
+        self._fly = False
+        self._drag_start = None
+        self.reset_clock()
+
+    def close(self) -> None:
+        """Close the device, the session (if one is open) and the window."""
+        device = getattr(self, "device", None)
+        if device is not None:
+            device.close()
+            self.device = None
+        session = getattr(self, "session", None)
+        if session is not None:
+            session.close()
+        if getattr(self, "pygame", None) is not None:
+            self.pygame.display.quit()
+
+    def reset_clock(self) -> None:
+        """Start the frame clock afresh (after a pause in drawing, e.g. a session being built)."""
+        self._last = time.perf_counter()
+
+    def tick(self) -> tuple[float, float]:
+        """(seconds since the last frame, at most 0.25; time.perf_counter() now)."""
+        now = time.perf_counter()
+        frame_dt, self._last = min(now - self._last, 0.25), now
+        return frame_dt, now
+
+    def events(self) -> bool:
+        """Take the window's events: the app's keys, the mouse, the device's own; False when the
+        window is to close (its close button: ``quit_seen``; any key on the results screen)."""
+        pygame = self.pygame
+        self._look = [0.0, 0.0]
+        self._click = None
+        self._next_view = False
+        running = True
+        for event in pygame.event.get():
+            if event.type == pygame.QUIT:
+                self.quit_seen = True
+                running = False
+            elif self.ended:
+                if event.type == pygame.KEYDOWN:
+                    running = False
+            elif event.type == pygame.KEYDOWN and self._app_key(event.key):
+                self._next_view = self._next_view or event.key == pygame.K_TAB
+            elif event.type == pygame.MOUSEMOTION:
+                self._look[0] += event.rel[0]
+                self._look[1] += event.rel[1]
+            elif event.type == pygame.MOUSEBUTTONDOWN and event.button == 3:
+                self._set_fly(True)
+            elif event.type == pygame.MOUSEBUTTONUP and event.button == 3:
+                self._set_fly(False)
+            elif event.type == pygame.MOUSEBUTTONDOWN and event.button == 1:
+                self._drag_start = event.pos
+            elif event.type == pygame.MOUSEBUTTONUP and event.button == 1:
+                if self._drag_start is not None and np.hypot(
+                        event.pos[0] - self._drag_start[0],
+                        event.pos[1] - self._drag_start[1]) < CLICK_SLOP_PX:
+                    w, h = self.options.size
+                    self._click = (event.pos[0] / w * 2 - 1, 1 - event.pos[1] / h * 2)
+                self._drag_start = None
+            elif not (self._fly and event.type in (pygame.KEYDOWN, pygame.KEYUP)
+                      and pygame.key.name(event.key) in FLY_KEYS):
+                handler = getattr(self.device, "handle_pygame_event", None)
+                if handler is not None:
+                    handler(event)
+        return running
 
     def _app_key(self, key: int) -> bool:
         """Handle the app's own keys; True when ``key`` was one of them."""
@@ -273,7 +300,7 @@ class PracticeApp:
             self.paused = not self.paused
         elif key == pygame.K_F5:
             self.session.close()
-            self._start_session()
+            self.start_session(self.make_session())
         elif key == pygame.K_F1:
             self.options.overlay = not self.options.overlay
         elif key == pygame.K_F2:
@@ -304,44 +331,64 @@ class PracticeApp:
             pygame.event.post(pygame.event.Event(pygame.KEYDOWN if kind == "down" else pygame.KEYUP,
                                                  key=code, mod=0, unicode="", scancode=0))
 
-    def _advance(self, frame_dt: float) -> ControlState | None:
-        """Run the session steps that fit in ``frame_dt``; the last controls used."""
+    def advance(self, frame_dt: float, *, controls=None, step=None,
+                max_steps: int = MAX_STEPS_PER_FRAME) -> ControlState | None:
+        """Run the session steps that fit in ``frame_dt`` (at most ``max_steps``); the last
+        controls used. ``controls()`` gives each step's ControlState (default: the device's;
+        None: the driver is done, the session has been stopped) and ``step(controls)`` runs
+        it (default ``session.step``; the station program reports each step to the LMS)."""
         self._post_scripted_keys()
         self.accumulated += frame_dt
-        controls = None
-        for _ in range(MAX_STEPS_PER_FRAME):
+        source = controls or self.device.poll
+        run_step = step or self.session.step
+        last = None
+        for _ in range(max_steps):
             if self.accumulated < self.session.dt:
                 break
             self.accumulated -= self.session.dt
-            controls = self.device.poll()
-            pressed = controls.button("camera") and not self._camera_held
-            self._camera_held = controls.button("camera")
+            controls_now = source()
+            if controls_now is None:
+                self.ended = True
+                break
+            pressed = controls_now.button("camera") and not self._camera_held
+            self._camera_held = controls_now.button("camera")
             if pressed:
                 self.rig.next_mode()
             if self.rig.drives_camera:  # swap: the sticks belong to the camera
-                self._sticks = {name: controls.axis(name) for name in MACHINE_AXES}
-                controls = controls.replace(axes={name: value for name, value in controls.axes.items()
-                                                  if name not in MACHINE_AXES})
-            result = self.session.step(controls)
-            self.view.observe(result, controls.device_lost)
+                self._sticks = {name: controls_now.axis(name) for name in MACHINE_AXES}
+                controls_now = controls_now.replace(axes={name: value for name, value in controls_now.axes.items()
+                                                          if name not in MACHINE_AXES})
+            last = controls_now
+            result = run_step(controls_now)
+            self.view.observe(result, controls_now.device_lost)
             duration = self.options.duration_s
             if result.ended or (duration is not None and self.session.time_s >= duration - 1e-9):
                 self.ended = True
                 break
         self.accumulated = min(self.accumulated, self.session.dt)  # too slow: run slower, not skip
-        return controls
+        return last
 
     def _finish(self) -> None:
         """End the session and prepare the results screen (and the results files)."""
         session = self.session
         out = self.options.out_dir or Path(os.environ.get("TMPDIR", "/tmp")) / f"soe-practice-{os.getpid()}"
-        self.results = write_results(session, out)
-        self.results_lines = results_lines(self.results["stats"], session.evaluation)
-        self.map_path = self.results["thickness_map"]
+        self.show_results(write_results(session, out))
+
+    def show_results(self, results: dict) -> None:
+        """Show the results screen over the view: ``results`` has the session's ``stats``, its
+        ``evaluation`` (as a dict) and its ``thickness_map`` (a PNG path, whose folder also gets
+        ``results_screen.png`` once the screen is drawn)."""
+        self.ended = True
+        self.results = results
+        self.results_lines = results_lines(results["stats"], self.session.evaluation)
+        self.map_path = results["thickness_map"]
         self.shown_results = True
 
-    def _draw(self, frame_dt: float, look, click, next_view: bool, controls: ControlState | None) -> None:
+    def draw(self, frame_dt: float, controls: ControlState | None, capture: Path | None = None) -> None:
+        """Draw the session (and the results screen, when shown) and flip the window;
+        ``capture``: also save this frame there as a PNG."""
         pygame = self.pygame
+        look, click, next_view = self._look, self._click, self._next_view
         pan_tilt_zoom = (0.0, 0.0, 0.0)
         if controls is not None:
             pan_tilt_zoom = (controls.axis("camera_pan"), controls.axis("camera_tilt"),
@@ -383,11 +430,17 @@ class PracticeApp:
         except RenderError:
             check_errors(self.ctx, "practice frame")
             raise
+        paths = [] if capture is None else [capture]
         if results is not None and not self._captured:
+            paths.append(Path(self.results["thickness_map"]).parent / "results_screen.png")
+            self._captured = True
+        if paths:
             # the same frame once more offscreen: the window's own buffer is not read back
             from PIL import Image
 
             self.renderer.render(frame)
-            Image.fromarray(self.renderer.image()).save(
-                Path(self.results["thickness_map"]).parent / "results_screen.png")
-            self._captured = True
+            image = Image.fromarray(self.renderer.image())
+            for path in paths:
+                image.save(path)
+        pygame.display.flip()
+        self.options.frames += 1
