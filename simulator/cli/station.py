@@ -1,7 +1,7 @@
 """``python -m simulator station``: the station program, connected to the LMS.
 
-``python -m simulator station --server URL --key-file FILE [--device autopilot|sloppy]
---headless [--data-dir DIR] [--speed FACTOR]`` connects to the LMS at ``URL``
+``python -m simulator station --server URL --key-file FILE [--device keyboard|gamepad|
+serial:PORT|autopilot|sloppy] [--headless] [--data-dir DIR] [--speed FACTOR] [--size WxH]`` connects to the LMS at ``URL``
 (``http(s)://host:port``; the websocket is ``ws(s)://host:port/ws/station/``), says hello with
 the station key read from the first non-empty line of ``FILE`` (sent in the Authorization
 header only, never printed) and runs the attempts the LMS launches on this station, delivering
@@ -14,8 +14,12 @@ results) and ``environments/``, the station's store of environment files by cont
 what the server sends there. SIGINT or SIGTERM stops a running attempt (its results stay in the
 outbox for the next start) and exits with status 0.
 
-The window (an idle screen, the session with the HUD, the results screen) is not part of this
-build yet: the station runs ``--headless`` with the autopilot or the sloppy operator.
+Without ``--headless`` the station opens one window for the life of the program (see
+:mod:`simulator.station.window`): the idle screen with the station's name and the link's
+state, each attempt's student and assignment, the session with the HUD driven by the device
+(keyboard by default; the autopilot and the sloppy operator drive in the window too) and the
+results screen. Closing the window stops the program as SIGTERM does. ``--headless`` needs
+the autopilot or the sloppy operator and logs only.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import sys
 from pathlib import Path
 from urllib.parse import urlsplit
 
-from simulator.cli import CommandError
+from simulator.cli import CommandError, window_size
 
 DEVICES = "keyboard|gamepad|serial:PORT|autopilot|sloppy"
 
@@ -48,6 +52,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "else ~/.local/share/soe-station)")
     parser.add_argument("--speed", type=float, default=1.0, metavar="FACTOR",
                         help="simulated seconds per wall-clock second (default 1; 0: as fast as possible)")
+    parser.add_argument("--size", type=window_size, default=(1280, 720), metavar="WIDTHxHEIGHT",
+                        help="the window's size (default 1280x720)")
 
 
 def server_urls(text: str) -> tuple[str, str]:
@@ -95,9 +101,6 @@ def run(args: argparse.Namespace) -> int:
     if args.headless and device not in ("autopilot", "sloppy"):
         raise CommandError(f"--headless needs --device autopilot or sloppy (no one can drive "
                            f"{device!r} without a window)")
-    if not args.headless:
-        raise CommandError("the station window is not part of this build yet; run with "
-                           "--headless --device autopilot or sloppy")
     if not (math.isfinite(args.speed) and args.speed >= 0):
         raise CommandError("--speed must be a number >= 0 (0: as fast as possible)")
     data_dir = args.data_dir or Path(os.environ.get("SOE_STATION_DIR") or
@@ -116,7 +119,15 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         program = StationProgram(StationConfig(ws_url=ws_url, origin=origin, key=key, data_dir=data_dir,
-                                               device=device, headless=args.headless, speed=args.speed))
+                                               device=device, headless=args.headless, speed=args.speed,
+                                               window_size=args.size))
     except OutboxError as error:
         raise CommandError(str(error)) from None
-    return program.run()
+    if args.headless:
+        return program.run()
+    from simulator.station.practice import PracticeError
+
+    try:
+        return program.run()
+    except PracticeError as error:  # no display, no device, no OpenGL 3.3: before any connection
+        raise CommandError(str(error)) from None

@@ -56,7 +56,8 @@ LIVE_INTERVAL_S = 0.1  # wall time between live frames: 10 Hz is smooth on a mon
 SERIES_INTERVAL_S = 0.5  # simulated time between the samples of the result's series
 SERIES_METRICS = (metrics.ADHESION_RATIO, metrics.WASTE_RATIO, metrics.THICKNESS_MEAN_MM,
                   metrics.COVERAGE_RATIO, metrics.SPRAYED_M3)
-HEADLESS_DEVICES = ("autopilot", "sloppy")
+HEADLESS_DEVICES = ("autopilot", "sloppy")  # operators: they need no window (the window shows them)
+LAUNCH_CARD_S = 2.0  # the least wall time the window shows a launch's student and assignment
 # the session's event kinds as the protocol names them; the others are not reported
 EVENT_KINDS = {"collision": "collision", "fallout": "fall_out", "target_popped": "target_popped",
                "requirement_met": "requirement_met", "requirement_failed": "requirement_failed",
@@ -67,8 +68,9 @@ EVENT_KINDS = {"collision": "collision", "fallout": "fall_out", "target_popped":
 @dataclass(frozen=True)
 class StationConfig:
     """How the program runs: the server's websocket URL and HTTP origin, the key, the data
-    folder (``outbox/``, ``sessions/``), the device (an operator name when headless) and the
-    speed (simulated seconds per wall-clock second; 0: as fast as possible)."""
+    folder (``outbox/``, ``sessions/``), the device (an operator name when headless; in the
+    window also keyboard, gamepad or serial:PORT), the speed (simulated seconds per wall-clock
+    second; 0: as fast as possible) and the window's size (px)."""
 
     ws_url: str
     origin: str
@@ -77,6 +79,7 @@ class StationConfig:
     device: str = "autopilot"
     headless: bool = True
     speed: float = 1.0
+    window_size: tuple[int, int] = (1280, 720)
 
 
 class LaunchFailed(RuntimeError):
@@ -108,6 +111,17 @@ class StationProgram:
                                        "headless" if config.headless else "window"],
                          station_version=__version__, build=build_id())
         self.link.on_state(self._log_state)
+        self.station: dict[str, Any] | None = None  # as the last accepted hello named it
+        self.window = None
+        self._idle_wait_s = 0.2  # between two looks at the inbox while idle
+        if not config.headless:
+            from simulator.station.window import IDLE_FRAME_S, StationWindow
+
+            self._idle_wait_s = IDLE_FRAME_S
+
+            self.window = StationWindow("none" if config.device in HEADLESS_DEVICES else config.device,
+                                        size=config.window_size, speed=config.speed,
+                                        on_quit=self.request_stop)
         self._stop = threading.Event()
         self._running: dict[str, Any] | None = None  # the launch payload of the attempt running
         self._ended: set[int] = set()  # attempts this run finished
@@ -118,11 +132,16 @@ class StationProgram:
         self._stop.set()
 
     def _log_state(self, state: LinkState) -> None:
+        if state.station:
+            self.station = state.station
         log.info("link: %s", state.describe())
 
     # --- the program ----------------------------------------------------------------------------
     def run(self) -> int:
-        """Run until stopped; the exit status (0)."""
+        """Run until stopped; the exit status (0). With a window it opens first (PracticeError
+        when it or the device cannot be had, before anything is connected)."""
+        if self.window is not None:
+            self.window.open()
         previous = {}
         if threading.current_thread() is threading.main_thread():
             for number in (signal.SIGINT, signal.SIGTERM):
@@ -134,8 +153,10 @@ class StationProgram:
         try:
             log.info("idle: waiting for an attempt")
             while not self._stop.is_set():
+                if self.window is not None:
+                    self.window.idle(self.link.state, self.station, self.config.origin)
                 try:
-                    inbound = self.link.inbox.get(timeout=0.2)
+                    inbound = self.link.inbox.get(timeout=self._idle_wait_s)
                 except queue.Empty:
                     continue
                 if inbound.message.type == "attempt.launch":
@@ -145,6 +166,8 @@ class StationProgram:
                 else:
                     self._answer_idle(inbound)
         finally:
+            if self.window is not None:
+                self.window.close()
             self.link.stop(flush_s=2.0)
             for number, handler in previous.items():
                 signal.signal(number, handler)
@@ -184,6 +207,10 @@ class StationProgram:
         self.link.reply(inbound, "result", {})
         log.info("attempt %d launched: %s, %s", attempt, launch["student"], launch["assignment"])
         self.link.running = attempt
+        shown_until = time.monotonic() + LAUNCH_CARD_S
+        if self.window is not None:
+            self.window.card(str(launch["student"]), [(str(launch["assignment"]), "text"), ("", "dim"),
+                                                      ("getting the session ready…", "dim")])
         try:
             try:
                 session = self._prepare(launch)
@@ -191,13 +218,23 @@ class StationProgram:
                 reason = str(error)[:protocol.MAX_TEXT_CHARS]
                 log.error("attempt %d cannot run: %s", attempt, reason)
                 self.link.call("attempt.failed", {"attempt": attempt, "reason": reason})
+                if self.window is not None:
+                    self.window.card("This attempt cannot run here", [(reason, "bad")],
+                                     until=time.monotonic() + LAUNCH_CARD_S * 2)
                 return
+            if self.window is not None:
+                self.window.card(str(launch["student"]), [(str(launch["assignment"]), "text"), ("", "dim"),
+                                                          ("starting", "good")], until=shown_until)
             self.link.call("attempt.started", {"attempt": attempt})
             log.info("attempt %d started", attempt)
             stopped, series = self._run_session(session, attempt)
-            self._finish(session, launch, stopped, series)
+            map_path = self._finish(session, launch, stopped, series)
         finally:
             self.link.running = None
+        if self.window is not None and not self._stop.is_set():
+            self.window.results_screen({"stats": session.snapshot(), "evaluation": session.evaluation.to_dict(),
+                                 "thickness_map": str(map_path)},
+                                interrupt=lambda: not self.link.inbox.empty())
 
     def _prepare(self, launch: dict[str, Any]) -> Any:
         """The session of ``launch``; LaunchFailed with the reason when it cannot be built."""
@@ -258,51 +295,61 @@ class StationProgram:
         return store.find(wanted)
 
     def _run_session(self, session: Any, attempt: int) -> tuple[str | None, dict[str, list]]:
-        """Run ``session`` to its end; the outside reason it was stopped for (or None) and the
-        series of headline statistics."""
+        """Run ``session`` to its end, in the window or headless; the outside reason it was
+        stopped for (or None) and the series of headline statistics."""
         from simulator import operators
 
         series: dict[str, list] = {"time_s": [], **{m.name: [] for m in SERIES_METRICS}}
-        stopped = None
-        try:
-            operator = operators.create(self.config.device)
-            operator.reset(session)
-        except operators.OperatorError as error:
-            session.stop(f"the operator cannot work on this scenario: {error}")
+        operator = None
+        if self.config.device in HEADLESS_DEVICES:
+            try:
+                operator = operators.create(self.config.device)
+                operator.reset(session)
+            except operators.OperatorError as error:
+                session.stop(f"the operator cannot work on this scenario: {error}")
+                self._report_end(session, attempt)
+                return None, series
+
+        def controls() -> Any:
+            """The operator's controls for the next step; None (and the session stopped) when
+            it has finished."""
+            chosen = operator.controls(session)
+            if chosen is None:
+                session.stop(operators.OPERATOR_FINISHED)
+                self._report_end(session, attempt)
+            return chosen
+
+        reporter = _Reporter(self, session, attempt, series)
+        if self.window is not None:
+            stopped = self.window.session(session, controls=None if operator is None else controls,
+                                          step=reporter.step, poll=lambda: self._poll(attempt))
+        else:
+            stopped = self._run_headless(session, attempt, controls, reporter.step)
+        if stopped is not None:
+            session.stop(stopped)
             self._report_end(session, attempt)
-            return None, series
+        if reporter.result is not None:
+            self._live(session, attempt, reporter.result)  # the final state, for the watchers
+        return stopped, series
+
+    def _run_headless(self, session: Any, attempt: int, controls, step) -> str | None:
+        """Step ``session`` at its fixed step paced by the wall clock times the speed until it
+        ends; the reason :meth:`_poll` gave to stop it, if it did."""
         speed = self.config.speed
         started = time.monotonic()
-        next_live = 0.0
-        next_sample = SERIES_INTERVAL_S
-        result = None
         while not session.ended:
             stopped = self._poll(attempt)
             if stopped is not None:
-                session.stop(stopped)
-                self._report_end(session, attempt)
-                break
+                return stopped
             now = time.monotonic()
             if speed > 0 and session.time_s >= (now - started) * speed + session.dt:
                 time.sleep(min(0.02, (session.time_s - (now - started) * speed) / speed))
                 continue
-            controls = operator.controls(session)
-            if controls is None:
-                session.stop(operators.OPERATOR_FINISHED)
-                self._report_end(session, attempt)
+            chosen = controls()
+            if chosen is None:
                 break
-            result = session.step(controls)
-            for event in result.events:
-                self._event(attempt, event.kind, event.time_s, event.message)
-            if session.time_s >= next_sample - 1e-9:
-                next_sample += SERIES_INTERVAL_S
-                self._sample(session, series)
-            if now >= next_live:
-                next_live = now + LIVE_INTERVAL_S
-                self._live(session, attempt, result)
-        if result is not None:
-            self._live(session, attempt, result)  # the final state, for the watchers
-        return stopped, series
+            step(chosen)
+        return None
 
     def _poll(self, attempt: int) -> str | None:
         """Answer what the server sent; the reason to stop, if it (or the program) says so."""
@@ -348,8 +395,9 @@ class StationProgram:
             "spraying": bool(result.split.sprayed_m3 > 0),
         })
 
-    def _finish(self, session: Any, launch: dict[str, Any], stopped: str | None, series: dict[str, list]) -> None:
-        """Results into the outbox, then attempt.ended, then a delivery (module docstring)."""
+    def _finish(self, session: Any, launch: dict[str, Any], stopped: str | None, series: dict[str, list]) -> Path:
+        """Results into the outbox, then attempt.ended, then a delivery (module docstring); the
+        thickness map's path (in the session's folder)."""
         from simulator.concrete.thickness_map import thickness_map_png
 
         attempt = launch["attempt"]
@@ -378,3 +426,31 @@ class StationProgram:
         self._ended.add(attempt)
         self.link.call("attempt.ended", {"attempt": attempt, "reason": reason, "stopped": stopped})
         self.link.deliver_soon()
+        return Path(map_path)
+
+
+class _Reporter:
+    """One step of a running attempt and what the LMS hears of it: its events, the series'
+    samples every SERIES_INTERVAL_S of session time, a live frame every LIVE_INTERVAL_S of wall
+    time. The same for the window and headless."""
+
+    def __init__(self, program: StationProgram, session: Any, attempt: int, series: dict[str, list]) -> None:
+        self.program, self.session, self.attempt, self.series = program, session, attempt, series
+        self.next_live = 0.0
+        self.next_sample = SERIES_INTERVAL_S
+        self.result: Any = None
+
+    def step(self, controls: Any) -> Any:
+        """Run one step with ``controls``; its StepResult."""
+        program, session, attempt = self.program, self.session, self.attempt
+        result = self.result = session.step(controls)
+        for event in result.events:
+            program._event(attempt, event.kind, event.time_s, event.message)
+        if session.time_s >= self.next_sample - 1e-9:
+            self.next_sample += SERIES_INTERVAL_S
+            program._sample(session, self.series)
+        now = time.monotonic()
+        if now >= self.next_live:
+            self.next_live = now + LIVE_INTERVAL_S
+            program._live(session, attempt, result)
+        return result
