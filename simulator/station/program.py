@@ -13,8 +13,14 @@ most every 0.1 s of wall time and each of the session's events as an ``event``; 
 launch is answered ``busy``, the same launch again (sent after a reconnect) ``result``, and
 ``attempt.end`` stops the session with the server's reason.
 
-At the end — an ending condition, the operator finishing, the server's ``attempt.end`` or the
-program being stopped (SIGINT/SIGTERM: reason :data:`STOPPED_REASON`) — the results are
+In a window (not ``headless``, :mod:`simulator.station.window`) the same program shows the
+idle screen while it waits, the launch's student and assignment while the session is built,
+the session with the HUD (driven by the device, or by the operator the window shows) and the
+results screen afterwards; closing the window stops the program as SIGTERM does.
+
+At the end — an ending condition, the operator finishing, the device's end button, the
+server's ``attempt.end`` or the program being stopped (SIGINT/SIGTERM, the window closed:
+reason :data:`STOPPED_REASON`) — the results are
 written into the outbox on disk *first*, then ``attempt.ended`` is sent, then a delivery is
 started: nothing that is graded depends on the link being up.
 
@@ -141,7 +147,11 @@ class StationProgram:
         """Run until stopped; the exit status (0). With a window it opens first (PracticeError
         when it or the device cannot be had, before anything is connected)."""
         if self.window is not None:
-            self.window.open()
+            try:
+                self.window.open()
+            except BaseException:
+                self.window.close()
+                raise
         previous = {}
         if threading.current_thread() is threading.main_thread():
             for number in (signal.SIGINT, signal.SIGTERM):
@@ -321,7 +331,7 @@ class StationProgram:
 
         reporter = _Reporter(self, session, attempt, series)
         if self.window is not None:
-            stopped = self.window.session(session, controls=None if operator is None else controls,
+            stopped = self.window.run_session(session, controls=None if operator is None else controls,
                                           step=reporter.step, poll=lambda: self._poll(attempt))
         else:
             stopped = self._run_headless(session, attempt, controls, reporter.step)

@@ -4,11 +4,11 @@ One window for the life of the program, a :class:`~simulator.station.practice.Pr
 that the station program (:mod:`simulator.station.program`) drives phase by phase from its
 main thread: :meth:`StationWindow.idle` draws one frame of the idle screen (the station's name
 and organisation, the server, the link's state in words, "waiting for an attempt"),
-:meth:`~StationWindow.card` the student and assignment of a launch, :meth:`~StationWindow.session`
-runs a session with practice mode's loop pieces (its fixed steps paced by the wall clock times
+:meth:`~StationWindow.card` the student and assignment of a launch,
+:meth:`~StationWindow.run_session` runs a session with practice mode's loop pieces (its fixed steps paced by the wall clock times
 the program's speed, the device or the operator at the controls, the HUD) and
-:meth:`~StationWindow.results_screen` shows practice mode's results screen for :data:`RESULTS_S` or
-until a key is pressed. Pause (P) and reset (F5) are practice keys only: an attempt is graded.
+:meth:`~StationWindow.results_screen` shows practice mode's results screen for
+:data:`RESULTS_S` or until a key is pressed. Pause (P) and reset (F5) are practice keys only: an attempt is graded.
 
 Closing the window, or Esc twice on the idle screen, calls ``on_quit`` (the program stops as on
 SIGTERM). With ``SOE_STATION_SCREENSHOTS=DIR`` in the environment the window saves what it
@@ -230,7 +230,7 @@ class StationWindow(PracticeApp):
             time.sleep(IDLE_FRAME_S)
 
     # --- a session -------------------------------------------------------------------------
-    def session(self, session: Any, *, controls: Callable[[], ControlState | None] | None,
+    def run_session(self, session: Any, *, controls: Callable[[], ControlState | None] | None,
                 step: Callable[[ControlState], Any], poll: Callable[[], str | None]) -> str | None:
         """Run ``session`` in the window until it ends; ``controls()`` gives each step's
         controls (None: the device's), ``step(controls)`` runs one step, ``poll()`` says when
