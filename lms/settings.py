@@ -173,6 +173,14 @@ if REDIS_URL:
             "CONFIG": {
                 "hosts": [REDIS_URL],
                 "prefix": os.environ.get("REDIS_PREFIX", "soe"),
+                # channels_redis's own defaults, written out because the live link is designed
+                # around them (lms/live/): a channel holds at most 100 messages, and a message
+                # to a full one is dropped without a word; a message waits at most 60 s; a group
+                # forgets a member after a day, so the consumers join their groups again every
+                # hour (lms.live.groups). Nothing graded or stored goes through the layer.
+                "capacity": 100,
+                "expiry": 60,
+                "group_expiry": 86400,
             },
         }
     }

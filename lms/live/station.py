@@ -37,6 +37,7 @@ from assignments.live import attempt_status_publish, station_status_publish
 from assignments.models import FINISHED_STATUSES, Attempt, AttemptStatus
 from lms.consumers import CloseCode, GuardedJsonConsumer
 from lms.live.fanout import fanout
+from lms.live.groups import Groups
 from lms.stations import services as station_services
 from lms.stations.live import attempt_group, station_group
 from lms.stations.models import Station
@@ -91,7 +92,7 @@ class StationConsumer(GuardedJsonConsumer):
             self.hello_timer.cancel()
         if self.station is None or not self.accepted:
             return
-        await self.channel_layer.group_discard(station_group(self.station.pk), self.channel_name)
+        await self.memberships.leave()
         if self.running_id is not None:
             fanout().forget(self.running_id)
         if not self.replaced:
@@ -176,7 +177,8 @@ class StationConsumer(GuardedJsonConsumer):
         group = station_group(self.station.pk)
         # An older socket of this station (a dead link not yet noticed) gives way to this one.
         await self.channel_layer.group_send(group, {"type": "station.replaced", "by": self.channel_name})
-        await self.channel_layer.group_add(group, self.channel_name)
+        self.memberships = Groups(self.channel_layer, self.channel_name)
+        await self.memberships.join([group])
         self.accepted = True
         if self.hello_timer is not None:
             self.hello_timer.cancel()

@@ -25,6 +25,7 @@ from assignments.selectors import attempt_watchable_by
 from lms.accounts.models import Role
 from lms.accounts.selectors import organisations_with_role
 from lms.consumers import CloseCode, GuardedJsonConsumer
+from lms.live.groups import Groups
 from lms.stations.live import attempt_group, monitor_group
 from lms.stations.models import Station
 
@@ -34,7 +35,7 @@ class AttemptWatchConsumer(GuardedJsonConsumer):
 
     message_rate_per_s = 1.0
     message_burst = 5
-    group: str | None = None
+    memberships: Groups | None = None
 
     def _allowed(self, user: Any, attempt_id: int) -> tuple[dict[str, Any] | None, CloseCode | None]:
         attempt = (Attempt.objects.select_related("version__assignment", "station", "student")
@@ -55,14 +56,14 @@ class AttemptWatchConsumer(GuardedJsonConsumer):
         if refusal is not None:
             await self.close(code=int(refusal))
             return
-        self.group = attempt_group(attempt_id)
-        await self.channel_layer.group_add(self.group, self.channel_name)
+        self.memberships = Groups(self.channel_layer, self.channel_name)
+        await self.memberships.join([attempt_group(attempt_id)])
         await self.accept()
         await self.send_json({"type": "attempt.state", "attempt": info, "live": None})
 
     async def disconnect(self, code: int) -> None:
-        if self.group is not None:
-            await self.channel_layer.group_discard(self.group, self.channel_name)
+        if self.memberships is not None:
+            await self.memberships.leave()
 
     async def attempt_forward(self, event: dict[str, Any]) -> None:
         await self.send_json(event["frame"])
@@ -73,7 +74,7 @@ class MonitorConsumer(GuardedJsonConsumer):
 
     message_rate_per_s = 1.0
     message_burst = 5
-    groups_joined: tuple[str, ...] = ()
+    memberships: Groups | None = None
 
     def _stations(self, user: Any) -> tuple[list[int], list[dict[str, Any]]]:
         organisations = list(organisations_with_role(user, Role.INSTRUCTOR).values_list("pk", flat=True))
@@ -91,15 +92,14 @@ class MonitorConsumer(GuardedJsonConsumer):
         if not organisations:
             await self.close(code=int(CloseCode.FORBIDDEN))
             return
-        self.groups_joined = tuple(monitor_group(pk) for pk in organisations)
-        for group in self.groups_joined:
-            await self.channel_layer.group_add(group, self.channel_name)
+        self.memberships = Groups(self.channel_layer, self.channel_name)
+        await self.memberships.join(monitor_group(pk) for pk in organisations)
         await self.accept()
         await self.send_json({"type": "monitor.state", "stations": stations})
 
     async def disconnect(self, code: int) -> None:
-        for group in self.groups_joined:
-            await self.channel_layer.group_discard(group, self.channel_name)
+        if self.memberships is not None:
+            await self.memberships.leave()
 
     async def monitor_forward(self, event: dict[str, Any]) -> None:
         await self.send_json(event["frame"])
