@@ -11,8 +11,8 @@ layer (a spare Redis database, a unique ``REDIS_PREFIX``), and ``--clients`` cli
 as a load balancer would. Each attempt has its student watching ``/ws/attempts/<id>/`` and each
 organisation its instructor's ``/ws/monitor/``. Each station connects with its key, says hello
 (``running`` = its attempt), sends a heartbeat at the interval the server gives (from a random
-phase), and sends ``live`` frames of ~100 statistics (about 4 kB) at ``--hz`` for
-``--warmup`` + ``--seconds`` seconds, each carrying its wall-clock send time as ``time_s``
+phase), and sends ``live`` frames of 90 statistics (about 3 kB) at ``--hz`` for
+``--warmup`` + ``--seconds`` + ``--cooldown`` seconds, each carrying its wall-clock send time as ``time_s``
 (seconds since the run's epoch, to the microsecond); then ``attempt.ended``, then its result
 over HTTP (``POST /station-api/attempts/<id>/result``), retried until it is stored (200/201).
 
@@ -33,7 +33,7 @@ Prints a row per run and, as its last line, a JSON object (``max_stations``, ``p
 ``lost_results``, ``peer_max_stations``, ``peer_p99_ms_at_200``, ``hz``, ``workers``, ``cores``,
 and every run's figures in ``runs``).
 
-    python bench/stations.py [--ladder 50,100,200,300,400,500] [--seconds 10] [--warmup 3]
+    python bench/stations.py [--ladder 50,100,200,300,400,500] [--seconds 10] [--warmup 3] [--cooldown 1]
                              [--hz 10] [--workers 2] [--clients 2] [--per-org 50]
                              [--paths real,naive] [--profile DIR]
 
@@ -295,7 +295,7 @@ async def run_clients(spec: dict, ready, start_q) -> dict:
     out["connect_s"] = time.monotonic() - began
     ready.put(("ready", spec["index"], out["connect_s"]))
     start = await asyncio.to_thread(start_q.get)
-    stop = start + spec["warmup"] + spec["seconds"]
+    stop = start + spec["warmup"] + spec["seconds"] + spec["cooldown"]
     await asyncio.gather(*(station_run(link, start, stop) for link in station_links))
     await asyncio.sleep(GRACE_S)
     finished.set()
@@ -372,7 +372,7 @@ class Bench:
             "DEBUG": "0",
             "ALLOWED_HOSTS": "127.0.0.1,localhost",
             "SOE_DATA_DIR": str(self.data_dir),
-            "LOG_LEVEL": "ERROR",
+            "LOG_LEVEL": os.environ.get("BENCH_LOG_LEVEL", "ERROR"),
         }
         started = time.monotonic()
         subprocess.run([sys.executable, "manage.py", "migrate", "--noinput", "-v", "0"], cwd=ROOT, env=self.env,
@@ -406,6 +406,11 @@ class Bench:
             keys = list(r.scan_iter(match=f"{self.prefix}*", count=1000))
             for start in range(0, len(keys), 500):
                 r.delete(*keys[start:start + 500])
+        if os.environ.get("BENCH_KEEP_LOGS"):  # the daphne logs, for a look afterwards
+            keep = Path(os.environ["BENCH_KEEP_LOGS"])
+            keep.mkdir(parents=True, exist_ok=True)
+            for log in self.data_dir.glob("daphne-*.log"):
+                shutil.copy(log, keep / log.name)
         shutil.rmtree(self.data_dir, ignore_errors=True)
 
     def start_servers(self, path: str, n: int) -> list[int]:
@@ -508,6 +513,7 @@ class Bench:
         epoch = time.time() - 1.0
         c = args.clients
         specs = [{"index": j, "epoch": epoch, "hz": args.hz, "warmup": args.warmup, "seconds": args.seconds,
+                  "cooldown": args.cooldown,
                   "stations": [], "watchers": [], "monitors": []} for j in range(c)]
         for i, item in enumerate(world["stations"]):
             port = ports[i % len(ports)]                  # round-robin over the workers
@@ -546,6 +552,8 @@ class Bench:
             collected.append(value)
         self.stop_clients()
         self.stop_servers()
+        if os.environ.get("BENCH_DUMP"):  # every client's raw records, for a look afterwards
+            Path(os.environ["BENCH_DUMP"]).write_text(json.dumps({"start": start, "clients": collected}))
         figures = self.figures(path, n, start, collected, [s["attempt"] for s in world["stations"]])
         figures.update(setup_s=round(setup_s, 1), connect_s=round(connect_s, 1))
         if args.profile:
@@ -587,7 +595,7 @@ class Bench:
         row = {
             "path": path, "stations": n, "hz": args.hz, "workers": args.workers,
             "delivered_fps": round(len(window_lats) / args.seconds, 1),
-            "sent_fps": round(sent / (args.warmup + args.seconds), 1),
+            "sent_fps": round(sent / (args.warmup + args.seconds + args.cooldown), 1),
             "p50_ms": None if p50 is None else round(p50 * 1e3, 1),
             "p99_ms": None if p99 is None else round(p99 * 1e3, 1),
             "lost_live": lost_live, "coalesced": sent - forwarded, "sent": sent, "forwarded": forwarded,
@@ -619,6 +627,9 @@ def main() -> None:
     parser.add_argument("--ladder", default="50,100,200,300,400,500", help="station counts, climbed in order")
     parser.add_argument("--seconds", type=float, default=10.0, help="the measured window, s")
     parser.add_argument("--warmup", type=float, default=3.0, help="frames sent before the window, s")
+    parser.add_argument("--cooldown", type=float, default=1.0,
+                        help="frames sent after the window, s (so that the window holds no frame caught in "
+                             "every station ending at once)")
     parser.add_argument("--hz", type=float, default=10.0, help="live frames a second per station")
     parser.add_argument("--workers", type=int, default=2, help="daphne processes")
     parser.add_argument("--clients", type=int, default=2, help="client processes")
@@ -646,7 +657,8 @@ def main() -> None:
         load = os.getloadavg()
         print(f"{os.cpu_count()} cores, load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; {args.workers} daphne workers "
               f"on Redis, {args.clients} client processes sharing the same cores; {args.per_org} stations an "
-              f"organisation; each run {args.warmup:g} s warm-up + {args.seconds:g} s measured at {args.hz:g} Hz",
+              f"organisation; each run {args.warmup:g} s warm-up + {args.seconds:g} s measured + {args.cooldown:g} s "
+              f"at {args.hz:g} Hz",
               flush=True)
         header = (f"{'path':<6} {'stations':>8} {'hz':>4} {'workers':>7} {'deliv/s':>8} {'p50 ms':>7} {'p99 ms':>7} "
                   f"{'lost live':>9} {'coalesced':>9} {'lost res':>8} {'mon p99':>8} {'lag ms':>7}  note")
@@ -691,7 +703,7 @@ def main() -> None:
         "peer_max_stations": best("naive"), "peer_p99_ms_at_200": at("naive", 200),
         "peer_lost_results": sum(row["lost_results"] for row in runs if row["path"] == "naive"),
         "hz": args.hz, "workers": args.workers, "clients": args.clients, "cores": os.cpu_count(),
-        "seconds": args.seconds, "warmup": args.warmup, "per_org": args.per_org,
+        "seconds": args.seconds, "warmup": args.warmup, "cooldown": args.cooldown, "per_org": args.per_org,
         "runs": [{k: v for k, v in row.items() if k not in ("errors",)} for row in runs],
     }
     print(f"max stations at p99 < {P99_LIMIT_MS:g} ms with no result lost: {result['max_stations']} "
