@@ -163,7 +163,11 @@ async def run_clients(spec: dict, ready, start_q) -> dict:
         ws = await open_socket(f"/ws/attempts/{attempt_id}/", item["port"],
                                headers={"Cookie": item["cookie"]}, origin=True)
         watcher_sockets.append(ws)
-        first = json.loads(await ws.recv())
+        try:
+            first = json.loads(await ws.recv())
+        except Exception as error:  # noqa: BLE001 - counted; its frames count as not delivered
+            out["errors"].append(f"watcher {attempt_id} closed at connect: {type(error).__name__}: {error}"[:200])
+            return None
         if first.get("type") != "attempt.state":
             out["errors"].append(f"watcher {attempt_id}: first frame {first.get('type')}")
         return ws, record
@@ -184,7 +188,11 @@ async def run_clients(spec: dict, ready, start_q) -> dict:
     async def monitor(item: dict):
         ws = await open_socket("/ws/monitor/", item["port"], headers={"Cookie": item["cookie"]}, origin=True)
         monitor_sockets.append(ws)
-        first = json.loads(await ws.recv())
+        try:
+            first = json.loads(await ws.recv())
+        except Exception as error:  # noqa: BLE001 - counted
+            out["errors"].append(f"monitor closed at connect: {type(error).__name__}: {error}"[:200])
+            return None
         if first.get("type") != "monitor.state":
             out["errors"].append(f"monitor {item['organisation']}: first frame {first.get('type')}")
         return ws
@@ -244,52 +252,62 @@ async def run_clients(spec: dict, ready, start_q) -> dict:
     async def station_run(link, start: float, stop: float) -> None:
         item, record, ws = link["item"], link["record"], link["ws"]
         period = 1.0 / spec["hz"]
-        payload = dict(template, attempt=item["attempt"])
+        payload = dict(template, attempt=item["attempt"], stats=dict(template["stats"]))
         heartbeat_s = link["heartbeat_s"]
-        next_heartbeat = start + random.random() * heartbeat_s
-        beats = 0
-        k = 0
         phase = start + item["phase"] * period
-        while True:
-            due = phase + k * period
-            if due >= stop:
-                break
-            delay = due - wall()
-            if delay > 0:
-                await asyncio.sleep(delay)
-            now = wall()
-            record["lag_max"] = max(record["lag_max"], now - due)
-            if now >= next_heartbeat:
-                beats += 1
-                next_heartbeat += heartbeat_s
+
+        async def stream() -> None:
+            next_heartbeat, beats, k = start + random.random() * heartbeat_s, 0, 0
+            while True:
+                due = phase + k * period
+                if due >= stop:
+                    break
+                delay = due - wall()
+                if delay > 0:
+                    await asyncio.sleep(delay)
+                now = wall()
+                record["lag_max"] = max(record["lag_max"], now - due)
+                if now >= next_heartbeat:
+                    beats += 1
+                    next_heartbeat += heartbeat_s
+                    link["seq"] += 1
+                    await ws.send(protocol.encode("station", "heartbeat", {}, id=f"hb-{beats}", seq=link["seq"]))
+                payload["time_s"] = round(wall(), 6)
+                payload["stats"]["time_s"] = payload["time_s"]
                 link["seq"] += 1
-                await ws.send(protocol.encode("station", "heartbeat", {}, id=f"hb-{beats}", seq=link["seq"]))
-            payload["time_s"] = round(wall(), 6)
-            payload["stats"]["time_s"] = payload["time_s"]
-            link["seq"] += 1
-            await ws.send(json.dumps({"v": 1, "type": "live", "seq": link["seq"], "payload": payload},
-                                     separators=(",", ":")))
-            record["sent"] += 1
-            k += 1
-        answer = await call(link, "attempt.ended", {"attempt": item["attempt"], "reason": "bench over",
-                                                    "stopped": None}, "end")
-        record["ended"] = answer.type == "result"
-        body, ctype, sha = upload_body(item["attempt"])
-        deadline = time.monotonic() + UPLOAD_DEADLINE_S
-        while time.monotonic() < deadline:
-            record["upload_tries"] += 1
-            status = await asyncio.to_thread(post_result, item["port"], item["key"], item["attempt"], body, ctype, sha)
-            record["upload"] = status
-            if status in (200, 201):
-                break
-            await asyncio.sleep(min(5.0, 0.5 * record["upload_tries"]))
+                await ws.send(json.dumps({"v": 1, "type": "live", "seq": link["seq"], "payload": payload},
+                                         separators=(",", ":")))
+                record["sent"] += 1
+                k += 1
+            answer = await call(link, "attempt.ended", {"attempt": item["attempt"], "reason": "bench over",
+                                                        "stopped": None}, "end")
+            record["ended"] = answer.type == "result"
+
+        async def upload() -> None:
+            body, ctype, sha = upload_body(item["attempt"])
+            deadline = time.monotonic() + UPLOAD_DEADLINE_S
+            while time.monotonic() < deadline:
+                record["upload_tries"] += 1
+                status = await asyncio.to_thread(post_result, item["port"], item["key"], item["attempt"], body,
+                                                 ctype, sha)
+                record["upload"] = status
+                if status in (200, 201):
+                    break
+                await asyncio.sleep(min(5.0, 0.5 * record["upload_tries"]))
+
+        try:
+            await stream()
+        except Exception as error:  # noqa: BLE001 - the link dropped: counted, the result still goes up
+            record["dropped"] = f"{type(error).__name__}: {error}"[:200]
+            out["errors"].append(f"station {item['attempt']} link: {record['dropped']}")
+        await upload()
         await ws.close()
 
     began = time.monotonic()
     opened = await asyncio.gather(*(watch(item) for item in spec["watchers"]))
     monitors = await asyncio.gather(*(monitor(item) for item in spec["monitors"]))
-    readers = [asyncio.create_task(watch_loop(ws, record)) for ws, record in opened]
-    readers += [asyncio.create_task(monitor_loop(ws)) for ws in monitors]
+    readers = [asyncio.create_task(watch_loop(*pair)) for pair in opened if pair is not None]
+    readers += [asyncio.create_task(monitor_loop(ws)) for ws in monitors if ws is not None]
     station_links = await asyncio.gather(*(station_open(item) for item in spec["stations"]))
     readers += [asyncio.create_task(station_reader(link)) for link in station_links]
     out["connect_s"] = time.monotonic() - began
