@@ -28,6 +28,7 @@ from collections.abc import Callable
 from enum import IntEnum
 from typing import Any
 
+from channels.consumer import get_handler_name
 from channels.generic.websocket import AsyncWebsocketConsumer
 
 from lms.health import health
@@ -101,6 +102,22 @@ class GuardedJsonConsumer(AsyncWebsocketConsumer):
         super().__init__(*args, **kwargs)
         self.bucket = TokenBucket(rate_per_s=self.message_rate_per_s, capacity=self.message_burst)
         self.closing = False
+
+    async def dispatch(self, message: dict[str, Any]) -> None:
+        """Hand ``message`` to its handler, without Channels' ``aclose_old_connections()``.
+
+        Channels 4.2+ runs ``close_old_connections`` in the one thread-sensitive sync thread
+        before every message a consumer handles, so every frame from a station and every
+        frame forwarded to a page waited its turn on that thread (a thread hop, and behind
+        whatever database call it was running) where nothing touched the database. These
+        consumers reach the database only through ``database_sync_to_async``, which closes
+        stale connections itself, before and after each call; so the extra hop is skipped
+        (``bench/stations.py``: at 50 stations it held the p99 to the watchers above 1 s).
+        """
+        handler = getattr(self, get_handler_name(message), None)
+        if handler is None:
+            raise ValueError(f"No handler for message type {message['type']}")
+        await handler(message)
 
     async def receive(self, text_data: str | None = None, bytes_data: bytes | None = None) -> None:
         if self.closing:
