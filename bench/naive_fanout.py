@@ -22,7 +22,8 @@ from bench.profiled import start_profile  # noqa: E402
 
 start_profile()
 
-from lms.asgi import django_asgi_app, http_app  # noqa: E402  (sets Django up first)
+# lms.asgi sets Django up, so it comes before anything that reads the settings or the models.
+from lms.asgi import django_asgi_app, http_app  # noqa: E402, I001
 
 from channels.auth import AuthMiddlewareStack  # noqa: E402
 from channels.routing import ProtocolTypeRouter, URLRouter  # noqa: E402

@@ -11,7 +11,7 @@ layer (a spare Redis database, a unique ``REDIS_PREFIX``), and ``--clients`` cli
 as a load balancer would. Each attempt has its student watching ``/ws/attempts/<id>/`` and each
 organisation its instructor's ``/ws/monitor/``. Each station connects with its key, says hello
 (``running`` = its attempt), sends a heartbeat at the interval the server gives (from a random
-phase), and sends ``live`` frames of 90 statistics (about 3 kB) at ``--hz`` for
+phase), and sends ``live`` frames like a station's (every metric once, about 1 kB) at ``--hz`` for
 ``--warmup`` + ``--seconds`` + ``--cooldown`` seconds, each carrying its wall-clock send time as ``time_s``
 (seconds since the run's epoch, to the microsecond); then ``attempt.ended``, then its result
 over HTTP (``POST /station-api/attempts/<id>/result``), retried until it is stored (200/201).
@@ -77,13 +77,11 @@ UPLOAD_DEADLINE_S = 120.0
 
 
 def live_template() -> dict:
-    """A live payload of ~100 statistics: every metric bare and on two regions."""
+    """A live payload as a station sends it: the statistics of ``Session.live_stats()`` (every
+    metric once, over the assessed region; about 1 kB), two requirements, the nozzle."""
     from simulator import metrics
 
-    stats = {}
-    for metric in metrics.METRICS:
-        for key in (metric.name, f"{metric.name}@left_wall", f"{metric.name}@right_wall"):
-            stats[key] = round(random.random(), 4)
+    stats = {metric.name: round(random.random(), 4) for metric in metrics.METRICS}
     return {"attempt": 0, "time_s": 0.0, "time_left_s": 300.0, "stats": stats,
             "requirements": [{"state": "not_yet", "value": 0.8}, {"state": "met", "value": 0.95}],
             "nozzle": {"position": [1.0, 2.0, 3.0], "direction": [0.0, 1.0, 0.0]}, "spraying": True}
@@ -446,14 +444,15 @@ class Bench:
                 cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT))
             log.close()
         deadline = time.monotonic() + 60
-        for server, port in zip(self.servers, ports):
+        for server, port in zip(self.servers, ports, strict=True):
             while True:
                 try:
                     socket.create_connection(("127.0.0.1", port), timeout=1).close()
                     break
                 except OSError:
                     if server.poll() is not None or time.monotonic() > deadline:
-                        raise RuntimeError(f"daphne on {port} did not start: {Path(self.logs[0]).read_text()[-2000:]}")
+                        raise RuntimeError(f"daphne on {port} did not start: "
+                                           f"{Path(self.logs[0]).read_text()[-2000:]}") from None
                     time.sleep(0.2)
         return ports
 
@@ -545,7 +544,7 @@ class Bench:
         context = multiprocessing.get_context("spawn")
         ready, results = context.Queue(), context.Queue()
         starts = [context.Queue() for _ in specs]
-        for spec, start_q in zip(specs, starts):
+        for spec, start_q in zip(specs, starts, strict=True):
             process = context.Process(target=client_main, args=(spec, ready, start_q, results), daemon=True)
             self.clients.append(process)
         connect_began = time.monotonic()
@@ -589,13 +588,13 @@ class Bench:
         for out in collected:
             errors += out["errors"]
             monitor += out["monitor_staleness"]
-            for attempt_id, station in out["stations"].items():
+            for station in out["stations"].values():
                 sent += station["sent"]
                 lag_max = max(lag_max, station["lag_max"])
                 error_frames += station["errors"]
                 if station["upload"] not in (200, 201):
                     lost_results += 1
-            for attempt_id, watcher in out["watchers"].items():
+            for watcher in out["watchers"].values():
                 fwds = set(watcher["fwd"])
                 top = max(fwds) if fwds else 0
                 forwarded += top

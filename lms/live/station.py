@@ -151,10 +151,23 @@ class StationConsumer(GuardedJsonConsumer):
 
     def _presence(self, *, online: bool, hello: dict[str, Any] | None = None) -> None:
         station = Station.objects.select_related("organisation").get(pk=self.station.pk)
+        was_online = station.is_online
         station_services.station_presence_set(
             station=station, online=online,
             software_version=hello["station_version"] if hello else None, build=hello["build"] if hello else None)
-        station_status_publish(station)
+        # The monitors hear of a change (a hello, a goodbye, a station back from silence), not of
+        # every heartbeat: hundreds of stations beat every few seconds.
+        if hello is not None or station.is_online != was_online:
+            station_status_publish(station)
+
+    def _heartbeat(self) -> tuple[bool, list[dict[str, Any]], list[dict[str, Any]]]:
+        """A heartbeat's work in one visit to the database: the key still valid, the station
+        seen now, what it is owed; ``(key valid, launches, ends)``."""
+        station = station_authenticate(self.key or "")
+        if station is None or station.pk != self.station.pk:
+            return False, [], []
+        self._presence(online=True)
+        return (True, *self._pending())
 
     async def on_hello(self, message: protocol.Message) -> None:
         if self.accepted:
@@ -184,6 +197,8 @@ class StationConsumer(GuardedJsonConsumer):
             self.hello_timer.cancel()
         await database_sync_to_async(self._presence)(online=True, hello=hello)
         self.running_id = hello["running"]
+        if self.running_id is not None:
+            await self._ask_watchers(self.running_id)
         await self.send(text_data=protocol.encode("server", "accepted", {
             "station": {"id": self.station.pk, "name": self.station.name,
                         "organisation": self.station.organisation.name},
@@ -199,19 +214,23 @@ class StationConsumer(GuardedJsonConsumer):
         await self._reconcile()
 
     async def on_heartbeat(self, message: protocol.Message) -> None:
-        if not await self._key_still_valid():
+        valid, launches, ends = await database_sync_to_async(self._heartbeat)()
+        if not valid:
+            await self._refuse_key()
             return
-        await database_sync_to_async(self._presence)(online=True)
         await self._answer(message, {"server_time": timezone.now().isoformat()})
-        await self._reconcile()
+        await self._send_owed(launches, ends)
 
     async def _key_still_valid(self) -> bool:
         station = await database_sync_to_async(station_authenticate)(self.key or "")
         if station is None or station.pk != self.station.pk:
-            logger.warning("station %s: key rotated or station revoked; closing its socket", self.station.pk)
-            await self._close_for(CloseCode.UNAUTHORIZED, "key refused")
+            await self._refuse_key()
             return False
         return True
+
+    async def _refuse_key(self) -> None:
+        logger.warning("station %s: key rotated or station revoked; closing its socket", self.station.pk)
+        await self._close_for(CloseCode.UNAUTHORIZED, "key refused")
 
     # --- what the records ask of the station --------------------------------------------------
 
@@ -247,6 +266,11 @@ class StationConsumer(GuardedJsonConsumer):
         if self.closing or not self.accepted:
             return
         launches, ends = await database_sync_to_async(self._pending)()
+        await self._send_owed(launches, ends)
+
+    async def _send_owed(self, launches: list[dict[str, Any]], ends: list[dict[str, Any]]) -> None:
+        if self.closing:
+            return
         for payload in launches:
             self.launch_sent.add(payload["attempt"])
             logger.info("station %s: launching attempt %s", self.station.pk, payload["attempt"])
@@ -259,6 +283,13 @@ class StationConsumer(GuardedJsonConsumer):
     async def station_poke(self, event: dict[str, Any]) -> None:
         if self.accepted and await self._key_still_valid():
             await self._reconcile()
+
+    async def station_watch(self, event: dict[str, Any]) -> None:
+        """A worker's pages watch one of this station's attempts: its live frames go there."""
+        fanout().watched(event["attempt"], event["channel"])
+
+    async def _ask_watchers(self, attempt_id: int) -> None:
+        await self.channel_layer.group_send(attempt_group(attempt_id), {"type": "attempt.who"})
 
     async def station_replaced(self, event: dict[str, Any]) -> None:
         if event["by"] != self.channel_name and not self.closing:
@@ -280,6 +311,7 @@ class StationConsumer(GuardedJsonConsumer):
         await database_sync_to_async(self._start)(attempt_id)
         self.running_id = attempt_id
         await self._answer(message)
+        await self._ask_watchers(attempt_id)
         logger.info("station %s: attempt %s started", self.station.pk, attempt_id)
 
     def _fail(self, attempt_id: int, reason: str) -> None:

@@ -15,6 +15,7 @@ the session) and only send: a frame from the browser is refused like any unknown
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 from channels.db import database_sync_to_async
@@ -25,9 +26,17 @@ from assignments.selectors import attempt_watchable_by
 from lms.accounts.models import Role
 from lms.accounts.selectors import organisations_with_role
 from lms.consumers import CloseCode, GuardedJsonConsumer
+from lms.live.fanout import fanout
 from lms.live.groups import Groups
 from lms.stations.live import attempt_group, monitor_group
 from lms.stations.models import Station
+
+
+async def _forward(consumer: GuardedJsonConsumer, event: dict[str, Any]) -> None:
+    """Send a forwarded frame: ``text`` already serialised (the fan-out's live frames), or
+    ``frame`` (the services' status changes)."""
+    text = event.get("text")
+    await consumer.send(text_data=text if isinstance(text, str) else json.dumps(event["frame"]))
 
 
 class AttemptWatchConsumer(GuardedJsonConsumer):
@@ -37,14 +46,16 @@ class AttemptWatchConsumer(GuardedJsonConsumer):
     message_burst = 5
     memberships: Groups | None = None
 
-    def _allowed(self, user: Any, attempt_id: int) -> tuple[dict[str, Any] | None, CloseCode | None]:
+    attempt_id: int | None = None
+
+    def _allowed(self, user: Any, attempt_id: int) -> tuple[dict[str, Any] | None, int | None, CloseCode | None]:
         attempt = (Attempt.objects.select_related("version__assignment", "station", "student")
                    .filter(pk=attempt_id).first())
         if attempt is None:
-            return None, CloseCode.NOT_FOUND
+            return None, None, CloseCode.NOT_FOUND
         if not attempt_watchable_by(attempt, user):
-            return None, CloseCode.FORBIDDEN
-        return attempt_info(attempt), None
+            return None, None, CloseCode.FORBIDDEN
+        return attempt_info(attempt), attempt.station_id, None
 
     async def connect(self) -> None:
         user = self.scope.get("user")
@@ -52,7 +63,7 @@ class AttemptWatchConsumer(GuardedJsonConsumer):
             await self.close(code=int(CloseCode.FORBIDDEN))
             return
         attempt_id = int(self.scope["url_route"]["kwargs"]["attempt_id"])
-        info, refusal = await database_sync_to_async(self._allowed)(user, attempt_id)
+        info, station_id, refusal = await database_sync_to_async(self._allowed)(user, attempt_id)
         if refusal is not None:
             await self.close(code=int(refusal))
             return
@@ -60,13 +71,26 @@ class AttemptWatchConsumer(GuardedJsonConsumer):
         await self.memberships.join([attempt_group(attempt_id)])
         await self.accept()
         await self.send_json({"type": "attempt.state", "attempt": info, "live": None})
+        if station_id is not None and info["status"] in OPEN_STATUSES:
+            self.attempt_id = attempt_id
+            await fanout().watch(attempt_id, station_id, self, self._deliver)
+
+    async def _deliver(self, text: str) -> None:
+        await self.send(text_data=text)
 
     async def disconnect(self, code: int) -> None:
+        if self.attempt_id is not None:
+            fanout().unwatch(self.attempt_id, self)
         if self.memberships is not None:
             await self.memberships.leave()
 
     async def attempt_forward(self, event: dict[str, Any]) -> None:
-        await self.send_json(event["frame"])
+        await _forward(self, event)
+
+    async def attempt_who(self, event: dict[str, Any]) -> None:
+        """The attempt's station (just connected, or just started) asks who watches it."""
+        if self.attempt_id is not None:
+            await fanout().announce(self.attempt_id)
 
 
 class MonitorConsumer(GuardedJsonConsumer):
@@ -102,4 +126,4 @@ class MonitorConsumer(GuardedJsonConsumer):
             await self.memberships.leave()
 
     async def monitor_forward(self, event: dict[str, Any]) -> None:
-        await self.send_json(event["frame"])
+        await _forward(self, event)

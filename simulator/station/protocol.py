@@ -168,24 +168,31 @@ def _object(value: Any) -> dict[str, Any]:
     return value
 
 
-def _stats(value: Any) -> dict[str, float]:
-    """Statistics keyed by :mod:`simulator.metrics` names (``metric@region`` per region)."""
+# Statistic keys already found to be metric names: every live frame of every station repeats
+# the same few dozen, and this check runs on each (bounded, so that a flood of new keys, which
+# the check refuses anyway, cannot grow it).
+_KNOWN_STATS: set[str] = set()
+_KNOWN_STATS_MAX = 20_000
+
+
+def _stats(value: Any) -> dict[str, float | None]:
+    """Statistics keyed by :mod:`simulator.metrics` names (``metric@region`` per region):
+    finite numbers, or null for a statistic with no value yet (no sample, nothing sprayed)."""
     if not isinstance(value, dict) or len(value) > MAX_STATS:
         raise ValueError(f"must be an object of at most {MAX_STATS} statistics")
-    clean = {}
+    isfinite = math.isfinite
     for key, number in value.items():
-        try:
-            metrics.split_qualified(key)
-        except (KeyError, ValueError, TypeError):
-            raise ValueError(f"names an unknown statistic {str(key)[:80]!r}") from None
-        if number is None:  # a statistic with no value yet (no sample, nothing sprayed)
-            clean[key] = None
-            continue
-        try:
-            clean[key] = _number()(number)
-        except ValueError:
-            raise ValueError(f"has {str(key)[:80]!r} that is not a finite number") from None
-    return clean
+        if key not in _KNOWN_STATS:
+            try:
+                metrics.split_qualified(key)
+            except (KeyError, ValueError, TypeError):
+                raise ValueError(f"names an unknown statistic {str(key)[:80]!r}") from None
+            if len(_KNOWN_STATS) < _KNOWN_STATS_MAX:
+                _KNOWN_STATS.add(key)
+        kind = type(number)  # exact types: a bool is an int to isinstance, not a number here
+        if not (number is None or (kind is float and isfinite(number)) or kind is int):
+            raise ValueError(f"has {str(key)[:80]!r} that is not a finite number")
+    return value
 
 
 def _requirement(value: Any) -> dict[str, Any]:
