@@ -162,8 +162,11 @@ DATABASES = {
     )
 }
 if DATABASES["default"]["ENGINE"] == "django.db.backends.sqlite3":
-    # Several ASGI threads write at once; wait for the lock instead of failing at once.
-    DATABASES["default"].setdefault("OPTIONS", {})["timeout"] = 20
+    # Several ASGI threads write at once (a station's upload while its socket records a
+    # heartbeat): wait for the lock instead of failing at once. A transaction takes the write
+    # lock when it begins: one that read first and wrote later could not wait for it (SQLite
+    # answers "database is locked" at once rather than deadlock).
+    DATABASES["default"].setdefault("OPTIONS", {}).update(timeout=20, transaction_mode="IMMEDIATE")
 
 REDIS_URL = os.environ.get("REDIS_URL", "")
 if REDIS_URL:
