@@ -201,6 +201,10 @@ FINISHED_STATUSES = (AttemptStatus.FINISHED, AttemptStatus.VERIFIED, AttemptStat
 # station, sign in there and load the scenario (fetching an environment takes a minute or two);
 # short enough that a student who walked away does not keep the station from the next one.
 LAUNCH_EXPIRY = timedelta(minutes=15)
+# How long a running attempt's station may go unheard before the session counts as lost (its
+# student and station are freed). Longer than any session and than most network outages: a
+# station that comes back later with the result still has it stored (a late result wins).
+SILENT_STATION_LIMIT = timedelta(hours=2)
 
 
 class Attempt(models.Model):

@@ -33,6 +33,7 @@ from assignments.live import attempt_status_publish
 from assignments.models import (
     LAUNCH_EXPIRY,
     OPEN_STATUSES,
+    SILENT_STATION_LIMIT,
     Assignment,
     AssignmentVersion,
     Attempt,
@@ -49,6 +50,7 @@ from assignments.selectors import (
     result_override_problem,
 )
 from lms.stations.live import station_poke
+from lms.stations.services import station_seen
 from simulator import metrics
 from simulator.scenario import ScenarioError, validate_scenario
 from simulator.station import protocol
@@ -147,10 +149,34 @@ def assignment_duplicate(*, assignment: Assignment, organisation, by: AbstractBa
     return copy
 
 
+REVOKED_NOTE = "The station was revoked during the session: the session does not count."
+SILENT_NOTE = (f"The station was not heard from for {int(SILENT_STATION_LIMIT.total_seconds() // 3600)} hours "
+               "during the session: the session was lost. Launch it again.")
+
+
+@transaction.atomic
+def attempts_close_lost(*, now: datetime | None = None) -> int:
+    """Close the running attempts whose station was revoked (:data:`REVOKED_NOTE`) or has not
+    been heard from for ``SILENT_STATION_LIMIT`` (:data:`SILENT_NOTE`: a result that arrives
+    later is still stored); returns how many were closed."""
+    now = now or timezone.now()
+    running = Attempt.objects.filter(status=AttemptStatus.RUNNING, station__isnull=False)
+    revoked = running.filter(station__revoked_at__isnull=False)
+    silent = running.filter(station__revoked_at__isnull=True, station__last_seen_at__lt=now - SILENT_STATION_LIMIT)
+    if not (revoked.exists() or silent.exists()):  # pages call this on every read: look first
+        return 0
+    closed = [_attempt_close(attempt, REVOKED_NOTE) for attempt in revoked.select_for_update(of=("self",))]
+    closed += [_attempt_close(attempt, SILENT_NOTE) for attempt in silent.select_for_update(of=("self",))]
+    return len(closed)
+
+
 @transaction.atomic
 def attempts_expire(*, now: datetime | None = None) -> int:
-    """Expire every launched attempt older than ``LAUNCH_EXPIRY``; returns how many expired."""
+    """Expire every launched attempt older than ``LAUNCH_EXPIRY``; returns how many expired.
+    Closes the running attempts that were lost with their station too
+    (:func:`attempts_close_lost`)."""
     now = now or timezone.now()
+    attempts_close_lost(now=now)
     stale = Attempt.objects.filter(status=AttemptStatus.LAUNCHED, launched_at__lt=now - LAUNCH_EXPIRY)
     # Pages call this on every read: look first, so that a read writes (and, on SQLite, locks
     # the whole database) only when something has expired.
@@ -504,6 +530,12 @@ def attempt_result_store(*, attempt_id: int, station, document: bytes, sha256: s
     if doc["attempt"] != attempt_id:
         raise UploadRefused(400, f"The result document is for attempt {doc['attempt']}, not {attempt_id}.")
     attempt = _station_attempt(attempt_id=attempt_id, station=station)
+    station_seen(station=station)
+    if attempt.status == AttemptStatus.CANCELLED and attempt.note == SILENT_NOTE:
+        # Closed as lost while its station was unheard from: the station was not lost after
+        # all, and its result is the attempt's.
+        attempt.status, attempt.note, attempt.closed_at = AttemptStatus.RUNNING, "", None
+        attempt.save(update_fields=["status", "note", "closed_at"])
     existing = Result.objects.filter(attempt=attempt).first()
     if existing is not None:
         if existing.upload_sha256 == sha256.lower():

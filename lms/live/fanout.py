@@ -85,6 +85,8 @@ class Fanout:
     _flush: asyncio.TimerHandle | None = None
     _monitor_timer: asyncio.TimerHandle | None = None
     _tasks: set[asyncio.Task] = field(default_factory=set)
+    _receiver: asyncio.Task | None = None
+    _announcer: asyncio.Task | None = None
 
     # --- the station side ---------------------------------------------------------------------
 
@@ -188,6 +190,14 @@ class Fanout:
             if not pages:
                 del self.local[attempt_id]
                 self.watched_stations.pop(attempt_id, None)
+        if not self.local and self.channel is not None:
+            # No page of this worker watches anything: stop receiving (channels_redis holds a
+            # lock of this event loop while a receive waits) until one does again.
+            for task in (self._receiver, self._announcer):
+                if task is not None:
+                    task.cancel()
+            self._receiver = self._announcer = None
+            self.channel = None
 
     async def announce(self, attempt_id: int) -> None:
         """Tell the station of ``attempt_id`` that this worker watches it."""
@@ -202,8 +212,8 @@ class Fanout:
             # The default prefix: channels_redis receives every process-specific channel of a
             # worker through one Redis list, and one of another prefix would wait behind it.
             self.channel = await get_channel_layer().new_channel()
-            self._spawn(self._receive())
-            self._spawn(self._announce_all())
+            self._receiver = self._spawn(self._receive())
+            self._announcer = self._spawn(self._announce_all())
 
     async def _receive(self) -> None:
         layer = get_channel_layer()
@@ -228,10 +238,11 @@ class Fanout:
 
     # --- sending ------------------------------------------------------------------------------
 
-    def _spawn(self, coroutine: Awaitable[None]) -> None:
+    def _spawn(self, coroutine: Awaitable[None]) -> asyncio.Task:
         task = asyncio.get_running_loop().create_task(coroutine)
         self._tasks.add(task)
         task.add_done_callback(self._tasks.discard)
+        return task
 
     @staticmethod
     async def _send(channel: str, message: dict[str, Any]) -> None:

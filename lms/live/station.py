@@ -229,6 +229,12 @@ class StationConsumer(GuardedJsonConsumer):
         return True
 
     async def _refuse_key(self) -> None:
+        # A revoked station's running attempt was closed (assignments.services.attempts_close_lost):
+        # tell the station to end the session before the socket goes. A rotated key ends
+        # nothing: the session goes on and its result waits for the new key.
+        await database_sync_to_async(services.attempts_close_lost)()
+        launches, ends = await database_sync_to_async(self._pending)()
+        await self._send_owed([], ends)
         logger.warning("station %s: key rotated or station revoked; closing its socket", self.station.pk)
         await self._close_for(CloseCode.UNAUTHORIZED, "key refused")
 
@@ -237,17 +243,20 @@ class StationConsumer(GuardedJsonConsumer):
     def _pending(self) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
         """The launches and ends this connection owes the station, from the records."""
         launches, ends = [], []
+        known = self.launch_sent | ({self.running_id} if self.running_id is not None else set())
         attempts = (Attempt.objects.filter(station_id=self.station.pk)
-                    .filter(pk__in=self.launch_sent) | Attempt.objects.filter(
+                    .filter(pk__in=known) | Attempt.objects.filter(
                         station_id=self.station.pk, status__in=[AttemptStatus.LAUNCHED, AttemptStatus.RUNNING]))
         for attempt in attempts.select_related("version__assignment", "student").distinct():
             if attempt.status == AttemptStatus.LAUNCHED and attempt.pk not in self.launch_sent:
                 launches.append(self._launch_payload(attempt))
             elif attempt.status in (AttemptStatus.CANCELLED, AttemptStatus.EXPIRED) and attempt.pk not in self.end_sent:
-                ends.append({"attempt": attempt.pk, "reason": attempt.note or "the attempt was cancelled"})
+                ends.append({"attempt": attempt.pk,
+                             "reason": (attempt.note or "the attempt was cancelled")[:protocol.MAX_TEXT_CHARS]})
             elif (attempt.status == AttemptStatus.RUNNING and attempt.end_requested_at is not None
                   and attempt.pk not in self.end_sent):
-                ends.append({"attempt": attempt.pk, "reason": attempt.end_reason or "ended by an instructor"})
+                ends.append({"attempt": attempt.pk,
+                             "reason": (attempt.end_reason or "ended by an instructor")[:protocol.MAX_TEXT_CHARS]})
         return launches, ends
 
     def _launch_payload(self, attempt: Attempt) -> dict[str, Any]:

@@ -76,3 +76,9 @@ def station_presence_set(*, station: Station, online: bool, software_version: st
         fields.append("build")
     station.save(update_fields=fields)
     return station
+
+
+def station_seen(*, station: Station) -> None:
+    """``station`` was heard from outside its socket (an upload): seen now, its flag unchanged."""
+    station.last_seen_at = timezone.now()
+    Station.objects.filter(pk=station.pk).update(last_seen_at=station.last_seen_at)

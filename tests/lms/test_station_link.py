@@ -338,6 +338,32 @@ async def test_a_rotated_key_or_a_revoked_station_is_refused_on_an_open_socket(k
         assert not (await Station.objects.aget(pk=keyed.a.station.pk)).is_online
 
 
+async def test_revoking_a_station_ends_its_running_session_then_closes_its_socket(keyed):
+    attempt = await sync_to_async(_running)(keyed)
+    station = StationClient(keyed.a.key)
+    await station.connect()
+    await station.hello(running=attempt.pk)
+    row = await Station.objects.aget(pk=keyed.a.station.pk)
+    await sync_to_async(station_revoke)(station=row)
+    call = await station.until("attempt.end")
+    assert call["payload"] == {"attempt": attempt.pk, "reason": services.REVOKED_NOTE}
+    assert (await station.until("never"))["closed"] == 4401
+    await attempt.arefresh_from_db()
+    assert attempt.status == AttemptStatus.CANCELLED and attempt.note == services.REVOKED_NOTE
+
+
+async def test_a_rotated_key_ends_nothing_the_session_goes_on(keyed):
+    attempt = await sync_to_async(_running)(keyed)
+    station = StationClient(keyed.a.key)
+    await station.connect()
+    await station.hello(running=attempt.pk)
+    row = await Station.objects.aget(pk=keyed.a.station.pk)
+    await sync_to_async(station_key_rotate)(station=row)
+    assert (await station.until("attempt.end"))["closed"] == 4401  # closed, and no end before it
+    await attempt.arefresh_from_db()
+    assert attempt.status == AttemptStatus.RUNNING
+
+
 async def test_a_second_connection_of_a_station_replaces_the_first(keyed):
     first = StationClient(keyed.a.key)
     await first.connect()
@@ -421,6 +447,43 @@ def test_an_upload_is_graded_and_stored_once(keyed, settings, tmp_path):
     conflict = post(attempt.pk, keyed.a.key, other_document, other_sha, files)
     assert conflict.status_code == 409
     assert Result.objects.get(attempt=attempt).final_score == result.final_score
+
+
+@pytest.mark.django_db
+def test_a_session_lost_with_a_silent_station_is_closed_and_its_late_result_still_counts(keyed, settings, tmp_path):
+    from datetime import timedelta
+
+    from django.utils import timezone
+
+    from assignments.models import SILENT_STATION_LIMIT
+
+    settings.MEDIA_ROOT = tmp_path
+    attempt = _running(keyed)
+    Station.objects.filter(pk=keyed.a.station.pk).update(last_seen_at=timezone.now() - timedelta(minutes=5))
+    assert services.attempts_close_lost() == 0  # a station offline for minutes: still running
+    Station.objects.filter(pk=keyed.a.station.pk).update(
+        last_seen_at=timezone.now() - SILENT_STATION_LIMIT - timedelta(minutes=1))
+    assert services.attempts_close_lost() == 1
+    attempt.refresh_from_db()
+    assert attempt.status == AttemptStatus.CANCELLED and attempt.note == services.SILENT_NOTE
+    document, sha, files = upload_parts(attempt.pk)
+    response = post(attempt.pk, keyed.a.key, document, sha, files)  # the station was not lost
+    assert response.status_code == 201
+    attempt.refresh_from_db()
+    assert attempt.status == AttemptStatus.FINISHED and attempt.closed_at is None
+
+
+@pytest.mark.django_db
+def test_a_revoked_stations_late_result_is_refused(keyed, settings, tmp_path):
+    settings.MEDIA_ROOT = tmp_path
+    attempt = _running(keyed)
+    station_revoke(station=Station.objects.get(pk=keyed.a.station.pk))
+    assert services.attempts_close_lost() == 1
+    new_key = key_of(Station.objects.get(pk=keyed.a.station.pk))  # brought back with a new key
+    document, sha, files = upload_parts(attempt.pk)
+    before = records()
+    assert post(attempt.pk, new_key, document, sha, files).status_code == 410
+    assert records() == before
 
 
 @pytest.mark.django_db
