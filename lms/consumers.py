@@ -128,6 +128,11 @@ class GuardedJsonConsumer(AsyncWebsocketConsumer):
         if text_data is None:
             await self._close_for(CloseCode.UNSUPPORTED_DATA, "only JSON text frames are accepted")
             return
+        await self.receive_text(text_data)
+
+    async def receive_text(self, text_data: str) -> None:
+        """Take one text frame that passed the rate limit: size, JSON, type, then
+        :meth:`receive_message`. A consumer with a protocol of its own overrides this."""
         if len(text_data.encode("utf-8")) > self.max_message_bytes:
             await self._close_for(CloseCode.MESSAGE_TOO_BIG, f"a message may be at most {self.max_message_bytes} bytes")
             return

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+from collections.abc import Callable
 from typing import Any
 
 from channels.db import database_sync_to_async
@@ -104,15 +105,8 @@ class StationConsumer(GuardedJsonConsumer):
         if not self.accepted and not self.closing:
             await self._close_for(CloseCode.TIMEOUT, "no hello in time")
 
-    async def receive(self, text_data: str | None = None, bytes_data: bytes | None = None) -> None:
-        if self.closing:
-            return
-        if not self.bucket.take():
-            await self._close_for(CloseCode.TOO_MANY_MESSAGES, "too many messages")
-            return
-        if text_data is None:
-            await self._close_for(CloseCode.UNSUPPORTED_DATA, "only JSON text frames are accepted")
-            return
+    async def receive_text(self, text_data: str) -> None:
+        """One frame in the station protocol (the base class has taken binary frames and floods)."""
         try:
             message = protocol.parse("station", text_data)
         except protocol.ProtocolError as error:
@@ -307,9 +301,10 @@ class StationConsumer(GuardedJsonConsumer):
 
     # --- the attempt --------------------------------------------------------------------------
 
-    def _start(self, attempt_id: int) -> None:
+    def _for_station(self, service: Callable[..., Any], attempt_id: int, **options: Any) -> None:
+        """Run an attempt service on behalf of this station; its refusals as protocol errors."""
         try:
-            services.attempt_start_on_station(attempt_id=attempt_id, station=self.station)
+            service(attempt_id=attempt_id, station=self.station, **options)
         except services.UploadRefused as refusal:
             raise protocol.ProtocolError(protocol.UNKNOWN_ATTEMPT, refusal.detail) from None
         except ValidationError as error:
@@ -317,23 +312,16 @@ class StationConsumer(GuardedJsonConsumer):
 
     async def on_attempt_started(self, message: protocol.Message) -> None:
         attempt_id = message.payload["attempt"]
-        await database_sync_to_async(self._start)(attempt_id)
+        await database_sync_to_async(self._for_station)(services.attempt_start_on_station, attempt_id)
         self.running_id = attempt_id
         await self._answer(message)
         await self._ask_watchers(attempt_id)
         logger.info("station %s: attempt %s started", self.station.pk, attempt_id)
 
-    def _fail(self, attempt_id: int, reason: str) -> None:
-        try:
-            services.attempt_fail_on_station(attempt_id=attempt_id, station=self.station, reason=reason)
-        except services.UploadRefused as refusal:
-            raise protocol.ProtocolError(protocol.UNKNOWN_ATTEMPT, refusal.detail) from None
-        except ValidationError as error:
-            raise protocol.ProtocolError(protocol.WRONG_STATE, " ".join(error.messages)) from None
-
     async def on_attempt_failed(self, message: protocol.Message) -> None:
         attempt_id = message.payload["attempt"]
-        await database_sync_to_async(self._fail)(attempt_id, message.payload["reason"])
+        await database_sync_to_async(self._for_station)(services.attempt_fail_on_station, attempt_id,
+                                                        reason=message.payload["reason"])
         self.end_sent.add(attempt_id)
         if self.running_id == attempt_id:
             self.running_id = None
