@@ -24,3 +24,16 @@ def _own_environment_store(tmp_path_factory):
         os.environ.pop("SOE_STORE_DIR", None)
     else:
         os.environ["SOE_STORE_DIR"] = previous
+
+
+@pytest.fixture(autouse=True)
+def _a_channel_layer_per_test():
+    """Each test gets channel-layer objects of its own, as each server process has: every async
+    test runs in an event loop of its own, and channels_redis's layer keeps one receive lock for
+    the loop it was first used in, which a socket left behind by one test would hold into the
+    next."""
+    from channels.layers import channel_layers
+
+    channel_layers.backends.clear()
+    yield
+    channel_layers.backends.clear()

@@ -183,7 +183,7 @@ class Fanout:
         self.watched_stations[attempt_id] = station_id
         await self.announce(attempt_id)
 
-    def unwatch(self, attempt_id: int, page: object) -> None:
+    async def unwatch(self, attempt_id: int, page: object) -> None:
         pages = self.local.get(attempt_id)
         if pages is not None:
             pages.pop(id(page), None)
@@ -193,11 +193,14 @@ class Fanout:
         if not self.local and self.channel is not None:
             # No page of this worker watches anything: stop receiving (channels_redis holds a
             # lock of this event loop while a receive waits) until one does again.
-            for task in (self._receiver, self._announcer):
-                if task is not None:
-                    task.cancel()
+            tasks = [task for task in (self._receiver, self._announcer) if task is not None]
             self._receiver = self._announcer = None
             self.channel = None
+            for task in tasks:
+                task.cancel()
+            # Wait for them to end, so that the layer's receive lock is free again when the
+            # page's consumer has finished.
+            await asyncio.gather(*tasks, return_exceptions=True)
 
     async def announce(self, attempt_id: int) -> None:
         """Tell the station of ``attempt_id`` that this worker watches it."""

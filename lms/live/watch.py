@@ -80,7 +80,7 @@ class AttemptWatchConsumer(GuardedJsonConsumer):
 
     async def disconnect(self, code: int) -> None:
         if self.attempt_id is not None:
-            fanout().unwatch(self.attempt_id, self)
+            await fanout().unwatch(self.attempt_id, self)
         if self.memberships is not None:
             await self.memberships.leave()
 

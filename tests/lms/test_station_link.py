@@ -6,6 +6,7 @@ frames reaching the right watchers only, and results stored once."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hashlib
 import json
 
@@ -26,6 +27,19 @@ from tests.lms.test_websockets import BROWSER, session_cookie
 
 pytestmark = pytest.mark.django_db(transaction=True)
 
+# Every socket a test opens, ended before its event loop closes: a consumer left waiting on the
+# Redis layer would hold the layer's receive lock into the next test's loop.
+OPENED: list[WebsocketCommunicator] = []
+
+
+@pytest.fixture(autouse=True)
+async def _end_every_socket():
+    yield
+    while OPENED:
+        communicator = OPENED.pop()
+        with contextlib.suppress(Exception):
+            await communicator.disconnect(timeout=5)
+
 
 class StationClient:
     """A station speaking the protocol through a communicator."""
@@ -34,6 +48,7 @@ class StationClient:
         headers = [(b"authorization", protocol.key_header_value(key).encode())] if key and header else []
         self.key = key
         self.socket = WebsocketCommunicator(application, "/ws/station/", headers=headers)
+        OPENED.append(self.socket)
         self.seq = 0
 
     async def connect(self) -> tuple[bool, int | None]:
@@ -49,6 +64,8 @@ class StationClient:
     async def receive(self, timeout: float = 5) -> dict:
         output = await self.socket.receive_output(timeout=timeout)
         if output["type"] == "websocket.close":
+            # The consumer is told its socket is gone, as the server tells it, and ends now.
+            await self.socket.disconnect(code=output["code"], timeout=5)
             return {"closed": output["code"]}
         return json.loads(output["text"])
 
@@ -73,6 +90,7 @@ class StationClient:
 async def watcher(path: str, user) -> WebsocketCommunicator:
     cookie = await sync_to_async(session_cookie)(user)
     socket = WebsocketCommunicator(application, path, headers=[*BROWSER, (b"cookie", cookie)])
+    OPENED.append(socket)
     return socket
 
 
@@ -277,11 +295,13 @@ async def test_nobody_else_watches_an_attempt(keyed, who):
 
 async def test_an_attempt_socket_needs_a_session_and_this_site_as_origin(keyed):
     anonymous = WebsocketCommunicator(application, f"/ws/attempts/{keyed.a.attempt.pk}/", headers=BROWSER)
+    OPENED.append(anonymous)
     assert await anonymous.connect(timeout=5) == (False, 4403)
     cookie = await sync_to_async(session_cookie)(keyed.a.student)
     foreign = WebsocketCommunicator(application, f"/ws/attempts/{keyed.a.attempt.pk}/",
                                     headers=[(b"origin", b"http://evil.example"), (b"host", b"localhost"),
                                              (b"cookie", cookie)])
+    OPENED.append(foreign)
     connected, _ = await foreign.connect(timeout=5)
     assert not connected
     missing = await watcher("/ws/attempts/999999/", keyed.a.student)
