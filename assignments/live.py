@@ -17,7 +17,8 @@ from typing import Any
 from django.urls import reverse
 
 from assignments.live_view import attempt_requirement_texts, station_state
-from assignments.models import OPEN_STATUSES, Attempt
+from assignments.models import Attempt
+from assignments.selectors import attempt_open_on
 from lms.stations.live import attempt_group, monitor_group, publish
 from lms.stations.models import Station
 
@@ -52,8 +53,7 @@ def station_info(station: Station, attempt: Attempt | None | bool = True) -> dic
     attempt : the station's open attempt if the caller has it (None: it has none), True to look
     """
     if attempt is True:
-        attempt = (Attempt.objects.filter(station=station, status__in=OPEN_STATUSES)
-                   .select_related("student", "version__assignment").first())
+        attempt = attempt_open_on(station)
     state = station_state(station, attempt)
     return {
         "id": station.pk,

@@ -27,7 +27,7 @@ from assignments.models import (
 )
 from assignments.scenario_columns import assignment_scenario_document
 from lms.accounts.selectors import AnyUser, students_taught_by
-from simulator import paths
+from simulator.environment import store
 from simulator.rules import EndingCondition, Requirement, RequirementState
 from simulator.scenario import Scenario, ScenarioError, validate_scenario
 
@@ -169,7 +169,7 @@ def environment_file_for_station(station, content_hash: str) -> Path | None:
                                       environment=content_hash).exists()
     if not named:
         return None
-    path = paths.store_dir() / f"{content_hash}.npz"
+    path = store.stored_path(content_hash)
     return path if path.is_file() else None
 
 

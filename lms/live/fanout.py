@@ -149,7 +149,6 @@ class Fanout:
                 self.outgoing.setdefault(channel, {})[str(attempt_id)] = text
         if self.outgoing and self._flush is None:
             self._flush = asyncio.get_running_loop().call_later(FLUSH_S, self._flush_outgoing)
-        self._forget_idle(now)
 
     def _flush_outgoing(self) -> None:
         self._flush = None
@@ -162,6 +161,7 @@ class Fanout:
 
     def _monitor_flush(self) -> None:
         self._monitor_timer = None
+        self._forget_idle(asyncio.get_running_loop().time())  # here, twice a second, not per frame
         batches, self.monitors = self.monitors, {}
         for organisation_id, stations in batches.items():
             text = json.dumps({"type": "monitor.update", "stations": list(stations.values())}, separators=(",", ":"))

@@ -143,8 +143,9 @@ class StationConsumer(GuardedJsonConsumer):
 
     # --- hello and presence -------------------------------------------------------------------
 
-    def _presence(self, *, online: bool, hello: dict[str, Any] | None = None) -> None:
-        station = Station.objects.select_related("organisation").get(pk=self.station.pk)
+    def _presence(self, *, online: bool, hello: dict[str, Any] | None = None,
+                  station: Station | None = None) -> None:
+        station = station or Station.objects.select_related("organisation").get(pk=self.station.pk)
         was_online = station.is_online
         station_services.station_presence_set(
             station=station, online=online,
@@ -160,7 +161,7 @@ class StationConsumer(GuardedJsonConsumer):
         station = station_authenticate(self.key or "")
         if station is None or station.pk != self.station.pk:
             return False, [], []
-        self._presence(online=True)
+        self._presence(online=True, station=station)
         return (True, *self._pending())
 
     async def on_hello(self, message: protocol.Message) -> None:

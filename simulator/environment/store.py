@@ -27,7 +27,9 @@ from simulator.environment.mesh import Environment, MeshError
 HASH_LENGTH = 64  # hex digits of a sha256 content hash
 
 
-def _path(content_hash: str) -> Path:
+def stored_path(content_hash: str) -> Path:
+    """Where the store keeps the file of ``content_hash`` (which may not be there); ValueError
+    for a string that is not a content hash."""
     if len(content_hash) != HASH_LENGTH or any(c not in "0123456789abcdef" for c in content_hash):
         raise ValueError(f"{content_hash!r} is not a {HASH_LENGTH}-hex content hash")
     return paths.store_dir() / f"{content_hash}.npz"
@@ -47,7 +49,7 @@ def add(source: Path, env: Environment | None = None) -> str:
     thorough = env is None
     if env is None:
         env = Environment.load(source)  # checks the header's hash against the geometry
-    target = _path(env.content_hash)
+    target = stored_path(env.content_hash)
     if target.is_file() and _holds(target, source, env.content_hash, thorough):
         return env.content_hash
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -87,7 +89,7 @@ def header_hash(path: Path) -> str | None:
 def find(content_hash: str) -> Environment | None:
     """The stored environment with ``content_hash``, loaded and checked; None when there is
     none. A stored file that is damaged or whose geometry is not that hash raises MeshError."""
-    path = _path(content_hash)
+    path = stored_path(content_hash)
     if not path.is_file():
         return None
     env = Environment.load(path)
