@@ -11,7 +11,8 @@ driven by the operator the device names. A launch it cannot run is answered ``at
 with the reason, and the station is idle again. While it runs, a ``live`` frame goes out at
 most every 0.1 s of wall time and each of the session's events as an ``event``; another
 launch is answered ``busy``, the same launch again (sent after a reconnect) ``result``, and
-``attempt.end`` stops the session with the server's reason.
+``attempt.end`` stops the session with the server's reason; a launch of an attempt that has
+ended here is answered ``wrong_state`` and never runs it twice.
 
 In a window (not ``headless``, :mod:`simulator.station.window`) the same program shows the
 idle screen while it waits, the launch's student and assignment while the session is built,
@@ -169,6 +170,8 @@ class StationProgram:
                     inbound = self.link.inbox.get(timeout=self._idle_wait_s)
                 except queue.Empty:
                     continue
+                if inbound.message.type == "attempt.launch" and self._finished(inbound):
+                    continue
                 if inbound.message.type == "attempt.launch":
                     self._attempt(inbound)
                     if not self._stop.is_set():
@@ -183,6 +186,18 @@ class StationProgram:
                 signal.signal(number, handler)
         log.info("station stopped")
         return 0
+
+    def _finished(self, inbound: Inbound) -> bool:
+        """Refuse a launch of an attempt that already ended here (a launch sent again after a
+        reconnect can arrive after its session ended): running it twice would make a second,
+        different result for the same attempt."""
+        attempt = inbound.message.payload.get("attempt")
+        if attempt not in self._ended and attempt not in self.outbox.attempts():
+            return False
+        self.link.reply(inbound, "error", {"code": protocol.WRONG_STATE,
+                                           "detail": f"attempt {attempt} has ended on this station; "
+                                                     "its results are delivered or in the outbox"})
+        return True
 
     def _answer_idle(self, inbound: Inbound) -> None:
         """A server call while no attempt runs (attempt.end)."""

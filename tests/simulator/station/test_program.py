@@ -73,6 +73,8 @@ def run(tmp_path_factory):
             lms.wait_for(lambda: lms.frames("attempt.ended"), 60, "attempt.ended")
             lms.wait_for(lambda: lms.http.posts, 60, "the upload")
             lms.wait_for(lambda: not program.outbox.pending(), 20, "the outbox to empty")
+            lms.send(launch(ATTEMPT, "l-4"))  # a launch sent again, late: the session has ended
+            lms.wait_for(lambda: _answers(lms, "l-4"), 20, "the answer to a late launch")
             program.request_stop()
             thread.join(30)
             assert not thread.is_alive()
@@ -104,9 +106,19 @@ def test_every_connection_says_hello_first_with_the_key_in_the_header_only(run):
 
 
 def test_seq_grows_by_one_over_the_whole_run_across_reconnects(run):
+    """One counter for the run: by one within a connection, never reset by a reconnect. Frames
+    the station wrote just before the cut never reach the server, so the new connection may
+    start a few numbers on (the server sees the gap; it refuses only a seq not above the last)."""
     lms, _, _, _ = run
-    seqs = [d["seq"] for d in lms.frames()]
-    assert seqs == list(range(1, len(seqs) + 1))
+    with lms._lock:
+        received = list(lms.received)
+    by_connection: dict[int, list[int]] = {}
+    for number, document in received:
+        by_connection.setdefault(number, []).append(document["seq"])
+    first, second = by_connection.values()
+    assert first == list(range(1, len(first) + 1))
+    assert second == list(range(second[0], second[0] + len(second)))
+    assert first[-1] < second[0] <= first[-1] + 1 + 10  # on from the first, at most a few in flight
 
 
 def test_the_attempt_runs_streams_live_frames_and_events_and_ends(run):
@@ -130,6 +142,13 @@ def test_the_attempt_runs_streams_live_frames_and_events_and_ends(run):
     # for the attempt but the final live frame, the ended event and attempt.ended
     types = [d["type"] for d in lms.frames()]
     assert types.index("attempt.started") < types.index("attempt.ended")
+
+
+def test_a_launch_of_an_attempt_that_ended_here_is_refused_and_not_run_again(run):
+    lms, _, _, _ = run
+    (answer,) = _answers(lms, "l-4")
+    assert answer["type"] == "error" and answer["payload"]["code"] == protocol.WRONG_STATE
+    assert len(lms.frames("attempt.started")) == 1 and len(lms.http.posts) == 1
 
 
 def test_the_results_are_uploaded_once_with_the_session_log_field_and_map(run):
