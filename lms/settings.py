@@ -109,10 +109,14 @@ INSTALLED_APPS = [
     "channels",
     "axes",
     "csp",
+    "django_tasks",
+    "django_tasks_db",
     "lms.accounts",
+    "lms.jobs",
     "lms.stations",
     "lms.courses",
     "assignments",
+    "lms.certification",
     "lms.demo",
 ]
 
@@ -309,3 +313,7 @@ LOGGING = {
     "root": {"handlers": ["console"], "level": os.environ.get("LOG_LEVEL", "INFO")},
     "loggers": {"django.db.backends": {"level": "WARNING"}},
 }
+
+# Jobs (docs/jobs.md): django-tasks' database backend, so a worker needs nothing but the
+# database; `manage.py jobs_worker` runs them.
+TASKS = {"default": {"BACKEND": "django_tasks_db.DatabaseBackend"}}

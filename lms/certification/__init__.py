@@ -1,0 +1,1 @@
+"""Certification: certificates earned by completing a course, and their public verification."""

@@ -1,0 +1,1 @@
+"""Background jobs: a visible record per job on top of django-tasks' database queue."""
