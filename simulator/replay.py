@@ -57,6 +57,9 @@ class ReplayResult:
                   replay from the start
     stretch_problem : why a replay meant to run in stretches ran from the start ("" if none)
     wall_s      : how long the replay took, seconds
+    path        : (k, 3) float64 nozzle positions, metres, over the whole replay (the start and
+                  after every step; also after a replay in stretches)
+    path_spraying : (k,) bool, whether concrete left the nozzle on the step ending at each point
     """
 
     session: Session
@@ -70,6 +73,8 @@ class ReplayResult:
     stretches: tuple[tuple[int, int], ...]
     stretch_problem: str
     wall_s: float
+    path: np.ndarray
+    path_spraying: np.ndarray
 
     @property
     def realtime_factor(self) -> float:
@@ -153,10 +158,10 @@ def replay_log(path: str | Path, *, environment: Any = None, progress: Callable[
         if cuts:
             result = _replay_in_stretches(path, environment, progress, checkpoints, cuts)
             if not isinstance(result, str):
-                session, reader = result
+                session, reader, paths = result
                 bounds = [0, *cuts, reader.steps]
                 return _result(session, reader, tuple(zip(bounds[:-1], bounds[1:], strict=True)), "",
-                               time.perf_counter() - start)
+                               time.perf_counter() - start, paths)
             problem = result
     session, reader = _replay(path, environment, progress, threads, 0, None)
     return _result(session, reader, (), problem, time.perf_counter() - start)
@@ -220,11 +225,15 @@ def other_build(header: Mapping[str, Any]) -> str | None:
 
 
 def _result(session: Session, reader: LogReader, stretches: tuple[tuple[int, int], ...], stretch_problem: str,
-            wall_s: float) -> ReplayResult:
+            wall_s: float, earlier: list[tuple[np.ndarray, np.ndarray]] = ()) -> ReplayResult:
+    # Each stretch's path starts where the one before it ends: that point is kept once.
+    parts = [*earlier, (session.path, session.path_spraying)]
+    points = np.concatenate([part[0][1 if k else 0:] for k, part in enumerate(parts)])
+    spraying = np.concatenate([part[1][1 if k else 0:] for k, part in enumerate(parts)])
     return ReplayResult(session=session, stats=session.snapshot(), header=reader.header, steps=reader.steps,
                         complete=reader.complete, stopped=reader.stopped, final_stats=dict(reader.final_stats),
                         problem=reader.problem, stretches=stretches, stretch_problem=stretch_problem,
-                        wall_s=wall_s)
+                        wall_s=wall_s, path=points, path_spraying=spraying)
 
 
 def _cuts(steps: list[int], spraying: np.ndarray, workers: int) -> list[int]:
@@ -266,7 +275,9 @@ def _replay(path: str | Path, environment: Any, progress: Any, threads: int, sta
 def _replay_stretch(path: str | Path, environment: Any, start: int, checkpoint: bytes | None, until: int,
                     expected: bytes, connection: Any) -> None:
     """In a worker process: replay steps ``start`` to ``until`` and send whether the state
-    reached is the log's checkpoint ``expected`` (a sentence where it is not)."""
+    reached is the log's checkpoint ``expected`` (a sentence where it is not), with the
+    stretch's nozzle path and its spraying flags (None after a failure)."""
+    points = spraying = None
     try:
         session, reader = _replay(path, environment, None, 1, start, checkpoint, until)
         if reader.steps != until:
@@ -275,16 +286,18 @@ def _replay_stretch(path: str | Path, environment: Any, start: int, checkpoint: 
             answer = f"the replay from step {start} does not reach the log's checkpoint at step {until}"
         else:
             answer = ""
+            points, spraying = session.path, session.path_spraying
     except Exception as error:  # noqa: BLE001 - any failure sends the verifier back to the start
         answer = f"the stretch from step {start} failed: {error}"
-    connection.send(answer)
+    connection.send((answer, points, spraying))
     connection.close()
 
 
 def _replay_in_stretches(path: str | Path, environment: Any, progress: Any, checkpoints: dict[int, bytes],
-                         cuts: list[int]) -> tuple[Session, LogReader] | str:
+                         cuts: list[int]) -> tuple[Session, LogReader, list[tuple[np.ndarray, np.ndarray]]] | str:
     """Replay the stretches between ``cuts`` side by side (see :func:`replay_log`); the
-    session and reader of the last, or why the stretches could not be trusted."""
+    session and reader of the last and the nozzle paths of those before it, or why the
+    stretches could not be trusted."""
     import multiprocessing
 
     context = multiprocessing.get_context("fork")
@@ -304,13 +317,15 @@ def _replay_in_stretches(path: str | Path, environment: Any, progress: Any, chec
         session, reader, problem = None, None, f"the last stretch failed: {error}"
     else:
         problem = ""
+    paths = []
     for worker, receive in running:
         try:
-            answer = receive.recv()
+            answer, points, spraying = receive.recv()
         except EOFError:
-            answer = "a stretch's process ended without an answer"
+            answer, points, spraying = "a stretch's process ended without an answer", None, None
         worker.join()
         problem = problem or answer
+        paths.append((points, spraying))
     if problem or session is None:
         return problem
-    return session, reader
+    return session, reader, paths

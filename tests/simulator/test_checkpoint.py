@@ -64,6 +64,7 @@ def _run(env, folder, every_s=2.0, checkpoint_at=None):
         results.append(session.step(controls[-1]))
     session.close()
     return {"log": log_path, "controls": controls, "results": results, "stats": session.snapshot(),
+            "path": session.path, "path_spraying": session.path_spraying,
             "thickness": session.env.thickness.copy(), "evaluation": session.evaluation.to_dict(),
             "checkpoint": checkpoint, "steps": session.steps}
 
@@ -117,6 +118,9 @@ def test_a_log_replays_in_stretches_side_by_side_to_the_same_result(recorded, wo
     assert replay.stats == recorded["stats"]
     assert replay.session.evaluation.to_dict() == recorded["evaluation"]
     assert np.array_equal(replay.session.env.thickness, recorded["thickness"])
+    # the nozzle path (for the report's plot) is the whole session's, not the last stretch's
+    assert np.array_equal(replay.path, recorded["path"])
+    assert np.array_equal(replay.path_spraying, recorded["path_spraying"])
 
 
 # --- forged and broken checkpoints ---------------------------------------------------------
