@@ -14,6 +14,7 @@ urlpatterns = [
     path("admin/", admin.site.urls),
     path("", include("lms.courses.urls")),
     path("", include("assignments.urls")),
+    path("", include("lms.certification.urls")),
     path("account/", include("lms.accounts.urls")),
     path("station-api/", include("lms.live.urls")),
 ]

@@ -1,0 +1,26 @@
+"""Forms of the certificate pages: the code to verify, the list's filter, a revocation."""
+
+from __future__ import annotations
+
+from django import forms
+
+from lms.certification.models import CertificateStatus
+from lms.certification.services import REVOKE_REASON_MAX
+
+
+class VerifyForm(forms.Form):
+    code = forms.CharField(label="Certificate code", max_length=64, strip=True,
+                           help_text="As printed on the certificate, e.g. K7QF-3MZP-W2AD-T6XB-QH4R.",
+                           error_messages={"required": "Enter the code printed on the certificate."})
+
+
+class StatusFilterForm(forms.Form):
+    status = forms.ChoiceField(label="Status", required=False,
+                               choices=[("", "Any status"), *CertificateStatus.choices])
+
+
+class RevokeForm(forms.Form):
+    reason = forms.CharField(label="Reason for revoking", max_length=REVOKE_REASON_MAX,
+                             widget=forms.Textarea(attrs={"rows": 3}),
+                             help_text="Kept with the certificate's record; never shown on the public page.",
+                             error_messages={"required": "Give the reason for revoking the certificate."})
