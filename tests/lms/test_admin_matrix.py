@@ -33,6 +33,8 @@ from django.urls import reverse
 from assignments.models import Assignment, Attempt, GradeOverride
 from assignments.services import result_override
 from lms.accounts.models import Organisation
+from lms.certification.codes import code_new
+from lms.certification.models import Certificate
 from lms.courses.models import Course, Enrollment, Question, Quiz
 from lms.stations.models import Station
 from tests.lms.factories import Company, World, two_companies
@@ -68,6 +70,8 @@ TABLE: dict[type[Model], Row] = {
     Attempt: Row(lambda c: c.attempt, addable=False, changeable=False, deletable=False),
     GradeOverride: Row(lambda c: c.attempt.result.overrides.get(), addable=False, changeable=False,
                        deletable=False),
+    Certificate: Row(lambda c: Certificate.objects.get(holder=c.student), addable=False, changeable=False,
+                     deletable=False),
     AccessAttempt: Row(lambda c: AccessAttempt.objects.get(username=c.student.username), addable=False,
                        changeable=False),
     AccessLog: Row(lambda c: AccessLog.objects.get(username=c.student.username), superuser_only=True,
@@ -100,6 +104,9 @@ def shared(django_db_setup, django_db_blocker, tmp_path_factory) -> Iterator[Wor
                 Group.objects.create(name=f"Group of {company.organisation.name}")
                 result_override(result=company.attempt.result, by=company.instructor, passed=False,
                                 reason="the replay showed a boom collision")
+                Certificate.objects.create(holder=company.student, organisation=company.organisation,
+                                           course=company.course, course_title=company.course.title,
+                                           course_version="v00000000", valid_until="2030-01-01", code=code_new())
                 login = {"username": company.student.username, "ip_address": "192.0.2.7",
                          "user_agent": "Firefox", "http_accept": "text/html", "path_info": "/login/"}
                 AccessAttempt.objects.create(**login, get_data="", post_data="", failures_since_start=10)

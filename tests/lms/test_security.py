@@ -268,7 +268,8 @@ def csp_directives(header: str) -> dict[str, list[str]]:
 def route_kwargs(world: World) -> dict[str, object]:
     """A value for every URL argument of the site's pages: company A's objects."""
     return {"course_id": world.a.course.pk, "assignment_id": world.a.assignment.pk,
-            "attempt_id": world.a.attempt.pk, "name": "no-such-environment", "content_hash": "0" * 64}
+            "attempt_id": world.a.attempt.pk, "name": "no-such-environment", "content_hash": "0" * 64,
+            "code": "AAAA-AAAA-AAAA-AAAA-AAAA"}
 
 
 def site_urls(world: World) -> list[str]:
