@@ -17,6 +17,9 @@ Environment variables:
 ``SECURE_HSTS_PRELOAD``   "1" to ask browsers to preload HSTS (see deploy/README.md first); off
 ``LOGIN_FAILURE_LIMIT``   failed logins (per username, and per address) before a lockout; 10
 ``LOGIN_COOLOFF_MINUTES`` how long a lockout lasts after the last failed try; 15
+``SOE_JOBS_LEASE_S``      seconds a job worker holds a job between renewals (docs/jobs.md); 60
+``SOE_JOBS_BACKOFF_S``    seconds before a failed job's second try, doubling after; 10
+``SOE_JOBS_BACKOFF_MAX_S`` the longest wait between tries, seconds; 600
 """
 
 from __future__ import annotations
@@ -317,3 +320,9 @@ LOGGING = {
 # Jobs (docs/jobs.md): django-tasks' database backend, so a worker needs nothing but the
 # database; `manage.py jobs_worker` runs them.
 TASKS = {"default": {"BACKEND": "django_tasks_db.DatabaseBackend"}}
+# A worker holds a job for JOBS_LEASE_S seconds and renews the lease while it runs; a job whose
+# lease has run out lost its worker and is queued again. A try that failed waits
+# JOBS_BACKOFF_S × 2^(tries − 1) seconds, at most JOBS_BACKOFF_MAX_S, before the next.
+JOBS_LEASE_S = env_int("SOE_JOBS_LEASE_S", 60)
+JOBS_BACKOFF_S = env_int("SOE_JOBS_BACKOFF_S", 10)
+JOBS_BACKOFF_MAX_S = env_int("SOE_JOBS_BACKOFF_MAX_S", 600)

@@ -34,6 +34,9 @@ from assignments.models import Assignment, Attempt, GradeOverride
 from assignments.services import result_override
 from lms.accounts.models import Organisation
 from lms.courses.models import Course, Enrollment, Question, Quiz
+from lms.jobs.jobs import PING
+from lms.jobs.models import Job
+from lms.jobs.services import job_enqueue
 from lms.stations.models import Station
 from tests.lms.factories import Company, World, two_companies
 
@@ -74,6 +77,8 @@ TABLE: dict[type[Model], Row] = {
                    addable=False, changeable=False),
     AccessFailureLog: Row(lambda c: AccessFailureLog.objects.get(username=c.student.username),
                           superuser_only=True, addable=False, changeable=False),
+    Job: Row(lambda c: Job.objects.get(subject=f"attempt:{c.attempt.pk}"), superuser_only=True, addable=False,
+             changeable=False),
 }
 
 # role -> the company whose objects are its own (the superuser's "own" is company A's)
@@ -105,6 +110,7 @@ def shared(django_db_setup, django_db_blocker, tmp_path_factory) -> Iterator[Wor
                 AccessAttempt.objects.create(**login, get_data="", post_data="", failures_since_start=10)
                 AccessLog.objects.create(**login)
                 AccessFailureLog.objects.create(**login, locked_out=True)
+                job_enqueue(kind=PING, subject=f"attempt:{company.attempt.pk}")
             yield world
             transaction.set_rollback(True)
 
