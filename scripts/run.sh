@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up and start SOE on its embedded defaults (SQLite, in-memory channel layer), with the
-# demo data loaded and one demo station program (headless, on autopilot) connected to it, so
-# that the demo student can start an assignment and watch it run live. Ctrl-C stops both.
+# demo data loaded, one job worker (docs/jobs.md) and one demo station program (headless, on
+# autopilot) connected to it, so that the demo student can start an assignment and watch it run
+# live. Ctrl-C stops them all.
 # HOST and PORT choose the address (default 127.0.0.1:8000); DEMO_STATION=0 leaves the station out.
 source "$(dirname "$0")/setup.sh"
 soe_setup ""
@@ -23,25 +24,33 @@ echo
 echo "SOE is starting at http://${HOST}:${PORT}/  (health: http://${HOST}:${PORT}/healthz, admin: /admin/)"
 echo "Press Ctrl-C to stop."
 
-if [ "${DEMO_STATION:-1}" = "0" ]; then
-    exec daphne -b "$HOST" -p "$PORT" lms.asgi:application
-fi
 daphne -b "$HOST" -p "$PORT" lms.asgi:application &
 SERVER=$!
-# The demo station: what a training centre runs on the PC beside the remote, here headless with
-# the autopilot at the controls (docs/stations.md). It connects as soon as the server listens.
-python -m simulator station --server "http://${HOST}:${PORT}" --key-file "$DEMO_STATION_DIR/key" \
-    --device autopilot --headless --data-dir "$DEMO_STATION_DIR" &
-STATION=$!
-# Background jobs of a script ignore Ctrl-C (SIGINT), so both are told with SIGTERM, which each
-# takes as "stop cleanly": the station ends a running session into its outbox first.
+# The job worker: verification replays, reports and certificates run there, beside the server,
+# on the same database (docs/jobs.md).
+python manage.py jobs_worker &
+WORKER=$!
+RUNNING=("$SERVER" "$WORKER")
+STATION=""
+if [ "${DEMO_STATION:-1}" != "0" ]; then
+    # The demo station: what a training centre runs on the PC beside the remote, here headless
+    # with the autopilot at the controls (docs/stations.md). It connects as soon as the server
+    # listens.
+    python -m simulator station --server "http://${HOST}:${PORT}" --key-file "$DEMO_STATION_DIR/key" \
+        --device autopilot --headless --data-dir "$DEMO_STATION_DIR" &
+    STATION=$!
+    RUNNING+=("$STATION")
+fi
+# Background jobs of a script ignore Ctrl-C (SIGINT), so each is told with SIGTERM, which each
+# takes as "stop cleanly": the station ends a running session into its outbox first, the worker
+# finishes the job it is running.
 stop() {
-    kill -TERM "$STATION" 2>/dev/null || true
-    wait "$STATION" 2>/dev/null || true
-    kill -TERM "$SERVER" 2>/dev/null || true
-    wait "$SERVER" 2>/dev/null || true
+    for pid in $STATION $WORKER $SERVER; do
+        kill -TERM "$pid" 2>/dev/null || true
+        wait "$pid" 2>/dev/null || true
+    done
 }
 trap stop INT TERM
-# Either one ending ends the demo: a server that cannot start leaves nothing for the station.
-wait -n "$SERVER" "$STATION" || true
+# Any one ending ends the demo: a server that cannot start leaves nothing for the others.
+wait -n "${RUNNING[@]}" || true
 stop
