@@ -176,7 +176,7 @@ class AttemptAdmin(ScopedAdmin):
     """Attempts are written by the stations and the grader: read-only here, reviewed on the
     instructor's attempt page."""
 
-    list_display = ["pk", "student", "assignment", "status", "launched_at", "grade", "review"]
+    list_display = ["pk", "student", "assignment", "status", "launched_at", "grade", "verification", "review"]
     list_filter = ["status"]
     search_fields = ["student__username", "version__assignment__title"]
 
@@ -199,6 +199,11 @@ class AttemptAdmin(ScopedAdmin):
         if result is None:
             return "—"
         return f"{result.final_score:.0f} {'passed' if result.final_passed else 'not passed'}"
+
+    @admin.display(description="verification")
+    def verification(self, obj: Attempt) -> str:
+        found = getattr(getattr(obj, "result", None), "verification", None)
+        return "—" if found is None else found.summary
 
     @admin.display(description="review")
     def review(self, obj: Attempt) -> str:

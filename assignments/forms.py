@@ -150,3 +150,11 @@ class AttemptCancelForm(forms.Form):
         if not reason:
             raise ValidationError("Give the reason for cancelling.")
         return reason
+
+
+class AttemptCommentForm(forms.Form):
+    """An instructor's comment on an attempt (shown to the student and in the report)."""
+
+    text = forms.CharField(label="Comment", max_length=4000, strip=True,
+                           widget=forms.Textarea(attrs={"rows": 3}),
+                           help_text="Seen by the student and printed in the attempt report.")

@@ -289,6 +289,10 @@ class Result(models.Model):
                                                "of the same result is recognised and stored once.")
     station_version = models.CharField(max_length=40, blank=True)
     build = models.CharField(max_length=80, blank=True, help_text="The simulation build that ran the session.")
+    report_a4 = models.FileField(upload_to="attempt-reports/%Y/%m/", blank=True)
+    report_letter = models.FileField(upload_to="attempt-reports/%Y/%m/", blank=True)
+    report_rendered_at = models.DateTimeField(null=True, blank=True,
+                                              help_text="When the stored reports were rendered.")
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:
@@ -324,3 +328,52 @@ class GradeOverride(models.Model):
 
     def __str__(self) -> str:
         return f"{self.result.attempt}: set to {'passed' if self.passed else 'not passed'} by {self.by}"
+
+
+class Verification(models.Model):
+    """The server's replay of an attempt's session log, against the statistics its station
+    reported: verified (the attempt counts) or not (it never counts).
+
+    differences : the metrics the replay did not reproduce, ``[{"key", "station", "replay",
+                  "message"}]`` (station/replay None where there is no number)
+    nozzle_path : the replayed nozzle path seen from above for the report's plot,
+                  ``{"x": [...], "y": [...], "spraying": [...]}`` in metres, thinned
+    """
+
+    result = models.OneToOneField(Result, on_delete=models.CASCADE, related_name="verification")
+    verified = models.BooleanField()
+    summary = models.TextField(help_text="What the replay found, in words.")
+    differences = models.JSONField(default=list, blank=True)
+    log_build = models.CharField(max_length=80, blank=True, help_text="The build that recorded the session log.")
+    replay_build = models.CharField(max_length=80, help_text="The server's build that replayed it.")
+    other_build = models.TextField(blank=True, help_text="Set when the two builds differ.")
+    steps = models.PositiveIntegerField(default=0)
+    session_s = models.FloatField("session time (s)", default=0.0)
+    replay_s = models.FloatField("replay time (s)", default=0.0)
+    stretches = models.PositiveSmallIntegerField(default=0, help_text="Stretches replayed side by side (0: from the start).")
+    nozzle_path = models.JSONField(default=dict, blank=True)
+    thickness_map = models.FileField(upload_to="verified-maps/%Y/%m/", blank=True,
+                                     help_text="Rendered by the server from the stored thickness field.")
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["-created_at", "-pk"]
+
+    def __str__(self) -> str:
+        return f"{self.result.attempt}: {'verified' if self.verified else 'rejected'}"
+
+
+class AttemptComment(models.Model):
+    """An instructor's comment on an attempt (shown on its page and in its report)."""
+
+    attempt = models.ForeignKey(Attempt, on_delete=models.CASCADE, related_name="comments")
+    by = models.ForeignKey(settings.AUTH_USER_MODEL, on_delete=models.PROTECT, related_name="+")
+    at = models.DateTimeField(auto_now_add=True)
+    text = models.TextField(max_length=4000)
+
+    class Meta:
+        ordering = ["at", "pk"]
+        constraints = [models.CheckConstraint(condition=~Q(text=""), name="attempt_comment_text_required")]
+
+    def __str__(self) -> str:
+        return f"{self.attempt}: comment by {self.by}"

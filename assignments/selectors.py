@@ -66,11 +66,10 @@ def overrides_of_students(students) -> QuerySet[GradeOverride]:
 
 
 def counted_results() -> QuerySet[Result]:
-    """Results that count towards a course: of verified attempts, or of finished attempts awaiting
-    verification that an instructor's override confirmed (DESIGN §3: only verified attempts count;
-    the replay check does not run in the LMS yet). A rejected attempt never counts."""
-    return Result.objects.filter(Q(attempt__status=AttemptStatus.VERIFIED)
-                                 | Q(attempt__status=AttemptStatus.FINISHED, overrides__isnull=False))
+    """Results that count towards a course: those of verified attempts (the server's replay
+    reproduced them, :mod:`assignments.verification`). A rejected attempt never counts, nor one
+    still awaiting verification."""
+    return Result.objects.filter(attempt__status=AttemptStatus.VERIFIED)
 
 
 def pass_counts(student, assignment_ids: Iterable[int]) -> dict[int, int]:
@@ -103,7 +102,7 @@ def assignments_of(organisations, *, catalogue: bool) -> QuerySet[Assignment]:
 def attempts_of_students(students) -> QuerySet[Attempt]:
     """Attempts of the students in ``students`` (a queryset of users)."""
     return (Attempt.objects.filter(student__in=students)
-            .select_related("student", "version__assignment", "station", "result"))
+            .select_related("student", "version__assignment", "station", "result", "result__verification"))
 
 
 def result_end_causes(result: Result) -> tuple[list[tuple[Requirement, float | None]], list[EndingCondition], str]:

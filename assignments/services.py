@@ -31,12 +31,14 @@ from django.utils import timezone
 
 from assignments.live import attempt_status_publish
 from assignments.models import (
+    FINISHED_STATUSES,
     LAUNCH_EXPIRY,
     OPEN_STATUSES,
     SILENT_STATION_LIMIT,
     Assignment,
     AssignmentVersion,
     Attempt,
+    AttemptComment,
     AttemptStatus,
     GradeOverride,
     Result,
@@ -49,6 +51,7 @@ from assignments.selectors import (
     attempt_open_of,
     result_override_problem,
 )
+from lms.jobs.services import job_enqueue
 from lms.stations.live import station_poke
 from lms.stations.services import station_seen
 from simulator import metrics
@@ -430,7 +433,21 @@ def result_override(*, result: Result, by: AbstractBaseUser, passed: bool, reaso
     result.final_passed = override.passed
     result.final_score = override.score
     result.save(update_fields=["final_passed", "final_score"])
+    job_enqueue(kind="attempt.report", subject=f"attempt:{result.attempt_id}", again=True)
     return override
+
+
+@transaction.atomic
+def attempt_comment_add(*, attempt: Attempt, by: AbstractBaseUser, text: str) -> AttemptComment:
+    """Add an instructor's comment to a finished attempt; the report is rendered again."""
+    text = (text or "").strip()
+    if not text:
+        raise ValidationError({"text": "Write the comment first."})
+    if attempt.status not in FINISHED_STATUSES:
+        raise ValidationError("Only a finished attempt can be commented on.")
+    comment = AttemptComment.objects.create(attempt=attempt, by=by, text=text[:4000])
+    job_enqueue(kind="attempt.report", subject=f"attempt:{attempt.pk}", again=True)
+    return comment
 
 
 # --- on behalf of a station -------------------------------------------------------------------
@@ -565,4 +582,5 @@ def attempt_result_store(*, attempt_id: int, station, document: bytes, sha256: s
     if "field" in files:
         result.thickness_field.save(f"attempt-{attempt.pk}.npz", ContentFile(files["field"]), save=False)
     result.save()
+    job_enqueue(kind="attempt.verify", subject=f"attempt:{attempt.pk}")
     return result, True

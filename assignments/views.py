@@ -23,10 +23,11 @@ from django.views.decorators.cache import cache_control
 from django.views.decorators.http import require_GET, require_POST
 
 from assignments import previews, services
-from assignments.forms import AttemptCancelForm, GradeOverrideForm
+from assignments.forms import AttemptCancelForm, AttemptCommentForm, GradeOverrideForm
 from assignments.live_view import attempt_live_config
-from assignments.models import OPEN_STATUSES, Attempt, AttemptStatus
+from assignments.models import OPEN_STATUSES, Attempt, AttemptStatus, Verification
 from assignments.plots import charts_for
+from assignments.report import attempt_report_document
 from assignments.selectors import (
     attempt_cancellable_by,
     attempt_watchable_by,
@@ -53,6 +54,8 @@ from lms.accounts.selectors import (
     user_is_company_admin,
     user_is_instructor,
 )
+from lms.jobs.selectors import jobs_for_subject
+from lms.reports.pdf import attempt_report_pdf
 from simulator import metrics
 
 # The results page lists this many of the students' latest results and grade changes.
@@ -146,7 +149,77 @@ def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
         if context["may_grade"] and result_override_problem(result) is None:
             context["override_form"] = GradeOverrideForm(
                 result=result, initial={"passed": "1" if result.final_passed else "0"})
+        if context["may_grade"]:
+            context["comment_form"] = AttemptCommentForm()
+        context["verification"] = Verification.objects.filter(result=result).first()
+        context["differences"] = _difference_rows(context["verification"]) if reviewer else []
+        context["comments"] = attempt.comments.select_related("by")
+        context["jobs"] = list(jobs_for_subject(f"attempt:{attempt.pk}"))
+        context["jobs_active"] = any(job.status in ("queued", "running") for job in context["jobs"])
     return render(request, "assignments/attempt_detail.html", context)
+
+
+def _difference_rows(verification) -> list[dict]:
+    """The metrics a rejected attempt's replay did not reproduce, for its instructors."""
+    if verification is None:
+        return []
+    rows = []
+    for difference in verification.differences:
+        key = difference["key"]
+        try:
+            metric, region = metrics.split_qualified(key)
+        except (KeyError, ValueError):
+            title, station, replay = key.replace("_", " "), "—", "—"
+        else:
+            title = metric_title(metric.name) + (f" ({region})" if region else "")
+            station = format_value(metric.name, difference["station"])
+            replay = format_value(metric.name, difference["replay"])
+        rows.append({"key": key, "title": title, "station": station, "replay": replay,
+                     "message": difference["message"]})
+    return rows
+
+
+@login_required
+@require_GET
+def attempt_report(request: HttpRequest, attempt_id: int) -> HttpResponse:
+    """The attempt report PDF (``?size=letter`` for US Letter; A4 otherwise): the stored one
+    when it is current, else rendered now."""
+    attempt = _attempt_or_404(request, attempt_id)
+    result = getattr(attempt, "result", None)
+    if result is None:
+        raise Http404("This attempt has no result, so no report.")
+    size = request.GET.get("size", "a4").lower()
+    if size not in ("a4", "letter"):
+        return HttpResponse("The page size is a4 or letter.", status=400, content_type="text/plain")
+    stored = result.report_letter if size == "letter" else result.report_a4
+    if stored:
+        with stored.open("rb") as handle:
+            data = handle.read()
+    else:
+        data = attempt_report_pdf(attempt_report_document(attempt), page_size="letter" if size == "letter" else "A4")
+    response = HttpResponse(data, content_type="application/pdf")
+    response["Content-Disposition"] = f'attachment; filename="soe-attempt-{attempt.pk}-{size}.pdf"'
+    return response
+
+
+@login_required
+@require_POST
+def attempt_comment(request: HttpRequest, attempt_id: int) -> HttpResponse:
+    """An instructor's comment on an attempt."""
+    attempt = _attempt_or_404(request, attempt_id)
+    if not _may_grade(request, attempt):
+        raise PermissionDenied("Only the student's instructors may comment on an attempt.")
+    form = AttemptCommentForm(request.POST)
+    if form.is_valid():
+        try:
+            services.attempt_comment_add(attempt=attempt, by=request.user, text=form.cleaned_data["text"])
+        except ValidationError as error:
+            messages.error(request, " ".join(error.messages))
+        else:
+            messages.success(request, "Comment added; the report will show it.")
+    else:
+        messages.error(request, "The comment was not added: " + " ".join(form.errors.get("text", [])))
+    return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
 
 
 @login_required

@@ -30,7 +30,7 @@ def test_a_rejected_attempt_is_never_made_a_pass(client, world):
         services.result_override(result=attempt.result, by=world.a.instructor, passed=True, reason="looked fine")
     client.force_login(world.a.instructor)
     page = client.get(reverse("assignments:attempt_detail", args=[attempt.pk])).content.decode()
-    assert "This attempt does not count" in page and 'value="1"' not in page
+    assert "This attempt could not be verified and does not count" in page and 'value="1"' not in page
     assert "A rejected attempt cannot be made a pass." in page
     response = client.post(reverse("assignments:attempt_override", args=[attempt.pk]),
                            {"passed": "1", "reason": "looked fine"}, follow=True)
@@ -45,12 +45,16 @@ def test_a_rejected_attempt_is_never_made_a_pass(client, world):
     assert not counted_results().filter(pk=attempt.result.pk).exists()
 
 
-def test_an_override_before_verification_then_rejected_does_not_count(world):
+def test_an_override_counts_only_once_the_attempt_is_verified_and_never_when_rejected(world):
     attempt = finished_attempt(world.a.student, world.a.assignment, POOR_STATS, verified=False)
     services.result_override(result=attempt.result, by=world.a.instructor, passed=True, reason="seen it live")
-    assert counted_results().filter(pk=attempt.result.pk).exists()      # confirmed while awaiting the check
-    services.attempt_verification_record(attempt=attempt, verified=False, note="replay diverged")
-    assert not counted_results().filter(pk=attempt.result.pk).exists()
+    assert not counted_results().filter(pk=attempt.result.pk).exists()  # awaiting the replay check
+    services.attempt_verification_record(attempt=attempt, verified=True)
+    assert counted_results().filter(pk=attempt.result.pk, final_passed=True).exists()
+    other = finished_attempt(world.a.student, world.a.assignment, POOR_STATS, verified=False)
+    services.result_override(result=other.result, by=world.a.instructor, passed=True, reason="seen it live")
+    services.attempt_verification_record(attempt=other, verified=False, note="replay diverged")
+    assert not counted_results().filter(pk=other.result.pk).exists()
 
 
 @pytest.mark.parametrize("status", [AttemptStatus.LAUNCHED, AttemptStatus.RUNNING, AttemptStatus.CANCELLED])

@@ -81,7 +81,7 @@ TABLE: dict[type[Model], Row] = {
                    addable=False, changeable=False),
     AccessFailureLog: Row(lambda c: AccessFailureLog.objects.get(username=c.student.username),
                           superuser_only=True, addable=False, changeable=False),
-    Job: Row(lambda c: Job.objects.get(subject=f"attempt:{c.attempt.pk}"), superuser_only=True, addable=False,
+    Job: Row(lambda c: Job.objects.get(kind=PING, subject=f"attempt:{c.attempt.pk}"), superuser_only=True, addable=False,
              changeable=False),
 }
 

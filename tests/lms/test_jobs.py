@@ -339,7 +339,7 @@ def job_in(status: str, **fields) -> Job:
      "Attempt report: Running — 40 % (replaying step 12 000 of 36 000) 40 %"),
     (job_in("done", progress=1.0), False, "Attempt report: Done"),
     (job_in("failed", error="The session log is damaged: ..."), True, "Attempt report: Failed: The session log is damaged: ..."),
-    (job_in("failed", error="The session log is damaged: ..."), False, "Attempt report: Failed; an instructor has been told"),
+    (job_in("failed", error="The session log is damaged: ..."), False, "Attempt report: Failed; your instructor can see why"),
 ])
 def test_the_status_partial_says_where_each_job_stands(job, show_errors, text):
     html = render_to_string("jobs/_status.html", {"jobs": [job], "show_errors": show_errors})

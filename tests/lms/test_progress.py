@@ -75,7 +75,7 @@ def test_failed_unverified_and_rejected_attempts_do_not_count(setup):
 
 def test_an_override_counts_and_can_take_a_pass_away(setup, world):
     made, first, second, extra, quiz_, student = setup
-    failed = finished_attempt(student, second, POOR_STATS, verified=False)
+    failed = finished_attempt(student, second, POOR_STATS)
     services.result_override(result=failed.result, by=world.a.instructor, passed=True,
                              reason="sensor fault on the station; technique was good")
     assert course_progress(made, student).items[1].done
