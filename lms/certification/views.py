@@ -31,6 +31,8 @@ from lms.certification.codes import code_normalise
 from lms.certification.forms import RevokeForm, StatusFilterForm, VerifyForm
 from lms.certification.models import Certificate, CertificateStatus
 from lms.certification.wording import certificate_document_fields, key_figures_line, status_words
+from lms.reports.documents import CertificateDocument
+from lms.reports.pdf import certificate_pdf as render_pdf
 
 PAGE_SIZE = 50
 PDF_SIZES = {"a4": "A4", "letter": "letter"}
@@ -168,9 +170,6 @@ def certificate_pdf(request: HttpRequest, code: str) -> HttpResponse:
     size = PDF_SIZES.get(request.GET.get("size", "a4").lower())
     if size is None:
         return HttpResponseBadRequest("The page size must be a4 or letter.", content_type="text/plain")
-    from lms.reports.documents import CertificateDocument
-    from lms.reports.pdf import certificate_pdf as render_pdf
-
     verify_url = request.build_absolute_uri(reverse("certification:verify_code", args=[certificate.code]))
     document = CertificateDocument(**certificate_document_fields(certificate, verify_url=verify_url))
     response = HttpResponse(render_pdf(document, page_size=size), content_type="application/pdf")

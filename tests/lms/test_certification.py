@@ -30,6 +30,8 @@ from lms.certification.services import (
 from lms.certification.wording import certificate_document_fields
 from lms.courses.models import CourseAssignment
 from lms.courses.services import enrollment_create
+from lms.jobs.models import Job
+from lms.jobs.services import jobs_run_pending
 from simulator import metrics
 from tests.lms.certification_helpers import complete, quiz_submit
 from tests.lms.factories import POOR_STATS, assignment, finished_attempt, person
@@ -61,10 +63,12 @@ def verify_page(client, code: str):
 # --- issuing ------------------------------------------------------------------------------------
 
 
-def test_completing_the_course_issues_exactly_one_certificate(world, django_capture_on_commit_callbacks):
+def test_completing_the_course_issues_exactly_one_certificate(world):
     a = world.a
-    with django_capture_on_commit_callbacks(execute=True):
-        complete(a)  # the passed final test is the last step: the check runs once it is stored
+    complete(a)  # the passed final test is the last step: it queues the check a worker runs
+    assert not Certificate.objects.filter(holder=a.student).exists()
+    assert Job.objects.get(kind="certification.check", subject=f"student:{a.student.pk}").status == "queued"
+    jobs_run_pending()
     certificate = Certificate.objects.get(holder=a.student)
     assert certificate.course == a.course and certificate.organisation == a.organisation
     assert certificate.course_title == "Course A" and certificate.status == CertificateStatus.VALID
@@ -79,7 +83,7 @@ def test_completing_the_course_issues_exactly_one_certificate(world, django_capt
     assert Certificate.objects.filter(holder=a.student).count() == 1
 
 
-def test_the_last_verified_attempt_issues_the_certificate(world, django_capture_on_commit_callbacks):
+def test_the_last_verified_attempt_issues_the_certificate(world):
     a = world.a
     second = assignment("Second wall", a.organisation)
     CourseAssignment.objects.create(course=a.course, assignment=second, position=2)
@@ -87,8 +91,8 @@ def test_the_last_verified_attempt_issues_the_certificate(world, django_capture_
     assert certificates_check_for(student=a.student) == []  # the second wall is not passed yet
     attempt = finished_attempt(a.student, second, verified=False)
     assert not Certificate.objects.filter(holder=a.student).exists()
-    with django_capture_on_commit_callbacks(execute=True):
-        assignment_services.attempt_verification_record(attempt=attempt, verified=True)
+    assignment_services.attempt_verification_record(attempt=attempt, verified=True)
+    jobs_run_pending()
     certificate = Certificate.objects.get(holder=a.student)
     assert [entry["assignment"] for entry in certificate.passed] == ["Wall A", "Second wall"]
 
