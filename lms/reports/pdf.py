@@ -222,11 +222,12 @@ def _none(styles: _Styles) -> Paragraph:
 # --- the attempt report --------------------------------------------------------------------
 
 def _outcome_color(outcome: str) -> colors.Color:
+    # The outcome may carry a note after its first words ("passed (awaiting verification…)").
     word = outcome.strip().lower()
-    if word in ("passed", "pass", "verified"):
-        return GOOD
-    if word in ("failed", "fail", "not passed", "rejected"):
+    if word.startswith(("failed", "fail", "not passed", "rejected")):
         return BAD
+    if word.startswith(("passed", "pass", "verified")):
+        return GOOD
     return INK
 
 
