@@ -13,7 +13,7 @@ import threading
 import pytest
 from django.db import connection, connections
 
-from lms.certification import receivers, services
+from lms.certification import services
 from lms.certification.models import Certificate
 from lms.certification.services import certificate_issue_if_complete
 from tests.lms.certification_helpers import complete
@@ -28,9 +28,8 @@ pytestmark = [
 
 def test_two_checks_at_the_same_moment_issue_one_certificate(settings, tmp_path, monkeypatch):
     settings.MEDIA_ROOT = tmp_path / "media"
-    # Outside a test transaction the check after each result runs at once; here the two checks
-    # below must be the only ones.
-    monkeypatch.setattr(receivers, "_check_after_commit", lambda student_id: None)
+    # (The results below queue course checks as jobs; no worker runs them here: the two checks
+    # below are the only ones.)
     world = two_companies()
     complete(world.a)
     assert not Certificate.objects.exists()
