@@ -52,3 +52,22 @@ def daphne(env: dict[str, str], log_path: Path, *, start_timeout_s: float = 60.0
             server.kill()
             raise
     assert server.returncode == 0, f"daphne exited with {server.returncode}:\n" + log_path.read_text()
+
+
+@contextmanager
+def job_worker(env: dict[str, str], log_path: Path) -> Iterator[subprocess.Popen]:
+    """Run ``manage.py jobs_worker`` beside a server (same settings and database), its output in
+    ``log_path``; stops it with SIGTERM, as systemd does, and checks that it stopped cleanly."""
+    with open(log_path, "w") as log:
+        worker = subprocess.Popen([sys.executable, "manage.py", "jobs_worker", "--interval", "0.1",
+                                   "--no-startup-delay"], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        yield worker
+    finally:
+        worker.send_signal(signal.SIGTERM)
+        try:
+            worker.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            worker.kill()
+            raise
+    assert worker.returncode == 0, f"the job worker exited with {worker.returncode}:\n" + log_path.read_text()

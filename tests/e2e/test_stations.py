@@ -3,8 +3,8 @@ station program (``python -m simulator station``, headless, on autopilot), and w
 clients as the student's attempt page and the instructor's monitor open them.
 
 The student starts the assignment through the web page; the station downloads the
-environment by its content hash, runs the session and streams it; the result is graded and
-stored once. Then the faults: the socket dropped mid-attempt, the server restarted, the
+environment by its content hash, runs the session and streams it; the result is graded,
+stored once, and verified by a job worker (``manage.py jobs_worker``) replaying its log. Then the faults: the socket dropped mid-attempt, the server restarted, the
 station killed between the end of its session and the upload, the key rotated mid-attempt,
 uploads sent twice, with a wrong hash, or by a station of another organisation.
 
@@ -40,7 +40,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from simulator.station import protocol
-from tests.live_server import ROOT, daphne, free_port
+from tests.live_server import ROOT, daphne, free_port, job_worker
 
 pytestmark = pytest.mark.slow
 
@@ -122,16 +122,19 @@ class Server:
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}"
 
-    def start(self) -> None:
+    def start(self, *, worker: bool = False) -> None:
+        """Serve (again, on the same port); with ``worker``, a job worker beside it."""
         self.runs += 1
         self._stack.enter_context(daphne(self.env, self.tmp / f"daphne-{self.runs}.log", port=self.port))
+        if worker:
+            self._stack.enter_context(job_worker(self.env, self.tmp / f"worker-{self.runs}.log"))
 
     def stop(self) -> None:
         self._stack.close()
         self._stack = contextlib.ExitStack()
 
     def log(self) -> str:
-        return "\n".join(p.read_text() for p in sorted(self.tmp.glob("daphne-*.log")))
+        return "\n".join(p.read_text() for p in sorted([*self.tmp.glob("daphne-*.log"), *self.tmp.glob("worker-*.log")]))
 
     def query(self, sql: str, *args) -> list[tuple]:
         with contextlib.closing(sqlite3.connect(self.tmp / "server" / "db.sqlite3", timeout=10)) as db:
@@ -349,7 +352,7 @@ def no_tracebacks_in(request):
 
 def test_an_attempt_started_in_the_browser_runs_live_and_is_graded_once(tmp_path, no_tracebacks_in):
     server = Server(tmp_path, time_limit_s=4.0)
-    server.start()
+    server.start(worker=True)
     station = Station(server, tmp_path)
     no_tracebacks_in(server.log)
     no_tracebacks_in(station.log)
@@ -361,9 +364,11 @@ def test_an_attempt_started_in_the_browser_runs_live_and_is_graded_once(tmp_path
         attempt_id = server.launch("a")
         student = Watcher(server, f"/ws/attempts/{attempt_id}/", server.world["a"]["student"])
         student.start()
-        assert server.wait_status(attempt_id, {"finished"}) == "finished"
+        assert server.wait_status(attempt_id, {"finished", "verified"}) in ("finished", "verified")
+        # the worker replays the uploaded session log: the attempt counts once it is verified
+        assert server.wait_status(attempt_id, {"verified", "rejected"}, timeout_s=120) == "verified"
         deadline = time.monotonic() + 10
-        while not student.of("attempt.status") or student.of("attempt.status")[-1]["attempt"]["status"] != "finished":
+        while "finished" not in [f["attempt"]["status"] for f in student.of("attempt.status")]:
             assert time.monotonic() < deadline, student.frames[-5:]
             time.sleep(0.2)
         student.close()
@@ -379,7 +384,7 @@ def test_an_attempt_started_in_the_browser_runs_live_and_is_graded_once(tmp_path
     assert [f["fwd"] for f in live] == list(range(live[0]["fwd"], live[0]["fwd"] + len(live)))  # none lost
     assert all(len(f["requirements"]) == 1 for f in live)
     statuses = [f["attempt"]["status"] for f in student.of("attempt.status")]
-    assert statuses[-1] == "finished" and "running" in statuses
+    assert "finished" in statuses and "running" in statuses
     monitored = [s for f in monitor.of("monitor.update") for s in f["stations"]]
     assert any(s.get("live") for s in monitored) and all(s["id"] == server.world["a"]["station"] for s in monitored)
     assert any(s.get("state") == "busy" for s in monitored)
