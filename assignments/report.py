@@ -16,7 +16,16 @@ from django.utils import timezone
 
 from assignments.live_view import KEY_FIGURES
 from assignments.models import Attempt, AttemptStatus, Result, Verification
-from assignments.wording import format_value, metric_title, requirement_sentence, unit_label
+from assignments.selectors import result_end_causes
+from assignments.wording import (
+    ended_sentence,
+    failed_for_good_sentence,
+    format_value,
+    metric_title,
+    requirement_sentence,
+    stop_sentence,
+    unit_label,
+)
 from lms.accounts.selectors import student_organisations
 from lms.reports import documents
 from lms.reports.pdf import attempt_report_pdf
@@ -31,6 +40,17 @@ PLOTTED = (metrics.ADHESION_RATIO, metrics.WASTE_RATIO, metrics.THICKNESS_MEAN_M
 
 def _person(user) -> str:
     return user.get_full_name() or user.username
+
+
+def end_sentences(result: Result) -> list[str]:
+    """How the attempt ended, in words: the requirements that could no longer be met, the
+    ending conditions reached, the stop from outside."""
+    failed, reached, stopped = result_end_causes(result)
+    sentences = [failed_for_good_sentence(r.metric, r.op, r.value, r.region, value) for r, value in failed]
+    sentences += [ended_sentence(c.metric, c.op, c.value, c.region) for c in reached]
+    if stopped:
+        sentences.append(stop_sentence(stopped))
+    return sentences
 
 
 def _requirement_rows(result: Result) -> tuple[documents.RequirementRow, ...]:
@@ -146,7 +166,7 @@ def attempt_report_document(attempt: Attempt, *, now: datetime | None = None) ->
         student=_person(student), organisation=organisations,
         assignment=attempt.version.assignment.title, version=attempt.version.number,
         date=attempt.finished_at or attempt.launched_at, station=attempt.station.name if attempt.station else "—",
-        outcome=outcome, score=result.final_score, ended=result.reason or "—",
+        outcome=outcome, score=result.final_score, ended="; ".join(end_sentences(result)) or result.reason or "—",
         requirements=_requirement_rows(result), key_figures=figures,
         thickness_map_png=_map_png(result, verification),
         thickness_legend=(f"Thickness over the sprayed surface, unwrapped: blue is bare or thin, green on the "

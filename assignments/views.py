@@ -27,24 +27,20 @@ from assignments.forms import AttemptCancelForm, AttemptCommentForm, GradeOverri
 from assignments.live_view import attempt_live_config
 from assignments.models import OPEN_STATUSES, Attempt, AttemptStatus, Verification
 from assignments.plots import charts_for
-from assignments.report import attempt_report_document
+from assignments.report import attempt_report_document, end_sentences
 from assignments.selectors import (
     attempt_cancellable_by,
     attempt_watchable_by,
     attempts_of_students,
     overrides_of_students,
-    result_end_causes,
     result_override_problem,
     results_of,
     results_of_students,
 )
 from assignments.wording import (
-    ended_sentence,
-    failed_for_good_sentence,
     format_value,
     metric_title,
     requirement_sentence,
-    stop_sentence,
 )
 from lms.accounts.models import Role
 from lms.accounts.selectors import (
@@ -103,15 +99,6 @@ def _outcome_rows(result) -> list[dict]:
     return rows
 
 
-def _end_sentences(result) -> list[str]:
-    failed, reached, stopped = result_end_causes(result)
-    sentences = [failed_for_good_sentence(r.metric, r.op, r.value, r.region, value) for r, value in failed]
-    sentences += [ended_sentence(c.metric, c.op, c.value, c.region) for c in reached]
-    if stopped:
-        sentences.append(stop_sentence(stopped))
-    return sentences
-
-
 def _stat_rows(stats: dict[str, float]) -> list[dict]:
     rows = []
     for key, value in stats.items():
@@ -141,7 +128,7 @@ def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
         context["live_config_json"] = json.dumps(context["live_config"])
     if result is not None:
         context["outcomes"] = _outcome_rows(result)
-        context["ended"] = _end_sentences(result)
+        context["ended"] = end_sentences(result)
         context["overrides"] = result.overrides.select_related("by")
         if reviewer:
             context["stats"] = _stat_rows(result.stats)

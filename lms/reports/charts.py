@@ -179,10 +179,9 @@ def series_chart(series: SeriesPlot, *, width: float, height: float, fonts: Font
     _plot(drawing, box, (x_low, x_high, _steps(x_low, x_high, x_step)),
           (y_low, y_high, _steps(y_low, y_high, y_step)), lines, fonts)
     _text(drawing, box[0] + box[2], 4, "time (s)", fonts, anchor="end")
-    entries = [(series.title, lines[0])]
-    if series.threshold is not None:
-        entries.append((f"threshold {series.threshold:g}{unit_suffix}", lines[1]))
-    _legend(drawing, width - 10 - _legend_width(entries, fonts), height - 10, entries, fonts)
+    if series.threshold is not None:  # one line needs no legend; the title names it
+        entries = [("recorded", lines[0]), (f"threshold {series.threshold:g}{unit_suffix}", lines[1])]
+        _legend(drawing, box[0], 4, entries, fonts)
     return drawing
 
 
