@@ -158,7 +158,7 @@ def attempt_verify(*, attempt_id: int, progress: Callable[[float, str], None] | 
             except OSError as error:
                 raise VerificationUnavailable(f"the stored session log does not read: {error}") from None
             problem = _checked_log(attempt, result, path)
-        map_png = None
+        mapped = None
         if not problem:
             environment = _environment(attempt)
             total = max(1, round(result.stats.get("time_s", 0.0) * attempt.version.to_scenario().step_hz))
@@ -200,7 +200,7 @@ def attempt_verify(*, attempt_id: int, progress: Callable[[float, str], None] | 
                     more = f" and {len(differences) - 5} more" if len(differences) > 5 else ""
                     problem = (f"The replay does not reproduce what the station reported: {names}{more}."
                                + (f" Note: {record.other_build}." if record.other_build else ""))
-                map_png = _map_png(replay.session, thickness)
+                mapped = (replay.session, thickness)
     record.verified = not problem
     record.summary = problem or (
         f"The server replayed the {record.steps:,} steps ({record.session_s:.0f} s) of the session log "
@@ -211,8 +211,6 @@ def attempt_verify(*, attempt_id: int, progress: Callable[[float, str], None] | 
         attempt = Attempt.objects.select_for_update().get(pk=attempt.pk)
         if attempt.status != AttemptStatus.FINISHED:  # another run got here first
             return Verification.objects.filter(result=result).first()
-        if map_png is not None:
-            record.thickness_map.save(f"attempt-{attempt.pk}.png", ContentFile(map_png), save=False)
         record.save()
         attempt_verification_record(attempt=attempt, verified=record.verified,
                                     note="" if record.verified else REJECTED_NOTE)
@@ -220,4 +218,12 @@ def attempt_verify(*, attempt_id: int, progress: Callable[[float, str], None] | 
         # verified attempt also queues its student's course check: lms.certification.receivers.)
         job_enqueue(kind="attempt.report", subject=f"attempt:{attempt.pk}", again=True)
     log.info("attempt %d %s: %s", attempt.pk, "verified" if record.verified else "rejected", record.summary)
+    if mapped is not None:
+        # After the verdict: drawing the map takes about as long as a minute of replay, and
+        # nobody waits for it but the report, queued again to show it.
+        map_png = _map_png(*mapped)
+        if map_png is not None:
+            record.thickness_map.save(f"attempt-{attempt.pk}.png", ContentFile(map_png), save=False)
+            record.save(update_fields=["thickness_map"])
+            job_enqueue(kind="attempt.report", subject=f"attempt:{attempt.pk}", again=True)
     return record
