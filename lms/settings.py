@@ -120,6 +120,9 @@ INSTALLED_APPS = [
     "lms.courses",
     "assignments",
     "lms.certification",
+    "lms.xapi",
+    "lms.badges",
+    "lms.records",
     "lms.demo",
 ]
 

@@ -15,6 +15,9 @@ urlpatterns = [
     path("", include("lms.courses.urls")),
     path("", include("assignments.urls")),
     path("", include("lms.certification.urls")),
+    path("", include("lms.records.urls")),
+    path("", include("lms.xapi.urls")),
+    path("", include("lms.badges.urls")),
     path("account/", include("lms.accounts.urls")),
     path("station-api/", include("lms.live.urls")),
 ]

@@ -1,0 +1,1 @@
+"""Training records: the company admin's records page and the exports of certification records."""
