@@ -19,13 +19,10 @@ from reportlab.pdfbase.pdfmetrics import stringWidth
 
 from lms.reports.documents import NozzlePath, SeriesPlot
 from lms.reports.fonts import FontSet, drawable
+from lms.reports.palette import ACCENT, GOOD, GRID, INK, MUTED, THRESHOLD
 
-INK = colors.HexColor("#1f2933")
-MUTED = colors.HexColor("#6b7280")
-GRID = colors.HexColor("#e5e7eb")
-SERIES = colors.HexColor("#1d5fa8")
-THRESHOLD = colors.HexColor("#c2410c")
-OUTLINE = colors.HexColor("#15803d")
+SERIES = ACCENT
+OUTLINE = GOOD
 
 Point = tuple[float, float]
 

@@ -40,20 +40,13 @@ from reportlab.platypus import (
 from lms.reports.charts import blank_drawing, nozzle_chart, series_chart
 from lms.reports.documents import AttemptReport, CertificateDocument, Verification
 from lms.reports.fonts import FontSet, drawable, fonts
+from lms.reports.palette import ACCENT, BAD, GOOD, HEAD_FILL, INK, MUTED, PENDING, RULE
 
 PAGE_SIZES = {"a4": A4, "letter": letter}
 MARGIN = 18 * mm  # from the paper's edge to the text, on every side
 HEADER_SPACE = 6 * mm  # the running header's band above the text
 FRAME_PADDING = 6  # pt, platypus' padding inside its frame, taken off the margins
 
-INK = colors.HexColor("#1f2933")
-MUTED = colors.HexColor("#6b7280")
-RULE = colors.HexColor("#d1d5db")
-HEAD_FILL = colors.HexColor("#f3f4f6")
-ACCENT = colors.HexColor("#1d5fa8")
-GOOD = colors.HexColor("#15803d")
-BAD = colors.HexColor("#b91c1c")
-PENDING = colors.HexColor("#b45309")
 TINTS = {GOOD: colors.HexColor("#ecfdf5"), BAD: colors.HexColor("#fef2f2"),
          PENDING: colors.HexColor("#fffbeb")}
 
