@@ -20,6 +20,12 @@ Environment variables:
 ``SOE_JOBS_LEASE_S``      seconds a job worker holds a job between renewals (docs/jobs.md); 60
 ``SOE_JOBS_BACKOFF_S``    seconds before a failed job's second try, doubling after; 10
 ``SOE_JOBS_BACKOFF_MAX_S`` the longest wait between tries, seconds; 600
+``SOE_PUBLIC_URL``        the address people reach SOE at, ``https://lms.example.com``; it names the
+                          issuer of Open Badges (``did:web:lms.example.com``, docs/badges.md);
+                          default ``http://127.0.0.1:8000``
+``SOE_BADGES_ISSUER_NAME`` the organisation named as the issuer of Open Badges; ``SOE``
+``SOE_BADGES_KEY_DIR``    where the badge signing keys' private halves live (back it up);
+                          default ``badge-keys/`` in ``SOE_DATA_DIR``
 """
 
 from __future__ import annotations
@@ -329,3 +335,9 @@ TASKS = {"default": {"BACKEND": "django_tasks_db.DatabaseBackend"}}
 JOBS_LEASE_S = env_int("SOE_JOBS_LEASE_S", 60)
 JOBS_BACKOFF_S = env_int("SOE_JOBS_BACKOFF_S", 10)
 JOBS_BACKOFF_MAX_S = env_int("SOE_JOBS_BACKOFF_MAX_S", 600)
+
+# Open Badges (docs/badges.md): credentials are issued by did:web:<host of SOE_PUBLIC_URL> and
+# signed with the Ed25519 keys whose private halves are files in BADGES_KEY_DIR (mode 0600).
+SOE_PUBLIC_URL = os.environ.get("SOE_PUBLIC_URL", "http://127.0.0.1:8000").rstrip("/")
+BADGES_ISSUER_NAME = os.environ.get("SOE_BADGES_ISSUER_NAME", "SOE")
+BADGES_KEY_DIR = Path(os.environ.get("SOE_BADGES_KEY_DIR", DATA_DIR / "badge-keys"))
