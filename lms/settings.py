@@ -20,6 +20,11 @@ Environment variables:
 ``SOE_JOBS_LEASE_S``      seconds a job worker holds a job between renewals (docs/jobs.md); 60
 ``SOE_JOBS_BACKOFF_S``    seconds before a failed job's second try, doubling after; 10
 ``SOE_JOBS_BACKOFF_MAX_S`` the longest wait between tries, seconds; 600
+``SOE_XAPI_IRI_BASE``     the base of SOE's xAPI IRIs (docs/xapi.md); the first CSRF trusted origin
+``SOE_XAPI_LRS_ENDPOINT`` the learning record store's xAPI endpoint; blank: statements are kept only
+``SOE_XAPI_LRS_KEY``      the LRS's basic-auth key (user name)
+``SOE_XAPI_LRS_SECRET``   the LRS's basic-auth secret
+``SOE_XAPI_ACTOR_EMAIL``  "1" to name people by their e-mail address in xAPI statements; off
 """
 
 from __future__ import annotations
@@ -329,3 +334,13 @@ TASKS = {"default": {"BACKEND": "django_tasks_db.DatabaseBackend"}}
 JOBS_LEASE_S = env_int("SOE_JOBS_LEASE_S", 60)
 JOBS_BACKOFF_S = env_int("SOE_JOBS_BACKOFF_S", 10)
 JOBS_BACKOFF_MAX_S = env_int("SOE_JOBS_BACKOFF_MAX_S", 600)
+
+# xAPI (docs/xapi.md): statements for verified attempts and certificates, kept in an outbox and
+# delivered to the LRS at XAPI_LRS_ENDPOINT when one is set. The IRI base names SOE's activities
+# and extensions for good: change it and the same attempt gets new statement ids.
+XAPI_IRI_BASE = (os.environ.get("SOE_XAPI_IRI_BASE", "").strip()
+                 or (CSRF_TRUSTED_ORIGINS[0] if CSRF_TRUSTED_ORIGINS else "http://127.0.0.1:8000")).rstrip("/")
+XAPI_LRS_ENDPOINT = os.environ.get("SOE_XAPI_LRS_ENDPOINT", "").strip().rstrip("/")
+XAPI_LRS_KEY = os.environ.get("SOE_XAPI_LRS_KEY", "")
+XAPI_LRS_SECRET = os.environ.get("SOE_XAPI_LRS_SECRET", "")
+XAPI_ACTOR_EMAIL = env_flag("SOE_XAPI_ACTOR_EMAIL", default=False)

@@ -1,7 +1,11 @@
-"""Routes of xAPI."""
+"""Routes of xAPI: the extension IRIs (docs/xapi.md)."""
 
-from django.urls import path  # noqa: F401 (routes are added here)
+from django.urls import path
+
+from lms.xapi import views
 
 app_name = "xapi"
 
-urlpatterns: list = []
+urlpatterns = [
+    path("xapi/extensions/<slug:name>", views.extension_detail, name="extension"),
+]
