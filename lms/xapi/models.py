@@ -3,7 +3,7 @@
 One :class:`XapiStatement` per statement id (unique in the database), so queueing the same
 attempt twice keeps one row per statement. A row is *unsent* until the LRS accepted it
 (``sent_at``), or *refused* when the LRS rejected it as invalid (``refused_at``; it stays, with the
-LRS's answer in ``last_error``, and is not offered again until someone clears it). Rows are never
+LRS's answer in ``last_error``, and is not offered again). Rows are never
 deleted by delivery: they are also what ``manage.py xapi_export`` writes.
 """
 

@@ -5,7 +5,7 @@ job (``xapi.deliver``, subject ``lrs``) in the same transaction when an LRS is c
 delivery pass sends what is unsent in batches; an LRS that is down or failing (no answer, 5xx,
 a refused login) leaves every statement unsent with the error noted, and the pass raises
 :class:`XapiDeliveryError` so that the job is tried again later: nothing is lost. A statement
-the LRS rejects as invalid (400) is *refused*: kept with the LRS's answer, and not offered
+the LRS rejects as invalid (400, or 422) is *refused*: kept with the LRS's answer, and not offered
 again, so that it does not hold back the others.
 """
 
@@ -35,7 +35,8 @@ DELIVER_SUBJECT = "lrs"
 BATCH_SIZE = 50
 ACCEPTED = (200, 204)
 CONFLICT = 409  # the LRS already holds a statement with this id: it has it
-INVALID = 400
+# The statement is not valid: xAPI says 400; FastAPI-based LRSs (Ralph) answer 422.
+INVALID = (400, 422)
 
 
 class XapiDeliveryError(Exception):
@@ -117,7 +118,7 @@ def _deliver_one_by_one(lrs: Lrs, rows: list[XapiStatement]) -> tuple[int, int]:
         if answer.status in ACCEPTED or answer.status == CONFLICT:
             _mark_sent([row])
             sent += 1
-        elif answer.status == INVALID:
+        elif answer.status in INVALID:
             XapiStatement.objects.filter(pk=row.pk).update(refused_at=timezone.now(), last_error=_describe(answer))
             log.warning("xAPI statement %s (%s) refused by the LRS: %s", row.statement_id, row.source,
                         _describe(answer))
@@ -154,7 +155,7 @@ def xapi_deliver(*, lrs: Lrs | None = None, batch_size: int = BATCH_SIZE) -> Del
         if answer.status in ACCEPTED:
             _mark_sent(rows)
             sent += len(rows)
-        elif answer.status in (INVALID, CONFLICT):
+        elif answer.status in INVALID or answer.status == CONFLICT:
             batch_sent, batch_refused = _deliver_one_by_one(lrs, rows)
             sent, refused = sent + batch_sent, refused + batch_refused
         else:

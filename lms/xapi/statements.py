@@ -46,9 +46,9 @@ ACTIVITY_COURSE = "http://adlnet.gov/expapi/activities/course"
 # never clash with a metric's (a test checks), since both live under <base>/xapi/extensions/.
 CONTEXT_EXTENSIONS: dict[str, tuple[str, str]] = {
     "station": ("object", "The simulator station the attempt ran on: {\"id\": number, \"name\": text}."),
-    "assignment_version": ("count", "The number of the assignment's version the attempt ran (1, 2, ...)."),
+    "assignment_version": ("number", "The number of the assignment's version the attempt ran (1, 2, ...)."),
     "simulator_build": ("text", "The fingerprint of the simulation build that ran the session."),
-    "attempt": ("count", "SOE's id of the attempt."),
+    "attempt": ("number", "SOE's id of the attempt."),
     "certificate_code": ("text", "The code printed on the certificate; its public page verifies it."),
     "certificate_valid_until": ("date", "The last day the certificate is valid (ISO 8601 date, inclusive)."),
     "course_version": ("text", "Which version of the course's requirements the certificate was issued for."),
