@@ -26,6 +26,11 @@ Environment variables:
 ``SOE_BADGES_ISSUER_NAME`` the organisation named as the issuer of Open Badges; ``SOE``
 ``SOE_BADGES_KEY_DIR``    where the badge signing keys' private halves live (back it up);
                           default ``badge-keys/`` in ``SOE_DATA_DIR``
+``SOE_XAPI_IRI_BASE``     the base of SOE's xAPI IRIs (docs/xapi.md); default ``SOE_PUBLIC_URL``
+``SOE_XAPI_LRS_ENDPOINT`` the learning record store's xAPI endpoint; blank: statements are kept only
+``SOE_XAPI_LRS_KEY``      the LRS's basic-auth key (user name)
+``SOE_XAPI_LRS_SECRET``   the LRS's basic-auth secret
+``SOE_XAPI_ACTOR_EMAIL``  "1" to name people by their e-mail address in xAPI statements; off
 """
 
 from __future__ import annotations
@@ -341,3 +346,11 @@ JOBS_BACKOFF_MAX_S = env_int("SOE_JOBS_BACKOFF_MAX_S", 600)
 SOE_PUBLIC_URL = os.environ.get("SOE_PUBLIC_URL", "http://127.0.0.1:8000").rstrip("/")
 BADGES_ISSUER_NAME = os.environ.get("SOE_BADGES_ISSUER_NAME", "SOE")
 BADGES_KEY_DIR = Path(os.environ.get("SOE_BADGES_KEY_DIR", DATA_DIR / "badge-keys"))
+# xAPI (docs/xapi.md): statements for verified attempts and certificates, kept in an outbox and
+# delivered to the LRS at XAPI_LRS_ENDPOINT when one is set. The IRI base names SOE's activities
+# and extensions for good: change it and the same attempt gets new statement ids.
+XAPI_IRI_BASE = (os.environ.get("SOE_XAPI_IRI_BASE", "").strip() or SOE_PUBLIC_URL).rstrip("/")
+XAPI_LRS_ENDPOINT = os.environ.get("SOE_XAPI_LRS_ENDPOINT", "").strip().rstrip("/")
+XAPI_LRS_KEY = os.environ.get("SOE_XAPI_LRS_KEY", "")
+XAPI_LRS_SECRET = os.environ.get("SOE_XAPI_LRS_SECRET", "")
+XAPI_ACTOR_EMAIL = env_flag("SOE_XAPI_ACTOR_EMAIL", default=False)
