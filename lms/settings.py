@@ -20,6 +20,8 @@ Environment variables:
 ``SOE_JOBS_LEASE_S``      seconds a job worker holds a job between renewals (docs/jobs.md); 60
 ``SOE_JOBS_BACKOFF_S``    seconds before a failed job's second try, doubling after; 10
 ``SOE_JOBS_BACKOFF_MAX_S`` the longest wait between tries, seconds; 600
+``SOE_PUBLIC_URL``        the site's address, for links made without a request (exports); http://127.0.0.1:8000
+``SOE_RECORDS_EXPORT_INLINE_MAX`` certificates an export streams at once; more run as a job; 500
 """
 
 from __future__ import annotations
@@ -329,3 +331,10 @@ TASKS = {"default": {"BACKEND": "django_tasks_db.DatabaseBackend"}}
 JOBS_LEASE_S = env_int("SOE_JOBS_LEASE_S", 60)
 JOBS_BACKOFF_S = env_int("SOE_JOBS_BACKOFF_S", 10)
 JOBS_BACKOFF_MAX_S = env_int("SOE_JOBS_BACKOFF_MAX_S", 600)
+
+# The site's address as people reach it: the verification links in exports made without a
+# request (manage.py export_records, the export job) start with it.
+SOE_PUBLIC_URL = os.environ.get("SOE_PUBLIC_URL", "http://127.0.0.1:8000")
+# Records exports (docs/records.md): up to this many certificates stream back at once; a
+# larger export is made by a job and downloaded when ready.
+RECORDS_EXPORT_INLINE_MAX = env_int("SOE_RECORDS_EXPORT_INLINE_MAX", 500)
