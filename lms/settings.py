@@ -21,8 +21,9 @@ Environment variables:
 ``SOE_JOBS_BACKOFF_S``    seconds before a failed job's second try, doubling after; 10
 ``SOE_JOBS_BACKOFF_MAX_S`` the longest wait between tries, seconds; 600
 ``SOE_PUBLIC_URL``        the address people reach SOE at, ``https://lms.example.com``; it names the
-                          issuer of Open Badges (``did:web:lms.example.com``, docs/badges.md);
-                          default ``http://127.0.0.1:8000``
+                          issuer of Open Badges (``did:web:lms.example.com``, docs/badges.md) and
+                          starts the links made without a request (exports); default
+                          ``http://127.0.0.1:8000``
 ``SOE_BADGES_ISSUER_NAME`` the organisation named as the issuer of Open Badges; ``SOE``
 ``SOE_BADGES_KEY_DIR``    where the badge signing keys' private halves live (back it up);
                           default ``badge-keys/`` in ``SOE_DATA_DIR``
@@ -31,6 +32,7 @@ Environment variables:
 ``SOE_XAPI_LRS_KEY``      the LRS's basic-auth key (user name)
 ``SOE_XAPI_LRS_SECRET``   the LRS's basic-auth secret
 ``SOE_XAPI_ACTOR_EMAIL``  "1" to name people by their e-mail address in xAPI statements; off
+``SOE_RECORDS_EXPORT_INLINE_MAX`` certificates an export streams at once; more run as a job; 500
 """
 
 from __future__ import annotations
@@ -354,3 +356,6 @@ XAPI_LRS_ENDPOINT = os.environ.get("SOE_XAPI_LRS_ENDPOINT", "").strip().rstrip("
 XAPI_LRS_KEY = os.environ.get("SOE_XAPI_LRS_KEY", "")
 XAPI_LRS_SECRET = os.environ.get("SOE_XAPI_LRS_SECRET", "")
 XAPI_ACTOR_EMAIL = env_flag("SOE_XAPI_ACTOR_EMAIL", default=False)
+# Records exports (docs/records.md): up to this many certificates stream back at once; a
+# larger export is made by a job and downloaded when ready.
+RECORDS_EXPORT_INLINE_MAX = env_int("SOE_RECORDS_EXPORT_INLINE_MAX", 500)
