@@ -18,10 +18,11 @@ from lms.xapi.services import xapi_queue_attempt, xapi_queue_certificate
 @receiver(post_save, sender=Attempt, dispatch_uid="xapi.attempt_saved")
 def attempt_saved(sender, instance: Attempt, **kwargs) -> None:
     if instance.status == AttemptStatus.VERIFIED:
-        xapi_queue_attempt(attempt=instance)
+        # As stored: a saved instance may still hold what its caller gave (a date as text).
+        xapi_queue_attempt(attempt=Attempt.objects.get(pk=instance.pk))
 
 
 @receiver(post_save, sender=Certificate, dispatch_uid="xapi.certificate_saved")
 def certificate_saved(sender, instance: Certificate, created: bool, **kwargs) -> None:
     if created:
-        xapi_queue_certificate(certificate=instance)
+        xapi_queue_certificate(certificate=Certificate.objects.get(pk=instance.pk))

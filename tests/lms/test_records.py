@@ -266,10 +266,15 @@ def test_command_refuses_an_unknown_organisation_or_format_and_writes_nothing(wo
 
 
 def test_xapi_export_has_statements_of_each_certificate_and_attempt(client, world, records):
-    lines = export(client, world.a.admin, "xapi", person=records["asa"].pk).decode().splitlines()
+    lines = export(client, world.a.admin, "xapi", person=world.a.student.pk).decode().splitlines()
     statements = [json.loads(line) for line in lines]
-    assert len(statements) >= 4  # two certificates, each with its passed attempt
-    assert all({"actor", "verb", "object"} <= statement.keys() for statement in statements)
+    assert all({"id", "actor", "verb", "object"} <= statement.keys() for statement in statements)
+    # the one certificate's "completed", then its passed attempt's "attempted" and "passed"
+    verbs = [statement["verb"]["id"].rsplit("/", 1)[-1] for statement in statements]
+    assert verbs == ["completed", "attempted", "passed"]
+    # Åsa's certificates name an attempt that is not hers: its statements are never exported
+    lines = export(client, world.a.admin, "xapi", person=records["asa"].pk).decode().splitlines()
+    assert [json.loads(line)["verb"]["id"].rsplit("/", 1)[-1] for line in lines] == ["completed", "completed"]
 
 
 def test_badges_export_is_one_signed_credential_per_certificate(client, world, records):

@@ -269,7 +269,7 @@ def route_kwargs(world: World) -> dict[str, object]:
     """A value for every URL argument of the site's pages: company A's objects."""
     return {"course_id": world.a.course.pk, "assignment_id": world.a.assignment.pk,
             "attempt_id": world.a.attempt.pk, "name": "no-such-environment", "content_hash": "0" * 64,
-            "code": "AAAA-AAAA-AAAA-AAAA-AAAA"}
+            "code": "AAAA-AAAA-AAAA-AAAA-AAAA", "export_id": 999_999, "number": 1}
 
 
 def site_urls(world: World) -> list[str]:
