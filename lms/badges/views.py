@@ -72,12 +72,9 @@ def credential_check(request: HttpRequest) -> HttpResponse:
     context: dict[str, Any] = {"form": CredentialCheckForm()}
     status = 200
     if request.method == "POST":
-        retry_after = ratelimit.verify_lookup_allowed(request.META.get("REMOTE_ADDR", ""))
-        if retry_after is not None:
-            response = render(request, "certification/rate_limited.html",
-                              {"minutes": max(1, round(retry_after / 60))}, status=429)
-            response["Retry-After"] = str(retry_after)
-            return response
+        refused = ratelimit.verify_lookup_refused(request)
+        if refused is not None:
+            return refused
         form = CredentialCheckForm(request.POST, request.FILES)
         if form.is_valid():
             context["check"] = credential_verify(form.cleaned_data["document"])

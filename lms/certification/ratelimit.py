@@ -15,6 +15,8 @@ import ipaddress
 import time
 
 from django.core.cache import caches
+from django.http import HttpRequest, HttpResponse
+from django.shortcuts import render
 
 LOOKUPS_PER_WINDOW = 30
 WINDOW_S = 600
@@ -51,3 +53,15 @@ def verify_lookup_allowed(address: str, *, now: float | None = None) -> int | No
     if count <= LOOKUPS_PER_WINDOW:
         return None
     return max(1, int((window + 1) * WINDOW_S - now))
+
+
+def verify_lookup_refused(request: HttpRequest) -> HttpResponse | None:
+    """Count one lookup from ``request``'s address; the 429 page (with ``Retry-After``) past the
+    limit, else None. Every public lookup (a code, a credential file) goes through it."""
+    retry_after = verify_lookup_allowed(request.META.get("REMOTE_ADDR", ""))
+    if retry_after is None:
+        return None
+    response = render(request, "certification/rate_limited.html",
+                      {"minutes": max(1, round(retry_after / 60))}, status=429)
+    response["Retry-After"] = str(retry_after)
+    return response

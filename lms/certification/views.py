@@ -71,12 +71,9 @@ def verify(request: HttpRequest) -> HttpResponse:
 def verify_code(request: HttpRequest, code: str) -> HttpResponse:
     """What the certificate with ``code`` is now, in a few facts; 404 with the same page for
     any code that names none; 429 past the rate limit."""
-    retry_after = ratelimit.verify_lookup_allowed(request.META.get("REMOTE_ADDR", ""))
-    if retry_after is not None:
-        response = render(request, "certification/rate_limited.html",
-                          {"minutes": max(1, round(retry_after / 60))}, status=429)
-        response["Retry-After"] = str(retry_after)
-        return response
+    refused = ratelimit.verify_lookup_refused(request)
+    if refused is not None:
+        return refused
     certificate = selectors.certificate_by_code(code)
     if certificate is None:
         return render(request, "certification/verify.html", {"form": VerifyForm(), "unknown": True}, status=404)
