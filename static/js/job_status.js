@@ -1,10 +1,11 @@
-// Keeps an attempt page's job list current while its jobs wait or run: every two seconds it
-// fetches the page again and swaps in the fresh list. When none is waiting or running any
-// more it stops and offers to reload the page, which then shows the verdict (it does not
-// reload by itself: a comment being typed on the page would be lost).
+// Keeps a page's list of background jobs current while they wait or run (the element with
+// id "job-region": an attempt's verification and report, the records page's exports): every
+// two seconds it fetches the page again and swaps in the fresh list. When none is waiting or
+// running any more it stops and offers to reload the page, which then shows the outcome (it
+// does not reload by itself: what is being typed on the page would be lost).
 (function () {
   "use strict";
-  var region = document.getElementById("attempt-jobs");
+  var region = document.getElementById("job-region");
   if (!region || region.getAttribute("data-active") !== "true") {
     return;
   }
@@ -15,7 +16,7 @@
         if (!html) {
           return;
         }
-        var fresh = new DOMParser().parseFromString(html, "text/html").getElementById("attempt-jobs");
+        var fresh = new DOMParser().parseFromString(html, "text/html").getElementById("job-region");
         if (!fresh) {
           return;
         }

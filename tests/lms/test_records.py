@@ -214,13 +214,15 @@ def test_a_large_export_runs_as_a_job_only_its_requester_downloads(client, world
     made = Export.objects.get()
     assert made.requested_by == world.a.admin and not made.ready
     assert client.get(reverse("records:download", args=[made.pk])).status_code == 404  # not ready yet
+    waiting = client.get(reverse("records:page")).content.decode()
+    assert 'id="job-region" data-active="true"' in waiting and "js/job_status.js" in waiting  # it refreshes
     assert jobs_run_pending() == 1
     job = Job.objects.get(kind=JOB_KIND, subject=f"export:{made.pk}")
     assert job.status == JobStatus.DONE and job.progress == 1.0 and job.progress_text == "2 of 2 certificates"
     made.refresh_from_db()
     assert made.rows == 2 and made.filename.startswith("soe-records-company-a-")
     page = client.get(reverse("records:page")).content.decode()
-    assert reverse("records:download", args=[made.pk]) in page
+    assert reverse("records:download", args=[made.pk]) in page and "js/job_status.js" not in page
     download = client.get(reverse("records:download", args=[made.pk]))
     archive = zipfile.ZipFile(io.BytesIO(b"".join(download.streaming_content)))
     assert sorted(archive.namelist()) == sorted(
