@@ -520,13 +520,14 @@ def test_a_job_whose_worker_is_killed_mid_job_completes_once_on_another(workers)
     services.job_enqueue(kind=PING, subject="attempt:12")
     pool = workers
     doomed = pool.start("doomed", SOE_JOBS_FAILPOINT="hang-after-claim")
-    pool.wait_for("claim", lambda: pool.jobs()["attempt:12"][:2] == ("running", 1))
+    # claimed (in the database) and at the failpoint (its log line comes just after the claim)
+    pool.wait_for("claim", lambda: pool.jobs()["attempt:12"][:2] == ("running", 1)
+                  and "claimed, now hanging" in pool.log("doomed"))
     doomed.send_signal(signal.SIGKILL)
     doomed.wait(timeout=10)
     pool.start("rescuer")
     status, tries, worker = pool.wait_for(
         "completion", lambda: (job := pool.jobs()["attempt:12"])[0] == "done" and job, timeout_s=30)
     assert (status, tries, worker) == ("done", 2, "rescuer")
-    assert "claimed, now hanging" in pool.log("doomed")
     assert "job jobs.ping attempt:12: started, try 2 of 3, on rescuer" in pool.log("rescuer")
     assert pool.log("rescuer").count("job jobs.ping attempt:12: started") == 1
