@@ -98,14 +98,16 @@ def _verification(attempt: Attempt, verification: Verification | None) -> docume
         return documents.Verification(status=status.lower(), summary=(
             "The server has not replayed this attempt's session log yet; it counts once it is verified."))
     differences = tuple(
-        documents.Difference(metric=_difference_title(d["key"]), station=_difference_value(d["key"], d["station"]),
-                             replay=_difference_value(d["key"], d["replay"]))
+        documents.Difference(metric=difference_title(d["key"]),
+                             station=difference_value(d["key"], d["station"], exact=True),
+                             replay=difference_value(d["key"], d["replay"], exact=True))
         for d in verification.differences)
     return documents.Verification(status="verified" if verification.verified else "rejected",
                                   summary=verification.summary, differences=differences)
 
 
-def _difference_title(key: str) -> str:
+def difference_title(key: str) -> str:
+    """A differing statistic's name in words: its metric's title and region."""
     try:
         metric, region = metrics.split_qualified(key)
     except (KeyError, ValueError):
@@ -113,14 +115,17 @@ def _difference_title(key: str) -> str:
     return metric_title(metric.name) + (f" ({region})" if region else "")
 
 
-def _difference_value(key: str, value: float | None) -> str:
+def difference_value(key: str, value: float | None, *, exact: bool = False) -> str:
+    """A station's or a replay's value of a differing statistic in its unit ("—" for none);
+    ``exact`` adds every digit, which is what tells two close values apart."""
     if value is None:
         return "—"
     try:
         metric, _ = metrics.split_qualified(key)
     except (KeyError, ValueError):
         return f"{value:.6g}"
-    return f"{format_value(metric.name, value)} ({value!r})"
+    text = format_value(metric.name, value)
+    return f"{text} ({value!r})" if exact else text
 
 
 def _path(verification: Verification | None) -> documents.NozzlePath | None:

@@ -33,8 +33,8 @@ from simulator.scenario import ScenarioError, validate_scenario
 
 log = logging.getLogger(__name__)
 
-# The nozzle path kept for the report's plot: enough points to draw a 10-minute session's
-# passes (one every ~0.3 s), few enough to keep the record small.
+# The nozzle path kept for the report's plot: enough points to draw every pass of a long
+# session, few enough to keep the record small.
 PATH_POINTS_KEPT = 2000
 # Differences listed on a rejected attempt's page and report; more only make it unreadable.
 DIFFERENCES_KEPT = 50
@@ -47,8 +47,8 @@ class VerificationUnavailable(Exception):
     server's store, a file is unreadable): the job tries again later; nothing is recorded."""
 
 
-def _checked_log(attempt: Attempt, result: Result, path: Path) -> str:
-    """Why the log at ``path`` is not this attempt's session ("" when it is)."""
+def _checked_log(attempt: Attempt, scenario: Any, path: Path) -> str:
+    """Why the log at ``path`` is not this attempt's session of ``scenario`` (its version's) ("" when it is)."""
     from simulator.sessionlog import LogError, LogReader
 
     try:
@@ -59,7 +59,7 @@ def _checked_log(attempt: Attempt, result: Result, path: Path) -> str:
         recorded = validate_scenario(header.get("scenario")).to_dict()
     except (ScenarioError, TypeError) as error:
         return f"The session log's scenario is not valid: {error}"
-    if recorded != attempt.version.to_scenario().to_dict():
+    if recorded != scenario.to_dict():
         return (f"The session log is of another scenario than version {attempt.version.number} "
                 f"of “{attempt.version.assignment.title}”, which this attempt ran.")
     if header.get("seed") != attempt.seed:
@@ -67,8 +67,7 @@ def _checked_log(attempt: Attempt, result: Result, path: Path) -> str:
     return ""
 
 
-def _environment(attempt: Attempt) -> Any:
-    scenario = attempt.version.to_scenario()
+def _environment(scenario: Any) -> Any:
     if not scenario.environment_is_hash:
         return None
     from simulator.environment import store
@@ -148,6 +147,7 @@ def attempt_verify(*, attempt_id: int, progress: Callable[[float, str], None] | 
     if existing is not None or attempt.status != AttemptStatus.FINISHED:
         return existing
     record = Verification(result=result, replay_build=build_id(), log_build=result.build)
+    scenario = attempt.version.to_scenario()
     problem = "" if result.session_log else "No session log was uploaded: there is nothing to replay."
     with tempfile.TemporaryDirectory(prefix="soe-verify-") as folder:
         path = Path(folder) / "session.soelog"
@@ -157,11 +157,11 @@ def attempt_verify(*, attempt_id: int, progress: Callable[[float, str], None] | 
                     path.write_bytes(source.read())
             except OSError as error:
                 raise VerificationUnavailable(f"the stored session log does not read: {error}") from None
-            problem = _checked_log(attempt, result, path)
+            problem = _checked_log(attempt, scenario, path)
         mapped = None
         if not problem:
-            environment = _environment(attempt)
-            total = max(1, round(result.stats.get("time_s", 0.0) * attempt.version.to_scenario().step_hz))
+            environment = _environment(scenario)
+            total = max(1, round(result.stats.get("time_s", 0.0) * scenario.step_hz))
 
             def replayed(steps: int) -> None:
                 if progress is not None:

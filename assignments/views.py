@@ -27,7 +27,12 @@ from assignments.forms import AttemptCancelForm, AttemptCommentForm, GradeOverri
 from assignments.live_view import attempt_live_config
 from assignments.models import OPEN_STATUSES, Attempt, AttemptStatus, Verification
 from assignments.plots import charts_for
-from assignments.report import attempt_report_document, end_sentences
+from assignments.report import (
+    attempt_report_document,
+    difference_title,
+    difference_value,
+    end_sentences,
+)
 from assignments.selectors import (
     attempt_cancellable_by,
     attempt_watchable_by,
@@ -142,7 +147,7 @@ def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
         context["differences"] = _difference_rows(context["verification"]) if reviewer else []
         context["comments"] = attempt.comments.select_related("by")
         context["jobs"] = list(jobs_for_subject(f"attempt:{attempt.pk}"))
-        context["jobs_active"] = any(job.status in ("queued", "running") for job in context["jobs"])
+        context["jobs_active"] = any(job.active for job in context["jobs"])
     return render(request, "assignments/attempt_detail.html", context)
 
 
@@ -150,20 +155,9 @@ def _difference_rows(verification) -> list[dict]:
     """The metrics a rejected attempt's replay did not reproduce, for its instructors."""
     if verification is None:
         return []
-    rows = []
-    for difference in verification.differences:
-        key = difference["key"]
-        try:
-            metric, region = metrics.split_qualified(key)
-        except (KeyError, ValueError):
-            title, station, replay = key.replace("_", " "), "—", "—"
-        else:
-            title = metric_title(metric.name) + (f" ({region})" if region else "")
-            station = format_value(metric.name, difference["station"])
-            replay = format_value(metric.name, difference["replay"])
-        rows.append({"key": key, "title": title, "station": station, "replay": replay,
-                     "message": difference["message"]})
-    return rows
+    return [{"key": d["key"], "title": difference_title(d["key"]), "station": difference_value(d["key"], d["station"]),
+             "replay": difference_value(d["key"], d["replay"]), "message": d["message"]}
+            for d in verification.differences]
 
 
 @login_required

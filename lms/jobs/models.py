@@ -69,6 +69,11 @@ class Job(models.Model):
         return f"{self.kind} {self.subject} ({self.status})"
 
     @property
+    def active(self) -> bool:
+        """Waiting or running: a page showing it has an outcome still to come."""
+        return self.status in (JobStatus.QUEUED, JobStatus.RUNNING)
+
+    @property
     def percent(self) -> int:
         """Progress in whole per cent."""
         return round(self.progress * 100)

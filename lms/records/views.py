@@ -57,7 +57,7 @@ def records_page(request: HttpRequest) -> HttpResponse:
     jobs = {job.subject: job for job in Job.objects.filter(kind=JOB_KIND, subject__in=[e.subject for e in exports])}
     context = {"form": form, "exports": [(export, [jobs[export.subject]] if export.subject in jobs else [])
                            for export in exports],
-               "exports_active": any(job.status in ("queued", "running") for job in jobs.values()),
+               "exports_active": any(job.active for job in jobs.values()),
                "formats": ExportFormat.choices, "inline_max": settings.RECORDS_EXPORT_INLINE_MAX}
     if not form.is_valid():
         return render(request, "records/records.html", context, status=400)

@@ -10,8 +10,9 @@ from __future__ import annotations
 from lms.jobs.registry import JobContext, JobFailed, job_kind
 from lms.xapi.services import DELIVER_KIND, lrs_configured, xapi_deliver
 
-# With the default backoff (10 s doubling, at most 600 s) twenty tries wait about three hours;
-# after that the next statement queued, or `manage.py xapi_deliver`, starts again.
+# Enough tries, with the jobs' doubling backoff (JOBS_BACKOFF_S, JOBS_BACKOFF_MAX_S), to ride out
+# an LRS that is down for hours; after that the next statement queued, or `manage.py
+# xapi_deliver`, starts again.
 MAX_TRIES = 20
 
 
