@@ -8,6 +8,13 @@ of the profile's inward normal, so that rock roughness never makes a region ragg
 * ``crown``: the normal points down within 45° of vertical (overhead),
 * ``left_wall`` / ``right_wall``: the rest, on the side whose normal points to +x / -x.
 
+Each region is one contiguous run round every ring of the profile, in the order invert, left
+wall, crown, right wall: four changes per ring whatever the profile. On a surveyed or scanned
+profile the normals are noisy, and the 45° rule alone would cut a crown strip into a wall
+wherever a shot or a rock face tilts the normal past 45°; :func:`classify_profile` therefore
+takes, of all labellings with that order, the one that departs least from the 45° rule
+(the angle by which each point's normal lies outside its region, summed round the ring).
+
 The ``face`` is the end wall across the tunnel at the far chainage. Chainage ranges are not a
 region id of their own (a vertex has one id, and chainage is stored per vertex); they combine
 with regions in selectors such as ``"left_wall&chainage:2-6"``, which
@@ -29,17 +36,135 @@ INVERT, LEFT_WALL, CROWN, RIGHT_WALL, FACE = range(len(REGION_NAMES))
 _VERTICAL_COS = math.cos(math.radians(45.0))
 
 
-def classify_profile(normals: np.ndarray) -> np.ndarray:
-    """Region of each profile point from its inward (air-side) normal.
-
-    normals : (k, 2) float64, unit (x across, z up)
-    returns : (k,) int32 in {INVERT, LEFT_WALL, CROWN, RIGHT_WALL}
-    """
-    normals = np.asarray(normals, dtype=np.float64)
+def _pointwise(normals: np.ndarray) -> np.ndarray:
+    """The 45° rule at each point on its own, (k,) int32."""
     labels = np.where(normals[:, 0] > 0.0, LEFT_WALL, RIGHT_WALL).astype(np.int32)
     labels[normals[:, 1] >= _VERTICAL_COS] = INVERT
     labels[normals[:, 1] <= -_VERTICAL_COS] = CROWN
     return labels
+
+
+def classify_profile(normals: np.ndarray, per_ring: int | None = None) -> np.ndarray:
+    """Region of each profile point from its inward (air-side) normal, contiguous per ring.
+
+    normals  : (k, 2) float64, unit (x across, z up): one closed loop in girth order, or several
+               loops of equal length one after the other (the rings of a shell, each starting
+               at the same girth)
+    per_ring : points per loop; None finds it from how often the normals turn round (k when
+               they turn round once)
+    returns  : (k,) int32 in {INVERT, LEFT_WALL, CROWN, RIGHT_WALL}; each label one run per
+               loop, in loop order (invert, left wall, crown, right wall for a clockwise loop)
+    """
+    normals = np.asarray(normals, dtype=np.float64)
+    labels = _pointwise(normals)
+    if len(normals) < 8:
+        return labels
+    angle = np.arctan2(normals[:, 1], normals[:, 0])
+    turns = _wrapped(np.diff(angle, append=angle[:1]))
+    total = float(turns.sum())
+    if abs(total) < math.pi:  # the normals do not turn round: not a closed loop
+        return labels
+    if per_ring is None:
+        per_ring = _loop_length(turns, total)
+        if per_ring is None:
+            return labels
+    per_ring = int(per_ring)
+    if per_ring < 8 or len(normals) % per_ring:
+        raise ValueError(f"{len(normals)} normals do not make loops of {per_ring} points")
+    rings = len(normals) // per_ring
+    out = _contiguous(angle.reshape(rings, per_ring), labels.reshape(rings, per_ring),
+                      normals[:, 1].reshape(rings, per_ring), clockwise=total < 0.0)
+    return out.ravel()
+
+
+def _wrapped(angle: np.ndarray) -> np.ndarray:
+    """Angles wrapped into [-pi, pi)."""
+    return np.mod(angle + math.pi, 2.0 * math.pi) - math.pi
+
+
+def _loop_length(turns: np.ndarray, total: float) -> int | None:
+    """Points per loop of a sequence of loops, from where the normal has turned round once,
+    twice, ...; None when the sequence does not split into equal loops."""
+    count = len(turns)
+    rounds = int(round(abs(total) / (2.0 * math.pi)))
+    wound = np.concatenate([[0.0], np.cumsum(turns)]) * (-1.0 if total < 0.0 else 1.0)
+    best, best_score = None, 0.0
+    for loops in (rounds, rounds - 1, rounds + 1):
+        if loops < 1 or count % loops:
+            continue
+        length = count // loops
+        seams = wound[::length][: loops + 1]
+        score = float(np.mean(np.abs(seams - 2.0 * math.pi * np.arange(len(seams))) < 0.5 * math.pi))
+        if score > best_score:
+            best, best_score = length, score
+    return best if best_score >= 0.9 else None
+
+
+# Direction of the inward normal in the middle of each region, radians from +x (atan2(z, x)).
+_CENTRE = np.array([math.pi / 2.0, 0.0, -math.pi / 2.0, math.pi])  # invert, left, crown, right
+# A small price on leaving the 45° rule where it costs no angle (a point exactly on a limit),
+# so a profile whose 45° labels are already contiguous keeps them exactly.
+_TIE = 1e-9
+
+
+def _contiguous(angle: np.ndarray, labels: np.ndarray, up: np.ndarray, clockwise: bool) -> np.ndarray:
+    """Contiguous labels for loops (rings, n): a dynamic programme over each loop from the
+    middle of its crown, through the four regions in order, back into the crown.
+
+    angle : (rings, n) normal directions, radians;  labels : (rings, n) 45° labels;
+    up    : (rings, n) the normals' z;  returns (rings, n) int32
+    """
+    rings, n = angle.shape
+    # Start in the middle of the crown: the most downward normal once smoothed round the loop.
+    window = max(1, n // 16) | 1
+    half = window // 2
+    padded = np.concatenate([up[:, -half:], up, up[:, :half]], axis=1) if half else up
+    smooth = np.cumsum(np.pad(padded, ((0, 0), (1, 0))), axis=1)
+    smooth = smooth[:, window:] - smooth[:, :-window]
+    start = np.argmin(smooth, axis=1)
+    index = (start[:, None] + np.arange(n)[None, :]) % n
+    angle = np.take_along_axis(angle, index, axis=1)
+    labels = np.take_along_axis(labels, index, axis=1)
+    sides = (RIGHT_WALL, INVERT, LEFT_WALL) if clockwise else (LEFT_WALL, INVERT, RIGHT_WALL)
+    states = np.array((CROWN, *sides, CROWN), dtype=np.int32)
+    centre = _CENTRE[states]
+
+    def cost(i: int) -> np.ndarray:
+        away = np.abs(_wrapped(angle[:, i, None] - centre[None, :]))
+        return np.maximum(away - math.pi / 4.0, 0.0) + _TIE * (labels[:, i, None] != states[None, :])
+
+    best = np.full((rings, len(states)), np.inf)
+    best[:, 0] = cost(0)[:, 0]  # the start is in the crown
+    back = np.zeros((n, rings, len(states)), dtype=np.int8)
+    for i in range(1, n):
+        reach = best[:, 0].copy()
+        came = np.zeros(rings, dtype=np.int8)
+        step = np.empty_like(best)
+        step[:, 0] = reach
+        for s in range(1, len(states)):
+            better = best[:, s] < reach
+            reach = np.where(better, best[:, s], reach)
+            came = np.where(better, np.int8(s), came)
+            step[:, s] = reach
+            back[i, :, s] = came
+        best = step + cost(i)
+    state = np.argmin(best, axis=1).astype(np.int8)
+    path = np.empty((rings, n), dtype=np.int8)
+    ring = np.arange(rings)
+    for i in range(n - 1, -1, -1):
+        path[:, i] = state
+        if i:
+            state = back[i, ring, state]
+    out = np.empty((rings, n), dtype=np.int32)
+    np.put_along_axis(out, index, states[path], axis=1)
+    return out
+
+
+def changes_per_ring(labels: np.ndarray) -> np.ndarray:
+    """How often the region changes going once round each ring (rings, n) of labels, the step
+    from the last point back to the first included; (rings,) int. 4 for a sound shell."""
+    labels = np.atleast_2d(labels)
+    return np.count_nonzero(labels != np.roll(labels, 1, axis=1), axis=1)
 
 
 def vertex_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
