@@ -2,7 +2,8 @@
 
 ``env build --from procedural|import|scan|builtin ... --out FILE`` makes an Environment file
 (plus a preview PNG beside it), showing a progress bar for every step and a summary at the end;
-``env info FILE`` prints what a file holds; ``env list`` names the built-in environments.
+``env info FILE`` prints what a file holds; ``env list`` names the built-in environments;
+``env add FILE`` keeps a file in the station's store (a build is not stored by itself).
 """
 
 from __future__ import annotations
@@ -18,6 +19,15 @@ from typing import Any
 import numpy as np
 
 from simulator.cli import CommandError
+
+# The rock a procedural build adds beyond its profile line unless told otherwise, metres
+# (the values of simulator.environment.procedural.tunnel).
+DEFAULT_OVERBREAK = 0.15
+DEFAULT_LOOKOUT = 0.1
+# A procedural build larger than this is refused before it starts (a profile in the wrong
+# units or a mistyped spacing would otherwise run for minutes and write hundreds of MB); the
+# built-ins have under a million vertices.
+MAX_BUILD_VERTICES = 10_000_000
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -39,19 +49,25 @@ def configure(parser: argparse.ArgumentParser) -> None:
     build.add_argument("--preview", default=None, help="preview PNG path (default: beside --out)")
     build.add_argument("--no-preview", action="store_true", help="do not render a preview")
     build.add_argument("--quiet", action="store_true", help="no progress bars")
+    build.add_argument("--max-vertices", type=int, default=MAX_BUILD_VERTICES,
+                       help=f"refuse a procedural build of more vertices (default {MAX_BUILD_VERTICES:,})")
     shape = build.add_argument_group("procedural")
     shape.add_argument("--profile", default="horseshoe",
-                       help="horseshoe, d_shaped, circular, or a polyline file of x, height points (m)")
+                       help="horseshoe, d_shaped, circular, or a survey file of x, height points (m)")
+    shape.add_argument("--design-line", action="store_true",
+                       help="build the profile line as it is: no overbreak, no look-outs")
     shape.add_argument("--width", type=float, default=6.0, help="span (diameter if circular), m")
     shape.add_argument("--height", type=float, default=None, help="invert to crown, m (default 5; circular: full)")
     shape.add_argument("--arch-radius", type=float, default=None, help="D-shaped arch radius, m")
     shape.add_argument("--length", type=float, default=20.0, help="length to the face, m")
     shape.add_argument("--radius", type=float, default=None, help="curve radius, m (+ right, - left)")
     shape.add_argument("--open", action="store_true", help="no face: open at both ends")
-    shape.add_argument("--overbreak", type=float, default=0.15, help="overbreak depth, m (0 = smooth)")
+    shape.add_argument("--overbreak", type=float, default=None,
+                       help=f"overbreak depth, m (default {DEFAULT_OVERBREAK:g}; 0 = smooth)")
     shape.add_argument("--overbreak-scale", type=float, default=1.5, help="largest rock features, m")
     shape.add_argument("--round-length", type=float, default=4.0, help="blast round advance, m")
-    shape.add_argument("--lookout", type=float, default=0.1, help="look-out step per round, m")
+    shape.add_argument("--lookout", type=float, default=None,
+                       help=f"look-out step per round, m (default {DEFAULT_LOOKOUT:g}; 0 = none)")
     shape.add_argument("--bolts", type=float, default=None, help="rock-bolt pattern spacing, m")
     shape.add_argument("--seed", type=int, default=0, help="roughness seed")
     mesh = build.add_argument_group("import")
@@ -116,7 +132,7 @@ def _errors() -> tuple[type[Exception], ...]:
             importer.MeshImportError, builtin.BuiltinError, MeshError)
 
 
-def _procedural(args: argparse.Namespace, spacing: float):
+def _procedural(args: argparse.Namespace, spacing: float, facts: dict[str, Any]):
     from simulator.environment import procedural, profiles
 
     if args.profile in profiles.PROFILES:
@@ -127,17 +143,47 @@ def _procedural(args: argparse.Namespace, spacing: float):
         else:
             profile = profiles.horseshoe(args.width, 5.0 if args.height is None else args.height)
     elif Path(args.profile).is_file():
-        profile = profiles.load_polyline(args.profile)
+        survey = profiles.load_survey(args.profile)
+        profile = survey.profile
+        facts["survey"] = survey
     else:
         raise CommandError(
             f"--profile {args.profile!r} is neither a profile name ({', '.join(profiles.PROFILES)}) nor a file"
         )
+    overbreak, lookout = _rock(args, facts)
+    estimate = procedural.vertex_count(profile, args.length, spacing, face=not args.open)
+    if estimate > args.max_vertices:
+        raise CommandError(
+            f"a {profile.width:.3g} x {profile.height:.3g} m profile over {args.length:g} m at {spacing:g} m "
+            f"spacing makes about {estimate:,} vertices, more than the limit of {args.max_vertices:,}; "
+            "check the profile's units and the spacing (--max-vertices raises the limit)"
+        )
     return procedural.tunnel(
         profile, length=args.length, spacing=spacing, radius=args.radius, face=not args.open,
-        overbreak=args.overbreak, overbreak_scale=args.overbreak_scale,
-        round_length=args.round_length, lookout=args.lookout, bolt_spacing=args.bolts,
+        overbreak=overbreak, overbreak_scale=args.overbreak_scale,
+        round_length=args.round_length, lookout=lookout, bolt_spacing=args.bolts,
         seed=args.seed, name=args.name,
     )
+
+
+def _rock(args: argparse.Namespace, facts: dict[str, Any]) -> tuple[float, float]:
+    """The overbreak and look-out of a procedural build, and the summary line saying so."""
+    if args.design_line:
+        given = [f"--{name} {value:g}" for name, value in (("overbreak", args.overbreak), ("lookout", args.lookout))
+                 if value]
+        if given:
+            raise CommandError(f"--design-line builds the line as it is: it takes no {' or '.join(given)}")
+        facts["rock"] = "none: the surface is the profile line (--design-line)"
+        return 0.0, 0.0
+    overbreak = DEFAULT_OVERBREAK if args.overbreak is None else args.overbreak
+    lookout = DEFAULT_LOOKOUT if args.lookout is None else args.lookout
+    defaults = [name for name, value in (("overbreak", args.overbreak), ("look-outs", args.lookout)) if value is None]
+    line = (f"overbreak {overbreak:g} m, look-outs {lookout:g} m per {args.round_length:g} m round "
+            "beyond the profile line")
+    if defaults:
+        line += f" ({' and '.join(defaults)} by default; --design-line for none)"
+    facts["rock"] = line
+    return overbreak, lookout
 
 
 def _build_surface(args: argparse.Namespace, progress: Progress) -> tuple[Any, dict[str, Any]]:
@@ -150,7 +196,7 @@ def _build_surface(args: argparse.Namespace, progress: Progress) -> tuple[Any, d
         raise CommandError(f"--from {args.source} needs an input ({'a name' if args.source == 'builtin' else 'a file'})")
     if args.source == "procedural":
         progress("generate", 0, 1)
-        surface = _procedural(args, spacing)
+        surface = _procedural(args, spacing, facts)
         progress("generate", 1, 1)
         facts["source"] = f"procedural {surface.meta['recipe']['profile']}"
     elif args.source == "builtin":
@@ -203,13 +249,6 @@ def _build(args: argparse.Namespace) -> int:
         partial.unlink(missing_ok=True)
         raise CommandError(f"cannot write {out}: {error.strerror}") from None
     progress("save", 1, 1)
-    from simulator import paths
-    from simulator.environment import store
-
-    try:
-        store.add(out, env)
-    except OSError as error:
-        print(f"warning: not kept in the station's store {paths.store_dir()} ({error.strerror})", file=sys.stderr)
     preview_path = None
     if not args.no_preview:
         preview_path = Path(args.preview) if args.preview else out.with_suffix(".png")
@@ -232,6 +271,10 @@ def _build(args: argparse.Namespace) -> int:
 def _print_summary(env: Any, facts: dict[str, Any], out: Path, preview: Path | None, seconds: float) -> None:
     report = facts.get("scan")
     lines = [f"built {out} in {seconds:.1f} s", f"  source        {facts['source']}"]
+    if "survey" in facts:
+        lines += _survey_lines(facts["survey"])
+    if "rock" in facts:
+        lines.append(f"  rock          {facts['rock']}")
     if report is not None:
         dropped = report.points_noise + report.points_equipment + report.points_invalid
         lines += [
@@ -256,6 +299,45 @@ def _print_summary(env: Any, facts: dict[str, Any], out: Path, preview: Path | N
     if preview is not None:
         lines.append(f"  preview       {preview}")
     print("\n".join(lines))
+
+
+def _count(count: int, noun: str) -> str:
+    return f"{count:,} {noun}{'' if count == 1 else 's'}"
+
+
+def _survey_lines(survey: Any) -> list[str]:
+    """What a build made of a survey file: how it was read, what was dropped, any gap."""
+    f, c = survey.file, survey.cleaning
+    decimal = "decimal commas" if f.decimal == "comma" else "decimal points"
+    names = ("x", "height")
+    columns = ", ".join(f"{name} = column {column}" for name, column in zip(names, f.columns, strict=True))
+    lines = [
+        f"  survey        {f.path.name} (sha256 {f.sha256[:16]}), {f.encoding}, "
+        f"{f.separator}-separated, {decimal}",
+        f"  columns       {columns} of {f.column_count}" + (f" ({f.column_note})" if f.column_note else ""),
+        f"  points read   {f.points_read:,}" + (f" ({_count(f.text_lines, 'header or comment line')} skipped)"
+                                               if f.text_lines else ""),
+    ]
+    parts = [f"{count:,} {what}" for count, what in (
+        (f.not_finite, "NaN or infinite"), (f.unreadable, "unreadable"),
+        (c.far_strays, "far off the profile"), (c.strays, "stray shots")) if count]
+    dropped = f"  dropped       {survey.points_dropped:,}"
+    if parts:
+        dropped += f": {', '.join(parts)}"
+        if f.first_bad is not None:
+            dropped += f" (first unusable line {f.first_bad[0]}: {f.first_bad[1]!r})"
+    lines.append(dropped)
+    if c.gap is not None:
+        length, a, b, along_invert = c.gap
+        if along_invert:
+            lines.append(f"  open arch     no points along the invert for {length:.2f} m (x {min(a[0], b[0]):.2f} .. "
+                         f"{max(a[0], b[0]):.2f} m): closed with a flat invert")
+        else:
+            lines.append(f"  gap           no points for {length:.2f} m between ({a[0]:.2f}, {a[1]:.2f}) and "
+                         f"({b[0]:.2f}, {b[1]:.2f}) m: bridged with a straight line")
+    profile = survey.profile
+    lines.append(f"  profile       {profile.width:.2f} x {profile.height:.2f} m, {len(profile.points):,} points")
+    return lines
 
 
 def describe(env: Any) -> dict[str, Any]:

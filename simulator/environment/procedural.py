@@ -258,6 +258,27 @@ def face_disc(boundary: np.ndarray, fraction: np.ndarray, spacing: float) -> tup
     return points[nb:], tris
 
 
+def _grid(profile: Profile, length: float, spacing: float) -> tuple[int, int]:
+    """Rings and vertices per ring of the shell of a tunnel."""
+    per_ring = max(12, int(round(profile.perimeter / spacing)))
+    rings = max(2, int(round(length / (spacing * math.sqrt(3.0) / 2.0))) + 1)
+    return rings, per_ring
+
+
+def vertex_count(profile: Profile, length: float, spacing: float, face: bool = True) -> int:
+    """About how many vertices :func:`tunnel` makes for these settings, without building it
+    (0 for settings it would refuse anyway): the shell exactly, the face from its area."""
+    if not (math.isfinite(length) and math.isfinite(spacing) and spacing > 0.0 and length > 0.0):
+        return 0
+    rings, per_ring = _grid(profile, length, spacing)
+    count = rings * per_ring
+    if face:
+        x, z = profile.points[:, 0], profile.points[:, 1]
+        area = 0.5 * abs(float(np.sum(x * np.roll(z, -1) - np.roll(x, -1) * z)))
+        count += int(area / (spacing * spacing * math.sqrt(3.0) / 2.0))
+    return count
+
+
 def tunnel(
     profile: Profile,
     length: float = 20.0,
@@ -296,9 +317,8 @@ def tunnel(
     _check_settings(profile, length, spacing, radius, overbreak, overbreak_scale, round_length,
                     lookout, bolt_spacing)
     perimeter = profile.perimeter
-    per_ring = max(12, int(round(perimeter / spacing)))
+    rings, per_ring = _grid(profile, length, spacing)
     step = perimeter / per_ring
-    rings = max(2, int(round(length / (spacing * math.sqrt(3.0) / 2.0))) + 1)
     if rings * per_ring > MAX_VERTICES:
         raise ProceduralError(
             f"{rings * per_ring:,} vertices is too many (limit {MAX_VERTICES:,}); use a larger spacing"

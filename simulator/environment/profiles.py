@@ -9,11 +9,16 @@ sampled every degree or two centimetres) and resampled by arc length by the buil
 
 Survey exports of a profile are often unordered, duplicated and noisy; :func:`from_points`
 orders them around the profile centre, drops outliers, smooths and normalises them.
+:func:`read_survey` reads the files surveyors export (separators, decimal commas, encodings,
+headers, extra columns) and counts what it cannot use; :func:`load_survey` does both and
+says what was dropped.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -210,19 +215,51 @@ def _circular_filter(values: np.ndarray, window: int, reducer: str) -> np.ndarra
     return np.median(windows, axis=-1) if reducer == "median" else windows.mean(axis=-1)
 
 
+# Far strays: a shot farther from the median of the points than this many times their median
+# distance from it lies well outside any tunnel profile (a shot at a wall 50 m off, a lost
+# prism); a profile's widest points are within about twice that distance. Dropped only while
+# they are a small share of the points, else the whole file is at fault (units, columns).
+FAR_STRAY_FACTOR = 4.0
+FAR_STRAY_SHARE = 0.1
+# A stretch of the loop longer than this share of the perimeter holds no points: the survey
+# left it out (typically the invert of an arch surveyed from the floor).
+GAP_SHARE = 0.15
+
+
+@dataclass
+class Cleaning:
+    """What :func:`clean_points` did to a survey's points.
+
+    far_strays : shots dropped far outside the profile (see FAR_STRAY_FACTOR)
+    strays     : shots dropped off the running median of the radius (a pipe, a person)
+    gap        : the longest stretch without points, or None: its length (m), the (x, z) of
+                 each end in the final frame (m), and whether it lies along the invert
+    """
+
+    far_strays: int = 0
+    strays: int = 0
+    gap: tuple[float, tuple[float, float], tuple[float, float], bool] | None = None
+
+
 def from_points(points: np.ndarray, smooth: int = 5) -> Profile:
     """Clean a surveyed profile: order, drop outliers, smooth, and put it in the tunnel frame.
 
     Survey exports list points in any order, with duplicates, noise of a centimetre or two and
-    the odd stray shot (a pipe, a person). The points are ordered by angle around the centre of
-    their bounding box (tunnel profiles are star-shaped seen from there), stray points are those
-    far from the running median of the radius, and the rest are smoothed with a running mean of
-    ``smooth`` points. The result is shifted so the invert lies at z = 0 and the span is centred
-    on x = 0.
+    the odd stray shot (a pipe, a person). Shots far outside the profile (FAR_STRAY_FACTOR
+    times the points' median distance from their median) are dropped first. The points are
+    ordered by angle around the centre of their bounding box (tunnel profiles are star-shaped
+    seen from there), stray points are those far from the running median of the radius, and
+    the rest are smoothed with a running mean of ``smooth`` points. The result is shifted so
+    the invert lies at z = 0 and the span is centred on x = 0.
 
     points : (n, 2) float64, metres (x across, up); any order
     smooth : running-mean window, points (1 = no smoothing)
     """
+    return clean_points(points, smooth)[0]
+
+
+def clean_points(points: np.ndarray, smooth: int = 5) -> tuple[Profile, Cleaning]:
+    """:func:`from_points`, also saying what was dropped and where the points leave a gap."""
     pts = np.asarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] < 2:
         raise ProfileError("a profile needs two columns: x across and height, in metres")
@@ -230,6 +267,12 @@ def from_points(points: np.ndarray, smooth: int = 5) -> Profile:
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if len(pts) < 8:
         raise ProfileError(f"a profile needs at least 8 valid points, got {len(pts)}")
+    cleaning = Cleaning()
+    distance = np.hypot(*(pts - np.median(pts, axis=0)).T)
+    far = distance > FAR_STRAY_FACTOR * float(np.median(distance))
+    if 0 < far.sum() <= FAR_STRAY_SHARE * len(pts):
+        cleaning.far_strays = int(far.sum())
+        pts = pts[~far]
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     span = hi - lo
     if span.max() > MAX_SPAN_M or span.min() < MIN_SPAN_M:
@@ -247,12 +290,23 @@ def from_points(points: np.ndarray, smooth: int = 5) -> Profile:
     residual = np.abs(radius - _circular_filter(radius, window, "median"))
     spread = 1.4826 * np.median(residual)
     keep = residual <= max(5.0 * spread, 0.02 * float(span.max()))
+    cleaning.strays = int((~keep).sum())
     pts = pts[keep]
     if len(pts) < 8:
         raise ProfileError("too few points remain after removing stray survey points")
+    step = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    widest = int(np.argmax(step))
+    gap = float(step[widest]) if step[widest] > GAP_SHARE * step.sum() else None
+    if gap is not None:  # start after the gap, so that smoothing does not bridge it
+        pts = np.roll(pts, -(widest + 1), axis=0)
     smooth = max(1, int(smooth)) | 1
     if smooth > 1 and len(pts) > 2 * smooth:
-        pts = _circular_filter(pts, smooth, "mean")
+        if gap is None:
+            pts = _circular_filter(pts, smooth, "mean")
+        else:
+            half = smooth // 2
+            padded = np.pad(pts, ((half, half), (0, 0)), mode="edge")
+            pts = np.lib.stride_tricks.sliding_window_view(padded, smooth, axis=0).mean(axis=-1)
     pts = _finish(pts)
     pts -= [(pts[:, 0].min() + pts[:, 0].max()) / 2.0, pts[:, 1].min()]
     area = 0.5 * np.sum(pts[:, 0] * np.roll(pts[:, 1], -1) - np.roll(pts[:, 0], -1) * pts[:, 1])
@@ -261,11 +315,16 @@ def from_points(points: np.ndarray, smooth: int = 5) -> Profile:
         raise ProfileError("the points do not outline a tunnel profile (a closed loop around the air)")
     if area > 0:  # counter-clockwise: reverse to the clockwise convention
         pts = pts[::-1].copy()
+    if gap is not None:  # between the first and the last point
+        a, b = sorted((pts[0], pts[-1]), key=lambda point: point[0])
+        low = 0.25 * float(np.ptp(pts[:, 1]))
+        cleaning.gap = (float(np.linalg.norm(b - a)), (float(a[0]), float(a[1])), (float(b[0]), float(b[1])),
+                        bool(a[1] <= low and b[1] <= low))
     profile = Profile(np.ascontiguousarray(pts), "polyline", {})
     start = left_foot_index(profile)
     points_out = np.roll(profile.points, -start, axis=0)
     params = {"points": int(len(points_out))}
-    return Profile(np.ascontiguousarray(points_out), "polyline", params)
+    return Profile(np.ascontiguousarray(points_out), "polyline", params), cleaning
 
 
 def left_foot_index(profile: Profile) -> int:
@@ -283,30 +342,271 @@ def left_foot_index(profile: Profile) -> int:
     return int(left[np.argmin(profile.points[left, 1])])
 
 
-def load_polyline(path: str | Path, smooth: int = 5) -> Profile:
-    """Read a profile polyline file and clean it with :func:`from_points`.
+# A profile file is a few thousand shots at most; anything this big is a point cloud.
+MAX_SURVEY_BYTES = 50 * 2**20
+# More unusable lines of numbers than this share stops the build: the file is not what it seems.
+MAX_UNUSABLE_SHARE = 0.1
 
-    The file is text: one point per line, x across and height in metres as the first two
-    numbers, separated by commas, semicolons, tabs or spaces. Lines that are not numbers
-    (headers, comments) are ignored.
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+_DATA_START = re.compile(r"[+-]?(?:\d|[.,]\d|nan|inf)", re.IGNORECASE)
+_ACROSS_NAMES = ("x", "offset", "across", "off", "dx")
+_HEIGHT_NAMES = ("z", "height", "h", "elevation", "elev", "dz", "up", "level")
+SEPARATOR_NAMES = {";": "semicolon", "\t": "tab", ",": "comma", None: "space"}
+
+
+@dataclass
+class SurveyFile:
+    """What :func:`read_survey` read from a profile file, for the build's summary.
+
+    sha256       : hex digest of the file's bytes (recorded in the recipe)
+    encoding     : the text encoding it was read in
+    separator    : "semicolon", "tab", "comma" or "space"
+    decimal      : "point" or "comma"
+    columns      : the 1-based columns taken as x across and height, of ``column_count``
+    column_note  : why those columns (empty for a two-column file)
+    text_lines   : header and comment lines skipped
+    points_read  : lines of numbers
+    not_finite   : of them, with NaN or infinity in a used column (dropped)
+    unreadable   : of them, not two numbers in the used columns (dropped)
+    first_bad    : (line number, text) of the first line dropped, or None
+    points       : (n, 2) float64, the finite points in file order, metres
+    """
+
+    path: Path
+    sha256: str
+    encoding: str
+    separator: str
+    decimal: str
+    columns: tuple[int, int]
+    column_count: int
+    column_note: str
+    text_lines: int
+    points_read: int
+    not_finite: int
+    unreadable: int
+    first_bad: tuple[int, str] | None
+    points: np.ndarray
+
+
+@dataclass
+class Survey:
+    """A profile read from a survey file: the file, what cleaning dropped, and the profile."""
+
+    file: SurveyFile
+    cleaning: Cleaning
+    profile: Profile
+
+    @property
+    def points_dropped(self) -> int:
+        """Lines of numbers that did not make it into the profile."""
+        f, c = self.file, self.cleaning
+        return f.not_finite + f.unreadable + c.far_strays + c.strays
+
+
+def _decode(raw: bytes, path: Path) -> tuple[str, str]:
+    """The text of a file and the encoding it is in: from its byte-order mark, else UTF-16
+    when every other byte is zero, else UTF-8, else Windows-1252, else Latin-1."""
+    import codecs
+
+    if raw.startswith(codecs.BOM_UTF8):
+        candidates = ["utf-8-sig"]
+    elif raw.startswith((codecs.BOM_UTF32_LE, codecs.BOM_UTF32_BE)):
+        candidates = ["utf-32"]
+    elif raw.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+        candidates = ["utf-16"]
+    elif len(raw) >= 4 and raw[1::2].count(0) > 0.4 * len(raw) / 2:
+        candidates = ["utf-16-le"]
+    elif len(raw) >= 4 and raw[0::2].count(0) > 0.4 * len(raw) / 2:
+        candidates = ["utf-16-be"]
+    else:
+        candidates = ["utf-8", "cp1252", "latin-1"]
+    for encoding in candidates:
+        try:
+            text = raw.decode(encoding)
+        except UnicodeDecodeError:
+            continue
+        if "\x00" in text:
+            break
+        names = {"utf-8-sig": "UTF-8 with BOM", "utf-32": "UTF-32", "utf-16": "UTF-16",
+                 "utf-16-le": "UTF-16 LE", "utf-16-be": "UTF-16 BE", "utf-8": "UTF-8",
+                 "cp1252": "Windows-1252", "latin-1": "Latin-1"}
+        return text, names[encoding]
+    raise ProfileError(f"{path} is not a text file of x, height numbers")
+
+
+def _separator(lines: list[str], path: Path) -> str | None:
+    """The column separator of the data lines (None: spaces); refuses commas that could be
+    decimal commas as well as separators."""
+    if any(";" in line for line in lines):
+        return ";"
+    if any("\t" in line for line in lines):
+        return "\t"
+    if not any("," in line for line in lines):
+        return None
+    if all(len(line.split()) >= 2 for line in lines):
+        return None  # "2,83 3,66": columns apart by spaces, decimal commas within them
+    if not any("." in line for line in lines) and max(line.count(",") for line in lines) >= 2:
+        raise ProfileError(
+            f"{path}: commas separate the numbers and no number has a decimal point, so the "
+            "commas may be decimal commas; separate the columns with semicolons or tabs"
+        )
+    return ","
+
+
+def _number(field: str, separator: str | None) -> float | None:
+    """One field as a number, a decimal comma allowed unless commas separate the columns."""
+    field = field.strip().strip('"').strip("'")
+    if separator != "," and "," in field:
+        if "." in field or field.count(",") > 1:
+            return None  # thousands separators or a list: not one number
+        field = field.replace(",", ".")
+    if not _NUMBER.fullmatch(field):
+        return None
+    return float(field)
+
+
+def _choose_columns(rows: list[list[float | None]], count: int, header: list[str] | None
+                    ) -> tuple[tuple[int, int], str]:
+    """The 0-based columns of x across and height, and why (empty for two columns)."""
+    if count == 2:
+        return (0, 1), ""
+    if header is not None and len(header) == count:
+        names = [name.strip().strip('"').strip("'").lower() for name in header]
+        across = next((i for i, n in enumerate(names) if n in _ACROSS_NAMES), None)
+        height = next((i for i, n in enumerate(names) if n in _HEIGHT_NAMES), None)
+        if height is None and "y" in names:
+            height = names.index("y")
+        if across is not None and height is not None and across != height:
+            return (across, height), f"named {header[across].strip()!r} and {header[height].strip()!r} in the header"
+    values = np.array([[np.nan if v is None else v for v in row] for row in rows if len(row) == count])
+    finite = np.where(np.isfinite(values), values, np.nan)
+    notes, usable = [], []
+    for column in range(count):
+        data = finite[:, column][np.isfinite(finite[:, column])]
+        spread = float(np.ptp(data)) if len(data) else 0.0
+        if len(data) == 0:
+            notes.append(f"column {column + 1} holds no numbers")
+        elif column == 0 and np.all(data == np.round(data)) and len(np.unique(data)) == len(data) and count > 2:
+            notes.append(f"column {column + 1} numbers the points")
+        elif spread < MIN_SPAN_M:  # no profile is this thin: a chainage, a code
+            notes.append(f"column {column + 1} is about constant ({np.median(data):g}: a chainage?)")
+        else:
+            usable.append(column)
+    if len(usable) < 2:
+        usable = list(range(count))
+        notes = []
+    chosen = (usable[0], usable[1])
+    ignored = [c + 1 for c in range(count) if c not in chosen]
+    if len(usable) > 2:
+        notes.append(f"the first two varying columns are taken, column{'s' if len(ignored) > 1 else ''} "
+                     f"{', '.join(map(str, ignored))} ignored")
+    return chosen, "; ".join(notes)
+
+
+def read_survey(path: str | Path) -> SurveyFile:
+    """Read the points of a profile file as surveyors export them.
+
+    One point per line; columns separated by semicolons, tabs, commas or spaces; decimal
+    points, or decimal commas where the columns are not separated by commas (a file whose
+    commas could be either is refused); header and comment lines (anything not starting with
+    a number) skipped, in any encoding (a byte-order mark, UTF-16, UTF-8, Windows-1252). Two
+    columns are x across and height; of more, the ones the header names (x, offset / z,
+    height, ...), else those left once a point-number column and an about constant one (a
+    chainage) are set aside. Lines with NaN or infinity, or without numbers in those columns,
+    are dropped and counted; more than MAX_UNUSABLE_SHARE of them refuses the file.
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        size = path.stat().st_size
+        if size > MAX_SURVEY_BYTES:
+            raise ProfileError(
+                f"{path} is {size / 2**20:.0f} MB, too big for a profile file (a point cloud? "
+                "use --from scan)"
+            )
+        raw = path.read_bytes()
     except OSError as error:
         raise ProfileError(f"cannot read profile file {path}: {error.strerror}") from None
-    rows = []
-    for line in text.splitlines():
-        fields = line.replace(",", " ").replace(";", " ").replace("\t", " ").split()
-        if len(fields) < 2:
-            continue
-        try:
-            rows.append((float(fields[0]), float(fields[1])))
-        except ValueError:
-            continue
-    if not rows:
+    text, encoding = _decode(raw, path)
+    numbered = [(i + 1, line.strip()) for i, line in enumerate(text.splitlines())]
+    data = [(i, line) for i, line in numbered if line and _DATA_START.match(line)]
+    text_lines = [(i, line) for i, line in numbered if line and not _DATA_START.match(line)]
+    if not data:
         raise ProfileError(f"{path} holds no x, height number pairs")
-    return from_points(np.array(rows), smooth=smooth)
+    separator = _separator([line for _, line in data], path)
+
+    def split(line: str) -> list[str]:
+        fields = line.split() if separator is None else line.split(separator)
+        while fields and not fields[-1].strip():
+            fields.pop()  # a trailing separator
+        return fields
+
+    if separator != ",":
+        for number, line in data:
+            both = next((f for f in split(line) if "." in f and "," in f), None)
+            if both is not None:
+                raise ProfileError(
+                    f"{path}: line {number} has {both.strip()!r}, a number with both a decimal and a "
+                    "thousands separator; export the numbers without thousands separators"
+                )
+    rows = [[_number(f, separator) for f in split(line)] for _, line in data]
+    lengths = [len(row) for row in rows]
+    count = max(set(lengths), key=lengths.count)
+    if count < 2:
+        raise ProfileError(f"{path} holds no x, height number pairs (one number a line)")
+    first_data = data[0][0]
+    header_line = next((line for i, line in reversed(text_lines) if i < first_data), None)
+    header = split(header_line) if header_line is not None else None
+    (a, b), note = _choose_columns(rows, count, header)
+    points, not_finite, unreadable, first_bad = [], 0, 0, None
+    for (number, line), row in zip(data, rows, strict=True):
+        x = row[a] if len(row) > a else None
+        z = row[b] if len(row) > b else None
+        if x is None or z is None:
+            unreadable += 1
+        elif not (math.isfinite(x) and math.isfinite(z)):
+            not_finite += 1
+        else:
+            points.append((x, z))
+            continue
+        if first_bad is None:
+            first_bad = (number, line[:60])
+    decimal = "comma" if separator != "," and any("," in line for _, line in data) else "point"
+    found = SurveyFile(
+        path=path, sha256=hashlib.sha256(raw).hexdigest(), encoding=encoding,
+        separator=SEPARATOR_NAMES[separator], decimal=decimal, columns=(a + 1, b + 1),
+        column_count=count, column_note=note, text_lines=len(text_lines), points_read=len(data),
+        not_finite=not_finite, unreadable=unreadable, first_bad=first_bad,
+        points=np.array(points, dtype=np.float64).reshape(-1, 2),
+    )
+    dropped = not_finite + unreadable
+    if len(points) < 8:
+        raise ProfileError(
+            f"a profile needs at least 8 valid points, got {len(points)} of {len(data)} lines of numbers"
+            + (f" ({not_finite} not finite, {unreadable} unreadable)" if dropped else "")
+        )
+    if dropped > MAX_UNUSABLE_SHARE * len(data):
+        line_no, shown = first_bad
+        raise ProfileError(
+            f"{path}: {dropped} of {len(data)} lines of numbers are unusable ({not_finite} with NaN or "
+            f"infinity, {unreadable} without two numbers in columns {a + 1} and {b + 1}; first: line "
+            f"{line_no} {shown!r}); more than {MAX_UNUSABLE_SHARE:.0%} means the file is not read as "
+            "it was written"
+        )
+    return found
+
+
+def load_survey(path: str | Path, smooth: int = 5) -> Survey:
+    """Read a profile file (:func:`read_survey`) and clean it (:func:`clean_points`); the
+    profile's params record the file's name and sha256."""
+    found = read_survey(path)
+    profile, cleaning = clean_points(found.points, smooth=smooth)
+    params = {**profile.params, "file": found.path.name, "sha256": found.sha256}
+    return Survey(found, cleaning, Profile(profile.points, profile.name, params))
+
+
+def load_polyline(path: str | Path, smooth: int = 5) -> Profile:
+    """The profile of a survey file (see :func:`read_survey` and :func:`from_points`)."""
+    return load_survey(path, smooth).profile
 
 
 PROFILES = {"horseshoe": horseshoe, "d_shaped": d_shaped, "circular": circular}

@@ -4,8 +4,9 @@ A scenario names its environment by a built-in name or by the content hash of an
 file (:attr:`Environment.content_hash`: the geometry and regions, sha256). The store keeps
 such files under ``$SOE_CACHE_DIR/environments/by-hash/HASH.npz`` (default ``~/.cache/soe``;
 ``$SOE_STORE_DIR`` names another folder):
-``env build`` puts what it builds there, ``env add FILE`` puts a file received from the LMS,
-and every built-in is linked in when it is built or first loaded, so its hash resolves too.
+``env add FILE`` puts a file built or received there, a station puts what it downloads for a
+scenario, and every built-in is linked in when it is built or first loaded, so its hash
+resolves too (``env build`` writes only its output file: a build is stored once added).
 Files are linked where the file system allows and copied otherwise; a file is only taken in
 once it has loaded and its hash checked, and it is written under a temporary name and moved
 into place, so a half-written or altered file is never found under a hash.

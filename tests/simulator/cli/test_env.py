@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import sys
 
 import numpy as np
@@ -138,6 +139,10 @@ def test_bad_inputs_give_a_clear_message_and_write_nothing(tmp_path, capsys, nam
         (["build", "--from", "procedural", "--profile", "oval", "--out", "x.npz"], "neither a profile"),
         (["build", "--from", "procedural", "--width", "6000", "--height", "5000", "--out", "x.npz"], "units"),
         (["build", "--from", "procedural", "--radius", "3", "--out", "x.npz"], "too tight"),
+        (["build", "--from", "procedural", "--width", "90", "--height", "80", "--length", "100", "--out", "x.npz"],
+         "makes about 1[0-9],[0-9,]+ vertices, more than the limit of 10,000,000"),
+        (["build", "--from", "procedural", "--spacing", "0.1", "--max-vertices", "1000", "--out", "x.npz"],
+         "more than the limit of 1,000"),
         (["build", "--from", "builtin", "mine", "--out", "x.npz"], "drift, curved, cavern"),
         (["build", "--from", "procedural", "--out", "no/such/folder/x.npz"], "does not exist"),
         (["info", "missing.npz"], "no such file"),
@@ -146,7 +151,8 @@ def test_bad_inputs_give_a_clear_message_and_write_nothing(tmp_path, capsys, nam
 def test_bad_settings_give_a_clear_message(tmp_path, capsys, monkeypatch, argv, message):
     monkeypatch.chdir(tmp_path)
     code, _, err = run(capsys, *argv)
-    assert code == 2 and message in err and "Traceback" not in err
+    assert code == 2 and re.search(message, err) and "Traceback" not in err
+    assert not list(tmp_path.glob("*.npz"))
 
 
 def test_info_refuses_a_file_that_is_not_an_environment(tmp_path, capsys):

@@ -97,3 +97,33 @@ def test_impossible_design_dimensions_are_refused():
         profiles.horseshoe(6.0, 2.0)
     with pytest.raises(profiles.ProfileError, match="rises"):
         profiles.d_shaped(6.0, 0.6, arch_radius=3.0)
+
+
+def test_far_stray_shots_are_dropped_and_counted_not_taken_for_the_span():
+    truth = profiles.horseshoe(6.0, 5.0)
+    shots = np.vstack([survey(truth, 400, noise=0.01, strays=0, seed=4), [[70.0, 40.0], [-55.0, 2.0]]])
+    cleaned, cleaning = profiles.clean_points(shots)
+    assert cleaning.far_strays == 2
+    assert cleaned.width == pytest.approx(6.0, abs=0.05) and cleaned.height == pytest.approx(5.0, abs=0.05)
+
+
+def test_many_far_points_are_not_strays_but_a_wrong_file():
+    truth = profiles.horseshoe(6.0, 5.0)
+    shots = survey(truth, 100, noise=0.01, strays=0, seed=4)
+    shots = np.vstack([shots, shots[:30] * 30.0])
+    with pytest.raises(profiles.ProfileError, match="spans"):
+        profiles.clean_points(shots)
+
+
+def test_an_arch_without_invert_shots_is_reported_and_kept_apart_from_smoothing():
+    truth = profiles.horseshoe(6.0, 5.0)
+    shots = survey(truth, 600, noise=0.005, strays=0, seed=6)
+    arch = shots[shots[:, 1] > 0.3]
+    cleaned, cleaning = profiles.clean_points(arch)
+    length, left, right, along_invert = cleaning.gap
+    assert along_invert and length == pytest.approx(right[0] - left[0], abs=0.05)
+    assert left[0] < -2.5 and right[0] > 2.5
+    # The feet stay where they were surveyed, not pulled in across the gap by the smoothing.
+    assert cleaned.width == pytest.approx(np.ptp(arch[:, 0]), abs=0.03)
+    closed, cleaning = profiles.clean_points(shots)
+    assert cleaning.gap is None

@@ -97,3 +97,16 @@ def test_env_add_command_stores_a_file_and_refuses_a_broken_one(station, tmp_pat
     assert main(["env", "add", str(broken)]) == 2
     assert "not a readable environment file" in capsys.readouterr().err
     assert json.dumps(sorted(p.name for p in paths.store_dir().iterdir())) == json.dumps([f"{env.content_hash}.npz"])
+
+
+def test_a_build_is_not_stored_until_it_is_added(station, tmp_path, capsys):
+    from simulator.cli import main
+
+    out = tmp_path / "built.npz"
+    assert main(["env", "build", "--from", "procedural", "--length", "3", "--spacing", "0.3", "--out", str(out),
+                 "--no-preview", "--quiet"]) == 0
+    content_hash = capsys.readouterr().out.split("content hash")[1].split()[0]
+    assert store.find(content_hash) is None
+    assert not paths.store_dir().exists() or not any(paths.store_dir().iterdir())
+    assert main(["env", "add", str(out)]) == 0
+    assert store.find(content_hash).content_hash == content_hash
