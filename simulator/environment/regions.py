@@ -72,6 +72,8 @@ def classify_profile(normals: np.ndarray, per_ring: int | None = None) -> np.nda
     if per_ring < 8 or len(normals) % per_ring:
         raise ValueError(f"{len(normals)} normals do not make loops of {per_ring} points")
     rings = len(normals) // per_ring
+    if _already_contiguous(labels.reshape(rings, per_ring), clockwise=total < 0.0):
+        return labels  # the usual case of a design profile, and much faster
     out = _contiguous(angle.reshape(rings, per_ring), labels.reshape(rings, per_ring),
                       normals[:, 1].reshape(rings, per_ring), clockwise=total < 0.0)
     return out.ravel()
@@ -98,6 +100,19 @@ def _loop_length(turns: np.ndarray, total: float) -> int | None:
         if score > best_score:
             best, best_score = length, score
     return best if best_score >= 0.9 else None
+
+
+def _already_contiguous(labels: np.ndarray, clockwise: bool) -> bool:
+    """Whether every loop (rings, n) of 45° labels already has its four runs in order."""
+    following = np.empty(4, dtype=np.int32)
+    order = (INVERT, LEFT_WALL, CROWN, RIGHT_WALL) if clockwise else (INVERT, RIGHT_WALL, CROWN, LEFT_WALL)
+    for i, region in enumerate(order):
+        following[region] = order[(i + 1) % 4]
+    previous = np.roll(labels, 1, axis=1)
+    change = previous != labels
+    if not np.all(np.count_nonzero(change, axis=1) == 4):
+        return False
+    return bool(np.all(following[previous[change]] == labels[change]))
 
 
 # Direction of the inward normal in the middle of each region, radians from +x (atan2(z, x)).

@@ -44,6 +44,9 @@ NAMED = ["Y X Z"] + [f"{1250 + 0.01 * i:.3f} {x:.3f} {z:.3f}" for i, (x, z) in e
 FAR = np.vstack([P, [[80.0, 140.0], [-40.0, 101.0], [12.0, 180.0]]])
 FEW_BAD = rows(P[:200]) + ["nan nan", "1.0 inf", "12.0 abc"] + rows(P[200:])
 MANY_BAD = rows(P[:150]) + ["nan nan"] * 60
+GARBAGE = (["JOB 4711 heading 3", "========"] + rows(P[:100]) + ["---- page 2 ----", "12.5 x 3.0", "1.2.3 4", ""]
+           + rows(P[100:]) + ["*** end ***"])
+NEAR = np.vstack([P, (P[:6] - [12.5, 101.0]) * 0.6 + [12.5, 101.8]])  # shots on a pipe inside
 MM = P * 1000.0
 
 SIX_BY_FIVE = r"profile       (5\.9\d|6\.0\d) x (4\.9\d|5\.0\d) m"  # read right, whatever the format
@@ -65,6 +68,11 @@ BUILDS = [
     ("tab decimal comma", text(rows(P, "\t", ",")), [], [r"tab-separated, decimal commas"]),
     ("trailing separators and CRLF", text([r + ";" for r in rows(P, ";")]).replace(b"\n", b"\r\n"), [],
      [r"semicolon-separated", r"points read   240\n"]),
+    ("utf-16 BE without BOM", text(["x y"] + rows(P), "utf-16-be"), [], [r"UTF-16 BE, space-separated"]),
+    ("mixed garbage", text(GARBAGE), [],
+     [r"points read   242 \(4 header or comment lines skipped\)",
+      r"dropped       2: 2 unreadable \(first unusable line 104: '12.5 x 3.0'\)", SIX_BY_FIVE]),
+    ("stray shots", text(rows(NEAR)), [], [r"dropped       6: 6 stray shots", SIX_BY_FIVE]),
     ("NaN, inf and a bad line", text(FEW_BAD), [],
      [r"points read   243\n", r"dropped       3: 2 NaN or infinite, 1 unreadable \(first unusable line 201: 'nan nan'\)"]),
     ("far strays", text(rows(FAR)), [], [r"dropped       3: 3 far off the profile", SIX_BY_FIVE]),
