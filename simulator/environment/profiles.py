@@ -443,6 +443,8 @@ def _separator(lines: list[str], path: Path) -> str | None:
         return "\t"
     if not any("," in line for line in lines):
         return None
+    if any(re.search(r"\s,|,\s", line) for line in lines):
+        return ","  # "2.83, 3.66": a decimal comma never has a space beside it
     if all(len(line.split()) >= 2 for line in lines):
         return None  # "2,83 3,66": columns apart by spaces, decimal commas within them
     if not any("." in line for line in lines) and max(line.count(",") for line in lines) >= 2:
@@ -506,10 +508,11 @@ def _choose_columns(rows: list[list[float | None]], count: int, header: list[str
 def read_survey(path: str | Path) -> SurveyFile:
     """Read the points of a profile file as surveyors export them.
 
-    One point per line; columns separated by semicolons, tabs, commas or spaces; decimal
-    points, or decimal commas where the columns are not separated by commas (a file whose
-    commas could be either is refused); header and comment lines (anything not starting with
-    a number) skipped, in any encoding (a byte-order mark, UTF-16, UTF-8, Windows-1252). Two
+    One point per line; columns separated by semicolons, tabs, commas (a comma with a space
+    beside it always separates) or spaces; decimal points, or decimal commas where the columns
+    are not separated by commas (a file whose commas could be either is refused, and so is a
+    thousands separator); header and comment lines (anything not starting with a number)
+    skipped, in any encoding (a byte-order mark, UTF-16, UTF-8, Windows-1252). Two
     columns are x across and height; of more, the ones the header names (x, offset / z,
     height, ...), else those left once a point-number column and an about constant one (a
     chainage) are set aside. Lines with NaN or infinity, or without numbers in those columns,
@@ -527,10 +530,17 @@ def read_survey(path: str | Path) -> SurveyFile:
     except OSError as error:
         raise ProfileError(f"cannot read profile file {path}: {error.strerror}") from None
     text, encoding = _decode(raw, path)
+    text = text.replace("\u2212", "-")  # the minus sign of typeset exports
     numbered = [(i + 1, line.strip()) for i, line in enumerate(text.splitlines())]
     data = [(i, line) for i, line in numbered if line and _DATA_START.match(line)]
     text_lines = [(i, line) for i, line in numbered if line and not _DATA_START.match(line)]
     if not data:
+        named = [line for _, line in text_lines if len(_NUMBER.findall(line)) >= 2]
+        if len(named) >= 8:
+            raise ProfileError(
+                f"{path} holds no x, height number pairs: its lines start with a name "
+                f"({named[0][:40]!r}); export the points with x and height first"
+            )
         raise ProfileError(f"{path} holds no x, height number pairs")
     separator = _separator([line for _, line in data], path)
 
