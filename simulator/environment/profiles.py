@@ -469,17 +469,17 @@ def _number(field: str, separator: str | None) -> float | None:
 
 def _choose_columns(rows: list[list[float | None]], count: int, header: list[str] | None
                     ) -> tuple[tuple[int, int], str]:
-    """The 0-based columns of x across and height, and why (empty for two columns)."""
-    if count == 2:
-        return (0, 1), ""
+    """The 0-based columns of x across and height, and why (empty for two columns in order)."""
     if header is not None and len(header) == count:
         names = [name.strip().strip('"').strip("'").lower() for name in header]
         across = next((i for i, n in enumerate(names) if n in _ACROSS_NAMES), None)
         height = next((i for i, n in enumerate(names) if n in _HEIGHT_NAMES), None)
         if height is None and "y" in names:
             height = names.index("y")
-        if across is not None and height is not None and across != height:
+        if across is not None and height is not None and across != height and (across, height) != (0, 1):
             return (across, height), f"named {header[across].strip()!r} and {header[height].strip()!r} in the header"
+    if count == 2:
+        return (0, 1), ""
     values = np.array([[np.nan if v is None else v for v in row] for row in rows if len(row) == count])
     finite = np.where(np.isfinite(values), values, np.nan)
     notes, usable = [], []
@@ -512,10 +512,10 @@ def read_survey(path: str | Path) -> SurveyFile:
     beside it always separates) or spaces; decimal points, or decimal commas where the columns
     are not separated by commas (a file whose commas could be either is refused, and so is a
     thousands separator); header and comment lines (anything not starting with a number)
-    skipped, in any encoding (a byte-order mark, UTF-16, UTF-8, Windows-1252). Two
-    columns are x across and height; of more, the ones the header names (x, offset / z,
-    height, ...), else those left once a point-number column and an about constant one (a
-    chainage) are set aside. Lines with NaN or infinity, or without numbers in those columns,
+    skipped, in any encoding (a byte-order mark, UTF-16, UTF-8, Windows-1252). x across and
+    height are the columns the header names (x, offset / z, height, ...), else the two
+    columns in order, else those left once a point-number column and an about constant one
+    (a chainage) are set aside. Lines with NaN or infinity, or without numbers in those columns,
     are dropped and counted; more than MAX_UNUSABLE_SHARE of them refuses the file.
     """
     path = Path(path)

@@ -180,3 +180,13 @@ def test_each_step_of_a_scan_build_has_a_progress_bar(tmp_path, monkeypatch, cap
     for step in ("read", "find axis", "unwrap", "filter noise", "fill holes", "triangulate", "segment", "save"):
         assert f"{step}:" in drawn, step
     assert "80.0k/80.0k" in drawn
+
+
+def test_the_rock_announced_is_the_rock_a_procedural_build_adds():
+    import inspect
+
+    from simulator.cli import env as env_cli
+
+    defaults = inspect.signature(procedural.tunnel).parameters
+    assert env_cli.DEFAULT_OVERBREAK == defaults["overbreak"].default
+    assert env_cli.DEFAULT_LOOKOUT == defaults["lookout"].default

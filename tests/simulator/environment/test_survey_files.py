@@ -85,6 +85,8 @@ BUILDS = [
      [r"x = column 2, height = column 3 of 3 \(column 1 numbers the points\)"]),
     ("chainage column", text(CHAINAGE), [],
      [r"x = column 1, height = column 3 of 3 \(column 2 is about constant \(1250: a chainage\?\)\)"]),
+    ("height first", text(["Z;X"] + [f"{z:.3f};{x:.3f}" for x, z in P]), [],
+     [r"x = column 2, height = column 1 of 2 \(named 'X' and 'Z' in the header\)", SIX_BY_FIVE]),
     ("named columns", text(NAMED), [], [r"x = column 2, height = column 3 of 3 \(named 'X' and 'Z' in the header\)"]),
     ("default roughness", text(rows(P)), [],
      [r"rock          overbreak 0\.15 m, look-outs 0\.1 m per 4 m round beyond the profile line "
