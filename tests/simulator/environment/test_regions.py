@@ -87,6 +87,28 @@ def test_a_tunnel_on_noisy_unordered_survey_points_has_four_contiguous_regions_p
         assert b[name] == pytest.approx(a[name], rel=0.08), name
 
 
+@pytest.mark.parametrize("truth", [profiles.d_shaped(5.0, 4.5), profiles.circular(7.0, 6.0),
+                                   profiles.circular(6.0), profiles.horseshoe(16.0, 9.0)],
+                         ids=["d_shaped", "cut circle", "full circle", "road tunnel"])
+def test_every_surveyed_profile_gets_four_runs_per_ring_close_to_its_design(truth):
+    rng = np.random.default_rng(8)
+    count = int(truth.perimeter / 0.04)  # a profile scanner's shots, 4 cm apart
+    shots = truth.position(rng.uniform(0, truth.perimeter, count)) + rng.normal(0, 0.02, (count, 2))
+    surveyed = profiles.from_points(shots[rng.permutation(len(shots))])
+    settings = dict(length=2.0, spacing=0.03, overbreak=0.0, lookout=0.0, face=False)
+    built = procedural.tunnel(surveyed, **settings)
+    rings = built.region_id.reshape(-1, int(round(surveyed.perimeter / 0.03)))
+    assert np.all(regions.changes_per_ring(rings) == 4)
+    assert all(_in_order(ring) for ring in rings)
+    design = procedural.tunnel(truth, **settings)
+    a = regions.region_areas(design.vertices, design.faces, design.region_id, design.region_names)
+    b = regions.region_areas(built.vertices, built.faces, built.region_id, built.region_names)
+    # On a circle the 45° points move by 6 cm per degree of noise in the normal: within a metre.
+    tolerance = 1.0 * settings["length"]
+    for name in ("invert", "left_wall", "crown", "right_wall"):
+        assert b[name] == pytest.approx(a[name], abs=tolerance), name
+
+
 def _rough_rings(rings: int, per_ring: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Normals of a scan-like rough horseshoe, ring after ring (rings * per_ring, 2), as the
     scan reconstruction passes them, and the design labels at the same girths."""
