@@ -327,7 +327,7 @@ def tunnel(
     parity_girth = [np.arange(per_ring) * step, (np.arange(per_ring) + 0.5) * step]
     parity_pos = [profile.position(g) for g in parity_girth]
     parity_normal = [profile.inward_normal(g, normal_window) for g in parity_girth]
-    parity_label = [regions.classify_profile(n) for n in parity_normal]
+    parity_label = [regions.classify_profile(n, per_ring=len(n)) for n in parity_normal]
     # Share of "floor" in the rock's roughness, blended over INVERT_BLEND_M around the wall
     # foot so the wall's overbreak fades out instead of tearing the corner open.
     blend = max(1, int(round(INVERT_BLEND_M / step))) | 1

@@ -332,7 +332,7 @@ def left_foot_index(profile: Profile) -> int:
     from simulator.environment import regions
 
     girth = profile.cumulative[:-1]
-    labels = regions.classify_profile(profile.inward_normal(girth, window=0.1))
+    labels = regions.classify_profile(profile.inward_normal(girth, window=0.1), per_ring=len(girth))
     previous = np.roll(labels, 1)
     starts = np.flatnonzero((previous == regions.INVERT) & (labels == regions.LEFT_WALL))
     if len(starts):
