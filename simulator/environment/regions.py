@@ -65,7 +65,7 @@ def classify_profile(normals: np.ndarray, per_ring: int | None = None) -> np.nda
     if abs(total) < math.pi:  # the normals do not turn round: not a closed loop
         return labels
     if per_ring is None:
-        per_ring = _loop_length(turns, total)
+        per_ring = _loop_length(angle, total)
         if per_ring is None:
             return labels
     per_ring = int(per_ring)
@@ -84,22 +84,36 @@ def _wrapped(angle: np.ndarray) -> np.ndarray:
     return np.mod(angle + math.pi, 2.0 * math.pi) - math.pi
 
 
-def _loop_length(turns: np.ndarray, total: float) -> int | None:
-    """Points per loop of a sequence of loops, from where the normal has turned round once,
-    twice, ...; None when the sequence does not split into equal loops."""
-    count = len(turns)
-    rounds = int(round(abs(total) / (2.0 * math.pi)))
-    wound = np.concatenate([[0.0], np.cumsum(turns)]) * (-1.0 if total < 0.0 else 1.0)
-    best, best_score = None, 0.0
-    for loops in (rounds, rounds - 1, rounds + 1):
-        if loops < 1 or count % loops:
+def _loop_length(angle: np.ndarray, total: float) -> int | None:
+    """Points per loop of a sequence of equal loops one after the other; None when it does
+    not split into such loops.
+
+    The normals turn round about once per loop (a rough ring may add or lose a turn), so the
+    loop count is near the turns counted; of the lengths that divide the sequence near there,
+    the loop length is the one at which the normals best repeat (a ring looks like the next).
+    """
+    count = len(angle)
+    # Turns counted on normals averaged over a few neighbours, so that a rock face turning a
+    # normal right round does not add or take away a turn.
+    window = 9
+    unit = np.column_stack([np.cos(angle), np.sin(angle)])
+    padded = np.concatenate([unit[-(window // 2):], unit, unit[: window // 2]])
+    summed = np.cumsum(np.vstack([np.zeros((1, 2)), padded]), axis=0)
+    mean = summed[window:] - summed[:-window]
+    smooth = np.arctan2(mean[:, 1], mean[:, 0])
+    rounds = int(round(abs(float(_wrapped(np.diff(smooth, append=smooth[:1])).sum())) / (2.0 * math.pi)))
+    if rounds <= 1:
+        return count
+    best, best_score = None, 0.5
+    # Not as far as half or twice the turns: a loop length doubled or halved also repeats.
+    for loops in range(max(2, int(0.8 * rounds)), int(math.ceil(1.25 * rounds)) + 1):
+        if count % loops or count // loops < 8:
             continue
         length = count // loops
-        seams = wound[::length][: loops + 1]
-        score = float(np.mean(np.abs(seams - 2.0 * math.pi * np.arange(len(seams))) < 0.5 * math.pi))
+        score = float(np.mean(np.cos(angle[length:] - angle[:-length])))
         if score > best_score:
             best, best_score = length, score
-    return best if best_score >= 0.9 else None
+    return best
 
 
 def _already_contiguous(labels: np.ndarray, clockwise: bool) -> bool:

@@ -109,27 +109,29 @@ def test_every_surveyed_profile_gets_four_runs_per_ring_close_to_its_design(trut
         assert b[name] == pytest.approx(a[name], abs=tolerance), name
 
 
-def _rough_rings(rings: int, per_ring: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def _rough_rings(rings: int, per_ring: int, seed: int, stagger: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Normals of a scan-like rough horseshoe, ring after ring (rings * per_ring, 2), as the
-    scan reconstruction passes them, and the design labels at the same girths."""
+    scan reconstruction passes them (every other ring shifted half a step round if
+    ``stagger``), and the design labels of the unshifted girths."""
     truth = profiles.horseshoe(6.0, 5.0)
-    girth = np.arange(per_ring) * truth.perimeter / per_ring
-    base = truth.position(girth)
-    normal = truth.inward_normal(girth, 0.05)
+    step = truth.perimeter / per_ring
+    girth = np.arange(per_ring) * step + (np.arange(rings) % 2 * 0.5 * step * stagger)[:, None]
+    base = truth.position(girth.ravel()).reshape(rings, per_ring, 2)
+    normal = truth.inward_normal(girth.ravel(), 0.05).reshape(rings, per_ring, 2)
     chainage = np.repeat(np.arange(rings) * 0.05, per_ring)
-    rough = procedural.fractal_noise(chainage, np.tile(girth, rings), 0.6, 0.05, truth.perimeter, seed)
+    rough = procedural.fractal_noise(chainage, girth.ravel(), 0.6, 0.05, truth.perimeter, seed)
     depth = (0.15 * rough).reshape(rings, per_ring)
-    shell = base[None] - depth[..., None] * normal[None]
+    shell = base - depth[..., None] * normal
     w = 1
     tangent = np.roll(shell, -w, axis=1) - np.roll(shell, w, axis=1)
     normals = np.stack([tangent[..., 1], -tangent[..., 0]], axis=-1).reshape(-1, 2)
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    return normals, regions.classify_profile(normal)
+    return normals, regions.classify_profile(normal[0])
 
 
-def test_scan_like_rough_rings_given_one_after_another_get_four_runs_each():
-    rings, per_ring = 30, 500
-    normals, design = _rough_rings(rings, per_ring, seed=7)
+@pytest.mark.parametrize("rings, per_ring, stagger", [(30, 500, False), (40, 400, True), (300, 997, False)])
+def test_scan_like_rough_rings_given_one_after_another_get_four_runs_each(rings, per_ring, stagger):
+    normals, design = _rough_rings(rings, per_ring, seed=7, stagger=stagger)
     assert np.median(regions.changes_per_ring(regions._pointwise(normals).reshape(rings, per_ring))) > 8
     labels = regions.classify_profile(normals).reshape(rings, per_ring)
     assert np.all(regions.changes_per_ring(labels) == 4)
