@@ -9,10 +9,12 @@ which channel or bit each one drives (and which way), and writes a mapping file.
 from __future__ import annotations
 
 import argparse
+import logging
 import time
 from collections.abc import Sequence
 
 from simulator.cli import CommandError
+from simulator.controls import serial as serial_module
 from simulator.controls.learn import FrameReader, learn_mapping
 from simulator.controls.mapping import Mapping, MappingError, load_mapping, save_mapping
 from simulator.controls.serial import DEFAULT_BAUDRATE, SerialRemote
@@ -99,18 +101,27 @@ def _monitor(args: argparse.Namespace) -> int:
         raise CommandError(f"{args.mapping} maps a {mapping.device}, not the serial remote")
     if args.rate <= 0:
         raise CommandError("--rate must be positive")
+    # the monitor prints every loss itself: the module's warning would repeat it on stderr
+    logger = serial_module.log
+    if not logger.handlers:
+        logger.addHandler(logging.NullHandler())
     remote = SerialRemote(args.port, mapping, baudrate=args.baud)
     print(f"monitoring {args.port} at {remote.baudrate} baud; Ctrl-C to stop")
     started = last_print = time.monotonic()
-    frames_at_print, last_message = 0, None
+    status = remote.status
+    print(status.message)
+    frames_at_print, shown = 0, (status.lost, status.losses, status.message)
     try:
         while args.duration is None or time.monotonic() - started < args.duration:
             state = remote.poll()
             now = time.monotonic()
-            if remote.status.message != last_message:
-                print(remote.status.message)
-                last_message = remote.status.message
+            # one line per loss and per return: a loss whose reason changes while it lasts
+            # (unplugged, then not reopened yet) is still the one loss
+            lost, losses, message = status.lost, status.losses, status.message
+            if lost != shown[0] or losses != shown[1] or (not lost and message != shown[2]):
+                print(message)
                 frames_at_print, last_print = remote.parser.counters.frames, now
+            shown = (lost, losses, message)
             if now - last_print >= 1.0 / args.rate and not remote.status.lost:
                 frames = remote.parser.counters.frames
                 print(_monitor_line(remote, state, (frames - frames_at_print) / (now - last_print)))
@@ -123,7 +134,7 @@ def _monitor(args: argparse.Namespace) -> int:
     counters = remote.parser.counters
     print(f"frames {counters.frames}, checksum errors {counters.checksum_errors}, "
           f"garbage bytes {counters.garbage_bytes}, dropped frames {counters.dropped_frames}, "
-          f"reconnects {remote.status.reconnects}")
+          f"losses {remote.status.losses}, reconnects {remote.status.reconnects}")
     return 0
 
 

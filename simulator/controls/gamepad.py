@@ -74,6 +74,13 @@ class Gamepad:
         return self._joystick is None
 
     @property
+    def loss_reason(self) -> str | None:
+        """Why the pad is lost, for the station's banner; None while one is attached."""
+        if self._joystick is not None:
+            return None
+        return self.message.removeprefix("gamepad lost: ") or "no gamepad attached"
+
+    @property
     def name(self) -> str:
         return self._joystick.get_name() if self._joystick is not None else ""
 

@@ -128,23 +128,22 @@ class RawInput:
     hats: Sequence[tuple[int, int]] = ()
     keys: frozenset[str] = frozenset()
 
-    def value(self, source: Source) -> float:
-        """The number an analog source reads (0 where the device has no such input)."""
-        values: Sequence[float]
-        if source.kind == "channel":
-            values = self.channels
-        elif source.kind == "axis":
-            values = self.axes
-        else:
+    def value(self, source: Source) -> float | None:
+        """The number an analog source reads; None where the device has no such input (a
+        channel beyond those the remote's frames carry, an axis or hat the pad lacks)."""
+        if source.kind == "hat":
             if source.index >= len(self.hats):
-                return 0.0
+                return None
             return float(self.hats[source.index][0 if source.part == "x" else 1])
-        return float(values[source.index]) if source.index < len(values) else 0.0
+        values: Sequence[float] = self.channels if source.kind == "channel" else self.axes
+        return float(values[source.index]) if source.index < len(values) else None
 
     def pressed(self, source: Source) -> bool:
         """Whether a digital source (or an analog one with a threshold) is pressed."""
         if source.threshold is not None:
             value = self.value(source)
+            if value is None:  # an input the device lacks is never pressed
+                return False
             return value < source.threshold if source.below else value > source.threshold
         if source.kind == "bit":
             return bool(self.bits >> source.index & 1)
@@ -186,7 +185,10 @@ class AxisBinding:
             value = float(raw.pressed(self.positive)) if self.positive else 0.0
             value -= float(raw.pressed(self.negative)) if self.negative else 0.0
         else:
-            value = self.shape(raw.value(self.source))
+            reading = raw.value(self.source)
+            # An input the device lacks reads as the lever at rest. A raw 0 would be one end of
+            # a serial channel's range: full speed for as long as the frames stay short.
+            value = 0.0 if reading is None else self.shape(reading)
         return -value if self.invert else value
 
     def shape(self, reading: float) -> float:
@@ -225,6 +227,14 @@ class Mapping:
         axes = {name: binding.read(raw) for name, binding in self.axes.items()}
         held = [name for name, source in self.buttons.items() if raw.pressed(source)]
         return ControlState(axes, held)
+
+    def absent(self, raw: RawInput) -> list[str]:
+        """The controls bound to an analog input that ``raw`` lacks (read as centred, or as
+        released for a button), in :data:`AXES` then :data:`BUTTONS` order."""
+        names = [name for name in AXES if name in self.axes and self.axes[name].source is not None
+                 and raw.value(self.axes[name].source) is None]
+        return names + [name for name in BUTTONS if name in self.buttons
+                        and self.buttons[name].threshold is not None and raw.value(self.buttons[name]) is None]
 
     def to_toml(self) -> str:
         """The mapping as TOML text, readable by :func:`load_mapping`."""

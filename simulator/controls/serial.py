@@ -4,9 +4,11 @@ The wire format is documented in ``docs/serial-protocol.md``; :func:`encode_fram
 :class:`FrameParser` are its one implementation. :class:`SerialRemote` reads a port through
 pyserial without blocking, maps each frame to a :class:`ControlState` with a
 :class:`~simulator.controls.mapping.Mapping`, and never lets device trouble escape: garbage
-is skipped and counted, a cut frame is dropped, and when the port goes away (unplugged, or no
-valid frame for ``lost_after_s``) it reports a lost state (spray off, every axis centred),
-says why in :attr:`SerialRemote.status`, and reopens the port until the remote is back.
+is skipped and counted, a cut frame is dropped, a header that claims more bytes than come
+before the next valid frame is given up, a channel the frames lack reads as its lever at
+rest, and when the port goes away (unplugged, or no valid frame for ``lost_after_s``) it
+reports a lost state (spray off, every axis centred), says why in :attr:`SerialRemote.status`
+(and :attr:`SerialRemote.loss_reason`), and reopens the port until the remote is back.
 """
 
 from __future__ import annotations
@@ -69,7 +71,8 @@ class ParserCounters:
 
     frames          : valid frames decoded
     checksum_errors : candidate frames whose CRC did not match (corrupt or cut frames)
-    bad_headers     : sync bytes followed by an impossible channel count
+    bad_headers     : sync bytes followed by an impossible channel count, or by a claimed
+                      frame given up because a valid frame started inside it
     garbage_bytes   : bytes skipped while looking for a sync
     dropped_frames  : frames missing according to the sequence counter
     """
@@ -120,7 +123,17 @@ class FrameParser:
                 continue
             size = frame_size(count)
             if len(buffer) < size:
-                break
+                # Still arriving, or noise that looks like a header and claims a length no
+                # real frame will fill. A valid frame starting inside the claim settles it:
+                # the claim is given up at once instead of holding that frame back until
+                # the claimed length has come in (frames later, at a slow frame rate).
+                later = self._valid_frame_inside()
+                if later is None:
+                    break
+                counters.bad_headers += 1
+                counters.garbage_bytes += later
+                del buffer[:later]
+                continue
             body = bytes(buffer[2 : size - 2])
             (crc,) = struct.unpack_from("<H", buffer, size - 2)
             if crc != crc16(body):
@@ -139,6 +152,22 @@ class FrameParser:
             frames.append(Frame(seq, channels, buttons))
         return frames
 
+    def _valid_frame_inside(self) -> int | None:
+        """The offset of the first sync after the buffer's start that begins a complete frame
+        with a good checksum; None when there is none yet (the buffer is shorter than the frame
+        claimed at its start, so this looks at most one claimed frame's bytes)."""
+        buffer = self._buffer
+        position = buffer.find(SYNC, 1)
+        while position >= 0:
+            if len(buffer) - position >= HEADER_SIZE and 1 <= buffer[position + 2] <= MAX_CHANNELS:
+                size = frame_size(buffer[position + 2])
+                if len(buffer) - position >= size:
+                    (crc,) = struct.unpack_from("<H", buffer, position + size - 2)
+                    if crc == crc16(bytes(buffer[position + 2 : position + size - 2])):
+                        return position
+            position = buffer.find(SYNC, position + 1)
+        return None
+
 
 @dataclass
 class RemoteStatus:
@@ -146,14 +175,21 @@ class RemoteStatus:
 
     connected : the port is open
     lost      : no usable frames: unplugged, not found, or silent for ``lost_after_s``
-    message   : one line for the operator ("remote lost: ...", "remote OK")
+    reason    : why it is lost, in words for the operator ("" while frames come)
+    message   : one line for the operator ("remote lost: <reason>", "remote OK on ...")
+    losses    : times the remote went from working to lost (each is one loss, however its
+                reason changes while it lasts: unplugged, then cannot be reopened)
     reconnects: times the port was reopened after being lost
+    absent    : controls the mapping binds to channels the frames do not carry (held centred)
     """
 
     connected: bool = False
     lost: bool = True
+    reason: str = "not connected yet"
     message: str = "remote not connected yet"
+    losses: int = 0
     reconnects: int = 0
+    absent: tuple[str, ...] = ()
 
 
 class SerialRemote:
@@ -190,6 +226,7 @@ class SerialRemote:
         self._next_attempt = -float("inf")
         self._state = ControlState.lost()
         self._ever_connected = False
+        self._absent: dict[int, tuple[str, ...]] = {}  # channel count -> controls it lacks
         self.connect()
 
     def connect(self) -> bool:
@@ -202,7 +239,7 @@ class SerialRemote:
             self._serial = serial.Serial(self.port, self.baudrate, timeout=0, write_timeout=0)
         except (serial.SerialException, OSError, ValueError) as error:
             self._serial = None
-            self._set_lost(f"remote lost: cannot open {self.port} ({_reason(error)}); retrying")
+            self._set_lost(f"cannot open {self.port} ({_reason(error)}); retrying")
             return False
         self.parser.reset()
         if self._ever_connected:
@@ -211,6 +248,8 @@ class SerialRemote:
         self._last_frame_time = now
         self.status.connected = True
         self.status.message = f"remote on {self.port}: waiting for frames"
+        if self.status.lost:
+            self.status.reason = f"{self.port} open, waiting for frames"
         log.info("serial remote opened on %s", self.port)
         return True
 
@@ -224,7 +263,7 @@ class SerialRemote:
             waiting = self._serial.in_waiting
             data = self._serial.read(waiting) if waiting else b""
         except Exception as error:  # pyserial raises SerialException, OSError, TypeError on unplug
-            self._drop_port(f"remote lost: {self.port} unplugged or failed ({_reason(error)}); reconnecting")
+            self._drop_port(f"{self.port} unplugged or failed ({_reason(error)}); reconnecting")
             return []
         frames = self.parser.feed(data) if data else []
         if frames:
@@ -233,9 +272,14 @@ class SerialRemote:
             if self.status.lost:
                 log.info("serial remote on %s: receiving frames", self.port)
             self.status.lost = False
+            self.status.reason = ""
+            self.status.absent = absent = self._absent_controls(len(self.last_frame.channels))
             self.status.message = f"remote OK on {self.port}"
+            if absent:
+                self.status.message += (f"; its frames carry {len(self.last_frame.channels)} channels, "
+                                        f"none for {', '.join(absent)} (held centred)")
         elif now - self._last_frame_time > self.lost_after_s:
-            self._set_lost(f"remote lost: no valid frame on {self.port} for over {self.lost_after_s:g} s")
+            self._set_lost(f"no valid frame on {self.port} for over {self.lost_after_s:g} s")
         return frames
 
     def poll(self) -> ControlState:
@@ -248,6 +292,20 @@ class SerialRemote:
             self._state = self.mapping.apply(RawInput(channels=frame.channels, bits=frame.buttons))
         return self._state
 
+    @property
+    def loss_reason(self) -> str | None:
+        """Why the remote is lost, for the station's banner; None while frames come."""
+        return self.status.reason if self.status.lost else None
+
+    def _absent_controls(self, channels: int) -> tuple[str, ...]:
+        absent = self._absent.get(channels)
+        if absent is None:
+            absent = self._absent[channels] = tuple(self.mapping.absent(RawInput(channels=(0,) * channels)))
+            if absent:
+                log.warning("serial remote on %s sends %d channels; the mapping has no channel for %s: "
+                            "held centred", self.port, channels, ", ".join(absent))
+        return absent
+
     def close(self) -> None:
         """Close the port; the remote reads as lost afterwards."""
         if self._serial is not None:
@@ -258,11 +316,12 @@ class SerialRemote:
         self._serial = None
         self.status.connected = False
         self.status.lost = True
+        self.status.reason = "closed"
         self.status.message = "remote closed"
         self._next_attempt = float("inf")
         self._state = ControlState.lost()
 
-    def _drop_port(self, message: str) -> None:
+    def _drop_port(self, reason: str) -> None:
         if self._serial is not None:
             try:
                 self._serial.close()
@@ -271,13 +330,16 @@ class SerialRemote:
         self._serial = None
         self.status.connected = False
         self._next_attempt = self._clock() + self.reconnect_every_s
-        self._set_lost(message)
+        self._set_lost(reason)
 
-    def _set_lost(self, message: str) -> None:
-        if not self.status.lost:
-            log.warning("%s", message)
-        self.status.lost = True
-        self.status.message = message
+    def _set_lost(self, reason: str) -> None:
+        status = self.status
+        if not status.lost:
+            status.losses += 1
+            log.warning("remote lost: %s", reason)
+        status.lost = True
+        status.reason = reason
+        status.message = f"remote lost: {reason}"
         self._state = ControlState.lost()
 
 

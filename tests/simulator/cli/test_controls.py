@@ -88,3 +88,17 @@ def test_monitor_shows_live_values_and_the_lost_remote(emulated, capsys):
     assert "boom_lift=+1.00" in printed and "spray" in printed and " Hz " in printed
     assert "remote lost" in printed
     assert "checksum errors 0" in printed
+
+
+def test_monitor_prints_one_line_per_loss_however_its_reason_changes(emulated, capsys):
+    emulated.set(bits=1)
+    emulated.start()
+    threading.Timer(0.6, emulated.unplug).start()  # unplugged, then not found at each retry
+    threading.Timer(1.5, emulated.replug).start()
+    assert main(["controls", "monitor", "--port", emulated.port, "--duration", "2.5", "--rate", "2"]) == 0
+    captured = capsys.readouterr()
+    lines = (captured.out + captured.err).splitlines()  # what a terminal shows
+    lost = [line for line in lines if "lost" in line and not line.startswith("frames ")]
+    assert len(lost) == 1 and "unplugged" in lost[0], lines
+    assert sum(line.startswith("remote OK") for line in lines) == 2  # first frames, and back
+    assert "losses 1, reconnects 1" in lines[-1]

@@ -25,7 +25,9 @@ class EmulatedRemote:
         self.bits = 0
         self.rate_hz = rate_hz
         self.sent = 0
+        self.sent_at: dict[int, float] = {}  # sequence number -> time.monotonic() it was written
         self.extra: list[bytes] = []  # raw bytes to send before the next frame (garbage, cuts)
+        self.prefix = b""  # raw bytes to send before every frame (line noise)
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -72,10 +74,12 @@ class EmulatedRemote:
         next_time = time.monotonic()
         while not self._stop.is_set():
             with self._lock:
-                data = b"".join(self.extra) + encode_frame(self.channels, self.bits, self.sent)
+                data = b"".join(self.extra) + self.prefix + encode_frame(self.channels, self.bits, self.sent)
                 self.extra.clear()
+                seq = self.sent % 256
                 self.sent += 1
             try:
+                self.sent_at[seq] = time.monotonic()
                 os.write(self._master, data)
             except BlockingIOError:
                 pass

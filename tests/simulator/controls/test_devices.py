@@ -111,9 +111,10 @@ def test_gamepad_default_mapping_and_hotplug_through_sdl_events(sdl):
     state = gamepad.poll()
     assert state.device_lost and not state.button("spray") and gamepad.lost
     assert "unplugged" in gamepad.message
+    assert gamepad.loss_reason == "unplugged; plug it in again"  # what the station's banner says
 
     pygame.event.post(pygame.event.Event(pygame.JOYDEVICEADDED, device_index=0))
-    assert not gamepad.poll().device_lost
+    assert not gamepad.poll().device_lost and gamepad.loss_reason is None
     assert current["pad"].instance_id == 8
     current["pad"].buttons[0] = True  # A: drive forward
     assert gamepad.poll().axis("drive") == 1.0

@@ -57,6 +57,21 @@ def test_digital_pairs_thresholds_and_hats():
     assert state.axis("drive") == 0.0 and not state.button("spray") and not state.button("lights")
 
 
+def test_a_channel_the_frames_lack_reads_as_its_lever_at_rest():
+    mapping = default_mapping("serial")  # nine machine axes on channels 0..8
+    eight = mapping.apply(RawInput(channels=[32768] * 8, bits=1))  # an 8-channel remote
+    assert eight.axis("nozzle_tilt") == 0.0 and eight.button("spray")
+    one = mapping.apply(RawInput(channels=[65535]))  # a 1-channel frame
+    assert one.axis("drive") == 1.0
+    assert all(value == 0.0 for name, value in one.axes.items() if name != "drive")
+    assert mapping.absent(RawInput(channels=[32768] * 8)) == ["nozzle_tilt"]
+    # an analog input used as a button is released when the frames lack it
+    low = parse_mapping({"device": "serial", "buttons": {"spray": "channel:12<1000"}})
+    assert not low.apply(RawInput(channels=[0] * 12)).button("spray")
+    assert low.apply(RawInput(channels=[0] * 13)).button("spray")
+    assert low.absent(RawInput(channels=[0] * 12)) == ["spray"]
+
+
 def test_toml_round_trip(tmp_path):
     for device in ("serial", "gamepad", "keyboard"):
         mapping = default_mapping(device)

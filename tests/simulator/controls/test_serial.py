@@ -9,7 +9,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from simulator.controls.serial import FRAME_RATE_HZ, FrameParser, SerialRemote, encode_frame
+from simulator.controls.serial import (
+    FRAME_RATE_HZ,
+    MAX_CHANNELS,
+    SYNC,
+    FrameParser,
+    SerialRemote,
+    encode_frame,
+)
+from simulator.controls.state import MACHINE_AXES
 from tests.simulator.controls.emulator import EmulatedRemote
 
 
@@ -55,6 +63,31 @@ def test_parser_rejects_impossible_channel_counts():
     frames = parser.feed(b"\xa5\x5a\x00\x01" + b"\xa5\x5a\xff" + encode_frame([7], 0, 9))
     assert [f.channels for f in frames] == [(7,)]
     assert parser.counters.bad_headers == 2
+
+
+@settings(max_examples=80, deadline=None)
+@given(claims=st.lists(st.integers(min_value=1, max_value=MAX_CHANNELS), min_size=6, max_size=6),
+       tails=st.lists(st.binary(max_size=6), min_size=6, max_size=6),
+       channels=st.integers(min_value=1, max_value=12), after=st.booleans(), bytewise=st.booleans())
+def test_a_fake_header_never_holds_back_the_frame_behind_it(claims, tails, channels, after, bytewise):
+    # Each period's bytes: a real frame and noise that looks like a header (sync, a channel
+    # count) before or after it. However long a frame the noise claims, the real frame comes
+    # out of the very feed that completes it, not periods later.
+    parser = FrameParser()
+    values = [40000 + i for i in range(channels)]
+    for seq, (claim, tail) in enumerate(zip(claims, tails, strict=True)):
+        noise = SYNC + bytes([claim]) + tail
+        frame = encode_frame(values, 0b1, seq)
+        period = frame + noise if after else noise + frame
+        end = len(frame) if after else len(period)  # where the real frame's last byte is
+        pieces = [period[i : i + 1] for i in range(len(period))] if bytewise else [period[:end], period[end:]]
+        done_at = None
+        consumed = 0
+        for piece in pieces:
+            consumed += len(piece)
+            if any(f.seq == seq and list(f.channels) == values for f in parser.feed(piece)):
+                done_at = consumed
+        assert done_at == end
 
 
 def _poll_until(remote: SerialRemote, condition, timeout_s: float = 3.0):
@@ -121,6 +154,53 @@ def test_pty_link_survives_fuzzed_garbage_and_cut_frames(emulated):
     remote.close()
 
 
+@pytest.mark.parametrize("channels", [9, 1])
+def test_pty_link_at_10_hz_with_fake_headers_delivers_every_frame_on_time(tmp_path, channels):
+    rate_hz = 10.0  # the slowest documented frame rate: a held-back frame costs the most here
+    emulated = EmulatedRemote(tmp_path / "ttyREMOTE", channels=channels, rate_hz=rate_hz)
+    emulated.prefix = SYNC + bytes([MAX_CHANNELS])  # line noise claiming a 74-byte frame
+    emulated.set({0: 65535}, bits=0b1)  # drive fully forward, spray held
+    remote = SerialRemote(emulated.port)
+    received_at: dict[int, float] = {}
+    states = []
+    try:
+        emulated.start()
+        _poll_until(remote, lambda s: not remote.status.lost)
+        started = time.monotonic()
+        while time.monotonic() - started < 1.5:
+            states.append(remote.poll())
+            if remote.last_frame is not None:
+                received_at.setdefault(remote.last_frame.seq, time.monotonic())
+            time.sleep(0.005)
+    finally:
+        emulated.close()
+        remote.close()
+    delays = [received_at[seq] - emulated.sent_at[seq] for seq in received_at]
+    assert len(delays) >= 12
+    assert max(delays) < 1.0 / rate_hz  # no frame waits for the noise's claimed length
+    assert all(not s.device_lost and s.button("spray") for s in states)  # no false "remote lost"
+    assert remote.status.losses == 0
+    assert states[-1].axis("drive") == 1.0
+    # a 1-channel remote on the 9-axis default: the 8 levers it lacks stay at rest
+    assert all(states[-1].axis(name) == 0.0 for name in MACHINE_AXES[channels:])
+    assert remote.parser.counters.bad_headers > 0
+
+
+def test_channels_a_remote_lacks_are_held_centred_and_named(tmp_path):
+    emulated = EmulatedRemote(tmp_path / "ttyREMOTE", channels=8)  # one short of the default's 9
+    emulated.set({3: 65535}, bits=0b1)
+    remote = SerialRemote(emulated.port)
+    try:
+        emulated.start()
+        state = _poll_until(remote, lambda s: s.button("spray"))
+    finally:
+        emulated.close()
+        remote.close()
+    assert state.axis("boom_lift") == 1.0
+    assert state.axis("nozzle_tilt") == 0.0  # not full speed down for as long as it is on
+    assert remote.status.absent == ("nozzle_tilt",)
+
+
 def test_pty_unplug_stops_the_spray_and_replug_recovers(emulated):
     emulated.set({3: 60000}, bits=0b1)
     remote = SerialRemote(emulated.port, reconnect_every_s=0.1)
@@ -132,14 +212,17 @@ def test_pty_unplug_stops_the_spray_and_replug_recovers(emulated):
     state = _poll_until(remote, lambda s: s.device_lost)
     assert state.device_lost and not state.button("spray") and state.axis("boom_lift") == 0.0
     assert remote.status.lost and "lost" in remote.status.message
+    assert "unplugged" in remote.loss_reason  # what the station's banner says
     for _ in range(20):  # keeps failing to reopen, quietly
         assert remote.poll().device_lost
         time.sleep(0.01)
+    assert remote.loss_reason and remote.status.losses == 1  # still the one loss
 
     emulated.replug()
     state = _poll_until(remote, lambda s: s.button("spray"))
     assert state.button("spray") and state.axis("boom_lift") > 0.5
     assert not remote.status.lost and remote.status.reconnects == 1
+    assert remote.loss_reason is None and remote.status.losses == 1
     remote.close()
 
 
@@ -151,6 +234,7 @@ def test_silent_remote_counts_as_lost_until_frames_return(emulated):
     emulated.stop()  # out of radio range: the port stays, the frames stop
     state = _poll_until(remote, lambda s: s.device_lost)
     assert state.device_lost and "no valid frame" in remote.status.message
+    assert remote.loss_reason.startswith("no valid frame")
     emulated.start()
     assert _poll_until(remote, lambda s: s.button("spray")).button("spray")
     remote.close()
