@@ -2,9 +2,12 @@
 
 The window is an SDL2 window through pygame (the library the keyboard and gamepad devices read
 their events from) with an OpenGL 3.3 core context that moderngl draws into. The session runs
-in fixed steps of ``session.dt`` whatever the frame rate: each frame takes the time that passed
-and runs as many steps as fit (at most ``MAX_STEPS_PER_FRAME``; a machine too slow for real
-time runs the simulation slower, never coarser). When the session ends — its own ending
+in fixed steps of ``session.dt`` against the wall clock whatever the frame rate
+(:class:`FramePacer`): each frame runs the steps the time since the last frame asks for, so
+slow frames mean fewer frames drawn, never a slower simulation, up to :data:`CATCH_UP_S` of
+simulated time per frame. Below that frame rate the session falls behind real time and the
+HUD says so ("too slow"); the HUD also shows the frame rate while frames are dropped. When
+the session ends — its own ending
 conditions, the remote's end button (Esc on the keyboard), ``--duration`` — the results screen
 shows the statistics and the thickness map until a key is pressed.
 
@@ -29,14 +32,20 @@ import numpy as np
 from simulator.controls.state import MACHINE_AXES, ControlState
 from simulator.render.cameras import CameraRig, ViewInput
 from simulator.render.gl import RenderError, check_errors
+from simulator.render.hud import HudState
 from simulator.render.renderer import Renderer
-from simulator.render.scene import SessionView
+from simulator.render.scene import WARNING_TEXT, SessionView
 from simulator.render.stereo import StereoMode
 from simulator.station.results import results_lines, write_results
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
-MAX_STEPS_PER_FRAME = 4
+# The most simulated time one frame may run, s: 15 steps of 1/60 s. Real time holds down to
+# 1 / CATCH_UP_S = 4 frames per second; below that the session is judged too slow. The cap
+# keeps a stall (or steps dearer than real time) from growing into ever longer frames.
+CATCH_UP_S = 0.25
+SHOW_S = 3.0  # the HUD shows dropped frames / falling behind for this long (wall s) after the last
+DROPPING_SHARE = 0.9  # frames count as dropping below this share of the step rate
 FLY_KEYS = {"w": (1, 0, 0), "s": (-1, 0, 0), "d": (0, 1, 0), "a": (0, -1, 0), "e": (0, 0, 1),
             "q": (0, 0, -1)}
 CLICK_SLOP_PX = 4  # a press and release closer than this is a click, not a drag
@@ -105,6 +114,83 @@ def _draw_buffer_function():
     return function
 
 
+def catch_up_steps(dt: float, speed: float = 1.0) -> int:
+    """The most fixed steps of ``dt`` s one frame may run: :data:`CATCH_UP_S` of wall time at
+    ``speed`` simulated seconds per wall-clock second."""
+    return max(1, int(CATCH_UP_S * speed / dt + 1e-9))
+
+
+@dataclass
+class FramePacer:
+    """How many fixed steps each frame runs so that simulated time keeps to the wall clock.
+
+    dt : the session's fixed step, s; max_steps : the most steps one frame may run (the
+    catch-up cap); speed : simulated seconds per wall-clock second (0: ``max_steps`` every
+    frame, as fast as the machine goes, nothing paced).
+
+    The steps are always whole steps of ``dt`` fed to the session one by one, so the session
+    stays a pure function of its controls per step whatever the frame rate. Time the wall
+    clock asks for beyond ``max_steps`` (and one frame's carry) is not run: the session falls
+    behind real time by ``behind_s``, and :attr:`too_slow` says so for :data:`SHOW_S`.
+
+    Figures: ``frames`` paced, ``steps`` asked for, ``dropped_frames`` (steps that got no
+    frame of their own: frames a display at the step rate would have shown), ``behind_s``
+    (simulated s the session has fallen behind real time), ``fps`` (recent frame rate).
+    """
+
+    dt: float
+    max_steps: int
+    speed: float = 1.0
+    owed_s: float = 0.0
+    frames: int = 0
+    steps: int = 0
+    dropped_frames: int = 0
+    behind_s: float = 0.0
+    fps: float = 0.0
+    wall_s: float = 0.0
+    _dropped_at: float = field(default=-float("inf"), init=False, repr=False)
+    _behind_at: float = field(default=-float("inf"), init=False, repr=False)
+
+    def due(self, wall_dt: float) -> int:
+        """The steps to run in a frame that follows the last one by ``wall_dt`` s."""
+        self.frames += 1
+        self.wall_s += wall_dt
+        if wall_dt > 0:
+            rate = 1.0 / wall_dt
+            self.fps = rate if self.frames <= 2 else 0.9 * self.fps + 0.1 * rate
+        if self.speed <= 0:
+            self.steps += self.max_steps
+            return self.max_steps
+        self.owed_s += wall_dt * self.speed
+        steps = min(int(self.owed_s / self.dt + 1e-9), self.max_steps)
+        self.owed_s -= steps * self.dt
+        # What is still owed may be caught up in the next frame, up to one frame's cap; beyond
+        # that the machine cannot keep real time and the rest is given up, in the open.
+        carry = self.max_steps * self.dt
+        if self.owed_s > carry + 1e-9:
+            self.behind_s += self.owed_s - carry
+            self.owed_s = carry
+            self._behind_at = self.wall_s
+        if steps > 1:
+            self.dropped_frames += steps - 1
+            self._dropped_at = self.wall_s
+        self.steps += steps
+        return steps
+
+    @property
+    def dropping(self) -> bool:
+        """Frames are being dropped: a frame ran several steps in the last :data:`SHOW_S`, and
+        the frame rate is below :data:`DROPPING_SHARE` of the step rate (a display a little
+        slower than the step rate drops a frame now and then: no news)."""
+        recent = self.wall_s - self._dropped_at <= SHOW_S
+        return recent and self.fps * self.dt < DROPPING_SHARE * self.speed
+
+    @property
+    def too_slow(self) -> bool:
+        """The session fell behind real time in the last :data:`SHOW_S`."""
+        return self.wall_s - self._behind_at <= SHOW_S
+
+
 class PracticeApp:
     """Practice mode (module docstring). ``make_session()`` builds a fresh Session (reset)."""
 
@@ -115,6 +201,7 @@ class PracticeApp:
         self.results: dict | None = None
         self.shown_results = False
         self.quit_seen = False  # the window's close button was pressed
+        self.clock = time.perf_counter  # the frame clock, s
 
     # --- set-up -------------------------------------------------------------------------------
     def _open_window(self):
@@ -184,7 +271,8 @@ class PracticeApp:
         self.rig = CameraRig(mode=self.options.camera)
         self.rig.aspect = self.options.size[0] / self.options.size[1]
         self.rig.settle(self.view.focus(), 2.0)
-        self.accumulated = 0.0
+        self.pacer = self.make_pacer(session)
+        self.reset_clock()  # building the session is no frame's time to catch up
         self.paused = False
         self.ended = False
         self.results = None
@@ -193,6 +281,10 @@ class PracticeApp:
         self._pending = sorted(
             [(p.start_s, "down", p.key) for p in self.options.presses]
             + [(p.end_s, "up", p.key) for p in self.options.presses])
+
+    def make_pacer(self, session) -> FramePacer:
+        """The pacing of ``session``'s steps: real time, catching up to :data:`CATCH_UP_S`."""
+        return FramePacer(session.dt, catch_up_steps(session.dt))
 
     # --- the loop -----------------------------------------------------------------------------
     def run(self) -> int:
@@ -245,12 +337,12 @@ class PracticeApp:
 
     def reset_clock(self) -> None:
         """Start the frame clock afresh (after a pause in drawing, e.g. a session being built)."""
-        self._last = time.perf_counter()
+        self._last = self.clock()
 
     def tick(self) -> tuple[float, float]:
-        """(seconds since the last frame, at most 0.25; time.perf_counter() now)."""
-        now = time.perf_counter()
-        frame_dt, self._last = min(now - self._last, 0.25), now
+        """(seconds since the last frame, ``self.clock()`` now)."""
+        now = self.clock()
+        frame_dt, self._last = now - self._last, now
         return frame_dt, now
 
     def events(self) -> bool:
@@ -331,21 +423,17 @@ class PracticeApp:
             pygame.event.post(pygame.event.Event(pygame.KEYDOWN if kind == "down" else pygame.KEYUP,
                                                  key=code, mod=0, unicode="", scancode=0))
 
-    def advance(self, frame_dt: float, *, controls=None, step=None,
-                max_steps: int = MAX_STEPS_PER_FRAME) -> ControlState | None:
-        """Run the session steps that fit in ``frame_dt`` (at most ``max_steps``); the last
-        controls used. ``controls()`` gives each step's ControlState (default: the device's;
-        None: the driver is done, the session has been stopped) and ``step(controls)`` runs
-        it (default ``session.step``; the station program reports each step to the LMS)."""
+    def advance(self, frame_dt: float, *, controls=None, step=None) -> ControlState | None:
+        """Run the session steps the pacer gives for a frame ``frame_dt`` wall-clock s after the
+        last; the last controls used. ``controls()`` gives each step's ControlState (default:
+        the device's; None: the driver is done, the session has been stopped) and
+        ``step(controls)`` runs it (default ``session.step``; the station program reports each
+        step to the LMS)."""
         self._post_scripted_keys()
-        self.accumulated += frame_dt
         source = controls or self.device.poll
         run_step = step or self.session.step
         last = None
-        for _ in range(max_steps):
-            if self.accumulated < self.session.dt:
-                break
-            self.accumulated -= self.session.dt
+        for _ in range(self.pacer.due(frame_dt)):
             controls_now = source()
             if controls_now is None:
                 self.ended = True
@@ -365,7 +453,6 @@ class PracticeApp:
             if result.ended or (duration is not None and self.session.time_s >= duration - 1e-9):
                 self.ended = True
                 break
-        self.accumulated = min(self.accumulated, self.session.dt)  # too slow: run slower, not skip
         return last
 
     def _finish(self) -> None:
@@ -383,6 +470,22 @@ class PracticeApp:
         self.results_lines = results_lines(results["stats"], self.session.evaluation)
         self.map_path = results["thickness_map"]
         self.shown_results = True
+
+    def hud_notes(self, hud: HudState) -> HudState:
+        """``hud`` with what the loop knows: why the device is lost (on its banner), the frame
+        rate while frames are dropped, and a warning while the session falls behind real time
+        (frames slower than :data:`CATCH_UP_S`)."""
+        warnings = list(hud.warnings)
+        reason = getattr(self.device, "loss_reason", None)
+        if reason:
+            lost = WARNING_TEXT["device_lost"]
+            warnings = [f"{lost}; {reason}" if text == lost else text for text in warnings]
+        pacer, extra = self.pacer, hud.extra
+        if pacer.too_slow:
+            warnings.append(f"too slow for real time: {pacer.behind_s:.1f} s behind")
+        if pacer.dropping:
+            extra += (f"frames      {pacer.fps:.0f}/s, {pacer.dropped_frames} dropped",)
+        return replace(hud, warnings=tuple(warnings), extra=extra)
 
     def draw(self, frame_dt: float, controls: ControlState | None, capture: Path | None = None) -> None:
         """Draw the session (and the results screen, when shown) and flip the window;
@@ -419,6 +522,8 @@ class PracticeApp:
                        tuple(self.results_lines) + ("press any key to close",))
         frame = self.view.frame(camera, camera_mode=self.rig.mode, overlay=self.options.overlay,
                                 paused=self.paused, results=results, **options)
+        if frame.hud is not None:
+            frame.hud = self.hud_notes(frame.hud)
         if results is not None and frame.hud is not None:
             frame.hud = replace(frame.hud, results_image=self.map_path)
         select = None

@@ -5,8 +5,9 @@ that the station program (:mod:`simulator.station.program`) drives phase by phas
 main thread: :meth:`StationWindow.idle` draws one frame of the idle screen (the station's name
 and organisation, the server, the link's state in words, "waiting for an attempt"),
 :meth:`~StationWindow.card` the student and assignment of a launch,
-:meth:`~StationWindow.run_session` runs a session with practice mode's loop pieces (its fixed steps paced by the wall clock times
-the program's speed, the device or the operator at the controls, the HUD) and
+:meth:`~StationWindow.run_session` runs a session with practice mode's loop pieces (its fixed
+steps paced by the wall clock times the program's speed with practice mode's bounded catch-up,
+the device or the operator at the controls, the HUD) and
 :meth:`~StationWindow.results_screen` shows practice mode's results screen for
 :data:`RESULTS_S` or until a key is pressed. Pause (P) and reset (F5) are practice keys only: an attempt is graded.
 
@@ -39,10 +40,11 @@ from simulator.station.link import (
     LinkState,
 )
 from simulator.station.practice import (
-    MAX_STEPS_PER_FRAME,
+    FramePacer,
     PracticeApp,
     PracticeError,
     PracticeOptions,
+    catch_up_steps,
 )
 
 RESULTS_S = 10.0  # how long the results screen stays without a key press
@@ -230,6 +232,13 @@ class StationWindow(PracticeApp):
             time.sleep(IDLE_FRAME_S)
 
     # --- a session -------------------------------------------------------------------------
+    def make_pacer(self, session: Any) -> FramePacer:
+        """Real time times the program's speed (catching up as far as practice mode does, at
+        that speed), or :data:`FAST_STEPS_PER_FRAME` steps a frame at speed 0."""
+        if self.speed > 0:
+            return FramePacer(session.dt, catch_up_steps(session.dt, self.speed), self.speed)
+        return FramePacer(session.dt, FAST_STEPS_PER_FRAME, 0.0)
+
     def run_session(self, session: Any, *, controls: Callable[[], ControlState | None] | None,
                 step: Callable[[ControlState], Any], poll: Callable[[], str | None]) -> str | None:
         """Run ``session`` in the window until it ends; ``controls()`` gives each step's
@@ -242,10 +251,6 @@ class StationWindow(PracticeApp):
         if self.device is not None and hasattr(self.device, "release_all"):
             self.device.release_all()  # no key held over from the cards
         shot = self._shot("session", new=True)
-        if self.speed > 0:
-            max_steps = max(MAX_STEPS_PER_FRAME, math.ceil(MAX_STEPS_PER_FRAME * self.speed))
-        else:
-            max_steps = FAST_STEPS_PER_FRAME
         self.reset_clock()
         while True:
             frame_dt, _ = self.tick()
@@ -256,8 +261,7 @@ class StationWindow(PracticeApp):
                 return reason
             if self.ended:
                 return None
-            budget = frame_dt * self.speed if self.speed > 0 else session.dt * max_steps
-            used = self.advance(budget, controls=controls, step=step, max_steps=max_steps)
+            used = self.advance(frame_dt, controls=controls, step=step)
             capture = None
             if shot is not None and session.time_s >= SESSION_SHOT_S:
                 capture, shot = shot, None
