@@ -40,10 +40,12 @@ from simulator.station.results import results_lines, write_results
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
-# The most simulated time one frame may run, s: 15 steps of 1/60 s. Real time holds down to
-# 1 / CATCH_UP_S = 4 frames per second; below that the session is judged too slow. The cap
-# keeps a stall (or steps dearer than real time) from growing into ever longer frames.
-CATCH_UP_S = 0.25
+# The most simulated time one frame may run, s: 60 steps of 1/60 s. Real time holds down to
+# 1 / CATCH_UP_S = 1 frame per second, which a software-rendered window on a busy CPU-only
+# machine can fall to; below it the session is judged too slow, as nobody steers a boom at
+# less. The cap keeps a stall, or steps dearer than real time, from growing into ever longer
+# frames.
+CATCH_UP_S = 1.0
 SHOW_S = 3.0  # the HUD shows dropped frames / falling behind for this long (wall s) after the last
 DROPPING_SHARE = 0.9  # frames count as dropping below this share of the step rate
 FLY_KEYS = {"w": (1, 0, 0), "s": (-1, 0, 0), "d": (0, 1, 0), "a": (0, -1, 0), "e": (0, 0, 1),
@@ -484,7 +486,7 @@ class PracticeApp:
         if pacer.too_slow:
             warnings.append(f"too slow for real time: {pacer.behind_s:.1f} s behind")
         if pacer.dropping:
-            extra += (f"frames      {pacer.fps:.0f}/s, {pacer.dropped_frames} dropped",)
+            extra += (f"frames      {pacer.fps:.0f}/s", f"dropped     {pacer.dropped_frames}")
         return replace(hud, warnings=tuple(warnings), extra=extra)
 
     def draw(self, frame_dt: float, controls: ControlState | None, capture: Path | None = None) -> None:

@@ -137,7 +137,7 @@ def _practice(clock: Clock, frame_s: float, end_s: float):
     return _windowless(app, clock, frame_s)
 
 
-@pytest.mark.parametrize("frame_s", [0.01, 1 / 7, CATCH_UP_S])
+@pytest.mark.parametrize("frame_s", [0.01, 1 / 7, 0.5, CATCH_UP_S])
 def test_practice_keeps_real_time_with_a_slow_renderer(frame_s):
     clock = Clock()
     app = _practice(clock, frame_s, end_s=6.0)
@@ -153,7 +153,7 @@ def test_practice_keeps_real_time_with_a_slow_renderer(frame_s):
     notes = app.hud_notes(HudState())
     if frame_s > DT:
         assert app.pacer.dropped_frames == pytest.approx(session.steps - app.frames_drawn, abs=1)
-        assert any(line.startswith("frames") and f"{1 / frame_s:.0f}/s" in line for line in notes.extra)
+        assert notes.extra == (f"frames      {1 / frame_s:.0f}/s", f"dropped     {app.pacer.dropped_frames}")
     else:
         assert app.pacer.dropped_frames == 0 and notes.extra == ()
     assert not any("too slow" in text for text in notes.warnings)
@@ -161,12 +161,13 @@ def test_practice_keeps_real_time_with_a_slow_renderer(frame_s):
 
 def test_frames_slower_than_the_catch_up_cap_fall_behind_in_the_open():
     clock = Clock()
-    app = _practice(clock, 0.5, end_s=3.0)  # 2 frames a second: below the cap's 4
+    frame_s = 2 * CATCH_UP_S  # half the frame rate the cap keeps real time at
+    app = _practice(clock, frame_s, end_s=6.0)
     started = clock.now
     app.run()
     wall = app.session.stepped_at[-1] - started
-    assert app.session.time_s == pytest.approx(3.0)
-    assert wall == pytest.approx(3.0 / (CATCH_UP_S / 0.5), abs=0.5 + DT)  # half real time
+    assert app.session.time_s == pytest.approx(6.0)
+    assert wall == pytest.approx(2 * 6.0, abs=frame_s + DT)  # half real time
     assert app.pacer.behind_s == pytest.approx(wall - app.session.time_s, abs=CATCH_UP_S + DT)
     assert app.pacer.too_slow
     warnings = app.hud_notes(HudState()).warnings
