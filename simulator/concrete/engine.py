@@ -329,7 +329,7 @@ class ConcreteEngine:
         self._stats = np.zeros(4, dtype=np.int64)
         self._fell = np.empty(n, dtype=np.int32)
         self._settings: SpraySettings | None = None
-        self._params = np.zeros(9)
+        self._params = np.zeros(14)
         self._set_time = self._sag_gain = 0.0
         self._axis_uv = np.zeros((1, 2))
         self._axis_dir = np.empty((1, 3))

@@ -537,7 +537,7 @@ def shade_deposit(origin, ray_dir, weights, volume, tri, t, bu, bv, side, faces,
     ray_dir (N, 3) unit directions, weights (N,) shares of ``volume`` (m³, this step's
     concrete); the cast's outputs tri, t, bu, bv, side; the Environment's faces, vertices, thickness and the normals
     that set the incidence angle and orientation (the engine passes the rest normals); params
-    from AdhesionModel.ray_params.
+    from AdhesionModel.ray_params (the first RAY_PARAMS are the adhesion's).
 
     Deposition: the candidates of a ray are the corners of its hit triangle and their one-ring
     (gathered once per hit triangle and step); each facing the hit (its normal against the
@@ -576,7 +576,8 @@ def shade_deposit(origin, ray_dir, weights, volume, tri, t, bu, bv, side, faces,
     n = weights.shape[0]
     # the adhesion's parameters as a tuple of numbers: handing the array itself to the inlined
     # formula would count a reference to it up and down on every ray
-    terms = (params[0], params[1], params[2], params[3], params[4], params[5], params[6], params[7], params[8])
+    terms = (params[0], params[1], params[2], params[3], params[4], params[5], params[6], params[7], params[8],
+             params[9], params[10], params[11])
     # each ray's adhesion at its hit: row r of ray_out only
     for r in prange(n):
         if side[r] != FRONT:

@@ -1,37 +1,47 @@
-"""The adhesion, rebound and sag model of sprayed concrete, and the nozzle's spray settings.
+"""The adhesion, rebound, sag and slump model of sprayed concrete, and the nozzle's spray settings.
 
 Everything the physics depends on lives in two dataclasses. :class:`AdhesionModel` holds the
 material and technique response, every number with its unit and where it comes from;
 :class:`SpraySettings` holds what the operator sets on the machine (mix, pump rate, air,
-accelerator) and the jet's shape. The per-ray adhesion is
+accelerator) and the jet's shape.
 
-``a = clamp(f(d) * g(c) * m_orientation(n_z) * m_cushion(t) * m_settings, 0, 1)``
+Rebound is modelled as a hazard: a ray's concrete sticks with probability ``exp(-h)`` (times a
+fade at the very end of the jet's reach), where the rebound hazard ``h`` is a product of
+factors, each 1 at good technique:
 
-with the Melbye-style distance curve ``f(d) = clamp(1 - (|d - d_opt| / w) ** C, 0, 1)`` (C even,
-so it is symmetric and never goes wrong below the optimum), the angle curve ``g(c) = c ** k``
-(k > 1: rebound grows faster with obliquity than the cosine alone), and modifiers for the
-surface orientation, the cushion of fresh concrete already there, and the mix, air pressure and
-accelerator dosage (:meth:`AdhesionModel.settings_factor`). The per-ray formula itself is
-:func:`ray_adhesion`, compiled with numba and shared by the engine's kernels.
+``h = h_wall_wet * m_mix * m_orientation(n_z) * m_cushion(t) * m_air * m_accelerator * D(d) * A(theta)``
+``a = exp(-h) * W(d)``
+
+so rebound ``1 - a`` is ``h`` where it is small (factors multiply rebound, as the published
+ratios do: dry mix 2-4 times wet, overhead about twice a wall) and approaches 100 % smoothly,
+never saturating to 0 or 1 in between. ``D(d)`` is 1 across the recommended nozzle distances
+(a plateau, 1-2 m) and grows quadratically outside it; ``A(theta) = exp(theta / theta_s)``
+grows with the jet's angle off perpendicular; ``W(d)`` fades what is left to nothing over the
+last stretch of the jet's reach, so rebound reaches 100 % there without a step. The per-ray
+formula itself is :func:`ray_adhesion`, compiled with numba and shared by the engine's kernels.
 
 Sources, cited where each number is used:
 
 * [ACI506R] ACI 506R-16, *Guide to Shotcrete*, American Concrete Institute: nozzle held
-  perpendicular, about 0.6-1.8 m from the surface; typical dry-mix rebound 5-15 % on floors,
-  15-30 % on walls, 25-50 % overhead; rebound is highest until a cushion of fresh material forms.
+  perpendicular, about 0.6-1.8 m from the surface; typical dry-mix rebound 5-15 % on floors
+  and slabs, 15-30 % on walls, 25-50 % overhead; rebound is highest until a cushion of fresh
+  material forms.
 * [EFNARC] EFNARC, *European Specification for Sprayed Concrete* (1996) and *Guidelines for
-  Spraying of Concrete*: nozzle distance 1-2 m, perpendicular; accelerator dosages.
+  Spraying of Concrete*: nozzle distance 1-2 m, perpendicular; accelerator dosages; test panels
+  600 x 600 mm; maximum aggregate 8-16 mm.
 * [MELBYE] T. Melbye, R. Dimmock, K. F. Garshol, *Sprayed Concrete for Rock Support*
   (MBT/UGC International, several editions): rebound against nozzle distance and angle; wet mix
-  rebound about 5-10 % against 20-30 % and more for dry mix; layer thicknesses per pass with
-  and without accelerator.
+  rebound 2-4 times lower than dry mix; layer thicknesses per pass with and without
+  accelerator.
 * [NORMET] Normet / MEYCO wet-mix spraying manipulator data (e.g. Meyco Potenza): nozzle air
   about 7 bar, pump 4-30 m³/h.
+* [EN12350] EN 12350-2, *Testing fresh concrete: slump test*: the 300 mm Abrams cone (200 mm
+  base, 100 mm top) and the slump classes (S1 10-40 mm to S4 160-210 mm; sprayed wet mixes are
+  S3-S4).
 
 Where no published figure pins a number, the docstring says "calibration choice": the value was
-chosen so the probe (``python -m simulator probe``) lands inside the validation bands of the
-design (wall, wet, good technique 5-15 % rebound; walls typical 15-30 %; overhead 25-50 %;
-> 20° off perpendicular 30-50 %; bare rock above fresh concrete; dry above wet).
+chosen so the probe's sweep (``python -m simulator probe --sweep``) lands inside the bands of
+:mod:`simulator.concrete.bands` (the table in docs/concrete.md).
 """
 
 from __future__ import annotations
@@ -90,36 +100,66 @@ class SpraySettings:
 class AdhesionModel:
     """The response of sprayed concrete to technique and settings (see the module docstring).
 
-    Distance curve ``f(d) = clamp(1 - (|d - optimum| / width) ** exponent, 0, 1)``:
+    Every factor below multiplies the rebound hazard ``h`` (1 = no effect; above 1 = more
+    rebound); ``a = exp(-h) * W(d)``.
 
-    optimum_distance_m  : nozzle distance of least rebound, m [EFNARC, MELBYE: 1-2 m, about 1.5]
-    distance_width_m    : distance from the optimum at which nothing sticks, m (calibration
-                          choice: MELBYE's curves roughly double the rebound at 1 m off optimum)
-    distance_exponent   : C, even (calibration choice: a rounded optimum, steep far off)
+    Reference:
 
-    Angle curve ``g(c) = c ** angle_exponent`` with c the incidence cosine:
+    wall_wet_rebound    : rebound share of a wet mix onto a cushion of fresh concrete on a wall,
+                          perpendicular, within the plateau, at the optimum air and dosage, 0..1;
+                          ``h_wall_wet = -ln(1 - wall_wet_rebound)`` (calibration choice: with
+                          the bare-rock start of a 50 mm test layer it puts the wet wall at 8 %,
+                          within ACI506R's dry walls 15-30 % divided by MELBYE's 2-4)
 
-    angle_exponent      : k (calibration choice against MELBYE and ACI506R: 30° off
-                          perpendicular roughly triples a wet mix's rebound)
+    Distance ``D(d)``: 1 within ``optimum_distance_m ± plateau_half_width_m``; below it
+    ``1 + near_rise * (d_lo - d)²``, beyond it ``1 + far_rise * (d - d_hi)²`` (no kink at
+    either edge). ``W(d)``: 1 up to ``reach_m - fade_m``, then a smoothstep down to 0 at
+    ``reach_m``.
 
-    Modifiers (multipliers on adhesion; 1 = no effect):
+    optimum_distance_m   : middle of the recommended nozzle distances, m [EFNARC, MELBYE: 1-2 m]
+    plateau_half_width_m : half the recommended range, m [EFNARC, MELBYE: 1-2 m; ACI506R:
+                           0.6-1.8 m]
+    near_rise_per_m2     : growth of the hazard closer than the plateau, 1/m² (calibration
+                           choice: at 0.5 m a wall rebounds about 1.5 times as much, MELBYE's
+                           "too close: rebound and blow-back rise")
+    far_rise_per_m2      : growth beyond the plateau, 1/m² (calibration choice: about double
+                           at 3 m and five times at 4 m, MELBYE's curves of rebound against
+                           distance; the jet loses speed and compaction)
+    reach_m              : distance beyond which nothing sticks, m (the cast's range;
+                           calibration choice)
+    fade_m               : the last stretch of the reach over which adhesion fades to 0, m
+                           (calibration choice: beyond the 4.5 m the probe sweeps)
 
-    wet_mix_factor      : wet mix [MELBYE: wet-mix rebound about 5-10 %]
-    dry_mix_factor      : dry mix [ACI506R: dry-mix walls 15-30 %; MELBYE: 2-4 x wet]
-    overhead_factor     : a surface facing straight down, interpolated by -n_z [ACI506R:
-                          overhead 25-50 % against walls 15-30 %]
-    floor_factor        : a surface facing straight up, interpolated by n_z [ACI506R: floors
-                          5-15 %]; the product is clamped to 1
-    bare_rock_factor    : onto bare rock rather than a cushion of concrete [ACI506R, MELBYE:
-                          rebound highest on the first layer]; value a calibration choice
-    cushion_thickness_m : e-folding thickness of the cushion effect, m (calibration choice:
-                          about 10 mm of concrete gives most of the cushion)
-    optimum_air_bar, air_tolerance_bar, air_penalty : air pressure: adhesion falls by up to
-                          ``air_penalty`` as the pressure moves ``air_tolerance_bar`` away from
-                          the optimum [NORMET: about 7 bar]; penalty a calibration choice
+    Angle ``A(theta) = exp(theta / angle_scale_deg)``, theta off the rock's perpendicular:
+
+    angle_scale_deg      : degrees (calibration choice: 30° off perpendicular gives 2.3 times
+                           the hazard, a dry wall's 20 % becoming about 40 %, inside the 30-50 %
+                           reported for > 20° [MELBYE, ACI506R: perpendicular is best])
+
+    Modifiers:
+
+    dry_mix_factor       : dry mix against wet [MELBYE, ACI506R: wet mix cuts rebound 2-4
+                           times; 3, the middle]
+    overhead_factor      : a surface facing straight down, interpolated by -n_z [ACI506R:
+                           overhead 25-50 % against walls 15-30 %; the middles' hazards are in
+                           the ratio 1.8]
+    floor_factor         : a surface facing straight up, interpolated by n_z [ACI506R: floors
+                           and slabs 5-15 %; the middles' hazards are in the ratio 0.41]
+    bare_rock_factor     : onto bare rock rather than a cushion of fresh concrete [ACI506R,
+                           MELBYE: rebound highest on the first layer, until a cushion forms];
+                           value a calibration choice
+    cushion_thickness_m  : e-folding thickness of the cushion, m: the cushion is the layer the
+                           particles embed in, and a particle penetrates a few aggregate sizes
+                           at most, so a layer beyond about 30 mm (three times EFNARC's 8-16 mm
+                           maximum aggregate) cushions as well as any thicker one, and 30 and 50 mm
+                           rebound alike (calibration choice after EFNARC's aggregate sizes)
+    optimum_air_bar, air_tolerance_bar, air_penalty : nozzle air: the hazard grows by up to
+                           ``air_penalty`` times as the pressure moves ``air_tolerance_bar`` away
+                           from the optimum (too little: poor compaction; too much: blow-off)
+                           [NORMET: about 7 bar]; penalty a calibration choice
     optimum_accelerator_pct, accelerator_penalty : dosage: under-dosing (slow stiffening) and
-                          over-dosing (flash set, more rebound) each cost up to
-                          ``accelerator_penalty`` [EFNARC: 3-8 %]; penalty a calibration choice
+                           over-dosing (flash set) each add up to ``accelerator_penalty`` times
+                           the hazard [EFNARC: 3-8 %]; penalty a calibration choice
 
     Sag and fall-out, on the fresh (not yet set) layer:
 
@@ -136,6 +176,14 @@ class AdhesionModel:
     fallout_residual     : share of the sag limit left on the rock after a patch falls
                            (calibration choice: slabs tear off part of the fresh layer)
 
+    Slump, on surfaces facing up (floors, slabs, the invert):
+
+    slump_angle_deg      : steepest slope the fresh layer's surface keeps, degrees; fresh
+                           concrete on a surface within this angle of level flows to
+                           neighbouring such surface until no slope between neighbours is
+                           steeper (calibration choice after EN12350: an S3-S4 mix's 300 mm
+                           slump cone settles to a heap sloped about 30-45°)
+
     Deposition:
 
     deposit_radius_m     : radius each ray's concrete spreads over around its hit, m (the splash
@@ -143,56 +191,65 @@ class AdhesionModel:
                            edge length of the mesh)
     """
 
+    wall_wet_rebound: float = 0.068
     optimum_distance_m: float = 1.5
-    distance_width_m: float = 2.5
-    distance_exponent: int = 2
-    angle_exponent: float = 2.5
-    wet_mix_factor: float = 0.96
-    dry_mix_factor: float = 0.82
-    overhead_factor: float = 0.80
-    floor_factor: float = 1.08
-    bare_rock_factor: float = 0.85
+    plateau_half_width_m: float = 0.5
+    near_rise_per_m2: float = 2.0
+    far_rise_per_m2: float = 1.0
+    reach_m: float = 6.0
+    fade_m: float = 1.5
+    angle_scale_deg: float = 36.0
+    dry_mix_factor: float = 3.0
+    overhead_factor: float = 1.85
+    floor_factor: float = 0.41
+    bare_rock_factor: float = 2.0
     cushion_thickness_m: float = 0.010
     optimum_air_bar: float = 7.0
     air_tolerance_bar: float = 4.0
-    air_penalty: float = 0.15
+    air_penalty: float = 1.0
     optimum_accelerator_pct: float = 5.0
-    accelerator_penalty: float = 0.05
+    accelerator_penalty: float = 0.3
     sag_limit_wall_m: float = 0.10
     sag_limit_overhead_m: float = 0.04
     accelerator_sag_gain: float = 1.5
     set_time_s: float = 3600.0
     accelerator_set_gain: float = 11.0
     fallout_residual: float = 0.5
+    slump_angle_deg: float = 40.0
     deposit_radius_m: float = 0.03
 
     def __post_init__(self) -> None:
         for item in fields(self):
             value = getattr(self, item.name)
-            if not math.isfinite(value) or value < 0:
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) \
+                    or value < 0:
                 raise ValueError(f"{item.name} must be a finite, non-negative number, got {value!r}")
-        if self.distance_exponent < 2 or self.distance_exponent % 2:
-            raise ValueError(f"distance_exponent must be even and at least 2, got {self.distance_exponent}")
-        if self.distance_width_m <= 0 or self.optimum_accelerator_pct <= 0 or self.air_tolerance_bar <= 0:
-            raise ValueError("distance_width_m, optimum_accelerator_pct and air_tolerance_bar must be positive")
+        if not 0.0 < self.wall_wet_rebound < 1.0:
+            raise ValueError(f"wall_wet_rebound must be between 0 and 1, got {self.wall_wet_rebound}")
+        if self.optimum_distance_m <= self.plateau_half_width_m:
+            raise ValueError("the plateau (optimum_distance_m ± plateau_half_width_m) must start beyond the nozzle")
+        if not 0.0 < self.fade_m < self.reach_m - self.optimum_distance_m - self.plateau_half_width_m:
+            raise ValueError("fade_m must be positive and end the reach beyond the plateau")
+        positive = ("angle_scale_deg", "optimum_accelerator_pct", "air_tolerance_bar", "dry_mix_factor",
+                    "overhead_factor", "floor_factor", "bare_rock_factor")
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if not 0.0 <= self.fallout_residual < 1.0:
             raise ValueError(f"fallout_residual must be in [0, 1), got {self.fallout_residual}")
-
-    @property
-    def reach_m(self) -> float:
-        """Distance beyond which nothing sticks (f(d) = 0), m: the jet's working range."""
-        return self.optimum_distance_m + self.distance_width_m
+        if not 0.0 < self.slump_angle_deg < 90.0:
+            raise ValueError(f"slump_angle_deg must be between 0 and 90, got {self.slump_angle_deg}")
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
 
     def settings_factor(self, settings: SpraySettings) -> float:
-        """The mix, air and accelerator multiplier on adhesion for these settings, 0..1."""
-        mix = self.wet_mix_factor if settings.mix == "wet" else self.dry_mix_factor
+        """The mix, air and accelerator multiplier on the rebound hazard for these settings (>= 1)."""
+        mix = self.dry_mix_factor if settings.mix == "dry" else 1.0
         air_off = (settings.air_pressure_bar - self.optimum_air_bar) / self.air_tolerance_bar
-        air = 1.0 - self.air_penalty * min(1.0, air_off * air_off)
+        air = 1.0 + self.air_penalty * min(1.0, air_off * air_off)
         acc_off = (settings.accelerator_pct - self.optimum_accelerator_pct) / self.optimum_accelerator_pct
-        acc = 1.0 - self.accelerator_penalty * min(1.0, acc_off * acc_off)
+        acc = 1.0 + self.accelerator_penalty * min(1.0, acc_off * acc_off)
         return mix * air * acc
 
     def sag_gain(self, settings: SpraySettings) -> float:
@@ -206,14 +263,21 @@ class AdhesionModel:
                                   / self.optimum_accelerator_pct)
 
     def ray_params(self, settings: SpraySettings) -> np.ndarray:
-        """The numbers :func:`ray_adhesion` needs, (9,) float64: the model's in its argument
-        order, with the distance width and the cushion thickness as reciprocals (1/m; 0 for no
-        cushion), so a ray multiplies rather than divides."""
+        """The numbers :func:`ray_adhesion` needs, then the slump's, (RAY_PARAMS + 2,) float64:
+        the plateau's ends (m), the near and far rise (1/m²), where the fade starts (m) and its
+        reciprocal length (1/m), the reciprocal angle scale (1/rad), the overhead, floor and bare
+        rock factors, the reciprocal cushion thickness (1/m; 0 for no cushion), the hazard at
+        good technique for these settings; then the tangent of the slump angle and the least
+        normal z of a surface that slumps (its cosine)."""
         cushion = self.cushion_thickness_m
+        hazard = -math.log(1.0 - self.wall_wet_rebound) * self.settings_factor(settings)
+        slump = math.radians(self.slump_angle_deg)
         return np.array([
-            self.optimum_distance_m, 1.0 / self.distance_width_m, float(self.distance_exponent),
-            self.angle_exponent, self.overhead_factor, self.floor_factor,
-            self.bare_rock_factor, 1.0 / cushion if cushion > 0.0 else 0.0, self.settings_factor(settings),
+            self.optimum_distance_m - self.plateau_half_width_m, self.optimum_distance_m + self.plateau_half_width_m,
+            self.near_rise_per_m2, self.far_rise_per_m2, self.reach_m - self.fade_m, 1.0 / self.fade_m,
+            1.0 / math.radians(self.angle_scale_deg), self.overhead_factor, self.floor_factor,
+            self.bare_rock_factor, 1.0 / cushion if cushion > 0.0 else 0.0, hazard,
+            math.tan(slump), math.cos(slump),
         ])
 
     def sag_limit(self, normal_z: float | np.ndarray, settings: SpraySettings) -> float | np.ndarray:
@@ -229,52 +293,43 @@ class AdhesionModel:
         return ray_adhesion(self.ray_params(settings), distance_m, cos_incidence, normal_z, thickness_m)
 
 
-# Largest exponent :func:`power` takes by repeated multiplication; beyond, the general pow.
-POWER_BY_PRODUCTS = 16
-
-
-@njit(cache=True, inline="always")
-def power(x: float, p: float) -> float:
-    """``x ** p`` for x >= 0, by repeated multiplication (times a square root for a half) when p
-    is a whole or half number up to POWER_BY_PRODUCTS: the model's exponents are (C = 2,
-    k = 2.5), and the products are several times cheaper than the general pow and agree with it
-    to a few units in the last place."""
-    twice = 2.0 * p
-    if 0.0 <= p <= POWER_BY_PRODUCTS and twice == math.floor(twice):
-        whole = int(p)
-        result = 1.0
-        for _ in range(whole):
-            result *= x
-        if twice - 2.0 * whole == 1.0:
-            result *= math.sqrt(x)
-        return result
-    return x ** p
+# The leading entries of AdhesionModel.ray_params that ray_adhesion reads.
+RAY_PARAMS = 12
 
 
 @njit(cache=True, inline="always")
 def ray_adhesion(params: np.ndarray, distance: float, cos_incidence: float, normal_z: float,
                  thickness: float) -> float:
-    """Share of a ray's concrete that sticks, 0..1.
+    """Share of a ray's concrete that sticks, 0..1: ``exp(-h) * W(d)`` (see the module docstring).
 
-    params        : (9,) float64 from :meth:`AdhesionModel.ray_params` (or those nine as a tuple)
+    params        : the first RAY_PARAMS of :meth:`AdhesionModel.ray_params` (array or tuple)
     distance      : nozzle to hit, m;  cos_incidence : cosine between the jet and the surface
     normal_z      : z of the surface's unit normal (-1 facing down, 0 a wall, 1 facing up)
     thickness     : concrete already at the hit, m
     """
     if cos_incidence <= 0.0:
         return 0.0
-    off = abs(distance - params[0]) * params[1]
-    f = 1.0 - power(off, params[2])
-    if f <= 0.0:
-        return 0.0
-    g = power(min(cos_incidence, 1.0), params[3])
-    if normal_z < 0.0:
-        orient = 1.0 + (params[4] - 1.0) * min(-normal_z, 1.0)
+    fade = 1.0
+    if distance > params[4]:
+        s = (distance - params[4]) * params[5]
+        if s >= 1.0:
+            return 0.0
+        fade = 1.0 - s * s * (3.0 - 2.0 * s)
+    if distance < params[0]:
+        x = params[0] - distance
+        reach = 1.0 + params[2] * x * x
+    elif distance > params[1]:
+        x = distance - params[1]
+        reach = 1.0 + params[3] * x * x
     else:
-        orient = 1.0 + (params[5] - 1.0) * min(normal_z, 1.0)
-    cushion = 1.0 - (1.0 - params[6]) * math.exp(-max(thickness, 0.0) * params[7]) if params[7] > 0.0 else 1.0
-    a = f * g * orient * cushion * params[8]
-    return min(max(a, 0.0), 1.0)
+        reach = 1.0
+    angle = math.exp(math.acos(min(cos_incidence, 1.0)) * params[6])
+    if normal_z < 0.0:
+        orient = 1.0 + (params[7] - 1.0) * min(-normal_z, 1.0)
+    else:
+        orient = 1.0 + (params[8] - 1.0) * min(normal_z, 1.0)
+    cushion = 1.0 + (params[9] - 1.0) * math.exp(-max(thickness, 0.0) * params[10]) if params[10] > 0.0 else 1.0
+    return fade * math.exp(-params[11] * reach * angle * orient * cushion)
 
 
 @njit(cache=True, inline="always")

@@ -151,14 +151,14 @@ def test_a_jet_that_hits_nothing_is_all_rebound_and_counted():
 def test_concrete_falls_short_beyond_the_jets_reach_but_the_axis_still_measures():
     env = panel()
     engine = ConcreteEngine(env)
-    far = np.array([6.0, 0.0, 0.0])
+    far = np.array([7.0, 0.0, 0.0])
     split = engine.step(far, TOWARDS_WALL, SpraySettings(), 1 / 60, True, 0.05)
-    assert engine.model.reach_m < 6.0
+    assert engine.model.reach_m < 7.0
     assert split.hit_rays == 0 and split.missed_m3 == pytest.approx(split.sprayed_m3)
-    assert split.axis_distance_m == pytest.approx(6.0) and split.axis_angle_deg == pytest.approx(0.0, abs=1e-6)
+    assert split.axis_distance_m == pytest.approx(7.0) and split.axis_angle_deg == pytest.approx(0.0, abs=1e-6)
     np.testing.assert_allclose(split.hit_point, [0.0, 0.0, 0.0], atol=1e-9)
-    assert engine.totals.mean_distance_m == pytest.approx(6.0)
-    assert engine.potential_adhesion(far, TOWARDS_WALL, SpraySettings())[:2] == (0.0, pytest.approx(6.0))
+    assert engine.totals.mean_distance_m == pytest.approx(7.0)
+    assert engine.potential_adhesion(far, TOWARDS_WALL, SpraySettings())[:2] == (0.0, pytest.approx(7.0))
     assert not env.thickness.any()
 
 

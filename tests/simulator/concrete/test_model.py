@@ -17,23 +17,70 @@ def adhesion(distance=1.5, cos=1.0, nz=0.0, layer=0.05, settings=GOOD, model=MOD
     return model.adhesion(distance, cos, nz, layer, settings)
 
 
-def test_distance_curve_peaks_at_the_optimum_and_is_symmetric_and_clamped():
-    d_opt, width = MODEL.optimum_distance_m, MODEL.distance_width_m
-    peak = adhesion(d_opt)
-    for off in (0.2, 0.5, 1.0):
-        assert adhesion(d_opt - off) == pytest.approx(adhesion(d_opt + off))
-        assert adhesion(d_opt + off) < peak
-    # closer than the optimum never gives more than the optimum (the original's (d - o)^C did)
-    for d in np.linspace(0.0, d_opt, 20):
-        assert 0.0 <= adhesion(d) <= peak
-    assert adhesion(d_opt + width) == 0.0 and adhesion(d_opt + 2 * width) == 0.0
+def rebound(distance=1.5, degrees=0.0, nz=0.0, layer=0.05, settings=GOOD):
+    return 1.0 - adhesion(distance, math.cos(math.radians(degrees)), nz, layer, settings)
 
 
-def test_angle_curve_penalises_obliquity_more_steeply_than_cosine():
-    straight = adhesion(cos=1.0)
+def test_distance_curve_is_a_plateau_across_the_recommended_range():
+    lo = MODEL.optimum_distance_m - MODEL.plateau_half_width_m
+    hi = MODEL.optimum_distance_m + MODEL.plateau_half_width_m
+    assert (lo, hi) == (1.0, 2.0)  # EFNARC / Melbye: 1-2 m
+    best = rebound()
+    for d in np.linspace(lo, hi, 21):
+        assert rebound(d) == pytest.approx(best, rel=1e-12)
+    # outside it rebound only grows, either way
+    near = np.array([rebound(d) for d in np.linspace(lo, 0.05, 30)])
+    far = np.array([rebound(d) for d in np.linspace(hi, MODEL.reach_m, 60)])
+    assert np.all(np.diff(near) >= 0) and near[-1] > best
+    assert np.all(np.diff(far) >= 0) and far[-1] == 1.0
+
+
+@pytest.mark.parametrize("nz", [-1.0, 0.0, 1.0])
+@pytest.mark.parametrize("mix", ["wet", "dry"])
+def test_distance_and_angle_curves_have_no_cliff(nz, mix):
+    settings = SpraySettings(mix=mix)
+    # 1 cm apart out to (and past) the reach, 0.5° apart to grazing: no step anywhere
+    distances = np.arange(0.05, MODEL.reach_m + 0.5, 0.01)
+    values = np.array([rebound(d, nz=nz, settings=settings) for d in distances])
+    assert np.abs(np.diff(values)).max() < 0.02
+    assert values[-1] == 1.0 and values[distances < MODEL.reach_m - MODEL.fade_m].max() < 1.0
+    angles = np.arange(0.0, 89.5, 0.5)
+    values = np.array([rebound(degrees=a, nz=nz, settings=settings) for a in angles])
+    assert np.all(np.diff(values) > 0) and np.abs(np.diff(values)).max() < 0.02
+
+
+@pytest.mark.parametrize("nz", [-1.0, -0.5, 0.0, 0.5, 1.0])
+def test_dry_mix_rebounds_two_to_four_times_wet_wherever_it_is_not_saturated(nz):
+    dry = SpraySettings(mix="dry")
+    for distance in (0.5, 1.0, 1.5, 2.5, 3.5, 4.5):
+        for degrees in (0.0, 15.0, 30.0, 45.0, 60.0, 75.0):
+            for layer in (0.0, 0.01, 0.05):
+                wet_r = rebound(distance, degrees, nz, layer)
+                dry_r = rebound(distance, degrees, nz, layer, dry)
+                assert dry_r > wet_r > 0.0
+                if dry_r <= 0.5:  # within the published ranges (ACI 506R's top is 50 %)
+                    assert 2.0 <= dry_r / wet_r <= 4.0, (distance, degrees, layer)
+
+
+def test_rebound_never_saturates_at_good_technique():
+    # the old product form clamped a floor's adhesion at 1: a wet mix onto a layer never rebounded
+    for nz in (-1.0, 0.0, 1.0):
+        for layer in (0.0, 0.03, 0.5):
+            assert 0.01 < rebound(nz=nz, layer=layer) < 0.5
+
+
+def test_cushion_saturates_beyond_a_few_aggregate_sizes():
+    bare, thin, thick, thicker = (rebound(layer=t) for t in (0.0, 0.005, 0.03, 0.05))
+    assert bare > thin > thick >= thicker
+    assert bare > 1.5 * thick  # the first layer rebounds clearly more
+    assert thick == pytest.approx(thicker, rel=0.05)  # 30 and 50 mm cushion alike
+
+
+def test_rebound_grows_with_obliquity_faster_than_the_projected_area():
+    straight = rebound()
     for degrees in (10, 20, 30, 45, 60):
-        c = math.cos(math.radians(degrees))
-        assert adhesion(cos=c) / straight < c
+        assert rebound(degrees=degrees) / straight > 1.0 / math.cos(math.radians(degrees))
+    assert rebound(degrees=30) > 2.0 * straight  # clearly higher beyond 20° (DESIGN §4.2)
     assert adhesion(cos=0.0) == 0.0 and adhesion(cos=-0.5) == 0.0
 
 
@@ -67,8 +114,11 @@ def test_spray_settings_refuse_impossible_values(changes):
         SpraySettings(**changes)
 
 
-@pytest.mark.parametrize("changes", [{"distance_exponent": 3}, {"distance_width_m": 0.0},
-                                     {"fallout_residual": 1.0}, {"bare_rock_factor": -0.1}])
+@pytest.mark.parametrize("changes", [{"plateau_half_width_m": 2.0}, {"fade_m": 0.0}, {"reach_m": 2.5},
+                                     {"wall_wet_rebound": 1.0}, {"angle_scale_deg": 0.0},
+                                     {"fallout_residual": 1.0}, {"bare_rock_factor": -0.1},
+                                     {"slump_angle_deg": 90.0}, {"dry_mix_factor": float("nan")},
+                                     {"floor_factor": "1"}])
 def test_adhesion_model_refuses_broken_parameters(changes):
     with pytest.raises(ValueError):
         AdhesionModel(**changes)

@@ -31,8 +31,9 @@ def test_rebound_falls_in_the_validation_bands():
     assert 0.05 <= rebound() <= 0.15  # wall, good technique, wet mix
     assert 0.15 <= rebound(mix="dry") <= 0.30  # vertical walls, typical (dry mix)
     assert 0.25 <= rebound(orientation="overhead", mix="dry") <= 0.50  # overhead, typical
-    assert 0.30 <= rebound(angle=30.0) <= 0.50  # > 20° off perpendicular
+    # > 20° off perpendicular: 30-50 % reported (as the typical figures, for a dry mix), wet 2-4x less
     assert 0.30 <= rebound(angle=30.0, mix="dry") <= 0.50
+    assert 2.0 <= rebound(angle=30.0, mix="dry") / rebound(angle=30.0) <= 4.0
 
 
 @pytest.mark.slow
