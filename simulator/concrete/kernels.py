@@ -12,7 +12,8 @@ costs nothing extra, unlike a BVH rebuild.
 Deposition spreads each ray's adhered volume over the vertices within the deposit radius of its
 hit (the hit triangle's corners and their one-ring), weighted by ``(1 - (r / R)^2)^2``. A spray
 step is one call, :func:`spray_step`: the jet and its cast (:func:`cast_cone`), adhesion and
-deposition (:func:`shade_deposit`), the new layer (:func:`apply_layer`) and
+deposition (:func:`shade_deposit`), the slump of fresh concrete on floors (:func:`slump_layer`),
+the new layer (:func:`apply_layer`) and
 :func:`refresh_geometry`, which moves the touched vertices along their rest normals, drops
 fresh layers beyond the sag limit, marks the normals of the touched one-ring stale (the
 Environment recomputes them when they are read: nothing in a spray step reads them) and refits
@@ -42,7 +43,7 @@ import numpy as np
 from numba import njit, prange
 
 from simulator.concrete.jet import jet_pattern
-from simulator.concrete.model import ray_adhesion, sag_limit
+from simulator.concrete.model import RAY_PARAMS, ray_adhesion, sag_limit
 
 MISS = np.int8(0)
 FRONT = np.int8(1)
@@ -59,6 +60,18 @@ Z_NEAR = 1e-6
 # about 1e-16 of them, and of the Möller–Trumbore test on a triangle that is not a sliver; far
 # below any real distance from an edge).
 EDGE_MARGIN = 1e-6
+# The slump moves no concrete for a slope this little steeper than the slump angle, m of height
+# between neighbours (a tenth of a millimetre: far below a layer's roughness, and it ends the
+# relaxation).
+SLUMP_TOLERANCE_M = 1e-4
+# Neighbour pairs the slump may adjust in one step, per vertex it starts from, and in all at least
+# SLUMP_MIN_MOVES: a heap that a step steepened relaxes to the slump angle in a few dozen moves
+# per touched vertex; the bound keeps a step's cost tied to what it sprayed, never to the mesh.
+SLUMP_MOVES = 64
+SLUMP_MIN_MOVES = 4096
+# Share of a vertex's fresh layer the slump leaves in place when it would move it all (a floor of
+# rounding: the fresh layer and the thickness never go below zero).
+SLUMP_KEEP = 1e-6
 # A triangle whose area in the gnomonic plane is below this share of its size squared (seen
 # nearly edge-on, where the Möller–Trumbore test's rounding grows) is tested on every ray of
 # its cells, without the refusal.
@@ -685,6 +698,95 @@ def shade_deposit(origin, ray_dir, weights, volume, tri, t, bu, bv, side, faces,
 
 
 @njit(cache=True)
+def slump_layer(n_touched, touched, touched_mark, stamp, delta, thickness, fresh, fresh_time, now, set_time,
+                rest_vertices, rest_normals, vertex_area, vv_ptr, vv_idx, tan_slope, min_normal_z, queue,
+                queued, mark):
+    """Let the fresh layer on upward-facing surfaces slump to the slump angle, before it is added.
+
+    Surfaces whose rest normal has z of at least ``min_normal_z`` (within the slump angle of
+    level) take part. Starting from the touched ones, each vertex in turn compares its surface
+    height (rest z plus thickness and this step's ``delta`` along the rest normal) with each
+    such neighbour's; where the slope between them is steeper than ``tan_slope`` (by more than
+    SLUMP_TOLERANCE_M), fresh concrete moves from the higher to the lower, just enough to bring
+    the slope to the limit, and the vertex's neighbours are queued in turn (those that took
+    concrete, and those above it, now steeper over it; first in, first out: the same order on
+    every run). Only the fresh layer moves (``fresh`` set as :func:`apply_layer` sets
+    it), volume for volume (``delta`` m, of thickness: volume / vertex area). A vertex that
+    receives concrete joins ``touched`` (``touched_mark[v] = stamp``), so the layer, the log of
+    moved vertices and the refresh treat it as the deposit's own. At most SLUMP_MOVES moves per
+    vertex it started from (and at least SLUMP_MIN_MOVES).
+
+    touched (n,) int32, the first ``n_touched`` listed; delta (n,) m; thickness, fresh,
+    fresh_time (n,) as in apply_layer; now, set_time s; rest_vertices (n, 3), rest_normals (n, 3),
+    vertex_area (n,) m²; vv_ptr, vv_idx the vertex adjacency; queue (n,) int32 and queued (n,)
+    int64 workspaces (``queued[v] == mark`` while v waits; reset to 0 when it leaves).
+    Returns the new number of touched vertices.
+    """
+    n = queue.shape[0]
+    size = 0
+    for k in range(n_touched):
+        v = touched[k]
+        if rest_normals[v, 2] >= min_normal_z and queued[v] != mark:
+            queued[v] = mark
+            queue[size] = v
+            size += 1
+    if size == 0:
+        return n_touched
+    moves = max(SLUMP_MOVES * size, SLUMP_MIN_MOVES)
+    head = 0
+    while head < size and moves > 0:
+        v = queue[head % n]
+        head += 1
+        queued[v] = 0
+        age = now - fresh_time[v]
+        available = (fresh[v] * math.exp(-age / set_time) if age > 0.0 else fresh[v]) + delta[v]
+        if available <= 0.0:
+            continue
+        nz = rest_normals[v, 2]
+        area = vertex_area[v]
+        x, y = rest_vertices[v, 0], rest_vertices[v, 1]
+        height = rest_vertices[v, 2] + (thickness[v] + delta[v]) * nz
+        gave = False
+        for e in range(vv_ptr[v], vv_ptr[v + 1]):
+            nb = vv_idx[e]
+            nz_nb = rest_normals[nb, 2]
+            if nz_nb < min_normal_z:
+                continue
+            dx = rest_vertices[nb, 0] - x
+            dy = rest_vertices[nb, 1] - y
+            below = rest_vertices[nb, 2] + (thickness[nb] + delta[nb]) * nz_nb
+            excess = height - below - tan_slope * math.sqrt(dx * dx + dy * dy)
+            if excess <= SLUMP_TOLERANCE_M:
+                continue
+            moves -= 1
+            # the volume that levels the pair to the limit, at most what is fresh here
+            volume = min(excess / (nz / area + nz_nb / vertex_area[nb]), (1.0 - SLUMP_KEEP) * available * area)
+            delta[v] -= volume / area
+            delta[nb] += volume / vertex_area[nb]
+            available -= volume / area
+            height = rest_vertices[v, 2] + (thickness[v] + delta[v]) * nz
+            gave = True
+            if touched_mark[nb] != stamp:
+                touched_mark[nb] = stamp
+                touched[n_touched] = nb
+                n_touched += 1
+            if moves <= 0:
+                break
+        if gave:
+            # the neighbours that took concrete, and those above this vertex, which now stand
+            # steeper over it, look again
+            for e in range(vv_ptr[v], vv_ptr[v + 1]):
+                nb = vv_idx[e]
+                if rest_normals[nb, 2] >= min_normal_z and queued[nb] != mark:
+                    queued[nb] = mark
+                    queue[size % n] = nb
+                    size += 1
+    for k in range(head, size):
+        queued[queue[k % n]] = 0
+    return n_touched
+
+
+@njit(cache=True)
 def apply_layer(touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
                 rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead,
                 sag_gain, residual, removed, fell):
@@ -995,11 +1097,17 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
                  residual, removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster,
                  cluster_vertex_ptr, cluster_vertex, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr, block_lo,
                  block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose, seg_lo, seg_hi,
-                 seg_version, visit, cluster_mark, segment_mark, refresh_stamp, touched_log, touched_total):
-    """The new layer and sag (:func:`apply_layer`), sums[8:11], then, if anything moved, the
-    touched vertices onto the Environment's log (``touched_log``, ``touched_total``) and
-    :func:`refresh_geometry`. Returns the vertices that fell."""
+                 seg_version, visit, cluster_mark, segment_mark, refresh_stamp, touched_log, touched_total, params,
+                 vv_ptr, vv_idx, touched_mark, deposit_stamp):
+    """The slump (:func:`slump_layer`, with params[RAY_PARAMS:] its slope and least normal z,
+    ``fell`` as its queue and ``visit`` marked with refresh_stamp - 1), the new layer and sag
+    (:func:`apply_layer`), sums[8:11], then, if anything moved, the touched vertices onto the
+    Environment's log (``touched_log``, ``touched_total``) and :func:`refresh_geometry`.
+    Returns (touched vertices, vertices that fell)."""
     n = side.shape[0] - 1
+    n_touched = slump_layer(n_touched, touched, touched_mark, deposit_stamp, delta, thickness, fresh, fresh_time,
+                            now, set_time, rest_vertices, rest_normals, vertex_area, vv_ptr, vv_idx,
+                            params[RAY_PARAMS], params[RAY_PARAMS + 1], fell, visit, refresh_stamp - 1)
     blocked = 0
     for r in range(n):
         if side[r] == BACK:
@@ -1022,7 +1130,7 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
                          cluster_vertex_ptr, cluster_vertex, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
                          block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
                          seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark, refresh_stamp)
-    return n_fell
+    return n_touched, n_fell
 
 
 @njit(cache=True)
@@ -1079,14 +1187,14 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
         face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, vertex_area, vv_ptr, vv_idx, delta,
         touched_mark, touched, sums, ray_out, ray_slot, slot_ray_ptr, slot_rays, weight, cand_start, cand_pool,
         cand_used)
-    n_fell = _spray_layer(
+    n_touched, n_fell = _spray_layer(
         n_touched, out_side, touched, delta, thickness, fresh, fresh_time, now, set_time, rest_vertices,
         rest_normals, vertices, vertex_area, assessed, target, sag_wall, sag_overhead, sag_gain, residual,
         removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster, cluster_vertex_ptr, cluster_vertex,
         cluster_lo,
         cluster_hi, cluster_block, block_cluster_ptr, block_lo, block_hi, vertex_segment, seg_block_ptr,
         seg_loose_ptr, seg_loose, seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark,
-        stamp + n + 2, touched_log, touched_total)
+        stamp + n + 2, touched_log, touched_total, params, vv_ptr, vv_idx, touched_mark, stamp)
     return n_touched, n_fell
 
 

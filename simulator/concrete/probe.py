@@ -34,7 +34,7 @@ def run_probe(volume_m3: float = 0.005, distance_m: float = 1.5, angle_deg: floa
     """Spray ``volume_m3`` at a flat panel and return the split.
 
     distance_m : nozzle to the panel centre along the jet, m;  angle_deg : jet off the panel's
-    normal, degrees (0 = perpendicular);  orientation : "wall" or "overhead"
+    normal, degrees (0 = perpendicular);  orientation : "wall", "overhead" or "floor"
     settings : mix, pump, air, accelerator, jet (default SpraySettings());  layer_m : existing
     layer, m;  panel_m, spacing_m : panel edge and vertex spacing, m
     Returns a JSON-friendly dict (ratios of the sprayed volume; thicknesses in mm).
@@ -57,8 +57,10 @@ def run_probe(volume_m3: float = 0.005, distance_m: float = 1.5, angle_deg: floa
     tilt = math.radians(angle_deg)
     if orientation == "wall":
         offset = np.array([math.cos(tilt), math.sin(tilt), 0.0])
-    else:
+    elif orientation == "overhead":
         offset = np.array([math.sin(tilt), 0.0, -math.cos(tilt)])
+    else:
+        offset = np.array([math.sin(tilt), 0.0, math.cos(tilt)])
     nozzle = distance_m * offset
     jet = -offset
     flow = settings.flow_m3s

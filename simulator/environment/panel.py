@@ -1,8 +1,9 @@
-"""A flat calibration panel, as a wall or as a ceiling, for the spray probe and for tests.
+"""A flat calibration panel, as a wall, a ceiling or a floor, for the spray probe and for tests.
 
 The panel is centred on the origin. As a ``"wall"`` it stands in the plane x = 0 facing +x
 (like a left wall seen from the tunnel); as ``"overhead"`` it lies in the plane z = 0 facing
-down (-z, like the crown seen from below). It is a regular grid of squares, each cut into two
+down (-z, like the crown seen from below); as ``"floor"`` it lies in the plane z = 0 facing up
+(+z, like a slab or the invert). It is a regular grid of squares, each cut into two
 triangles along alternating diagonals so the mesh has no preferred direction.
 """
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from simulator.environment.surface import Surface
 
-ORIENTATIONS = ("wall", "overhead")
+ORIENTATIONS = ("wall", "overhead", "floor")
 
 
 def flat_panel(
@@ -22,8 +23,10 @@ def flat_panel(
 ) -> Surface:
     """A width x height panel with vertices ``spacing`` apart.
 
-    width, height, spacing : metres (width along y; height along z for a wall, along x overhead)
-    orientation : "wall" (plane x = 0, normal +x) or "overhead" (plane z = 0, normal -z)
+    width, height, spacing : metres (width along y; height along z for a wall, along x overhead
+    and on the floor)
+    orientation : "wall" (plane x = 0, normal +x), "overhead" (plane z = 0, normal -z) or
+    "floor" (plane z = 0, normal +z)
     Returns a Surface with one region, "panel"; chainage is y and girth runs across the other
     in-plane axis from 0.
     """
@@ -58,8 +61,8 @@ def flat_panel(
     faces = np.concatenate([first, second])
     p = vertices[faces]
     normal_now = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    wanted = np.array([1.0, 0.0, 0.0]) if orientation == "wall" else np.array([0.0, 0.0, -1.0])
-    flip = normal_now @ wanted < 0
+    wanted = {"wall": (1.0, 0.0, 0.0), "overhead": (0.0, 0.0, -1.0), "floor": (0.0, 0.0, 1.0)}[orientation]
+    flip = normal_now @ np.array(wanted) < 0
     faces[flip] = faces[flip][:, ::-1]
     return Surface(
         vertices=vertices,

@@ -67,14 +67,17 @@ def test_areas_add_up_to_the_surface_and_normals_point_into_the_tunnel(tunnel_en
     assert np.allclose(np.linalg.norm(env.rest_normals, axis=1), 1.0)
 
 
-def test_flat_panels_face_the_nozzle_as_a_wall_or_a_ceiling():
+def test_flat_panels_face_the_nozzle_as_a_wall_a_ceiling_or_a_floor():
     wall = Environment.from_surface(flat_panel(1.0, 0.5, 0.05, "wall"))
     ceiling = Environment.from_surface(flat_panel(1.0, 0.5, 0.05, "overhead"))
+    floor = Environment.from_surface(flat_panel(1.0, 0.5, 0.05, "floor"))
     assert np.allclose(wall.rest_normals, [1.0, 0.0, 0.0])
     assert np.allclose(ceiling.rest_normals, [0.0, 0.0, -1.0])
+    assert np.allclose(floor.rest_normals, [0.0, 0.0, 1.0])
     assert wall.total_area == pytest.approx(0.5) and ceiling.total_area == pytest.approx(0.5)
+    assert floor.total_area == pytest.approx(0.5)
     with pytest.raises(ValueError):
-        flat_panel(1.0, 1.0, 0.05, "floor")
+        flat_panel(1.0, 1.0, 0.05, "slope")
 
 
 def test_region_selectors_union_intersection_and_chainage(tunnel_env):
