@@ -6,8 +6,8 @@ evaluated (:mod:`simulator.concrete.model`) with the distance to the current sur
 concrete already there and the angle and orientation of the rock beneath (the rest normal: the
 angle an operator sets against the rock, not the centimetre-scale slope of the fresh heap the
 jet itself builds, which the plastic concrete does not keep), what sticks is spread over the
-vertices around the hit and what does not is rebound; fresh layers beyond the sag limit fall
-out; bounds and segment versions of what moved are updated, and its normals are recomputed
+vertices around the hit and what does not is rebound; on floors the fresh layer slumps to the
+slump angle; fresh layers beyond the sag limit fall out; bounds and segment versions of what moved are updated, and its normals are recomputed
 when next read (:mod:`simulator.concrete.kernels`, ``Environment.normals``). The jet's rays
 reach as far as anything can stick (``AdhesionModel.reach_m``); beyond, the concrete falls
 short and counts as missed, which also keeps a jet aimed down the tunnel as cheap as one aimed
