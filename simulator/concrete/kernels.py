@@ -610,12 +610,13 @@ def shade_deposit(origin, ray_dir, weights, volume, tri, t, bu, bv, side, faces,
             nx, ny, nz = nx / length, ny / length, nz / length
         cos_inc = -(dx * nx + dy * ny + dz * nz)
         layer = w0 * thickness[a0] + bu[r] * thickness[a1] + bv[r] * thickness[a2]
-        a = ray_adhesion(terms, t[r], cos_inc, nz, layer)
+        angle = incidence_angle_deg(cos_inc)
+        a = ray_adhesion(terms, t[r], cos_inc, nz, layer, angle)
         stuck = a * ray_volume
         ray_out[r, 0] = stuck
         ray_out[r, 1] = ray_volume - stuck
         ray_out[r, 2] = t[r] * share
-        ray_out[r, 3] = incidence_angle_deg(cos_inc) * share
+        ray_out[r, 3] = angle * share
         ray_out[r, 4] = origin[0] + t[r] * dx
         ray_out[r, 5] = origin[1] + t[r] * dy
         ray_out[r, 6] = origin[2] + t[r] * dz

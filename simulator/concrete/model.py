@@ -265,7 +265,7 @@ class AdhesionModel:
     def ray_params(self, settings: SpraySettings) -> np.ndarray:
         """The numbers :func:`ray_adhesion` needs, then the slump's, (RAY_PARAMS + 2,) float64:
         the plateau's ends (m), the near and far rise (1/m²), where the fade starts (m) and its
-        reciprocal length (1/m), the reciprocal angle scale (1/rad), the overhead, floor and bare
+        reciprocal length (1/m), the reciprocal angle scale (1/degree), the overhead, floor and bare
         rock factors, the reciprocal cushion thickness (1/m; 0 for no cushion), the hazard at
         good technique for these settings; then the tangent of the slump angle and the least
         normal z of a surface that slumps (its cosine)."""
@@ -275,7 +275,7 @@ class AdhesionModel:
         return np.array([
             self.optimum_distance_m - self.plateau_half_width_m, self.optimum_distance_m + self.plateau_half_width_m,
             self.near_rise_per_m2, self.far_rise_per_m2, self.reach_m - self.fade_m, 1.0 / self.fade_m,
-            1.0 / math.radians(self.angle_scale_deg), self.overhead_factor, self.floor_factor,
+            1.0 / self.angle_scale_deg, self.overhead_factor, self.floor_factor,
             self.bare_rock_factor, 1.0 / cushion if cushion > 0.0 else 0.0, hazard,
             math.tan(slump), math.cos(slump),
         ])
@@ -290,7 +290,8 @@ class AdhesionModel:
     def adhesion(self, distance_m: float, cos_incidence: float, normal_z: float, thickness_m: float,
                  settings: SpraySettings) -> float:
         """Adhesion 0..1 of one ray (see :func:`ray_adhesion`); for the HUD, probes and tests."""
-        return ray_adhesion(self.ray_params(settings), distance_m, cos_incidence, normal_z, thickness_m)
+        angle = math.degrees(math.acos(min(max(cos_incidence, -1.0), 1.0)))
+        return ray_adhesion(self.ray_params(settings), distance_m, cos_incidence, normal_z, thickness_m, angle)
 
 
 # The leading entries of AdhesionModel.ray_params that ray_adhesion reads.
@@ -299,13 +300,15 @@ RAY_PARAMS = 12
 
 @njit(cache=True, inline="always")
 def ray_adhesion(params: np.ndarray, distance: float, cos_incidence: float, normal_z: float,
-                 thickness: float) -> float:
+                 thickness: float, angle_deg: float) -> float:
     """Share of a ray's concrete that sticks, 0..1: ``exp(-h) * W(d)`` (see the module docstring).
 
     params        : the first RAY_PARAMS of :meth:`AdhesionModel.ray_params` (array or tuple)
     distance      : nozzle to hit, m;  cos_incidence : cosine between the jet and the surface
     normal_z      : z of the surface's unit normal (-1 facing down, 0 a wall, 1 facing up)
     thickness     : concrete already at the hit, m
+    angle_deg     : the angle whose cosine is cos_incidence, degrees (the kernels have it for
+                    the step's mean angle already, so the formula takes it rather than an acos)
     """
     if cos_incidence <= 0.0:
         return 0.0
@@ -323,7 +326,7 @@ def ray_adhesion(params: np.ndarray, distance: float, cos_incidence: float, norm
         reach = 1.0 + params[3] * x * x
     else:
         reach = 1.0
-    angle = math.exp(math.acos(min(cos_incidence, 1.0)) * params[6])
+    angle = math.exp(angle_deg * params[6])
     if normal_z < 0.0:
         orient = 1.0 + (params[7] - 1.0) * min(-normal_z, 1.0)
     else:
