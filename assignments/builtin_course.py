@@ -105,9 +105,9 @@ ASSIGNMENTS: tuple[BuiltinAssignment, ...] = (
     ),
     BuiltinAssignment(
         "adhesion-rebound", "Adhesion and rebound",
-        "Spray the wall patch so that at least 80 % of the concrete stays on the rock.",
+        "Spray the wall patch so that at least 85 % of the concrete stays on the rock.",
         _spray(SMALL_WALL, time_limit_s=150,
-               requirements=[rule(metrics.ADHESION_RATIO, ">=", 0.8)],
+               requirements=[rule(metrics.ADHESION_RATIO, ">=", 0.85)],
                ending=[rule(metrics.SPRAYED_M3, ">=", 0.2)]),
     ),
     BuiltinAssignment(
