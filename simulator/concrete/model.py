@@ -100,16 +100,16 @@ class SpraySettings:
 class AdhesionModel:
     """The response of sprayed concrete to technique and settings (see the module docstring).
 
-    Every factor below multiplies the rebound hazard ``h`` (1 = no effect; above 1 = more
-    rebound); ``a = exp(-h) * W(d)``.
+    Every factor below multiplies the rebound hazard ``h`` (dimensionless; 1 = no effect, above
+    1 = more rebound); ``a = exp(-h) * W(d)``.
 
     Reference:
 
     wall_wet_rebound    : rebound share of a wet mix onto a cushion of fresh concrete on a wall,
                           perpendicular, within the plateau, at the optimum air and dosage, 0..1;
                           ``h_wall_wet = -ln(1 - wall_wet_rebound)`` (calibration choice: with
-                          the bare-rock start of a 50 mm test layer it puts the wet wall at 8 %,
-                          within ACI506R's dry walls 15-30 % divided by MELBYE's 2-4)
+                          the bare-rock start of a 50 mm test layer the probe's wet wall rebounds
+                          9.5 %, within ACI506R's dry walls 15-30 % divided by MELBYE's 2-4)
 
     Distance ``D(d)``: 1 within ``optimum_distance_m ± plateau_half_width_m``; below it
     ``1 + near_rise * (d_lo - d)²``, beyond it ``1 + far_rise * (d - d_hi)²`` (no kink at

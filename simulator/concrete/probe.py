@@ -42,8 +42,12 @@ PASS_SPACING_M = 0.15
 """Distance between neighbouring passes, m (about half the jet's spot at 1.5 m, as a skilled
 operator overlaps them)."""
 
-ROUNDS = 2
-"""The sweep speed is set so that this many rounds of passes lay the target at 90 % adhesion."""
+PASSES_TO_TARGET = 2
+"""The nozzle's speed is set so that this many passes over each point (one round: up the panel
+and back down) lay the target at EXPECTED_ADHESION."""
+
+EXPECTED_ADHESION = 0.9
+"""Share of the concrete the speed assumes to stick (good technique on a wall)."""
 
 MAX_ROUNDS = 2
 """Rounds of passes at most: a setup that rebounds most of its concrete stops short of the target."""
@@ -147,7 +151,7 @@ def run_probe(distance_m: float = 1.5, angle_deg: float = 0.0, orientation: str 
         # serpentine passes along ``along`` at levels PASS_SPACING_M apart across the panel
         levels = np.linspace(-half, half, max(2, round(area_m / PASS_SPACING_M) + 1))
         spacing = area_m / (len(levels) - 1)
-        speed = flow * 0.9 / (spacing * target_m / ROUNDS)
+        speed = flow * EXPECTED_ADHESION / (spacing * target_m / PASSES_TO_TARGET)
         path = []
         for i, level in enumerate(levels):
             ends = (-half, half) if i % 2 == 0 else (half, -half)
