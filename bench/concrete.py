@@ -12,8 +12,9 @@ rays the same way (five calls from Python, median) and their hits
 compared: that ratio is ``cast_ratio_vs_embree``. Prints its figures, then one JSON object as
 the last line.
 
-Run: ``python bench/concrete.py`` (``--help`` for sizes). The machine may be shared: figures
-are medians, and the load average is printed alongside.
+Run: ``python bench/concrete.py`` (``--help`` for sizes; ``--vertices 10000000`` makes the
+tunnel as long as ten million vertices need). The machine may be shared: figures are medians,
+and the load average is printed alongside.
 """
 
 from __future__ import annotations
@@ -65,10 +66,24 @@ def ray_directions(axis: np.ndarray, ray_uv: np.ndarray) -> np.ndarray:
     return dirs / np.linalg.norm(dirs, axis=1)[:, None]
 
 
+def length_for(vertices: int, spacing: float) -> float:
+    """Tunnel length, m (a multiple of 0.5, at least 28), whose tunnel has about ``vertices``.
+
+    A tunnel's vertex count is linear in its length at a given spacing (rings of the same
+    profile plus one face); two short tunnels give the line.
+    """
+    short = procedural.horseshoe_tunnel(length=4.0, spacing=spacing, seed=3).vertices.shape[0]
+    longer = procedural.horseshoe_tunnel(length=8.0, spacing=spacing, seed=3).vertices.shape[0]
+    per_metre = (longer - short) / 4.0
+    return max(28.0, math.ceil(2.0 * (4.0 + (vertices - short) / per_metre)) / 2.0)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--spacing", type=float, default=0.025, help="vertex spacing, m")
     parser.add_argument("--length", type=float, default=28.0, help="tunnel length, m")
+    parser.add_argument("--vertices", type=int, default=None,
+                        help="about this many vertices instead: the tunnel at --spacing made as long as needed")
     parser.add_argument("--steps", type=int, default=300, help="timed spray steps (>= 200)")
     parser.add_argument("--rays", type=int, default=1024)
     parser.add_argument("--samples", type=int, default=8, help="steps compared against Embree")
@@ -76,13 +91,15 @@ def main() -> int:
     dt = 1.0 / 60.0
     settings = SpraySettings()
 
+    if args.vertices is not None:
+        args.length = length_for(args.vertices, args.spacing)
     started = time.perf_counter()
     surface = procedural.horseshoe_tunnel(length=args.length, spacing=args.spacing, seed=3)
     built = time.perf_counter()
     env = Environment.from_surface(surface)
     ready = time.perf_counter()
-    print(f"tunnel: {env.n_vertices:,} vertices, {env.n_faces:,} triangles, {env.n_segments} segments, "
-          f"{env.n_clusters:,} clusters; built in {built - started:.1f} s, environment in {ready - built:.1f} s")
+    print(f"tunnel: {args.length:g} m, {env.n_vertices:,} vertices, {env.n_faces:,} triangles, "
+          f"{env.n_segments} segments, {env.n_clusters:,} clusters; built in {built - started:.1f} s, environment in {ready - built:.1f} s")
     left = env.region_mask("left_wall") & (np.abs(env.rest_vertices[:, 1] - 14.0) < 1.0)
     wall_x = float(np.median(env.rest_vertices[left, 0]))
     target = 0.05
@@ -147,6 +164,7 @@ def main() -> int:
     report = {
         "vertices": env.n_vertices,
         "faces": env.n_faces,
+        "length_m": args.length,
         "rays": args.rays,
         "threads": [1, threads],
         "steps": args.steps,

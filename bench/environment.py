@@ -2,18 +2,20 @@
 
 A synthetic scan (simulator.environment.synthetic: range-dependent density, range noise, tripod
 holes, a ventilation duct's shadow and points, dust and multipath outliers, survey coordinates)
-of a 60 m bolted horseshoe drift with a face is written as a LAZ file. A fresh process then
-times the whole path a user runs: read the LAZ, reconstruct (axis, unwrap, filter, fill,
-triangulate), and make the segmented Environment; its peak resident memory is the peak_mb.
-The rebuilt surface is then measured against the true one, both ways.
+of a 60 m bolted horseshoe drift with a face is written to a LAZ file as it is drawn. A fresh
+process then times the whole path a user runs: read the LAZ in chunks while reconstructing
+(axis, unwrap, filter, fill, triangulate), and make the segmented Environment; its peak
+resident memory is the peak_mb (also given after each stage). The rebuilt surface is then
+measured against the true one, both ways.
 
 Peer, in the same run: the first step of a generic point-cloud pipeline (statistical outlier
 removal as in PCL or Open3D), a KD-tree over the points and each point's 8 nearest neighbours
-(scipy cKDTree, all cores), on the same points; it alone is printed with its ratio.
+(scipy cKDTree, all cores), on the same points; it alone is printed with its ratio (not run
+above PEER_MAX_POINTS points).
 
 Run: ``python bench/environment.py`` (``--help`` for sizes). The machine may be shared: the
 load average is printed alongside. The last line is one JSON object: points, seconds, peak_mb,
-triangles (and more).
+peak_mb_reconstruct, peak_mb_environment, triangles (and more).
 """
 
 from __future__ import annotations
@@ -36,25 +38,38 @@ from simulator.environment import procedural, scan, synthetic  # noqa: E402
 from simulator.environment.importer import sample_surface  # noqa: E402
 from simulator.environment.mesh import Environment  # noqa: E402
 
+# The peer holds every point, a tree over them and each one's neighbours: above this many
+# points it would need more memory than the pipeline it is compared with.
+PEER_MAX_POINTS = 20_000_000
+
 
 def pipeline(cloud: Path, spacing: float, out: Path) -> None:
     """The timed part, run in its own process; prints one JSON line of figures."""
-    stages: dict[str, float] = {}
+    def peak() -> float:
+        # VmHWM is this process's own high-water mark; ru_maxrss would carry over the parent's
+        # resident size at the fork (Linux keeps it across exec).
+        try:
+            with open("/proc/self/status") as status:
+                for line in status:
+                    if line.startswith("VmHWM:"):
+                        return int(line.split()[1]) / 1024.0
+        except OSError:
+            pass
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+    stages: dict[str, float] = {"peak_mb_start": peak()}
     start = time.perf_counter()
-    points = scan.load_points(cloud)
-    stages["read_s"] = time.perf_counter() - start
-    mark = time.perf_counter()
-    surface, report = scan.reconstruct(points, spacing=spacing, name="bench drift")
-    stages["reconstruct_s"] = time.perf_counter() - mark
-    del points
+    surface, report = scan.reconstruct(scan.open_points(cloud), spacing=spacing, name="bench drift")
+    stages["reconstruct_s"] = time.perf_counter() - start
+    stages["peak_mb_reconstruct"] = peak()
     mark = time.perf_counter()
     env = Environment.from_surface(surface)
     stages["environment_s"] = time.perf_counter() - mark
+    stages["peak_mb_environment"] = peak()
     seconds = time.perf_counter() - start
     env.save(out)
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(json.dumps({
-        "seconds": seconds, "peak_mb": peak_mb, **stages, "vertices": env.n_vertices,
+        "seconds": seconds, "peak_mb": peak(), **stages, "vertices": env.n_vertices,
         "triangles": env.n_faces, "spacing_mean_m": env.edge_length["mean"],
         "spacing_max_m": env.edge_length["max"], "report": report.as_dict(),
     }))
@@ -82,23 +97,13 @@ def main() -> None:
         return
 
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}")
-    mark = time.perf_counter()
     truth = procedural.horseshoe_tunnel(length=args.length, spacing=0.05, bolt_spacing=1.5, seed=7)
-    scanned = synthetic.synthetic_scan(truth, points=args.points, setup_every=10.0, seed=7)
-    print(f"synthetic scan: {len(scanned.points):,} points of a {args.length:g} m drift "
-          f"in {time.perf_counter() - mark:.1f} s (not timed)")
     with tempfile.TemporaryDirectory() as folder:
         cloud = Path(folder) / "drift.laz"
         mark = time.perf_counter()
-        import laspy
-
-        header = laspy.LasHeader(point_format=3, version="1.2")
-        header.offsets = np.floor(scanned.points.min(axis=0))
-        header.scales = np.array([0.001, 0.001, 0.001])
-        las = laspy.LasData(header)
-        las.x, las.y, las.z = scanned.points[:, 0], scanned.points[:, 1], scanned.points[:, 2]
-        las.write(cloud)
-        print(f"written {cloud.name}: {cloud.stat().st_size / 1e6:.0f} MB in {time.perf_counter() - mark:.1f} s (not timed)")
+        scanned = synthetic.write_scan(truth, cloud, points=args.points, setup_every=10.0, seed=7)
+        print(f"synthetic scan: {args.points:,} points of a {args.length:g} m drift written to "
+              f"{cloud.name}, {cloud.stat().st_size / 1e6:.0f} MB, in {time.perf_counter() - mark:.1f} s (not timed)")
 
         out = Path(folder) / "drift.npz"
         child = subprocess.run([sys.executable, __file__, "--pipeline", str(cloud), str(args.spacing), str(out)],
@@ -107,11 +112,13 @@ def main() -> None:
             sys.exit(f"pipeline failed:\n{child.stderr}")
         figures = json.loads(child.stdout.strip().splitlines()[-1])
         env = Environment.load(out)
+        points = scan.load_points(cloud) if args.points <= PEER_MAX_POINTS else None
 
-    print(f"read LAZ        {figures['read_s']:6.1f} s")
-    print(f"reconstruct     {figures['reconstruct_s']:6.1f} s")
-    print(f"environment     {figures['environment_s']:6.1f} s")
-    print(f"total           {figures['seconds']:6.1f} s   (target < 60 s)   peak {figures['peak_mb']:,.0f} MB")
+    print(f"reconstruct     {figures['reconstruct_s']:6.1f} s   (reading the file twice)   "
+          f"peak {figures['peak_mb_reconstruct']:,.0f} MB")
+    print(f"environment     {figures['environment_s']:6.1f} s   peak {figures['peak_mb_environment']:,.0f} MB")
+    print(f"total           {figures['seconds']:6.1f} s   (target < 60 s)   peak {figures['peak_mb']:,.0f} MB "
+          f"(of it {figures['peak_mb_start']:,.0f} MB before reading: Python and the libraries)")
     report = figures["report"]
     print(f"surface         {figures['vertices']:,} vertices, {figures['triangles']:,} triangles, "
           f"spacing mean {figures['spacing_mean_m']:.3f} m max {figures['spacing_max_m']:.3f} m")
@@ -127,25 +134,30 @@ def main() -> None:
         print(f"{label:<15} mean {1000 * d.mean():5.1f} mm  p95 {1000 * np.percentile(d, 95):5.1f} mm  "
               f"p99 {1000 * np.percentile(d, 99):5.1f} mm")
 
-    from scipy.spatial import cKDTree
+    peer = None
+    if points is not None:
+        from scipy.spatial import cKDTree
 
-    points = scanned.points - scanned.points.mean(axis=0)
-    mark = time.perf_counter()
-    tree = cKDTree(points)
-    tree.query(points, k=9, workers=-1)
-    peer = time.perf_counter() - mark
-    print(f"peer: KD-tree + 8 nearest neighbours of every point (outlier-removal step alone) "
-          f"{peer:.1f} s; ours end to end / peer = {figures['seconds'] / peer:.2f}")
+        points -= points.mean(axis=0)
+        mark = time.perf_counter()
+        tree = cKDTree(points)
+        tree.query(points, k=9, workers=-1)
+        peer = time.perf_counter() - mark
+        print(f"peer: KD-tree + 8 nearest neighbours of every point (outlier-removal step alone) "
+              f"{peer:.1f} s; ours end to end / peer = {figures['seconds'] / peer:.2f}")
+    else:
+        print(f"peer: not run above {PEER_MAX_POINTS:,} points (it holds every point and its neighbours)")
 
     print(json.dumps({
-        "points": len(scanned.points), "seconds": round(figures["seconds"], 2),
-        "peak_mb": round(figures["peak_mb"], 1), "triangles": figures["triangles"],
-        "vertices": figures["vertices"], "read_s": round(figures["read_s"], 2),
+        "points": args.points, "seconds": round(figures["seconds"], 2),
+        "peak_mb": round(figures["peak_mb"], 1), "peak_mb_reconstruct": round(figures["peak_mb_reconstruct"], 1),
+        "peak_mb_environment": round(figures["peak_mb_environment"], 1), "triangles": figures["triangles"],
+        "vertices": figures["vertices"],
         "reconstruct_s": round(figures["reconstruct_s"], 2),
         "environment_s": round(figures["environment_s"], 2),
         "mean_error_mm": round(1000 * float(max(to_truth.mean(), to_surface.mean())), 2),
         "p95_error_mm": round(1000 * float(max(np.percentile(to_truth, 95), np.percentile(to_surface, 95))), 2),
-        "peer_knn_s": round(peer, 2),
+        "peer_knn_s": None if peer is None else round(peer, 2), "load_average": round(os.getloadavg()[0], 2),
     }))
 
 

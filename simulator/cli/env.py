@@ -166,7 +166,7 @@ def _build_surface(args: argparse.Namespace, progress: Progress) -> tuple[Any, d
         facts["source"] = f"import {Path(args.input).name} ({mesh_report.triangles_in:,} triangles)"
         facts["scan"] = report
     else:
-        points = scan.load_points(args.input, units=args.units, progress=progress)
+        points = scan.open_points(args.input, units=args.units, progress=progress)
         surface, report = scan.reconstruct(points, spacing=spacing, name=args.name or Path(args.input).stem,
                                            progress=progress)
         surface.meta["recipe"] = {"builder": "scan", "file": Path(args.input).name, "units": args.units,

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -72,13 +72,13 @@ AXIS_KNOT_SPACING_M = 10.0
 AXIS_STEP_M = 0.1
 # Largest share of the surface that may be filled rather than scanned.
 MAX_FILLED_SHARE = 0.6
-# Points processed per chunk (bounds the temporary memory of a 10-million point scan).
+# Points read and processed per chunk: bounds the temporary memory of a scan of any size.
 CHUNK = 1_000_000
+# Points the axis, the mean profile, the face and the stretch to rebuild are found from (a
+# uniform random sample of the cloud; a smaller cloud is used whole).
+SAMPLE = 300_000
 
 Progress = Callable[[str, float, float], None]
-
-# What became of a point (ScanReport counts them).
-_USED, _NOISE, _EQUIPMENT, _OUTSIDE, _FACE = range(5)
 
 
 class ScanError(ValueError):
@@ -122,12 +122,40 @@ def units_scale(units: str) -> float:
         raise ScanError(f"unknown units {units!r} (use one of: {', '.join(UNITS)})") from None
 
 
-def load_points(path: str | Path, units: str = "m", progress: Progress = _quiet) -> np.ndarray:
-    """Read a point cloud file.
+class PointSource:
+    """A point cloud read chunk by chunk, as often as a reconstruction needs it.
 
-    path    : .ply, .xyz, .csv, .txt, .pts, .las or .laz
-    units   : the unit of the file's coordinates (see :data:`UNITS`)
-    returns : (n, 3) float64, metres, as stored (non-finite rows are kept for the caller to count)
+    Iterating yields (m, 3) float64 arrays, metres, in the file's order (non-finite rows kept
+    for the caller to count), at most :data:`CHUNK` rows each. A file is read again on every
+    iteration rather than held: a scan's points outweigh everything made from them.
+    """
+
+    def __init__(self, chunks: Callable[[], Iterator[np.ndarray]], name: str) -> None:
+        self._chunks = chunks
+        self.name = name
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return self._chunks()
+
+    @classmethod
+    def of_array(cls, points: np.ndarray) -> PointSource:
+        """The rows of an (n, 3) array, in chunks (no copy)."""
+        points = np.asarray(points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ScanError(f"points must be (n, 3) x, y, z, got shape {points.shape}")
+
+        def chunks() -> Iterator[np.ndarray]:
+            for start in range(0, len(points), CHUNK):
+                yield points[start:start + CHUNK]
+
+        return cls(chunks, "points")
+
+
+def open_points(path: str | Path, units: str = "m", progress: Progress = _quiet) -> PointSource:
+    """A point cloud file as a :class:`PointSource` (checked now, read when iterated).
+
+    path  : .ply, .xyz, .csv, .txt, .pts, .las or .laz
+    units : the unit of the file's coordinates (see :data:`UNITS`)
     """
     path = Path(path)
     scale = units_scale(units)
@@ -139,49 +167,134 @@ def load_points(path: str | Path, units: str = "m", progress: Progress = _quiet)
     if path.stat().st_size == 0:
         raise ScanError(f"{path}: the file is empty")
     if suffix in (".las", ".laz"):
-        points = _load_las(path, progress)
+        read = _las_reader(path)
     elif suffix == ".ply":
-        points = _load_ply(path, progress)
+        read = _ply_reader(path)
     else:
-        points = _load_text(path, progress)
-    if len(points) == 0:
-        raise ScanError(f"{path}: the file holds no points")
-    return points * scale if scale != 1.0 else points
+        read = _text_reader(path)
+
+    def chunks() -> Iterator[np.ndarray]:
+        count = 0
+        for chunk, done, total in read():
+            count += len(chunk)
+            progress("read", done, total)
+            yield chunk * scale if scale != 1.0 else chunk
+        if count == 0:
+            raise ScanError(f"{path}: the file holds no points")
+
+    return PointSource(chunks, path.name)
 
 
-def _load_las(path: Path, progress: Progress) -> np.ndarray:
+def load_points(path: str | Path, units: str = "m", progress: Progress = _quiet) -> np.ndarray:
+    """Read a whole point cloud file: (n, 3) float64, metres (see :func:`open_points`)."""
+    chunks = list(open_points(path, units, progress))
+    return np.concatenate(chunks) if len(chunks) > 1 else chunks[0]
+
+
+_Reader = Callable[[], Iterator[tuple[np.ndarray, float, float]]]
+
+
+def _las_reader(path: Path) -> _Reader:
     import laspy
 
+    errors = (laspy.errors.LaspyException, OSError, ValueError, EOFError)
     try:
         with laspy.open(path) as reader:
             total = int(reader.header.point_count)
-            out = np.empty((total, 3))
-            done = 0
-            for chunk in reader.chunk_iterator(CHUNK):
-                n = len(chunk)
-                out[done:done + n, 0] = chunk.x
-                out[done:done + n, 1] = chunk.y
-                out[done:done + n, 2] = chunk.z
-                done += n
-                progress("read", done, total)
-    except (laspy.errors.LaspyException, OSError, ValueError, EOFError) as error:
+    except errors as error:
         raise ScanError(f"{path.name}: not a readable LAS/LAZ file ({error})") from None
-    return out[:done]
+
+    def read() -> Iterator[tuple[np.ndarray, float, float]]:
+        done = 0
+        try:
+            with laspy.open(path) as reader:
+                for chunk in reader.chunk_iterator(CHUNK):
+                    out = np.empty((len(chunk), 3))
+                    out[:, 0], out[:, 1], out[:, 2] = chunk.x, chunk.y, chunk.z
+                    done += len(out)
+                    yield out, done, total
+        except errors as error:
+            raise ScanError(f"{path.name}: not a readable LAS/LAZ file ({error})") from None
+
+    return read
 
 
-def _load_ply(path: Path, progress: Progress) -> np.ndarray:
-    import trimesh
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
 
-    progress("read", 0, 1)
-    try:
-        loaded = trimesh.load(path, file_type="ply", process=False)
-        points = np.asarray(loaded.vertices, dtype=np.float64)
-    except Exception as error:  # trimesh raises many types for a damaged file
-        raise ScanError(f"{path.name}: not a readable PLY file ({error})") from None
-    progress("read", 1, 1)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise ScanError(f"{path.name}: the PLY file holds no x, y, z vertices")
-    return points
+
+def _ply_reader(path: Path) -> _Reader:
+    """Binary PLY vertices are mapped and read in chunks; other PLY files go through trimesh."""
+    with open(path, "rb") as handle:
+        head = handle.read(65536)
+    end = head.find(b"end_header")
+    layout = None
+    if head.startswith(b"ply") and end > 0:
+        lines = head[:end].decode("ascii", errors="replace").splitlines()
+        body = end + len(b"end_header") + (2 if head[end + 10:end + 12] == b"\r\n" else 1)
+        layout = _ply_vertex_layout(lines, body)
+    if layout is None:
+        return _ply_whole(path)
+    dtype, offset, count = layout
+
+    def read() -> Iterator[tuple[np.ndarray, float, float]]:
+        if path.stat().st_size < offset + count * dtype.itemsize:
+            raise ScanError(f"{path.name}: not a readable PLY file (it ends before its {count:,} vertices)")
+        vertex = np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=(count,))
+        for start in range(0, count, CHUNK):
+            part = vertex[start:start + CHUNK]
+            out = np.empty((len(part), 3))
+            out[:, 0], out[:, 1], out[:, 2] = part["x"], part["y"], part["z"]
+            yield out, start + len(part), count
+        del vertex
+
+    return read
+
+
+def _ply_vertex_layout(lines: list[str], body: int) -> tuple[np.dtype, int, int] | None:
+    """(dtype, byte offset, count) of a binary PLY's vertex element, or None to read it whole."""
+    fmt = next((line.split() for line in lines if line.startswith("format")), [])
+    if len(fmt) < 2 or fmt[1] not in ("binary_little_endian", "binary_big_endian"):
+        return None
+    order = "<" if fmt[1] == "binary_little_endian" else ">"
+    elements: list[tuple[str, int, list[tuple[str, str]] | None]] = []
+    for line in lines:
+        words = line.split()
+        if words[:1] == ["element"] and len(words) == 3:
+            elements.append((words[1], int(words[2]), []))
+        elif words[:1] == ["property"] and elements:
+            fields = elements[-1][2]
+            if words[1] == "list" or len(words) != 3 or words[1] not in _PLY_TYPES or fields is None:
+                elements[-1] = (elements[-1][0], elements[-1][1], None)  # variable size
+            else:
+                fields.append((words[2], order + _PLY_TYPES[words[1]]))
+    offset = body
+    for name, count, fields in elements:
+        if fields is None:
+            return None
+        dtype = np.dtype(fields)
+        if name == "vertex":
+            return (dtype, offset, count) if {"x", "y", "z"} <= set(dtype.names or ()) else None
+        offset += count * dtype.itemsize
+    return None
+
+
+def _ply_whole(path: Path) -> _Reader:
+    def read() -> Iterator[tuple[np.ndarray, float, float]]:
+        import trimesh
+
+        try:
+            loaded = trimesh.load(path, file_type="ply", process=False)
+            points = np.asarray(loaded.vertices, dtype=np.float64)
+        except Exception as error:  # trimesh raises many types for a damaged file
+            raise ScanError(f"{path.name}: not a readable PLY file ({error})") from None
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ScanError(f"{path.name}: the PLY file holds no x, y, z vertices")
+        for start in range(0, len(points), CHUNK):
+            yield points[start:start + CHUNK], start + len(points[start:start + CHUNK]), len(points)
+
+    return read
 
 
 def _parse_row(line: str) -> list[float] | None:
@@ -194,7 +307,7 @@ def _parse_row(line: str) -> list[float] | None:
         return None
 
 
-def _load_text(path: Path, progress: Progress) -> np.ndarray:
+def _text_reader(path: Path) -> _Reader:
     """x y z as the first three numbers of each line; header lines before the data are skipped."""
     total = path.stat().st_size
     with open(path, encoding="utf-8", errors="replace") as handle:
@@ -207,29 +320,35 @@ def _load_text(path: Path, progress: Progress) -> np.ndarray:
             header += 1
             if header > 100:
                 break
-        if first is None or _parse_row(first) is None:
-            raise ScanError(f"{path.name}: no lines of x, y, z numbers found")
-        delimiter = "," if "," in first else (";" if ";" in first else None)
-        handle.seek(0)
-        for _ in range(header):
-            handle.readline()
-        blocks = []
-        line_number = header
-        while True:
-            lines = handle.readlines(64 * 1024 * 1024)
-            if not lines:
-                break
-            try:
-                block = np.loadtxt(lines, delimiter=delimiter, usecols=(0, 1, 2), ndmin=2,
-                                   comments="#")
-            except ValueError as error:
-                raise ScanError(
-                    f"{path.name}: unreadable line after line {line_number} ({error})"
-                ) from None
-            blocks.append(block)
-            line_number += len(lines)
-            progress("read", handle.tell(), total)
-    return np.concatenate(blocks) if blocks else np.zeros((0, 3))
+    if first is None or _parse_row(first) is None:
+        raise ScanError(f"{path.name}: no lines of x, y, z numbers found")
+    delimiter = "," if "," in first else (";" if ";" in first else None)
+    # Lines per block: about CHUNK points of a typical line (some 30 characters).
+    block_bytes = 32 * CHUNK
+
+    def read() -> Iterator[tuple[np.ndarray, float, float]]:
+        with open(path, encoding="utf-8", errors="replace") as handle:
+            for _ in range(header):
+                handle.readline()
+            line_number = header
+            chars = 0  # characters, for the progress (tell() is not available while reading lines)
+            while True:
+                lines = handle.readlines(block_bytes)
+                if not lines:
+                    break
+                chars += sum(map(len, lines))
+                try:
+                    block = np.loadtxt(lines, delimiter=delimiter, usecols=(0, 1, 2), ndmin=2,
+                                       comments="#")
+                except ValueError as error:
+                    raise ScanError(
+                        f"{path.name}: unreadable line after line {line_number} ({error})"
+                    ) from None
+                line_number += len(lines)
+                for start in range(0, len(block), CHUNK):
+                    yield block[start:start + CHUNK], min(chars, total), total
+
+    return read
 
 
 # ------------------------------------------------------------------------------------------
@@ -538,6 +657,75 @@ def robust_cell_means(cell: np.ndarray, value: np.ndarray, cells: int, tolerance
     return means, accepted
 
 
+def _radius_of(keys: np.ndarray) -> np.ndarray:
+    """The float32 radius in the low half of cell keys, as float64."""
+    return (keys & 0xFFFFFFFF).astype(np.uint32).view(np.float32).astype(np.float64)
+
+
+def _sorted_cell_means(keys: np.ndarray, cells: int, tolerance: float, quantile: float
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`robust_cell_means` of sorted cell keys (cell << 32 | float32 bits of the value).
+
+    The same rule (reference quantile, accepted distance the larger of ``tolerance`` and four
+    robust standard deviations) on one int64 per point, visited in chunks.
+    returns : means (cells,) float64 (NaN where none accepted), and each cell's number of
+              points and of accepted points (cells,) int64
+    """
+    n = len(keys)
+    means = np.full(cells, np.nan)
+    bounds = np.searchsorted(keys, np.arange(cells + 1, dtype=np.int64) << 32)
+    members = np.diff(bounds)
+    number = np.zeros(cells, dtype=np.int64)
+    if n == 0:
+        return means, members, number
+    reference = np.zeros(cells)
+    held = np.flatnonzero(members)
+    reference[held] = _radius_of(keys[bounds[held] + np.minimum((members[held] * quantile).astype(np.int64),
+                                                                  members[held] - 1)])
+    sample = keys[:: max(1, n // 200_000)]
+    deviation = np.abs(_radius_of(sample) - reference[sample >> 32])
+    limit = max(tolerance, 4.0 * 1.4826 * float(np.median(deviation)))
+    total = np.zeros(cells)
+    for start in range(0, n, CHUNK):
+        part = keys[start:start + CHUNK]
+        cell = part >> 32
+        value = _radius_of(part)
+        keep = np.abs(value - reference[cell]) <= limit
+        total += np.bincount(cell[keep], weights=value[keep], minlength=cells)
+        number += np.bincount(cell[keep], minlength=cells)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        means[held] = np.where(number[held] > 0, total[held] / number[held], np.nan)
+    return means, members, number
+
+
+def _sample(cloud: PointSource, size: int, seed: int) -> tuple[np.ndarray, int, int]:
+    """A uniform random sample of a cloud's finite points, read once in chunks.
+
+    Every point draws a random key in file order and the ``size`` smallest keys are kept, so the
+    sample (sorted by key) is the same whatever the chunks. Returns the sample (m, 3) float64,
+    the number of points and the number of finite ones.
+    """
+    rng = np.random.default_rng(seed)
+    pool_key = np.empty(0)
+    pool = np.empty((0, 3))
+    count = valid = 0
+    for chunk in cloud:
+        key = rng.random(len(chunk))
+        count += len(chunk)
+        finite = np.isfinite(chunk).all(axis=1)
+        valid += int(np.count_nonzero(finite))
+        if len(pool_key) == size:
+            finite &= key < pool_key.max()
+        key, chunk = key[finite], chunk[finite]
+        pool_key = np.concatenate([pool_key, key])
+        pool = np.concatenate([pool, chunk])
+        if len(pool_key) > size:
+            keep = np.argpartition(pool_key, size - 1)[:size]
+            pool_key, pool = pool_key[keep], pool[keep]
+    order = np.argsort(pool_key)
+    return pool[order], count, valid
+
+
 def adjacency(faces: np.ndarray, n: int) -> sparse.csr_matrix:
     """Symmetric 0/1 vertex adjacency of a triangle mesh, (n, n)."""
     rows = faces[:, [0, 1, 1, 2, 2, 0]].ravel()
@@ -666,7 +854,7 @@ def _detect_face(c: np.ndarray, u: np.ndarray, v: np.ndarray, girth: Girth, leng
 
 
 def reconstruct(
-    points: np.ndarray,
+    points: np.ndarray | PointSource,
     spacing: float = 0.05,
     name: str | None = None,
     source: str = "scan",
@@ -675,27 +863,23 @@ def reconstruct(
 ) -> tuple[Surface, ScanReport]:
     """Turn a tunnel point cloud into an evenly spaced, watertight, region-labelled surface.
 
-    points  : (n, 3) float64, metres, levelled (z up), any origin; non-finite rows are dropped
+    points  : (n, 3) float64, metres, levelled (z up), any origin, or a :class:`PointSource`
+              (a file from :func:`open_points`, read twice in chunks and never held whole);
+              non-finite rows are dropped
     spacing : vertex spacing of the result, metres
     returns : the surface (simulator frame; ``meta["to_source"]`` maps back) and a report
     """
-    report = ScanReport(points_in=int(len(points)))
     if not (math.isfinite(spacing) and 0.005 <= spacing <= 1.0):
         raise ScanError(f"spacing {spacing:g} m is outside 0.005-1 m")
-    points = np.asarray(points, dtype=np.float64)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise ScanError(f"points must be (n, 3) x, y, z, got shape {points.shape}")
+    cloud = points if isinstance(points, PointSource) else PointSource.of_array(points)
+    report = ScanReport()
     progress("check", 0, 1)
-    finite = np.isfinite(points).all(axis=1)
-    report.points_invalid = int((~finite).sum())
-    if report.points_invalid:
-        points = points[finite]
-    if len(points) < MIN_POINTS:
+    sample, report.points_in, valid = _sample(cloud, SAMPLE, sample_seed)
+    report.points_invalid = report.points_in - valid
+    if valid < MIN_POINTS:
         raise ScanError(
-            f"only {len(points)} valid points (of {report.points_in}); a tunnel scan needs at least {MIN_POINTS}"
+            f"only {valid} valid points (of {report.points_in}); a tunnel scan needs at least {MIN_POINTS}"
         )
-    rng = np.random.default_rng(sample_seed)
-    sample = points[rng.choice(len(points), size=min(len(points), 300_000), replace=False)]
     centre = np.median(sample, axis=0)
     progress("check", 1, 1)
 
@@ -719,46 +903,65 @@ def reconstruct(
     step = perimeter / per_ring
     ring_step = spacing * math.sqrt(3.0) / 2.0
 
-    # Unwrap every point (in chunks): chainage, girth, radius, and whether it is rock-like.
-    n = len(points)
-    chain = np.empty(n)
-    gir = np.empty(n)
-    rad = np.empty(n)
-    rock = np.empty(n, dtype=bool)
-    for start in range(0, n, CHUNK):
-        part = slice(start, min(n, start + CHUNK))
-        c, u, v = _section(axis, points[part], centre)
-        theta = np.arctan2(v, u)
-        r = np.hypot(u, v)
-        chain[part], gir[part], rad[part] = c, girth.of_angle(theta), r
-        rock[part] = r >= INTERIOR_SHARE * girth.reference_radius(theta)
-        progress("unwrap", part.stop, n)
-
-    # What became of each point: used for the shell, noise, equipment, outside, or the face.
-    status = np.full(n, _USED, dtype=np.int8)
-    status[~rock] = _NOISE
+    # The stretch to rebuild, from the sample (all the points when there are fewer than
+    # SAMPLE): where the rock's points start and end, or where the face begins.
+    theta_s = np.arctan2(v_s, u_s)
+    r_s = np.hypot(u_s, v_s)
+    rock_s = r_s >= INTERIOR_SHARE * girth.reference_radius(theta_s)
     face_chainage = None
     if report.face:
-        face_pick = np.flatnonzero(~rock & (chain > np.percentile(chain, 99.9) - 2.5))
-        theta_f = girth.angle(gir[face_pick])
-        inner = rad[face_pick] < 0.6 * girth.reference_radius(theta_f)
-        face_chainage = float(np.percentile(chain[face_pick][inner], 2))
-    c_lo = float(np.percentile(chain[rock], 0.05))
-    c_hi = float(np.percentile(chain[rock], 99.95)) if face_chainage is None else face_chainage - ring_step
+        theta_f = girth.angle(girth.of_angle(theta_s))
+        pick = ~rock_s & (c_s > np.percentile(c_s, 99.9) - 2.5) & (r_s < 0.6 * girth.reference_radius(theta_f))
+        face_chainage = float(np.percentile(c_s[pick], 2))
+    c_lo = float(np.percentile(c_s[rock_s], 0.05))
+    c_hi = float(np.percentile(c_s[rock_s], 99.95)) if face_chainage is None else face_chainage - ring_step
     if c_hi - c_lo < 4 * ring_step:
         raise ScanError("the scanned stretch of tunnel is too short for the requested spacing")
     rings = int((c_hi - c_lo) / ring_step) + 1
+    del sample, c_s, u_s, v_s, theta_s, r_s, rock_s
+
+    # Second pass, chunk by chunk: every rock point in the stretch becomes one int64 (its cell
+    # above, its radius's float32 bits below: sorting them sorts by cell, then radius); the
+    # face's points are kept; the rest are only counted.
+    keys = np.empty(valid, dtype=np.int64)
+    filled = 0
+    not_rock = outside = 0
+    face_from = c_lo + (rings - 1) * ring_step + 0.5 * ring_step
+    late: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    late_rock = late_other = 0
+    done = 0
+    for chunk in cloud:
+        done += len(chunk)
+        chunk = chunk[np.isfinite(chunk).all(axis=1)]
+        c, u, v = _section(axis, chunk, centre)
+        theta = np.arctan2(v, u)
+        r = np.hypot(u, v)
+        g = girth.of_angle(theta)
+        rock = r >= INTERIOR_SHARE * girth.reference_radius(theta)
+        not_rock += int(len(rock) - np.count_nonzero(rock))
+        ring = np.round((c - c_lo) / ring_step).astype(np.int64)
+        pick = np.flatnonzero(rock & (ring >= 0) & (ring < rings))
+        outside += int(np.count_nonzero(rock)) - len(pick)
+        ring = ring[pick]
+        node = np.mod(np.round(g[pick] / step - 0.5 * (ring % 2)).astype(np.int64), per_ring)
+        bits = r[pick].astype(np.float32).view(np.uint32).astype(np.int64)
+        keys[filled:filled + len(pick)] = ((ring * per_ring + node) << 32) | bits
+        filled += len(pick)
+        if face_chainage is not None:
+            after = np.flatnonzero(c > face_from)
+            theta_late = girth.angle(g[after])
+            after = after[r[after] <= 1.05 * girth.reference_radius(theta_late)]
+            late.append((c[after], r[after], g[after]))
+            late_rock += int(np.count_nonzero(rock[after]))
+            late_other += len(after) - int(np.count_nonzero(rock[after]))
+        progress("unwrap", done, report.points_in)
+    keys = keys[:filled]
 
     progress("filter", 0, 1)
-    ring_all = np.round((chain - c_lo) / ring_step).astype(np.int64)
-    in_range = np.flatnonzero(rock & (ring_all >= 0) & (ring_all < rings))
-    status[rock] = _OUTSIDE
-    ring = ring_all[in_range]
-    del ring_all
-    node = np.mod(np.round(gir[in_range] / step - 0.5 * (ring % 2)).astype(np.int64), per_ring)
-    cell = ring * per_ring + node
-    field, accepted = robust_cell_means(cell, rad[in_range], rings * per_ring, max(0.01, 0.5 * spacing),
-                                        quantile=ROCK_QUANTILE)
+    keys.sort()
+    field, members, accepted = _sorted_cell_means(keys, rings * per_ring, max(0.01, 0.5 * spacing),
+                                                  ROCK_QUANTILE)
+    del keys
     field = field.reshape(rings, per_ring)
     occluded = _occluders(field, spacing)
     field[occluded] = np.nan
@@ -771,11 +974,16 @@ def reconstruct(
     first, last = int(good[0]), int(good[-1])
     if face_chainage is not None:
         last = rings - 1
-    inside = (ring >= first) & (ring <= last)
-    accepted &= ~spiked.ravel()[cell]
-    status[in_range[inside & ~accepted]] = _NOISE
-    status[in_range[inside & accepted & occluded.ravel()[cell]]] = _EQUIPMENT
-    status[in_range[inside & accepted & ~occluded.ravel()[cell]]] = _USED
+    # What became of the points, counted cell by cell: rings outside first..last are outside
+    # the rebuilt stretch; in it, a cell's accepted points are used (equipment where the cell
+    # is occluded; none where it is a spike) and the rest are noise.
+    members = members.reshape(rings, per_ring)
+    accepted = np.where(spiked, 0, accepted.reshape(rings, per_ring))[first:last + 1]
+    kept = occluded[first:last + 1]
+    report.points_equipment = int(accepted[kept].sum())
+    report.points_noise = not_rock - late_other + int(members[first:last + 1].sum() - accepted.sum())
+    report.points_outside = outside - late_rock + int(members[:first].sum() + members[last + 1:].sum())
+    report.points_face = late_rock + late_other
     field = field[first:last + 1]
     rings = last - first + 1
     c_lo += first * ring_step
@@ -811,11 +1019,8 @@ def reconstruct(
     girth_out = node_girth.ravel()
 
     if face_chainage is not None:
-        late = np.flatnonzero(chain > node_chainage[-1] + 0.5 * ring_step)
-        theta_late = girth.angle(gir[late])
-        late = late[rad[late] <= 1.05 * girth.reference_radius(theta_late)]
-        status[late] = _FACE
-        fv, ff, fc, fg = _face(axis, chain[late], rad[late], girth.angle(gir[late]),
+        chain, rad, gir = (np.concatenate(column) for column in zip(*late, strict=True))
+        fv, ff, fc, fg = _face(axis, chain, rad, girth.angle(gir),
                                u[-1], v[-1], node_girth[-1] / perimeter, node_chainage[-1],
                                (rings - 1) * per_ring, len(vertices), spacing)
         vertices = np.vstack([vertices, fv])
@@ -823,11 +1028,6 @@ def reconstruct(
         chainage_out = np.concatenate([chainage_out, fc])
         girth_out = np.concatenate([girth_out, fg])
         labels = np.concatenate([labels, np.full(len(fv), regions.FACE, np.int32)])
-    counts = np.bincount(status, minlength=5)
-    report.points_noise = int(counts[_NOISE])
-    report.points_equipment = int(counts[_EQUIPMENT])
-    report.points_outside = int(counts[_OUTSIDE])
-    report.points_face = int(counts[_FACE])
     progress("triangulate", 1, 1)
 
     # Simulator frame: axis start at the origin, y along its first tangent, invert at z = 0.

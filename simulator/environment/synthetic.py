@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -104,6 +105,61 @@ def _duct_blocks(origin: np.ndarray, target: np.ndarray, centre_xz: np.ndarray,
     return hit & (t < 0.999) & (y >= y_range[0]) & (y <= y_range[1])
 
 
+class _Scanner:
+    """What every batch of a simulated scan is drawn from: the setups and per-triangle weights."""
+
+    def __init__(self, truth: Surface, setup_every: float, duct: bool, outliers: float) -> None:
+        self.setups = _setups(truth, setup_every)
+        v, f = truth.vertices, truth.faces
+        corner = v[f]
+        normal = np.cross(corner[:, 1] - corner[:, 0], corner[:, 2] - corner[:, 0])
+        area = 0.5 * np.linalg.norm(normal, axis=1)
+        normal /= np.maximum(2.0 * area, 1e-300)[:, None]
+        centre = corner.mean(axis=1)
+        station = np.clip(np.round(truth.chainage[f].mean(axis=1) / setup_every - 0.5), 0, len(self.setups) - 1)
+        self.station = station.astype(np.int64)
+        ray = centre - self.setups[self.station]
+        distance = np.linalg.norm(ray, axis=1)
+        cosine = np.abs(np.einsum("ij,ij->i", normal, ray)) / np.maximum(distance, 1e-9)
+        # Expected returns per triangle: area x range falloff x incidence.
+        weight = area * np.minimum(1.0, (REFERENCE_RANGE_M / distance) ** 2) * cosine
+        self.share = weight / weight.sum()
+        self.rock_area = float(area.sum())
+        self.is_invert = (truth.region_id[f] == regions.INVERT).all(axis=1)
+        shell = truth.region_id != regions.FACE
+        crown = float(v[shell, 2].max())
+        self.duct_centre = np.array([DUCT_OFFSET_M, crown - DUCT_BELOW_CROWN_M])
+        self.duct_range = (float(v[:, 1].min()), float(v[:, 1].max()) - 5.0)
+        self.truth, self.duct, self.outliers = truth, duct, outliers
+
+    def batch(self, wanted: int, rng: np.random.Generator) -> np.ndarray:
+        """About ``wanted`` returns (fewer: some fall in shadows), simulator frame, (k, 3)."""
+        v, f = self.truth.vertices, self.truth.faces
+        counts = rng.multinomial(wanted, self.share)
+        tri = np.repeat(np.arange(len(f)), counts)
+        p = _sample_in(v, f, tri, rng)
+        origin = self.setups[self.station[tri]]
+        horizontal = np.hypot(p[:, 0] - origin[:, 0], p[:, 1] - origin[:, 1])
+        keep = ~(self.is_invert[tri] & (horizontal < TRIPOD_SHADOW_M))
+        if self.duct:
+            keep &= ~_duct_blocks(origin, p, self.duct_centre, self.duct_range)
+        p, origin = p[keep], origin[keep]
+        ray = p - origin
+        distance = np.linalg.norm(ray, axis=1)
+        if self.duct:
+            p, origin, ray, distance = _with_duct_points(p, origin, ray, distance, self.duct_centre,
+                                                         self.duct_range, self.rock_area, rng)
+        sigma = NOISE_M + NOISE_PER_M * distance
+        direction = ray / distance[:, None]
+        p = p + (sigma * rng.standard_normal(len(p)))[:, None] * direction
+        stray = rng.random(len(p))
+        dust = stray < self.outliers
+        behind = (stray >= self.outliers) & (stray < 1.2 * self.outliers)
+        p[dust] = origin[dust] + ray[dust] * rng.uniform(0.15, 0.9, int(dust.sum()))[:, None]
+        p[behind] += direction[behind] * rng.uniform(0.2, 1.0, int(behind.sum()))[:, None]
+        return p
+
+
 def synthetic_scan(
     truth: Surface,
     points: int = 200_000,
@@ -125,59 +181,64 @@ def synthetic_scan(
     bearing_deg, offset : the rigid move into survey-like coordinates (degrees, metres)
     """
     rng = np.random.default_rng(seed)
-    setups = _setups(truth, setup_every)
-    v, f = truth.vertices, truth.faces
-    corner = v[f]
-    normal = np.cross(corner[:, 1] - corner[:, 0], corner[:, 2] - corner[:, 0])
-    area = 0.5 * np.linalg.norm(normal, axis=1)
-    normal /= np.maximum(2.0 * area, 1e-300)[:, None]
-    centre = corner.mean(axis=1)
-    station = np.clip(np.round(truth.chainage[f].mean(axis=1) / setup_every - 0.5), 0, len(setups) - 1)
-    station = station.astype(np.int64)
-    ray = centre - setups[station]
-    distance = np.linalg.norm(ray, axis=1)
-    cosine = np.abs(np.einsum("ij,ij->i", normal, ray)) / np.maximum(distance, 1e-9)
-    # Expected returns per triangle: area x range falloff x incidence.
-    weight = area * np.minimum(1.0, (REFERENCE_RANGE_M / distance) ** 2) * cosine
-    is_invert = (truth.region_id[f] == regions.INVERT).all(axis=1)
-    shell = truth.region_id != regions.FACE
-    crown = float(v[shell, 2].max())
-    duct_centre = np.array([DUCT_OFFSET_M, crown - DUCT_BELOW_CROWN_M])
-    duct_range = (float(v[:, 1].min()), float(v[:, 1].max()) - 5.0)
-
+    scanner = _Scanner(truth, setup_every, duct, outliers)
     kept: list[np.ndarray] = []
     total = 0
     while total < points:
-        wanted = int(1.2 * (points - total)) + 1000
-        counts = rng.multinomial(wanted, weight / weight.sum())
-        tri = np.repeat(np.arange(len(f)), counts)
-        p = _sample_in(v, f, tri, rng)
-        origin = setups[station[tri]]
-        horizontal = np.hypot(p[:, 0] - origin[:, 0], p[:, 1] - origin[:, 1])
-        keep = ~(is_invert[tri] & (horizontal < TRIPOD_SHADOW_M))
-        if duct:
-            keep &= ~_duct_blocks(origin, p, duct_centre, duct_range)
-        p, origin = p[keep], origin[keep]
-        ray = p - origin
-        distance = np.linalg.norm(ray, axis=1)
-        if duct:
-            p, origin, ray, distance = _with_duct_points(p, origin, ray, distance, duct_centre,
-                                                         duct_range, float(area.sum()), rng)
-        sigma = NOISE_M + NOISE_PER_M * distance
-        direction = ray / distance[:, None]
-        p = p + (sigma * rng.standard_normal(len(p)))[:, None] * direction
-        stray = rng.random(len(p))
-        dust = stray < outliers
-        behind = (stray >= outliers) & (stray < 1.2 * outliers)
-        p[dust] = origin[dust] + ray[dust] * rng.uniform(0.15, 0.9, int(dust.sum()))[:, None]
-        p[behind] += direction[behind] * rng.uniform(0.2, 1.0, int(behind.sum()))[:, None]
+        p = scanner.batch(int(1.2 * (points - total)) + 1000, rng)
         kept.append(p)
         total += len(p)
     cloud = np.concatenate(kept)
     if len(cloud) > points:
         cloud = cloud[np.sort(rng.choice(len(cloud), points, replace=False))]
     matrix = _transform(bearing_deg, offset)
-    return SyntheticScan(cloud @ matrix[:3, :3].T + matrix[:3, 3], truth, matrix, setups)
+    return SyntheticScan(cloud @ matrix[:3, :3].T + matrix[:3, 3], truth, matrix, scanner.setups)
+
+
+def write_scan(
+    truth: Surface,
+    path: str | Path,
+    points: int,
+    setup_every: float = 10.0,
+    duct: bool = True,
+    outliers: float = 0.005,
+    seed: int = 0,
+    bearing_deg: float = 37.0,
+    offset: tuple[float, float, float] = (512_000.0, 6_810_000.0, 312.0),
+    batch: int = 1_000_000,
+) -> SyntheticScan:
+    """Simulate a scan as :func:`synthetic_scan` does and write it to a LAS/LAZ file as it goes.
+
+    The points are drawn ``batch`` at a time and written at once, so a scan of any size needs
+    only one batch's memory. Coordinates are stored in millimetres (LAS scale 0.001). The
+    returned scan holds no points (``points`` is empty): they are in the file.
+    """
+    import laspy
+
+    path = Path(path)
+    if path.suffix.lower() not in (".las", ".laz"):
+        raise ValueError(f"{path.name}: a synthetic scan is written as .las or .laz")
+    rng = np.random.default_rng(seed)
+    scanner = _Scanner(truth, setup_every, duct, outliers)
+    matrix = _transform(bearing_deg, offset)
+    # Offsets below every point: the truth's bounds, less a margin for multipath returns.
+    lo, hi = truth.vertices.min(axis=0), truth.vertices.max(axis=0)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    header = laspy.LasHeader(point_format=3, version="1.2")
+    header.offsets = np.floor((corners @ matrix[:3, :3].T + matrix[:3, 3]).min(axis=0)) - 10.0
+    header.scales = np.array([0.001, 0.001, 0.001])
+    written = 0
+    with laspy.open(path, mode="w", header=header) as writer:
+        while written < points:
+            p = scanner.batch(batch, rng)
+            if written + len(p) > points:
+                p = p[np.sort(rng.choice(len(p), points - written, replace=False))]
+            p = p @ matrix[:3, :3].T + matrix[:3, 3]
+            record = laspy.ScaleAwarePointRecord.zeros(len(p), header=header)
+            record.x, record.y, record.z = p[:, 0], p[:, 1], p[:, 2]
+            writer.write_points(record)
+            written += len(p)
+    return SyntheticScan(np.zeros((0, 3)), truth, matrix, scanner.setups)
 
 
 def _with_duct_points(p: np.ndarray, origin: np.ndarray, ray: np.ndarray, distance: np.ndarray,

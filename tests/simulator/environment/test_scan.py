@@ -108,6 +108,21 @@ def test_every_point_cloud_format_reads_the_same_points(tmp_path, suffix):
     assert np.abs(loaded - points).max() < 0.002
 
 
+@pytest.mark.parametrize("suffix", [".laz", ".ply", ".xyz"])
+def test_a_file_read_in_chunks_rebuilds_the_tunnel_its_points_read_whole_do(tmp_path, monkeypatch, suffix):
+    # A small sample and small chunks, so that the sample is drawn across many chunks.
+    monkeypatch.setattr(scan, "SAMPLE", 40_000)
+    path = scans.write(scans.straight_scan().points, tmp_path / f"cloud{suffix}")
+    whole, whole_report = scan.reconstruct(scan.load_points(path), spacing=scans.SPACING)
+    monkeypatch.setattr(scan, "CHUNK", 7_001)
+    chunked, report = scan.reconstruct(scan.open_points(path), spacing=scans.SPACING)
+    assert report == whole_report and report.face and report.points_equipment > 0
+    assert np.array_equal(chunked.vertices, whole.vertices)
+    assert np.array_equal(chunked.faces, whole.faces)
+    assert np.array_equal(chunked.region_id, whole.region_id)
+    assert chunked.meta["to_source"] == whole.meta["to_source"]
+
+
 def test_units_scale_the_points(tmp_path):
     points = scans.straight_scan().points[:2000]
     path = scans.write(points * 1000.0, tmp_path / "cloud.csv")
