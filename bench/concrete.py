@@ -67,15 +67,16 @@ def ray_directions(axis: np.ndarray, ray_uv: np.ndarray) -> np.ndarray:
 
 
 def length_for(vertices: int, spacing: float) -> float:
-    """Tunnel length, m (a multiple of 0.5, at least 28), whose tunnel has about ``vertices``.
+    """Tunnel length, m (a multiple of 0.5, at least 28), whose tunnel has at least ``vertices``.
 
-    A tunnel's vertex count is linear in its length at a given spacing (rings of the same
-    profile plus one face); two short tunnels give the line.
+    A tunnel's vertex count is close to linear in its length at a given spacing (rings of the
+    same profile plus one face); two short tunnels give the line, and half a metre more makes
+    up for what the line misses.
     """
     short = procedural.horseshoe_tunnel(length=4.0, spacing=spacing, seed=3).vertices.shape[0]
     longer = procedural.horseshoe_tunnel(length=8.0, spacing=spacing, seed=3).vertices.shape[0]
     per_metre = (longer - short) / 4.0
-    return max(28.0, math.ceil(2.0 * (4.0 + (vertices - short) / per_metre)) / 2.0)
+    return max(28.0, math.ceil(2.0 * (4.0 + (vertices - short) / per_metre)) / 2.0 + 0.5)
 
 
 def main() -> int:
@@ -83,7 +84,7 @@ def main() -> int:
     parser.add_argument("--spacing", type=float, default=0.025, help="vertex spacing, m")
     parser.add_argument("--length", type=float, default=28.0, help="tunnel length, m")
     parser.add_argument("--vertices", type=int, default=None,
-                        help="about this many vertices instead: the tunnel at --spacing made as long as needed")
+                        help="at least this many vertices instead: the tunnel at --spacing made as long as needed")
     parser.add_argument("--steps", type=int, default=300, help="timed spray steps (>= 200)")
     parser.add_argument("--rays", type=int, default=1024)
     parser.add_argument("--samples", type=int, default=8, help="steps compared against Embree")

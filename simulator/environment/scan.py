@@ -23,7 +23,12 @@ Reading: PLY (trimesh), XYZ/CSV/TXT/PTS text (x y z first, extra columns ignored
 6. **Frame**: the result is moved into the simulator frame (axis start at the origin, y along
    the tunnel, z up with the invert at 0); ``meta["to_source"]`` maps it back to the input.
 
-Ten million points take well under a minute on two cores and under 3 GB (bench/environment.py).
+A cloud is never held whole: a file (:func:`open_points`) is read twice, in chunks of
+:data:`CHUNK` points, once for a random sample of :data:`SAMPLE` points (axis, profile, face and
+the stretch to rebuild come from it) and once to reduce every point to its grid cell as it
+streams; what is kept is one int64 for each rock point (its cell and its radius, sorted to
+find each cell's statistics), not the points' coordinates. ``bench/environment.py`` measures
+the time and peak memory of ten million points or more.
 """
 
 from __future__ import annotations
