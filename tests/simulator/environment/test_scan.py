@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from simulator.environment import regions, scan
+from simulator.environment import regions, scan, synthetic
 from tests.simulator.environment import scans
 from tests.simulator.environment.helpers import boundary_loops, edge_lengths, is_manifold
 
@@ -121,6 +121,19 @@ def test_a_file_read_in_chunks_rebuilds_the_tunnel_its_points_read_whole_do(tmp_
     assert np.array_equal(chunked.faces, whole.faces)
     assert np.array_equal(chunked.region_id, whole.region_id)
     assert chunked.meta["to_source"] == whole.meta["to_source"]
+
+
+def test_a_scan_drawn_into_a_file_batch_by_batch_rebuilds_like_one_drawn_in_memory(tmp_path):
+    truth = scans.straight_scan().truth
+    path = tmp_path / "drawn.laz"
+    written = synthetic.write_scan(truth, path, points=160_000, setup_every=6.0, seed=5, batch=50_000)
+    assert len(scan.load_points(path)) == 160_000
+    surface, report = scan.reconstruct(scan.open_points(path), spacing=scans.SPACING)
+    assert report.face and report.points_equipment > 0
+    rebuilt = in_truth_frame(written, surface)
+    distance = scans.surface_distances(rebuilt, surface.faces, truth.vertices, truth.faces)
+    assert distance.mean() < 0.02
+    assert np.percentile(distance, 95) < 0.04
 
 
 def test_units_scale_the_points(tmp_path):
