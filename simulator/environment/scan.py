@@ -178,11 +178,16 @@ def open_points(path: str | Path, units: str = "m", progress: Progress = _quiet)
     else:
         read = _text_reader(path)
 
+    passes = [0]
+
     def chunks() -> Iterator[np.ndarray]:
+        # Only the first pass reports reading: a reconstruction reports its second as "unwrap".
+        passes[0] += 1
         count = 0
         for chunk, done, total in read():
             count += len(chunk)
-            progress("read", done, total)
+            if passes[0] == 1:
+                progress("read", done, total)
             yield chunk * scale if scale != 1.0 else chunk
         if count == 0:
             raise ScanError(f"{path}: the file holds no points")
@@ -878,8 +883,8 @@ def reconstruct(
         raise ScanError(f"spacing {spacing:g} m is outside 0.005-1 m")
     cloud = points if isinstance(points, PointSource) else PointSource.of_array(points)
     report = ScanReport()
-    progress("check", 0, 1)
     sample, report.points_in, valid = _sample(cloud, SAMPLE, sample_seed)
+    progress("check", 0, 1)
     report.points_invalid = report.points_in - valid
     if valid < MIN_POINTS:
         raise ScanError(
@@ -947,6 +952,8 @@ def reconstruct(
         ring = np.round((c - c_lo) / ring_step).astype(np.int64)
         pick = np.flatnonzero(rock & (ring >= 0) & (ring < rings))
         outside += int(np.count_nonzero(rock)) - len(pick)
+        if filled + len(pick) > len(keys):
+            raise ScanError(f"{cloud.name}: the points changed while they were read")
         ring = ring[pick]
         node = np.mod(np.round(g[pick] / step - 0.5 * (ring % 2)).astype(np.int64), per_ring)
         bits = r[pick].astype(np.float32).view(np.uint32).astype(np.int64)
@@ -960,6 +967,8 @@ def reconstruct(
             late_rock += int(np.count_nonzero(rock[after]))
             late_other += len(after) - int(np.count_nonzero(rock[after]))
         progress("unwrap", done, report.points_in)
+    if done != report.points_in:
+        raise ScanError(f"{cloud.name}: the points changed while they were read")
     keys = keys[:filled]
 
     progress("filter", 0, 1)

@@ -136,6 +136,19 @@ def test_a_scan_drawn_into_a_file_batch_by_batch_rebuilds_like_one_drawn_in_memo
     assert np.percentile(distance, 95) < 0.04
 
 
+def test_a_cloud_that_changes_between_its_two_readings_is_refused():
+    points = scans.straight_scan().points
+    readings = []
+
+    def chunks():
+        readings.append(1)
+        yield points if len(readings) == 1 else points[:-1000]
+
+    with pytest.raises(scan.ScanError, match="changed while"):
+        scan.reconstruct(scan.PointSource(chunks, "cloud.laz"), spacing=scans.SPACING)
+    assert len(readings) == 2
+
+
 def test_units_scale_the_points(tmp_path):
     points = scans.straight_scan().points[:2000]
     path = scans.write(points * 1000.0, tmp_path / "cloud.csv")
