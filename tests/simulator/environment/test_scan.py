@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from simulator.environment import regions, scan
+from simulator.environment import regions, scan, synthetic
 from tests.simulator.environment import scans
 from tests.simulator.environment.helpers import boundary_loops, edge_lengths, is_manifold
 
@@ -106,6 +106,47 @@ def test_every_point_cloud_format_reads_the_same_points(tmp_path, suffix):
     loaded = scan.load_points(path)
     assert loaded.shape == points.shape
     assert np.abs(loaded - points).max() < 0.002
+
+
+@pytest.mark.parametrize("suffix", [".laz", ".ply", ".xyz"])
+def test_a_file_read_in_chunks_rebuilds_the_tunnel_its_points_read_whole_do(tmp_path, monkeypatch, suffix):
+    # A small sample and small chunks, so that the sample is drawn across many chunks.
+    monkeypatch.setattr(scan, "SAMPLE", 40_000)
+    path = scans.write(scans.straight_scan().points, tmp_path / f"cloud{suffix}")
+    whole, whole_report = scan.reconstruct(scan.load_points(path), spacing=scans.SPACING)
+    monkeypatch.setattr(scan, "CHUNK", 7_001)
+    chunked, report = scan.reconstruct(scan.open_points(path), spacing=scans.SPACING)
+    assert report == whole_report and report.face and report.points_equipment > 0
+    assert np.array_equal(chunked.vertices, whole.vertices)
+    assert np.array_equal(chunked.faces, whole.faces)
+    assert np.array_equal(chunked.region_id, whole.region_id)
+    assert chunked.meta["to_source"] == whole.meta["to_source"]
+
+
+def test_a_scan_drawn_into_a_file_batch_by_batch_rebuilds_like_one_drawn_in_memory(tmp_path):
+    truth = scans.straight_scan().truth
+    path = tmp_path / "drawn.laz"
+    written = synthetic.write_scan(truth, path, points=160_000, setup_every=6.0, seed=5, batch=50_000)
+    assert len(scan.load_points(path)) == 160_000
+    surface, report = scan.reconstruct(scan.open_points(path), spacing=scans.SPACING)
+    assert report.face and report.points_equipment > 0
+    rebuilt = in_truth_frame(written, surface)
+    distance = scans.surface_distances(rebuilt, surface.faces, truth.vertices, truth.faces)
+    assert distance.mean() < 0.02
+    assert np.percentile(distance, 95) < 0.04
+
+
+def test_a_cloud_that_changes_between_its_two_readings_is_refused():
+    points = scans.straight_scan().points
+    readings = []
+
+    def chunks():
+        readings.append(1)
+        yield points if len(readings) == 1 else points[:-1000]
+
+    with pytest.raises(scan.ScanError, match="changed while"):
+        scan.reconstruct(scan.PointSource(chunks, "cloud.laz"), spacing=scans.SPACING)
+    assert len(readings) == 2
 
 
 def test_units_scale_the_points(tmp_path):
