@@ -1096,7 +1096,7 @@ def _labels(radius: np.ndarray, theta: np.ndarray, spacing: float) -> np.ndarray
     tv = np.roll(v, -w, axis=1) - np.roll(v, w, axis=1)
     normal = np.column_stack([tv.ravel(), -tu.ravel()])
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    return regions.classify_profile(normal).reshape(rings, per_ring)
+    return regions.classify_profile(normal, per_ring=per_ring).reshape(rings, per_ring)
 
 
 def _face(axis: Axis, chain: np.ndarray, rad: np.ndarray, theta: np.ndarray,
