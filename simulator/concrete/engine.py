@@ -484,7 +484,8 @@ class ConcreteEngine:
                np.empty(count, dtype=np.int8))
         self._last_stats = kernels.cast_cone(
             nozzle, axis, e1, e2, tan_half, float(max_range), np.ascontiguousarray(ray_uv, dtype=np.float64),
-            env.vertices, env.faces, env.seg_lo, env.seg_hi, env.seg_block_ptr, env.block_lo,
+            env.vertices, env.faces, env.seg_lo, env.seg_hi, env.seg_grid, env.seg_grid_frame, env.seg_block_ptr,
+            env.block_lo,
             env.block_hi, env.block_cluster_ptr, env.cluster_lo, env.cluster_hi, env.cluster_face_ptr,
             env.cluster_vertex_ptr, env.cluster_vertex, env.face_corner, self._cluster_buf, GRID_SCALE, *out,
             np.empty((count, 3)),
@@ -502,7 +503,7 @@ class ConcreteEngine:
         tri, t, bu, bv, side = self._axis_out
         kernels.cast_cone(
             nozzle, axis, e1, e2, 1e-9, math.inf, self._axis_uv, env.vertices, env.faces, env.seg_lo,
-            env.seg_hi, env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr,
+            env.seg_hi, env.seg_grid, env.seg_grid_frame, env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr,
             env.cluster_lo, env.cluster_hi, env.cluster_face_ptr, env.cluster_vertex_ptr, env.cluster_vertex,
             env.face_corner, self._cluster_buf, GRID_SCALE,
             tri, t, bu, bv, side, self._axis_dir,
@@ -582,7 +583,7 @@ class ConcreteEngine:
             env.seg_block_ptr, env.block_lo, env.block_hi, env.block_cluster_ptr, env.cluster_lo,
             env.cluster_hi, env.cluster_face_ptr, env.cluster_vertex_ptr, env.cluster_vertex, env.face_corner,
             env.face_cluster, env.cluster_block, env.vertex_segment,
-            env.seg_version, *self._work_head, self.fresh, self.fresh_time, *self._work_tail,
+            env.seg_version, env.seg_grid, env.seg_cell, env.seg_grid_frame, *self._work_head, self.fresh, self.fresh_time, *self._work_tail,
         )
         if self._threads == 1:
             n_touched, n_fell = kernels.spray_step(*args)

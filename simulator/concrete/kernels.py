@@ -198,8 +198,53 @@ def _row_terms(local, k):
 
 
 @njit(cache=True)
+def _segments_near(origin, axis, limit, max_range, seg_grid, seg_grid_frame, n_segments):
+    """The segments a cast within ``max_range`` may hit, ascending: those whose grid cells meet
+    the box of the capped cone (nozzle to nozzle + max_range axis, widened by max_range times
+    ``limit``, the rays' largest gnomonic radius, and by seg_grid_frame[4], how far a segment's
+    bounds reach beyond its cell). Returns (count, segments); count == n_segments (segments
+    unused) means every segment: no range limit, a box over most of the grid, or a nozzle off
+    the numbers. A hit within reach lies in that box, so a segment outside it holds none.
+    """
+    if not (max_range < np.inf) or n_segments == 0:
+        return n_segments, np.empty(0, dtype=np.int32)
+    size = seg_grid_frame[3]
+    # the rounding of the cells' edges and of the cast's own sums, with room to spare
+    widen = max_range * limit + seg_grid_frame[4] + 1e-6
+    first = np.empty(3, dtype=np.int64)
+    last = np.empty(3, dtype=np.int64)
+    dims = (seg_grid.shape[1], seg_grid.shape[0], seg_grid.shape[2])  # x, y, z
+    count = 1
+    for j in range(3):
+        a = origin[j]
+        b = origin[j] + max_range * axis[j]
+        lo = (min(a, b) - widen - seg_grid_frame[j]) / size
+        hi = (max(a, b) + widen - seg_grid_frame[j]) / size
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            return n_segments, np.empty(0, dtype=np.int32)
+        if hi < 0.0 or lo >= dims[j]:
+            return 0, np.empty(0, dtype=np.int32)
+        first[j] = int(math.floor(max(lo, 0.0)))
+        last[j] = int(math.floor(min(hi, dims[j] - 1.0)))
+        count *= last[j] - first[j] + 1
+    if count >= n_segments:
+        return n_segments, np.empty(0, dtype=np.int32)
+    visit = np.empty(count, dtype=np.int32)
+    n = 0
+    # the grid's (y, x, z) order is the segments' order
+    for y in range(first[1], last[1] + 1):
+        for x in range(first[0], last[0] + 1):
+            for z in range(first[2], last[2] + 1):
+                s = seg_grid[y, x, z]
+                if s >= 0:
+                    visit[n] = s
+                    n += 1
+    return n, visit
+
+
+@njit(cache=True)
 def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo, seg_hi,
-              seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
+              seg_grid, seg_grid_frame, seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
               cluster_face_ptr, cluster_vertex_ptr, cluster_vertex, face_corner, cluster_buf, grid_scale,
               out_tri, out_t, out_u, out_v, out_side, out_dir):
     """Cast the rays of one jet against the current surface.
@@ -209,7 +254,8 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
     max_range   : hits farther than this from the nozzle are misses, m (np.inf: no limit)
     ray_uv      : (N, 2) ray directions in the gnomonic plane: dir = axis + u e1 + v e2, normalised
     vertices (n, 3) float64 m, faces (m, 3) int32, segment, block and cluster ranges and bounds,
-    each cluster's vertices and each triangle's corners among them: the Environment's arrays;
+    each cluster's vertices and each triangle's corners among them, the segment grid
+    (seg_grid, seg_grid_frame): the Environment's arrays;
     cluster_buf : (c,) int32 workspace; grid_scale : bins per
     square root of the triangles in the cone
     out_tri (N,) int32 hit triangle or -1; out_t (N,) distance m (inf on a miss);
@@ -225,7 +271,9 @@ def cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces
     limit = tan_half * (1.0 + 1e-7) + 1e-12
     n_clusters = 0
     n_faces = 0
-    for s in range(seg_lo.shape[0]):
+    n_visit, visit = _segments_near(origin, axis, limit, max_range, seg_grid, seg_grid_frame, seg_lo.shape[0])
+    for q in range(n_visit):
+        s = visit[q] if n_visit < seg_lo.shape[0] else q
         if not _sphere_in_cone(seg_lo, seg_hi, s, origin, axis, cos_h, sin_h, max_range):
             continue
         stats[0] += 1
@@ -838,7 +886,8 @@ def apply_layer(touched, delta, thickness, fresh, fresh_time, now, set_time, res
 def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, stale, stale_mark, stale_count, face_cluster,
                      cluster_vertex_ptr, cluster_vertex, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
                      block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
-                     seg_lo, seg_hi, seg_version, vertex_mark, cluster_mark, segment_mark, stamp):
+                     seg_lo, seg_hi, seg_version, seg_cell, seg_grid_frame, vertex_mark, cluster_mark, segment_mark,
+                     stamp):
     """Bring cluster and segment bounds and versions up to date after ``touched`` moved, and
     mark the normals that moved with them as stale.
 
@@ -851,7 +900,8 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, stale, stale_mark
     blocks are refit; every segment holding a vertex of the one-ring gets its bounds recomputed exactly
     (its blocks, which hold the triangles it draws, and the vertices it owns that none of those
     triangles uses: ``seg_loose[seg_loose_ptr[s]:seg_loose_ptr[s + 1]]``, see
-    :func:`loose_vertices`) and its version bumped. cluster_mark must be as long as the larger
+    :func:`loose_vertices`) and its version bumped, and seg_grid_frame[4] grows to cover how far
+    it reaches beyond its grid cell (seg_cell). cluster_mark must be as long as the larger
     of the cluster and block counts.
     Returns (vertices of the one-ring, clusters refit, segments updated).
     """
@@ -926,6 +976,12 @@ def refresh_geometry(touched, faces, vf_ptr, vf_idx, vertices, stale, stale_mark
                                                  lo0, lo1, lo2, hi0, hi1, hi2)
         seg_lo[s, 0], seg_lo[s, 1], seg_lo[s, 2] = lo0, lo1, lo2
         seg_hi[s, 0], seg_hi[s, 1], seg_hi[s, 2] = hi0, hi1, hi2
+        size = seg_grid_frame[3]
+        reach = seg_grid_frame[4]
+        for j in range(3):
+            cell_lo = seg_grid_frame[j] + seg_cell[s, j] * size
+            reach = max(reach, cell_lo - seg_lo[s, j], seg_hi[s, j] - (cell_lo + size))
+        seg_grid_frame[4] = reach
     return n_ring, n_clusters, n_segments
 
 
@@ -1059,7 +1115,8 @@ def _spray_jet(draws, sigma_ratio, tan_half, golden, direction, ray_uv, shares, 
 
 
 @njit(cache=True)
-def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg_hi, seg_block_ptr,
+def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg_hi, seg_grid, seg_grid_frame,
+               seg_block_ptr,
                block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr,
                cluster_vertex_ptr, cluster_vertex, face_corner, cluster_buf, grid_scale, out_tri, out_t, out_u, out_v, out_side, out_dir, aim):
     """The axis (row N): cast alone without the range limit where the cone's cast missed it;
@@ -1068,7 +1125,7 @@ def _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg
     axis, e1, e2 = basis[2], basis[0], basis[1]
     if out_side[n] == MISS:
         cast_cone(origin, axis, e1, e2, 1e-9, np.inf, ray_uv[n:], vertices, faces, seg_lo, seg_hi,
-                  seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
+                  seg_grid, seg_grid_frame, seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
                   cluster_face_ptr, cluster_vertex_ptr, cluster_vertex, face_corner, cluster_buf, grid_scale,
                   out_tri[n:], out_t[n:], out_u[n:],
                   out_v[n:], out_side[n:], out_dir[n:])
@@ -1098,7 +1155,7 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
                  residual, removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster,
                  cluster_vertex_ptr, cluster_vertex, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr, block_lo,
                  block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose, seg_lo, seg_hi,
-                 seg_version, visit, cluster_mark, segment_mark, refresh_stamp, touched_log, touched_total, params,
+                 seg_version, seg_cell, seg_grid_frame, visit, cluster_mark, segment_mark, refresh_stamp, touched_log, touched_total, params,
                  vv_ptr, vv_idx, touched_mark, deposit_stamp):
     """The slump (:func:`slump_layer`, with params[RAY_PARAMS:] its slope and least normal z,
     ``fell`` as its queue and ``visit`` marked with refresh_stamp - 1), the new layer and sag
@@ -1130,7 +1187,8 @@ def _spray_layer(n_touched, side, touched, delta, thickness, fresh, fresh_time, 
                          face_cluster,
                          cluster_vertex_ptr, cluster_vertex, cluster_lo, cluster_hi, cluster_block, block_cluster_ptr,
                          block_lo, block_hi, vertex_segment, seg_block_ptr, seg_loose_ptr, seg_loose,
-                         seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark, refresh_stamp)
+                         seg_lo, seg_hi, seg_version, seg_cell, seg_grid_frame, visit, cluster_mark, segment_mark,
+                         refresh_stamp)
     return n_touched, n_fell
 
 
@@ -1139,7 +1197,8 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
                params, set_time, sag_gain, radius, sag_wall, sag_overhead, residual, vertices, faces, rest_normals,
                stale, stale_mark, stale_count, touched_log, touched_total, rest_vertices, thickness, vertex_area,
                vv_ptr, vv_idx, vf_ptr, vf_idx, seg_lo, seg_hi, seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr,
-               cluster_vertex_ptr, cluster_vertex, face_corner, face_cluster, cluster_block, vertex_segment, seg_version, golden, grid_scale, seg_loose_ptr, seg_loose,
+               cluster_vertex_ptr, cluster_vertex, face_corner, face_cluster, cluster_block, vertex_segment, seg_version,
+               seg_grid, seg_cell, seg_grid_frame, golden, grid_scale, seg_loose_ptr, seg_loose,
                cluster_buf, fresh, fresh_time, ray_uv, shares, basis, out_tri, out_t, out_u, out_v, out_side, ray_dir, visit,
                face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates, delta, touched_mark,
                touched, removed, fell, cluster_mark, segment_mark, ray_out, ray_slot, slot_ray_ptr, slot_rays, weight,
@@ -1173,12 +1232,13 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
     _spray_jet(draws, sigma_ratio, tan_half, golden, direction, ray_uv, shares, basis)
     axis, e1, e2 = basis[2], basis[0], basis[1]
     cone = cast_cone(origin, axis, e1, e2, tan_half, max_range, ray_uv, vertices, faces, seg_lo, seg_hi,
-                     seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
+                     seg_grid, seg_grid_frame, seg_block_ptr, block_lo, block_hi, block_cluster_ptr, cluster_lo, cluster_hi,
                      cluster_face_ptr, cluster_vertex_ptr, cluster_vertex, face_corner, cluster_buf, grid_scale,
                      out_tri, out_t, out_u, out_v, out_side, ray_dir)
     for j in range(4):
         stats[j] = cone[j]
-    _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg_hi, seg_block_ptr, block_lo,
+    _spray_aim(origin, basis, ray_uv, vertices, faces, rest_normals, seg_lo, seg_hi, seg_grid, seg_grid_frame,
+               seg_block_ptr, block_lo,
                block_hi, block_cluster_ptr, cluster_lo, cluster_hi, cluster_face_ptr, cluster_vertex_ptr,
                cluster_vertex, face_corner, cluster_buf, grid_scale,
                out_tri, out_t, out_u, out_v, out_side, ray_dir, aim)
@@ -1194,8 +1254,8 @@ def spray_step(draws, sigma_ratio, tan_half, origin, direction, max_range, volum
         removed, fell, sums, faces, vf_ptr, vf_idx, stale, stale_mark, stale_count, face_cluster, cluster_vertex_ptr, cluster_vertex,
         cluster_lo,
         cluster_hi, cluster_block, block_cluster_ptr, block_lo, block_hi, vertex_segment, seg_block_ptr,
-        seg_loose_ptr, seg_loose, seg_lo, seg_hi, seg_version, visit, cluster_mark, segment_mark,
-        stamp + n + 2, touched_log, touched_total, params, vv_ptr, vv_idx, touched_mark, stamp)
+        seg_loose_ptr, seg_loose, seg_lo, seg_hi, seg_version, seg_cell, seg_grid_frame, visit, cluster_mark,
+        segment_mark, stamp + n + 2, touched_log, touched_total, params, vv_ptr, vv_idx, touched_mark, stamp)
     return n_touched, n_fell
 
 

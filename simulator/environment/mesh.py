@@ -72,6 +72,33 @@ class MeshError(ValueError):
     """A mesh that cannot become an Environment; the message says what is wrong and where."""
 
 
+def _segment_grid(rest_vertices: np.ndarray, seg_vertex_ptr: np.ndarray, segment_size: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The grid of boxes the segments are the cells of (see ``segment_and_order``), found again
+    from the rest vertices: (grid (dy, dx, dz) int32, each cell's segment or -1; seg_cell (k, 3)
+    int64, each segment's cell as (x, y, z); frame (5,) float64: the grid's lowest corner (m),
+    the box edge (m), and the reach (filled in with the bounds)). Segments are numbered in the
+    grid's (y, x, z) order, so reading the grid row by row visits them in ascending order."""
+    k = len(seg_vertex_ptr) - 1
+    frame = np.zeros(5)
+    frame[3] = segment_size
+    if k == 0:
+        return np.full((0, 0, 0), -1, dtype=np.int32), np.zeros((0, 3), dtype=np.int64), frame
+    lo = rest_vertices.min(axis=0)
+    frame[:3] = lo
+    # every vertex lies in its segment's cell, so one vertex per segment names the cells
+    cell = np.floor((rest_vertices[seg_vertex_ptr[:-1]] - lo) / segment_size).astype(np.int64)
+    dims = cell.max(axis=0) + 1
+    grid = np.full((dims[1], dims[0], dims[2]), -1, dtype=np.int32)
+    grid[cell[:, 1], cell[:, 0], cell[:, 2]] = np.arange(k, dtype=np.int32)
+    key = (cell[:, 1] * dims[0] + cell[:, 0]) * dims[2] + cell[:, 2]
+    if (np.diff(key) <= 0).any():
+        raise MeshError("the segments are not the cells of a grid of segment_size boxes in (y, x, z) order")
+    grid.flags.writeable = False
+    cell.flags.writeable = False
+    return grid, cell, frame
+
+
 def _cluster_counts(seg_face_ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """How many clusters and how many blocks each segment has, (k,) int64 each."""
     clusters = -(-np.diff(seg_face_ptr) // CLUSTER_FACES)
@@ -113,7 +140,12 @@ class Environment:
     seg_cluster_ptr (k+1,) int64; seg_lo, seg_hi (k, 3) float64 current bounds of the segment's
     vertices and drawn triangles; seg_version (k,) int64, bumped whenever a segment's vertex
     positions or normals change; seg_lod_faces: list of (faces, ptr) coarser levels (faces
-    index the same vertex array, ptr (k+1,) per segment).
+    index the same vertex array, ptr (k+1,) per segment). The grid the segments are the cells
+    of, found again from the rest vertices on construction (not saved, not hashed): seg_grid
+    (dy, dx, dz) int32 each cell's segment or -1, seg_cell (k, 3) int64 each segment's cell
+    (x, y, z), seg_grid_frame (5,) float64 the grid's lowest corner and box edge (m) and how far
+    any segment's current bounds reach beyond its cell (m; grows as the concrete engine refits,
+    exact again after set_thickness).
 
     Per cluster (c, up to CLUSTER_FACES consecutive triangles of one segment): cluster_face_ptr
     (c+1,) int64; cluster_block (c,) int32; cluster_lo, cluster_hi (c, 3) float64 current bounds.
@@ -217,6 +249,8 @@ class Environment:
         self.touched_log = np.zeros(TOUCHED_LOG, dtype=np.int32)
         self.touched_total = np.zeros(1, dtype=np.int64)
         self.touched_epoch = np.zeros(1, dtype=np.int64)
+        self.seg_grid, self.seg_cell, self.seg_grid_frame = _segment_grid(
+            self.rest_vertices, self.seg_vertex_ptr, self.segment_size)
         rest_bounds = None if derived is None else derived.get("rest_bounds")
         self._set_thickness(np.zeros(n) if thickness is None else thickness, rest_bounds)
 
@@ -352,7 +386,7 @@ class Environment:
         for name in ("normal_stale", "normal_stale_mark", "normal_stale_count", "touched_log", "touched_total",
                      "touched_epoch", "thickness", "vertices",
                      "normals", "seg_lo", "seg_hi", "block_lo", "block_hi", "cluster_lo", "cluster_hi",
-                     "seg_version"):
+                     "seg_version", "seg_grid_frame"):
             setattr(other, name, getattr(self, name).copy())
         return other
 
@@ -401,6 +435,7 @@ class Environment:
         if bare and rest_bounds is not None:
             for name, value in zip(npzfile.BOUNDS, rest_bounds, strict=True):
                 setattr(self, name, value)
+            self._fit_grid_reach()
         else:
             self.refresh_bounds()
         self.seg_version += 1
@@ -414,6 +449,14 @@ class Environment:
         """Recompute every cluster's, block's and segment's bounds from the current vertices."""
         for name, value in zip(npzfile.BOUNDS, self._bounds_of(self.vertices), strict=True):
             setattr(self, name, value)
+        self._fit_grid_reach()
+
+    def _fit_grid_reach(self) -> None:
+        """Set seg_grid_frame[4]: how far any segment's current bounds reach beyond its grid cell, m."""
+        frame = self.seg_grid_frame
+        cell_lo = frame[:3] + self.seg_cell * frame[3]
+        over = np.maximum(cell_lo - self.seg_lo, self.seg_hi - (cell_lo + frame[3]))
+        frame[4] = max(0.0, float(over.max())) if len(over) else 0.0
 
     def _bounds_of(self, vertices: np.ndarray) -> tuple[np.ndarray, ...]:
         """The :data:`~simulator.environment.npzfile.BOUNDS` arrays of this mesh with its vertices at ``vertices`` (n, 3), m."""
