@@ -10,7 +10,7 @@ from numba import njit
 
 from simulator.concrete.engine import ConcreteEngine
 from simulator.concrete.jet import orthonormal_basis, sample_jet
-from simulator.concrete.kernels import exact_hit, triangle_terms
+from simulator.concrete.kernels import _segments_near, exact_hit, triangle_terms
 from simulator.concrete.model import SpraySettings
 
 from .meshes import brute_force_cast, directions, panel, tunnel
@@ -70,6 +70,44 @@ def test_cone_cast_matches_embree_while_spraying():
         agree += int(same.sum())
         total += len(same)
     assert agree / total >= 0.9999
+
+
+def test_a_cast_within_reach_gives_the_unlimited_casts_hits_up_to_the_reach():
+    """Within a reach the caster visits only the segments near the cone (by their grid cells);
+    it must still find every hit the cast without a limit finds up to that reach."""
+    env = tunnel()
+    engine = ConcreteEngine(env, rays=512, seed=3)
+    settings = SpraySettings(pump_m3h=30.0)
+    # concrete first, so segments' bounds have grown past their cells (and the refit tracks it)
+    for step in range(30):
+        nozzle = np.array([-1.2, 1.6 + 0.03 * step, 1.5 + 0.02 * step])
+        engine.step(nozzle, np.array([-1.0, 0.1, 0.05]), settings, 1 / 30, True, 0.3)
+    assert env.thickness.max() > 0.02
+    # every segment's bounds lie within its grid cell grown by the reach the refit kept
+    # (to rounding: the cast widens its box by a micrometre)
+    cell_lo = env.seg_grid_frame[:3] + env.seg_cell * env.seg_grid_frame[3]
+    reach = env.seg_grid_frame[4] + 1e-9
+    assert (env.seg_lo >= cell_lo - reach).all()
+    assert (env.seg_hi <= cell_lo + env.seg_grid_frame[3] + reach).all()
+    rng = np.random.default_rng(11)
+    culled = 0
+    for nozzle, aim in _random_poses(env, rng, 40):
+        axis = aim / np.linalg.norm(aim)
+        tan_half = math.tan(math.radians(rng.uniform(2.0, 25.0)))
+        uv, _ = sample_jet(300, rng, 0.5)
+        uv *= tan_half
+        reach = float(rng.choice([0.4, 1.0, 2.0, 4.0]))
+        near = engine.cast(nozzle, axis, tan_half, uv, max_range=reach)
+        visited, _ = _segments_near(nozzle, axis, tan_half * (1.0 + 1e-7) + 1e-12, reach, env.seg_grid,
+                                    env.seg_grid_frame, env.n_segments)
+        culled += visited < env.n_segments
+        tri, t, bu, bv, side = engine.cast(nozzle, axis, tan_half, uv)
+        within = t <= reach
+        assert np.array_equal(near[0], np.where(within, tri, -1))
+        assert np.array_equal(near[1][within], t[within]) and np.isinf(near[1][~within]).all()
+        assert np.array_equal(near[2][within], bu[within]) and np.array_equal(near[3][within], bv[within])
+        assert np.array_equal(near[4], np.where(within, side, 0))
+    assert culled >= 20  # the segments near the cone, not all of them, were tested
 
 
 def test_rays_that_leave_the_panel_miss_and_a_nozzle_behind_it_hits_the_back():
