@@ -1,4 +1,4 @@
-"""The rules of "adhesion ratio >= 0.7, coverage >= 0.9 at 50 mm, end at 2 m³": the autopilot
+"""The rules of "adhesion ratio >= 0.85, coverage >= 0.9 at 50 mm, end at 2 m³": the autopilot
 passes them, the sloppy operator fails them."""
 
 import pytest
@@ -14,7 +14,7 @@ def _adhesion_and_coverage():
     test run stays short) and with a five-minute limit."""
     shipped = load_scenario("adhesion_coverage").to_dict()
     assert [(r["metric"], r["op"], r["value"]) for r in shipped["requirements"]] == [
-        ("adhesion_ratio", ">=", 0.7), ("coverage_ratio", ">=", 0.9)]
+        ("adhesion_ratio", ">=", 0.85), ("coverage_ratio", ">=", 0.9)]
     assert shipped["target_thickness_mm"] == 50
     assert [(c["metric"], c["op"], c["value"]) for c in shipped["ending_conditions"]] == [
         ("sprayed_m3", ">=", 2)]
@@ -37,7 +37,7 @@ def test_the_autopilot_passes():
     assert evaluation.passed and evaluation.score == 100
     assert "ended by the operator" in evaluation.reason  # it finished the wall and pressed end
     stats = session.stats()
-    assert stats[metrics.ADHESION_RATIO.name] >= 0.7
+    assert stats[metrics.ADHESION_RATIO.name] >= 0.85
     assert stats[metrics.COVERAGE_RATIO.name] >= 0.9
     assert stats[metrics.GOOD_POSE_RATIO.name] > 0.8
     assert stats[metrics.BOTTOM_UP_SCORE.name] > 0.5
@@ -51,7 +51,7 @@ def test_the_sloppy_operator_fails():
     assert evaluation.ended and not evaluation.passed
     adhesion = evaluation.requirements[0]
     assert adhesion.requirement.metric == metrics.ADHESION_RATIO.name
-    assert adhesion.state.value == "failed" and adhesion.value < 0.7
+    assert adhesion.state.value == "failed" and adhesion.value < 0.85
     stats = session.stats()
     assert stats[metrics.GOOD_POSE_RATIO.name] < 0.5  # too far and off perpendicular
     assert stats[metrics.BOTTOM_UP_SCORE.name] < 0  # it sprayed from the top down

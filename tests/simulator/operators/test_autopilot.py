@@ -98,8 +98,11 @@ def test_autopilot_covers_a_wall_to_target_and_sloppy_settings_do_worse(tunnel):
 
     # the same time at the wall, with a beginner's technique
     sloppy = _spray(env, AutopilotParams.sloppy(), time_limit_s=skilled["time_s"])
-    assert sloppy["adhesion"] < skilled["adhesion"] - 0.1
-    assert sloppy["coverage"] < skilled["coverage"] - 0.3
+    # a beginner keeps about 81 % on the rock (16 % rebound, 3 % fall-out) against a skilled
+    # operator's 90 % [Edvirt]; 2.2 m lies on the model's 1-2 m plateau's shoulder
+    assert sloppy["adhesion"] < skilled["adhesion"] - 0.05
+    # what it does keep lands unevenly and top-down, so far less of the wall reaches the target
+    assert sloppy["coverage"] < skilled["coverage"] - 0.2
     assert sloppy["good_pose"] < 0.5 and sloppy["distance_error_m"] > 0.4 and sloppy["angle_deg"] > 15
     assert sloppy["bottom_up"] < 0  # from the crown down
 
