@@ -40,7 +40,11 @@ class Focus:
     """What the cameras look at. All (3,) metres; ``hit`` None when the jet reaches nothing;
     ``lo`` / ``hi`` the tunnel's bounds; ``heading`` the carrier's heading, radians;
     ``clearance`` (k, 3) points -> (k,) signed distance to the rock, metres, positive inside
-    the tunnel (None: only the bounds keep the camera in)."""
+    the tunnel (None: only the bounds keep the camera in); ``sight`` (a (3,), b (3,)) -> True
+    when no rock lies between a and b (None: not checked); ``robot`` (k, 4, 4) the inverses of
+    the robot parts' model matrices, each mapping world points into its unit shape (a part holds
+    the points within 0.5 of its origin on every axis), so the cameras keep the boom out of the
+    way (None: not checked)."""
 
     nozzle: np.ndarray
     jet_dir: np.ndarray
@@ -51,6 +55,20 @@ class Focus:
     hi: np.ndarray
     floor_z: float = 0.0
     clearance: Callable[[np.ndarray], np.ndarray] | None = None
+    sight: Callable[[np.ndarray, np.ndarray], bool] | None = None
+    robot: np.ndarray | None = None
+
+    @property
+    def aim(self) -> np.ndarray:
+        """The hit point, or 1.5 m along the jet where it reaches nothing."""
+        if self.hit is not None:
+            return np.asarray(self.hit, dtype=np.float64)
+        return np.asarray(self.nozzle, dtype=np.float64) + np.asarray(self.jet_dir) * 1.5
+
+    @property
+    def work(self) -> np.ndarray:
+        """Half way between the nozzle and the hit point: what the cameras look at."""
+        return (np.asarray(self.nozzle, dtype=np.float64) + self.aim) / 2
 
 
 @dataclass
@@ -92,25 +110,133 @@ def _inside(point: np.ndarray, focus: Focus, margin: float = 0.5) -> np.ndarray:
     return np.clip(point, lo, np.maximum(hi, lo))
 
 
-CAMERA_CLEARANCE_M = 0.4
+CAMERA_CLEARANCE_M = 0.4  # the documented least distance of a camera from the rock
+# The cameras aim for this much: their clearance comes from a sparse vertex cloud, which can
+# read a little more than the true distance to the surface between the vertices.
+_CLEARANCE_AIM_M = CAMERA_CLEARANCE_M + 0.15
+ROBOT_MARGIN = 0.08  # a part's unit shape grown by this share per axis for the boom checks
+NOZZLE_END_M = 0.35  # the last stretch of a sight line to the nozzle lies inside the nozzle head
+MIN_WORK_DISTANCE_M = 1.2  # closer than this the camera is in the operator's way of the jet
+FRAME_SHARE = 0.8  # nozzle and hit point kept within this share of the half field of view
 
 
-def within_reach(target: np.ndarray, eye: np.ndarray, focus: Focus) -> np.ndarray:
-    """``eye`` (3,), or the furthest point towards it from ``target`` that stays in the tunnel,
-    at least CAMERA_CLEARANCE_M from the rock (the camera never ends up inside the rock)."""
+def anchor(focus: Focus) -> np.ndarray:
+    """A point surely in the clear: above the carrier, half way up the tunnel (capped at 3 m)."""
+    carrier = np.asarray(focus.carrier, dtype=np.float64)
+    height = min(3.0, (float(focus.hi[2]) - focus.floor_z) / 2)
+    return np.array([carrier[0], carrier[1], focus.floor_z + height])
+
+
+def pulled_in(eye: np.ndarray, focus: Focus, start: np.ndarray | None = None) -> np.ndarray:
+    """``eye`` (3,), or the furthest point towards it from ``start`` (by default the
+    :func:`anchor`, a point in the clear) that stays in the tunnel at least the cameras'
+    clearance from the rock. Searching from a point in the clear, never from the rock itself,
+    keeps the camera off the rock even when the wanted spot lies behind it."""
     eye = _inside(np.asarray(eye, dtype=np.float64), focus)
     if focus.clearance is None:
         return eye
-    target = np.asarray(target, dtype=np.float64)
-    steps = np.linspace(0.0, 1.0, 17)[1:]
-    points = target + steps[:, None] * (eye - target)
-    ok = focus.clearance(points) >= CAMERA_CLEARANCE_M
+    start = anchor(focus) if start is None else np.asarray(start, dtype=np.float64)
+    steps = np.linspace(0.0, 1.0, 25)
+    points = start + steps[:, None] * (eye - start)
+    ok = focus.clearance(points) >= _CLEARANCE_AIM_M
     if ok.all():
         return eye
-    first_bad = int(np.argmin(ok))
-    return points[first_bad - 1] if first_bad > 0 else target + 0.02 * (eye - target)
+    if not ok[0]:  # the start itself is too close: the best of the line
+        return points[int(np.argmax(focus.clearance(points)))]
+    return points[int(np.argmin(ok)) - 1]
 
 
+
+def _robot_inside(focus: Focus, points: np.ndarray, grow: float = ROBOT_MARGIN) -> np.ndarray:
+    """(n,) bool: which of ``points`` (n, 3) lie within a robot part (grown by ``grow``)."""
+    if focus.robot is None or len(focus.robot) == 0 or len(points) == 0:
+        return np.zeros(len(points), dtype=bool)
+    local = np.einsum("kij,nj->kni", focus.robot[:, :3, :3], points) + focus.robot[:, None, :3, 3]
+    return (np.abs(local) <= 0.5 + grow).all(axis=2).any(axis=0)
+
+
+def robot_between(focus: Focus, eye: np.ndarray, point: np.ndarray, skip_end_m: float = 0.0) -> bool:
+    """True when a robot part lies on the line from ``eye`` to ``point`` (the last
+    ``skip_end_m`` metres before ``point`` left out)."""
+    eye, point = np.asarray(eye, dtype=np.float64), np.asarray(point, dtype=np.float64)
+    length = float(np.linalg.norm(point - eye))
+    reach = length - skip_end_m
+    if reach <= 0:
+        return False
+    t = np.linspace(0.0, reach / max(length, 1e-9), max(2, int(reach / 0.04)))
+    return bool(_robot_inside(focus, eye + t[:, None] * (point - eye)).any())
+
+
+def sees(focus: Focus, eye: np.ndarray, point: np.ndarray, skip_end_m: float = 0.0) -> bool:
+    """True when neither the rock nor the robot hides ``point`` from ``eye``."""
+    if focus.sight is not None and not focus.sight(np.asarray(eye, dtype=np.float64),
+                                                  np.asarray(point, dtype=np.float64)):
+        return False
+    return not robot_between(focus, eye, point, skip_end_m)
+
+
+def frames(eye: np.ndarray, target: np.ndarray, points: list[np.ndarray], fov_deg: float) -> bool:
+    """True when a camera at ``eye`` looking at ``target`` has every one of ``points`` within
+    FRAME_SHARE of its half (vertical) field of view."""
+    forward = np.asarray(target, dtype=np.float64) - eye
+    forward /= max(np.linalg.norm(forward), 1e-9)
+    limit = math.cos(math.radians(fov_deg) / 2 * FRAME_SHARE)
+    for point in points:
+        ray = np.asarray(point, dtype=np.float64) - eye
+        if float(ray @ forward) < limit * float(np.linalg.norm(ray)):
+            return False
+    return True
+
+
+def view_score(eye: np.ndarray, focus: Focus, fov_deg: float) -> tuple[bool, ...]:
+    """How well ``eye`` frames the work, best first: (sees the hit point, sees the nozzle, not
+    inside the robot, in frame, far enough from the work)."""
+    nozzle, aim, work = np.asarray(focus.nozzle, dtype=np.float64), focus.aim, focus.work
+    return (sees(focus, eye, aim), sees(focus, eye, nozzle, NOZZLE_END_M),
+            not bool(_robot_inside(focus, eye[None], 0.3)[0]),
+            frames(eye, work, [nozzle, aim], fov_deg),
+            min(np.linalg.norm(eye - nozzle), np.linalg.norm(eye - aim)) >= MIN_WORK_DISTANCE_M)
+
+
+def _turn(vector: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * vector[0] - s * vector[1], s * vector[0] + c * vector[1], vector[2]])
+
+
+TURNS = (0.0, 0.4, -0.4, 0.8, -0.8, 1.2, -1.2, 1.7, -1.7, 2.3, -2.3, math.pi)
+SCALES = (1.0, 0.75, 1.3, 0.55)
+LIFTS_M = (0.0, 1.0, -0.8)
+
+
+def candidates(eye: np.ndarray, centre: np.ndarray):
+    """Eyes near the wanted ``eye``, nearest first: turned about the vertical through
+    ``centre``, moved nearer and further and up and down."""
+    offset = np.asarray(eye, dtype=np.float64) - centre
+    for turn in TURNS:
+        for scale in SCALES:
+            for lift in LIFTS_M:
+                yield centre + _turn(offset, turn) * scale + np.array([0.0, 0.0, lift])
+
+
+def best_eye(eye: np.ndarray, focus: Focus, fov_deg: float, keep: np.ndarray | None = None
+             ) -> np.ndarray:
+    """The eye nearest the wanted ``eye`` (3,) that is in the clear, sees the nozzle and the hit
+    point past the rock and the boom and frames both; ``keep`` (an eye chosen before) is kept
+    while it still does (no hopping between equally good spots). Where no spot does, the best
+    of those tried."""
+    if keep is not None and all(view_score(keep, focus, fov_deg)) and \
+            (focus.clearance is None or focus.clearance(keep[None])[0] >= _CLEARANCE_AIM_M):
+        return keep
+    centre = focus.work
+    best, best_score = None, None
+    for wanted in candidates(eye, centre):
+        placed = pulled_in(wanted, focus)
+        score = view_score(placed, focus, fov_deg)
+        if all(score):
+            return placed
+        if best_score is None or score > best_score:
+            best, best_score = placed, score
+    return best
 def floor_point(camera: Camera, ndc: tuple[float, float], aspect: float, floor_z: float
                 ) -> np.ndarray | None:
     """Where the pixel at normalised device coordinates ``ndc`` meets the plane z = floor_z."""
@@ -133,11 +259,12 @@ class TrackingCamera:
         self.zoom = 1.0
         self._position: np.ndarray | None = None
         self._target: np.ndarray | None = None
+        self._chosen: np.ndarray | None = None
 
     def goal(self, camera: Camera, focus: Focus) -> tuple[np.ndarray, np.ndarray]:
         nozzle = np.asarray(focus.nozzle, dtype=np.float64)
-        hit = nozzle + np.asarray(focus.jet_dir) * 1.5 if focus.hit is None else np.asarray(focus.hit)
-        target = (nozzle + hit) / 2
+        hit = focus.aim
+        target = focus.work
         span = float(np.linalg.norm(hit - nozzle))
         half_fov = math.radians(camera.fov_deg) / 2 * 0.6  # keep a margin around the pair
         distance = (span / 2 / math.tan(half_fov) + 2.0) * self.zoom
@@ -146,13 +273,17 @@ class TrackingCamera:
         yaw = math.atan2(back[1], back[0]) + self.orbit
         offset = np.array([math.cos(yaw) * math.cos(self.height), math.sin(yaw) * math.cos(self.height),
                            math.sin(self.height)]) * distance
-        return within_reach(target, target + offset, focus), target
+        # the wanted spot may lie in the rock or behind the boom: the nearest spot that sees both
+        self._chosen = best_eye(target + offset, focus, camera.fov_deg, self._chosen)
+        return self._chosen, target
 
     def update(self, camera: Camera, dt: float, view: ViewInput, focus: Focus) -> Camera:
         pan, tilt, zoom = view.camera_axes
         self.orbit += pan * STICK_RATE_RAD_S * dt
         self.height = float(np.clip(self.height + tilt * STICK_RATE_RAD_S * dt, -0.3, 1.3))
         self.zoom = float(np.clip(self.zoom * math.exp(-zoom * dt), 0.4, 3.0))
+        if pan or tilt or zoom:  # the user moves the camera: go where asked, not where it was
+            self._chosen = None
         position, target = self.goal(camera, focus)
         if self._position is None:
             self._position, self._target = position, target
@@ -161,42 +292,60 @@ class TrackingCamera:
         return camera.moved_to(self._position).looking_at(self._target)
 
     def reset(self) -> None:
-        self._position = self._target = None
+        self._position = self._target = self._chosen = None
 
 
 class FixedCamera:
-    """Viewpoints placed around the carrier; ``next_view`` steps through them."""
+    """Viewpoints placed from the carrier's pose and the work; ``next_view`` steps through them.
+
+    Each viewpoint has a wanted spot (the operator's stand behind the carrier, beside the work,
+    in front of it looking back, high over the carrier); the eye is the spot nearest it that
+    keeps the cameras' clearance from the rock and sees the nozzle and the hit point past the
+    rock and the boom (:func:`best_eye`).
+    """
 
     NAMES = ("operator", "side", "face", "overview")
 
     def __init__(self) -> None:
         self.index = 0
+        self._chosen: dict[str, np.ndarray] = {}
 
-    def viewpoint(self, focus: Focus) -> tuple[np.ndarray, np.ndarray]:
-        """(eye (3,), target (3,)) of the current viewpoint, metres."""
+    def wanted(self, focus: Focus, name: str) -> np.ndarray:
+        """The wanted eye (3,) of viewpoint ``name``, before the checks."""
         carrier = np.asarray(focus.carrier, dtype=np.float64)
         ahead = np.array([-math.sin(focus.heading), math.cos(focus.heading), 0.0])
         side = np.array([ahead[1], -ahead[0], 0.0])
-        work = np.asarray(focus.hit if focus.hit is not None else focus.nozzle, dtype=np.float64)
+        work = focus.work
         up = np.array([0.0, 0.0, 1.0])
-        name = self.NAMES[self.index]
+        floor = focus.floor_z
         if name == "operator":  # standing beside the carrier's rear wheel, as on site
-            eye = carrier - ahead * 5.5 + side * 1.5 + up * EYE_HEIGHT_M
+            eye = carrier - ahead * 5.5 + side * 1.5
+            eye[2] = floor + EYE_HEIGHT_M
         elif name == "side":
-            eye = work - side * 2.5 - ahead * 2.0
-            eye[2] = max(eye[2], EYE_HEIGHT_M)
-        elif name == "face":
-            eye = carrier + ahead * 12.0 + up * 3.0
+            eye = work - side * 3.0 - ahead * 1.5
+            eye[2] = max(work[2], floor + EYE_HEIGHT_M)
+        elif name == "face":  # ahead of the work and off to one side, looking back at it
+            eye = work + ahead * 3.0 + side * 2.0 + up * 0.8
         else:
-            eye = carrier - ahead * 8.0
-            eye[2] = focus.hi[2] - 0.8
-        return within_reach(work, eye, focus), work
+            eye = carrier - ahead * 7.0
+            eye[2] = float(focus.hi[2]) - 1.0
+        return eye
+
+    def viewpoint(self, focus: Focus, fov_deg: float = 60.0) -> tuple[np.ndarray, np.ndarray]:
+        """(eye (3,), target (3,)) of the current viewpoint, metres."""
+        name = self.NAMES[self.index]
+        eye = best_eye(self.wanted(focus, name), focus, fov_deg, self._chosen.get(name))
+        self._chosen[name] = eye
+        return eye, focus.work
 
     def update(self, camera: Camera, dt: float, view: ViewInput, focus: Focus) -> Camera:
         if view.next_view:
             self.index = (self.index + 1) % len(self.NAMES)
-        eye, target = self.viewpoint(focus)
+        eye, target = self.viewpoint(focus, camera.fov_deg)
         return camera.moved_to(eye).looking_at(target)
+
+    def reset(self) -> None:
+        self._chosen = {}
 
 
 class FreeCamera:
@@ -223,8 +372,7 @@ class SwapCamera:
 
     def update(self, camera: Camera, dt: float, view: ViewInput, focus: Focus) -> Camera:
         sticks = view.sticks
-        nozzle = np.asarray(focus.nozzle, dtype=np.float64)
-        centre = nozzle if focus.hit is None else (nozzle + np.asarray(focus.hit)) / 2
+        centre = focus.work
         if self.yaw is None:  # take over from wherever the camera was
             offset = np.asarray(camera.position) - centre
             self.distance = float(np.clip(np.linalg.norm(offset), 2.5, 25.0))
@@ -237,7 +385,7 @@ class SwapCamera:
         self.distance = float(np.clip(self.distance * math.exp(-dolly * dt), 1.0, 25.0))
         offset = np.array([math.cos(self.yaw) * math.cos(self.pitch),
                            math.sin(self.yaw) * math.cos(self.pitch), math.sin(self.pitch)])
-        eye = within_reach(centre, centre + offset * self.distance, focus)
+        eye = pulled_in(centre + offset * self.distance, focus)
         return camera.moved_to(eye).looking_at(centre)
 
     def reset(self) -> None:
@@ -275,6 +423,7 @@ class CameraRig:
 
     def __init__(self, camera: Camera | None = None, mode: str = "tracking") -> None:
         self.camera = camera or Camera()
+        self.placed = camera is not None  # False: the free, swap and map cameras start from the overview
         self.aspect = 16 / 9
         self.controllers = {"free": FreeCamera(), "tracking": TrackingCamera(), "fixed": FixedCamera(),
                             "swap": SwapCamera(), "map": MapCamera()}
@@ -299,8 +448,19 @@ class CameraRig:
         """True in swap mode: the machine sticks belong to the camera, the robot holds still."""
         return self.mode == "swap"
 
+    def overview(self, focus: Focus) -> Camera:
+        """The camera at the fixed "overview" viewpoint: high behind the carrier, in the clear,
+        looking at the work."""
+        fixed = FixedCamera()
+        fixed.index = FixedCamera.NAMES.index("overview")
+        eye, target = fixed.viewpoint(focus, self.camera.fov_deg)
+        return self.camera.moved_to(eye).looking_at(target)
+
     def update(self, dt: float, view: ViewInput, focus: Focus) -> Camera:
         controller = self.controllers[self.mode]
+        if not self.placed and self.mode in ("free", "swap", "map"):
+            self.camera = self.overview(focus)
+        self.placed = True
         if self.mode == "map":
             self.camera = controller.update(self.camera, dt, view, focus, self.aspect)
         else:

@@ -26,6 +26,8 @@ from simulator.render.renderer import Frame, Part, Target
 
 REFERENCE_LUMEN = 10_000.0  # a lamp of this output gets BOOM_LIGHT_INTENSITY (sprayer boom LED)
 SHADOWED_LAMPS = 2  # the brightest lamps of the robot cast shadows (cost: one map each)
+SIGHT_END_M = 0.05  # a sight line to a point on the rock stops this short of it
+_ONE_RAY = np.zeros((1, 2))  # a cast of the cone's axis alone
 PATH_POINTS = 3600  # thread length: the last minute at 60 Hz
 WARNING_TEXT = {"collision": "COLLISION: boom against the rock", "near_rock": "near the rock",
                 "device_lost": "remote lost: spray stopped"}
@@ -202,9 +204,22 @@ class SessionView:
         x, y, heading = self.session.robot.carrier_pose
         adhesion, distance, angle, point = self.aim()
         hit = self.latest.hit if self.latest.hit is not None else point
+        robot = np.array([np.linalg.inv(part.model) for part in robot_parts(self.session.robot)])
         return Focus(nozzle=self.latest.nozzle, jet_dir=self.latest.jet_dir, hit=hit,
                      carrier=np.array([x, y, float(lo[2])]), heading=heading,
-                     lo=lo.copy(), hi=hi.copy(), floor_z=float(lo[2]), clearance=self.clearance)
+                     lo=lo.copy(), hi=hi.copy(), floor_z=float(lo[2]), clearance=self.clearance,
+                     sight=self.sight, robot=robot.reshape(-1, 4, 4))
+
+    def sight(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """True when the surface (concrete included) does not cut the line from ``a`` to ``b``
+        (3,) m; the last SIGHT_END_M before ``b`` is left out, since ``b`` may lie on it."""
+        delta = np.asarray(b, dtype=np.float64) - np.asarray(a, dtype=np.float64)
+        length = float(np.linalg.norm(delta))
+        if length <= SIGHT_END_M:
+            return True
+        tri = self.session.engine.cast(np.asarray(a, dtype=np.float64), delta / length, 1e-9, _ONE_RAY,
+                                       max_range=length - SIGHT_END_M)[0]
+        return bool(tri[0] < 0)
 
     def hud(self, camera_mode: str = "", paused: bool = False,
             results: tuple[str, tuple[str, ...]] | None = None) -> HudState:
