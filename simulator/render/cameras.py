@@ -116,6 +116,7 @@ CAMERA_CLEARANCE_M = 0.4  # the documented least distance of a camera from the r
 _CLEARANCE_AIM_M = CAMERA_CLEARANCE_M + 0.15
 ROBOT_MARGIN = 0.08  # a part's unit shape grown by this share per axis for the boom checks
 NOZZLE_END_M = 0.35  # the last stretch of a sight line to the nozzle lies inside the nozzle head
+ROBOT_CLEARANCE_M = 0.8  # nearer, a boom section fills the view
 MIN_WORK_DISTANCE_M = 1.2  # closer than this the camera is in the operator's way of the jet
 FRAME_SHARE = 0.8  # nozzle and hit point kept within this share of the half field of view
 
@@ -147,12 +148,17 @@ def pulled_in(eye: np.ndarray, focus: Focus, start: np.ndarray | None = None) ->
 
 
 
-def _robot_inside(focus: Focus, points: np.ndarray, grow: float = ROBOT_MARGIN) -> np.ndarray:
-    """(n,) bool: which of ``points`` (n, 3) lie within a robot part (grown by ``grow``)."""
+def _robot_inside(focus: Focus, points: np.ndarray, grow: float = ROBOT_MARGIN, grow_m: float = 0.0
+                  ) -> np.ndarray:
+    """(n,) bool: which of ``points`` (n, 3) lie within a robot part grown by ``grow`` of its
+    size and by ``grow_m`` metres on every side."""
     if focus.robot is None or len(focus.robot) == 0 or len(points) == 0:
         return np.zeros(len(points), dtype=bool)
-    local = np.einsum("kij,nj->kni", focus.robot[:, :3, :3], points) + focus.robot[:, None, :3, 3]
-    return (np.abs(local) <= 0.5 + grow).all(axis=2).any(axis=0)
+    inverse = focus.robot[:, :3, :3]
+    local = np.einsum("kij,nj->kni", inverse, points) + focus.robot[:, None, :3, 3]
+    # a row of the inverse has the length 1 / (the part's size along that axis)
+    bound = 0.5 + grow + grow_m * np.linalg.norm(inverse, axis=2)
+    return (np.abs(local) <= bound[:, None, :]).all(axis=2).any(axis=0)
 
 
 def robot_between(focus: Focus, eye: np.ndarray, point: np.ndarray, skip_end_m: float = 0.0) -> bool:
@@ -189,11 +195,11 @@ def frames(eye: np.ndarray, target: np.ndarray, points: list[np.ndarray], fov_de
 
 
 def view_score(eye: np.ndarray, focus: Focus, fov_deg: float) -> tuple[bool, ...]:
-    """How well ``eye`` frames the work, best first: (sees the hit point, sees the nozzle, not
-    inside the robot, in frame, far enough from the work)."""
+    """How well ``eye`` frames the work, best first: (sees the hit point, sees the nozzle, clear
+    of the robot by ROBOT_CLEARANCE_M, in frame, far enough from the work)."""
     nozzle, aim, work = np.asarray(focus.nozzle, dtype=np.float64), focus.aim, focus.work
     return (sees(focus, eye, aim), sees(focus, eye, nozzle, NOZZLE_END_M),
-            not bool(_robot_inside(focus, eye[None], 0.3)[0]),
+            not bool(_robot_inside(focus, eye[None], 0.0, ROBOT_CLEARANCE_M)[0]),
             frames(eye, work, [nozzle, aim], fov_deg),
             min(np.linalg.norm(eye - nozzle), np.linalg.norm(eye - aim)) >= MIN_WORK_DISTANCE_M)
 

@@ -225,15 +225,12 @@ class SessionView:
             results: tuple[str, tuple[str, ...]] | None = None) -> HudState:
         session = self.session
         totals = session.engine.totals
-        sprayed = totals.sprayed_m3
-        waste = totals.rebound_m3 + totals.fallout_m3 + totals.overspray_m3
         adhesion, distance, angle, point = self.aim()
         settings = session.settings
         return HudState(
             time_s=session.time_s, time_limit_s=session.scenario.time_limit_s,
-            sprayed_m3=sprayed,
-            adhesion_ratio=totals.adhered_m3 / sprayed if sprayed > 0 else float("nan"),
-            waste_ratio=min(1.0, waste / sprayed) if sprayed > 0 else float("nan"),
+            sprayed_m3=totals.sprayed_m3, adhered_m3=totals.adhered_m3, overspray_m3=totals.overspray_m3,
+            rebound_m3=totals.rebound_m3, fallout_m3=totals.fallout_m3,
             pump_m3h=settings.pump_m3h, accelerator_pct=settings.accelerator_pct,
             air_pressure_bar=settings.air_pressure_bar, spraying=self.latest.spraying,
             potential_adhesion=adhesion if point is not None else None,

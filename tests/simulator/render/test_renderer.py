@@ -138,7 +138,7 @@ def test_no_gl_errors_with_every_feature_on(ctx, panel):
                       hit_normal=np.array([1.0, 0.0, 0.0]), rebound_fraction=0.3)
     for _ in range(30):
         particles.step(1 / 60, spray)
-    hud = HudState(time_s=12.0, sprayed_m3=0.1, adhesion_ratio=0.8, waste_ratio=0.2,
+    hud = HudState(time_s=12.0, sprayed_m3=0.1, adhered_m3=0.08, overspray_m3=0.01, rebound_m3=0.02,
                    potential_adhesion=0.7, distance_m=1.5, angle_deg=5.0, warnings=("near the rock",),
                    requirements=(RequirementLine("coverage >= 90 %", "pending", "40 %"),))
     renderer = Renderer(ctx, SIZE)
