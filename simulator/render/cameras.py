@@ -10,6 +10,11 @@ and, in swap mode, its machine sticks) and what the camera should keep an eye on
   jet's hit point are both in frame, smoothed so it never jerks; the camera axes orbit it.
 * **fixed** — a set of viewpoints around the robot (operator's stand, side, face, overview),
   the next-view key steps through them.
+
+Tracking and the fixed viewpoints each have a wanted spot; the eye goes to the spot nearest it
+that keeps :data:`CAMERA_CLEARANCE_M` from the rock, sees the nozzle and the hit point past the
+rock and the robot, and frames both (:func:`best_eye`). The free, swap and map cameras of a new
+rig start from the overview viewpoint.
 * **swap** — the remote's sticks drive the camera instead of the boom (orbit around the work
   between nozzle and hit point, dolly in and out); the robot holds still meanwhile.
 * **map** — drag with the mouse to look around, click the floor to walk there.
