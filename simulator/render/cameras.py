@@ -160,7 +160,7 @@ def _robot_inside(focus: Focus, points: np.ndarray, grow: float = ROBOT_MARGIN, 
     if focus.robot is None or len(focus.robot) == 0 or len(points) == 0:
         return np.zeros(len(points), dtype=bool)
     inverse = focus.robot[:, :3, :3]
-    local = np.einsum("kij,nj->kni", inverse, points) + focus.robot[:, None, :3, 3]
+    local = np.matmul(points[None, :, :], inverse.transpose(0, 2, 1)) + focus.robot[:, None, :3, 3]
     # a row of the inverse has the length 1 / (the part's size along that axis)
     bound = 0.5 + grow + grow_m * np.linalg.norm(inverse, axis=2)
     return (np.abs(local) <= bound[:, None, :]).all(axis=2).any(axis=0)
