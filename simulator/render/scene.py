@@ -204,11 +204,12 @@ class SessionView:
         x, y, heading = self.session.robot.carrier_pose
         adhesion, distance, angle, point = self.aim()
         hit = self.latest.hit if self.latest.hit is not None else point
-        robot = np.array([np.linalg.inv(part.model) for part in robot_parts(self.session.robot)])
+        models = np.array([part.model for part in robot_parts(self.session.robot)]).reshape(-1, 4, 4)
+        robot = np.linalg.inv(models) if len(models) else models
         return Focus(nozzle=self.latest.nozzle, jet_dir=self.latest.jet_dir, hit=hit,
                      carrier=np.array([x, y, float(lo[2])]), heading=heading,
                      lo=lo.copy(), hi=hi.copy(), floor_z=float(lo[2]), clearance=self.clearance,
-                     sight=self.sight, robot=robot.reshape(-1, 4, 4))
+                     sight=self.sight, robot=robot)
 
     def sight(self, a: np.ndarray, b: np.ndarray) -> bool:
         """True when the surface (concrete included) does not cut the line from ``a`` to ``b``
