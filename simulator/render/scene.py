@@ -26,6 +26,8 @@ from simulator.render.renderer import Frame, Part, Target
 
 REFERENCE_LUMEN = 10_000.0  # a lamp of this output gets BOOM_LIGHT_INTENSITY (sprayer boom LED)
 SHADOWED_LAMPS = 2  # the brightest lamps of the robot cast shadows (cost: one map each)
+SIGHT_END_M = 0.05  # a sight line to a point on the rock stops this short of it
+_ONE_RAY = np.zeros((1, 2))  # a cast of the cone's axis alone
 PATH_POINTS = 3600  # thread length: the last minute at 60 Hz
 WARNING_TEXT = {"collision": "COLLISION: boom against the rock", "near_rock": "near the rock",
                 "device_lost": "remote lost: spray stopped"}
@@ -202,23 +204,34 @@ class SessionView:
         x, y, heading = self.session.robot.carrier_pose
         adhesion, distance, angle, point = self.aim()
         hit = self.latest.hit if self.latest.hit is not None else point
+        models = np.array([part.model for part in robot_parts(self.session.robot)]).reshape(-1, 4, 4)
+        robot = np.linalg.inv(models) if len(models) else models
         return Focus(nozzle=self.latest.nozzle, jet_dir=self.latest.jet_dir, hit=hit,
                      carrier=np.array([x, y, float(lo[2])]), heading=heading,
-                     lo=lo.copy(), hi=hi.copy(), floor_z=float(lo[2]), clearance=self.clearance)
+                     lo=lo.copy(), hi=hi.copy(), floor_z=float(lo[2]), clearance=self.clearance,
+                     sight=self.sight, robot=robot)
+
+    def sight(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """True when the surface (concrete included) does not cut the line from ``a`` to ``b``
+        (3,) m; the last SIGHT_END_M before ``b`` is left out, since ``b`` may lie on it."""
+        delta = np.asarray(b, dtype=np.float64) - np.asarray(a, dtype=np.float64)
+        length = float(np.linalg.norm(delta))
+        if length <= SIGHT_END_M:
+            return True
+        tri = self.session.engine.cast(np.asarray(a, dtype=np.float64), delta / length, 1e-9, _ONE_RAY,
+                                       max_range=length - SIGHT_END_M)[0]
+        return bool(tri[0] < 0)
 
     def hud(self, camera_mode: str = "", paused: bool = False,
             results: tuple[str, tuple[str, ...]] | None = None) -> HudState:
         session = self.session
         totals = session.engine.totals
-        sprayed = totals.sprayed_m3
-        waste = totals.rebound_m3 + totals.fallout_m3 + totals.overspray_m3
         adhesion, distance, angle, point = self.aim()
         settings = session.settings
         return HudState(
             time_s=session.time_s, time_limit_s=session.scenario.time_limit_s,
-            sprayed_m3=sprayed,
-            adhesion_ratio=totals.adhered_m3 / sprayed if sprayed > 0 else float("nan"),
-            waste_ratio=min(1.0, waste / sprayed) if sprayed > 0 else float("nan"),
+            sprayed_m3=totals.sprayed_m3, adhered_m3=totals.adhered_m3, overspray_m3=totals.overspray_m3,
+            rebound_m3=totals.rebound_m3, fallout_m3=totals.fallout_m3,
             pump_m3h=settings.pump_m3h, accelerator_pct=settings.accelerator_pct,
             air_pressure_bar=settings.air_pressure_bar, spraying=self.latest.spraying,
             potential_adhesion=adhesion if point is not None else None,
