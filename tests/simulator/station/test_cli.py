@@ -94,7 +94,10 @@ def test_a_station_killed_after_the_outbox_write_delivers_on_the_next_start(key_
         hellos = len(lms.frames("hello"))  # the first run may have said hello again on a slow machine
         second = _start(lms, key_file, data)
         lms.wait_for(lambda: len(lms.frames("hello")) > hellos, 60, "the second run's hello")
-        assert lms.frames("hello")[hellos]["payload"]["outbox"] == [12]
+        # results are delivered at start as well as after each accepted hello
+        # (simulator/station/link.py): the hello lists the waiting attempt unless that first
+        # delivery had it stored before the socket was up
+        assert lms.frames("hello")[hellos]["payload"]["outbox"] == [12] or lms.http.posts
         lms.wait_for(lambda: lms.http.posts, 60, "the upload")
         # a second attempt, stopped by SIGTERM while it runs: its results are kept
         lms.send(launch(13, "l-2", {"environment": "drift", "time_limit_s": 600.0}))
