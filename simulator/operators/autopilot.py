@@ -46,6 +46,7 @@ FLAT_CHAINAGE_M = 0.6  # a part spanning less chainage than this (the face) is c
 TRACK_TOLERANCE_M = 0.15  # the sweep waits while the nozzle is farther than this from its target
 TRACK_TOLERANCE_DEG = 8.0
 ARRIVED_M = 0.1  # a transit ends this close to the start of the pass
+SETTLE_S = 1.0  # or, this long after it could have arrived, within the sweep's tolerance
 TRANSIT_SPEED_M_S = 0.8  # nozzle speed between passes, spray off
 POSITION_GAIN = 5.0  # 1/s, task-space feedback on the nozzle position
 ORIENTATION_GAIN = 3.0  # 1/s, on the jet direction
@@ -128,7 +129,9 @@ class _Chart:
     w across them), with each cell's rest point, smoothed rest normal and vertices."""
 
     def __init__(self, env, vertices: np.ndarray) -> None:
+        from scipy.interpolate import LinearNDInterpolator
         from scipy.ndimage import distance_transform_edt, uniform_filter
+        from scipy.spatial import QhullError
 
         rest = env.rest_vertices[vertices]
         chainage, girth = env.chainage[vertices], env.girth[vertices]
@@ -160,6 +163,20 @@ class _Chart:
             normal[:, axis] = np.bincount(key, weights=env.rest_normals[vertices, axis], minlength=cells)
         point = point.reshape(self.nu, self.nw, 3) / np.maximum(counts.reshape(self.nu, self.nw, 1), 1)
         normal = normal.reshape(self.nu, self.nw, 3)
+        # The pass follows the surface at the cells' centres: a member mean lies off its centre
+        # by up to half the vertex spacing, and where the spacing and the cell size beat the
+        # target's speed along the pass would beat with them (a lumpy layer). So the rest point
+        # is interpolated linearly at each centre inside the part's vertices; the mean elsewhere.
+        if len(vertices) >= 4 and np.ptp(u) > 0 and np.ptp(w) > 0:
+            try:
+                centre = LinearNDInterpolator(np.column_stack([u, w]), rest)(
+                    *np.meshgrid(self.u_lo + self.du * np.arange(self.nu),
+                                 self.w_lo + self.dw * np.arange(self.nw), indexing="ij"))
+            except QhullError:
+                centre = None
+            if centre is not None:
+                inside = filled & np.isfinite(centre).all(axis=-1)
+                point[inside] = centre[inside]
         size = 2 * NORMAL_SMOOTH_CELLS + 1
         normal = np.stack([uniform_filter(normal[..., a], size=size, mode="nearest") for a in range(3)], axis=-1)
         # empty cells (holes in the chart) take their nearest filled cell's values
@@ -388,6 +405,7 @@ class Autopilot:
         self._speed = 0.0
         self._transit_from = self.robot.nozzle_pose(oscillation=False)[0]
         self._transit_s = 0.0
+        self._settle_s = 0.0
         current = self._passes[self._pass]
         self._u = current.u_from
 
@@ -419,7 +437,12 @@ class Autopilot:
             self._transit_s = min(length, self._transit_s + TRANSIT_SPEED_M_S * self.dt)
             carrot = start + (target_p - start) * (self._transit_s / length if length > 1e-9 else 1.0)
             axes, error_m, error_deg = self._track(carrot, target_u)
-            if self._transit_s >= length and error_m < ARRIVED_M and error_deg < TRACK_TOLERANCE_DEG:
+            if self._transit_s >= length:
+                self._settle_s += self.dt
+            # where the boom closes in only slowly (near its limits) the start within the sweep's
+            # tolerance will do: the run-in settles it before the jet opens
+            close = error_m < (ARRIVED_M if self._settle_s < SETTLE_S else TRACK_TOLERANCE_M)
+            if self._transit_s >= length and close and error_deg < TRACK_TOLERANCE_DEG:
                 self.phase = "sweep"
                 self._stuck_s = 0.0
                 self._look(current)
