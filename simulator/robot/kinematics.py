@@ -131,3 +131,35 @@ def matrices_to_quaternions(rot: np.ndarray) -> np.ndarray:
         q = np.array(quat)
         out[i] = (-q if q[3] < 0.0 else q) / np.linalg.norm(q)
     return out
+
+
+@njit(cache=True)
+def point_jacobian(link_pos, link_rot, parent, kind, axis, q_index, slot, point, linear, angular):
+    """Fill ``linear`` and ``angular`` (3, joints) with the world-frame Jacobian of ``point``
+    (link frame, m) fixed in link ``slot``, from the link frames :func:`link_frames` made: a
+    revolute joint turns the point about its axis through the joint's origin (its child's
+    frame), a prismatic one moves it along its axis. Columns of joints off the chain stay 0."""
+    at = np.empty(3)
+    for i in range(3):
+        at[i] = link_pos[slot, i] + link_rot[slot, i, 0] * point[0] + link_rot[slot, i, 1] * point[1] \
+            + link_rot[slot, i, 2] * point[2]
+    child = slot
+    while child > 0:  # up the chain: slot j + 1 is joint j's child
+        joint = child - 1
+        column = q_index[joint]
+        if column >= 0:
+            a = np.empty(3)
+            for i in range(3):
+                a[i] = link_rot[child, i, 0] * axis[joint, 0] + link_rot[child, i, 1] * axis[joint, 1] \
+                    + link_rot[child, i, 2] * axis[joint, 2]
+            if kind[joint] == PRISMATIC:
+                for i in range(3):
+                    linear[i, column] = a[i]
+            else:
+                dx, dy, dz = at[0] - link_pos[child, 0], at[1] - link_pos[child, 1], at[2] - link_pos[child, 2]
+                linear[0, column] = a[1] * dz - a[2] * dy
+                linear[1, column] = a[2] * dx - a[0] * dz
+                linear[2, column] = a[0] * dy - a[1] * dx
+                for i in range(3):
+                    angular[i, column] = a[i]
+        child = parent[joint]

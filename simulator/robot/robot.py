@@ -44,7 +44,7 @@ from simulator.robot.contact import (
     drop_read,
     refresh_groups,
 )
-from simulator.robot.kinematics import Chain, link_frames, matrices_to_quaternions
+from simulator.robot.kinematics import Chain, link_frames, matrices_to_quaternions, point_jacobian
 from simulator.robot.spec import MODELS_DIR, RobotSpec, load_spec
 
 DEFAULT_MODEL = "potenza"
@@ -636,6 +636,16 @@ class Robot:
         ang[:, order] = np.array(angular)
         base = self._link_rot[0]
         return base @ lin, base @ ang
+
+    def frame_jacobian(self, link: str, point: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """The same Jacobian as :meth:`jacobian`, from the robot's own link frames instead of
+        pybullet's: for planners that solve many poses."""
+        chain = self._chain
+        linear = np.zeros((3, len(self.spec.joints)))
+        angular = np.zeros((3, len(self.spec.joints)))
+        point_jacobian(self._link_pos, self._link_rot, chain.parent, chain.kind, chain.axis, chain.q_index,
+                       self._slots[link], np.asarray(point, dtype=np.float64), linear, angular)
+        return linear, angular
 
     def close(self) -> None:
         """Disconnect the pybullet world."""

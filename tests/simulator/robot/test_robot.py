@@ -102,12 +102,16 @@ def test_nozzle_pose_follows_the_nozzle_link_and_oscillation_toggles():
     robot.close()
 
 
-def test_jacobian_matches_the_motion_of_the_nozzle():
+@pytest.mark.parametrize("kind", ["jacobian", "frame_jacobian"])
+def test_jacobian_matches_the_motion_of_the_nozzle(kind):
     robot = Robot("potenza", base_pose=(1.0, 2.0, 0.6))
     start = {"boom_lift": 0.3, "boom2_fold": -0.5, "nozzle_tilt": 0.4, "nozzle_rotation": 0.8,
              "boom_slew": 0.2, "boom_telescope": 1.0}
     robot.set_joint_positions(start)
-    linear, _ = robot.jacobian("nozzle", robot.spec.nozzle.origin)
+    linear, angular = getattr(robot, kind)("nozzle", robot.spec.nozzle.origin)
+    if kind == "frame_jacobian":  # pybullet's, from the robot's own frames
+        expected = robot.jacobian("nozzle", robot.spec.nozzle.origin)
+        assert np.allclose(linear, expected[0], atol=1e-9) and np.allclose(angular, expected[1], atol=1e-9)
     before, _ = robot.nozzle_pose()
     for i, joint in enumerate(robot.spec.joints):
         moved = dict(robot.joint_positions)
