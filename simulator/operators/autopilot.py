@@ -4,8 +4,9 @@ It drives the robot through the same :class:`ControlState` a student produces (s
 drives logs and replays like any other), deciding each step from what an operator sees: where
 the nozzle is, the rock in front of it and how thick the concrete already is. The plan:
 
-1. **Position the carrier** on the tunnel axis, back from the region so the boom works in the
-   middle of its reach; a long region is cut into stations along the tunnel.
+1. **Set the carrier up** where the boom reaches the work within its joint limits, inside the
+   tunnel (:mod:`simulator.operators.reach`); a long region is cut into stations along the
+   tunnel, and what no station reaches is said at the end (:data:`UNREACHABLE`).
 2. **Passes**: the region's parts (walls first, then the crown, the face, the invert) are
    charted in their unwrapped coordinates (chainage along the tunnel, girth around the
    profile; across and up for the face) and covered with overlapping back-and-forth passes,
@@ -37,7 +38,7 @@ import numpy as np
 
 from simulator.controls.state import ControlState
 from simulator.operators import OperatorError
-from simulator.robot.robot import Robot, axis_point
+from simulator.robot.robot import Robot
 
 PART_ORDER = ("left_wall", "right_wall", "crown", "face", "invert")
 CELL_M = 0.25  # chart cell: surface point, normal and thickness are sampled per cell
@@ -56,6 +57,9 @@ LIMIT_MARGIN = 0.15  # share of a joint's range near each limit where its use is
 STALL_S = 6.0  # a pass whose start (or next stretch) the boom cannot reach in this long is skipped
 FACE_CLEAR_M = 0.1  # passes end this far short of the tunnel's ends (the face), run-in included
 DRIVE_TOLERANCE_M = 0.05  # the carrier has arrived this close to its set-up position
+LATERAL_TOLERANCE_M = 0.3  # and this close across it, or it backs off and comes again
+APPROACH_M = 5.0  # how far it backs off along the set-up's line
+MAX_APPROACHES = 3  # times at most; then it works from where it stands
 LOOK_STEP_M = 0.05  # the thickness along a pass is noted at this spacing before it is sprayed
 TOUCH_UP_BELOW = 1.0  # touch-ups spray where a cell's thin end is under this share of the target
 THIN_QUANTILE = 0.2  # a cell's thin end: this quantile of its vertices' thickness
@@ -66,6 +70,12 @@ RUN_IN_M = 0.2  # passes start and end this far beyond the sprayed stretch, spra
 #                  is at sweep speed when it reaches the rock to spray (about v_max^2 / 2a)
 KEEP_CLEAR_M = 0.45  # links (other than the nozzle) closer than this to the rock are pushed away
 KEEP_CLEAR_GAIN = 1.5  # m/s at contact, through the joints left free by the nozzle's task
+UNREACHABLE = "the autopilot finished; out of the boom's reach from every carrier position"
+UNREACHED_M2 = 0.05  # less than this left out of reach is not worth a word
+PLACEMENT_LEVELS = 12  # pass lines of each part probed when the carrier's set-up is chosen
+LINE_SAMPLES = 7  # points of each pass line checked for reach from the chosen set-up
+MAX_STATION_SPLITS = 2  # a stretch no one set-up reaches is halved this often at most
+MIN_STATION_M = 1.0  # nor into stretches shorter than this
 WRIST_AND_SLEW = ("boom_slew", "nozzle_rotate", "nozzle_tilt")  # no posture preference
 
 
@@ -252,6 +262,46 @@ class _Chart:
 
 
 @dataclass
+class _Station:
+    """A carrier set-up: its pose (x m, y m, heading rad), the region's parts sprayed from it
+    with their charts, and for each chart's pass lines the stretch (u_lo, u_hi) the boom
+    reaches from the pose (None: none of it), and the vertices within them."""
+
+    pose: np.ndarray
+    parts: list[np.ndarray]
+    charts: list[_Chart]
+    reach: list[list[tuple[float, float] | None]]
+    sprayed: np.ndarray  # the parts' vertices within those stretches
+
+
+def _longest_run(along: np.ndarray, ok: np.ndarray) -> tuple[float, float] | None:
+    """The ends of the longest run of True in ``ok`` over the positions ``along``."""
+    best, start = None, None
+    for i, flag in enumerate(list(ok) + [False]):
+        if flag and start is None:
+            start = i
+        elif not flag and start is not None:
+            if best is None or i - start > best[1] - best[0]:
+                best = (start, i)
+            start = None
+    if best is None or best[1] - best[0] < 2:
+        return None
+    return float(along[best[0]]), float(along[best[1] - 1])
+
+
+def _edge(reached, inside: float, outside: float, steps: int = 3) -> float:
+    """The last point from ``inside`` (reached) towards ``outside`` (not) that is reached,
+    found by halving the gap ``steps`` times."""
+    for _ in range(steps):
+        middle = (inside + outside) / 2
+        if reached(middle):
+            inside = middle
+        else:
+            outside = middle
+    return inside
+
+
+@dataclass
 class _Pass:
     """One pass along the line ``w`` of ``chart``, from ``u_from`` to ``u_to`` (run-ins included),
     spraying only between ``spray_lo`` and ``spray_hi``."""
@@ -299,10 +349,15 @@ class Autopilot:
             raise ValueError(f"region {region!r} selects no surface")
         self._rng = np.random.default_rng(self.params.seed)
         self._wander = self._rng.uniform(0, 2 * math.pi, size=(4,))
-        self._stations = self._plan_stations()
         # along the tunnel the passes keep inside it (the chart's u is the chainage on walls)
         self._u_min = float(env.chainage.min()) + FACE_CLEAR_M
         self._u_max = float(env.chainage.max()) - FACE_CLEAR_M
+        self.unreachable: list[str] = []
+        self._unreached: dict[str, tuple[float, float, float]] = {}
+        self._stations = self._plan_stations()
+        # what no set-up reaches, part by part: "left_wall: 2.3 m² at chainage 0.5-2.1 m"
+        self.unreachable += [f"{part}: {area:.1f} m² at chainage {lo:.1f}-{hi:.1f} m"
+                             for part, (area, lo, hi) in self._unreached.items() if area >= UNREACHED_M2]
         self._stuck_s = 0.0
         self._station = -1
         self._round = 0
@@ -324,43 +379,132 @@ class Autopilot:
 
     # --- planning -----------------------------------------------------------------------
 
-    def _plan_stations(self) -> list[tuple[np.ndarray, list[np.ndarray]]]:
-        """Carrier poses, each with the vertex sets of the parts sprayed from it."""
+    def _plan_stations(self) -> list[_Station]:
+        """Carrier set-ups along the region, each with the parts sprayed from it and the
+        stretch of each pass line the boom reaches from there."""
+        from simulator.operators.reach import ReachPlanner
+
         env, params = self.env, self.params
         chainage = env.chainage[self.mask]
         lo, hi = float(chainage.min()), float(chainage.max())
         count = max(1, math.ceil((hi - lo) / params.station_length_m - 1e-9))
         edges = np.linspace(lo, hi, count + 1)
+        planner = ReachPlanner(self.robot, env)
+        try:
+            stations: list[_Station] = []
+            for a, b in zip(edges[:-1], edges[1:], strict=True):
+                stations += self._place(planner, a, b, splits=MAX_STATION_SPLITS)
+        finally:
+            planner.close()
+        return stations
+
+    def _parts(self, a: float, b: float) -> list[np.ndarray]:
+        """The region's vertices between chainages ``a`` and ``b``, part by part in PART_ORDER."""
+        env = self.env
         names = list(env.region_names)
         order = [names.index(n) for n in PART_ORDER if n in names] + [
             i for i, n in enumerate(names) if n not in PART_ORDER
         ]
-        stations = []
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
-            window = self.mask & (env.chainage >= a - 1e-9) & (env.chainage <= b + 1e-9)
-            parts = [np.flatnonzero(window & (env.region_id == r)) for r in order]
-            parts = [p for p in parts if len(p)]
-            if parts:
-                stations.append((self._carrier_pose((a + b) / 2, parts), parts))
-        return stations
+        window = self.mask & (env.chainage >= a - 1e-9) & (env.chainage <= b + 1e-9)
+        parts = [np.flatnonzero(window & (env.region_id == r)) for r in order]
+        return [p for p in parts if len(p)]
 
-    def _carrier_pose(self, chainage: float, parts: list[np.ndarray]) -> np.ndarray:
-        """Where the carrier stands to spray around ``chainage``: on the axis, the slew pivot
-        ``preferred_reach`` of the boom's reach back from the work."""
-        env, robot = self.env, self.robot
-        centre = axis_point(env, chainage)
-        ahead = axis_point(env, chainage + 0.5) - axis_point(env, chainage - 0.5)
-        heading = math.atan2(-ahead[0], ahead[1]) if np.linalg.norm(ahead[:2]) > 1e-9 else 0.0
-        forward = np.array([-math.sin(heading), math.cos(heading), 0.0])
+    def _place(self, planner, a: float, b: float, splits: int) -> list[_Station]:
+        """The set-up for the stretch ``a``-``b`` of the region: the carrier pose that reaches
+        the most of it. A stretch that no one pose reaches all of is halved (``splits`` times
+        at most); what no pose reaches is noted in ``unreachable`` and left out of the passes."""
+        from simulator.operators.reach import Target
+
+        parts = self._parts(a, b)
+        if not parts:
+            return []
+        charts = [_Chart(self.env, vertices) for vertices in parts]
+        samples: list[tuple[int, int, float]] = []  # (chart, level, u) probed for the placement
+        lines = [chart.levels(self.params.pass_spacing_m) for chart in charts]
+        for c, levels in enumerate(lines):
+            picked = np.unique(np.linspace(0, len(levels) - 1, min(len(levels), PLACEMENT_LEVELS)).round())
+            for i in picked.astype(int):
+                _, u_lo, u_hi, _ = levels[i]
+                samples += [(c, i, u) for u in np.linspace(*self._clip_u(charts[c], u_lo, u_hi), 3)]
+        targets = [Target(*self._aim(charts[c], u, lines[c][i][0])) for c, i, u in samples]
+        placement = planner.place((a + b) / 2, targets, preferred_back_m=self._preferred_back(parts))
+        if placement is None or (not placement.complete and splits > 0 and b - a > 2 * MIN_STATION_M):
+            if b - a > 2 * MIN_STATION_M and splits > 0:
+                middle = (a + b) / 2
+                return self._place(planner, a, middle, splits - 1) + self._place(planner, middle, b, splits - 1)
+        if placement is None:  # the carrier fits nowhere inside the tunnel to reach it
+            for vertices in parts:
+                self._missed(self.env.region_names[self.env.region_id[vertices[0]]],
+                             float(self.env.vertex_area[vertices].sum()), a, b)
+            return []
+        # each pass line is sprayed over the stretch the boom reaches from the set-up
+        reach: list[list[tuple[float, float] | None]] = []
+        for c, (chart, levels) in enumerate(zip(charts, lines, strict=True)):
+            spans = []
+            part = self.env.region_names[self.env.region_id[parts[c][0]]]
+            for w, u_lo, u_hi, _ in levels:
+                along = np.linspace(*self._clip_u(chart, u_lo, u_hi), LINE_SAMPLES)
+                ok = planner.reached(placement.pose, [Target(*self._aim(chart, u, w)) for u in along])
+                span = _longest_run(along, ok)
+                if span is not None:
+                    # the ends of the reach lie between samples: find them closer
+                    step = along[1] - along[0]
+                    def reached(u: float, chart: _Chart = chart, w: float = w) -> bool:
+                        return bool(planner.reached(placement.pose, [Target(*self._aim(chart, u, w))])[0])
+
+                    span = (_edge(reached, span[0], span[0] - step) if span[0] > along[0] else span[0],
+                            _edge(reached, span[1], span[1] + step) if span[1] < along[-1] else span[1])
+                spans.append(span)
+                missing = float(along[-1] - along[0]) - (0.0 if span is None else span[1] - span[0])
+                if missing > 1e-6 and chart.along_tunnel:
+                    self._missed(part, missing * self.params.pass_spacing_m,
+                                 along[0] if span is None or span[0] > along[0] else span[1],
+                                 along[-1] if span is None or span[1] < along[-1] else span[0])
+                elif missing > 1e-6:
+                    self._missed(part, missing * self.params.pass_spacing_m, a, b)
+            reach.append(spans)
+        if all(span is None for spans in reach for span in spans):
+            return []  # nothing of it within reach from here (noted above)
+        # the vertices the passes spray: near a line, within the stretch of it reached (all of
+        # them where every line is reached whole)
+        sprayed = []
+        for chart, levels, spans, vertices in zip(charts, lines, reach, parts, strict=True):
+            whole = [self._clip_u(chart, u_lo, u_hi) for _, u_lo, u_hi, _ in levels]
+            if all(span == ends for span, ends in zip(spans, whole, strict=True)):
+                sprayed.append(vertices)
+                continue
+            ws = np.array([level[0] for level in levels])
+            nearest = np.abs(chart._w[:, None] - ws[None, :]).argmin(axis=1)
+            lo = np.array([span[0] if span else np.inf for span in spans])[nearest]
+            hi = np.array([span[1] if span else -np.inf for span in spans])[nearest]
+            sprayed.append(vertices[(chart._u >= lo - EDGE_OVERRUN_M) & (chart._u <= hi + EDGE_OVERRUN_M)])
+        return [_Station(placement.pose, parts, charts, reach, np.concatenate(sprayed))]
+
+    def _missed(self, part: str, area_m2: float, a: float, b: float) -> None:
+        """Note ``area_m2`` of ``part`` between chainages ``a`` and ``b`` as out of reach."""
+        area, lo, hi = self._unreached.get(part, (0.0, math.inf, -math.inf))
+        self._unreached[part] = (area + area_m2, min(lo, a), max(hi, b))
+
+    def _clip_u(self, chart: _Chart, u_lo: float, u_hi: float) -> tuple[float, float]:
+        if chart.along_tunnel:
+            return max(u_lo, self._u_min), min(u_hi, self._u_max)
+        return u_lo, u_hi
+
+    def _preferred_back(self, parts: list[np.ndarray]) -> float:
+        from simulator.operators.reach import axis_frame
+
+        """How far back from the work the slew pivot stands by preference, m: the boom working
+        at ``preferred_reach`` of its reach towards the median of the work across the tunnel."""
+        env = self.env
         work = np.concatenate([env.rest_vertices[p] for p in parts])
+        centre, forward, _ = axis_frame(env, float(np.median(env.chainage[np.concatenate(parts)])))
         lateral = float(np.median(np.abs((work - centre)[:, :2] @ np.array([forward[1], -forward[0]]))))
-        reach = self.params.preferred_reach * robot_reach(robot)
-        back = math.sqrt(max(reach**2 - max(lateral - self.standoff_m, 0.0) ** 2, 1.0))
-        pivot = pivot_offset(robot)
-        position = centre - forward * (back + pivot)
-        return np.array([position[0], position[1], heading])
+        reach = self.params.preferred_reach * robot_reach(self.robot)
+        return math.sqrt(max(reach**2 - max(lateral - self.standoff_m, 0.0) ** 2, 1.0))
 
     def _next_station(self) -> None:
+        self._approach: np.ndarray | None = None
+        self._approaches = 0
         self._station += 1
         self._round = 0
         if self._station >= len(self._stations):
@@ -370,14 +514,14 @@ class Autopilot:
 
     def _start_round(self) -> None:
         params = self.params
-        _, parts = self._stations[self._station]
+        station = self._stations[self._station]
         passes: list[_Pass] = []
-        for vertices in parts:
-            chart = _Chart(self.env, vertices)
-            levels = chart.levels(params.pass_spacing_m)
+        for chart, spans in zip(station.charts, station.reach, strict=True):
+            levels = [(w, *span) for (w, _, _, _), span in zip(chart.levels(params.pass_spacing_m), spans, strict=True)
+                      if span is not None]
             if params.top_down:
                 levels = levels[::-1]
-            for w, u_lo, u_hi, _ in levels:
+            for w, u_lo, u_hi in levels:
                 if self._round > 0:
                     # touch-ups go over the thin stretch of a line only, and skip the lines done
                     stretch = chart.thin(self.env.thickness, w, u_lo, u_hi, self._touch_up_below)
@@ -520,9 +664,11 @@ class Autopilot:
             self._next_station()
 
     def station_coverage(self) -> float:
-        """Share of the current station's area at or above the target thickness."""
-        _, parts = self._stations[self._station]
-        vertices = np.concatenate(parts)
+        """Share of the current station's area within the boom's reach at or above the target
+        thickness."""
+        vertices = self._stations[self._station].sprayed
+        if not len(vertices):
+            return 1.0
         area = self.env.vertex_area[vertices]
         covered = self.env.thickness[vertices] >= self.target_m
         return float(area[covered].sum() / area.sum())
@@ -531,13 +677,16 @@ class Autopilot:
 
     def _pose_at(self, current: _Pass, u: float) -> tuple[np.ndarray, np.ndarray]:
         """Nozzle target position (3,) and jet direction (3,) for the pass at ``u``."""
+        return self._aim(current.chart, u, current.w + self._erratic_offset())
+
+    def _aim(self, chart: _Chart, u: float, w: float) -> tuple[np.ndarray, np.ndarray]:
+        """Nozzle position (3,) and jet direction (3,) that spray the point (u, w) of ``chart``."""
         params = self.params
-        w = current.w + self._erratic_offset()
-        point, normal = current.chart.surface(self.env, u, w)
+        point, normal = chart.surface(self.env, u, w)
         nozzle = point + self.standoff_m * normal
         jet = -normal
         if params.angle_error_deg:
-            ahead, _ = current.chart.surface(self.env, u + 0.1, w)
+            ahead, _ = chart.surface(self.env, u + 0.1, w)
             tangent = ahead - point
             tangent -= (tangent @ normal) * normal
             norm = np.linalg.norm(tangent)
@@ -628,7 +777,8 @@ class Autopilot:
     def _drive(self) -> ControlState:
         """Drive the carrier to the station's pose; then start the first round there."""
         robot = self.robot
-        target, _ = self._stations[self._station]
+        station = self._stations[self._station].pose
+        target = station if self._approach is None else self._approach
         x, y, heading = robot.carrier_pose
         forward = np.array([-math.sin(heading), math.cos(heading)])
         offset = target[:2] - np.array([x, y])
@@ -636,6 +786,16 @@ class Autopilot:
         lateral = float(offset @ np.array([-forward[1], forward[0]]))
         carrier = robot.spec.carrier
         if abs(along) < DRIVE_TOLERANCE_M and abs(robot.carrier_speed) < 0.05:
+            if self._approach is not None:
+                self._approach = None  # lined up behind the set-up: now drive onto it
+                return ControlState()
+            if abs(lateral) > LATERAL_TOLERANCE_M and self._approaches < MAX_APPROACHES:
+                # beside the set-up: back off along its line and come again, steering onto it
+                self._approaches += 1
+                ahead = np.array([-math.sin(station[2]), math.cos(station[2])])
+                self._approach = np.array([*(station[:2] - APPROACH_M * ahead), station[2]])
+                return ControlState()
+            self._approaches = 0
             self._start_round()
             return ControlState()
         wanted = math.copysign(min(carrier.max_speed_m_s, math.sqrt(2 * carrier.accel_m_s2 * abs(along)) * 0.8),
@@ -659,13 +819,6 @@ def robot_reach(robot: Robot) -> float:
         return float(np.linalg.norm((probe.nozzle_pose(oscillation=False)[0] - pivot)[:2]))
     finally:
         probe.close()
-
-
-def pivot_offset(robot: Robot) -> float:
-    """How far ahead of the carrier's origin the slew pivot is, m."""
-    pivot, _ = robot.link_pose(robot.pivot_link)
-    base, rotation = robot.link_pose(robot.spec.base_link)
-    return float((rotation.T @ (pivot - base))[1])
 
 
 def _rotate(vector: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
@@ -708,10 +861,15 @@ class AutopilotOperator:
         except ValueError as error:
             raise OperatorError(f"the autopilot cannot spray this scenario: {error}") from None
 
-    def controls(self, session) -> ControlState:
+    def controls(self, session) -> ControlState | None:
         if self.pilot is None:
             raise OperatorError("the autopilot was not reset on a session")
-        return self.pilot.poll()
+        controls = self.pilot.poll()
+        if self.pilot.done and self.pilot.unreachable:
+            # rather than press end: the session's reason says what was left and why
+            session.stop(f"{UNREACHABLE}: {', '.join(self.pilot.unreachable)}")
+            return None
+        return controls
 
 
 def skilled(*, seed: int = 0, pump_m3h: float | None = None) -> AutopilotOperator:

@@ -6,8 +6,6 @@ session's loop, reduced to what these checks need), on a small tunnel.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from scipy.stats import spearmanr
@@ -23,7 +21,9 @@ from simulator.operators.autopilot import Autopilot, AutopilotParams
 from simulator.robot.robot import Robot
 
 DT = 1 / 60
-REGION = "left_wall&chainage:9-10.2"
+# far enough in for the carrier to stand back from it inside the 20 m tunnel (the boom works
+# with its slew pivot some 8 m back from the wall it sprays), and clear of the face
+REGION = "left_wall&chainage:14.5-15.7"
 TARGET_M = 0.03
 PUMP_M3H = 12.0
 START = (0.0, 0.5, 0.0)  # the carrier starts near the tunnel mouth and drives in
@@ -33,7 +33,7 @@ GOOD_ANGLE_DEG = 15.0
 
 @pytest.fixture(scope="module")
 def tunnel() -> Environment:
-    return Environment.from_surface(horseshoe_tunnel(length=16.0, spacing=0.15, seed=2))
+    return Environment.from_surface(horseshoe_tunnel(length=20.0, spacing=0.15, seed=2))
 
 
 def _spray(env: Environment, params: AutopilotParams, time_limit_s: float = 400.0) -> dict:
@@ -109,7 +109,7 @@ def test_autopilot_covers_a_wall_to_target_and_sloppy_settings_do_worse(tunnel):
 
 def test_autopilot_controls_replay_to_the_same_concrete(tunnel):
     live = tunnel.copy()
-    run = _spray(live, AutopilotParams(), time_limit_s=20.0)
+    run = _spray(live, AutopilotParams(), time_limit_s=45.0)  # it drives in, then sprays
     records = [state.encode() for state in run["controls"]]
     assert any(ControlState.decode(r).button("spray") for r in records)
 
@@ -132,11 +132,23 @@ def test_passes_rise_from_the_wall_foot_and_long_regions_get_several_set_ups(tun
     env = tunnel.copy()
     robot = Robot("potenza", env, base_pose=START)
     pilot = Autopilot(robot, env, "left_wall", TARGET_M, PUMP_M3H)
-    assert len(pilot._stations) == math.ceil(16.0 / pilot.params.station_length_m)
+    # set-ups along the wall, each inside the tunnel; the stretch by the portal, which the boom
+    # reaches only from outside, is said to be out of reach
+    assert len(pilot._stations) >= 2
+    # each set-up sprays its own stretch of the wall, one after the other along the tunnel
+    spans = [(env.chainage[np.concatenate(s.parts)].min(), env.chainage[np.concatenate(s.parts)].max())
+             for s in pilot._stations]
+    assert all(a[1] <= b[0] + 1e-6 for a, b in zip(spans, spans[1:], strict=False))
+    assert spans[-1][1] - spans[0][0] > 5.0
+    assert len(pilot.unreachable) == 1 and pilot.unreachable[0].startswith("left_wall: ")
+    assert "at chainage 0.0-" in pilot.unreachable[0]
+    # from the deepest set-up, which reaches the whole wall: the wall foot first, up to the top
+    pilot._station = len(pilot._stations) - 1
     pilot._start_round()
     heights = [np.mean([p.chart.surface(env, u, p.w)[0][2] for u in (p.u_from, p.u_to)]) for p in pilot._passes]
     assert heights == sorted(heights) and heights[-1] - heights[0] > 3.0
     down = Autopilot(robot, env, "left_wall", TARGET_M, PUMP_M3H, AutopilotParams(top_down=True))
+    down._station = len(down._stations) - 1
     down._start_round()
     assert down._passes[0].chart.surface(env, down._passes[0].u_from, down._passes[0].w)[0][2] > 3.5
     with pytest.raises(ValueError, match="selects no surface"):
