@@ -192,12 +192,16 @@ if DATABASES["default"]["ENGINE"] == "django.db.backends.sqlite3":
     DATABASES["default"].setdefault("OPTIONS", {}).update(timeout=20, transaction_mode="IMMEDIATE")
 
 REDIS_URL = os.environ.get("REDIS_URL", "")
+REDIS_SOCKET_TIMEOUT_S = 15.0
 if REDIS_URL:
     CHANNEL_LAYERS = {
         "default": {
             "BACKEND": "channels_redis.core.RedisChannelLayer",
             "CONFIG": {
-                "hosts": [REDIS_URL],
+                # redis-py 8 gives up on a read after 5 s by default, as long as channels_redis's
+                # blocking receive (BZPOPMIN, 5 s) waits on a quiet channel: every consumer
+                # with nothing to hear for 5 s would crash. A read may take a little longer.
+                "hosts": [{"address": REDIS_URL, "socket_timeout": REDIS_SOCKET_TIMEOUT_S}],
                 "prefix": os.environ.get("REDIS_PREFIX", "soe"),
                 # channels_redis's own defaults, written out because the live link is designed
                 # around them (lms/live/): a channel holds at most 100 messages, and a message
