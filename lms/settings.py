@@ -14,7 +14,7 @@ Environment variables:
 ``CSRF_TRUSTED_ORIGINS``  comma-separated origins (``https://lms.example.com``)
 ``SECURE_SSL_REDIRECT``   "1" to redirect plain HTTP to HTTPS (behind a TLS proxy); off by default
 ``SOE_DATA_DIR``          where SQLite, uploads and caches live; default ``var/`` in the checkout
-``SECURE_HSTS_PRELOAD``   "1" to ask browsers to preload HSTS (see deploy/README.md first); off
+``SECURE_HSTS_PRELOAD``   "1" to ask browsers to preload HSTS (see docs/deploy.md first); off
 ``LOGIN_FAILURE_LIMIT``   failed logins (per username, and per address) before a lockout; 10
 ``LOGIN_COOLOFF_MINUTES`` how long a lockout lasts after the last failed try; 15
 ``SOE_JOBS_LEASE_S``      seconds a job worker holds a job between renewals (docs/jobs.md); 60
@@ -137,6 +137,7 @@ INSTALLED_APPS = [
     "lms.badges",
     "lms.records",
     "lms.demo",
+    "lms.ops",
 ]
 
 MIDDLEWARE = [
@@ -254,8 +255,11 @@ if not DEBUG:
     SECURE_PROXY_SSL_HEADER = ("HTTP_X_FORWARDED_PROTO", "https")
     SECURE_HSTS_SECONDS = 31_536_000
     SECURE_HSTS_INCLUDE_SUBDOMAINS = True
-    # Preloading is hard to undo (deploy/README.md): only on request.
+    # Preloading is hard to undo (docs/deploy.md): only on request.
     SECURE_HSTS_PRELOAD = env_flag("SECURE_HSTS_PRELOAD", default=False)
+    if not SECURE_HSTS_PRELOAD:
+        # check --deploy warns of it; leaving preload off is the default on purpose.
+        SILENCED_SYSTEM_CHECKS = ["security.W021"]
     SECURE_SSL_REDIRECT = env_flag("SECURE_SSL_REDIRECT", default=False)
     SECURE_REDIRECT_EXEMPT = [r"^healthz$"]
 
