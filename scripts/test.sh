@@ -6,6 +6,8 @@
 source "$(dirname "$0")/setup.sh"
 soe_setup "test"
 soe_apt xvfb Xvfb
+soe_apt nginx nginx; soe_apt logrotate logrotate  # tests/deploy: the production shape
+soe_apt postgresql-client pg_dump  # tests/deploy: backups, in the PostgreSQL + Redis pass
 
 echo "== ruff"
 ruff check .
