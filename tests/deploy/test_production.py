@@ -431,6 +431,9 @@ def test_an_attempt_crosses_daphne_processes_behind_nginx_and_its_backup_restore
     assert "/ws/station/" not in a and "/station-api/" not in a, a[-4000:]
     assert "/ws/attempts/" not in b and "/courses/" not in b, b[-4000:]
     assert "/static/" not in a + b and '"POST /login/"' not in a + b  # nginx served or refused them
+    # every request and socket came with nginx's X-Forwarded-For (daphne then logs port 0)
+    clients = re.findall(r'^(\S+) - - \[[^]]+\] "(?:HTTP|GET|POST|WS)', a + b, re.M)
+    assert clients and set(clients) == {"127.0.0.1:0"}, sorted(set(clients))
 
     live = page.of("live")
     assert len(live) >= 5, page.frames[-5:]
