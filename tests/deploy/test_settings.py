@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import os
+import re
+import shlex
 import subprocess
 import sys
 
@@ -26,6 +29,20 @@ def test_check_deploy_is_clean_with_the_example_settings(tmp_path):
     plain = manage(example_environment(SOE_DATA_DIR=str(tmp_path), SECURE_SSL_REDIRECT="0"),
                    "check", "--deploy", "--fail-level", "WARNING")
     assert plain.returncode != 0 and "security.W008" in plain.stderr
+
+
+def test_the_check_command_of_the_docs_is_clean_with_the_example(tmp_path):
+    """docs/deploy.md's command for checking the example settings, run as written (from the
+    checkout, with this suite's Python for the checkout's .venv), passes."""
+    blocks = re.findall(r"```sh\n(.*?)```", (ROOT / "docs" / "deploy.md").read_text(), re.S)
+    [command] = [block for block in blocks if "deploy/soe.env.example" in block and "check --deploy" in block]
+    assert "--fail-level WARNING" in command and ".venv/bin/python manage.py" in command
+    env = {k: v for k, v in os.environ.items() if k not in ("DJANGO_SETTINGS_MODULE", "DATABASE_URL", "REDIS_URL")}
+    env["TMPDIR"] = str(tmp_path)
+    ran = subprocess.run(["bash", "-euo", "pipefail", "-c", command.replace(".venv/bin/python", shlex.quote(sys.executable))],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert ran.returncode == 0, ran.stdout + ran.stderr
+    assert "System check identified no issues (1 silenced)." in ran.stdout, ran.stdout
 
 
 def test_the_example_key_is_refused_as_it_stands(tmp_path):
