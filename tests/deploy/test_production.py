@@ -255,6 +255,18 @@ def deployment_root(tmp_path):
 
 
 @pytest.fixture
+def nginx() -> str:
+    """The nginx program; the test is skipped, saying why, only where none is installed
+    (scripts/test.sh installs the Debian package, so the suite's own runs always have it)."""
+    found = shutil.which("nginx") or next((p for p in ("/usr/sbin/nginx",) if Path(p).is_file()), None)
+    if found is None:
+        pytest.skip("nginx is not installed (the Debian package nginx; scripts/test.sh installs it)")
+    for tool, package in (("logrotate", "logrotate"), ("pg_dump", "postgresql-client"), ("openssl", "openssl")):
+        assert shutil.which(tool), f"{tool} is missing: install the Debian package {package} (scripts/test.sh does)"
+    return found
+
+
+@pytest.fixture
 def database(expected_backends):
     """A PostgreSQL database of this test, on the server of the suite's DATABASE_URL."""
     if expected_backends != "services":
@@ -268,9 +280,7 @@ def database(expected_backends):
         psql(f"{server}/postgres", f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
-def test_an_attempt_crosses_daphne_processes_behind_nginx_and_its_backup_restores(deployment_root, database):
-    nginx = shutil.which("nginx") or "/usr/sbin/nginx"
-    assert Path(nginx).exists(), "nginx is missing: scripts/test.sh installs the Debian package nginx"
+def test_an_attempt_crosses_daphne_processes_behind_nginx_and_its_backup_restores(nginx, deployment_root, database):
     root = deployment_root
     server, db_name = database
     for folder in ("tls", "data", "logs", "tmp", "station", "backups"):
@@ -436,8 +446,11 @@ def test_an_attempt_crosses_daphne_processes_behind_nginx_and_its_backup_restore
     assert clients and set(clients) == {"127.0.0.1:0"}, sorted(set(clients))
 
     live = page.of("live")
-    assert len(live) >= 5, page.frames[-5:]
+    seen = [(frame["seq"], frame["fwd"], round(frame["time_s"], 2)) for frame in live]
+    assert len(live) >= 5, f"live frames (seq, fwd, time_s): {seen}\nstation:\n{logs['station'].read_text()[-2000:]}"
     seqs = [frame["seq"] for frame in live]
-    assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+    assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs), seen
+    # none lost on its way from daphne b through Redis to daphne a (coalesced ones are not counted)
+    assert [f["fwd"] for f in live] == list(range(live[0]["fwd"], live[0]["fwd"] + len(live))), seen
     for name, log in logs.items():
         assert "Traceback" not in log.read_text(), f"{name}:\n{log.read_text()[-3000:]}"
