@@ -14,7 +14,7 @@ Environment variables:
 ``CSRF_TRUSTED_ORIGINS``  comma-separated origins (``https://lms.example.com``)
 ``SECURE_SSL_REDIRECT``   "1" to redirect plain HTTP to HTTPS (behind a TLS proxy); off by default
 ``SOE_DATA_DIR``          where SQLite, uploads and caches live; default ``var/`` in the checkout
-``SECURE_HSTS_PRELOAD``   "1" to ask browsers to preload HSTS (see deploy/README.md first); off
+``SECURE_HSTS_PRELOAD``   "1" to ask browsers to preload HSTS (see docs/deploy.md first); off
 ``LOGIN_FAILURE_LIMIT``   failed logins (per username, and per address) before a lockout; 10
 ``LOGIN_COOLOFF_MINUTES`` how long a lockout lasts after the last failed try; 15
 ``SOE_JOBS_LEASE_S``      seconds a job worker holds a job between renewals (docs/jobs.md); 60
@@ -137,6 +137,7 @@ INSTALLED_APPS = [
     "lms.badges",
     "lms.records",
     "lms.demo",
+    "lms.ops",
 ]
 
 MIDDLEWARE = [
@@ -192,12 +193,16 @@ if DATABASES["default"]["ENGINE"] == "django.db.backends.sqlite3":
     DATABASES["default"].setdefault("OPTIONS", {}).update(timeout=20, transaction_mode="IMMEDIATE")
 
 REDIS_URL = os.environ.get("REDIS_URL", "")
+REDIS_SOCKET_TIMEOUT_S = 15.0
 if REDIS_URL:
     CHANNEL_LAYERS = {
         "default": {
             "BACKEND": "channels_redis.core.RedisChannelLayer",
             "CONFIG": {
-                "hosts": [REDIS_URL],
+                # redis-py 8 gives up on a read after 5 s by default, as long as channels_redis's
+                # blocking receive (BZPOPMIN, 5 s) waits on a quiet channel: every consumer
+                # with nothing to hear for 5 s would crash. A read may take a little longer.
+                "hosts": [{"address": REDIS_URL, "socket_timeout": REDIS_SOCKET_TIMEOUT_S}],
                 "prefix": os.environ.get("REDIS_PREFIX", "soe"),
                 # channels_redis's own defaults, written out because the live link is designed
                 # around them (lms/live/): a channel holds at most 100 messages, and a message
@@ -250,8 +255,11 @@ if not DEBUG:
     SECURE_PROXY_SSL_HEADER = ("HTTP_X_FORWARDED_PROTO", "https")
     SECURE_HSTS_SECONDS = 31_536_000
     SECURE_HSTS_INCLUDE_SUBDOMAINS = True
-    # Preloading is hard to undo (deploy/README.md): only on request.
+    # Preloading is hard to undo (docs/deploy.md): only on request.
     SECURE_HSTS_PRELOAD = env_flag("SECURE_HSTS_PRELOAD", default=False)
+    if not SECURE_HSTS_PRELOAD:
+        # check --deploy warns of it; leaving preload off is the default on purpose.
+        SILENCED_SYSTEM_CHECKS = ["security.W021"]
     SECURE_SSL_REDIRECT = env_flag("SECURE_SSL_REDIRECT", default=False)
     SECURE_REDIRECT_EXEMPT = [r"^healthz$"]
 
