@@ -85,7 +85,7 @@ def test_verify_passes_on_the_real_statistics(recorded, capsys):
 
 
 def test_verify_with_the_progress_bar(recorded, capsys):
-    # the command as the README gives it, without --quiet: the bar counts the steps replayed
+    # the command as docs/session.md gives it, without --quiet: the bar counts the steps replayed
     status = main(["replay", str(recorded["log"]), "--verify", str(recorded["stats_path"]),
                    "--environment", str(recorded["env_path"])])
     assert status == 0
