@@ -6,6 +6,7 @@
 source "$(dirname "$0")/setup.sh"
 soe_setup "test"
 soe_apt xvfb Xvfb
+soe_apt chromium chromium  # the browser tests drive it (tests/e2e/browser.py)
 
 echo "== ruff"
 ruff check .
