@@ -3,8 +3,9 @@
 The second run uses a throwaway PostgreSQL database (pytest-django creates ``test_<name>``
 and drops it; a leftover is dropped here too) and a channel-layer prefix of its own in Redis.
 ``SOE_EXPECT_BACKENDS`` tells the backend tests which backends they must find, so a silent
-fallback to SQLite or the in-memory layer fails the run. Exit status: non-zero when any run
-fails or collects no test (pytest's exit status 5).
+fallback to SQLite or the in-memory layer fails the run. The tests of ``FIRST_RUN_ONLY`` (the
+browser test) do not depend on the backends and run in the first run only. Exit status: non-zero
+when any run fails or when the first collects no test (pytest's exit status 5).
 """
 
 from __future__ import annotations
@@ -17,6 +18,12 @@ import sys
 
 POSTGRES = ("127.0.0.1", 5432)
 REDIS = ("127.0.0.1", 6379)
+# Tests that run in the first run only. The browser test starts its own server on a SQLite file
+# of its own and the in-memory channel layer, whichever run it is in: a second run would only
+# repeat it, minutes long.
+FIRST_RUN_ONLY = ("tests/e2e/test_browser.py",)
+# pytest's exit status when it ran no test.
+NO_TESTS = 5
 
 
 def answers(address: tuple[str, int]) -> bool:
@@ -58,10 +65,14 @@ def main(args: list[str]) -> int:
         "REDIS_URL": f"redis://{REDIS[0]}:{REDIS[1]}/0",
         "REDIS_PREFIX": run,
     }
+    deselected = [option for path in FIRST_RUN_ONLY for option in ("--deselect", path)]
     try:
-        status = pytest(env, args, "PostgreSQL + Redis")
+        status = pytest(env, [*args, *deselected], "PostgreSQL + Redis")
     finally:
         drop_database(f"test_{run}")
+    if status == NO_TESTS:  # the first run ran tests, and all of them were first-run-only ones
+        print("== no test is left for PostgreSQL + Redis")
+        return 0
     return status
 
 

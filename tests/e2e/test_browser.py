@@ -13,7 +13,7 @@ as it runs (daphne, a job worker) and a headless station on autopilot, all start
 Every main page of each role passes axe-core with no serious or critical violation. A failure
 leaves traces, screenshots and the logs in ``test-artifacts/e2e/`` (``tests/e2e/browser.py``).
 The server keeps its records in a SQLite file of the test and uses the in-memory channel layer,
-whatever the suite's run.
+whatever the suite's run (``scripts/run_tests.py`` runs this test in the first run only).
 """
 
 from __future__ import annotations
