@@ -119,11 +119,6 @@ class AccessibilityLog:
         assert not self.problems, "accessibility problems:\n" + "\n".join(self.problems)
 
 
-def focus_indicator(page: Page) -> str | None:
-    """How the focused element shows its focus (its outline or box shadow); None when nothing does."""
-    return page.evaluate(_FOCUS_SHOWN + "() => focusShown(document.activeElement)")
-
-
 # A JavaScript function: how an element shows that it has the focus, or null.
 _FOCUS_SHOWN = """const focusShown = (element) => {
     const style = getComputedStyle(element);
