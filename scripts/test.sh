@@ -8,6 +8,7 @@ soe_setup "test"
 soe_apt xvfb Xvfb
 soe_apt nginx nginx; soe_apt logrotate logrotate  # tests/deploy: the production shape
 soe_apt postgresql-client pg_dump  # tests/deploy: backups, in the PostgreSQL + Redis pass
+soe_apt chromium chromium  # the browser tests drive it (tests/e2e/browser.py)
 
 echo "== ruff"
 ruff check .
