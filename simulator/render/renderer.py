@@ -80,14 +80,18 @@ class Part:
     """A solid piece of the robot (or any prop) for the G-buffer and the shadows.
 
     shape : "box" (unit cube centred on the origin), "cylinder" (unit diameter and length,
-    along z, centred) or "sphere" (unit diameter); model : (4, 4) world transform including the scale, metres;
-    colour : linear rgb albedo; specular : 0..1.
+    along z, centred), "sphere" (unit diameter) or the name of ``mesh``; model : (4, 4) world
+    transform including the scale, metres; colour : linear rgb albedo; specular : 0..1;
+    mesh : (t, 6) float32 position and normal of each triangle corner (counter-clockwise seen
+    from outside) in the unit shape's frame, for a shape of its own: the renderer keeps it
+    under ``shape`` from its first frame on, so one name is one mesh.
     """
 
     shape: str
     model: np.ndarray
     colour: tuple[float, float, float] = (0.8, 0.6, 0.1)
     specular: float = 0.3
+    mesh: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -371,6 +375,14 @@ class Renderer:
         self._part_arrays: dict[tuple[str, str], moderngl.VertexArray] = {}
         self._part_counts = {}
 
+    def _add_part_mesh(self, shape: str, rows: np.ndarray) -> None:
+        """Keep the mesh ``rows`` (t, 6) as part shape ``shape`` (see Part.mesh)."""
+        rows = np.ascontiguousarray(rows, dtype=np.float32)
+        if rows.ndim != 2 or rows.shape[1] != 6 or len(rows) == 0 or len(rows) % 3:
+            raise ValueError(f"part mesh {shape!r}: need (3k, 6) corner rows, got {rows.shape}")
+        self._part_meshes[shape] = (self.ctx.buffer(rows.tobytes()), len(rows))
+        self._instances[shape] = self.ctx.buffer(reserve=1024, dynamic=True)
+
     def _part_array(self, program: str, shape: str) -> moderngl.VertexArray:
         key = (program, shape)
         if key not in self._part_arrays:
@@ -537,6 +549,9 @@ class Renderer:
     def _upload_parts(self, parts: Sequence[Part]) -> None:
         """The parts' instance rows (model matrix, index of the paint) and the frame's palette
         of paints (albedo and specular), which the shading pass looks up by the part's code."""
+        for part in parts:
+            if part.mesh is not None and part.shape not in self._part_meshes:
+                self._add_part_mesh(part.shape, part.mesh)
         unknown = {p.shape for p in parts} - set(self._part_meshes)
         if unknown:
             raise ValueError(f"unknown part shapes {sorted(unknown)}; use {', '.join(self._part_meshes)}")

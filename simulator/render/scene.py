@@ -23,6 +23,7 @@ from simulator.render.hud import HudState, RequirementLine
 from simulator.render.lights import BOOM_LIGHT_INTENSITY, WARM_WHITE, SpotLight, tunnel_lights
 from simulator.render.particles import Particles, SprayView
 from simulator.render.renderer import Frame, Part, Target
+from simulator.robot.visual import mesh_triangles
 
 REFERENCE_LUMEN = 10_000.0  # a lamp of this output gets BOOM_LIGHT_INTENSITY (sprayer boom LED)
 SHADOWED_LAMPS = 2  # the brightest lamps of the robot cast shadows (cost: one map each)
@@ -58,8 +59,31 @@ def quaternion_matrix(q: np.ndarray) -> np.ndarray:
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
+_UNIT_MESHES: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # see unit_mesh
+
+
+def unit_mesh(name: str, size: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Visual mesh ``name`` at ``size`` fitted into the unit cube: (rows (t, 6) float32,
+    position and normal per corner in the cube, centre (3,) m, extents (3,) m of its box in
+    the visual frame). ``T(centre) @ diag(extents)`` takes the cube back to the visual frame;
+    a normal in the cube is the true one scaled by the extents (the inverse transpose of the
+    fitting), so the renderer's normal matrix of the part's model gives the true normal."""
+    key = (name, tuple(map(float, size)))
+    if key not in _UNIT_MESHES:
+        positions, normals = mesh_triangles(name, key[1])
+        lo, hi = positions.min(axis=0), positions.max(axis=0)
+        centre, extents = (lo + hi) / 2, np.maximum(hi - lo, 1e-6)
+        unit_normals = normals * extents
+        unit_normals /= np.linalg.norm(unit_normals, axis=1, keepdims=True)
+        rows = np.hstack([(positions - centre) / extents, unit_normals]).astype(np.float32)
+        _UNIT_MESHES[key] = (rows, centre, extents)
+    return _UNIT_MESHES[key]
+
+
 def robot_parts(robot) -> list[Part]:
-    """The robot's visual shapes (``robot.spec.visuals``) posed at its links, for drawing."""
+    """The robot's visual shapes (``robot.spec.visuals``) posed at its links, for drawing:
+    each part's model takes its unit shape (a primitive's, or its mesh fitted into the unit
+    cube) to the world, so a part holds the points within 0.5 of its origin on every axis."""
     poses = robot.link_poses()
     parts = []
     for shape in robot.spec.visuals:
@@ -70,6 +94,14 @@ def robot_parts(robot) -> list[Part]:
         local = np.eye(4)
         local[:3, :3] = shape.rotation()
         local[:3, 3] = shape.xyz
+        rgb = tuple(float(c) ** 2 for c in shape.rgba[:3])  # URDF colours are display values
+        if shape.kind == "mesh":
+            rows, centre, extents = unit_mesh(shape.mesh, shape.size)
+            fit = np.diag([*extents, 1.0])
+            fit[:3, 3] = centre
+            parts.append(Part(f"mesh:{shape.mesh}:{':'.join(map(repr, shape.size))}", link @ local @ fit,
+                              rgb, shape.specular, mesh=rows))
+            continue
         if shape.kind == "box":
             scale, kind = shape.size, "box"
         elif shape.kind == "cylinder":
@@ -78,8 +110,7 @@ def robot_parts(robot) -> list[Part]:
         else:
             scale, kind = (2 * shape.size[0],) * 3, "sphere"
         model = link @ local @ np.diag([*scale, 1.0])
-        rgb = tuple(float(c) ** 2 for c in shape.rgba[:3])  # URDF colours are display values
-        parts.append(Part(kind, model, rgb, 0.35))
+        parts.append(Part(kind, model, rgb, shape.specular))
     return parts
 
 

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
+import xml.etree.ElementTree as ElementTree
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -142,9 +144,8 @@ class Robot:
         self._p = pybullet
         with _quiet_stdout():
             self._client = pybullet.connect(pybullet.DIRECT)
-            self._body = pybullet.loadURDF(
-                str(self.spec.urdf_path), useFixedBase=True, physicsClientId=self._client
-            )
+            with _physics_urdf(self.spec.urdf_path) as urdf:
+                self._body = pybullet.loadURDF(urdf, useFixedBase=True, physicsClientId=self._client)
         names = {}
         self._link_names = [self.spec.base_link]
         for index in range(pybullet.getNumJoints(self._body, physicsClientId=self._client)):
@@ -650,6 +651,24 @@ class Robot:
             self.close()
         except Exception:  # interpreter shutdown: pybullet may already be gone
             pass
+
+
+@contextmanager
+def _physics_urdf(path: Path):
+    """The path of a temporary copy of the URDF at ``path`` without its ``<visual>`` elements,
+    for pybullet: it simulates the collision shapes only, and cannot read the visual meshes
+    (built at load by :mod:`simulator.robot.visual`, not files)."""
+    root = ElementTree.parse(path).getroot()
+    for link in root.findall("link"):
+        for visual in link.findall("visual"):
+            link.remove(visual)
+    handle, name = tempfile.mkstemp(suffix=".urdf", prefix=f"{path.stem}-")
+    try:
+        with os.fdopen(handle, "wb") as out:
+            out.write(ElementTree.tostring(root, encoding="utf-8", xml_declaration=True))
+        yield name
+    finally:
+        os.unlink(name)
 
 
 @njit(cache=True)

@@ -1,12 +1,15 @@
 """Robot models: a URDF plus a TOML sidecar in ``simulator/robot/models/``, read into a RobotSpec.
 
-The URDF holds the kinematic chain (links, joints, joint limits) and the shapes (visual and
-collision, convex primitives). The sidecar ``NAME.toml`` holds what a URDF cannot say: joint
-speeds and accelerations and the control axis that drives each joint, the carrier's driving
-figures, the nozzle link and jet axis with its oscillation, the lights, the ranges of the
-pump, accelerator and air settings, the links checked for contact with the rock, and the
-default control mappings. Adding a robot is adding these two files; :func:`load_spec` checks
-that they agree and says clearly what is wrong when they don't.
+The URDF holds the kinematic chain (links, joints, joint limits) and the shapes: collision
+shapes are convex primitives; visuals are primitives or meshes built at load from the
+dimensions the URDF gives (``<mesh filename="soe:NAME" scale="x y z"/>``, see
+:mod:`simulator.robot.visual`), each with a URDF material. The sidecar ``NAME.toml`` holds
+what a URDF cannot say: joint speeds and accelerations and the control axis that drives each
+joint, the carrier's driving figures, the nozzle link and jet axis with its oscillation, the
+lights, the ranges of the pump, accelerator and air settings, the links checked for contact
+with the rock, the specular strength of each material, and the default control mappings.
+Adding a robot is adding these two files; :func:`load_spec` checks that they agree and says
+clearly what is wrong when they don't.
 
 Units: the sidecar speaks degrees and metres (what a datasheet gives); a RobotSpec is SI
 (radians, metres, seconds).
@@ -17,16 +20,18 @@ from __future__ import annotations
 import math
 import tomllib
 import xml.etree.ElementTree as ElementTree
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from simulator.controls.mapping import DEVICES
 from simulator.controls.state import MACHINE_AXES
+from simulator.robot.visual import BUILDERS, builder_name
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 SETTINGS = ("pump_m3h", "accelerator_pct", "air_pressure_bar")
+DEFAULT_SPECULAR = 0.3  # a material the sidecar's [materials] does not list
 
 
 class RobotSpecError(ValueError):
@@ -41,10 +46,14 @@ class UnknownRobotError(KeyError):
 class Shape:
     """One visual or collision primitive of a link, in the link frame.
 
-    kind   : "box", "cylinder" (axis along its local z) or "sphere"
-    size   : box (sx, sy, sz) full extents; cylinder (radius, length, 0); sphere (radius, 0, 0), m
+    kind   : "box", "cylinder" (axis along its local z), "sphere" or (visuals only) "mesh"
+    size   : box (sx, sy, sz) full extents; cylinder (radius, length, 0); sphere (radius, 0, 0);
+             mesh (sx, sy, sz) its overall size (the URDF's scale), m
     xyz    : (3,) offset, m;  rpy : (3,) roll-pitch-yaw, rad (URDF convention)
     rgba   : colour (visuals; collisions carry grey)
+    mesh   : the visual mesh's builder (:data:`simulator.robot.visual.BUILDERS`), "" otherwise
+    material : the URDF material's name ("" when the colour is given inline or not at all)
+    specular : the material's specular strength 0..1 (the sidecar's [materials])
     """
 
     link: str
@@ -53,6 +62,9 @@ class Shape:
     xyz: tuple[float, float, float]
     rpy: tuple[float, float, float]
     rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.6, 1.0)
+    mesh: str = ""
+    material: str = ""
+    specular: float = DEFAULT_SPECULAR
 
     def rotation(self) -> np.ndarray:
         """(3, 3) rotation of the shape frame in the link frame."""
@@ -244,11 +256,12 @@ def _read_urdf(path: Path) -> tuple[str, list[str], dict[str, dict], list[Shape]
     for link in root.findall("link"):
         for tag, out in (("visual", visuals), ("collision", collisions)):
             for element in link.findall(tag):
-                out.append(_shape(link.get("name"), element, materials, f"{path}: {link.get('name')}"))
+                out.append(_shape(link.get("name"), element, materials, f"{path}: {link.get('name')}",
+                                  meshes=tag == "visual"))
     return roots[0], links, joints, visuals, collisions
 
 
-def _shape(link: str, element, materials: dict, where: str) -> Shape:
+def _shape(link: str, element, materials: dict, where: str, meshes: bool = False) -> Shape:
     origin = element.find("origin")
     xyz = urdf_floats(origin.get("xyz") if origin is not None else None, 3, where)
     rpy = urdf_floats(origin.get("rpy") if origin is not None else None, 3, where)
@@ -256,20 +269,52 @@ def _shape(link: str, element, materials: dict, where: str) -> Shape:
     if geometry is None or len(geometry) != 1:
         raise RobotSpecError(f"{where}: a shape needs one geometry")
     g = geometry[0]
-    if g.tag == "box":
+    mesh = ""
+    if g.tag == "mesh" and meshes:
+        filename = g.get("filename") or ""
+        mesh = builder_name(filename) or ""
+        if not mesh:
+            raise RobotSpecError(f"{where}: visual mesh {filename!r} is not one of "
+                                 f"{', '.join('soe:' + name for name in sorted(BUILDERS))}")
+        size = urdf_floats(g.get("scale"), 3, f"{where}: mesh {filename} scale")
+        if not all(s > 0 for s in size):
+            raise RobotSpecError(f"{where}: mesh {filename} needs a positive scale (its size, m)")
+    elif g.tag == "box":
         size = urdf_floats(g.get("size"), 3, where)
     elif g.tag == "cylinder":
         size = (float(g.get("radius")), float(g.get("length")), 0.0)
     elif g.tag == "sphere":
         size = (float(g.get("radius")), 0.0, 0.0)
     else:
-        raise RobotSpecError(f"{where}: only box, cylinder and sphere shapes are supported (convex), not {g.tag}")
+        allowed = "box, cylinder, sphere and soe: meshes" if meshes else "box, cylinder and sphere shapes (convex)"
+        raise RobotSpecError(f"{where}: only {allowed} are supported, not {g.tag}")
     rgba = (0.6, 0.6, 0.6, 1.0)
     material = element.find("material")
+    name = ""
     if material is not None:
         color = material.find("color")
-        rgba = urdf_floats(color.get("rgba"), 4, where) if color is not None else materials.get(material.get("name"), rgba)
-    return Shape(link, g.tag, size, xyz, rpy, rgba)
+        if color is not None:
+            rgba = urdf_floats(color.get("rgba"), 4, where)
+        else:
+            name = material.get("name") or ""
+            if name not in materials:
+                raise RobotSpecError(f"{where}: material {name!r} is not defined in the URDF")
+            rgba = materials[name]
+    return Shape(link, g.tag, size, xyz, rpy, rgba, mesh, name)
+
+
+def _with_specular(visuals: list[Shape], table, where: str) -> list[Shape]:
+    """``visuals`` with the specular strength the sidecar's [materials] gives their material."""
+    if not isinstance(table, dict):
+        raise RobotSpecError(f"{where}: must be a table of material = specular strength")
+    named = {shape.material for shape in visuals}
+    unknown = sorted(set(table) - named)
+    if unknown:
+        raise RobotSpecError(f"{where}: {', '.join(unknown)} is not a material of any visual in the URDF")
+    for key, value in table.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+            raise RobotSpecError(f"{where}: {key!r} must be a specular strength from 0 to 1")
+    return [replace(shape, specular=float(table.get(shape.material, DEFAULT_SPECULAR))) for shape in visuals]
 
 
 def _number(table: dict, key: str, where: str, positive: bool = True) -> float:
@@ -386,6 +431,8 @@ def _build(name: str, sidecar: Path, doc: dict) -> RobotSpec:
     no_shape = [link for link in contact_links if not any(s.link == link for s in collisions)]
     if no_shape:
         raise RobotSpecError(f"{where}: contact links without a collision shape in the URDF: {', '.join(no_shape)}")
+
+    visuals = _with_specular(visuals, doc.get("materials", {}), f"{where}: materials")
 
     controls_doc = doc.get("controls", {})
     controls = {device: str(controls_doc[device]) for device in DEVICES if device in controls_doc}

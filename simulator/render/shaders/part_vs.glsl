@@ -17,7 +17,11 @@ flat out float v_paint;
 void main() {
     mat4 model = mat4(in_model0, in_model1, in_model2, in_model3);
     vec4 view_pos = view * model * vec4(in_position, 1.0);
-    v_normal = normalize(mat3(model) * in_normal);  // parts are scaled; close enough for shading
+    // the normal matrix: the cofactor matrix of the model's 3x3 (its inverse transpose times
+    // its determinant, which is positive), exact for any scale of a part
+    mat3 m = mat3(model);
+    mat3 normal_matrix = mat3(cross(m[1], m[2]), cross(m[2], m[0]), cross(m[0], m[1]));
+    v_normal = normalize(normal_matrix * in_normal);
     v_paint = in_paint;
     gl_Position = proj * view_pos;
 }

@@ -85,6 +85,54 @@ def test_bad_model_files_get_a_clear_error(tmp_path, old, new, message):
         load_spec("mamba", tmp_path)
 
 
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('filename="soe:boom_section"', 'filename="soe:banana"', "is not one of soe:boom_section"),
+        ('filename="soe:boom_section" scale="0.36 4.2 0.4"', 'filename="soe:boom_section" scale="0.36 0 0.4"',
+         "positive scale"),
+        ('<geometry><box size="0.36 4.2 0.4"/></geometry>\n    </collision>',
+         '<geometry><mesh filename="soe:boom_section" scale="0.36 4.2 0.4"/></geometry>\n    </collision>',
+         "box, cylinder and sphere shapes"),
+        ('<material name="steel"/>', '<material name="stainless"/>', "'stainless' is not defined"),
+    ],
+)
+def test_bad_visuals_get_a_clear_error(tmp_path, old, new, message):
+    text = open("simulator/robot/models/mamba.urdf").read()
+    assert old in text
+    (tmp_path / "mamba.urdf").write_text(text.replace(old, new, 1))
+    shutil.copy("simulator/robot/models/mamba.toml", tmp_path / "mamba.toml")
+    with pytest.raises(RobotSpecError, match=message):
+        load_spec("mamba", tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("chrome = 0.9", "chrome = 1.5", "'chrome' must be a specular strength"),
+        ("chrome = 0.9", "gold = 0.9", "gold is not a material"),
+    ],
+)
+def test_bad_materials_get_a_clear_error(tmp_path, old, new, message):
+    _broken(tmp_path, old, new)
+    with pytest.raises(RobotSpecError, match=message):
+        load_spec("mamba", tmp_path)
+
+
+@pytest.mark.parametrize("name", ["potenza", "mamba"])
+def test_visuals_are_meshes_with_materials_and_collisions_stay_primitives(name):
+    spec = load_spec(name)
+    meshes = {shape.mesh for shape in spec.visuals if shape.kind == "mesh"}
+    assert {"chassis", "cab", "cab_glass", "wheel", "wheel_rim", "turret", "boom_section", "tele_section",
+            "rotator", "nozzle"} <= meshes
+    assert all(shape.material for shape in spec.visuals)
+    shine = {shape.material: shape.specular for shape in spec.visuals}
+    assert shine["chrome"] > shine["boom_yellow"] > shine["tyre_black"]
+    assert {shape.kind for shape in spec.collisions} <= {"box", "cylinder", "sphere"}
+    # every moving link is drawn
+    assert {joint.child for joint in spec.joints} <= {shape.link for shape in spec.visuals}
+
+
 def test_unknown_robot_names_the_choices():
     with pytest.raises(UnknownRobotError, match="potenza"):
         load_spec("meyco9000")
