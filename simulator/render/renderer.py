@@ -152,6 +152,11 @@ class RenderSettings:
     fxaa: bool = True
     exposure: float = 1.6
     ambient: tuple[float, float, float] = (0.035, 0.037, 0.04)
+    # light reaching the robot's parts off the lamp-lit rock around them (light_fs.glsl),
+    # linear rgb in the lamps' units: an estimate, not measured: the rock's reflectance (about
+    # 0.3) times the lamps' irradiance on it (about 1.5) times the half of a part's view that
+    # is lit rock, a little warm like the lamps
+    part_bounce: tuple[float, float, float] = (0.24, 0.22, 0.2)
     haze_colour: tuple[float, float, float] = (0.012, 0.012, 0.013)
     haze_density: float = 0.02
     overlay_strength: float = 0.75
@@ -863,6 +868,7 @@ class Renderer:
             self._set(program, "light_colour", colour)
             self._set(program, "light_cone", cone)
         self._set(program, "ambient", tuple(s.ambient))
+        self._set(program, "part_bounce", tuple(s.part_bounce))
 
     def _draw_emissive(self, frame: Frame, view: np.ndarray, proj: np.ndarray, eye: np.ndarray
                        ) -> None:

@@ -36,6 +36,7 @@ uniform vec2 depth_info;
 uniform mat4 inv_view;
 uniform vec3 eye;
 uniform vec3 ambient;
+uniform vec3 part_bounce;  // the light the lamp-lit rock around sends back onto the robot
 uniform vec3 light_pos[MAX_LIGHTS];
 uniform vec3 light_dir[MAX_LIGHTS];
 uniform vec3 light_colour[MAX_LIGHTS];    // linear rgb times intensity
@@ -92,10 +93,17 @@ void main() {
     // no tap on the same surface (a thin sliver): leave it open, and take the taps' mean shadow
     ao = weight < 0.5 ? 1.0 : ao / weight;
     shadowed = weight < 0.5 ? any_shadowed * 0.25 : shadowed / weight;
-    vec3 n = octahedron_decode(texture(gbuffer, v_uv).xy);
+    vec4 g = texture(gbuffer, v_uv);
+    vec3 n = octahedron_decode(g.xy);
+    float code = code_decode(g.zw);
     vec3 world = inv_view[3].xyz + v_ray * z;
     vec3 to_eye = normalize(eye - world);
     vec3 diffuse = ambient * ao;
+    // A robot part also gets the light the rock reflects onto it from all round (most from
+    // above: the lit crown and walls, least from the floor under it). Without it, a face that
+    // no lamp's cone reaches (the boom's own lamps point away from it) has the tunnel's dim
+    // ambient alone and shows black.
+    diffuse += (code >= PART_CODE && code < 32768.0) ? part_bounce * ((0.6 + 0.4 * n.z) * ao) : vec3(0.0);
     vec3 specular = vec3(0.0);
     // Shadow casters come first, light i in shadow slot i. The lights are unrolled: with
     // constant indices a software rasteriser loads each uniform once instead of per pixel.
