@@ -80,14 +80,18 @@ class Part:
     """A solid piece of the robot (or any prop) for the G-buffer and the shadows.
 
     shape : "box" (unit cube centred on the origin), "cylinder" (unit diameter and length,
-    along z, centred) or "sphere" (unit diameter); model : (4, 4) world transform including the scale, metres;
-    colour : linear rgb albedo; specular : 0..1.
+    along z, centred), "sphere" (unit diameter) or the name of ``mesh``; model : (4, 4) world
+    transform including the scale, metres; colour : linear rgb albedo; specular : 0..1;
+    mesh : (t, 6) float32 position and normal of each triangle corner (counter-clockwise seen
+    from outside) in the unit shape's frame, for a shape of its own: the renderer keeps it
+    under ``shape`` from its first frame on, so one name is one mesh.
     """
 
     shape: str
     model: np.ndarray
     colour: tuple[float, float, float] = (0.8, 0.6, 0.1)
     specular: float = 0.3
+    mesh: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -148,6 +152,11 @@ class RenderSettings:
     fxaa: bool = True
     exposure: float = 1.6
     ambient: tuple[float, float, float] = (0.035, 0.037, 0.04)
+    # light reaching the robot's parts off the lamp-lit rock around them (light_fs.glsl),
+    # linear rgb in the lamps' units: an estimate, not measured: the rock's reflectance (about
+    # 0.3) times the lamps' irradiance on it (about 1.5) times the half of a part's view that
+    # is lit rock, a little warm like the lamps
+    part_bounce: tuple[float, float, float] = (0.24, 0.22, 0.2)
     haze_colour: tuple[float, float, float] = (0.012, 0.012, 0.013)
     haze_density: float = 0.02
     overlay_strength: float = 0.75
@@ -371,6 +380,14 @@ class Renderer:
         self._part_arrays: dict[tuple[str, str], moderngl.VertexArray] = {}
         self._part_counts = {}
 
+    def _add_part_mesh(self, shape: str, rows: np.ndarray) -> None:
+        """Keep the mesh ``rows`` (t, 6) as part shape ``shape`` (see Part.mesh)."""
+        rows = np.ascontiguousarray(rows, dtype=np.float32)
+        if rows.ndim != 2 or rows.shape[1] != 6 or len(rows) == 0 or len(rows) % 3:
+            raise ValueError(f"part mesh {shape!r}: need (3k, 6) corner rows, got {rows.shape}")
+        self._part_meshes[shape] = (self.ctx.buffer(rows.tobytes()), len(rows))
+        self._instances[shape] = self.ctx.buffer(reserve=1024, dynamic=True)
+
     def _part_array(self, program: str, shape: str) -> moderngl.VertexArray:
         key = (program, shape)
         if key not in self._part_arrays:
@@ -537,6 +554,9 @@ class Renderer:
     def _upload_parts(self, parts: Sequence[Part]) -> None:
         """The parts' instance rows (model matrix, index of the paint) and the frame's palette
         of paints (albedo and specular), which the shading pass looks up by the part's code."""
+        for part in parts:
+            if part.mesh is not None and part.shape not in self._part_meshes:
+                self._add_part_mesh(part.shape, part.mesh)
         unknown = {p.shape for p in parts} - set(self._part_meshes)
         if unknown:
             raise ValueError(f"unknown part shapes {sorted(unknown)}; use {', '.join(self._part_meshes)}")
@@ -848,6 +868,7 @@ class Renderer:
             self._set(program, "light_colour", colour)
             self._set(program, "light_cone", cone)
         self._set(program, "ambient", tuple(s.ambient))
+        self._set(program, "part_bounce", tuple(s.part_bounce))
 
     def _draw_emissive(self, frame: Frame, view: np.ndarray, proj: np.ndarray, eye: np.ndarray
                        ) -> None:
