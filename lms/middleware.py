@@ -6,6 +6,9 @@
 * :class:`PrivateCacheMiddleware` marks every response to a logged-in user
   ``Cache-Control: private, no-store``: a shared proxy or the browser's back button must not
   show one person's results to the next person at the same training-centre computer.
+* :class:`ProfileLanguageMiddleware` speaks the language a logged-in user chose in their profile
+  (``lms.accounts.models.Profile``); without one, Django's ``LocaleMiddleware`` has already
+  chosen from the browser's ``Accept-Language``.
 * :class:`RequestBodyLimit` refuses an HTTP request body larger than
   ``settings.REQUEST_BODY_MAX_BYTES`` (or the larger limit of a path in
   ``settings.REQUEST_BODY_PATH_MAX_BYTES``: the stations' result uploads) with 413 before the
@@ -19,8 +22,11 @@ from typing import Any
 
 from django.conf import settings
 from django.http import HttpRequest, HttpResponse
+from django.utils import translation
 from django.utils.cache import patch_cache_control
 from django.utils.deprecation import MiddlewareMixin
+
+from lms.accounts.selectors import profile_language
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -55,6 +61,20 @@ class PrivateCacheMiddleware(MiddlewareMixin):
         if user is not None and user.is_authenticated:
             patch_cache_control(response, private=True, no_store=True)
         return response
+
+
+class ProfileLanguageMiddleware(MiddlewareMixin):
+    """Activates the logged-in user's profile language, over the browser's (after
+    ``LocaleMiddleware``, which sets ``Content-Language`` from it on the way out)."""
+
+    def process_request(self, request: HttpRequest) -> None:
+        user = getattr(request, "user", None)
+        if user is None or not user.is_authenticated:
+            return
+        language = profile_language(user)
+        if language:
+            translation.activate(language)
+            request.LANGUAGE_CODE = language
 
 
 class RequestBodyLimit:

@@ -144,9 +144,14 @@ MIDDLEWARE = [
     "csp.middleware.CSPMiddleware",
     "lms.middleware.PermissionsPolicyMiddleware",
     "django.contrib.sessions.middleware.SessionMiddleware",
+    # After the session, before anything that renders: the language of the request (the
+    # browser's Accept-Language); lms.middleware.ProfileLanguageMiddleware overrides it with the
+    # logged-in user's chosen language once the user is known.
+    "django.middleware.locale.LocaleMiddleware",
     "django.middleware.common.CommonMiddleware",
     "django.middleware.csrf.CsrfViewMiddleware",
     "django.contrib.auth.middleware.AuthenticationMiddleware",
+    "lms.middleware.ProfileLanguageMiddleware",
     "lms.middleware.PrivateCacheMiddleware",
     "django.contrib.messages.middleware.MessageMiddleware",
     "django.middleware.clickjacking.XFrameOptionsMiddleware",
@@ -221,6 +226,10 @@ AUTH_PASSWORD_VALIDATORS = [
 ]
 
 LANGUAGE_CODE = "en"
+# The languages of every page, e-mail and PDF (docs/languages.md); a user's profile chooses one,
+# or else the browser's Accept-Language does. The catalogues live in locale/.
+LANGUAGES = [("en", "English"), ("sv", "Svenska")]
+LOCALE_PATHS = [BASE_DIR / "locale"]
 TIME_ZONE = "UTC"
 USE_I18N = True
 USE_TZ = True

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from django.conf import settings
 from django.db import models
+from django.utils.translation import gettext_lazy as _
 
 
 class Organisation(models.Model):
@@ -27,9 +28,9 @@ class Organisation(models.Model):
 
 
 class Role(models.TextChoices):
-    STUDENT = "student", "Student"
-    INSTRUCTOR = "instructor", "Instructor"
-    COMPANY_ADMIN = "company_admin", "Company admin"
+    STUDENT = "student", _("Student")
+    INSTRUCTOR = "instructor", _("Instructor")
+    COMPANY_ADMIN = "company_admin", _("Company admin")
 
 
 class Membership(models.Model):
@@ -49,3 +50,27 @@ class Membership(models.Model):
 
     def __str__(self) -> str:
         return f"{self.user} — {self.get_role_display()} at {self.organisation}"
+
+
+class Profile(models.Model):
+    """What a user chooses for themselves: the language SOE speaks to them in.
+
+    A blank ``language`` follows the browser (its Accept-Language); otherwise it is one of
+    ``settings.LANGUAGES`` and holds for every page, PDF and message made for this user, also
+    those made without a request (a certificate issued by a job).
+    """
+
+    user = models.OneToOneField(settings.AUTH_USER_MODEL, on_delete=models.CASCADE, related_name="profile")
+    language = models.CharField(_("language"), max_length=8, blank=True, choices=settings.LANGUAGES,
+                                help_text=_("Blank: the language your browser asks for."))
+
+    class Meta:
+        constraints = [
+            models.CheckConstraint(
+                condition=models.Q(language="") | models.Q(language__in=[code for code, _name in settings.LANGUAGES]),
+                name="profile_language_known",
+            ),
+        ]
+
+    def __str__(self) -> str:
+        return f"{self.user}: {self.language or 'browser'}"

@@ -8,11 +8,12 @@ themselves. Nobody ever sees another organisation's people.
 
 from __future__ import annotations
 
+from django.conf import settings
 from django.contrib.auth import get_user_model
 from django.contrib.auth.models import AbstractBaseUser, AnonymousUser
 from django.db.models import QuerySet
 
-from lms.accounts.models import Membership, Organisation, Role
+from lms.accounts.models import Membership, Organisation, Profile, Role
 
 AnyUser = AbstractBaseUser | AnonymousUser
 
@@ -105,3 +106,17 @@ def student_organisations(student) -> QuerySet[Organisation]:
 def members_of(organisation: Organisation) -> QuerySet[Membership]:
     """The memberships of one organisation, with their users (callers check they may look)."""
     return Membership.objects.filter(organisation=organisation).select_related("user")
+
+
+def profile_language(user: AnyUser) -> str:
+    """The language ``user`` chose in their profile; "" where they chose none (or nobody is
+    logged in): the browser's language holds then."""
+    if not user.is_authenticated:
+        return ""
+    return Profile.objects.filter(user=user).values_list("language", flat=True).first() or ""
+
+
+def language_of(user: AnyUser) -> str:
+    """The language of what is made for ``user`` without a request (a PDF a job draws up): their
+    profile's, else ``settings.LANGUAGE_CODE``."""
+    return profile_language(user) or settings.LANGUAGE_CODE

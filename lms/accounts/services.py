@@ -7,13 +7,15 @@ author courses in the admin; the admin itself still shows them only what
 
 from __future__ import annotations
 
+from django.conf import settings
 from django.contrib.auth import get_user_model
 from django.contrib.auth.models import AbstractBaseUser
 from django.core.exceptions import ValidationError
 from django.db import transaction
 from django.utils.text import slugify
+from django.utils.translation import gettext as _
 
-from lms.accounts.models import Membership, Organisation, Role
+from lms.accounts.models import Membership, Organisation, Profile, Role
 
 
 @transaction.atomic
@@ -31,7 +33,7 @@ def organisation_create(*, name: str, slug: str = "") -> Organisation:
 @transaction.atomic
 def membership_grant(*, user: AbstractBaseUser, organisation: Organisation, role: Role) -> Membership:
     """Give ``user`` ``role`` in ``organisation`` (replacing any other role they held there)."""
-    membership, _ = Membership.objects.update_or_create(
+    membership, _created = Membership.objects.update_or_create(
         user=user, organisation=organisation, defaults={"role": Role(role)}
     )
     if role == Role.INSTRUCTOR and not user.is_staff:
@@ -62,3 +64,16 @@ def user_create(
     user.save()
     membership_grant(user=user, organisation=organisation, role=role)
     return user
+
+
+@transaction.atomic
+def profile_set_language(*, user: AbstractBaseUser, language: str) -> Profile:
+    """Choose the language SOE speaks to ``user`` in: a code of ``settings.LANGUAGES``, or ""
+    to follow the browser. An unknown code is refused and nothing changes."""
+    if language and language not in dict(settings.LANGUAGES):
+        raise ValidationError({"language": _("SOE does not speak this language.")})
+    profile, _created = Profile.objects.get_or_create(user=user)
+    profile.language = language
+    profile.full_clean()
+    profile.save(update_fields=["language"])
+    return profile

@@ -1,11 +1,14 @@
-"""Routes of the account pages: changing one's password."""
+"""Routes of the account pages: one's language, changing one's password."""
 
 from django.contrib.auth import views as auth_views
 from django.urls import path, reverse_lazy
 
+from lms.accounts import views
+
 app_name = "accounts"
 
 urlpatterns = [
+    path("", views.account, name="account"),
     path("password/", auth_views.PasswordChangeView.as_view(
         template_name="registration/password_change.html", success_url=reverse_lazy("accounts:password_done")),
         name="password_change"),
