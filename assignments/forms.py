@@ -8,6 +8,7 @@ import re
 from django import forms
 from django.core.exceptions import ValidationError
 from django.forms import BaseInlineFormSet
+from django.utils.translation import gettext_lazy as _
 
 from assignments.models import Assignment, AttemptStatus, Result
 from assignments.scenario_columns import (
@@ -108,26 +109,26 @@ class GradeOverrideForm(forms.Form):
     offers a rejected attempt only "Not passed"; the service checks the same again.
     """
 
-    PASSED_CHOICES = [("1", "Passed"), ("0", "Not passed")]
+    PASSED_CHOICES = [("1", _("Passed")), ("0", _("Not passed"))]
 
-    passed = forms.TypedChoiceField(label="Final grade", choices=PASSED_CHOICES,
+    passed = forms.TypedChoiceField(label=_("Final grade"), choices=PASSED_CHOICES,
                                     coerce=lambda value: value == "1", widget=forms.RadioSelect)
-    score = forms.FloatField(label="Final score (0–100)", min_value=0, max_value=100, required=False,
-                             help_text="Blank keeps the current score.")
+    score = forms.FloatField(label=_("Final score (0–100)"), min_value=0, max_value=100, required=False,
+                             help_text=_("Blank keeps the current score."))
     reason = forms.CharField(widget=forms.Textarea(attrs={"rows": 3}), max_length=2000,
-                             help_text="Required: it is kept with your name and the time.")
+                             help_text=_("Required: it is kept with your name and the time."))
 
     def __init__(self, *args, result: Result | None = None, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.result = result
         if result is not None and result.attempt.status == AttemptStatus.REJECTED:
-            self.fields["passed"].choices = [("0", "Not passed")]
-            self.fields["passed"].help_text = "A rejected attempt cannot be made a pass."
+            self.fields["passed"].choices = [("0", _("Not passed"))]
+            self.fields["passed"].help_text = _("A rejected attempt cannot be made a pass.")
 
     def clean_reason(self) -> str:
         reason = self.cleaned_data["reason"].strip()
         if not reason:
-            raise ValidationError("Give the reason for changing the grade.")
+            raise ValidationError(_("Give the reason for changing the grade."))
         return reason
 
     def clean(self) -> dict:
@@ -142,19 +143,19 @@ class GradeOverrideForm(forms.Form):
 class AttemptCancelForm(forms.Form):
     """Cancel a launched attempt; the reason is kept on the attempt."""
 
-    reason = forms.CharField(label="Why cancel it", max_length=500,
-                             help_text="Kept with the attempt, with your name and the time.")
+    reason = forms.CharField(label=_("Why cancel it"), max_length=500,
+                             help_text=_("Kept with the attempt, with your name and the time."))
 
     def clean_reason(self) -> str:
         reason = self.cleaned_data["reason"].strip()
         if not reason:
-            raise ValidationError("Give the reason for cancelling.")
+            raise ValidationError(_("Give the reason for cancelling."))
         return reason
 
 
 class AttemptCommentForm(forms.Form):
     """An instructor's comment on an attempt (shown to the student and in the report)."""
 
-    text = forms.CharField(label="Comment", max_length=4000, strip=True,
+    text = forms.CharField(label=_("Comment"), max_length=4000, strip=True,
                            widget=forms.Textarea(attrs={"rows": 3}),
-                           help_text="Seen by the student and printed in the attempt report.")
+                           help_text=_("Seen by the student and printed in the attempt report."))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from django.utils.translation import gettext_lazy
+
 from assignments.report import attempt_report_render
 from assignments.verification import attempt_verify
 from lms.jobs.registry import JobContext, JobFailed, job_kind
@@ -14,7 +16,7 @@ def _attempt_id(subject: str) -> int:
     return int(number)
 
 
-@job_kind("attempt.verify", title="Verify the attempt by replaying its session")
+@job_kind("attempt.verify", title=gettext_lazy("Verify the attempt by replaying its session"))
 def verify_attempt(context: JobContext) -> dict | None:
     """Replay the attempt's session log and record verified or rejected (once)."""
     verification = attempt_verify(attempt_id=_attempt_id(context.subject), progress=context.progress)
@@ -24,7 +26,7 @@ def verify_attempt(context: JobContext) -> dict | None:
             "differences": len(verification.differences)}
 
 
-@job_kind("attempt.report", title="Render the attempt report")
+@job_kind("attempt.report", title=gettext_lazy("Render the attempt report"))
 def render_report(context: JobContext) -> dict | None:
     """Render the attempt report PDFs (A4 and US Letter) and store them with the result."""
     context.progress(0.1, "rendering the report")

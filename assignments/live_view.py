@@ -12,9 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from django.utils.translation import gettext_lazy as _
+
 from assignments.models import OPEN_STATUSES, Attempt, AttemptStatus
 from assignments.selectors import attempt_endable_by
-from assignments.wording import requirement_sentence, unit_label
+from assignments.wording import metric_description, requirement_sentence, unit_label
 from lms.accounts.selectors import AnyUser
 from lms.stations.models import Station
 from lms.stations.selectors import stations_managed_by
@@ -31,12 +33,12 @@ KEY_FIGURES: tuple[metrics.Metric, ...] = (
 
 # Column headings: the registry's descriptions are sentences, too long for a figure's label.
 _SHORT_LABELS: dict[str, str] = {
-    metrics.ADHESION_RATIO.name: "Adhesion",
-    metrics.WASTE_RATIO.name: "Waste",
-    metrics.THICKNESS_MEAN_MM.name: "Mean thickness",
-    metrics.COVERAGE_RATIO.name: "Coverage",
-    metrics.SPRAYED_M3.name: "Concrete sprayed",
-    metrics.TIME_S.name: "Time",
+    metrics.ADHESION_RATIO.name: _("Adhesion"),
+    metrics.WASTE_RATIO.name: _("Waste"),
+    metrics.THICKNESS_MEAN_MM.name: _("Mean thickness"),
+    metrics.COVERAGE_RATIO.name: _("Coverage"),
+    metrics.SPRAYED_M3.name: _("Concrete sprayed"),
+    metrics.TIME_S.name: _("Time"),
 }
 
 # Decimals shown per unit: a live figure changes several times a second, so it shows only the
@@ -60,8 +62,8 @@ def metric_display(metric: metrics.Metric) -> dict[str, Any]:
 def key_figures_json() -> list[dict[str, Any]]:
     """:data:`KEY_FIGURES` for a page's script: ``[{"key", "label", "title", "unit", "scale",
     "decimals", "seconds"}]`` (``key`` is the statistics key; ``title`` the full description)."""
-    return [{"key": metric.name, "label": _SHORT_LABELS.get(metric.name, metric.name),
-             "title": metric.description.rstrip("."), **metric_display(metric)}
+    return [{"key": metric.name, "label": str(_SHORT_LABELS.get(metric.name, metric.name)),
+             "title": metric_description(metric).rstrip("."), **metric_display(metric)}
             for metric in KEY_FIGURES]
 
 
@@ -95,7 +97,7 @@ def attempt_live_config(attempt: Attempt) -> dict[str, Any]:
 
 
 # A station's state on the monitor, in words (the socket sends the keys).
-STATION_STATE_LABELS: dict[str, str] = {"offline": "Offline", "online": "Online, free", "busy": "Busy"}
+STATION_STATE_LABELS: dict[str, str] = {"offline": _("Offline"), "online": _("Online, free"), "busy": _("Busy")}
 
 
 def station_state(station: Station, attempt: Attempt | None) -> str:
@@ -116,7 +118,7 @@ class MonitorRow:
 
     @property
     def state_label(self) -> str:
-        return STATION_STATE_LABELS[self.state]
+        return str(STATION_STATE_LABELS[self.state])
 
 
 def monitor_rows(user: AnyUser) -> list[MonitorRow]:
@@ -137,4 +139,5 @@ def monitor_rows(user: AnyUser) -> list[MonitorRow]:
 def monitor_config() -> dict[str, Any]:
     """What the monitor's script needs (JSON in the table's ``data-config``): the socket and the key figures."""
     return {"socket_path": "/ws/monitor/", "figures": key_figures_json(), "time_key": metrics.TIME_S.name,
-            "open_statuses": [str(status) for status in OPEN_STATUSES], "state_labels": STATION_STATE_LABELS}
+            "open_statuses": [str(status) for status in OPEN_STATUSES],
+            "state_labels": {state: str(label) for state, label in STATION_STATE_LABELS.items()}}

@@ -20,6 +20,7 @@ from django.conf import settings
 from django.core.exceptions import ValidationError
 from django.db import models
 from django.db.models import F, Q
+from django.utils.translation import gettext_lazy as _
 
 from assignments.wording import metric_choices
 from simulator import rules
@@ -29,8 +30,8 @@ OPERATOR_CHOICES = [(op, op) for op in rules.OPS]
 
 
 class Mix(models.TextChoices):
-    WET = "wet", "Wet mix"
-    DRY = "dry", "Dry mix"
+    WET = "wet", _("Wet mix")
+    DRY = "dry", _("Dry mix")
 
 
 class Assignment(models.Model):
@@ -183,13 +184,13 @@ class AssignmentVersion(models.Model):
 
 
 class AttemptStatus(models.TextChoices):
-    LAUNCHED = "launched", "Launched"
-    RUNNING = "running", "Running"
-    FINISHED = "finished", "Finished, awaiting verification"
-    VERIFIED = "verified", "Verified"
-    REJECTED = "rejected", "Rejected"
-    CANCELLED = "cancelled", "Cancelled"
-    EXPIRED = "expired", "Expired (never started)"
+    LAUNCHED = "launched", _("Launched")
+    RUNNING = "running", _("Running")
+    FINISHED = "finished", _("Finished, awaiting verification")
+    VERIFIED = "verified", _("Verified")
+    REJECTED = "rejected", _("Rejected")
+    CANCELLED = "cancelled", _("Cancelled")
+    EXPIRED = "expired", _("Expired (never started)")
 
 
 # An open attempt holds its student and its station: neither may have a second one.

@@ -17,6 +17,7 @@ from django.core.exceptions import PermissionDenied, ValidationError
 from django.http import Http404, HttpRequest, HttpResponse
 from django.shortcuts import redirect, render
 from django.urls import reverse
+from django.utils.translation import gettext as _
 from django.views.decorators.http import require_GET, require_POST
 
 from assignments import services
@@ -56,7 +57,7 @@ def monitor_attempt_end(request: HttpRequest, attempt_id: int) -> HttpResponse:
         ended = services.attempt_end_request(attempt=attempt, by=request.user,
                                              reason=request.POST.get("reason", ""))
     except ValidationError as error:
-        messages.error(request, f"Attempt {attempt.pk} was not ended: " + " ".join(error.messages))
+        messages.error(request, _("Attempt %(number)s was not ended:") % {"number": attempt.pk} + " " + " ".join(error.messages))
     else:
         who = ended.student.get_full_name() or ended.student.get_username()
         where = ended.station.name if ended.station else "its station"

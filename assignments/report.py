@@ -10,9 +10,11 @@ from __future__ import annotations
 
 from datetime import datetime
 
+from django.conf import settings
 from django.core.files.base import ContentFile
 from django.db import transaction
-from django.utils import timezone
+from django.utils import timezone, translation
+from django.utils.translation import gettext as _
 
 from assignments.live_view import KEY_FIGURES
 from assignments.models import Attempt, AttemptStatus, Result, Verification
@@ -26,7 +28,7 @@ from assignments.wording import (
     stop_sentence,
     unit_label,
 )
-from lms.accounts.selectors import student_organisations
+from lms.accounts.selectors import language_of, student_organisations
 from lms.reports import documents
 from lms.reports.pdf import attempt_report_pdf
 from simulator import metrics
@@ -40,6 +42,10 @@ PLOTTED = (metrics.ADHESION_RATIO, metrics.WASTE_RATIO, metrics.THICKNESS_MEAN_M
 
 def _person(user) -> str:
     return user.get_full_name() or user.username
+
+
+def _passed_words(passed: bool) -> str:
+    return _("passed") if passed else _("not passed")
 
 
 def end_sentences(result: Result) -> list[str]:
@@ -94,15 +100,16 @@ def _plots(result: Result, scenario) -> tuple[documents.SeriesPlot, ...]:
 
 def _verification(attempt: Attempt, verification: Verification | None) -> documents.Verification:
     if verification is None:
-        status = "awaiting verification" if attempt.status == AttemptStatus.FINISHED else attempt.get_status_display()
-        return documents.Verification(status=status.lower(), summary=(
+        status = (_("awaiting verification") if attempt.status == AttemptStatus.FINISHED
+                  else str(attempt.get_status_display()))
+        return documents.Verification(status=status.lower(), summary=_(
             "The server has not replayed this attempt's session log yet; it counts once it is verified."))
     differences = tuple(
         documents.Difference(metric=difference_title(d["key"]),
                              station=difference_value(d["key"], d["station"], exact=True),
                              replay=difference_value(d["key"], d["replay"], exact=True))
         for d in verification.differences)
-    return documents.Verification(status="verified" if verification.verified else "rejected",
+    return documents.Verification(status=_("verified") if verification.verified else _("rejected"),
                                   summary=verification.summary, differences=differences)
 
 
@@ -155,18 +162,18 @@ def attempt_report_document(attempt: Attempt, *, now: datetime | None = None) ->
                     for m in KEY_FIGURES if m.name in result.stats)
     overrides = tuple(
         documents.Override(at=o.at, by=_person(o.by), reason=o.reason,
-                           change=(f"{'passed' if o.previous_passed else 'not passed'} ({o.previous_score:.0f}) → "
-                                   f"{'passed' if o.passed else 'not passed'} ({o.score:.0f})"))
+                           change=(f"{_passed_words(o.previous_passed)} ({o.previous_score:.0f}) → "
+                                   f"{_passed_words(o.passed)} ({o.score:.0f})"))
         for o in result.overrides.select_related("by").order_by("at", "pk"))
     comments = tuple(documents.Comment(at=c.at, by=_person(c.by), text=c.text)
                      for c in attempt.comments.select_related("by"))
     if attempt.status == AttemptStatus.VERIFIED:
         counting = ""
     elif attempt.status == AttemptStatus.FINISHED:
-        counting = " (awaiting verification: it does not count yet)"
+        counting = " " + _("(awaiting verification: it does not count yet)")
     else:
-        counting = " (it does not count)"
-    outcome = ("passed" if result.final_passed else "not passed") + counting
+        counting = " " + _("(it does not count)")
+    outcome = _passed_words(result.final_passed) + counting
     return documents.AttemptReport(
         student=_person(student), organisation=organisations,
         assignment=attempt.version.assignment.title, version=attempt.version.number,
@@ -174,27 +181,54 @@ def attempt_report_document(attempt: Attempt, *, now: datetime | None = None) ->
         outcome=outcome, score=result.final_score, ended="; ".join(end_sentences(result)) or result.reason or "—",
         requirements=_requirement_rows(result), key_figures=figures,
         thickness_map_png=_map_png(result, verification),
-        thickness_legend=(f"Thickness over the sprayed surface, unwrapped: blue is bare or thin, green on the "
-                          f"{scenario.target_thickness_mm:g} mm target, yellow over it, red twice the target."),
+        thickness_legend=_("Thickness over the sprayed surface, unwrapped: blue is bare or thin, green on the "
+                           "%(target)s mm target, yellow over it, red twice the target.") % {
+                               "target": format_value(metrics.THICKNESS_MEAN_MM.name, scenario.target_thickness_mm)
+                               .removesuffix(" mm")},
         plots=_plots(result, scenario), nozzle_path=_path(verification),
         verification=_verification(attempt, verification), overrides=overrides, comments=comments,
         generated_at=now or timezone.now())
 
 
+def report_language(attempt: Attempt) -> str:
+    """The language of ``attempt``'s report: its student's (``lms.accounts.selectors.language_of``)."""
+    return language_of(attempt.student)
+
+
+def stored_report_current(attempt: Attempt, stored_name: str) -> bool:
+    """Whether a stored report file is in the language the report is wanted in now (a student
+    who changed their language gets the report afresh in the new one). The file's name ends in
+    its language code; one stored before reports had languages is in ``settings.LANGUAGE_CODE``."""
+    stem = stored_name.rsplit("/", 1)[-1].removesuffix(".pdf")
+    stored = next((code for code, _name in settings.LANGUAGES if stem.endswith(f"-{code}")),
+                  settings.LANGUAGE_CODE)
+    return stored == report_language(attempt)
+
+
+def attempt_report_pdf_now(attempt: Attempt, *, page_size: str) -> bytes:
+    """The report of ``attempt`` rendered now, in its student's language."""
+    with translation.override(report_language(attempt)):
+        return attempt_report_pdf(attempt_report_document(attempt), page_size=page_size)
+
+
 def attempt_report_render(*, attempt_id: int) -> Result | None:
-    """Render the report of attempt ``attempt_id`` in both page sizes and store them with its
-    result (replacing older ones); None for an attempt without a result."""
+    """Render the report of attempt ``attempt_id`` in both page sizes, in its student's language,
+    and store them with its result (replacing older ones; the file's name ends in the language
+    code); None for an attempt without a result."""
     attempt = (Attempt.objects.select_related("student", "version__assignment", "station", "result")
                .filter(pk=attempt_id).first())
     if attempt is None or getattr(attempt, "result", None) is None:
         return None
-    document = attempt_report_document(attempt)
-    files = {size: attempt_report_pdf(document, page_size=size) for size in PAGE_SIZES}
+    language = report_language(attempt)
+    with translation.override(language):
+        document = attempt_report_document(attempt)
+        files = {size: attempt_report_pdf(document, page_size=size) for size in PAGE_SIZES}
     with transaction.atomic():
         result = Result.objects.select_for_update().get(pk=attempt.result.pk)
         old = [result.report_a4.name, result.report_letter.name]
-        result.report_a4.save(f"attempt-{attempt.pk}-a4.pdf", ContentFile(files["A4"]), save=False)
-        result.report_letter.save(f"attempt-{attempt.pk}-letter.pdf", ContentFile(files["letter"]), save=False)
+        result.report_a4.save(f"attempt-{attempt.pk}-a4-{language}.pdf", ContentFile(files["A4"]), save=False)
+        result.report_letter.save(f"attempt-{attempt.pk}-letter-{language}.pdf", ContentFile(files["letter"]),
+                                  save=False)
         result.report_rendered_at = timezone.now()
         result.save(update_fields=["report_a4", "report_letter", "report_rendered_at"])
     storage = result.report_a4.storage

@@ -19,6 +19,7 @@ from django.contrib.auth.decorators import login_required
 from django.core.exceptions import PermissionDenied, ValidationError
 from django.http import FileResponse, Http404, HttpRequest, HttpResponse
 from django.shortcuts import redirect, render
+from django.utils.translation import gettext as _
 from django.views.decorators.cache import cache_control
 from django.views.decorators.http import require_GET, require_POST
 
@@ -28,10 +29,11 @@ from assignments.live_view import attempt_live_config
 from assignments.models import OPEN_STATUSES, Attempt, AttemptStatus, Verification
 from assignments.plots import charts_for
 from assignments.report import (
-    attempt_report_document,
+    attempt_report_pdf_now,
     difference_title,
     difference_value,
     end_sentences,
+    stored_report_current,
 )
 from assignments.selectors import (
     attempt_cancellable_by,
@@ -56,7 +58,6 @@ from lms.accounts.selectors import (
     user_is_instructor,
 )
 from lms.jobs.selectors import jobs_for_subject
-from lms.reports.pdf import attempt_report_pdf
 from simulator import metrics
 
 # The results page lists this many of the students' latest results and grade changes.
@@ -173,11 +174,11 @@ def attempt_report(request: HttpRequest, attempt_id: int) -> HttpResponse:
     if size not in ("a4", "letter"):
         return HttpResponse("The page size is a4 or letter.", status=400, content_type="text/plain")
     stored = result.report_letter if size == "letter" else result.report_a4
-    if stored:
+    if stored and stored_report_current(attempt, stored.name):
         with stored.open("rb") as handle:
             data = handle.read()
     else:
-        data = attempt_report_pdf(attempt_report_document(attempt), page_size="letter" if size == "letter" else "A4")
+        data = attempt_report_pdf_now(attempt, page_size="letter" if size == "letter" else "A4")
     response = HttpResponse(data, content_type="application/pdf")
     response["Content-Disposition"] = f'attachment; filename="soe-attempt-{attempt.pk}-{size}.pdf"'
     return response
@@ -197,9 +198,9 @@ def attempt_comment(request: HttpRequest, attempt_id: int) -> HttpResponse:
         except ValidationError as error:
             messages.error(request, " ".join(error.messages))
         else:
-            messages.success(request, "Comment added; the report will show it.")
+            messages.success(request, _("Comment added; the report will show it."))
     else:
-        messages.error(request, "The comment was not added: " + " ".join(form.errors.get("text", [])))
+        messages.error(request, _("The comment was not added:") + " " + " ".join(form.errors.get("text", [])))
     return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
 
 
@@ -232,10 +233,10 @@ def attempt_override(request: HttpRequest, attempt_id: int) -> HttpResponse:
         except ValidationError as error:
             messages.error(request, " ".join(error.messages))
         else:
-            messages.success(request, "Grade changed; the change and its reason are recorded.")
+            messages.success(request, _("Grade changed; the change and its reason are recorded."))
             return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
     else:
-        messages.error(request, "The grade was not changed: " + " ".join(
+        messages.error(request, _("The grade was not changed:") + " " + " ".join(
             f"{name}: {' '.join(errors)}" if name != "__all__" else " ".join(errors)
             for name, errors in form.errors.items()))
     return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
@@ -250,15 +251,17 @@ def attempt_cancel(request: HttpRequest, attempt_id: int) -> HttpResponse:
         raise PermissionDenied("Only the student and their instructors may cancel an attempt.")
     form = AttemptCancelForm(request.POST)
     if not form.is_valid():
-        messages.error(request, "The attempt was not cancelled: " + " ".join(form.errors.get("reason", [])))
+        messages.error(request, _("The attempt was not cancelled:") + " " + " ".join(form.errors.get("reason", [])))
         return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
     try:
         services.attempt_cancel(attempt=attempt, by=request.user, reason=form.cleaned_data["reason"])
     except ValidationError as error:
-        messages.error(request, "The attempt was not cancelled. " + " ".join(error.messages))
+        messages.error(request, _("The attempt was not cancelled.") + " " + " ".join(error.messages))
     else:
-        free = f"; {attempt.station.name} is free again" if attempt.station else ""
-        messages.success(request, f"Attempt cancelled{free}.")
+        if attempt.station:
+            messages.success(request, _("Attempt cancelled; %(station)s is free again.") % {"station": attempt.station.name})
+        else:
+            messages.success(request, _("Attempt cancelled."))
     return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
 
 

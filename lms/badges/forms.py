@@ -6,28 +6,30 @@ import json
 from typing import Any
 
 from django import forms
+from django.utils.translation import gettext_lazy as _
 
 MAX_CREDENTIAL_BYTES = 256 * 1024
 SIZE_WORDS = "256 KB"
 
 
 class CredentialCheckForm(forms.Form):
-    file = forms.FileField(label="Credential file", required=False,
-                           help_text="The .json file of an Open Badge, as downloaded from SOE or a wallet.")
-    pasted = forms.CharField(label="Or paste the credential", required=False, strip=True,
+    file = forms.FileField(label=_("Credential file"), required=False,
+                           help_text=_("The .json file of an Open Badge, as downloaded from SOE or a wallet."))
+    pasted = forms.CharField(label=_("Or paste the credential"), required=False, strip=True,
                              widget=forms.Textarea(attrs={"rows": 10, "spellcheck": "false"}))
 
     def clean_file(self):
         upload = self.cleaned_data.get("file")
         if upload is not None and upload.size > MAX_CREDENTIAL_BYTES:
-            raise forms.ValidationError(f"The file is larger than {SIZE_WORDS}; a credential is far smaller. "
-                                        "Check that it is the credential file.")
+            raise forms.ValidationError(_("The file is larger than %(size)s; a credential is far smaller. "
+                                          "Check that it is the credential file.") % {"size": SIZE_WORDS})
         return upload
 
     def clean_pasted(self):
         pasted = self.cleaned_data.get("pasted", "")
         if len(pasted.encode("utf-8")) > MAX_CREDENTIAL_BYTES:
-            raise forms.ValidationError(f"The pasted text is larger than {SIZE_WORDS}; a credential is far smaller.")
+            raise forms.ValidationError(_("The pasted text is larger than %(size)s; a credential is far smaller.")
+                                        % {"size": SIZE_WORDS})
         return pasted
 
     def clean(self) -> dict[str, Any]:
@@ -36,19 +38,19 @@ class CredentialCheckForm(forms.Form):
             return cleaned
         upload, pasted = cleaned.get("file"), cleaned.get("pasted")
         if upload is not None and pasted:
-            raise forms.ValidationError("Upload a file or paste the credential, not both.")
+            raise forms.ValidationError(_("Upload a file or paste the credential, not both."))
         if upload is None and not pasted:
-            raise forms.ValidationError("Upload a credential file or paste its text.")
+            raise forms.ValidationError(_("Upload a credential file or paste its text."))
         if upload is not None:
             try:
                 pasted = upload.read().decode("utf-8-sig")
             except UnicodeDecodeError as error:
-                raise forms.ValidationError("The file is not text: a credential is a JSON file.") from error
+                raise forms.ValidationError(_("The file is not text: a credential is a JSON file.")) from error
         try:
             cleaned["document"] = json.loads(pasted)
         except ValueError as error:
-            raise forms.ValidationError(f"This is not JSON ({error.msg}, line {error.lineno}); a credential "
-                                        "is a JSON object.") from error
+            raise forms.ValidationError(_("This is not JSON (%(error)s, line %(line)s); a credential "
+                                          "is a JSON object.") % {"error": error.msg, "line": error.lineno}) from error
         if not isinstance(cleaned["document"], dict):
-            raise forms.ValidationError("This JSON is not an object; a credential is a JSON object.")
+            raise forms.ValidationError(_("This JSON is not an object; a credential is a JSON object."))
         return cleaned

@@ -8,6 +8,7 @@ the certificates already held and issues nothing, so a retried or repeated job i
 from __future__ import annotations
 
 from django.contrib.auth import get_user_model
+from django.utils.translation import gettext_lazy
 
 from lms.certification.services import certificates_check_for
 from lms.jobs.registry import JobContext, JobFailed, job_kind
@@ -15,7 +16,7 @@ from lms.jobs.registry import JobContext, JobFailed, job_kind
 SUBJECT_PREFIX = "student:"
 
 
-@job_kind("certification.check", title="Check course completion")
+@job_kind("certification.check", title=gettext_lazy("Check course completion"))
 def certification_check(context: JobContext) -> dict | None:
     """Issue the certificates the student named by ``context.subject`` has earned; returns
     ``{"issued": [code, ...]}`` (empty when nothing new was complete)."""

@@ -23,6 +23,7 @@ from django.shortcuts import redirect, render
 from django.urls import reverse
 from django.utils import timezone
 from django.utils.cache import patch_cache_control
+from django.utils.translation import gettext as _
 from django.views.decorators.http import require_GET, require_POST
 
 from lms.accounts.selectors import user_is_company_admin, user_is_instructor
@@ -30,9 +31,7 @@ from lms.certification import ratelimit, selectors, services
 from lms.certification.codes import code_normalise
 from lms.certification.forms import RevokeForm, StatusFilterForm, VerifyForm
 from lms.certification.models import Certificate, CertificateStatus
-from lms.certification.wording import certificate_document_fields, key_figures_line, status_words
-from lms.reports.documents import CertificateDocument
-from lms.reports.pdf import certificate_pdf as render_pdf
+from lms.certification.wording import certificate_pdf_bytes, key_figures_line, status_words
 
 PAGE_SIZE = 50
 PDF_SIZES = {"a4": "A4", "letter": "letter"}
@@ -142,7 +141,7 @@ def certificate_revoke(request: HttpRequest, code: str) -> HttpResponse:
     except ValidationError as error:
         messages.error(request, " ".join(error.messages))
     else:
-        messages.success(request, f"Certificate {certificate.code} is revoked; its verification page says so.")
+        messages.success(request, _("Certificate %(code)s is revoked; its verification page says so.") % {"code": certificate.code})
     return redirect("certification:detail", code=certificate.code)
 
 
@@ -155,7 +154,7 @@ def certificate_renew(request: HttpRequest, code: str) -> HttpResponse:
     except ValidationError as error:
         messages.error(request, " ".join(error.messages))
         return redirect("certification:detail", code=certificate.code)
-    messages.success(request, f"Renewed: certificate {new.code} replaces {certificate.code}.")
+    messages.success(request, _("Renewed: certificate %(new)s replaces %(old)s.") % {"new": new.code, "old": certificate.code})
     return redirect("certification:detail", code=new.code)
 
 
@@ -168,7 +167,7 @@ def certificate_pdf(request: HttpRequest, code: str) -> HttpResponse:
     if size is None:
         return HttpResponseBadRequest("The page size must be a4 or letter.", content_type="text/plain")
     verify_url = request.build_absolute_uri(reverse("certification:verify_code", args=[certificate.code]))
-    document = CertificateDocument(**certificate_document_fields(certificate, verify_url=verify_url))
-    response = HttpResponse(render_pdf(document, page_size=size), content_type="application/pdf")
+    response = HttpResponse(certificate_pdf_bytes(certificate, verify_url=verify_url, page_size=size),
+                            content_type="application/pdf")
     response["Content-Disposition"] = f'inline; filename="certificate-{certificate.code}.pdf"'
     return response

@@ -5,6 +5,7 @@ from __future__ import annotations
 from django import forms
 from django.core.exceptions import ValidationError
 from django.forms import BaseInlineFormSet
+from django.utils.translation import gettext_lazy as _
 
 from lms.courses.selectors import PaperQuestion
 from lms.courses.services import CSV_COLUMNS, CSV_MAX_BYTES, NOT_ON_PAPER
@@ -43,14 +44,14 @@ class OptionFormSet(BaseInlineFormSet):
         kept = [form for form in self.forms
                 if form.cleaned_data and not form.cleaned_data.get("DELETE", False)]
         if len(kept) < 2:
-            raise ValidationError("A question needs at least two options.")
+            raise ValidationError(_("A question needs at least two options."))
         correct = sum(1 for form in kept if form.cleaned_data.get("correct"))
         if correct != 1:
-            raise ValidationError(f"Mark exactly one option as correct ({correct} are marked).")
+            raise ValidationError(_("Mark exactly one option as correct (%(correct)s are marked).") % {"correct": correct})
 
 
-NOT_OPEN = ("This paper is no longer open: it was submitted already, or a newer one was drawn. "
-            "Nothing was recorded.")
+NOT_OPEN = _("This paper is no longer open: it was submitted already, or a newer one was drawn. "
+             "Nothing was recorded.")
 
 
 class QuizForm(forms.Form):
@@ -74,8 +75,8 @@ class QuizForm(forms.Form):
             self.fields[f"question_{entry.question.pk}"] = forms.TypedChoiceField(
                 label=f"{number}. {entry.question.text}", coerce=int, widget=forms.RadioSelect,
                 choices=[(option.pk, option.text) for option in entry.options], disabled=disabled,
-                error_messages={"required": "Choose one answer.",
-                                "invalid_choice": "That is not one of this question's answers."},
+                error_messages={"required": _("Choose one answer."),
+                                "invalid_choice": _("That is not one of this question's answers.")},
             )
 
     def clean(self) -> dict:

@@ -19,13 +19,14 @@ from django.conf import settings
 from django.db import models
 from django.db.models import Q
 from django.utils import timezone
+from django.utils.translation import gettext_lazy as _
 
 
 class QuestionPool(models.TextChoices):
     """The two pools of a quiz's questions: a practice test never draws a final-test question."""
 
-    PRACTICE = "practice", "practice"
-    FINAL = "final", "final test"
+    PRACTICE = "practice", _("practice")
+    FINAL = "final", _("final test")
 
 
 class Quiz(models.Model):

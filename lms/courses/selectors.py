@@ -17,6 +17,8 @@ from datetime import datetime, timedelta
 from django.contrib.auth import get_user_model
 from django.db.models import Count, Max, Q, QuerySet
 from django.utils import timezone
+from django.utils.formats import date_format
+from django.utils.translation import gettext as _
 
 from assignments.models import Attempt
 from assignments.selectors import attempt_summaries, pass_counts
@@ -260,18 +262,22 @@ class QuizStanding:
     def refusal(self) -> str | None:
         """Why a new paper cannot be drawn now, in words for the student; None when it can."""
         if self.pool_size == 0:
-            return f"This quiz has no {self.kind.label} questions yet."
+            if self.kind == QuestionPool.PRACTICE:
+                return _("This quiz has no practice questions yet.")
+            return _("This quiz has no final-test questions yet.")
         if self.kind == QuestionPool.PRACTICE:
             return None
         if self.passed:
-            return "You have passed the final test: there is nothing more to take."
+            return _("You have passed the final test: there is nothing more to take.")
         if self.tries_left == 0:
-            return (f"You have used all {self.max_tries} tries of the final test. "
-                    "Talk to your instructor about what to do next.")
+            return _("You have used all %(tries)s tries of the final test. "
+                     "Talk to your instructor about what to do next.") % {"tries": self.max_tries}
         if self.next_try_at is not None:
             at = timezone.localtime(self.next_try_at)
-            return (f"Your next try of the final test is possible from {at:%d %B %Y, %H:%M} {at.tzname()}, "
-                    f"{self.course.quiz_cooldown_hours} h after your last try. Revise the topics of your last score meanwhile.")
+            return _("Your next try of the final test is possible from %(when)s, %(hours)s h after your last "
+                     "try. Revise the topics of your last score meanwhile.") % {
+                         "when": f"{date_format(at, 'd F Y, H:i')} {at.tzname()}",
+                         "hours": self.course.quiz_cooldown_hours}
         return None
 
 

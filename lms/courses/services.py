@@ -21,6 +21,8 @@ from django.core.exceptions import ValidationError
 from django.core.validators import validate_email
 from django.db import IntegrityError, transaction
 from django.utils import timezone
+from django.utils.translation import gettext as _
+from django.utils.translation import gettext_lazy
 
 from assignments import builtin_course, builtin_quiz
 from assignments.services import assignment_sync_from_document
@@ -192,7 +194,7 @@ def enrollment_csv_plan(*, course: Course, organisation: Organisation, data: byt
     User = get_user_model()
     username_field = User._meta.get_field(User.USERNAME_FIELD)
     read = _read_csv(data)
-    names = {row["username"] for _, row in read if row["username"]}
+    names = {row["username"] for _line, row in read if row["username"]}
     wanted = names | {csv_account_name(name, organisation) for name in names}
     members = {m.user.username: m for m in Membership.objects.filter(organisation=organisation,
                                                                     user__username__in=wanted).select_related("user")}
@@ -284,8 +286,8 @@ def enrollment_csv_apply(*, course: Course, organisation: Organisation, data: by
     return EnrolmentReport(plan=plan, passwords=passwords)
 
 
-NOT_ON_PAPER = "An answer was given to a question that is not on your paper; nothing was recorded."
-STALE = "The quiz has changed since this paper was drawn; open the quiz again for a new paper."
+NOT_ON_PAPER = gettext_lazy("An answer was given to a question that is not on your paper; nothing was recorded.")
+STALE = gettext_lazy("The quiz has changed since this paper was drawn; open the quiz again for a new paper.")
 
 
 def _refuse(message: str) -> ValidationError:
@@ -306,9 +308,9 @@ def quiz_attempt_start(*, course: Course, student: AbstractBaseUser, kind: Quest
     it was never submitted, so it is not a try.
     """
     if course.quiz is None:
-        raise ValidationError("This course has no quiz.")
+        raise ValidationError(_("This course has no quiz."))
     if not Enrollment.objects.filter(course=course, student=student).exists():
-        raise ValidationError("You are not enrolled in this course.")
+        raise ValidationError(_("You are not enrolled in this course."))
     open_attempt = selectors.quiz_open_attempt(course, student, kind)
     if open_attempt is not None:
         if open_attempt.quiz_id == course.quiz_id and selectors.quiz_paper(open_attempt) is not None:
@@ -343,9 +345,9 @@ def quiz_attempt_submit(*, attempt: QuizAttempt, student: AbstractBaseUser,
     """
     attempt = QuizAttempt.objects.select_for_update().get(pk=attempt.pk)
     if attempt.student_id != student.pk:
-        raise ValidationError("This paper is not yours.")
+        raise ValidationError(_("This paper is not yours."))
     if attempt.submitted_at is not None:
-        raise ValidationError("This paper has been submitted already.")
+        raise ValidationError(_("This paper has been submitted already."))
     course = attempt.course
     if attempt.kind == QuestionPool.FINAL:
         standing = selectors.quiz_standing(course, student, QuestionPool.FINAL)
@@ -359,14 +361,14 @@ def quiz_attempt_submit(*, attempt: QuizAttempt, student: AbstractBaseUser,
         raise ValidationError(NOT_ON_PAPER)
     missing = [str(number) for number, entry in enumerate(paper, 1) if entry.question.pk not in answers]
     if missing:
-        raise ValidationError(f"Answer every question; not answered: {', '.join(missing)}.")
+        raise ValidationError(_("Answer every question; not answered: %(numbers)s.") % {"numbers": ", ".join(missing)})
     correct = 0
     asked: dict[str, int] = {}
     wrong: dict[str, int] = {}
     for number, entry in enumerate(paper, 1):
         chosen = next((option for option in entry.options if option.pk == answers[entry.question.pk]), None)
         if chosen is None:
-            raise ValidationError(f"The answer to question {number} is not one of its options.")
+            raise ValidationError(_("The answer to question %(number)s is not one of its options.") % {"number": number})
         topic = entry.question.topic
         asked[topic] = asked.get(topic, 0) + 1
         if chosen.correct:
@@ -389,7 +391,7 @@ def quiz_attempt_submit(*, attempt: QuizAttempt, student: AbstractBaseUser,
 def _builtin_quiz() -> Quiz:
     """The built-in theory quiz, created or brought up to date (options in a fixed shuffled order,
     so that the right answer is not always in the same place even before a paper shuffles them)."""
-    quiz, _ = Quiz.objects.update_or_create(
+    quiz, _created = Quiz.objects.update_or_create(
         builtin_key=builtin_quiz.QUIZ_KEY,
         defaults={"title": builtin_quiz.QUIZ_TITLE, "description": builtin_quiz.QUIZ_DESCRIPTION,
                   "pass_mark_pct": builtin_quiz.PASS_MARK_PCT, "organisation": None,
@@ -422,7 +424,7 @@ def builtin_course_install() -> Course:
     freezes new assignment versions, while attempts keep the versions they ran.
     """
     quiz = _builtin_quiz()
-    course, _ = Course.objects.update_or_create(
+    course, _created = Course.objects.update_or_create(
         builtin_key=builtin_course.COURSE_KEY,
         defaults={"title": builtin_course.COURSE_TITLE, "description": builtin_course.COURSE_DESCRIPTION,
                   "organisation": None, "quiz": quiz, "quiz_min_score_pct": None, "published": True,
@@ -430,7 +432,7 @@ def builtin_course_install() -> Course:
     keep = []
     for position, spec in enumerate(builtin_course.ASSIGNMENTS, 1):
         assignment = assignment_sync_from_document(key=spec.key, document=spec.document())
-        item, _ = CourseAssignment.objects.update_or_create(
+        item, _created = CourseAssignment.objects.update_or_create(
             course=course, assignment=assignment,
             defaults={"position": position, "required": spec.required, "passes_required": spec.passes_required})
         keep.append(item.pk)

@@ -13,6 +13,7 @@ from django.contrib.auth.decorators import login_required
 from django.core.exceptions import PermissionDenied, ValidationError
 from django.http import Http404, HttpRequest, HttpResponse
 from django.shortcuts import redirect, render
+from django.utils.translation import gettext as _
 from django.views.decorators.http import require_http_methods, require_POST
 
 from assignments import services as assignment_services
@@ -82,7 +83,7 @@ def _rules_in_words(scenario) -> tuple[list[str], list[str]]:
     requirements = [requirement_sentence(r.metric, r.op, r.value, r.region) for r in scenario.rules.requirements]
     endings = [ending_sentence(c.metric, c.op, c.value, c.region) for c in scenario.rules.ending_conditions]
     if scenario.time_limit_s is not None:
-        endings.append(f"Ends after {scenario.time_limit_s:g} s")
+        endings.append(_("Ends after %(seconds)s s") % {"seconds": f"{scenario.time_limit_s:g}"})
     return requirements, endings
 
 
@@ -124,7 +125,7 @@ def assignment_launch(request: HttpRequest, course_id: int, assignment_id: int) 
         raise Http404("No such assignment in your courses.")
     station = stations_visible_to(request.user).filter(pk=request.POST.get("station") or 0).first()
     if station is None:
-        messages.error(request, "Choose one of your organisation's stations.")
+        messages.error(request, _("Choose one of your organisation's stations."))
         return redirect("courses:assignment", course_id=course_id, assignment_id=assignment_id)
     try:
         attempt: Attempt = assignment_services.attempt_launch(student=request.user, assignment=item.assignment,
@@ -132,7 +133,7 @@ def assignment_launch(request: HttpRequest, course_id: int, assignment_id: int) 
     except ValidationError as error:
         messages.error(request, " ".join(error.messages))
         return redirect("courses:assignment", course_id=course_id, assignment_id=assignment_id)
-    messages.success(request, f"Attempt launched on {station.name}. Go to the station to begin.")
+    messages.success(request, _("Attempt launched on %(station)s. Go to the station to begin.") % {"station": station.name})
     return redirect("assignments:attempt_detail", attempt_id=attempt.pk)
 
 
@@ -187,7 +188,7 @@ def quiz_take(request: HttpRequest, course_id: int, kind: str) -> HttpResponse:
             if form.is_valid():
                 try:
                     done = quiz_attempt_submit(attempt=attempt, student=request.user, answers=form.answers())
-                    messages.success(request, f"Your answers are in: {done.score_pct:.0f} %.")
+                    messages.success(request, _("Your answers are in: %(score)s %%.") % {"score": f"{done.score_pct:.0f}"})
                     return redirect(request.path)
                 except ValidationError as refusal:
                     form.add_error(None, refusal)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from django.db import models
 from django.db.models import Q
+from django.utils.translation import gettext_lazy as _
 
 from lms.jobs.kinds import KIND_MAX_LENGTH, KINDS
 
@@ -23,10 +24,10 @@ ERROR_MAX_LENGTH = 500
 
 
 class JobStatus(models.TextChoices):
-    QUEUED = "queued", "Waiting"
-    RUNNING = "running", "Running"
-    DONE = "done", "Done"
-    FAILED = "failed", "Failed"
+    QUEUED = "queued", _("Waiting")
+    RUNNING = "running", _("Running")
+    DONE = "done", _("Done")
+    FAILED = "failed", _("Failed")
 
 
 class Job(models.Model):
@@ -82,4 +83,4 @@ class Job(models.Model):
     def title(self) -> str:
         """The kind's title (the kind's name if no code registers it any more)."""
         kind = KINDS.get(self.kind)
-        return kind.title if kind is not None else self.kind
+        return str(kind.title) if kind is not None else self.kind

@@ -32,12 +32,10 @@ from django.urls import reverse
 from django.utils import timezone
 
 from assignments.models import Attempt, Result
-from assignments.report import attempt_report_document
+from assignments.report import attempt_report_pdf_now, stored_report_current
 from lms.certification.models import Certificate
-from lms.certification.wording import certificate_document_fields
+from lms.certification.wording import certificate_pdf_bytes
 from lms.records.models import ExportFormat
-from lms.reports.documents import CertificateDocument
-from lms.reports.pdf import attempt_report_pdf, certificate_pdf
 
 # Certificates read from the database at a time.
 CHUNK = 200
@@ -225,21 +223,21 @@ def zip_stream(queryset: QuerySet[Certificate], *, include_reports: bool = False
     with manifest, zipfile.ZipFile(sink, mode="w", compression=zipfile.ZIP_DEFLATED) as archive:
         for certificate in _each(queryset, progress):
             verify_url = verify_url_for(certificate)
-            document = CertificateDocument(**certificate_document_fields(certificate, verify_url=verify_url,
-                                                                         today=today))
-            archive.writestr(certificate_pdf_name(certificate), certificate_pdf(document, page_size="A4"))
+            archive.writestr(certificate_pdf_name(certificate),
+                             certificate_pdf_bytes(certificate, verify_url=verify_url, page_size="A4", today=today))
             yield sink.drain()
             reports = []
             if include_reports:
                 for name, result, attempt in _report_entries(certificate):
                     with archive.open(name, mode="w") as entry:
-                        if result is not None and result.report_a4:
+                        if result is not None and result.report_a4 and stored_report_current(
+                                attempt, result.report_a4.name):
                             with result.report_a4.open("rb") as stored:
                                 while chunk := stored.read(COPY_CHUNK):
                                     entry.write(chunk)
                                     yield sink.drain()
                         else:
-                            entry.write(attempt_report_pdf(attempt_report_document(attempt), page_size="A4"))
+                            entry.write(attempt_report_pdf_now(attempt, page_size="A4"))
                     yield sink.drain()
                     reports.append(name)
             manifest_writer.writerow((*_csv_values(certificate, verify_url, today),

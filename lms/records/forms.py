@@ -8,6 +8,7 @@ An organisation, course or person id that is not among the viewer's choices is a
 from __future__ import annotations
 
 from django import forms
+from django.utils.translation import gettext_lazy as _
 
 from lms.certification.models import CertificateStatus
 from lms.records.models import ExportFormat
@@ -29,13 +30,15 @@ class PersonChoiceField(forms.ModelChoiceField):
 
 
 class RecordFilterForm(forms.Form):
-    organisation = forms.ModelChoiceField(queryset=None, required=False, empty_label="All organisations")
-    course = forms.ModelChoiceField(queryset=None, required=False, empty_label="All courses")
-    status = forms.ChoiceField(required=False, choices=[("", "Any status"), *CertificateStatus.choices])
-    issued_from = forms.DateField(label="Issued from", required=False,
+    organisation = forms.ModelChoiceField(label=_("Organisation"), queryset=None, required=False,
+                                          empty_label=_("All organisations"))
+    course = forms.ModelChoiceField(label=_("Course"), queryset=None, required=False, empty_label=_("All courses"))
+    status = forms.ChoiceField(label=_("Status"), required=False,
+                               choices=[("", _("Any status")), *CertificateStatus.choices])
+    issued_from = forms.DateField(label=_("Issued from"), required=False,
                                   widget=forms.DateInput(attrs={"type": "date"}))
-    issued_to = forms.DateField(label="Issued to", required=False, widget=forms.DateInput(attrs={"type": "date"}))
-    person = PersonChoiceField(queryset=None, required=False, empty_label="Everyone")
+    issued_to = forms.DateField(label=_("Issued to"), required=False, widget=forms.DateInput(attrs={"type": "date"}))
+    person = PersonChoiceField(label=_("Person"), queryset=None, required=False, empty_label=_("Everyone"))
 
     def __init__(self, viewer: Viewer, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -47,7 +50,7 @@ class RecordFilterForm(forms.Form):
         cleaned = super().clean()
         first, last = cleaned.get("issued_from"), cleaned.get("issued_to")
         if first and last and first > last:
-            raise forms.ValidationError("The first day of issue is after the last.")
+            raise forms.ValidationError(_("The first day of issue is after the last."))
         return cleaned
 
     def record_filter(self) -> RecordFilter:
@@ -64,4 +67,4 @@ class ExportForm(RecordFilterForm):
     """The filter of the page, and which export of it."""
 
     format = forms.ChoiceField(choices=ExportFormat.choices)
-    include_reports = forms.BooleanField(label="Include attempt reports", required=False)
+    include_reports = forms.BooleanField(label=_("Include attempt reports"), required=False)

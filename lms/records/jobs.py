@@ -5,6 +5,8 @@ It is idempotent: an export already written is left as it is, so a repeated run 
 
 from __future__ import annotations
 
+from django.utils.translation import gettext_lazy
+
 from lms.jobs.registry import JobContext, JobFailed, job_kind
 from lms.records.models import Export
 from lms.records.services import JOB_KIND, export_make
@@ -12,7 +14,7 @@ from lms.records.services import JOB_KIND, export_make
 SUBJECT_PREFIX = "export:"
 
 
-@job_kind(JOB_KIND, title="Records export")
+@job_kind(JOB_KIND, title=gettext_lazy("Records export"))
 def records_export(context: JobContext) -> dict | None:
     """Write the export named by ``context.subject``; returns ``{"rows": n}``."""
     identifier = context.subject.removeprefix(SUBJECT_PREFIX)

@@ -13,14 +13,15 @@ from __future__ import annotations
 from django.conf import settings
 from django.db import models
 from django.db.models import Q
+from django.utils.translation import gettext_lazy as _
 
 
 class ExportFormat(models.TextChoices):
     CSV = "csv", "CSV"
     JSON = "json", "JSON"
-    ZIP = "zip", "ZIP of certificate PDFs"
-    XAPI = "xapi", "xAPI statements"
-    BADGES = "badges", "Open Badges credentials"
+    ZIP = "zip", _("ZIP of certificate PDFs")
+    XAPI = "xapi", _("xAPI statements")
+    BADGES = "badges", _("Open Badges credentials")
 
 
 class Export(models.Model):

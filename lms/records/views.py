@@ -22,6 +22,7 @@ from django.http import FileResponse, Http404, HttpRequest, HttpResponse, Stream
 from django.shortcuts import redirect, render
 from django.urls import reverse
 from django.utils.http import urlencode
+from django.utils.translation import gettext as _
 from django.views.decorators.http import require_GET, require_POST
 
 from lms.jobs.models import Job
@@ -104,8 +105,8 @@ def records_export(request: HttpRequest) -> HttpResponse:
     if queryset.count() > settings.RECORDS_EXPORT_INLINE_MAX:
         export = export_request(requested_by=viewer, record_filter=record_filter, export_format=export_format,
                                 include_reports=include_reports)
-        messages.success(request, f"The export {export.filename} is being made; it will be listed below "
-                                  "with a download link when it is ready.")
+        messages.success(request, _("The export %(file)s is being made; it will be listed below "
+                                    "with a download link when it is ready.") % {"file": export.filename})
         return redirect(back + "#exports")
     chunks = export_chunks(export_format, queryset, include_reports=include_reports,
                            verify_url_for=_verify_url_for(request))

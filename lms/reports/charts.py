@@ -11,6 +11,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from django.utils.translation import gettext
 from reportlab.graphics.charts.lineplots import LinePlot
 from reportlab.graphics.shapes import Circle, Drawing, Group, Line, Rect, String
 from reportlab.graphics.widgets.markers import makeMarker
@@ -163,7 +164,7 @@ def series_chart(series: SeriesPlot, *, width: float, height: float, fonts: Font
     points = [(t, v) for t, v in zip(series.times_s, series.values, strict=True)
               if math.isfinite(t) and math.isfinite(v)]
     if not points:
-        _empty(drawing, box, "No values were recorded", fonts)
+        _empty(drawing, box, gettext("No values were recorded"), fonts)
         return drawing
     times = [t for t, _ in points]
     values = [v for _, v in points] + ([series.threshold] if series.threshold is not None else [])
@@ -175,9 +176,10 @@ def series_chart(series: SeriesPlot, *, width: float, height: float, fonts: Font
                            1.0, (4, 3)))
     _plot(drawing, box, (x_low, x_high, _steps(x_low, x_high, x_step)),
           (y_low, y_high, _steps(y_low, y_high, y_step)), lines, fonts)
-    _text(drawing, box[0] + box[2], 4, "time (s)", fonts, anchor="end")
+    _text(drawing, box[0] + box[2], 4, gettext("time (s)"), fonts, anchor="end")
     if series.threshold is not None:  # one line needs no legend; the title names it
-        entries = [("recorded", lines[0]), (f"threshold {series.threshold:g}{unit_suffix}", lines[1])]
+        entries = [(gettext("recorded"), lines[0]),
+                   (gettext("threshold %(value)s") % {"value": f"{series.threshold:g}{unit_suffix}"}, lines[1])]
         _legend(drawing, box[0], 4, entries, fonts)
     return drawing
 
@@ -221,7 +223,7 @@ def nozzle_chart(path: NozzlePath, *, width: float, height: float, fonts: FontSe
             if math.isfinite(p[0]) and math.isfinite(p[1])]
     points = [p for p, _ in kept]
     if not points:
-        _empty(drawing, box, "No nozzle positions were recorded", fonts)
+        _empty(drawing, box, gettext("No nozzle positions were recorded"), fonts)
         return drawing
     spraying_line = _Line((), SERIES, 1.6)
     moving_line = _Line((), MUTED, 0.6, (2, 2))
@@ -241,11 +243,11 @@ def nozzle_chart(path: NozzlePath, *, width: float, height: float, fonts: FontSe
     _text(drawing, 8, box[1] + box[3], "y (m)", fonts, anchor="end", angle=90)
     entries: list[tuple[str, _Line]] = []
     if path.spraying is None:
-        entries.append(("nozzle path", spraying_line))
+        entries.append((gettext("nozzle path"), spraying_line))
     else:
-        entries += [("spraying", spraying_line), ("moving, not spraying", moving_line)]
+        entries += [(gettext("spraying"), spraying_line), (gettext("moving, not spraying"), moving_line)]
     if path.outline_xy_m:
-        entries.append(("area to spray", outline_line))
-    entries.append(("start", start_marker))
+        entries.append((gettext("area to spray"), outline_line))
+    entries.append((gettext("start"), start_marker))
     _legend(drawing, box[0], height - 10, entries, fonts)
     return drawing

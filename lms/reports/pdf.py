@@ -4,7 +4,9 @@
 ``lms.reports.documents`` and return the PDF's bytes; they read nothing else. Both come in A4
 or US Letter, embed their one TrueType family (``lms.reports.fonts``), carry a title, author
 and subject, and number their pages "Page N of M". Charts are vector drawings; the only image
-an attempt report holds is the stored thickness map.
+an attempt report holds is the stored thickness map. Their words are in the active language
+(Django's catalogue): the callers render a person's PDF inside ``translation.override`` of that
+person's language, and the PDF's ``lang`` says which it is.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from datetime import date, datetime
 from typing import Any
 from xml.sax.saxutils import escape
 
+from django.utils.formats import date_format
+from django.utils.translation import get_language, gettext
 from reportlab.graphics.barcode.qr import QrCodeWidget
 from reportlab.graphics.shapes import Drawing
 from reportlab.lib import colors
@@ -49,10 +53,6 @@ FRAME_PADDING = 6  # pt, platypus' padding inside its frame, taken off the margi
 
 TINTS = {GOOD: colors.HexColor("#ecfdf5"), BAD: colors.HexColor("#fef2f2"),
          PENDING: colors.HexColor("#fffbeb")}
-
-MONTHS = ("January", "February", "March", "April", "May", "June", "July", "August",
-          "September", "October", "November", "December")
-
 
 # --- shared pieces -------------------------------------------------------------------------
 
@@ -122,7 +122,8 @@ def _numbered_canvas(family: FontSet, footer: str) -> type[Canvas]:
             self.setFont(family.sans, 7.5)
             self.setFillColor(MUTED)
             self.drawString(MARGIN, 10 * mm, drawable(footer, family.sans))
-            self.drawRightString(width - MARGIN, 10 * mm, f"Page {number} of {total}")
+            self.drawRightString(width - MARGIN, 10 * mm, drawable(
+                gettext("Page %(number)s of %(total)s") % {"number": number, "total": total}, family.sans))
             self.restoreState()
 
     return NumberedCanvas
@@ -162,7 +163,7 @@ def _build(flowables: Sequence[Flowable], *, page_size: str, family: FontSet, ti
     inset = MARGIN - FRAME_PADDING
     doc = SimpleDocTemplate(
         buffer, pagesize=_page_size(page_size), title=title, author=author, subject=subject,
-        creator=author, lang="en", displayDocTitle=True, initialFontName=family.sans,
+        creator=author, lang=get_language() or "en", displayDocTitle=True, initialFontName=family.sans,
         leftMargin=inset, rightMargin=inset, bottomMargin=inset,
         topMargin=inset + (HEADER_SPACE if header else 0),
     )
@@ -178,7 +179,8 @@ def _when(moment: datetime) -> str:
 
 
 def _readable(day: date) -> str:
-    return f"{day.day} {MONTHS[day.month - 1]} {day.year}"
+    """``"4 May 2028"``, the month's name in the active language."""
+    return date_format(day, "j F Y")
 
 
 def _table(rows: list[list[Any]], widths: Sequence[float], family: FontSet, *,
@@ -209,7 +211,7 @@ def _plain_cells(family: FontSet) -> list[tuple]:
 
 
 def _none(styles: _Styles) -> Paragraph:
-    return styles.p("None", styles.small)
+    return styles.p(gettext("None"), styles.small)
 
 
 # --- the attempt report --------------------------------------------------------------------
@@ -217,25 +219,27 @@ def _none(styles: _Styles) -> Paragraph:
 def _outcome_color(outcome: str) -> colors.Color:
     # The outcome may carry a note after its first words ("passed (awaiting verification…)").
     word = outcome.strip().lower()
-    if word.startswith(("failed", "fail", "not passed", "rejected")):
+    if word.startswith((gettext("not passed"), gettext("rejected"), "failed", "fail", "not passed", "rejected")):
         return BAD
-    if word.startswith(("passed", "pass", "verified")):
+    if word.startswith((gettext("passed"), gettext("verified"), "passed", "pass", "verified")):
         return GOOD
     return INK
 
 
 def _report_summary(report: AttemptReport, styles: _Styles, width: float) -> list[Flowable]:
-    score = "not scored" if report.score is None else f"{report.score:.0f} / 100"
+    score = gettext("not scored") if report.score is None else f"{report.score:.0f} / 100"
+    assignment = gettext("%(assignment)s (version %(version)s)") % {"assignment": report.assignment,
+                                                                     "version": report.version}
     pairs = [
-        ("Student", styles.p(report.student, styles.cell, bold=True)),
-        ("Organisation", styles.p(report.organisation, styles.cell)),
-        ("Assignment", styles.p(f"{report.assignment} (version {report.version})", styles.cell)),
-        ("Station", styles.p(report.station, styles.cell)),
-        ("Date", styles.p(_when(report.date), styles.cell)),
-        ("Ended", styles.p(report.ended, styles.cell)),
-        ("Outcome", styles.p(report.outcome, styles.cell, bold=True,
-                             color=_outcome_color(report.outcome))),
-        ("Score", styles.p(score, styles.cell, bold=True)),
+        (gettext("Student"), styles.p(report.student, styles.cell, bold=True)),
+        (gettext("Organisation"), styles.p(report.organisation, styles.cell)),
+        (gettext("Assignment"), styles.p(assignment, styles.cell)),
+        (gettext("Station"), styles.p(report.station, styles.cell)),
+        (gettext("Date"), styles.p(_when(report.date), styles.cell)),
+        (gettext("Ended"), styles.p(report.ended, styles.cell)),
+        (gettext("Outcome"), styles.p(report.outcome, styles.cell, bold=True,
+                                      color=_outcome_color(report.outcome))),
+        (gettext("Score"), styles.p(score, styles.cell, bold=True)),
     ]
     rows = [[styles.p(a, styles.small), va, styles.p(b, styles.small), vb]
             for (a, va), (b, vb) in zip(pairs[::2], pairs[1::2], strict=True)]
@@ -244,11 +248,13 @@ def _report_summary(report: AttemptReport, styles: _Styles, width: float) -> lis
 
 
 def _requirements(report: AttemptReport, styles: _Styles, width: float) -> list[Flowable]:
-    flowables: list[Flowable] = [styles.p("Requirements", styles.heading)]
+    flowables: list[Flowable] = [styles.p(gettext("Requirements"), styles.heading)]
     if not report.requirements:
         return flowables + [_none(styles)]
-    verdicts = {True: ("Met", GOOD), False: ("Not met", BAD), None: ("Not decided", MUTED)}
-    rows = [[styles.p(h, styles.cell_head) for h in ("Metric", "Threshold", "Value", "Met")]]
+    verdicts = {True: (gettext("Met"), GOOD), False: (gettext("Not met"), BAD),
+                None: (gettext("Not decided"), MUTED)}
+    rows = [[styles.p(h, styles.cell_head) for h in (gettext("Metric"), gettext("Threshold"),
+                                                     gettext("Value"), gettext("Met"))]]
     extra = []
     for index, row in enumerate(report.requirements, start=1):
         word, color = verdicts[row.met]
@@ -262,7 +268,7 @@ def _requirements(report: AttemptReport, styles: _Styles, width: float) -> list[
 
 
 def _key_figures(report: AttemptReport, styles: _Styles, width: float) -> list[Flowable]:
-    flowables: list[Flowable] = [styles.p("Key figures", styles.heading)]
+    flowables: list[Flowable] = [styles.p(gettext("Key figures"), styles.heading)]
     if not report.key_figures:
         return flowables + [_none(styles)]
     cells = [(styles.p(label, styles.small), styles.p(value, styles.cell, bold=True))
@@ -275,9 +281,9 @@ def _key_figures(report: AttemptReport, styles: _Styles, width: float) -> list[F
 
 
 def _thickness_map(report: AttemptReport, styles: _Styles, width: float) -> list[Flowable]:
-    heading = styles.p("Thickness map", styles.heading)
+    heading = styles.p(gettext("Thickness map"), styles.heading)
     if report.thickness_map_png is None:
-        return [heading, styles.p("No thickness map was stored for this attempt.", styles.small)]
+        return [heading, styles.p(gettext("No thickness map was stored for this attempt."), styles.small)]
     try:
         reader = ImageReader(io.BytesIO(report.thickness_map_png))
         pixels_wide, pixels_high = reader.getSize()
@@ -292,9 +298,9 @@ def _thickness_map(report: AttemptReport, styles: _Styles, width: float) -> list
 
 
 def _plots(report: AttemptReport, styles: _Styles, width: float) -> list[Flowable]:
-    heading = styles.p("Over time", styles.heading)
+    heading = styles.p(gettext("Over time"), styles.heading)
     if not report.plots:
-        return [heading, styles.p("No series were recorded for this attempt.", styles.small)]
+        return [heading, styles.p(gettext("No series were recorded for this attempt."), styles.small)]
     charts = [series_chart(plot, width=width, height=52 * mm, fonts=styles.fonts)
               for plot in report.plots]
     spaced: list[Flowable] = []
@@ -304,16 +310,17 @@ def _plots(report: AttemptReport, styles: _Styles, width: float) -> list[Flowabl
 
 
 def _nozzle_path(report: AttemptReport, styles: _Styles, width: float) -> list[Flowable]:
-    heading = styles.p("Nozzle path", styles.heading)
+    heading = styles.p(gettext("Nozzle path"), styles.heading)
     if report.nozzle_path is None:
-        return [heading, styles.p("No nozzle path was recorded for this attempt.", styles.small)]
+        return [heading, styles.p(gettext("No nozzle path was recorded for this attempt."), styles.small)]
     chart = nozzle_chart(report.nozzle_path, width=width, height=85 * mm, fonts=styles.fonts)
     return [KeepTogether([heading, chart])]
 
 
 def _verification_color(verification: Verification) -> colors.Color:
     status = verification.status.strip().lower()
-    return {"verified": GOOD, "rejected": BAD}.get(status, PENDING)
+    return {"verified": GOOD, "rejected": BAD, gettext("verified"): GOOD,
+            gettext("rejected"): BAD}.get(status, PENDING)
 
 
 def _verification(report: AttemptReport, styles: _Styles, width: float) -> list[Flowable]:
@@ -330,13 +337,13 @@ def _verification(report: AttemptReport, styles: _Styles, width: float) -> list[
         ("TOPPADDING", (0, 0), (-1, 0), 6),
         ("BOTTOMPADDING", (0, -1), (-1, -1), 7),
     ]))
-    flowables: list[Flowable] = [styles.p("Verification", styles.heading), box]
+    flowables: list[Flowable] = [styles.p(gettext("Verification"), styles.heading), box]
     if verification.differences:
-        rows = [[styles.p(h, styles.cell_head) for h in ("Metric", "Station", "Replay")]]
+        rows = [[styles.p(h, styles.cell_head) for h in (gettext("Metric"), gettext("Station"), gettext("Replay"))]]
         rows += [[styles.p(d.metric, styles.cell), styles.p(d.station, styles.cell),
                   styles.p(d.replay, styles.cell)] for d in verification.differences]
         flowables += [Spacer(0, 3 * mm),
-                      styles.p("Where the replay differs from the station", styles.small),
+                      styles.p(gettext("Where the replay differs from the station"), styles.small),
                       Spacer(0, 1.5 * mm),
                       _table(rows, [width * f for f in (0.44, 0.28, 0.28)], styles.fonts)]
     # Short as it usually is, the section stays on one page; a long one still flows on.
@@ -344,10 +351,11 @@ def _verification(report: AttemptReport, styles: _Styles, width: float) -> list[
 
 
 def _overrides(report: AttemptReport, styles: _Styles, width: float) -> list[Flowable]:
-    flowables: list[Flowable] = [styles.p("Instructor overrides", styles.heading)]
+    flowables: list[Flowable] = [styles.p(gettext("Instructor overrides"), styles.heading)]
     if not report.overrides:
         return flowables + [_none(styles)]
-    rows = [[styles.p(h, styles.cell_head) for h in ("When", "By", "Change", "Reason")]]
+    rows = [[styles.p(h, styles.cell_head) for h in (gettext("When"), gettext("By"), gettext("Change"),
+                                                     gettext("Reason"))]]
     rows += [[styles.p(_when(o.at), styles.cell), styles.p(o.by, styles.cell),
               styles.p(o.change, styles.cell), styles.p(o.reason, styles.cell)]
              for o in report.overrides]
@@ -356,10 +364,10 @@ def _overrides(report: AttemptReport, styles: _Styles, width: float) -> list[Flo
 
 
 def _comments(report: AttemptReport, styles: _Styles, width: float) -> list[Flowable]:
-    flowables: list[Flowable] = [styles.p("Instructor comments", styles.heading)]
+    flowables: list[Flowable] = [styles.p(gettext("Instructor comments"), styles.heading)]
     if not report.comments:
         return flowables + [_none(styles)]
-    rows = [[styles.p(h, styles.cell_head) for h in ("When", "By", "Comment")]]
+    rows = [[styles.p(h, styles.cell_head) for h in (gettext("When"), gettext("By"), gettext("Comment"))]]
     rows += [[styles.p(_when(c.at), styles.cell), styles.p(c.by, styles.cell),
               styles.p(c.text, styles.cell)] for c in report.comments]
     widths = [width * f for f in (0.21, 0.19, 0.6)]
@@ -375,7 +383,7 @@ def attempt_report_pdf(report: AttemptReport, *, page_size: str = "A4") -> bytes
     family = fonts()
     styles = _Styles(family)
     flowables: list[Flowable] = [
-        styles.p("Attempt report", styles.title),
+        styles.p(gettext("Attempt report"), styles.title),
         styles.p(f"{report.student} — {report.assignment}", styles.subtitle),
     ]
     for section in (_report_summary, _requirements, _key_figures, _thickness_map, _plots,
@@ -383,12 +391,14 @@ def attempt_report_pdf(report: AttemptReport, *, page_size: str = "A4") -> bytes
         flowables += section(report, styles, width)
     return _build(
         flowables, page_size=page_size, family=family,
-        title=f"Attempt report — {report.student} — {report.assignment}",
+        title=gettext("Attempt report") + f" — {report.student} — {report.assignment}",
         author=report.lms_name,
-        subject=f"{report.assignment}, version {report.version}: attempt of "
-                f"{report.student} ({report.organisation}) on {_when(report.date)}",
-        footer=f"{report.lms_name} · generated {_when(report.generated_at)}", header=True,
-        on_page=_header(family, report.lms_name, "Attempt report"),
+        subject=gettext("%(assignment)s, version %(version)s: attempt of %(student)s (%(organisation)s) "
+                        "on %(date)s") % {"assignment": report.assignment, "version": report.version,
+                                          "student": report.student, "organisation": report.organisation,
+                                          "date": _when(report.date)},
+        footer=gettext("%(lms)s · generated %(when)s") % {"lms": report.lms_name, "when": _when(report.generated_at)},
+        header=True, on_page=_header(family, report.lms_name, gettext("Attempt report")),
     )
 
 
@@ -451,18 +461,18 @@ def _certificate_heading(document: CertificateDocument, styles: _Styles, looks: 
         Spacer(0, 6 * mm),
         styles.p(document.issuer, looks["issuer"]),
         Spacer(0, 3 * mm),
-        styles.p("Certificate", looks["kicker"]),
-        styles.p("of completed training", looks["lead"]),
+        styles.p(gettext("Certificate"), looks["kicker"]),
+        styles.p(gettext("of completed training"), looks["lead"]),
         Spacer(0, 10 * mm),
-        styles.p("This certifies that", looks["lead"]),
+        styles.p(gettext("This certifies that"), looks["lead"]),
         Spacer(0, 3 * mm),
         styles.p(document.holder, looks["holder"]),
         styles.p(document.organisation, looks["lead"]),
         Spacer(0, 7 * mm),
-        styles.p("has completed the course", looks["lead"]),
+        styles.p(gettext("has completed the course"), looks["lead"]),
         Spacer(0, 2 * mm),
         styles.p(document.course, looks["course"]),
-        styles.p(f"version {document.course_version}", looks["lead"]),
+        styles.p(gettext("version %(version)s") % {"version": document.course_version}, looks["lead"]),
         Spacer(0, 8 * mm),
     ]
 
@@ -473,7 +483,7 @@ def _certificate_dates(document: CertificateDocument, styles: _Styles, width: fl
                 styles.p(day.isoformat(), styles.body, bold=True),
                 styles.p(_readable(day), styles.small)]
 
-    table = Table([[cell("Issued", document.issued), cell("Valid until", document.valid_until)]],
+    table = Table([[cell(gettext("Issued"), document.issued), cell(gettext("Valid until"), document.valid_until)]],
                   colWidths=[width * 0.3] * 2)
     table.setStyle(TableStyle([*_plain_cells(styles.fonts),
                                ("LEFTPADDING", (0, 0), (-1, -1), 14),
@@ -483,10 +493,10 @@ def _certificate_dates(document: CertificateDocument, styles: _Styles, width: fl
 
 def _certificate_passed(document: CertificateDocument, styles: _Styles, looks: dict,
                         width: float) -> list[Flowable]:
-    heading = styles.p("Assignments passed", looks["heading"])
+    heading = styles.p(gettext("Assignments passed"), looks["heading"])
     if not document.passed:
         return [heading, _none(styles)]
-    rows = [[styles.p(h, styles.cell_head) for h in ("Assignment", "Result")]]
+    rows = [[styles.p(h, styles.cell_head) for h in (gettext("Assignment"), gettext("Result"))]]
     rows += [[styles.p(title, styles.cell), styles.p(figures, styles.cell)]
              for title, figures in document.passed]
     table = _table(rows, [width * 0.4, width * 0.45], styles.fonts)
@@ -501,13 +511,13 @@ def _certificate_verify(document: CertificateDocument, styles: _Styles, looks: d
     qr = [_qr_code(document.verify_url, styles.fonts),
           styles.p(document.verify_url, looks["url"])]
     text = [
-        styles.p("Certificate code", styles.small),
+        styles.p(gettext("Certificate code"), styles.small),
         styles.p(document.code, looks["code"]),
         Spacer(0, 3 * mm),
-        styles.p(f"Verify at {document.verify_url}", styles.cell),
+        styles.p(gettext("Verify at %(url)s") % {"url": document.verify_url}, styles.cell),
         Spacer(0, 1.5 * mm),
-        styles.p("Scan the code or open the address to see whether this certificate is valid, "
-                 "expired or revoked.", styles.small),
+        styles.p(gettext("Scan the code or open the address to see whether this certificate is valid, "
+                         "expired or revoked."), styles.small),
     ]
     table = Table([[qr, text]], colWidths=[qr_column, width * 0.92 - qr_column])
     table.setStyle(TableStyle([*_plain_cells(styles.fonts),
@@ -561,9 +571,11 @@ def certificate_pdf(document: CertificateDocument, *, page_size: str = "A4") -> 
         content = [shrunk, Spacer(0, MIN_GAP), *bottom]
     return _build(
         content, page_size=page_size, family=family,
-        title=f"Certificate — {document.holder} — {document.course}",
+        title=gettext("Certificate") + f" — {document.holder} — {document.course}",
         author=document.issuer,
-        subject=f"{document.course} ({document.course_version}), certificate {document.code}",
-        footer=f"{document.issuer} · certificate {document.code}", header=False,
+        subject=gettext("%(course)s (%(version)s), certificate %(code)s") % {
+            "course": document.course, "version": document.course_version, "code": document.code},
+        footer=gettext("%(issuer)s · certificate %(code)s") % {"issuer": document.issuer, "code": document.code},
+        header=False,
         on_page=_certificate_border,
     )

@@ -7,6 +7,8 @@ is sent twice (a worker that died mid-pass) the LRS keeps once.
 
 from __future__ import annotations
 
+from django.utils.translation import gettext_lazy
+
 from lms.jobs.registry import JobContext, JobFailed, job_kind
 from lms.xapi.services import DELIVER_KIND, lrs_configured, xapi_deliver
 
@@ -16,7 +18,7 @@ from lms.xapi.services import DELIVER_KIND, lrs_configured, xapi_deliver
 MAX_TRIES = 20
 
 
-@job_kind(DELIVER_KIND, title="xAPI delivery", max_tries=MAX_TRIES)
+@job_kind(DELIVER_KIND, title=gettext_lazy("xAPI delivery"), max_tries=MAX_TRIES)
 def xapi_deliver_job(context: JobContext) -> dict | None:
     """Send the unsent statements; returns ``{"sent", "refused", "unsent"}``."""
     lrs = lrs_configured()

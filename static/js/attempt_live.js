@@ -18,8 +18,8 @@
   if (!config) { return; }
 
   var EVENTS_SHOWN = 5;
-  var STATE_WORDS = { met: "✔ met", not_yet: "… not yet", failed: "✘ failed" };
-  var STATE_SPOKEN = { met: "met", not_yet: "not met yet", failed: "failed" };
+  var STATE_WORDS = { met: "✔ " + gettext("met"), not_yet: "… " + gettext("not yet"), failed: "✘ " + gettext("failed") };
+  var STATE_SPOKEN = { met: gettext("met"), not_yet: gettext("not met yet"), failed: gettext("failed") };
 
   var linkElement = document.getElementById("live-link");
   var announceRegion = document.getElementById("live-announce");
@@ -42,21 +42,21 @@
 
   function renderLink() {
     if (refusedCode !== null) {
-      live.showLink(linkElement, "bad", "not live",
-                    refusedCode === 4404 ? "This attempt is not there any more." : "You may not watch this attempt live.");
+      live.showLink(linkElement, "bad", gettext("not live"),
+                    refusedCode === 4404 ? gettext("This attempt is not there any more.") : gettext("You may not watch this attempt live."));
     } else if (socketState === "connecting") {
-      live.showLink(linkElement, "off", "connecting…");
+      live.showLink(linkElement, "off", gettext("connecting…"));
     } else if (socketState !== "open") {
       live.showLink(linkElement, "wait", "reconnecting…",
-                    retryIn > 0 ? "Lost the connection; next try in " + retryIn + " s." : "Lost the connection; trying again.");
+                    retryIn > 0 ? interpolate(gettext("Lost the connection; next try in %s s."), [retryIn]) : gettext("Lost the connection; trying again."));
     } else if (status === config.waiting_status) {
-      live.showLink(linkElement, "wait", "live", "Waiting for the station to start the session.");
+      live.showLink(linkElement, "wait", gettext("live"), gettext("Waiting for the station to start the session."));
     } else {
       var since = Math.max(lastLiveAt || 0, openedAt || 0);
       if (Date.now() - since > config.stale_after_s * 1000) {
-        live.showLink(linkElement, "bad", "station offline", "No data from the station for a while; it may have lost its network.");
+        live.showLink(linkElement, "bad", gettext("station offline"), gettext("No data from the station for a while; it may have lost its network."));
       } else {
-        live.showLink(linkElement, "ok", "live");
+        live.showLink(linkElement, "ok", gettext("live"));
       }
     }
   }
@@ -65,7 +65,7 @@
     cell.textContent = "";
     var badge = document.createElement("span");
     badge.className = "badge state-" + (STATE_WORDS[state] ? state : "unknown");
-    badge.textContent = STATE_WORDS[state] || "no data yet";
+    badge.textContent = STATE_WORDS[state] || gettext("no data yet");
     cell.appendChild(badge);
   }
 
@@ -86,7 +86,7 @@
       left.textContent = typeof frame.time_left_s === "number" ? live.clock(frame.time_left_s) : "—";
     }
     var spraying = document.getElementById("live-spraying");
-    if (spraying) { spraying.textContent = frame.spraying ? "on" : "off"; }
+    if (spraying) { spraying.textContent = frame.spraying ? gettext("on") : gettext("off"); }
 
     var changes = [];
     (frame.requirements || []).forEach(function (requirement, index) {
@@ -128,21 +128,21 @@
     if (ended) { return; }
     ended = true;
     if (connection) { connection.stop(); }
-    var words = "The attempt has ended: " + attempt.status_display +
-                (attempt.ended_reason ? " (" + attempt.ended_reason + ")" : "") + ".";
+    var words = interpolate(gettext("The attempt has ended: %s."), [attempt.status_display +
+                (attempt.ended_reason ? " (" + attempt.ended_reason + ")" : "")]);
     // Reload once per outcome: if the page still shows it open afterwards, say so instead of
     // reloading again.
     var key = "soe-attempt-" + config.attempt_id + "-reloaded-for";
     var again = false;
     try { again = window.sessionStorage.getItem(key) === attempt.status; } catch (error) { again = true; }
     if (again) {
-      live.showLink(linkElement, "off", "ended", words + " Reload the page to see the result.");
+      live.showLink(linkElement, "off", gettext("ended"), words + " " + gettext("Reload the page to see the result."));
       live.announce(announceRegion, words);
       return;
     }
     try { window.sessionStorage.setItem(key, attempt.status); } catch (error) { /* private mode: reload anyway */ }
-    live.showLink(linkElement, "off", "ended", words + " Loading the result…");
-    live.announce(announceRegion, words + " Loading the result.");
+    live.showLink(linkElement, "off", gettext("ended"), words + " " + gettext("Loading the result…"));
+    live.announce(announceRegion, words + " " + gettext("Loading the result."));
     // Long enough for a screen reader to begin the announcement.
     window.setTimeout(function () { window.location.reload(); }, 1500);
   }

@@ -26,8 +26,8 @@
           var note = document.createElement("p");
           var link = document.createElement("a");
           link.href = window.location.href;
-          link.textContent = "Reload the page to see the outcome.";
-          note.appendChild(document.createTextNode("The jobs have finished. "));
+          link.textContent = gettext("Reload the page to see the outcome.");
+          note.appendChild(document.createTextNode(gettext("The jobs have finished.") + " "));
           note.appendChild(link);
           region.appendChild(note);
         }

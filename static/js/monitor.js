@@ -39,7 +39,7 @@
   function setLastSeen(row, iso) {
     var target = cell(row, "last_seen");
     target.textContent = "";
-    if (!iso) { target.textContent = "never"; return; }
+    if (!iso) { target.textContent = gettext("never"); return; }
     var time = document.createElement("time");
     time.setAttribute("datetime", iso);
     target.appendChild(time);
@@ -96,7 +96,7 @@
     input.id = "end-reason-" + station.id;
     label.setAttribute("for", input.id);
     var hidden = fresh.querySelector("button .visually-hidden");
-    if (hidden) { hidden.textContent = " on " + station.name; }
+    if (hidden) { hidden.textContent = " " + interpolate(gettext("on %s"), [station.name]); }
     target.appendChild(fresh);
   }
 
@@ -119,7 +119,7 @@
       if (figure.key === config.time_key && typeof data.time_left_s === "number") {
         var left = document.createElement("span");
         left.className = "small muted left";
-        left.textContent = live.clock(data.time_left_s) + " left";
+        left.textContent = interpolate(gettext("%s left"), [live.clock(data.time_left_s)]);
         target.appendChild(left);
       }
     });
@@ -171,15 +171,15 @@
 
   function onState(state, detail) {
     if (state === "open") {
-      live.showLink(linkElement, "ok", "live", "Rows update as the stations report.");
+      live.showLink(linkElement, "ok", gettext("live"), gettext("Rows update as the stations report."));
     } else if (state === "connecting") {
-      live.showLink(linkElement, "off", "connecting…");
+      live.showLink(linkElement, "off", gettext("connecting…"));
     } else if (state === "reconnecting") {
       live.showLink(linkElement, "wait", "reconnecting…",
-                    (detail > 0 ? "Lost the connection; next try in " + detail + " s. " : "Trying again. ") +
-                    "The table may be out of date.");
+                    (detail > 0 ? interpolate(gettext("Lost the connection; next try in %s s."), [detail]) : gettext("Trying again.")) +
+                    " " + gettext("The table may be out of date."));
     } else {
-      live.showLink(linkElement, "bad", "not live", "The server refused the live connection; reload the page.");
+      live.showLink(linkElement, "bad", gettext("not live"), gettext("The server refused the live connection; reload the page."));
     }
   }
 
