@@ -6,6 +6,8 @@
 source "$(dirname "$0")/setup.sh"
 soe_setup "test"
 soe_apt xvfb Xvfb
+# the catalogue tests compile each .po to compare it with its committed .mo
+soe_apt gettext msgfmt
 
 echo "== ruff"
 ruff check .
