@@ -18,6 +18,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from simulator.i18n import N_
+
 Better = Literal["higher", "lower", "none"]
 
 REGION_SEPARATOR = "@"
@@ -81,106 +83,108 @@ def _metric(*args, **kwargs) -> Metric:
 
 
 # --- time and material -------------------------------------------------------------------
-TIME_S = _metric("time_s", "s", "Time since the session started.", "none", monotone=True)
+TIME_S = _metric("time_s", "s", N_("Time since the session started."), "none", monotone=True)
 SPRAY_TIME_S = _metric(
-    "spray_time_s", "s", "Time with the spray on and concrete leaving the nozzle.", "none", monotone=True,
+    "spray_time_s", "s", N_("Time with the spray on and concrete leaving the nozzle."), "none", monotone=True,
 )
-SPRAYED_M3 = _metric("sprayed_m3", "m3", "Concrete pumped out of the nozzle.", "none", monotone=True)
-ADHERED_M3 = _metric("adhered_m3", "m3", "Concrete that stuck to the surface and stayed there.", "higher", per_region=True)
+SPRAYED_M3 = _metric("sprayed_m3", "m3", N_("Concrete pumped out of the nozzle."), "none", monotone=True)
+ADHERED_M3 = _metric("adhered_m3", "m3", N_("Concrete that stuck to the surface and stayed there."), "higher", per_region=True)
 REBOUND_M3 = _metric(
-    "rebound_m3", "m3", "Concrete that bounced off the surface and fell to the floor.", "lower", monotone=True,
+    "rebound_m3", "m3", N_("Concrete that bounced off the surface and fell to the floor."), "lower", monotone=True,
 )
 OVERSPRAY_M3 = _metric(
     "overspray_m3", "m3",
-    "Concrete that stuck outside the assessed region or above the target thickness.", "lower",
+    N_("Concrete that stuck outside the assessed region or above the target thickness."), "lower",
 )
 FALLOUT_M3 = _metric(
-    "fallout_m3", "m3", "Concrete that stuck at first but sagged and fell off (too thick a layer).", "lower",
+    "fallout_m3", "m3", N_("Concrete that stuck at first but sagged and fell off (too thick a layer)."), "lower",
     monotone=True,
 )
 ADHESION_RATIO = _metric(
-    "adhesion_ratio", "ratio", "Share of the sprayed concrete that stayed on the surface.", "higher",
+    "adhesion_ratio", "ratio", N_("Share of the sprayed concrete that stayed on the surface."), "higher",
     maximum=1.0,
 )
 WASTE_RATIO = _metric(
     "waste_ratio", "ratio",
-    "Share of the sprayed concrete wasted: rebound, fall-out and overspray.", "lower", maximum=1.0,
+    N_("Share of the sprayed concrete wasted: rebound, fall-out and overspray."), "lower", maximum=1.0,
 )
 PUMP_MEAN_M3H = _metric(
-    "pump_mean_m3h", "m3/h", "Mean concrete pump output while spraying.", "none", maximum=200.0,
+    "pump_mean_m3h", "m3/h", N_("Mean concrete pump output while spraying."), "none", maximum=200.0,
 )
 ACCELERATOR_MEAN_PCT = _metric(
-    "accelerator_mean_pct", "pct", "Mean accelerator dosage while spraying, % of the cement mass.", "none",
+    # xgettext:no-python-format
+    "accelerator_mean_pct", "pct", N_("Mean accelerator dosage while spraying, % of the cement mass."), "none",
     maximum=100.0,
 )
 
 # --- thickness over the assessed region ----------------------------------------------------
-THICKNESS_MEAN_MM = _metric("thickness_mean_mm", "mm", "Area-weighted mean concrete thickness.", "none", per_region=True)
-THICKNESS_MIN_MM = _metric("thickness_min_mm", "mm", "Thinnest concrete anywhere in the region.", "higher", per_region=True)
+THICKNESS_MEAN_MM = _metric("thickness_mean_mm", "mm", N_("Area-weighted mean concrete thickness."), "none", per_region=True)
+THICKNESS_MIN_MM = _metric("thickness_min_mm", "mm", N_("Thinnest concrete anywhere in the region."), "higher", per_region=True)
 THICKNESS_P10_MM = _metric(
-    "thickness_p10_mm", "mm", "Thickness that 90 % of the region's area reaches or exceeds.", "higher",
+    # xgettext:no-python-format
+    "thickness_p10_mm", "mm", N_("Thickness that 90 % of the region's area reaches or exceeds."), "higher",
     per_region=True,
 )
-THICKNESS_MAX_MM = _metric("thickness_max_mm", "mm", "Thickest concrete anywhere in the region.", "none", per_region=True)
+THICKNESS_MAX_MM = _metric("thickness_max_mm", "mm", N_("Thickest concrete anywhere in the region."), "none", per_region=True)
 THICKNESS_CV = _metric(
-    "thickness_cv", "ratio", "Coefficient of variation of the thickness (standard deviation / mean): evenness.",
+    "thickness_cv", "ratio", N_("Coefficient of variation of the thickness (standard deviation / mean): evenness."),
     "lower", per_region=True, maximum=None,
 )
 COVERAGE_RATIO = _metric(
-    "coverage_ratio", "ratio", "Share of the region's area at or above the target thickness.", "higher",
+    "coverage_ratio", "ratio", N_("Share of the region's area at or above the target thickness."), "higher",
     per_region=True, maximum=1.0,
 )
 OVERTHICK_RATIO = _metric(
-    "overthick_ratio", "ratio", "Share of the region's area thicker than the target plus its tolerance.",
+    "overthick_ratio", "ratio", N_("Share of the region's area thicker than the target plus its tolerance."),
     "lower", per_region=True, maximum=1.0,
 )
 WASHED_RATIO = _metric(
-    "washed_ratio", "ratio", "Share of the region's area washed with the water jet before spraying.",
+    "washed_ratio", "ratio", N_("Share of the region's area washed with the water jet before spraying."),
     "higher", per_region=True, maximum=1.0,
 )
 CORNER_COVERAGE_RATIO = _metric(
     "corner_coverage_ratio", "ratio",
-    "Share of the region's corners (where walls meet the face and the invert) at or above the target thickness.",
+    N_("Share of the region's corners (where walls meet the face and the invert) at or above the target thickness."),
     "higher", per_region=True, maximum=1.0,
 )
 
 # --- technique ---------------------------------------------------------------------------
-MEAN_DISTANCE_M = _metric("mean_distance_m", "m", "Mean nozzle-to-surface distance while spraying.", "none")
+MEAN_DISTANCE_M = _metric("mean_distance_m", "m", N_("Mean nozzle-to-surface distance while spraying."), "none")
 MEAN_ANGLE_DEG = _metric(
-    "mean_angle_deg", "deg", "Mean angle between the jet and the surface normal while spraying (0 = perpendicular).",
+    "mean_angle_deg", "deg", N_("Mean angle between the jet and the surface normal while spraying (0 = perpendicular)."),
     "lower", maximum=180.0,
 )
 GOOD_POSE_RATIO = _metric(
     "good_pose_ratio", "ratio",
-    "Share of spray time with the nozzle inside the distance band and the angle limit.", "higher",
+    N_("Share of spray time with the nozzle inside the distance band and the angle limit."), "higher",
     maximum=1.0,
 )
 BOTTOM_UP_SCORE = _metric(
     "bottom_up_score", "score",
-    "How well the spraying rose from the wall foot to the crown (rank correlation of height with the "
-    "time each patch reached target; 1 = strictly bottom-up, -1 = top-down).",
+    N_("How well the spraying rose from the wall foot to the crown (rank correlation of height with the "
+    "time each patch reached target; 1 = strictly bottom-up, -1 = top-down)."),
     "higher", minimum=-1.0, maximum=1.0,
 )
-PATH_LENGTH_M = _metric("path_length_m", "m", "Distance the nozzle travelled.", "none", monotone=True)
+PATH_LENGTH_M = _metric("path_length_m", "m", N_("Distance the nozzle travelled."), "none", monotone=True)
 COLLISIONS = _metric(
-    "collisions", "count", "Times the boom ran into the rock.", "lower", integer=True, monotone=True,
+    "collisions", "count", N_("Times the boom ran into the rock."), "lower", integer=True, monotone=True,
 )
 FALLOUT_EVENTS = _metric(
-    "fallout_events", "count", "Times a patch of concrete sagged and fell off.", "lower", integer=True,
+    "fallout_events", "count", N_("Times a patch of concrete sagged and fell off."), "lower", integer=True,
     monotone=True,
 )
 BALLOONS_HIT = _metric(
-    "balloons_hit", "count", "Targets popped with the nozzle tip (manoeuvring drills).", "higher",
+    "balloons_hit", "count", N_("Targets popped with the nozzle tip (manoeuvring drills)."), "higher",
     integer=True, monotone=True,
 )
 SEQUENCE_ERRORS = _metric(
     "sequence_errors", "count",
-    "Switches out of order: air, accelerator and concrete start in that order and stop in reverse.",
+    N_("Switches out of order: air, accelerator and concrete start in that order and stop in reverse."),
     "lower", integer=True, monotone=True,
 )
 PROCEDURE_CYCLES = _metric(
     "procedure_cycles", "count",
-    "Complete start-up and shutdown cycles of air, accelerator and concrete made in the right order.",
+    N_("Complete start-up and shutdown cycles of air, accelerator and concrete made in the right order."),
     "higher", integer=True, monotone=True,
 )
 

@@ -35,6 +35,7 @@ from simulator.controls.state import (
     button_bit,
     held_buttons,
 )
+from simulator.i18n import N_
 from simulator.procedures import ProcedureMonitor
 from simulator.rules import OPS, Evaluation, RequirementResult, RequirementState
 from simulator.scenario import Scenario, ScenarioError, validate_scenario
@@ -72,7 +73,8 @@ _SETTING_BUTTONS = (
 _SPRAY_BIT = button_bit("spray")
 _WATER_BIT = button_bit("water")
 
-OPERATOR_ENDED = "ended by the operator"
+# In English, as the session log and the LMS keep it; the results screen translates it.
+OPERATOR_ENDED = N_("ended by the operator")
 
 
 class SessionError(ValueError):

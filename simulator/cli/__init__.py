@@ -6,6 +6,10 @@ subcommands) and ``run(args) -> int`` (the exit status). The module is imported 
 command runs, so ``--help`` stays fast and a missing optional dependency only affects its own
 command. Expected failures (bad input files, bad settings) raise :class:`CommandError`; the
 message is printed without a traceback and the exit status is 2.
+
+The commands with a screen (``station``, ``practice``) take ``--language en|sv`` for their HUD
+and results screen; without it the environment chooses (``SOE_LANGUAGE``, then ``LANG`` and the
+other gettext variables: ``simulator.i18n``).
 """
 
 from __future__ import annotations
@@ -17,8 +21,13 @@ import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+from simulator import i18n
+
 if TYPE_CHECKING:
     from simulator.environment.mesh import Environment
+
+# The commands that draw a HUD or a results screen, in the language chosen by --language.
+SCREEN_COMMANDS = ("practice", "station")
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -93,7 +102,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     module = importlib.import_module(module_name)
     command_parser = argparse.ArgumentParser(prog=f"python -m simulator {name}", description=help_text)
     module.configure(command_parser)
+    if name in SCREEN_COMMANDS:
+        command_parser.add_argument(
+            "--language", choices=i18n.LANGUAGES, default=None,
+            help="language of the HUD and the results screen (default: SOE_LANGUAGE or LANG, else en)")
     args = command_parser.parse_args(argv[1:])
+    if name in SCREEN_COMMANDS:
+        i18n.activate(args.language or i18n.language_from_environment())
     try:
         return int(module.run(args) or 0)
     except CommandError as error:

@@ -28,6 +28,9 @@ from functools import cache, lru_cache
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from simulator.i18n import N_
+from simulator.i18n import gettext as _
+
 BACKGROUND = (10, 12, 16, 170)
 TEXT = (235, 238, 240, 255)
 DIM = (160, 168, 176, 255)
@@ -35,8 +38,12 @@ STATE_COLOURS = {"met": (70, 200, 90, 255), "pending": (230, 190, 60, 255),
                  "failed": (230, 70, 60, 255)}
 WARNING_COLOUR = (200, 40, 30, 220)
 # the parts of the sprayed concrete, in the bar's order: (label, colour)
-SPLIT_PARTS = (("on target", (70, 200, 90, 255)), ("overspray", (230, 190, 60, 255)),
-               ("rebound", (110, 150, 210, 255)), ("fall-out", (230, 70, 60, 255)))
+SPLIT_PARTS = ((N_("on target"), (70, 200, 90, 255)), (N_("overspray"), (230, 190, 60, 255)),
+               (N_("rebound"), (110, 150, 210, 255)), (N_("fall-out"), (230, 70, 60, 255)))
+
+# The camera modes' names (simulator.render.cameras.MODES) for the catalogue: the HUD shows them
+# in the station's language.
+CAMERA_MODE_WORDS = (N_("free"), N_("tracking"), N_("fixed"), N_("swap"), N_("map"))
 
 BASE_SIZE = (1280, 720)  # the window the base sizes below are chosen for
 BASE_FONT_PX = 16
@@ -328,8 +335,8 @@ class Hud:
             out.append(self._results(state, size, pad, s, width, height, margin))
         elif state.paused:
             column = _Column(size + max(1, int(4 * s)), pad)
-            column.text("PAUSED", TEXT)
-            for line in wrap("P resume   R reset   Esc end", column.size, room - 2 * pad):
+            column.text(_("PAUSED"), TEXT)
+            for line in wrap(_("P resume   R reset   Esc end"), column.size, room - 2 * pad):
                 column.text(line, DIM)
             paused = column.panel("paused", 0, 0, min_width=int(360 * s))
             out.append(_fitted(paused, (width - paused.width) // 2, (height - paused.height) // 2,
@@ -355,19 +362,19 @@ class Hud:
         clock = _clock(state.time_s)
         if state.time_limit_s:
             clock += f" / {_clock(state.time_limit_s)}"
-        column.text(f"time        {clock}", TEXT)
-        column.text(f"sprayed     {state.sprayed_m3:.3f} m³", TEXT)
+        column.text(_("time").ljust(12) + clock, TEXT)
+        column.text(_("sprayed").ljust(12) + f"{state.sprayed_m3:.3f} m³", TEXT)
         parts = state.split_m3()
         shares = split_percent(parts)
         bar_top = column.y + max(1, int(2 * s))
         bar_h = max(6, int(round(12 * s)))
         column.space(bar_h + max(2, int(6 * s)))
         for (label, colour), share in zip(SPLIT_PARTS, shares or (None,) * len(parts), strict=True):
-            column.text(f"{label:<10}{'--' if share is None else f'{share:3d} %'}", TEXT, swatch=colour)
-        column.text(f"pump        {state.pump_m3h:.0f} m³/h", DIM)
-        column.text(f"accelerator {state.accelerator_pct:.1f} %", DIM)
-        column.text(f"air         {state.air_pressure_bar:.1f} bar", DIM)
-        column.text("SPRAYING" if state.spraying else "spray off",
+            column.text(f"{_(label):<10}{'--' if share is None else f'{share:3d} %'}", TEXT, swatch=colour)
+        column.text(_("pump").ljust(12) + f"{state.pump_m3h:.0f} m³/h", DIM)
+        column.text(_("accelerator").ljust(12) + f"{state.accelerator_pct:.1f} %", DIM)
+        column.text(_("air").ljust(12) + f"{state.air_pressure_bar:.1f} bar", DIM)
+        column.text(_("SPRAYING") if state.spraying else _("spray off"),
                     STATE_COLOURS["met"] if state.spraying else DIM)
         for line in state.extra:
             column.text(line, DIM)
@@ -377,7 +384,7 @@ class Hud:
         total = float(sum(parts))
         if total > 0:
             x = float(left)
-            for (_, colour), part in zip(SPLIT_PARTS, parts, strict=True):
+            for (_label, colour), part in zip(SPLIT_PARTS, parts, strict=True):
                 end = x + (right - left) * part / total
                 if int(round(end)) > int(round(x)):
                     column.shapes.append(Shape((int(round(x)), bar_top, int(round(end)), bar_top + bar_h),
@@ -388,7 +395,7 @@ class Hud:
     @staticmethod
     def _requirements(state: HudState, size: int, pad: int, room: int) -> PanelLayout:
         column = _Column(size, pad)
-        column.text("requirements", DIM)
+        column.text(_("requirements"), DIM)
         indent = text_width("✓ ", size)
         for r in state.requirements:
             mark = "✓" if r.state == "met" else "✗" if r.state == "failed" else "•"
@@ -405,7 +412,7 @@ class Hud:
         starts = []
         for text in warnings:
             starts.append(len(column.lines))
-            for line in wrap(text, size, inner):
+            for line in wrap(_(text), size, inner):
                 column.text(line, TEXT)
             column.space(pad // 2)
         width = column.width + pad
@@ -421,17 +428,18 @@ class Hud:
     def _gauge(state: HudState, size: int, pad: int, s: float, room: int) -> PanelLayout:
         column = _Column(size, pad)
         value = state.potential_adhesion
-        column.text("adhesion here: " + ("out of reach" if value is None else f"{value * 100:.0f} %"), TEXT)
+        column.text(_("adhesion here: %(value)s") % {"value": _("out of reach") if value is None
+                                                      else f"{value * 100:.0f} %"}, TEXT)
         bar_top = column.y
         bar_h = max(6, int(round(18 * s)))
         column.space(bar_h + max(2, int(4 * s)))
         detail = []
         if state.distance_m == state.distance_m:
-            detail.append(f"distance {state.distance_m:.1f} m")
+            detail.append(_("distance %(metres)s m") % {"metres": f"{state.distance_m:.1f}"})
         if state.angle_deg == state.angle_deg:
-            detail.append(f"angle {state.angle_deg:.0f}°")
+            detail.append(_("angle %(degrees)s°") % {"degrees": f"{state.angle_deg:.0f}"})
         if state.camera:
-            detail.append(f"camera: {state.camera}")
+            detail.append(_("camera: %(camera)s") % {"camera": _(state.camera)})
         width = min(room, max(int(420 * s), text_width("   ".join(detail), size) + 2 * pad))
         line = ""
         for item in detail:  # as many items to a line as fit

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from simulator import metrics
+from simulator.i18n import N_
 from simulator.render.cameras import Focus
 from simulator.render.hud import HudState, RequirementLine
 from simulator.render.lights import BOOM_LIGHT_INTENSITY, WARM_WHITE, SpotLight, tunnel_lights
@@ -29,8 +30,9 @@ SHADOWED_LAMPS = 2  # the brightest lamps of the robot cast shadows (cost: one m
 SIGHT_END_M = 0.05  # a sight line to a point on the rock stops this short of it
 _ONE_RAY = np.zeros((1, 2))  # a cast of the cone's axis alone
 PATH_POINTS = 3600  # thread length: the last minute at 60 Hz
-WARNING_TEXT = {"collision": "COLLISION: boom against the rock", "near_rock": "near the rock",
-                "device_lost": "remote lost: spray stopped"}
+# In English, as the session records them; the HUD shows them in the station's language.
+WARNING_TEXT = {"collision": N_("COLLISION: boom against the rock"), "near_rock": N_("near the rock"),
+                "device_lost": N_("remote lost: spray stopped")}
 
 
 def load_environment(source: str):

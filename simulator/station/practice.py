@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from simulator.controls.state import MACHINE_AXES, ControlState
+from simulator.i18n import gettext as _
 from simulator.render.cameras import CameraRig, ViewInput
 from simulator.render.gl import RenderError, check_errors
 from simulator.render.hud import HudState
@@ -420,7 +421,7 @@ class PracticeApp:
     def _post_scripted_keys(self) -> None:
         pygame = self.pygame
         while self._pending and self._pending[0][0] <= self.session.time_s + 1e-9:
-            _, kind, key = self._pending.pop(0)
+            _at, kind, key = self._pending.pop(0)
             code = pygame.key.key_code(key)
             pygame.event.post(pygame.event.Event(pygame.KEYDOWN if kind == "down" else pygame.KEYUP,
                                                  key=code, mod=0, unicode="", scancode=0))
@@ -435,7 +436,7 @@ class PracticeApp:
         source = controls or self.device.poll
         run_step = step or self.session.step
         last = None
-        for _ in range(self.pacer.due(frame_dt)):
+        for _step in range(self.pacer.due(frame_dt)):
             controls_now = source()
             if controls_now is None:
                 self.ended = True
@@ -481,12 +482,12 @@ class PracticeApp:
         reason = getattr(self.device, "loss_reason", None)
         if reason:
             lost = WARNING_TEXT["device_lost"]
-            warnings = [f"{lost}; {reason}" if text == lost else text for text in warnings]
+            warnings = [f"{_(lost)}; {reason}" if text == lost else text for text in warnings]
         pacer, extra = self.pacer, hud.extra
         if pacer.too_slow:
-            warnings.append(f"too slow for real time: {pacer.behind_s:.1f} s behind")
+            warnings.append(_("too slow for real time: %(seconds)s s behind") % {"seconds": f"{pacer.behind_s:.1f}"})
         if pacer.dropping:
-            extra += (f"frames      {pacer.fps:.0f}/s", f"dropped     {pacer.dropped_frames}")
+            extra += (_("frames").ljust(12) + f"{pacer.fps:.0f}/s", _("dropped").ljust(12) + str(pacer.dropped_frames))
         return replace(hud, warnings=tuple(warnings), extra=extra)
 
     def draw(self, frame_dt: float, controls: ControlState | None, capture: Path | None = None) -> None:
@@ -519,9 +520,9 @@ class PracticeApp:
             evaluation = self.results["evaluation"]
             verdict = ""
             if evaluation.get("requirements"):
-                verdict = " — passed" if evaluation.get("passed") else " — not passed"
-            results = ("Results" + verdict,
-                       tuple(self.results_lines) + ("press any key to close",))
+                verdict = " — " + (_("passed") if evaluation.get("passed") else _("not passed"))
+            results = (_("Results") + verdict,
+                       tuple(self.results_lines) + (_("press any key to close"),))
         frame = self.view.frame(camera, camera_mode=self.rig.mode, overlay=self.options.overlay,
                                 paused=self.paused, results=results, **options)
         if frame.hud is not None:

@@ -9,11 +9,13 @@ statistics and the rules' verdict) and ``thickness_map.png`` in the session's fo
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
 from simulator import metrics
 from simulator.concrete.thickness_map import thickness_map_png
+from simulator.i18n import gettext as _
 from simulator.rules import Evaluation
 
 
@@ -37,16 +39,35 @@ def results_lines(stats: dict[str, float], evaluation: Evaluation) -> list[str]:
         return "--" if v is None or v != v else f"{v * scale:.{digits}f}"
 
     lines = [
-        f"time            {value(metrics.TIME_S)} s",
-        f"concrete used   {value(metrics.SPRAYED_M3, 1.0, 3)} m³",
-        f"adhesion        {value(metrics.ADHESION_RATIO, 100, 0)} %",
-        f"waste           {value(metrics.WASTE_RATIO, 100, 0)} %",
-        f"thickness mean  {value(metrics.THICKNESS_MEAN_MM)} mm   min {value(metrics.THICKNESS_MIN_MM)} mm",
-        f"coverage        {value(metrics.COVERAGE_RATIO, 100, 0)} %",
-        f"collisions      {value(metrics.COLLISIONS, 1.0, 0)}",
+        _("time").ljust(16) + f"{value(metrics.TIME_S)} s",
+        _("concrete used").ljust(16) + f"{value(metrics.SPRAYED_M3, 1.0, 3)} m³",
+        _("adhesion").ljust(16) + f"{value(metrics.ADHESION_RATIO, 100, 0)} %",
+        _("waste").ljust(16) + f"{value(metrics.WASTE_RATIO, 100, 0)} %",
+        _("thickness mean").ljust(16) + f"{value(metrics.THICKNESS_MEAN_MM)} mm   "
+        + _("min") + f" {value(metrics.THICKNESS_MIN_MM)} mm",
+        _("coverage").ljust(16) + f"{value(metrics.COVERAGE_RATIO, 100, 0)} %",
+        _("collisions").ljust(16) + value(metrics.COLLISIONS, 1.0, 0),
     ]
     if evaluation.requirements:
-        lines.append(f"score           {evaluation.score:.0f} / 100")
+        lines.append(_("score").ljust(16) + f"{evaluation.score:.0f} / 100")
     if evaluation.reason:
-        lines.append(f"ended: {evaluation.reason}")
+        lines.append(_("ended: %(reason)s") % {"reason": reason_words(evaluation.reason)})
     return lines
+
+
+_NO_LONGER = re.compile(r"^(?P<requirement>.+) can no longer be met \((?P<detail>.+)\)$")
+_REACHED = re.compile(r"^(?P<condition>.+) reached$")
+
+
+def reason_words(reason: str) -> str:
+    """``simulator.rules``' reason for an end (its parts joined by "; ") in the active language;
+    the rules themselves (``coverage_ratio >= 0.9``) stay as written, keys and all."""
+    parts = []
+    for part in reason.split("; "):
+        if match := _NO_LONGER.match(part):
+            parts.append(_("%(requirement)s can no longer be met (%(detail)s)") % match.groupdict())
+        elif match := _REACHED.match(part):
+            parts.append(_("%(condition)s reached") % match.groupdict())
+        else:
+            parts.append(_(part))  # a stop in words: "ended by the operator"
+    return "; ".join(parts)
