@@ -11,6 +11,7 @@ from collections.abc import Sequence
 
 from django.utils.html import format_html
 from django.utils.safestring import SafeString
+from django.utils.translation import gettext as _
 
 from assignments.wording import metric_title, unit_label
 from simulator import metrics
@@ -45,7 +46,7 @@ def line_chart(metric_name: str, times: Sequence[float], values: Sequence[float]
         f"{LEFT + plot_w * t / t_max:.1f},{TOP + plot_h * (1 - (v - low) / span):.1f}"
         for t, v in zip(times, shown, strict=True)
     )
-    title = f"{metric_title(metric_name)} ({unit or metric.unit}) over time"
+    title = _("%(metric)s (%(unit)s) over time") % {"metric": metric_title(metric_name), "unit": unit or metric.unit}
     return format_html(
         '<svg class="chart" viewBox="0 0 {w} {h}" role="img" aria-labelledby="chart-{name}">'
         '<title id="chart-{name}">{title}</title>'

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from django.core.files.base import ContentFile
 from django.db import transaction
+from django.utils.translation import gettext_noop
 
 from assignments.models import Attempt, AttemptStatus, Result, Verification
 from assignments.services import attempt_verification_record
@@ -39,7 +40,8 @@ PATH_POINTS_KEPT = 2000
 # Differences listed on a rejected attempt's page and report; more only make it unreadable.
 DIFFERENCES_KEPT = 50
 
-REJECTED_NOTE = "Could not be verified: its replay on the server did not reproduce what the station reported."
+# Stored in English; the pages translate it where they show it (the catalogue holds it).
+REJECTED_NOTE = gettext_noop("Could not be verified: its replay on the server did not reproduce what the station reported.")
 
 
 class VerificationUnavailable(Exception):
