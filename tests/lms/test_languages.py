@@ -11,6 +11,7 @@ goals, questions and codes, which nobody translates) or it is on :data:`SAME_IN_
 from __future__ import annotations
 
 import gettext as gettext_module
+import io
 import json
 import re
 import shutil
@@ -44,8 +45,8 @@ SAME_IN_BOTH = {
     "SOE", "PDF", "A4", "US", "Letter", "JSON", "json", "ZIP", "CSV", "xAPI", "Open", "Badge", "Badges",
     # the languages' own names on the language menu, as each speaker looks for theirs
     "English", "Svenska",
-    # units and the metric shorthand p10 ("thickness p10")
-    "mm", "m³", "bar", "p10",
+    # units, the metric shorthand p10 ("thickness p10") and the time zone
+    "mm", "m³", "bar", "p10", "UTC",
     # Swedish month abbreviations spelt as the English ones (Django's, title-cased by "M")
     "Jan", "Feb", "Mar", "Apr", "Jun", "Jul", "Aug", "Sep", "Nov", "Dec",
     # Swedish words spelt as the English ones, with the same meaning
@@ -59,6 +60,7 @@ SAME_IN_BOTH = {
 VISIBLE_ATTRIBUTES = ("title", "alt", "aria-label", "placeholder")
 WORD = re.compile(r"[^\W\d_]{2,}")
 CERTIFICATE_CODE = re.compile(r"\b[0-9A-Z]{4}(?:-[0-9A-Z]{4}){4}\b")  # a code, or the example of one
+ADDRESS = re.compile(r"https?://\S+")  # the verification address a certificate prints
 
 
 class _VisibleText(HTMLParser):
@@ -97,7 +99,7 @@ def words(parts: list[str], data: list[str]) -> set[str]:
     for part in parts:
         for value in data:
             part = part.replace(value, " ")
-        part = CERTIFICATE_CODE.sub(" ", part)
+        part = ADDRESS.sub(" ", CERTIFICATE_CODE.sub(" ", part))
         found.update(WORD.findall(part))
     return found
 
@@ -318,3 +320,37 @@ def test_each_catalogue_is_whole_and_its_mo_is_compiled_from_it(po, tmp_path):
     committed = po.with_suffix(".mo")
     assert committed.exists(), f"{committed} is missing: run scripts/catalogues.sh"
     assert catalogue(committed) == catalogue(compiled), f"{committed} is stale: run scripts/catalogues.sh"
+
+
+# --- the PDFs ------------------------------------------------------------------------------------
+
+def pdf_text(pdf: bytes) -> str:
+    from pypdf import PdfReader
+
+    return "\n".join(page.extract_text() for page in PdfReader(io.BytesIO(pdf)).pages)
+
+
+def test_the_attempt_report_and_the_certificate_are_in_their_students_language(full_world):
+    """Whoever downloads them, an attempt report is in its student's language and a certificate
+    in its holder's: here an instructor who reads English gets the Swedish student's PDFs."""
+    a = full_world.a
+    data = data_strings(full_world)
+    certificate = Certificate.objects.get(holder=a.student)
+    instructor = Client()
+    profile_set_language(user=a.instructor, language="en")
+    instructor.force_login(a.instructor)
+
+    def pdfs(language: str) -> tuple[str, str]:
+        profile_set_language(user=a.student, language=language)
+        report = instructor.get(reverse("assignments:attempt_report", args=[a.attempt.pk]))
+        issued = instructor.get(reverse("certification:pdf", args=[certificate.code]))
+        assert report.status_code == issued.status_code == 200
+        return pdf_text(report.content), pdf_text(issued.content)
+
+    (report_en, certificate_en), (report_sv, certificate_sv) = pdfs("en"), pdfs("sv")
+    assert "Attempt report" in report_en and "Page 1 of" in report_en
+    assert "Försöksrapport" in report_sv and "Sida 1 av" in report_sv and "Nyckeltal" in report_sv
+    assert "Härmed intygas att" in certificate_sv and "har genomfört kursen" in certificate_sv
+    for english, swedish in ((report_en, report_sv), (certificate_en, certificate_sv)):
+        shared = (words([english], data) & words([swedish], data)) - SAME_IN_BOTH
+        assert shared == set()
