@@ -27,6 +27,7 @@ from assignments.wording import (
     requirement_sentence,
     stop_sentence,
     unit_label,
+    verification_summary,
 )
 from lms.accounts.selectors import language_of, student_organisations
 from lms.reports import documents
@@ -110,7 +111,7 @@ def _verification(attempt: Attempt, verification: Verification | None) -> docume
                              replay=difference_value(d["key"], d["replay"], exact=True))
         for d in verification.differences)
     return documents.Verification(status=_("verified") if verification.verified else _("rejected"),
-                                  summary=verification.summary, differences=differences)
+                                  summary=verification_summary(verification), differences=differences)
 
 
 def difference_title(key: str) -> str:

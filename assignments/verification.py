@@ -41,6 +41,7 @@ PATH_POINTS_KEPT = 2000
 DIFFERENCES_KEPT = 50
 
 # Stored in English; the pages translate it where they show it (the catalogue holds it).
+NO_SESSION_LOG = gettext_noop("No session log was uploaded: there is nothing to replay.")
 REJECTED_NOTE = gettext_noop("Could not be verified: its replay on the server did not reproduce what the station reported.")
 
 
@@ -150,7 +151,7 @@ def attempt_verify(*, attempt_id: int, progress: Callable[[float, str], None] | 
         return existing
     record = Verification(result=result, replay_build=build_id(), log_build=result.build)
     scenario = attempt.version.to_scenario()
-    problem = "" if result.session_log else "No session log was uploaded: there is nothing to replay."
+    problem = "" if result.session_log else NO_SESSION_LOG
     with tempfile.TemporaryDirectory(prefix="soe-verify-") as folder:
         path = Path(folder) / "session.soelog"
         if not problem:

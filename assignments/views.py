@@ -48,6 +48,7 @@ from assignments.wording import (
     format_value,
     metric_title,
     requirement_sentence,
+    verification_summary,
 )
 from lms.accounts.models import Role
 from lms.accounts.selectors import (
@@ -145,6 +146,8 @@ def attempt_detail(request: HttpRequest, attempt_id: int) -> HttpResponse:
         if context["may_grade"]:
             context["comment_form"] = AttemptCommentForm()
         context["verification"] = Verification.objects.filter(result=result).first()
+        if context["verification"] is not None:
+            context["verification_summary"] = verification_summary(context["verification"])
         context["differences"] = _difference_rows(context["verification"]) if reviewer else []
         context["comments"] = attempt.comments.select_related("by")
         context["jobs"] = list(jobs_for_subject(f"attempt:{attempt.pk}"))

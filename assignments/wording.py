@@ -9,7 +9,7 @@ sentences are in the LMS's catalogue, the metric descriptions in the simulator's
 
 from __future__ import annotations
 
-from django.utils.formats import get_format
+from django.utils.formats import get_format, number_format
 from django.utils.translation import get_language, gettext_lazy, gettext_noop
 from django.utils.translation import gettext as _
 
@@ -159,3 +159,28 @@ def stop_sentence(stopped: str) -> str:
     """A stop from outside, already in words (``"ended by the operator"``), as a sentence."""
     stopped = _(stopped)
     return stopped[:1].upper() + stopped[1:]
+
+
+def verification_summary(verification) -> str:
+    """What the replay of an attempt found (an ``assignments.models.Verification``), in the
+    active language: made again from the record's figures, as ``assignments.verification``
+    wrote it in English when it ran; a log that could not be replayed says why as stored (in
+    the active language where its words are in the catalogue)."""
+    other = verification.other_build
+    if verification.verified:
+        found = (_("and reproduced every statistic the station reported and its thickness field")
+                 if verification.result.thickness_field
+                 else _("and reproduced every statistic the station reported"))
+        text = _("The server replayed the %(steps)s steps (%(session)s s) of the session log in %(replay)s s %(found)s.") % {
+            "steps": number_format(verification.steps, force_grouping=True),
+            "session": number_format(verification.session_s, 0), "replay": number_format(verification.replay_s, 1),
+            "found": found}
+        return text + (" " + _("The log was recorded by another build: %(build)s.") % {"build": other} if other else "")
+    if verification.differences:
+        differences = verification.differences
+        more = len(differences) - 5
+        text = _("The replay does not reproduce what the station reported: %(names)s.") % {
+            "names": ", ".join(dict.fromkeys(d["key"] for d in differences[:5]))
+            + (" " + _("and %(more)s more") % {"more": more} if more > 0 else "")}
+        return text + (" " + _("Note: %(build)s.") % {"build": other} if other else "")
+    return _(verification.summary)

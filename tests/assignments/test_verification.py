@@ -13,11 +13,13 @@ import math
 
 import numpy as np
 import pytest
+from django.utils import translation
 
 from assignments import services
 from assignments.models import AttemptStatus, Verification
 from assignments.selectors import counted_results
 from assignments.verification import attempt_verify
+from assignments.wording import verification_summary
 from lms.jobs.models import Job
 from lms.jobs.services import jobs_run_pending
 from simulator import __version__, metrics, operators
@@ -105,6 +107,11 @@ def test_an_honest_attempt_verifies_counts_and_queues_its_report_and_the_course_
     verification = attempt.result.verification
     assert verification.verified and verification.differences == []
     assert "reproduced every statistic the station reported and its thickness field" in verification.summary
+    # the pages and the report say it again in the reader's language, in English word for word
+    assert verification_summary(verification) == verification.summary
+    with translation.override("sv"):
+        assert "och återskapade varje statistikvärde stationen rapporterade och dess tjockleksfält" in (
+            verification_summary(verification))
     assert verification.steps == round(SESSION_S * 60) and verification.replay_build == verification.log_build
     assert verification.thickness_map.read(8) == b"\x89PNG\r\n\x1a\n"  # the server's map of the stored field
     assert len(verification.nozzle_path["x"]) > 100 and any(verification.nozzle_path["spraying"])
@@ -133,6 +140,7 @@ def test_a_station_that_edits_one_metric_is_rejected_naming_that_metric(world, t
     (difference,) = verification.differences
     assert difference["station"] != difference["replay"] and difference["replay"] is not None
     assert key in verification.summary
+    assert verification_summary(verification) == verification.summary
     assert not counted_results().filter(pk=attempt.result.pk).exists()
 
 

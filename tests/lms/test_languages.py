@@ -26,7 +26,7 @@ from django.urls import reverse
 from django.utils import translation
 
 from assignments import services as assignment_services
-from assignments.models import Attempt
+from assignments.models import Attempt, Verification
 from assignments.verification import REJECTED_NOTE
 from lms.accounts.services import profile_set_language
 from lms.certification.models import Certificate
@@ -38,6 +38,9 @@ from tests.lms.certification_helpers import complete
 from tests.lms.factories import World, finished_attempt
 
 ROOT = Path(__file__).resolve().parents[2]
+# A difference a replay found, in simulator.replay's words: a diagnostic shown as it is made, in
+# English, to the instructors reviewing a rejected attempt.
+DIAGNOSTIC = "reported 0.86, replay gives 0.8 (difference -0.06 ratio)"
 
 # Words a Swedish page shares with the English one by right, each for its reason:
 SAME_IN_BOTH = {
@@ -144,6 +147,7 @@ def data_strings(world: World) -> list[str]:
     values.update(Certificate.objects.values_list("code", flat=True))
     values.update(Certificate.objects.values_list("course_title", flat=True))
     values.update(Certificate.objects.values_list("course_version", flat=True))
+    values.add(DIAGNOSTIC)
     # metric names are keys (simulator/metrics.py), the same in every language
     values.update(metric.name for metric in metrics.METRICS)
     return sorted((v for v in values if v), key=len, reverse=True)
@@ -157,6 +161,12 @@ def full_world(world: World) -> World:
     jobs_run_pending()
     rejected = finished_attempt(world.b.student, world.b.assignment, verified=False, station=world.b.station)
     assignment_services.attempt_verification_record(attempt=rejected, verified=False, note=REJECTED_NOTE)
+    # the replays' records, as assignments.verification writes them (summaries in English)
+    Verification.objects.create(result=world.a.attempt.result, verified=True, replay_build="b1", steps=7200,
+                                session_s=120.0, replay_s=1.3, summary="The server replayed the 7,200 steps …")
+    Verification.objects.create(result=rejected.result, verified=False, replay_build="b1", differences=[
+        {"key": "adhesion_ratio", "station": 0.86, "replay": 0.8, "message": DIAGNOSTIC}],
+        summary="The replay does not reproduce what the station reported: adhesion_ratio.")
     assignment_services.attempt_launch(student=world.a.student, assignment=world.a.assignment,
                                        station=world.a.station, seed=2)
     return world
