@@ -191,14 +191,15 @@ def role_pages(world: World) -> dict[str, tuple[object, list]]:
         "nobody": (None, [reverse("home"), reverse("login"), reverse("certification:verify"),
                           reverse("certification:verify_code", args=[certificate.code]),
                           (reverse("certification:verify_code", args=["AAAA-AAAA-AAAA-AAAA-AAAA"]), 404),
-                          reverse("badges:check")]),
+                          reverse("badges:check"), ("/no-such-page/", 404)]),
         "student": (a.student, [*common, reverse("courses:list"), course, assignment, quiz, practice,
                                 attempt, reverse("assignments:attempt_detail", args=[waiting.pk])]),
         "instructor": (a.instructor, [*common, reverse("courses:list"), course, assignment, quiz, practice,
                                       reverse("courses:roster", args=[a.course.pk]), attempt,
                                       reverse("assignments:attempt_detail", args=[waiting.pk]),
                                       reverse("assignments:monitor"), reverse("records:page")]),
-        "company admin": (a.admin, [*common, reverse("courses:organisation"), attempt, reverse("records:page")]),
+        "company admin": (a.admin, [*common, reverse("courses:organisation"), attempt, reverse("records:page"),
+                                    (reverse("assignments:monitor"), 403)]),
         "instructor of B": (world.b.instructor, [reverse("assignments:attempt_detail", args=[rejected.pk])]),
     }
 
@@ -364,3 +365,13 @@ def test_the_attempt_report_and_the_certificate_are_in_their_students_language(f
     for english, swedish in ((report_en, report_sv), (certificate_en, certificate_sv)):
         shared = (words([english], data) & words([swedish], data)) - SAME_IN_BOTH
         assert shared == set()
+
+
+def test_the_server_error_page_is_in_the_requests_language():
+    from django.template.loader import render_to_string
+
+    with translation.override("sv"):
+        page = render_to_string("500.html")
+    assert 'lang="sv"' in page and "Serverfel" in page
+    with translation.override("en"):
+        assert "Server error" in render_to_string("500.html")
