@@ -21,7 +21,8 @@ done
 
 POT=simulator/locale/soe.pot
 mkdir -p simulator/locale
-# The simulator's own strings: _()/gettext() translate at once, N_() only marks.
+# The simulator's own strings (of the files git knows: add a new module first): _()/gettext()
+# translate at once, N_() only marks.
 git ls-files 'simulator/*.py' | sort | xgettext --language=Python --from-code=UTF-8 --no-location \
     --keyword=_ --keyword=N_ --keyword=gettext --keyword=ngettext:1,2 \
     --package-name=SOE --output="$POT" --files-from=-
