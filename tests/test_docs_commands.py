@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib
 import io
 import re
 import shlex
@@ -23,6 +22,7 @@ from django.core.management import get_commands, load_command_class
 
 from simulator import metrics
 from simulator.cli import COMMANDS, build_parser
+from simulator.cli import command_parser as subcommand_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 GUIDES = ("README.md", "docs/README.md", "docs/instructors.md", "docs/station-setup.md",
@@ -79,8 +79,7 @@ def simulator_parser(path: tuple[str, ...]) -> argparse.ArgumentParser:
         return build_parser()
     name = path[0]
     assert name in COMMANDS, f"python -m simulator has no subcommand {name!r}"
-    parser = argparse.ArgumentParser(prog=f"python -m simulator {name}", exit_on_error=False)
-    importlib.import_module(COMMANDS[name][0]).configure(parser)
+    parser = subcommand_parser(name, exit_on_error=False)
     for sub in path[1:]:
         actions = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
         assert actions and sub in actions[0].choices, f"python -m simulator {name} has no subcommand {sub!r}"

@@ -91,6 +91,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def command_parser(name: str, **options) -> argparse.ArgumentParser:
+    """The parser of the subcommand ``name`` (``options`` go to ArgumentParser)."""
+    module_name, help_text = COMMANDS[name]
+    parser = argparse.ArgumentParser(prog=f"python -m simulator {name}", description=help_text, **options)
+    importlib.import_module(module_name).configure(parser)
+    if name in SCREEN_COMMANDS:
+        parser.add_argument(
+            "--language", choices=i18n.LANGUAGES, default=None,
+            help="language of the HUD and the results screen (default: SOE_LANGUAGE or LANG, else en)")
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -98,15 +110,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.parse_args(argv or ["--help"])
         return 0
     name = argv[0]
-    module_name, help_text = COMMANDS[name]
-    module = importlib.import_module(module_name)
-    command_parser = argparse.ArgumentParser(prog=f"python -m simulator {name}", description=help_text)
-    module.configure(command_parser)
-    if name in SCREEN_COMMANDS:
-        command_parser.add_argument(
-            "--language", choices=i18n.LANGUAGES, default=None,
-            help="language of the HUD and the results screen (default: SOE_LANGUAGE or LANG, else en)")
-    args = command_parser.parse_args(argv[1:])
+    module = importlib.import_module(COMMANDS[name][0])
+    args = command_parser(name).parse_args(argv[1:])
     if name in SCREEN_COMMANDS:
         i18n.activate(args.language or i18n.language_from_environment())
     try:
