@@ -47,6 +47,7 @@ import numpy as np
 from simulator.render import gl, overlays
 from simulator.render.camera import Camera, frustum_planes
 from simulator.render.hud import Hud, HudState
+from simulator.render.jet import JetPass
 from simulator.render.lights import SpotLight
 from simulator.render.particles import Particles
 from simulator.render.stereo import (
@@ -303,10 +304,7 @@ class Renderer:
         self._dynamic = ctx.buffer(reserve=1 << 20, dynamic=True)
         self._emissive_array = ctx.vertex_array(
             self.programs["emissive"], [(self._dynamic, "3f 4f", "in_position", "in_colour")])
-        self._particle_buffer = ctx.buffer(reserve=1 << 20, dynamic=True)
-        self._particle_array = ctx.vertex_array(
-            self.programs["particle"],
-            [(self._particle_buffer, "3f 1f 4f", "in_position", "in_size", "in_colour")])
+        self.jet = JetPass(ctx)
         gl.check_errors(ctx, "renderer set-up")
 
     # --- set-up -----------------------------------------------------------------------------
@@ -323,7 +321,6 @@ class Renderer:
             "copy": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": 0}),
             "anaglyph": gl.program(ctx, fs, "anaglyph_fs.glsl"),
             "emissive": gl.program(ctx, "emissive_vs.glsl", "emissive_fs.glsl"),
-            "particle": gl.program(ctx, "particle_vs.glsl", "particle_fs.glsl"),
             "overlay": gl.program(ctx, "overlay_vs.glsl", "overlay_fs.glsl"),
             "bare": gl.program(ctx, "bare_vs.glsl", "bare_fs.glsl"),
             "edge_mark": gl.program(ctx, "edge_mark_vs.glsl", "edge_mark_fs.glsl"),
@@ -820,7 +817,7 @@ class Renderer:
         ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ZERO, moderngl.ONE
         ctx.depth_mask = False
         self._draw_emissive(frame, view, proj, eye)
-        self._draw_particles(frame, t, view, proj)
+        self._draw_particles(frame, t, view, proj, eye)
         ctx.depth_mask = True
         ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
 
@@ -875,25 +872,10 @@ class Renderer:
             buffer.orphan(len(raw) * 2)
         buffer.write(raw)
 
-    def _draw_particles(self, frame: Frame, t: _Targets, view: np.ndarray, proj: np.ndarray) -> None:
-        if frame.particles is None:
-            return
-        position, size, colour = frame.particles.draw_arrays()
-        if len(position) == 0:
-            return
-        data = np.hstack([position, size[:, None], colour]).astype(np.float32)
-        self._write_dynamic(self._particle_buffer, data)
-        self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
-        t.occlusion.use(0)
-        self._set("particle", "depth_tex", 0)
-        self._set("particle", "exposure", self.settings.exposure)
-        self._set("particle", "view", view)
-        self._set("particle", "proj", proj)
-        self._set("particle", "pixels_per_unit", float(proj[1, 1]) * t.size[1] / 2.0)
-        self._set("particle", "viewport_size", (float(t.size[0]), float(t.size[1])))
-        self._set("particle", "softness", 0.15)
-        self._particle_array.render(moderngl.POINTS, vertices=len(data))
-        self.ctx.disable(moderngl.PROGRAM_POINT_SIZE)
+    def _draw_particles(self, frame: Frame, t: _Targets, view: np.ndarray, proj: np.ndarray,
+                        eye: np.ndarray) -> None:
+        if frame.particles is not None:
+            self.jet.draw(frame.particles, t.occlusion, view, proj, t.size, self.settings.exposure, eye)
 
     def _finish(self, t: _Targets, out: moderngl.Framebuffer, viewport: tuple[int, int, int, int]
                 ) -> None:

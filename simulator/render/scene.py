@@ -167,13 +167,21 @@ class SessionView:
         if device_lost:
             warnings.append(WARNING_TEXT["device_lost"])
         self.latest.warnings = tuple(warnings)
-        rebound = split.rebound_m3 / split.sprayed_m3 if spraying else 0.0
-        pump_max = max(float(self.session.robot.spec.pump_range_m3h[1]), 1e-6)
-        self.particles.step(self.session.dt, SprayView(
-            nozzle=self.latest.nozzle, jet_dir=self.latest.jet_dir,
-            half_angle_deg=self.session.settings.half_angle_deg, spraying=spraying,
-            hit_point=self.latest.hit, hit_normal=None, rebound_fraction=rebound,
-            flow=min(1.0, self.session.settings.pump_m3h / pump_max)))
+        self.particles.step(self.session.dt, self._spray_view(split, spraying))
+
+    def _spray_view(self, split, spraying: bool) -> SprayView:
+        """The particles' view of the step: the rebound is what bounced off the rock (the
+        split's rebound less what missed it or hit its back), the normal the rock's there."""
+        settings = self.session.settings
+        rebound, normal = 0.0, None
+        if spraying and self.latest.hit is not None:
+            off_rock = split.rebound_m3 - split.missed_m3 - split.blocked_m3
+            rebound = max(off_rock, 0.0) / split.sprayed_m3
+            normal = self.rock_normal(self.latest.hit)
+        return SprayView(
+            nozzle=self.latest.nozzle, jet_dir=self.latest.jet_dir, half_angle_deg=settings.half_angle_deg,
+            spraying=spraying, hit_point=self.latest.hit, hit_normal=normal, rebound_fraction=rebound,
+            pump_m3h=settings.pump_m3h, sigma_ratio=settings.jet_sigma_ratio)
 
     def aim(self) -> tuple[float, float, float, np.ndarray | None]:
         """(potential adhesion 0..1, distance m, angle deg, aim point (3,) or None) for the jet now."""
@@ -185,8 +193,7 @@ class SessionView:
             self._aim_cache = (key, (adhesion, distance, angle, point))
         return self._aim_cache[1]
 
-    def clearance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (k,) m of ``points`` (k, 3) to the rest surface, positive inside."""
+    def _rock_cloud(self):
         if self._rock is None:
             from scipy.spatial import cKDTree
 
@@ -194,7 +201,17 @@ class SessionView:
             step = max(1, env.n_vertices // 50_000)  # a sparse cloud is enough for a camera
             vertices = np.asarray(env.rest_vertices)[::step]
             self._rock = (cKDTree(vertices), vertices, np.asarray(env.rest_normals)[::step])
-        tree, vertices, normals = self._rock
+        return self._rock
+
+    def rock_normal(self, point: np.ndarray) -> np.ndarray:
+        """The rest surface's unit normal (3,) nearest ``point`` (3,) m."""
+        tree, _, normals = self._rock_cloud()
+        normal = normals[tree.query(point)[1]]
+        return normal / np.linalg.norm(normal)
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (k,) m of ``points`` (k, 3) to the rest surface, positive inside."""
+        tree, vertices, normals = self._rock_cloud()
         _, nearest = tree.query(points)
         return np.einsum("kj,kj->k", points - vertices[nearest], normals[nearest])
 
