@@ -13,7 +13,8 @@ alpha, tone-mapped like the scene):
    the axis at distance b, at angle θ to it, where the profile's standard deviation is σ,
    crosses ``Q / (v σ √(2π)) · exp(-b² / 2σ²) / sin θ`` metres of concrete; lumps of the
    largest aggregate, d across, dim the light behind them by ``exp(-3 / d ·`` that ``)``
-   (extinction efficiency 2, the large-particle limit). The stream is dense at the nozzle and
+   (extinction efficiency 2, the large-particle limit); the paste's spatter multiplies that
+   optical depth by :data:`PASTE_SPATTER`. The stream is dense at the nozzle and
    thins towards the rock, and a higher pump rate makes all of it denser. It fades where it
    meets the surface behind it.
 2. **particles** — sorted far to near and drawn as round point sprites sized in metres: lumps
@@ -31,7 +32,6 @@ import numpy as np
 
 from simulator.render import gl
 from simulator.render.particles import (
-    AGGREGATE_M,
     JET,
     JET_SPEED_M_S,
     LOOKS,
@@ -43,6 +43,14 @@ EXTINCTION_EFFICIENCY = 2.0  # of particles much larger than the wavelength (van
 # the shell reaches past the cone's edge by this share, so the edge's soft fall-off is drawn
 SHELL_MARGIN = 1.15
 SHELL_SIDES = 24  # sides of the shell's polygon around the axis
+# The volume's optical depth over that of the jet's lumps of aggregate alone. The jet also
+# carries spatter of cement paste and the dust of the fines, far smaller than the aggregate, and
+# a given volume of small drops hides much more (extinction goes as 1 / diameter). A look,
+# chosen by frames of the tracking camera (scripts/jet_look.py): at 1 the rock shows through
+# the last third of a 10 m³/h stream almost untouched, so the jet seems to stop short of the
+# rock; at 2.5 it reads as one stream of concrete all the way, still translucent, and
+# 25 m³/h is still plainly denser than 10.
+PASTE_SPATTER = 2.5
 SOFTNESS_M = 0.15  # particles and the volume fade over this distance in front of the surface
 
 
@@ -67,8 +75,9 @@ def jet_shell(nozzle: np.ndarray, axis: np.ndarray, half_angle_deg: float, lengt
     a, b, c, d = near[:-1], near[1:], far[:-1], far[1:]
     starts = np.broadcast_to(start, a.shape)
     ends = np.broadcast_to(end, a.shape)
-    # u, v, axis is right-handed, so the rings run counter-clockwise seen from the far end
-    triangles = np.stack([a, c, b, b, c, d, starts, b, a, ends, c, d], axis=1)
+    # u, v, axis is right-handed, so the rings run counter-clockwise seen from the far end:
+    # a, b, c turns that way seen from outside the side, starts, b, a seen from before the nozzle
+    triangles = np.stack([a, b, c, b, d, c, starts, b, a, ends, c, d], axis=1)
     return triangles.reshape(-1, 3).astype(np.float32)
 
 
@@ -126,7 +135,7 @@ class JetPass:
             "axis": tuple(map(float, axis)), "jet_length": float(length),
             "tan_half": math.tan(math.radians(spray.half_angle_deg)),
             "sigma_ratio": float(spray.sigma_ratio), "bore_sigma": NOZZLE_BORE_M * 0.5 * spray.sigma_ratio,
-            "extinction": 1.5 * EXTINCTION_EFFICIENCY / AGGREGATE_M * concrete_per_sigma,
+            "extinction": PASTE_SPATTER * 1.5 * EXTINCTION_EFFICIENCY / spray.aggregate_m * concrete_per_sigma,
             "colour": LOOKS[JET].rgb, "time_s": float(particles.time_s), "speed": JET_SPEED_M_S,
         }
         for name, value in values.items():

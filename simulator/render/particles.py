@@ -8,9 +8,11 @@ session reports each step (:class:`SprayView`):
 
 * **jet** — lumps of concrete leave the nozzle at the exit speed, spread over the cone the
   physics casts (its half-angle, and radially by the same truncated Gaussian as the concrete's
-  mass), and stop at the hit distance. One drawn lump stands for :data:`JET_LUMP_M3` of
-  concrete, so their number follows the pump rate (m³/h); their drawn size grows with it too,
-  as the cube root of the rate (a thicker stream of the same mix).
+  mass), and stop at the hit distance. One drawn lump stands for a sphere of the mix's largest
+  aggregate (:data:`AGGREGATE_M` unless the SprayView says otherwise), so their number follows
+  the pump rate (m³/h) over that sphere's volume; they are drawn that aggregate in its coat of
+  paste across (:data:`PASTE_COAT`), growing with the pump rate as its cube root (a thicker
+  stream of the same mix).
 * **rebound** — from the hit point, at the rate of the concrete the model says bounced off the
   rock this step (its rebound less what missed the rock or hit its back), lumps splash back
   off the surface around the reflected jet and fall under gravity to the invert.
@@ -28,12 +30,16 @@ import numpy as np
 GRAVITY = np.array([0.0, 0.0, -9.81])  # m/s², standard gravity
 JET_SPEED_M_S = 25.0  # nozzle exit speed of wet-mix shotcrete, 20-30 m/s (EFNARC 1996 guidance)
 AGGREGATE_M = 0.008  # largest aggregate of a wet mix, m (EFNARC 1996: wet mix 0-8 mm)
-# a drawn jet lump stands for a sphere of that aggregate; 20 m³/h then draws about 20,000
-# lumps a second, 1,200 in flight over 1.5 m
-JET_LUMP_M3 = math.pi / 6.0 * AGGREGATE_M ** 3
-# a drawn rebound lump stands for this much rebound (a look: rebound is mostly coarse
-# aggregate, and a few hundred lumps in the air read as a splash without filling the pool)
-REBOUND_LUMP_M3 = 15.0 * JET_LUMP_M3
+# sprayed mixes take aggregate up to 16 mm (EFNARC 1996: maximum aggregate 8-16 mm); a bound
+# of twice that, m, catches an aggregate given in millimetres
+MAX_AGGREGATE_M = 0.032
+# a drawn rebound lump stands for this many jet lumps of rebound (a look: rebound is mostly
+# coarse aggregate, and a few hundred lumps in the air read as a splash without filling the pool)
+REBOUND_LUMPS = 15.0
+# a lump is drawn as its aggregate in a coat of paste, this many times the aggregate across
+# (a look: the cement paste wets and clings to the stone; jet lumps carry a thin coat, rebound
+# lumps the thicker clods that splash off)
+PASTE_COAT = {"jet": 1.75, "rebound": 2.5}
 REFERENCE_PUMP_M3H = 20.0  # the pump rate the looks below are given for (SpraySettings' default)
 NOZZLE_BORE_M = 0.05  # exit diameter of a wet-mix nozzle, 50-65 mm (Normet Spraymec nozzle data)
 DUST_PER_S = 40.0  # dust puffs a second at the reference pump rate (a look)
@@ -46,8 +52,9 @@ JET, REBOUND, DUST, MIST = range(4)
 
 @dataclass(frozen=True)
 class Look:
-    """How a kind is drawn: linear rgb (HDR), alpha, diameter (m) at the reference pump rate,
-    life (s), solid (1: a lump, shaded round with a firm edge; 0: a soft haze)."""
+    """How a kind is drawn: linear rgb (HDR), alpha, diameter (m; a lump's at the reference pump
+    rate and aggregate), life (s), solid (1: a lump, shaded round with a firm edge; 0: a soft
+    haze)."""
 
     rgb: tuple[float, float, float]
     alpha: float
@@ -57,8 +64,8 @@ class Look:
 
 
 LOOKS = {
-    JET: Look((0.075, 0.07, 0.062), 0.9, 0.014, 0.25, 1.0),
-    REBOUND: Look((0.07, 0.065, 0.057), 1.0, 0.02, 2.0, 1.0),
+    JET: Look((0.075, 0.07, 0.062), 0.9, PASTE_COAT["jet"] * AGGREGATE_M, 0.25, 1.0),
+    REBOUND: Look((0.07, 0.065, 0.057), 1.0, PASTE_COAT["rebound"] * AGGREGATE_M, 2.0, 1.0),
     DUST: Look((0.30, 0.29, 0.27), 0.16, 0.45, 4.0, 0.0),
     MIST: Look((0.36, 0.37, 0.38), 0.10, 0.3, 2.0, 0.0),
 }
@@ -73,7 +80,8 @@ class SprayView:
     None when the jet's axis hits nothing; hit_normal : (3,) unit or None (then -jet_dir);
     rebound_fraction : share of the step's concrete that bounced off the rock, 0..1;
     pump_m3h : pump rate, m³/h; sigma_ratio : the jet's Gaussian mass profile, its standard
-    deviation as a share of the cone radius (SpraySettings.jet_sigma_ratio).
+    deviation as a share of the cone radius (SpraySettings.jet_sigma_ratio); aggregate_m : the
+    mix's largest aggregate, m (0 < aggregate_m <= 0.032).
     """
 
     nozzle: np.ndarray
@@ -85,6 +93,17 @@ class SprayView:
     rebound_fraction: float
     pump_m3h: float = REFERENCE_PUMP_M3H
     sigma_ratio: float = 0.5
+    aggregate_m: float = AGGREGATE_M
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.aggregate_m <= MAX_AGGREGATE_M:
+            raise ValueError(f"aggregate_m must be in (0, {MAX_AGGREGATE_M:g}] m, got {self.aggregate_m!r}")
+
+    @property
+    def lump_m3(self) -> float:
+        """Concrete one drawn jet lump stands for: a sphere of the largest aggregate, m³ (with
+        8 mm, 20 m³/h draws about 20,000 lumps a second, 1,200 in flight over 1.5 m)."""
+        return math.pi / 6.0 * self.aggregate_m ** 3
 
     @property
     def reach_m(self) -> float:
@@ -95,9 +114,10 @@ class SprayView:
                                     - np.asarray(self.nozzle, dtype=np.float64)))
 
 
-def lump_scale(pump_m3h: float) -> float:
-    """Drawn size of the jet's and the rebound's lumps relative to the reference pump rate."""
-    return (max(pump_m3h, 0.0) / REFERENCE_PUMP_M3H) ** (1.0 / 3.0)
+def lump_scale(pump_m3h: float, aggregate_m: float = AGGREGATE_M) -> float:
+    """Drawn size of the jet's and the rebound's lumps relative to their looks' (the reference
+    pump rate and aggregate)."""
+    return (max(pump_m3h, 0.0) / REFERENCE_PUMP_M3H) ** (1.0 / 3.0) * aggregate_m / AGGREGATE_M
 
 
 class Particles:
@@ -187,12 +207,12 @@ class Particles:
             return
         self.spray = spray
         flow_m3s = spray.pump_m3h / 3600.0
-        scale = lump_scale(spray.pump_m3h)
+        scale = lump_scale(spray.pump_m3h, spray.aggregate_m)
         nozzle = np.asarray(spray.nozzle, dtype=np.float64)
         jet_dir = np.asarray(spray.jet_dir, dtype=np.float64)
         jet_dir = jet_dir / np.linalg.norm(jet_dir)
         half_angle = math.radians(spray.half_angle_deg)
-        n = self._count(JET, flow_m3s / JET_LUMP_M3, dt)
+        n = self._count(JET, flow_m3s / spray.lump_m3, dt)
         if n:
             dirs = self._cone(jet_dir, half_angle, n, spray.sigma_ratio)
             reach = spray.reach_m
@@ -206,7 +226,7 @@ class Particles:
                   else -jet_dir)
         normal = normal / np.linalg.norm(normal)
         rebound = min(max(spray.rebound_fraction, 0.0), 1.0)
-        n = self._count(REBOUND, flow_m3s * rebound / REBOUND_LUMP_M3, dt)
+        n = self._count(REBOUND, flow_m3s * rebound / (REBOUND_LUMPS * spray.lump_m3), dt)
         if n:
             # around the jet mirrored in the surface, widely: lumps glance off the rock
             mirrored = jet_dir - 2.0 * (jet_dir @ normal) * normal

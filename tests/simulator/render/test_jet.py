@@ -8,7 +8,7 @@ import pytest
 from simulator.controls.state import ControlState
 from simulator.render.camera import Camera
 from simulator.render.lights import SpotLight
-from simulator.render.particles import JET, LOOKS, REBOUND, Particles, SprayView
+from simulator.render.particles import DUST, JET, LOOKS, MIST, REBOUND, Particles, SprayView
 from simulator.render.renderer import Frame, Renderer
 from simulator.render.scene import SessionView
 from simulator.session import Session
@@ -23,35 +23,48 @@ HIT = np.zeros(3)
 NORMAL = np.array([1.0, 0.0, 0.0])  # the panel faces +x
 # beside the jet, 1.2 m off its middle: the cone runs across the picture
 SIDE = Camera(position=(0.8, 1.2, 0.3)).looking_at(np.array([0.8, 0.0, 0.0]))
+# behind the nozzle and off to the side: the lit panel is behind all of the jet
+OBLIQUE = Camera(position=(2.6, 0.8, 0.3)).looking_at(np.array([0.7, 0.0, 0.0]))
 FLOOD = SpotLight(position=(2.5, 0.0, 1.0), direction=(-1.0, 0.0, -0.3), intensity=5.0, inner_deg=60.0,
                   outer_deg=80.0, range_m=20.0, shadows=False)
 
 
-def _spray(pump_m3h: float = 20.0, rebound: float = 0.2, spraying: bool = True) -> SprayView:
-    return SprayView(nozzle=NOZZLE, jet_dir=AXIS, half_angle_deg=6.0, spraying=spraying, hit_point=HIT,
-                     hit_normal=NORMAL, rebound_fraction=rebound, pump_m3h=pump_m3h)
+def _spray(pump_m3h: float = 20.0, rebound: float = 0.2, spraying: bool = True, aggregate_m: float = 0.008,
+           axis=AXIS, nozzle=NOZZLE) -> SprayView:
+    return SprayView(nozzle=nozzle, jet_dir=axis, half_angle_deg=6.0, spraying=spraying, hit_point=HIT,
+                     hit_normal=NORMAL, rebound_fraction=rebound, pump_m3h=pump_m3h, aggregate_m=aggregate_m)
 
 
-def _sprayed(pump_m3h: float = 20.0, rebound: float = 0.2, steps: int = 30, seed: int = 1) -> Particles:
-    particles = Particles(seed=seed)
+def _sprayed(pump_m3h: float = 20.0, rebound: float = 0.2, steps: int = 30, seed: int = 1, capacity: int = 8000,
+             **spray) -> Particles:
+    particles = Particles(capacity=capacity, seed=seed)
     for _ in range(steps):
-        particles.step(DT, _spray(pump_m3h, rebound))
+        particles.step(DT, _spray(pump_m3h, rebound, **spray))
     return particles
 
 
-def _changed(ctx, env, camera, particles) -> np.ndarray:
-    """(h, w) bool: the pixels the jet's particles and volume change in ``camera``'s view."""
+@pytest.fixture(scope="module")
+def renderer(ctx, panel_env):
+    """One renderer of the (never sprayed) panel for the tests that only add particles."""
     renderer = Renderer(ctx, SIZE)
-    renderer.set_environment(env)
-    renderer.render(Frame(camera=camera, lights=[FLOOD]))
-    bare = luminance(renderer.image())
+    renderer.set_environment(panel_env)
+    return renderer
+
+
+def _shot(renderer, camera, particles) -> np.ndarray:
+    """(h, w) luminance of the panel seen by ``camera`` with ``particles`` (or none)."""
     renderer.render(Frame(camera=camera, lights=[FLOOD], particles=particles))
-    return np.abs(luminance(renderer.image()) - bare) > 6.0
+    return luminance(renderer.image())
+
+
+def _pump_off() -> Particles:
+    """The trigger held for half a second with the pump stopped."""
+    return _sprayed(pump_m3h=0.0)
 
 
 def _along(changed: np.ndarray, camera, a, b, shares) -> list[bool]:
     """For each share s of the way from a to b (3,) m: does the jet cover the pixels there (at
-    least half of the 5 x 5 around it; lumps of concrete before rock can match its shade)?"""
+    least half of the 5 x 5 around it)?"""
     hits = []
     for s in shares:
         row, col = project(camera, np.asarray(a) + s * (np.asarray(b) - np.asarray(a)))
@@ -59,55 +72,137 @@ def _along(changed: np.ndarray, camera, a, b, shares) -> list[bool]:
     return hits
 
 
-def _across(changed: np.ndarray, camera, point) -> int:
-    """Changed pixels in the picture's column through ``point`` (3,): the jet's width there."""
+def _window(image: np.ndarray, camera, point, half: int = 3) -> np.ndarray:
     row, col = project(camera, point)
-    return int(changed[max(row - 40, 0):row + 40, col].sum())
+    return image[row - half:row + half + 1, col - half:col + half + 1]
 
 
-def test_the_jet_fills_a_widening_cone_from_the_nozzle_to_the_rock(ctx, panel):
-    changed = _changed(ctx, panel, SIDE, _sprayed())
-    shares = np.linspace(0.08, 0.92, 22)
-    along = _along(changed, SIDE, NOZZLE, HIT, shares)
+def test_nothing_is_drawn_while_the_pump_is_off(renderer):
+    off = _pump_off()
+    assert not off.alive.any() and off.spray is None
+    assert np.array_equal(_shot(renderer, OBLIQUE, off), _shot(renderer, OBLIQUE, None))
+    assert not renderer.jet.volume_drawn and renderer.jet.sprites_drawn == 0
+
+
+def test_the_jet_shows_all_the_way_from_the_nozzle_to_the_rock(renderer):
+    off = _shot(renderer, OBLIQUE, _pump_off())
+    changed = np.abs(_shot(renderer, OBLIQUE, _sprayed()) - off) > 6.0
+    shares = np.linspace(0.05, 0.95, 24)
+    along = _along(changed, OBLIQUE, NOZZLE, HIT, shares)
     assert all(along), f"gaps in the jet at {[round(s, 2) for s, hit in zip(shares, along, strict=True) if not hit]}"
-    near = _across(changed, SIDE, NOZZLE + 0.25 * (HIT - NOZZLE))
-    far = _across(changed, SIDE, NOZZLE + 0.75 * (HIT - NOZZLE))
-    # the cone's 6° half-angle: 0.05 m across a quarter of the way, 0.15 m three quarters
+
+
+def test_the_faint_volume_alone_shows_the_cone_denser_with_the_pump_rate(renderer):
+    """With no lumps at all (a pool of none), the volume still shows the stream over the rock,
+    darker at a higher pump rate, and never hides the rock behind it."""
+    off = _shot(renderer, OBLIQUE, _pump_off())
+    shares = np.linspace(0.05, 0.95, 24)
+    darkening = {}
+    for pump in (10.0, 25.0):
+        volume = _sprayed(pump_m3h=pump, steps=2, capacity=0)
+        assert not volume.alive.any() and volume.spray is not None
+        image = _shot(renderer, OBLIQUE, volume)
+        assert renderer.jet.volume_drawn and renderer.jet.sprites_drawn == 0
+        along = _along(np.abs(image - off) > 6.0, OBLIQUE, NOZZLE, HIT, shares)
+        assert sum(along) >= 22, f"the volume shows on {sum(along)} of 24 points at {pump:g} m³/h"
+        points = [NOZZLE + s * (HIT - NOZZLE) for s in (0.3, 0.6, 0.85)]
+        darkening[pump] = np.array([(_window(off, OBLIQUE, p) - _window(image, OBLIQUE, p)).mean() for p in points])
+        behind = np.array([_window(off, OBLIQUE, p).mean() for p in points])
+        assert (darkening[pump] < 0.85 * behind).all(), "the volume hides the rock like a solid"
+    assert (darkening[25.0] > 1.2 * darkening[10.0]).all() and (darkening[10.0] > 0).all()
+
+
+def test_the_cone_widens_from_the_nozzle_to_the_rock(renderer):
+    changed = np.abs(_shot(renderer, SIDE, _sprayed()) - _shot(renderer, SIDE, _pump_off())) > 6.0
+
+    def across(point) -> int:  # changed pixels in the picture's column through point
+        row, col = project(SIDE, point)
+        return int(changed[max(row - 40, 0):row + 40, col].sum())
+
+    near, far = across(NOZZLE + 0.25 * (HIT - NOZZLE)), across(NOZZLE + 0.75 * (HIT - NOZZLE))
+    # the cone's 6° half-angle and the 50 mm bore: 0.13 m across a quarter of the way, 0.3 m at three quarters
     assert far > 1.8 * near > 0
 
 
-def test_more_pump_rate_draws_more_and_denser_concrete(ctx, panel):
+def test_more_pump_rate_draws_more_bigger_lumps_and_hides_more_of_the_rock(renderer):
     low, high = _sprayed(pump_m3h=8.0), _sprayed(pump_m3h=24.0)
-    assert high.count(JET) > 2.5 * low.count(JET)
-    assert high.draw_arrays()[1][high.kind[high.alive] == JET].mean() > \
-        low.draw_arrays()[1][low.kind[low.alive] == JET].mean()
-    renderer = Renderer(ctx, SIZE)
-    renderer.set_environment(panel)
+    assert high.count(JET) / low.count(JET) == pytest.approx(3.0, rel=0.1)
+
+    def jet_sizes(particles):
+        return particles.draw_arrays()[1][particles.kind[particles.alive] == JET]
+
+    assert jet_sizes(high).mean() / jet_sizes(low).mean() == pytest.approx(3.0 ** (1 / 3), rel=0.02)
+    # seen against the lit panel, concrete in the way hides the rock, more of it the more there is
+    bare = _shot(renderer, OBLIQUE, _pump_off())
+    points = [NOZZLE + s * (HIT - NOZZLE) for s in (0.45, 0.6, 0.75, 0.9)]
     darkening = []
     for particles in (low, high):
-        # seen against the lit panel from behind the nozzle, concrete in the way hides the rock
-        camera = Camera(position=(2.6, 0.45, 0.25)).looking_at(np.array([0.0, 0.0, 0.0]))
-        renderer.render(Frame(camera=camera, lights=[FLOOD]))
-        bare = luminance(renderer.image())
-        renderer.render(Frame(camera=camera, lights=[FLOOD], particles=particles))
-        row, col = project(camera, NOZZLE + 0.6 * (HIT - NOZZLE))
-        window = (slice(row - 3, row + 4), slice(col - 3, col + 4))
-        darkening.append(float(np.abs(luminance(renderer.image())[window] - bare[window]).mean()))
-    assert darkening[1] > 1.3 * darkening[0] > 0
+        image = _shot(renderer, OBLIQUE, particles)
+        darkening.append(np.array([np.abs(_window(image, OBLIQUE, p) - _window(bare, OBLIQUE, p)).mean()
+                                   for p in points]))
+    assert (darkening[1] > 1.3 * darkening[0]).all() and (darkening[0] > 0).all()
 
 
-def test_rebound_splashes_back_off_the_rock_at_the_rebound_rate():
+def test_lumps_are_the_size_of_the_aggregate_and_as_many_as_its_volume_makes():
+    fine, coarse = _sprayed(aggregate_m=0.008), _sprayed(aggregate_m=0.016)
+    for particles in (fine, coarse):
+        jet = particles.kind[particles.alive] == JET
+        size = particles.draw_arrays()[1][jet]
+        aggregate = particles.spray.aggregate_m
+        # each lump is its stone in a coat of paste: bigger than the stone, not twice as big
+        assert (size > aggregate).all() and (size < 2.0 * aggregate).all()
+    # twice the aggregate: eight times the volume a lump stands for, so an eighth as many
+    assert fine.count(JET) / coarse.count(JET) == pytest.approx(8.0, rel=0.15)
+    with pytest.raises(ValueError, match="aggregate_m"):
+        _spray(aggregate_m=8.0)  # millimetres, not metres
+
+
+def test_rebound_splashes_back_off_the_rock_at_the_rebound_share():
     none = _sprayed(rebound=0.0)
     assert none.count(REBOUND) == 0
     some, more = _sprayed(rebound=0.1, steps=20), _sprayed(rebound=0.3, steps=20)
     assert 2.4 < more.count(REBOUND) / some.count(REBOUND) < 3.6
     rebound = more.alive & (more.kind == REBOUND)
+    new = rebound & (more.age == 0.0)  # emitted this step, where they start
+    assert new.any() and (np.linalg.norm(more.position[new] - HIT, axis=1) < 0.2).all(), \
+        "rebound starts away from the hit"
     assert (more.velocity[rebound] @ NORMAL > 0.0).all(), "a rebound lump flies into the rock"
     before = more.position @ NORMAL
     more.step(DT, None)
     still = rebound & more.alive
     assert still.sum() > 0.8 * rebound.sum()
     assert (more.position[still] @ NORMAL > before[still]).all(), "rebound lumps do not move away from the rock"
+
+
+def test_a_glancing_jet_splashes_on_away_from_the_nozzle():
+    """At 45° to the rock, rebound glances off forwards (around the mirrored jet), not back
+    at the nozzle."""
+    axis = np.array([-1.0, 1.0, 0.0]) / np.sqrt(2.0)
+    particles = _sprayed(rebound=0.3, steps=20, axis=axis, nozzle=HIT - 1.6 * axis)
+    rebound = particles.alive & (particles.kind == REBOUND)
+    velocity = particles.velocity[rebound]
+    assert rebound.sum() > 30
+    assert (velocity @ NORMAL > 0.0).all()
+    assert velocity[:, 1].mean() > 0.5 * np.abs(velocity[:, 1]).mean(), "rebound heads back towards the nozzle"
+
+
+def test_dust_puffs_up_at_the_impact_and_fades_away(renderer):
+    """A haze of dust and mist rises around the hit point while spraying and fades out over a
+    few seconds after the spray stops: seen from the side against the dark beyond the panel."""
+    particles = _sprayed(rebound=0.0)
+    haze = particles.alive & ((particles.kind == DUST) | (particles.kind == MIST))
+    assert haze.sum() > 10
+    assert np.median(np.linalg.norm(particles.position[haze] - HIT, axis=1)) < 0.5
+    assert (particles.position[haze] @ NORMAL > 0.0).mean() > 0.9, "the haze is inside the rock"
+    bare = _shot(renderer, SIDE, None)
+    haze_seen = []  # how much the picture changes, the jet and its volume gone
+    for seconds in (0.5, 2.0, 6.0):
+        while particles.time_s < 0.5 + seconds:
+            particles.step(DT, None)
+        haze_seen.append(float(np.abs(_shot(renderer, SIDE, particles) - bare).mean()))
+        assert particles.count(JET) == 0 and not renderer.jet.volume_drawn
+    assert haze_seen[0] > 1.5 * haze_seen[1] > 0.0, f"the haze does not fade: {haze_seen}"
+    assert haze_seen[2] == 0.0 and not particles.alive.any()
 
 
 def test_everything_is_gone_a_lifetime_after_the_spray_stops():
