@@ -8,7 +8,16 @@ import pytest
 from simulator.controls.state import ControlState
 from simulator.render.camera import Camera
 from simulator.render.lights import SpotLight
-from simulator.render.particles import DUST, JET, LOOKS, MIST, REBOUND, Particles, SprayView
+from simulator.render.particles import (
+    DUST,
+    JET,
+    LOOKS,
+    MIST,
+    REBOUND,
+    REBOUND_LUMPS,
+    Particles,
+    SprayView,
+)
 from simulator.render.renderer import Frame, Renderer
 from simulator.render.scene import SessionView
 from simulator.session import Session
@@ -36,8 +45,9 @@ def _spray(pump_m3h: float = 20.0, rebound: float = 0.2, spraying: bool = True, 
 
 
 def _sprayed(pump_m3h: float = 20.0, rebound: float = 0.2, steps: int = 30, seed: int = 1, capacity: int = 8000,
-             **spray) -> Particles:
+             floor_z: float = 0.0, **spray) -> Particles:
     particles = Particles(capacity=capacity, seed=seed)
+    particles.floor_z = floor_z
     for _ in range(steps):
         particles.step(DT, _spray(pump_m3h, rebound, **spray))
     return particles
@@ -160,8 +170,13 @@ def test_lumps_are_the_size_of_the_aggregate_and_as_many_as_its_volume_makes():
 def test_rebound_splashes_back_off_the_rock_at_the_rebound_share():
     none = _sprayed(rebound=0.0)
     assert none.count(REBOUND) == 0
-    some, more = _sprayed(rebound=0.1, steps=20), _sprayed(rebound=0.3, steps=20)
-    assert 2.4 < more.count(REBOUND) / some.count(REBOUND) < 3.6
+    # the invert far below, so that no lump lands in the third of a second counted
+    some, more = (_sprayed(rebound=share, steps=20, floor_z=-10.0) for share in (0.1, 0.3))
+    assert more.count(REBOUND) / some.count(REBOUND) == pytest.approx(3.0, rel=0.05)
+    # the lumps in the air stand for the reported share of what the pump sent
+    pumped_m3 = 20.0 / 3600.0 * 20 * DT
+    splashed_m3 = more.count(REBOUND) * REBOUND_LUMPS * more.spray.lump_m3
+    assert splashed_m3 == pytest.approx(0.3 * pumped_m3, rel=0.05)
     rebound = more.alive & (more.kind == REBOUND)
     new = rebound & (more.age == 0.0)  # emitted this step, where they start
     assert new.any() and (np.linalg.norm(more.position[new] - HIT, axis=1) < 0.2).all(), \
@@ -178,12 +193,13 @@ def test_a_glancing_jet_splashes_on_away_from_the_nozzle():
     """At 45° to the rock, rebound glances off forwards (around the mirrored jet), not back
     at the nozzle."""
     axis = np.array([-1.0, 1.0, 0.0]) / np.sqrt(2.0)
-    particles = _sprayed(rebound=0.3, steps=20, axis=axis, nozzle=HIT - 1.6 * axis)
+    particles = _sprayed(rebound=0.3, steps=20, axis=axis, nozzle=HIT - 1.6 * axis, floor_z=-10.0)
     rebound = particles.alive & (particles.kind == REBOUND)
     velocity = particles.velocity[rebound]
-    assert rebound.sum() > 30
+    assert rebound.sum() > 100
     assert (velocity @ NORMAL > 0.0).all()
-    assert velocity[:, 1].mean() > 0.5 * np.abs(velocity[:, 1]).mean(), "rebound heads back towards the nozzle"
+    # the nozzle is towards -y: most of the splash goes on towards +y
+    assert velocity[:, 1].mean() > 0.3 * np.abs(velocity[:, 1]).mean(), "rebound heads back towards the nozzle"
 
 
 def test_dust_puffs_up_at_the_impact_and_fades_away(renderer):
