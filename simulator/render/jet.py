@@ -13,8 +13,7 @@ alpha, tone-mapped like the scene):
    the axis at distance b, at angle θ to it, where the profile's standard deviation is σ,
    crosses ``Q / (v σ √(2π)) · exp(-b² / 2σ²) / sin θ`` metres of concrete; lumps of the
    largest aggregate, d across, dim the light behind them by ``exp(-3 / d ·`` that ``)``
-   (extinction efficiency 2, the large-particle limit); the paste's spatter multiplies that
-   optical depth by :data:`PASTE_SPATTER`. The stream is dense at the nozzle and
+   (extinction efficiency 2, the large-particle limit). The stream is dense at the nozzle and
    thins towards the rock, and a higher pump rate makes all of it denser. It fades where it
    meets the surface behind it.
 2. **particles** — sorted far to near and drawn as round point sprites sized in metres: lumps
@@ -43,14 +42,6 @@ EXTINCTION_EFFICIENCY = 2.0  # of particles much larger than the wavelength (van
 # the shell reaches past the cone's edge by this share, so the edge's soft fall-off is drawn
 SHELL_MARGIN = 1.15
 SHELL_SIDES = 24  # sides of the shell's polygon around the axis
-# The volume's optical depth over that of the jet's lumps of aggregate alone. The jet also
-# carries spatter of cement paste and the dust of the fines, far smaller than the aggregate, and
-# a given volume of small drops hides much more (extinction goes as 1 / diameter). A look,
-# chosen by frames of the tracking camera (scripts/jet_look.py): at 1 the rock shows through
-# the last third of a 10 m³/h stream almost untouched, so the jet seems to stop short of the
-# rock; at 2.5 it reads as one stream of concrete all the way, still translucent, and
-# 25 m³/h is still plainly denser than 10.
-PASTE_SPATTER = 2.5
 SOFTNESS_M = 0.15  # particles and the volume fade over this distance in front of the surface
 
 
@@ -108,12 +99,20 @@ class JetPass:
 
     def draw(self, particles: Particles, depth_tex: moderngl.Texture, view: np.ndarray,
              proj: np.ndarray, size: tuple[int, int], exposure: float, eye: np.ndarray) -> None:
-        """Draw into the bound framebuffer (the forward pass's state: depth test on, depth
-        writes off, premultiplied blending). ``depth_tex``: linear depth in g (0 = sky);
+        """Draw into the bound framebuffer (the forward pass's state: depth test on,
+        premultiplied blending), its depth writes off meanwhile. ``depth_tex``: linear depth in g (0 = sky);
         view, proj (4, 4); size: the viewport, pixels; eye (3,) m."""
         depth_tex.use(0)
-        self.volume_drawn = self._draw_volume(particles, view, proj, size, exposure, eye)
-        self.sprites_drawn = self._draw_sprites(particles, view, proj, size, exposure)
+        # neither the volume nor the sprites write depth, or the volume's front would hide the
+        # lumps inside it (moderngl keeps the depth mask on the framebuffer, not the context)
+        target = self.ctx.fbo
+        writes = target.depth_mask
+        target.depth_mask = False
+        try:
+            self.volume_drawn = self._draw_volume(particles, view, proj, size, exposure, eye)
+            self.sprites_drawn = self._draw_sprites(particles, view, proj, size, exposure)
+        finally:
+            target.depth_mask = writes
 
     def _draw_volume(self, particles: Particles, view: np.ndarray, proj: np.ndarray,
                      size: tuple[int, int], exposure: float, eye: np.ndarray) -> bool:
@@ -135,7 +134,7 @@ class JetPass:
             "axis": tuple(map(float, axis)), "jet_length": float(length),
             "tan_half": math.tan(math.radians(spray.half_angle_deg)),
             "sigma_ratio": float(spray.sigma_ratio), "bore_sigma": NOZZLE_BORE_M * 0.5 * spray.sigma_ratio,
-            "extinction": PASTE_SPATTER * 1.5 * EXTINCTION_EFFICIENCY / spray.aggregate_m * concrete_per_sigma,
+            "extinction": 1.5 * EXTINCTION_EFFICIENCY / spray.aggregate_m * concrete_per_sigma,
             "colour": LOOKS[JET].rgb, "time_s": float(particles.time_s), "speed": JET_SPEED_M_S,
         }
         for name, value in values.items():

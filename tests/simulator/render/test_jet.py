@@ -122,6 +122,17 @@ def test_the_faint_volume_alone_shows_the_cone_denser_with_the_pump_rate(rendere
     assert (darkening[25.0] > 1.2 * darkening[10.0]).all() and (darkening[10.0] > 0).all()
 
 
+def test_the_lumps_show_in_front_of_the_volume(renderer):
+    """Close by, the stream is grainy with lumps of concrete, not a smooth veil: the lumps in
+    the cone are drawn over the volume, not hidden behind its front."""
+    lumps, veil = _shot(renderer, SIDE, _sprayed(pump_m3h=25.0)), _shot(renderer, SIDE, _sprayed(pump_m3h=25.0, capacity=0))
+    for s in (0.3, 0.5, 0.7):
+        point = NOZZLE + s * (HIT - NOZZLE)
+        speckle = np.abs(_window(lumps, SIDE, point, 4) - _window(veil, SIDE, point, 4))
+        assert speckle.mean() > 8.0 and (speckle > 15.0).mean() > 0.2, \
+            f"no lumps to be seen {s:.0%} of the way to the rock"
+
+
 def test_the_cone_widens_from_the_nozzle_to_the_rock(renderer):
     changed = np.abs(_shot(renderer, SIDE, _sprayed()) - _shot(renderer, SIDE, _pump_off())) > 6.0
 
