@@ -20,6 +20,13 @@ def ctx():
     context.release()
 
 
+@pytest.fixture(scope="module", autouse=True)
+def current_context(ctx):
+    """Make the shared context current again for each module: the preview renders with a
+    context of its own, and releasing that leaves none current for the renderers after it."""
+    ctx.__enter__()
+
+
 @pytest.fixture(scope="session")
 def panel_env() -> Environment:
     """A 4 x 4 m wall panel in the plane x = 0 facing +x, 0.1 m spacing."""
