@@ -41,7 +41,7 @@ def snapshot(scenario, log_path: str | Path, at_s: float, *, camera: str = "trac
     """
     from simulator.render.gl import headless_context
     from simulator.render.renderer import Renderer
-    from simulator.render.scene import SessionView, load_environment
+    from simulator.render.scene import SessionView, load_environment, overlay_region
     from simulator.scenario import ScenarioError
     from simulator.session import Session, SessionError
     from simulator.sessionlog import LogError, read_log
@@ -82,7 +82,7 @@ def snapshot(scenario, log_path: str | Path, at_s: float, *, camera: str = "trac
         ctx = headless_context()
         try:
             renderer = Renderer(ctx, size)
-            renderer.set_environment(session.env, session.assessed)
+            renderer.set_environment(session.env, overlay_region(session))
             renderer.render(view.frame(rig.camera, camera_mode=camera, overlay=overlay, hud=hud,
                                        stereo=stereo))
             return renderer.image(), session.time_s

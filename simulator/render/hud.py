@@ -5,8 +5,9 @@ display's scale (its DPI over 96): every line of text is measured with the font 
 with, panels are as wide as their widest line, long lines are wrapped to what the window
 leaves them, and nothing is placed outside the window: statistics top left, requirements top
 right, warnings top centre (below the two when the band between them is too narrow), the
-potential-adhesion gauge bottom centre; a results screen and a pause banner cover the middle
-when asked for. Each panel is a small RGBA image drawn from that layout and cached by what it
+potential-adhesion gauge bottom centre, the thickness overlay's legend (its colour scale in
+mm) bottom right while the overlay is shown; a results screen and a pause banner cover the
+middle when asked for. Each panel is a small RGBA image drawn from that layout and cached by what it
 shows, so a panel is re-drawn (and re-uploaded by the renderer) only when it changes, not every
 frame.
 
@@ -27,6 +28,8 @@ from functools import cache, lru_cache
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
+
+from simulator.render.overlays import overlay_colour
 
 BACKGROUND = (10, 12, 16, 170)
 TEXT = (235, 238, 240, 255)
@@ -53,6 +56,17 @@ class RequirementLine:
 
 
 @dataclass(frozen=True)
+class Legend:
+    """The thickness overlay's colour scale: ``target_mm`` the target thickness, ``tolerance``
+    the share above it still on target; ``assessed`` False when the session has no assessed
+    region (then bare rock keeps its colour and only concrete is coloured)."""
+
+    target_mm: float
+    tolerance: float
+    assessed: bool = True
+
+
+@dataclass(frozen=True)
 class HudState:
     """Everything the HUD shows, in SI units (converted for display).
 
@@ -60,7 +74,8 @@ class HudState:
     the metrics of the same names (overspray is part of adhered);
     potential_adhesion : 0..1 where the jet would land now, or None (nothing in reach);
     distance_m / angle_deg : nozzle-to-surface distance and jet angle off the normal (nan: none);
-    results : (title, lines) for the results screen, or None.
+    results : (title, lines) for the results screen, or None;
+    legend : the thickness overlay's scale while the overlay is shown, or None.
     """
 
     time_s: float = 0.0
@@ -83,6 +98,7 @@ class HudState:
     paused: bool = False
     results: tuple[str, tuple[str, ...]] | None = None
     results_image: str | None = None  # PNG shown under the results (the thickness map)
+    legend: Legend | None = None
     extra: tuple[str, ...] = field(default_factory=tuple)
 
     def split_m3(self) -> tuple[float, float, float, float]:
@@ -201,7 +217,7 @@ class Shape:
     """A filled rectangle (left, top, right, bottom) px in its panel; ``outline`` or not."""
 
     rect: tuple[int, int, int, int]
-    fill: tuple[int, int, int, int]
+    fill: tuple[int, int, int, int] | None  # None: the outline alone
     outline: tuple[int, int, int, int] | None = None
     rounded: int = 0
 
@@ -323,6 +339,11 @@ class Hud:
 
         gauge = self._gauge(state, size, pad, s, room)
         out.append(_fitted(gauge, (width - gauge.width) // 2, height - gauge.height - margin, width, height))
+
+        if state.legend is not None and state.results is None:
+            legend = self._legend(state.legend, size, pad, s)
+            out.append(_fitted(legend, width - legend.width - margin, height - legend.height - margin,
+                               width, height))
 
         if state.results is not None:
             out.append(self._results(state, size, pad, s, width, height, margin))
@@ -448,6 +469,46 @@ class Hud:
             fill_to = left + int((right - left) * float(np.clip(value, 0.0, 1.0)))
             column.shapes.append(Shape((left, bar_top, fill_to, bar_top + bar_h), gauge_colour(value)))
         return column.panel("gauge", 0, 0, min_width=width)
+
+    @staticmethod
+    def _legend(legend: Legend, size: int, pad: int, s: float) -> PanelLayout:
+        """A column of the overlay's colours, thin at the bottom, with the thickness in mm beside
+        its stops."""
+        column = _Column(size, pad)
+        column.text("thickness", DIM)
+        top = column.y + max(2, int(4 * s))
+        bar_h, bar_w = max(60, int(round(160 * s))), max(8, int(round(16 * s)))
+        bottom = top + bar_h
+        left = pad
+        top_ratio = 2.0
+        rows = max(2, bar_h // 2)  # a band of colour every 2 px
+        edges = np.linspace(bottom, top, rows + 1)
+        colours = overlay_colour((np.arange(rows) + 0.5) / rows * top_ratio, legend.tolerance,
+                                 legend.assessed)
+        for i, rgb in enumerate(colours):
+            rgba = (*(int(round(255 * c)) for c in rgb), 255)
+            column.shapes.append(Shape((left, int(round(edges[i + 1])), left + bar_w, int(round(edges[i]))), rgba))
+        column.shapes.append(Shape((left, top, left + bar_w, bottom), None, DIM))
+        x = left + bar_w + max(3, int(6 * s))
+        label_size = max(MIN_FONT_PX, int(round(size * 0.85)))
+        stops = (0.0, 0.5, 1.0, 1.0 + legend.tolerance, top_ratio)
+        widest = 0
+        for ratio in stops:
+            text = f"{ratio * legend.target_mm:.0f} mm"
+            box = text_box(text, label_size)
+            y = int(round(bottom - (bottom - top) * ratio / top_ratio)) - (box[1] + box[3]) // 2
+            y = max(top - box[1] - (box[3] - box[1]) // 2, y)
+            column.lines.append(TextLine(text, TEXT, label_size, x, y,
+                                         (x + box[0], y + box[1], x + box[2], y + box[3])))
+            column.shapes.append(Shape((left + bar_w, int(round(bottom - (bottom - top) * ratio / top_ratio)),
+                                        x - 1, int(round(bottom - (bottom - top) * ratio / top_ratio))), DIM))
+            widest = max(widest, x + text_width(text, label_size))
+        column.width = max(column.width, widest)
+        label_h = text_box("0 mm", label_size)[3]
+        column.y = max(bottom, max(line.box[3] for line in column.lines)) + max(1, label_h // 4)
+        if not legend.assessed:
+            column.text("concrete only", DIM, size=label_size)
+        return column.panel("legend", 0, 0)
 
     @staticmethod
     def _results(state: HudState, size: int, pad: int, s: float, width: int, height: int,

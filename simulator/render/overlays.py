@@ -2,7 +2,9 @@
 
 All are emissive (unlit) triangles drawn after lighting, as rows of 7 float32: position (3, m)
 and HDR rgba (4). The thread is a ribbon turned to face the eye, so it reads as a line of even
-width from any side; older parts fade so the recent stroke stands out. Targets (the balloons of
+width from any side; older parts fade so the recent stroke stands out; it breaks where its
+points do (a nan row). :func:`overlay_colour` is the thickness overlay's colour scale on the
+CPU, for its legend. Targets (the balloons of
 the manoeuvring drills) are shaded spheres; the aim marker is a ring on the surface at the hit
 point, coloured by the potential adhesion (red = poor, green = good).
 """
@@ -20,8 +22,24 @@ THREAD_WIDTH_M = 0.02
 def thread(points: np.ndarray, eye: np.ndarray, width: float = THREAD_WIDTH_M,
            colour: tuple[float, float, float] = THREAD_COLOUR, intensity: float = 3.0
            ) -> np.ndarray:
-    """Ribbon triangles (6 (k-1), 7) float32 through the path ``points`` (k, 3), metres."""
+    """Ribbon triangles (t, 7) float32 through the path ``points`` (k, 3), metres, oldest
+    first; a row with a nan breaks the ribbon there (the pieces fade as one path)."""
     points = np.asarray(points, dtype=np.float64)
+    gaps = ~np.isfinite(points).all(axis=1) if points.ndim == 2 else np.zeros(len(points), bool)
+    if len(points) < 2:
+        return np.zeros((0, 7), dtype=np.float32)
+    age = np.linspace(0.25, 1.0, len(points))  # oldest dimmest
+    pieces = [_ribbon(points[run], age[run], eye, width, colour, intensity)
+              for run in np.split(np.arange(len(points)), np.flatnonzero(gaps))]
+    return np.concatenate(pieces)
+
+
+def _ribbon(points: np.ndarray, age: np.ndarray, eye: np.ndarray, width: float,
+            colour: tuple[float, float, float], intensity: float) -> np.ndarray:
+    """Ribbon triangles (6 (k-1), 7) float32 through ``points`` (k, 3) (a leading nan row is
+    dropped), each point's colour scaled by its ``age`` (k,)."""
+    keep = np.isfinite(points).all(axis=1)
+    points, age = points[keep], age[keep]
     if len(points) < 2:
         return np.zeros((0, 7), dtype=np.float32)
     tangent = np.gradient(points, axis=0)
@@ -30,7 +48,6 @@ def thread(points: np.ndarray, eye: np.ndarray, width: float = THREAD_WIDTH_M,
     norm = np.linalg.norm(side, axis=1, keepdims=True)
     side = np.where(norm > 1e-12, side / np.maximum(norm, 1e-12), [0.0, 0.0, 1.0]) * (width / 2)
     left, right = points - side, points + side
-    age = np.linspace(0.25, 1.0, len(points))  # oldest dimmest
     rgba = np.empty((len(points), 4))
     rgba[:, :3] = np.asarray(colour) * intensity * age[:, None]
     rgba[:, 3] = 1.0
@@ -106,3 +123,30 @@ def aim_marker(point: np.ndarray, normal: np.ndarray, adhesion: float, radius: f
     rows[..., :3] = quads
     rows[..., 3:] = rgba
     return rows.reshape(-1, 7).astype(np.float32)
+
+
+# the thickness overlay's colours (display rgb 0..1), as common.glsl's thickness_colour
+OVERLAY_THIN = (0.05, 0.25, 1.0)
+OVERLAY_HALF_WAY = (0.0, 0.75, 0.9)
+OVERLAY_ON_TARGET = (0.1, 0.9, 0.15)
+OVERLAY_THICK = (1.0, 0.08, 0.05)
+BARE_ROCK = (0.45, 0.42, 0.40)  # what the legend shows for uncoloured rock (the rock's own tone)
+
+
+def overlay_colour(ratio: np.ndarray, tolerance: float, assessed: bool = True) -> np.ndarray:
+    """Display rgb (k, 3) 0..1 of the thickness overlay for thickness / target ``ratio`` (k,):
+    blue when thin, cyan at half the target, green from the target to ``tolerance`` above it,
+    red when too thick. Outside the assessed region (``assessed`` False) bare rock keeps its
+    own colour (:data:`BARE_ROCK` here) and concrete fades in from the half-way colour."""
+    r = np.clip(np.asarray(ratio, dtype=np.float64), 0.0, 2.0)[:, None]
+
+    def ramps(x: np.ndarray) -> np.ndarray:
+        thin, half, on, thick = (np.array(c) for c in (OVERLAY_THIN, OVERLAY_HALF_WAY,
+                                                       OVERLAY_ON_TARGET, OVERLAY_THICK))
+        return (thin + (half - thin) * np.clip(x * 2.0, 0.0, 1.0)
+                + (on - half) * np.clip(x * 2.0 - 1.0, 0.0, 1.0)
+                + (thick - on) * np.clip((x - 1.0 - tolerance) * 4.0, 0.0, 1.0))
+
+    if assessed:
+        return ramps(r)
+    return np.array(BARE_ROCK) + (ramps(np.maximum(r, 0.5)) - BARE_ROCK) * np.clip(r * 2.0, 0.0, 1.0)

@@ -6,7 +6,14 @@ report, events), keeps the nozzle path for the thread and feeds the particles; f
 it builds a :class:`~simulator.render.renderer.Frame` with the robot's visual shapes at their
 link poses, the robot's lamps and the tunnel's work lights, the drill targets not yet popped,
 the aim ring with the potential adhesion, and the HUD state (statistics from the engine's
-running totals, the requirement panel from the latest evaluation, warnings).
+running totals, the requirement panel from the latest evaluation, warnings, the overlay's
+legend).
+
+The path thread is the trace of the jet on the rock: the points where the jet's axis met the
+surface while spraying, laid on the rock under them and drawn :data:`THREAD_LIFT_M` off the
+concrete as it is now, so it lies on the surface whatever was sprayed since; it breaks where
+the spray was off. "near the rock" warns when the nozzle is closer to the surface it
+points at than :data:`NOZZLE_TOO_CLOSE_M`.
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ import numpy as np
 
 from simulator import metrics
 from simulator.render.cameras import Focus
-from simulator.render.hud import HudState, RequirementLine
+from simulator.render.hud import HudState, Legend, RequirementLine
 from simulator.render.lights import BOOM_LIGHT_INTENSITY, WARM_WHITE, SpotLight, tunnel_lights
 from simulator.render.particles import Particles, SprayView
 from simulator.render.renderer import Frame, Part, Target
@@ -29,6 +36,11 @@ SHADOWED_LAMPS = 2  # the brightest lamps of the robot cast shadows (cost: one m
 SIGHT_END_M = 0.05  # a sight line to a point on the rock stops this short of it
 _ONE_RAY = np.zeros((1, 2))  # a cast of the cone's axis alone
 PATH_POINTS = 3600  # thread length: the last minute at 60 Hz
+THREAD_LIFT_M = 0.02  # the thread floats this far off the surface, so the rock does not hide it
+# Closer than this along the jet the nozzle is too close to the rock, m: docs/concrete.md,
+# "closer than the plateau (0.5 m) the jet's spot is narrower than the passes are apart and lays
+# stripes beyond the sag limit" (the recommended distance is 1-2 m: ACI 506R-16, EFNARC).
+NOZZLE_TOO_CLOSE_M = 0.5
 WARNING_TEXT = {"collision": "COLLISION: boom against the rock", "near_rock": "near the rock",
                 "device_lost": "remote lost: spray stopped"}
 
@@ -48,6 +60,15 @@ def load_environment(source: str):
         raise ValueError(str(error)) from None
     except (OSError, MeshError) as error:
         raise ValueError(f"cannot load environment {source}: {error}") from None
+
+
+def overlay_region(session) -> np.ndarray:
+    """The vertices (n,) bool the thickness overlay judges against the target (where bare rock
+    shows as thin): the scenario's assessed region; none when the scenario names none (the
+    whole surface then counts for the metrics, but nobody is asked to cover it all)."""
+    if session.scenario.assessed_region is None:
+        return np.zeros(session.env.n_vertices, dtype=bool)
+    return session.assessed
 
 
 def quaternion_matrix(q: np.ndarray) -> np.ndarray:
@@ -133,8 +154,9 @@ class SessionView:
         self.particles = Particles(seed=particles_seed)
         nozzle, jet_dir = session.robot.nozzle_pose()
         self.latest = _Latest(np.asarray(nozzle, dtype=np.float64), np.asarray(jet_dir, dtype=np.float64))
-        self.path: deque[tuple[float, float, float]] = deque(maxlen=PATH_POINTS)
-        self.path.append(tuple(self.latest.nozzle))
+        # the thread: (hit point on the bare rock (3,) m, its nearest vertex); None = a break
+        self.trace: deque[tuple[tuple[float, float, float], int] | None] = deque(maxlen=PATH_POINTS)
+        self._vertices = None  # nearest-vertex lookup of the thread's points, built on first use
         self.tunnel_lights = tunnel_lights(session.env)
         self.lo = np.asarray(session.env.seg_lo, dtype=np.float64).min(axis=0)
         self.hi = np.asarray(session.env.seg_hi, dtype=np.float64).max(axis=0)
@@ -157,13 +179,14 @@ class SessionView:
                               np.asarray(result.jet_dir, dtype=np.float64),
                               None if split is None or split.hit_point is None else np.asarray(split.hit_point),
                               spraying)
-        self.path.append(tuple(self.latest.nozzle))
+        if spraying and self.latest.hit is not None:
+            self.trace.append(self._trace_point(self.latest.hit))
+        elif self.trace and self.trace[-1] is not None:
+            self.trace.append(None)
         warnings = []
         robot = result.robot
         if robot is not None and robot.collision:
             warnings.append(WARNING_TEXT["collision"])
-        elif robot is not None and robot.near_rock:
-            warnings.append(WARNING_TEXT["near_rock"])
         if device_lost:
             warnings.append(WARNING_TEXT["device_lost"])
         self.latest.warnings = tuple(warnings)
@@ -174,6 +197,44 @@ class SessionView:
             half_angle_deg=self.session.settings.half_angle_deg, spraying=spraying,
             hit_point=self.latest.hit, hit_normal=None, rebound_fraction=rebound,
             flow=min(1.0, self.session.settings.pump_m3h / pump_max)))
+
+    def _trace_point(self, hit: np.ndarray) -> tuple[tuple[float, float, float], int]:
+        """``hit`` (3,) m moved along the normal onto the bare rock at its nearest vertex (the
+        jet meets the concrete, and its hit point need not lie exactly on the mesh), and that vertex."""
+        env = self.session.env
+        if self._vertices is None:
+            from scipy.spatial import cKDTree
+
+            self._vertices = cKDTree(np.asarray(env.rest_vertices))
+        vertex = int(self._vertices.query(hit)[1])
+        normal = np.asarray(env.rest_normals[vertex], dtype=np.float64)
+        on_rock = hit - normal * float(np.dot(hit - env.rest_vertices[vertex], normal))
+        return tuple(map(float, on_rock)), vertex
+
+    def path(self) -> np.ndarray:
+        """The thread's points (k, 3) m, oldest first, on the surface as it is now (the
+        concrete's thickness plus THREAD_LIFT_M along the rock's normal); a row of nan where
+        the spray was off."""
+        points = np.full((len(self.trace), 3), np.nan)
+        kept = [i for i, point in enumerate(self.trace) if point is not None]
+        if not kept:
+            return points
+        env = self.session.env
+        on_rock = np.array([self.trace[i][0] for i in kept])
+        vertex = np.array([self.trace[i][1] for i in kept])
+        lift = np.asarray(env.thickness)[vertex] + THREAD_LIFT_M
+        points[kept] = on_rock + np.asarray(env.rest_normals)[vertex] * lift[:, None]
+        return points
+
+    def warnings(self) -> tuple[str, ...]:
+        """The HUD's warnings now: the last step's (collision, remote lost) and "near the rock"
+        while the nozzle is closer than NOZZLE_TOO_CLOSE_M to the surface it points at."""
+        warnings = list(self.latest.warnings)
+        collision = WARNING_TEXT["collision"] in warnings
+        distance = self.aim()[1]
+        if not collision and math.isfinite(distance) and distance < NOZZLE_TOO_CLOSE_M:
+            warnings.insert(0, WARNING_TEXT["near_rock"])
+        return tuple(warnings)
 
     def aim(self) -> tuple[float, float, float, np.ndarray | None]:
         """(potential adhesion 0..1, distance m, angle deg, aim point (3,) or None) for the jet now."""
@@ -223,7 +284,8 @@ class SessionView:
         return bool(tri[0] < 0)
 
     def hud(self, camera_mode: str = "", paused: bool = False,
-            results: tuple[str, tuple[str, ...]] | None = None) -> HudState:
+            results: tuple[str, tuple[str, ...]] | None = None, overlay: bool = False) -> HudState:
+        """The HUD's state now; ``overlay``: the thickness overlay is shown (its legend too)."""
         session = self.session
         totals = session.engine.totals
         adhesion, distance, angle, point = self.aim()
@@ -237,7 +299,9 @@ class SessionView:
             potential_adhesion=adhesion if point is not None else None,
             distance_m=distance, angle_deg=angle,
             requirements=requirement_lines(session.evaluation),
-            warnings=self.latest.warnings, camera=camera_mode, paused=paused, results=results)
+            warnings=self.warnings(), camera=camera_mode, paused=paused, results=results,
+            legend=Legend(session.scenario.target_thickness_mm, self.tolerance,
+                          session.scenario.assessed_region is not None) if overlay else None)
 
     def frame(self, camera, *, camera_mode: str = "", overlay: bool = True, hud: bool = True,
               paused: bool = False, results: tuple[str, tuple[str, ...]] | None = None, **options) -> Frame:
@@ -252,8 +316,8 @@ class SessionView:
                    zip(session.scenario.targets, popped, strict=True) if not gone]
         return Frame(
             camera=camera, lights=robot_lights(session.robot) + self.tunnel_lights,
-            parts=robot_parts(session.robot), path=np.array(self.path), targets=targets, aim=aim,
+            parts=robot_parts(session.robot), path=self.path(), targets=targets, aim=aim,
             particles=self.particles,
-            hud=self.hud(camera_mode, paused, results) if hud else None, overlay=overlay,
+            hud=self.hud(camera_mode, paused, results, overlay) if hud else None, overlay=overlay,
             target_thickness_m=session.scenario.target_thickness_mm / 1000.0,
             tolerance=self.tolerance, **options)

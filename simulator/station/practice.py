@@ -34,7 +34,7 @@ from simulator.render.cameras import CameraRig, ViewInput
 from simulator.render.gl import RenderError, check_errors
 from simulator.render.hud import HudState
 from simulator.render.renderer import Renderer
-from simulator.render.scene import WARNING_TEXT, SessionView
+from simulator.render.scene import WARNING_TEXT, SessionView, overlay_region
 from simulator.render.stereo import StereoMode
 from simulator.station.results import results_lines, write_results
 
@@ -269,7 +269,7 @@ class PracticeApp:
         """Show ``session`` from now on (a fresh camera, no results)."""
         self.session = session
         self.view = SessionView(self.session, particles_seed=self.options.seed)
-        self.renderer.set_environment(self.session.env, self.session.assessed)
+        self.renderer.set_environment(self.session.env, overlay_region(self.session))
         self.rig = CameraRig(mode=self.options.camera)
         self.rig.aspect = self.options.size[0] / self.options.size[1]
         self.rig.settle(self.view.focus(), 2.0)

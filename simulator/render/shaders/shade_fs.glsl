@@ -27,8 +27,9 @@ uniform float full_cover_m;      // thickness at which the rock no longer shows 
 uniform float target_m;          // target thickness (overlay green)
 uniform float tolerance;         // fraction above target still counted as on target
 uniform float overlay_strength;  // 0 = no overlay, 1 = flat overlay colour
-// OVERLAY (compile-time): the thickness overlay is drawn; ASSESSED_ONLY: only over the
-// assessed region (a software rasteriser runs both sides of a branch: one program each)
+// OVERLAY (compile-time): the thickness overlay is drawn; ASSESSED_ONLY: the "thin" colour
+// only over the assessed region, elsewhere concrete alone is coloured (a software rasteriser
+// runs both sides of a branch: one program each)
 #ifndef OVERLAY
 #define OVERLAY 0
 #endif
@@ -103,7 +104,12 @@ void main() {
         // bare rock gets a lighter wash so the rock stays readable; sprayed areas the full colour
         float wash = overlay_strength * (0.35 + 0.65 * clamp(ratio * 8.0, 0.0, 1.0));
 #if ASSESSED_ONLY
-        wash = assessed ? wash : 0.0;
+        // outside the assessed region nothing is judged: bare rock keeps its own colour (no
+        // "thin" wash) and concrete fades in from the half-way colour as it builds up
+        // (overlays.overlay_colour is the same on the CPU, for the legend)
+        vec3 unjudged = srgb_to_linear(thickness_colour(max(ratio * 2.0, 0.5), tolerance));
+        overlay = assessed ? overlay : unjudged;
+        wash = assessed ? wash : overlay_strength * clamp(ratio * 4.0, 0.0, 1.0);
 #endif
         albedo = mix(albedo, overlay, wash);
 #endif
