@@ -36,7 +36,7 @@ from simulator.render.hud import HudState
 from simulator.render.renderer import Renderer
 from simulator.render.scene import WARNING_TEXT, SessionView, overlay_region
 from simulator.render.stereo import StereoMode
-from simulator.station.results import results_lines, write_results
+from simulator.station.results import results_lines, results_screen, write_results
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
@@ -516,12 +516,7 @@ class PracticeApp:
             options["focal_m"] = self.options.focal_m
         results = None
         if self.results is not None:
-            evaluation = self.results["evaluation"]
-            verdict = ""
-            if evaluation.get("requirements"):
-                verdict = " — passed" if evaluation.get("passed") else " — not passed"
-            results = ("Results" + verdict,
-                       tuple(self.results_lines) + ("press any key to close",))
+            results = results_screen(self.results["evaluation"], self.results_lines)
         frame = self.view.frame(camera, camera_mode=self.rig.mode, overlay=self.options.overlay,
                                 paused=self.paused, results=results, **options)
         if frame.hud is not None:

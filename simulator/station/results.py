@@ -3,7 +3,10 @@
 When a session ends the station shows the time, the concrete used, adhesion and waste, the
 thickness reached, coverage and collisions, the score where the scenario has requirements and
 why it ended, beside the thickness map; :func:`write_results` leaves ``results.json`` (the
-statistics and the rules' verdict) and ``thickness_map.png`` in the session's folder.
+statistics and the rules' verdict) and ``thickness_map.png`` in the session's folder. The map
+shows the worked part of the tunnel (the assessed region and the concrete, with a margin:
+:func:`~simulator.concrete.thickness_map.worked_area`), judged against the target only over
+the assessed region, as the overlay is.
 """
 
 from __future__ import annotations
@@ -13,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from simulator import metrics
-from simulator.concrete.thickness_map import thickness_map_png
+from simulator.concrete.thickness_map import thickness_map_png, worked_area
+from simulator.render.scene import overlay_region
 from simulator.rules import Evaluation
 
 
@@ -23,8 +27,11 @@ def write_results(session: Any, out: Path) -> dict[str, Any]:
     evaluation = session.evaluation if session.ended else session.stop()
     stats = session.snapshot()
     out.mkdir(parents=True, exist_ok=True)
+    judged = overlay_region(session)
     map_path = thickness_map_png(session.env, out / "thickness_map.png",
-                                 session.scenario.target_thickness_mm / 1000.0, mask=None)
+                                 session.scenario.target_thickness_mm / 1000.0,
+                                 mask=worked_area(session.env, judged if judged.any() else None),
+                                 assessed=judged)
     results = {"stats": stats, "evaluation": evaluation.to_dict(), "thickness_map": str(map_path)}
     (out / "results.json").write_text(json.dumps(results, indent=2, default=float), encoding="utf-8")
     return results
@@ -50,3 +57,12 @@ def results_lines(stats: dict[str, float], evaluation: Evaluation) -> list[str]:
     if evaluation.reason:
         lines.append(f"ended: {evaluation.reason}")
     return lines
+
+
+def results_screen(evaluation: dict[str, Any], lines: list[str]) -> tuple[str, tuple[str, ...]]:
+    """The results screen's (title, lines): ``evaluation`` as :func:`write_results` keeps it
+    (a dict), ``lines`` from :func:`results_lines`; the title says passed or not where rules judge."""
+    verdict = ""
+    if evaluation.get("requirements"):
+        verdict = " — passed" if evaluation.get("passed") else " — not passed"
+    return "Results" + verdict, (*lines, "press any key to close")

@@ -14,7 +14,7 @@ from simulator.concrete.stats import (
     thickness_stats,
     weighted_quantile,
 )
-from simulator.concrete.thickness_map import STOPS, thickness_map_png
+from simulator.concrete.thickness_map import BARE_ROCK, STOPS, thickness_map_png, worked_area
 
 from .meshes import panel, tunnel
 
@@ -197,3 +197,63 @@ def test_thickness_map_shows_thin_blue_on_target_green_and_thick_red(tmp_path):
         assert np.abs(middle[column] - rgb).max() <= 2, (column, middle[column], rgb)
     with pytest.raises(ValueError):
         thickness_map_png(env, tmp_path / "x.png", target_m=0.0)
+
+
+def _band(image: np.ndarray) -> int:
+    """The first row of the legend band under the map (the first all-white row)."""
+    white = (image == 255).all(axis=2).all(axis=1)
+    return int(np.argmax(white))
+
+
+def _tallest_text(block: np.ndarray) -> int:
+    """Rows (px) of the tallest run of dark (text) rows in ``block`` (h, w, 3); 0 when none."""
+    rows = np.flatnonzero((block < 90).all(axis=2).any(axis=1))
+    if not len(rows):
+        return 0
+    return max(len(run) for run in np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1))
+
+
+def test_thickness_map_has_a_legend_with_its_colour_scale_and_readable_mm_labels(tmp_path):
+    env = tunnel()
+    env.set_thickness(np.where(env.chainage < 3.0, 0.05, 0.0))
+    path = thickness_map_png(env, tmp_path / "map.png", target_m=0.05)  # the results' width
+    image = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    top = _band(image)
+    assert 0 < top < image.shape[0] - 40, "no legend band under the map"
+    band = image[top:]
+    # the colour scale: rows running through the map's colours, thin to too thick
+    saturated = (band.max(axis=2) - band.min(axis=2) > 80).mean(axis=1) > 0.5
+    graded = [i for i in np.flatnonzero(saturated) if len({tuple(p) for p in band[i]}) > 100]
+    assert graded, "no graded strip of colours in the legend"
+    strip = band[graded[len(graded) // 2]]
+    coloured = strip[np.abs(strip - 255).max(axis=1) > 30]
+    assert np.abs(coloured[2] - STOPS[0][1]).max() <= 12 and np.abs(coloured[-3] - STOPS[-1][1]).max() <= 12
+    # a caption above the scale and the mm labels under it (past the ticks' ends), in dark
+    # type tall enough to read when the results screen shows the map at under half its size
+    readable = 0.012 * image.shape[1]
+    assert _tallest_text(band[:graded[0] - 3]) >= readable, "no readable caption above the scale"
+    assert _tallest_text(band[graded[-1] + 6:]) >= readable, "the scale's labels are too small"
+
+
+def test_thickness_map_shows_bare_rock_outside_the_assessed_region_uncoloured(tmp_path):
+    env = tunnel()
+    assessed = env.chainage < 3.0
+    env.set_thickness(np.zeros(env.n_vertices))
+    path = thickness_map_png(env, tmp_path / "map.png", target_m=0.05, width=600, assessed=assessed)
+    image = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    middle = image[_band(image) // 2]
+    assert np.abs(middle[100] - STOPS[0][1]).max() <= 2  # assessed and bare: thin blue
+    assert np.abs(middle[500] - BARE_ROCK).max() <= 2  # bare outside: the stone colour
+    with pytest.raises(ValueError, match="assessed"):
+        thickness_map_png(env, tmp_path / "x.png", target_m=0.05, assessed=assessed[:10])
+
+
+def test_the_worked_area_is_the_concrete_and_the_assessed_region_with_a_margin():
+    env = tunnel()
+    assert worked_area(env, None).sum() == (env.region_id != env.region_names.index("face")).sum()
+    sprayed = (env.chainage > 2.0) & (env.chainage < 2.5) & (env.girth > 1.0) & (env.girth < 1.5)
+    env.set_thickness(np.where(sprayed, 0.03, 0.0))
+    area = worked_area(env, None, margin_m=0.5)
+    assert area[sprayed].all()
+    assert env.chainage[area].min() >= 1.4 and env.chainage[area].max() <= 3.1
+    assert env.girth[area].max() <= 2.1
