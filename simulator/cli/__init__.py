@@ -30,6 +30,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "probe": ("simulator.cli.probe", "spray a test panel from a fixed nozzle and print the rebound split"),
     "practice": ("simulator.cli.practice", "practice in a window: a free session with the HUD and a results screen"),
     "snapshot": ("simulator.cli.snapshot", "render one frame of a recorded session headless (PNG)"),
+    "screenshots": ("simulator.cli.screenshots",
+                    "the documentation's screenshots: each camera mode, practice and results (PNG)"),
     "station": ("simulator.cli.station",
                 "the station program: connect to the LMS and run the attempts launched on this station"),
 }
