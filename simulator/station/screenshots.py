@@ -115,8 +115,8 @@ def _place(rig: CameraRig, focus, mode: str, dt: float = 1 / 30) -> None:
         rig.set_mode("tracking")
         rig.settle(focus)
         rig.set_mode("swap")
-        for _ in range(20):
-            rig.update(dt, ViewInput(sticks={"boom_slew": 0.6, "boom_lift": 0.3}), focus)
+        for _ in range(40):  # round the work, so the boom does not hide it
+            rig.update(dt, ViewInput(sticks={"boom_slew": -0.5}), focus)
         return
     elif mode == "map":
         rig.set_mode("fixed")
