@@ -35,9 +35,9 @@ from simulator.render.cameras import CameraRig, ViewInput
 from simulator.render.gl import RenderError, check_errors
 from simulator.render.hud import HudState
 from simulator.render.renderer import Renderer
-from simulator.render.scene import WARNING_TEXT, SessionView
+from simulator.render.scene import WARNING_TEXT, SessionView, overlay_region
 from simulator.render.stereo import StereoMode
-from simulator.station.results import results_lines, write_results
+from simulator.station.results import results_lines, results_screen, write_results
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 
@@ -270,7 +270,7 @@ class PracticeApp:
         """Show ``session`` from now on (a fresh camera, no results)."""
         self.session = session
         self.view = SessionView(self.session, particles_seed=self.options.seed)
-        self.renderer.set_environment(self.session.env, self.session.assessed)
+        self.renderer.set_environment(self.session.env, overlay_region(self.session))
         self.rig = CameraRig(mode=self.options.camera)
         self.rig.aspect = self.options.size[0] / self.options.size[1]
         self.rig.settle(self.view.focus(), 2.0)
@@ -517,12 +517,7 @@ class PracticeApp:
             options["focal_m"] = self.options.focal_m
         results = None
         if self.results is not None:
-            evaluation = self.results["evaluation"]
-            verdict = ""
-            if evaluation.get("requirements"):
-                verdict = " — " + (_("passed") if evaluation.get("passed") else _("not passed"))
-            results = (_("Results") + verdict,
-                       tuple(self.results_lines) + (_("press any key to close"),))
+            results = results_screen(self.results["evaluation"], self.results_lines)
         frame = self.view.frame(camera, camera_mode=self.rig.mode, overlay=self.options.overlay,
                                 paused=self.paused, results=results, **options)
         if frame.hud is not None:
