@@ -6,6 +6,11 @@
 source "$(dirname "$0")/setup.sh"
 soe_setup "test"
 soe_apt xvfb Xvfb
+soe_apt nginx nginx; soe_apt logrotate logrotate  # tests/deploy: the production shape
+soe_apt postgresql-client pg_dump  # tests/deploy: backups, in the PostgreSQL + Redis pass
+soe_apt chromium chromium  # the browser tests drive it (tests/e2e/browser.py)
+# the catalogue tests compile each .po to compare it with its committed .mo
+soe_apt gettext msgfmt
 
 echo "== ruff"
 ruff check .

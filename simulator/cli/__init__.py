@@ -6,6 +6,10 @@ subcommands) and ``run(args) -> int`` (the exit status). The module is imported 
 command runs, so ``--help`` stays fast and a missing optional dependency only affects its own
 command. Expected failures (bad input files, bad settings) raise :class:`CommandError`; the
 message is printed without a traceback and the exit status is 2.
+
+The commands with a screen (``station``, ``practice``) take ``--language en|sv`` for their HUD
+and results screen; without it the environment chooses (``SOE_LANGUAGE``, then ``LANG`` and the
+other gettext variables: ``simulator.i18n``).
 """
 
 from __future__ import annotations
@@ -17,8 +21,13 @@ import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+from simulator import i18n
+
 if TYPE_CHECKING:
     from simulator.environment.mesh import Environment
+
+# The commands that draw a HUD or a results screen, in the language chosen by --language.
+SCREEN_COMMANDS = ("practice", "station")
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -30,6 +39,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "probe": ("simulator.cli.probe", "spray a test panel from a fixed nozzle and print the rebound split"),
     "practice": ("simulator.cli.practice", "practice in a window: a free session with the HUD and a results screen"),
     "snapshot": ("simulator.cli.snapshot", "render one frame of a recorded session headless (PNG)"),
+    "screenshots": ("simulator.cli.screenshots",
+                    "the documentation's screenshots: each camera mode, practice and results (PNG)"),
     "station": ("simulator.cli.station",
                 "the station program: connect to the LMS and run the attempts launched on this station"),
 }
@@ -82,6 +93,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def command_parser(name: str, **options) -> argparse.ArgumentParser:
+    """The parser of the subcommand ``name`` (``options`` go to ArgumentParser)."""
+    module_name, help_text = COMMANDS[name]
+    parser = argparse.ArgumentParser(prog=f"python -m simulator {name}", description=help_text, **options)
+    importlib.import_module(module_name).configure(parser)
+    if name in SCREEN_COMMANDS:
+        parser.add_argument(
+            "--language", choices=i18n.LANGUAGES, default=None,
+            help="language of the HUD and the results screen (default: SOE_LANGUAGE or LANG, else en)")
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -89,11 +112,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.parse_args(argv or ["--help"])
         return 0
     name = argv[0]
-    module_name, help_text = COMMANDS[name]
-    module = importlib.import_module(module_name)
-    command_parser = argparse.ArgumentParser(prog=f"python -m simulator {name}", description=help_text)
-    module.configure(command_parser)
-    args = command_parser.parse_args(argv[1:])
+    module = importlib.import_module(COMMANDS[name][0])
+    args = command_parser(name).parse_args(argv[1:])
+    if name in SCREEN_COMMANDS:
+        i18n.activate(args.language or i18n.language_from_environment())
     try:
         return int(module.run(args) or 0)
     except CommandError as error:

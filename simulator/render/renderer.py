@@ -47,6 +47,7 @@ import numpy as np
 from simulator.render import gl, overlays
 from simulator.render.camera import Camera, frustum_planes
 from simulator.render.hud import Hud, HudState
+from simulator.render.jet import JetPass
 from simulator.render.lights import SpotLight
 from simulator.render.particles import Particles
 from simulator.render.stereo import (
@@ -80,14 +81,18 @@ class Part:
     """A solid piece of the robot (or any prop) for the G-buffer and the shadows.
 
     shape : "box" (unit cube centred on the origin), "cylinder" (unit diameter and length,
-    along z, centred) or "sphere" (unit diameter); model : (4, 4) world transform including the scale, metres;
-    colour : linear rgb albedo; specular : 0..1.
+    along z, centred), "sphere" (unit diameter) or the name of ``mesh``; model : (4, 4) world
+    transform including the scale, metres; colour : linear rgb albedo; specular : 0..1;
+    mesh : (t, 6) float32 position and normal of each triangle corner (counter-clockwise seen
+    from outside) in the unit shape's frame, for a shape of its own: the renderer keeps it
+    under ``shape`` from its first frame on, so one name is one mesh.
     """
 
     shape: str
     model: np.ndarray
     colour: tuple[float, float, float] = (0.8, 0.6, 0.1)
     specular: float = 0.3
+    mesh: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -148,6 +153,11 @@ class RenderSettings:
     fxaa: bool = True
     exposure: float = 1.6
     ambient: tuple[float, float, float] = (0.035, 0.037, 0.04)
+    # light reaching the robot's parts off the lamp-lit rock around them (light_fs.glsl),
+    # linear rgb in the lamps' units: an estimate, not measured: the rock's reflectance (about
+    # 0.3) times the lamps' irradiance on it (about 1.5) times the half of a part's view that
+    # is lit rock, a little warm like the lamps
+    part_bounce: tuple[float, float, float] = (0.24, 0.22, 0.2)
     haze_colour: tuple[float, float, float] = (0.012, 0.012, 0.013)
     haze_density: float = 0.02
     overlay_strength: float = 0.75
@@ -303,10 +313,7 @@ class Renderer:
         self._dynamic = ctx.buffer(reserve=1 << 20, dynamic=True)
         self._emissive_array = ctx.vertex_array(
             self.programs["emissive"], [(self._dynamic, "3f 4f", "in_position", "in_colour")])
-        self._particle_buffer = ctx.buffer(reserve=1 << 20, dynamic=True)
-        self._particle_array = ctx.vertex_array(
-            self.programs["particle"],
-            [(self._particle_buffer, "3f 1f 4f", "in_position", "in_size", "in_colour")])
+        self.jet = JetPass(ctx)
         gl.check_errors(ctx, "renderer set-up")
 
     # --- set-up -----------------------------------------------------------------------------
@@ -323,7 +330,6 @@ class Renderer:
             "copy": gl.program(ctx, fs, "post_fs.glsl", {"FXAA": 0}),
             "anaglyph": gl.program(ctx, fs, "anaglyph_fs.glsl"),
             "emissive": gl.program(ctx, "emissive_vs.glsl", "emissive_fs.glsl"),
-            "particle": gl.program(ctx, "particle_vs.glsl", "particle_fs.glsl"),
             "overlay": gl.program(ctx, "overlay_vs.glsl", "overlay_fs.glsl"),
             "bare": gl.program(ctx, "bare_vs.glsl", "bare_fs.glsl"),
             "edge_mark": gl.program(ctx, "edge_mark_vs.glsl", "edge_mark_fs.glsl"),
@@ -370,6 +376,14 @@ class Renderer:
             self._instances[shape] = self.ctx.buffer(reserve=16 * 1024, dynamic=True)
         self._part_arrays: dict[tuple[str, str], moderngl.VertexArray] = {}
         self._part_counts = {}
+
+    def _add_part_mesh(self, shape: str, rows: np.ndarray) -> None:
+        """Keep the mesh ``rows`` (t, 6) as part shape ``shape`` (see Part.mesh)."""
+        rows = np.ascontiguousarray(rows, dtype=np.float32)
+        if rows.ndim != 2 or rows.shape[1] != 6 or len(rows) == 0 or len(rows) % 3:
+            raise ValueError(f"part mesh {shape!r}: need (3k, 6) corner rows, got {rows.shape}")
+        self._part_meshes[shape] = (self.ctx.buffer(rows.tobytes()), len(rows))
+        self._instances[shape] = self.ctx.buffer(reserve=1024, dynamic=True)
 
     def _part_array(self, program: str, shape: str) -> moderngl.VertexArray:
         key = (program, shape)
@@ -537,6 +551,9 @@ class Renderer:
     def _upload_parts(self, parts: Sequence[Part]) -> None:
         """The parts' instance rows (model matrix, index of the paint) and the frame's palette
         of paints (albedo and specular), which the shading pass looks up by the part's code."""
+        for part in parts:
+            if part.mesh is not None and part.shape not in self._part_meshes:
+                self._add_part_mesh(part.shape, part.mesh)
         unknown = {p.shape for p in parts} - set(self._part_meshes)
         if unknown:
             raise ValueError(f"unknown part shapes {sorted(unknown)}; use {', '.join(self._part_meshes)}")
@@ -820,7 +837,7 @@ class Renderer:
         ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ZERO, moderngl.ONE
         ctx.depth_mask = False
         self._draw_emissive(frame, view, proj, eye)
-        self._draw_particles(frame, t, view, proj)
+        self._draw_particles(frame, t, view, proj, eye)
         ctx.depth_mask = True
         ctx.disable(moderngl.DEPTH_TEST | moderngl.BLEND)
 
@@ -848,6 +865,7 @@ class Renderer:
             self._set(program, "light_colour", colour)
             self._set(program, "light_cone", cone)
         self._set(program, "ambient", tuple(s.ambient))
+        self._set(program, "part_bounce", tuple(s.part_bounce))
 
     def _draw_emissive(self, frame: Frame, view: np.ndarray, proj: np.ndarray, eye: np.ndarray
                        ) -> None:
@@ -875,25 +893,10 @@ class Renderer:
             buffer.orphan(len(raw) * 2)
         buffer.write(raw)
 
-    def _draw_particles(self, frame: Frame, t: _Targets, view: np.ndarray, proj: np.ndarray) -> None:
-        if frame.particles is None:
-            return
-        position, size, colour = frame.particles.draw_arrays()
-        if len(position) == 0:
-            return
-        data = np.hstack([position, size[:, None], colour]).astype(np.float32)
-        self._write_dynamic(self._particle_buffer, data)
-        self.ctx.enable(moderngl.PROGRAM_POINT_SIZE)
-        t.occlusion.use(0)
-        self._set("particle", "depth_tex", 0)
-        self._set("particle", "exposure", self.settings.exposure)
-        self._set("particle", "view", view)
-        self._set("particle", "proj", proj)
-        self._set("particle", "pixels_per_unit", float(proj[1, 1]) * t.size[1] / 2.0)
-        self._set("particle", "viewport_size", (float(t.size[0]), float(t.size[1])))
-        self._set("particle", "softness", 0.15)
-        self._particle_array.render(moderngl.POINTS, vertices=len(data))
-        self.ctx.disable(moderngl.PROGRAM_POINT_SIZE)
+    def _draw_particles(self, frame: Frame, t: _Targets, view: np.ndarray, proj: np.ndarray,
+                        eye: np.ndarray) -> None:
+        if frame.particles is not None:
+            self.jet.draw(frame.particles, t.occlusion, view, proj, t.size, self.settings.exposure, eye)
 
     def _finish(self, t: _Targets, out: moderngl.Framebuffer, viewport: tuple[int, int, int, int]
                 ) -> None:

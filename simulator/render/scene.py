@@ -6,7 +6,14 @@ report, events), keeps the nozzle path for the thread and feeds the particles; f
 it builds a :class:`~simulator.render.renderer.Frame` with the robot's visual shapes at their
 link poses, the robot's lamps and the tunnel's work lights, the drill targets not yet popped,
 the aim ring with the potential adhesion, and the HUD state (statistics from the engine's
-running totals, the requirement panel from the latest evaluation, warnings).
+running totals, the requirement panel from the latest evaluation, warnings, the overlay's
+legend).
+
+The path thread is the trace of the jet on the rock: the points where the jet's axis met the
+surface while spraying, laid on the rock under them and drawn :data:`THREAD_LIFT_M` off the
+concrete as it is now, so it lies on the surface whatever was sprayed since; it breaks where
+the spray was off. "near the rock" warns when the nozzle is closer to the surface it
+points at than :data:`NOZZLE_TOO_CLOSE_M`.
 """
 
 from __future__ import annotations
@@ -18,19 +25,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from simulator import metrics
+from simulator.i18n import N_
 from simulator.render.cameras import Focus
-from simulator.render.hud import HudState, RequirementLine
+from simulator.render.hud import HudState, Legend, RequirementLine
 from simulator.render.lights import BOOM_LIGHT_INTENSITY, WARM_WHITE, SpotLight, tunnel_lights
 from simulator.render.particles import Particles, SprayView
 from simulator.render.renderer import Frame, Part, Target
+from simulator.robot.visual import mesh_triangles
 
 REFERENCE_LUMEN = 10_000.0  # a lamp of this output gets BOOM_LIGHT_INTENSITY (sprayer boom LED)
 SHADOWED_LAMPS = 2  # the brightest lamps of the robot cast shadows (cost: one map each)
 SIGHT_END_M = 0.05  # a sight line to a point on the rock stops this short of it
 _ONE_RAY = np.zeros((1, 2))  # a cast of the cone's axis alone
 PATH_POINTS = 3600  # thread length: the last minute at 60 Hz
-WARNING_TEXT = {"collision": "COLLISION: boom against the rock", "near_rock": "near the rock",
-                "device_lost": "remote lost: spray stopped"}
+THREAD_LIFT_M = 0.02  # the thread floats this far off the surface, so the rock does not hide it
+# Closer than this along the jet the nozzle is too close to the rock, m: docs/concrete.md,
+# "closer than the plateau (0.5 m) the jet's spot is narrower than the passes are apart and lays
+# stripes beyond the sag limit" (the recommended distance is 1-2 m: ACI 506R-16, EFNARC).
+NOZZLE_TOO_CLOSE_M = 0.5
+# In English, as the session records them; the HUD shows them in the station's language.
+WARNING_TEXT = {"collision": N_("COLLISION: boom against the rock"), "near_rock": N_("near the rock"),
+                "device_lost": N_("remote lost: spray stopped")}
 
 
 def load_environment(source: str):
@@ -50,6 +65,15 @@ def load_environment(source: str):
         raise ValueError(f"cannot load environment {source}: {error}") from None
 
 
+def overlay_region(session) -> np.ndarray:
+    """The vertices (n,) bool the thickness overlay judges against the target (where bare rock
+    shows as thin): the scenario's assessed region; none when the scenario names none (the
+    whole surface then counts for the metrics, but nobody is asked to cover it all)."""
+    if session.scenario.assessed_region is None:
+        return np.zeros(session.env.n_vertices, dtype=bool)
+    return session.assessed
+
+
 def quaternion_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation (3, 3) of a unit quaternion (4,) in x-y-z-w order."""
     x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
@@ -58,8 +82,31 @@ def quaternion_matrix(q: np.ndarray) -> np.ndarray:
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
+_UNIT_MESHES: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # see unit_mesh
+
+
+def unit_mesh(name: str, size: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Visual mesh ``name`` at ``size`` fitted into the unit cube: (rows (t, 6) float32,
+    position and normal per corner in the cube, centre (3,) m, extents (3,) m of its box in
+    the visual frame). ``T(centre) @ diag(extents)`` takes the cube back to the visual frame;
+    a normal in the cube is the true one scaled by the extents (the inverse transpose of the
+    fitting), so the renderer's normal matrix of the part's model gives the true normal."""
+    key = (name, tuple(map(float, size)))
+    if key not in _UNIT_MESHES:
+        positions, normals = mesh_triangles(name, key[1])
+        lo, hi = positions.min(axis=0), positions.max(axis=0)
+        centre, extents = (lo + hi) / 2, np.maximum(hi - lo, 1e-6)
+        unit_normals = normals * extents
+        unit_normals /= np.linalg.norm(unit_normals, axis=1, keepdims=True)
+        rows = np.hstack([(positions - centre) / extents, unit_normals]).astype(np.float32)
+        _UNIT_MESHES[key] = (rows, centre, extents)
+    return _UNIT_MESHES[key]
+
+
 def robot_parts(robot) -> list[Part]:
-    """The robot's visual shapes (``robot.spec.visuals``) posed at its links, for drawing."""
+    """The robot's visual shapes (``robot.spec.visuals``) posed at its links, for drawing:
+    each part's model takes its unit shape (a primitive's, or its mesh fitted into the unit
+    cube) to the world, so a part holds the points within 0.5 of its origin on every axis."""
     poses = robot.link_poses()
     parts = []
     for shape in robot.spec.visuals:
@@ -70,6 +117,14 @@ def robot_parts(robot) -> list[Part]:
         local = np.eye(4)
         local[:3, :3] = shape.rotation()
         local[:3, 3] = shape.xyz
+        rgb = tuple(float(c) ** 2 for c in shape.rgba[:3])  # URDF colours are display values
+        if shape.kind == "mesh":
+            rows, centre, extents = unit_mesh(shape.mesh, shape.size)
+            fit = np.diag([*extents, 1.0])
+            fit[:3, 3] = centre
+            parts.append(Part(f"mesh:{shape.mesh}:{':'.join(map(repr, shape.size))}", link @ local @ fit,
+                              rgb, shape.specular, mesh=rows))
+            continue
         if shape.kind == "box":
             scale, kind = shape.size, "box"
         elif shape.kind == "cylinder":
@@ -78,8 +133,7 @@ def robot_parts(robot) -> list[Part]:
         else:
             scale, kind = (2 * shape.size[0],) * 3, "sphere"
         model = link @ local @ np.diag([*scale, 1.0])
-        rgb = tuple(float(c) ** 2 for c in shape.rgba[:3])  # URDF colours are display values
-        parts.append(Part(kind, model, rgb, 0.35))
+        parts.append(Part(kind, model, rgb, shape.specular))
     return parts
 
 
@@ -133,8 +187,9 @@ class SessionView:
         self.particles = Particles(seed=particles_seed)
         nozzle, jet_dir = session.robot.nozzle_pose()
         self.latest = _Latest(np.asarray(nozzle, dtype=np.float64), np.asarray(jet_dir, dtype=np.float64))
-        self.path: deque[tuple[float, float, float]] = deque(maxlen=PATH_POINTS)
-        self.path.append(tuple(self.latest.nozzle))
+        # the thread: (hit point on the bare rock (3,) m, its nearest vertex); None = a break
+        self.trace: deque[tuple[tuple[float, float, float], int] | None] = deque(maxlen=PATH_POINTS)
+        self._vertices = None  # nearest-vertex lookup of the thread's points, built on first use
         self.tunnel_lights = tunnel_lights(session.env)
         self.lo = np.asarray(session.env.seg_lo, dtype=np.float64).min(axis=0)
         self.hi = np.asarray(session.env.seg_hi, dtype=np.float64).max(axis=0)
@@ -157,23 +212,70 @@ class SessionView:
                               np.asarray(result.jet_dir, dtype=np.float64),
                               None if split is None or split.hit_point is None else np.asarray(split.hit_point),
                               spraying)
-        self.path.append(tuple(self.latest.nozzle))
+        if spraying and self.latest.hit is not None:
+            self.trace.append(self._trace_point(self.latest.hit))
+        elif self.trace and self.trace[-1] is not None:
+            self.trace.append(None)
         warnings = []
         robot = result.robot
         if robot is not None and robot.collision:
             warnings.append(WARNING_TEXT["collision"])
-        elif robot is not None and robot.near_rock:
-            warnings.append(WARNING_TEXT["near_rock"])
         if device_lost:
             warnings.append(WARNING_TEXT["device_lost"])
         self.latest.warnings = tuple(warnings)
-        rebound = split.rebound_m3 / split.sprayed_m3 if spraying else 0.0
-        pump_max = max(float(self.session.robot.spec.pump_range_m3h[1]), 1e-6)
-        self.particles.step(self.session.dt, SprayView(
-            nozzle=self.latest.nozzle, jet_dir=self.latest.jet_dir,
-            half_angle_deg=self.session.settings.half_angle_deg, spraying=spraying,
-            hit_point=self.latest.hit, hit_normal=None, rebound_fraction=rebound,
-            flow=min(1.0, self.session.settings.pump_m3h / pump_max)))
+        self.particles.step(self.session.dt, self._spray_view(split, spraying))
+
+    def _spray_view(self, split, spraying: bool) -> SprayView:
+        """The particles' view of the step: the rebound is what bounced off the rock (the
+        split's rebound less what missed it or hit its back), the normal the rock's there."""
+        settings = self.session.settings
+        rebound, normal = 0.0, None
+        if spraying and self.latest.hit is not None:
+            off_rock = split.rebound_m3 - split.missed_m3 - split.blocked_m3
+            rebound = max(off_rock, 0.0) / split.sprayed_m3
+            normal = self.rock_normal(self.latest.hit)
+        return SprayView(
+            nozzle=self.latest.nozzle, jet_dir=self.latest.jet_dir, half_angle_deg=settings.half_angle_deg,
+            spraying=spraying, hit_point=self.latest.hit, hit_normal=normal, rebound_fraction=rebound,
+            pump_m3h=settings.pump_m3h, sigma_ratio=settings.jet_sigma_ratio)
+
+    def _trace_point(self, hit: np.ndarray) -> tuple[tuple[float, float, float], int]:
+        """``hit`` (3,) m moved along the normal onto the bare rock at its nearest vertex (the
+        jet meets the concrete, and its hit point need not lie exactly on the mesh), and that vertex."""
+        env = self.session.env
+        if self._vertices is None:
+            from scipy.spatial import cKDTree
+
+            self._vertices = cKDTree(np.asarray(env.rest_vertices))
+        vertex = int(self._vertices.query(hit)[1])
+        normal = np.asarray(env.rest_normals[vertex], dtype=np.float64)
+        on_rock = hit - normal * float(np.dot(hit - env.rest_vertices[vertex], normal))
+        return tuple(map(float, on_rock)), vertex
+
+    def path(self) -> np.ndarray:
+        """The thread's points (k, 3) m, oldest first, on the surface as it is now (the
+        concrete's thickness plus THREAD_LIFT_M along the rock's normal); a row of nan where
+        the spray was off."""
+        points = np.full((len(self.trace), 3), np.nan)
+        kept = [i for i, point in enumerate(self.trace) if point is not None]
+        if not kept:
+            return points
+        env = self.session.env
+        on_rock = np.array([self.trace[i][0] for i in kept])
+        vertex = np.array([self.trace[i][1] for i in kept])
+        lift = np.asarray(env.thickness)[vertex] + THREAD_LIFT_M
+        points[kept] = on_rock + np.asarray(env.rest_normals)[vertex] * lift[:, None]
+        return points
+
+    def warnings(self) -> tuple[str, ...]:
+        """The HUD's warnings now: the last step's (collision, remote lost) and "near the rock"
+        while the nozzle is closer than NOZZLE_TOO_CLOSE_M to the surface it points at."""
+        warnings = list(self.latest.warnings)
+        collision = WARNING_TEXT["collision"] in warnings
+        distance = self.aim()[1]
+        if not collision and math.isfinite(distance) and distance < NOZZLE_TOO_CLOSE_M:
+            warnings.insert(0, WARNING_TEXT["near_rock"])
+        return tuple(warnings)
 
     def aim(self) -> tuple[float, float, float, np.ndarray | None]:
         """(potential adhesion 0..1, distance m, angle deg, aim point (3,) or None) for the jet now."""
@@ -185,8 +287,7 @@ class SessionView:
             self._aim_cache = (key, (adhesion, distance, angle, point))
         return self._aim_cache[1]
 
-    def clearance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (k,) m of ``points`` (k, 3) to the rest surface, positive inside."""
+    def _rock_cloud(self):
         if self._rock is None:
             from scipy.spatial import cKDTree
 
@@ -194,7 +295,17 @@ class SessionView:
             step = max(1, env.n_vertices // 50_000)  # a sparse cloud is enough for a camera
             vertices = np.asarray(env.rest_vertices)[::step]
             self._rock = (cKDTree(vertices), vertices, np.asarray(env.rest_normals)[::step])
-        tree, vertices, normals = self._rock
+        return self._rock
+
+    def rock_normal(self, point: np.ndarray) -> np.ndarray:
+        """The rest surface's unit normal (3,) nearest ``point`` (3,) m."""
+        tree, _, normals = self._rock_cloud()
+        normal = normals[tree.query(point)[1]]
+        return normal / np.linalg.norm(normal)
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (k,) m of ``points`` (k, 3) to the rest surface, positive inside."""
+        tree, vertices, normals = self._rock_cloud()
         _, nearest = tree.query(points)
         return np.einsum("kj,kj->k", points - vertices[nearest], normals[nearest])
 
@@ -223,7 +334,8 @@ class SessionView:
         return bool(tri[0] < 0)
 
     def hud(self, camera_mode: str = "", paused: bool = False,
-            results: tuple[str, tuple[str, ...]] | None = None) -> HudState:
+            results: tuple[str, tuple[str, ...]] | None = None, overlay: bool = False) -> HudState:
+        """The HUD's state now; ``overlay``: the thickness overlay is shown (its legend too)."""
         session = self.session
         totals = session.engine.totals
         adhesion, distance, angle, point = self.aim()
@@ -237,7 +349,9 @@ class SessionView:
             potential_adhesion=adhesion if point is not None else None,
             distance_m=distance, angle_deg=angle,
             requirements=requirement_lines(session.evaluation),
-            warnings=self.latest.warnings, camera=camera_mode, paused=paused, results=results)
+            warnings=self.warnings(), camera=camera_mode, paused=paused, results=results,
+            legend=Legend(session.scenario.target_thickness_mm, self.tolerance,
+                          session.scenario.assessed_region is not None) if overlay else None)
 
     def frame(self, camera, *, camera_mode: str = "", overlay: bool = True, hud: bool = True,
               paused: bool = False, results: tuple[str, tuple[str, ...]] | None = None, **options) -> Frame:
@@ -252,8 +366,8 @@ class SessionView:
                    zip(session.scenario.targets, popped, strict=True) if not gone]
         return Frame(
             camera=camera, lights=robot_lights(session.robot) + self.tunnel_lights,
-            parts=robot_parts(session.robot), path=np.array(self.path), targets=targets, aim=aim,
+            parts=robot_parts(session.robot), path=self.path(), targets=targets, aim=aim,
             particles=self.particles,
-            hud=self.hud(camera_mode, paused, results) if hud else None, overlay=overlay,
+            hud=self.hud(camera_mode, paused, results, overlay) if hud else None, overlay=overlay,
             target_thickness_m=session.scenario.target_thickness_mm / 1000.0,
             tolerance=self.tolerance, **options)
