@@ -60,6 +60,10 @@ DRIVE_TOLERANCE_M = 0.05  # the carrier has arrived this close to its set-up pos
 LATERAL_TOLERANCE_M = 0.3  # and this close across it, or it backs off and comes again
 APPROACH_M = 5.0  # how far it backs off along the set-up's line
 MAX_APPROACHES = 3  # times at most; then it works from where it stands
+DRIVE_STALL_S = 10.0  # as it does when it gets no nearer its set-up for this long
+STOW_TOLERANCE = 0.05  # rad or m: the boom is folded this close to its transport posture
+STOW_GAIN = 1.5  # 1/s
+STOW_S = 20.0  # longest it folds before it drives anyway
 LOOK_STEP_M = 0.05  # the thickness along a pass is noted at this spacing before it is sprayed
 TOUCH_UP_BELOW = 1.0  # touch-ups spray where a cell's thin end is under this share of the target
 THIN_QUANTILE = 0.2  # a cell's thin end: this quantile of its vertices' thickness
@@ -505,6 +509,9 @@ class Autopilot:
     def _next_station(self) -> None:
         self._approach: np.ndarray | None = None
         self._approaches = 0
+        self._stowed = False
+        self._stow_s = 0.0
+        self._closest, self._drive_s = math.inf, 0.0
         self._station += 1
         self._round = 0
         if self._station >= len(self._stations):
@@ -774,9 +781,31 @@ class Autopilot:
             axes[joint.control] = rate / joint.speed / ratio
         return axes, float(np.linalg.norm(error_p)), angle
 
-    def _drive(self) -> ControlState:
-        """Drive the carrier to the station's pose; then start the first round there."""
+    def _stow(self) -> ControlState | None:
+        """The axes folding the boom into its transport posture before the carrier moves (a
+        boom left reaching for the wall runs into it); None once it is folded, or after
+        STOW_S of trying."""
         robot = self.robot
+        self._stow_s += self.dt
+        q = robot.joint_positions
+        axes, folded = {}, True
+        for joint in robot.spec.joints:
+            error = joint.home - q[joint.name]
+            if not math.isfinite(joint.lower):
+                error = math.remainder(error, 2 * math.pi)
+            folded &= abs(error) < STOW_TOLERANCE
+            axes[joint.control] = max(-1.0, min(1.0, STOW_GAIN * error / joint.speed))
+        return None if folded or self._stow_s > STOW_S else ControlState(axes)
+
+    def _drive(self) -> ControlState:
+        """Fold the boom, drive the carrier to the station's pose; then start the first round
+        there. A carrier that makes no headway (run into the rock) works from where it is."""
+        robot = self.robot
+        if not self._stowed:
+            stow = self._stow()
+            if stow is not None:
+                return stow
+            self._stowed = True
         station = self._stations[self._station].pose
         target = station if self._approach is None else self._approach
         x, y, heading = robot.carrier_pose
@@ -785,7 +814,17 @@ class Autopilot:
         along = float(offset @ forward)
         lateral = float(offset @ np.array([-forward[1], forward[0]]))
         carrier = robot.spec.carrier
+        # headway: the distance left, as it was a while ago
+        self._drive_s += self.dt
+        if abs(along) < self._closest - DRIVE_TOLERANCE_M:
+            self._closest, self._drive_s = abs(along), 0.0
+        if self._drive_s > DRIVE_STALL_S:
+            self._approach = None
+            self._approaches = MAX_APPROACHES
+            along = 0.0
+            lateral = 0.0
         if abs(along) < DRIVE_TOLERANCE_M and abs(robot.carrier_speed) < 0.05:
+            self._closest, self._drive_s = math.inf, 0.0
             if self._approach is not None:
                 self._approach = None  # lined up behind the set-up: now drive onto it
                 return ControlState()
