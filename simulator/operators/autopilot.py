@@ -42,6 +42,7 @@ from simulator.robot.robot import Robot
 
 PART_ORDER = ("left_wall", "right_wall", "crown", "face", "invert")
 CELL_M = 0.25  # chart cell: surface point, normal and thickness are sampled per cell
+INTERPOLATION_POINTS = 8  # vertices of each cell its centre's rest point is interpolated from
 NORMAL_SMOOTH_CELLS = 2  # normals averaged over (2 * 2 + 1)^2 cells: about 1.25 m, above the roughness
 FLAT_CHAINAGE_M = 0.6  # a part spanning less chainage than this (the face) is charted across and up
 TRACK_TOLERANCE_M = 0.15  # the sweep waits while the nozzle is farther than this from its target
@@ -78,7 +79,7 @@ UNREACHABLE = "the autopilot finished; out of the boom's reach from every carrie
 UNREACHED_M2 = 0.05  # less than this left out of reach is not worth a word
 PLACEMENT_LEVELS = 12  # pass lines of each part probed when the carrier's set-up is chosen
 LINE_SAMPLES = 7  # points of each pass line checked for reach from the chosen set-up
-MAX_STATION_SPLITS = 2  # a stretch no one set-up reaches is halved this often at most
+MAX_STATION_SPLITS = 1  # a stretch no one set-up reaches is halved this often at most
 MIN_STATION_M = 1.0  # nor into stretches shorter than this
 WRIST_AND_SLEW = ("boom_slew", "nozzle_rotate", "nozzle_tilt")  # no posture preference
 
@@ -182,8 +183,14 @@ class _Chart:
         # target's speed along the pass would beat with them (a lumpy layer). So the rest point
         # is interpolated linearly at each centre inside the part's vertices; the mean elsewhere.
         if len(vertices) >= 4 and np.ptp(u) > 0 and np.ptp(w) > 0:
+            # a few of each cell's vertices, spread over its members, are enough to interpolate
+            # from (a fine mesh has a hundred in a cell; the triangulation's cost grows with them)
+            kept = np.minimum(counts, INTERPOLATION_POINTS)
+            cell = np.repeat(np.arange(cells), kept)
+            rank = np.arange(len(cell)) - np.repeat(np.cumsum(kept) - kept, kept)
+            pick = order[self.ptr[cell] + rank * counts[cell] // kept[cell]]
             try:
-                centre = LinearNDInterpolator(np.column_stack([u, w]), rest)(
+                centre = LinearNDInterpolator(np.column_stack([u[pick], w[pick]]), rest[pick])(
                     *np.meshgrid(self.u_lo + self.du * np.arange(self.nu),
                                  self.w_lo + self.dw * np.arange(self.nw), indexing="ij"))
             except QhullError:
@@ -448,13 +455,16 @@ class Autopilot:
             part = self.env.region_names[self.env.region_id[parts[c][0]]]
             for w, u_lo, u_hi, _ in levels:
                 along = np.linspace(*self._clip_u(chart, u_lo, u_hi), LINE_SAMPLES)
-                ok = planner.reached(placement.pose, [Target(*self._aim(chart, u, w)) for u in along])
+                # the line's points in turn, each search starting from its neighbour's answer
+                ok = planner.reached(placement.pose, [Target(*self._aim(chart, u, w)) for u in along],
+                                     thorough=False)
                 span = _longest_run(along, ok)
                 if span is not None:
                     # the ends of the reach lie between samples: find them closer
                     step = along[1] - along[0]
                     def reached(u: float, chart: _Chart = chart, w: float = w) -> bool:
-                        return bool(planner.reached(placement.pose, [Target(*self._aim(chart, u, w))])[0])
+                        return bool(planner.reached(placement.pose, [Target(*self._aim(chart, u, w))],
+                                                    thorough=False)[0])
 
                     span = (_edge(reached, span[0], span[0] - step) if span[0] > along[0] else span[0],
                             _edge(reached, span[1], span[1] + step) if span[1] < along[-1] else span[1])

@@ -36,6 +36,7 @@ CARRIER_CLEAR_M = 0.4  # the carrier's side keeps this far from the rock
 PORTAL_CLEAR_M = 0.3  # and its tail this far inside the tunnel's near end
 BACK_STEPS_M = (-1.5, -0.5, 0.5, 1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5, 8.5, 9.5)  # pivot back from the work, m
 LATERAL_STEPS = 7  # offsets across the tunnel tried, from wall to wall
+PATIENCE_POSES = 24  # carrier poses tried without reaching more before the search stops
 # targets this much beyond the boom's horizontal reach or its slew are not searched for
 ENVELOPE_SLACK_M = 0.6
 SLEW_SLACK_DEG = 15.0  # the nozzle head reaches a little beside the boom's plane
@@ -130,9 +131,11 @@ class ReachPlanner:
                     target.position, target.direction, q, self._lower, self._upper, self._pos, self._rot)
         return bool(ok), q
 
-    def reached(self, pose: np.ndarray, targets: list[Target], needed: int = 0) -> np.ndarray:
+    def reached(self, pose: np.ndarray, targets: list[Target], needed: int = 0, thorough: bool = True) -> np.ndarray:
         """(n,) bool: which ``targets`` the nozzle reaches from carrier ``pose``. The search
-        gives up (the rest False) once fewer than ``needed`` could still be reached."""
+        gives up (the rest False) once fewer than ``needed`` could still be reached; not
+        ``thorough``, it tries fewer starting postures (to compare carrier poses quickly)."""
+        starts = self._starts if thorough else self._starts[:1]
         out = np.zeros(len(targets), dtype=bool)
         self.probe.set_carrier_pose(*pose)
         pivot, _ = self.probe.link_pose(self.probe.pivot_link)
@@ -150,7 +153,7 @@ class ReachPlanner:
                 slew = math.degrees(math.acos(min(1.0, max(-1.0, float(offset @ forward) / distance))))
                 if slew > self._slew_deg + SLEW_SLACK_DEG:
                     continue
-            for start in ([q] if q is not None else []) + self._starts:
+            for start in ([q] if q is not None else []) + starts:
                 out[i], found = self.solve(pose, target, start)
                 if out[i]:
                     q = found  # neighbouring targets start from here (fewer steps)
@@ -192,19 +195,25 @@ class ReachPlanner:
         self._lower, self._upper = self._limits[COMFORT_SHARE]
         try:
             for _, _, pose, lateral, back in candidates:
-                reached = self.reached(pose, targets, len(targets))
+                reached = self.reached(pose, targets, len(targets), thorough=False)
                 if reached.all():
                     return Placement(pose, reached, lateral, back)
         finally:
             self._lower, self._upper = self._limits[LIMIT_SHARE]
         best: Placement | None = None
+        since = 0
         for _, _, pose, lateral, back in candidates:
             needed = 1 if best is None else int(best.reached.sum()) + 1
-            reached = self.reached(pose, targets, needed)
+            reached = self.reached(pose, targets, needed, thorough=False)
+            since += 1
             if best is None or reached.sum() > best.reached.sum():
-                best = Placement(pose, reached, lateral, back)
+                best, since = Placement(pose, reached, lateral, back), 0
                 if best.complete:
                     break
+            if since >= PATIENCE_POSES:
+                break  # the poses are tried nearest first: farther ones seldom do better
+        if best is not None:  # what the chosen pose reaches, searched thoroughly
+            best.reached = self.reached(best.pose, targets)
         return best
 
     def _room(self, station: float, centre: np.ndarray, right: np.ndarray) -> tuple[float, float] | None:

@@ -31,7 +31,7 @@ from tests.lms import factories
 pytestmark = pytest.mark.slow
 
 SEED = 1
-SESSION_S = 24.0  # the autopilot starts spraying at about 19 s
+SESSION_S = 31.0  # the autopilot starts spraying at about 26 s (it backs to its set-up first)
 _RECORDINGS: dict[str, dict] = {}
 
 

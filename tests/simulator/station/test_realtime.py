@@ -7,6 +7,8 @@ scene and cameras."""
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 
 from simulator.controls.state import ControlState
@@ -42,6 +44,7 @@ class CountingSession:
     """Fixed steps of DT; ends itself at ``end_s``; remembers the wall time of each step."""
 
     env = assessed = None
+    scenario = SimpleNamespace(assessed_region="left_wall")  # what the thickness overlay judges
 
     def __init__(self, clock: Clock, end_s: float) -> None:
         self.dt, self.steps, self.clock, self.end_s = DT, 0, clock, end_s
