@@ -455,16 +455,13 @@ class Autopilot:
             part = self.env.region_names[self.env.region_id[parts[c][0]]]
             for w, u_lo, u_hi, _ in levels:
                 along = np.linspace(*self._clip_u(chart, u_lo, u_hi), LINE_SAMPLES)
-                # the line's points in turn, each search starting from its neighbour's answer
-                ok = planner.reached(placement.pose, [Target(*self._aim(chart, u, w)) for u in along],
-                                     thorough=False)
+                ok = planner.reached(placement.pose, [Target(*self._aim(chart, u, w)) for u in along])
                 span = _longest_run(along, ok)
                 if span is not None:
                     # the ends of the reach lie between samples: find them closer
                     step = along[1] - along[0]
                     def reached(u: float, chart: _Chart = chart, w: float = w) -> bool:
-                        return bool(planner.reached(placement.pose, [Target(*self._aim(chart, u, w))],
-                                                    thorough=False)[0])
+                        return bool(planner.reached(placement.pose, [Target(*self._aim(chart, u, w))])[0])
 
                     span = (_edge(reached, span[0], span[0] - step) if span[0] > along[0] else span[0],
                             _edge(reached, span[1], span[1] + step) if span[1] < along[-1] else span[1])

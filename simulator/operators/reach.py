@@ -195,7 +195,8 @@ class ReachPlanner:
         self._lower, self._upper = self._limits[COMFORT_SHARE]
         try:
             for _, _, pose, lateral, back in candidates:
-                reached = self.reached(pose, targets, len(targets), thorough=False)
+                # the search stops at the first target missed, so each pose costs little
+                reached = self.reached(pose, targets, len(targets))
                 if reached.all():
                     return Placement(pose, reached, lateral, back)
         finally:
