@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
+import json
 import signal
 import socket
+import ssl
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -71,3 +75,36 @@ def job_worker(env: dict[str, str], log_path: Path) -> Iterator[subprocess.Popen
             worker.kill()
             raise
     assert worker.returncode == 0, f"the job worker exited with {worker.returncode}:\n" + log_path.read_text()
+
+
+class PageSocket(threading.Thread):
+    """A browser page's websocket (``url``, ws or wss; the student's attempt page, the
+    instructor's monitor), logged in by ``session_key``, collecting every frame it gets and
+    reconnecting when the server goes away."""
+
+    def __init__(self, url: str, origin: str, session_key: str, tls: ssl.SSLContext | None = None) -> None:
+        super().__init__(daemon=True)
+        self.url, self.origin, self.session_key, self.tls = url, origin, session_key, tls
+        self.frames: list[dict] = []
+        self.stopping = threading.Event()
+
+    def run(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+        from websockets.sync.client import connect
+
+        while not self.stopping.is_set():
+            try:
+                with connect(self.url, origin=self.origin, ssl=self.tls, proxy=None, open_timeout=5,
+                             additional_headers={"Cookie": f"sessionid={self.session_key}"}) as ws:
+                    while not self.stopping.is_set():
+                        with contextlib.suppress(TimeoutError):
+                            self.frames.append(json.loads(ws.recv(timeout=0.5)))
+            except (OSError, ConnectionClosed, TimeoutError):
+                time.sleep(0.3)
+
+    def of(self, kind: str) -> list[dict]:
+        return [frame for frame in list(self.frames) if frame.get("type") == kind]
+
+    def close(self) -> None:
+        self.stopping.set()
+        self.join(timeout=10)

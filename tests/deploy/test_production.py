@@ -31,7 +31,6 @@ import ssl
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 import urllib.error
 import urllib.parse
@@ -40,12 +39,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from websockets.exceptions import ConnectionClosed
-from websockets.sync.client import connect
 
 from tests.deploy.envfile import read_env_file
 from tests.e2e.test_stations import SETUP
-from tests.live_server import ROOT, free_port
+from tests.live_server import ROOT, PageSocket, free_port
 
 pytestmark = pytest.mark.slow
 
@@ -172,34 +169,6 @@ class Browser:
         token = re.search(r'name="csrfmiddlewaretoken" value="([^"]+)"', page).group(1)
         body = urllib.parse.urlencode({"csrfmiddlewaretoken": token, "station": station}).encode()
         self.open(f"{path}launch/", body, referer=self.base + path)
-
-
-class PageSocket(threading.Thread):
-    """The attempt page's websocket (wss, through nginx), collecting every frame."""
-
-    def __init__(self, url: str, origin: str, session_key: str, tls: ssl.SSLContext) -> None:
-        super().__init__(daemon=True)
-        self.url, self.origin, self.session_key, self.tls = url, origin, session_key, tls
-        self.frames: list[dict] = []
-        self.stopping = threading.Event()
-
-    def run(self) -> None:
-        while not self.stopping.is_set():
-            try:
-                with connect(self.url, origin=self.origin, ssl=self.tls, proxy=None, open_timeout=5,
-                             additional_headers={"Cookie": f"sessionid={self.session_key}"}) as ws:
-                    while not self.stopping.is_set():
-                        with contextlib.suppress(TimeoutError):
-                            self.frames.append(json.loads(ws.recv(timeout=0.5)))
-            except (OSError, ConnectionClosed, TimeoutError):
-                time.sleep(0.3)
-
-    def of(self, kind: str) -> list[dict]:
-        return [frame for frame in list(self.frames) if frame.get("type") == kind]
-
-    def close(self) -> None:
-        self.stopping.set()
-        self.join(timeout=10)
 
 
 def fetch(url: str, tls: ssl.SSLContext, *, data: bytes | None = None) -> tuple[int, dict[str, str], bytes]:

@@ -36,11 +36,9 @@ import uuid
 from pathlib import Path
 
 import pytest
-from websockets.exceptions import ConnectionClosed
-from websockets.sync.client import connect
 
 from simulator.station import protocol
-from tests.live_server import ROOT, daphne, free_port, job_worker
+from tests.live_server import ROOT, PageSocket, daphne, free_port, job_worker
 
 pytestmark = pytest.mark.slow
 
@@ -233,36 +231,6 @@ class Station:
         return sorted(p for p in root.iterdir() if p.is_dir() and p.name != "failed") if root.is_dir() else []
 
 
-class Watcher(threading.Thread):
-    """A browser page's websocket (the student's attempt page, the instructor's monitor),
-    collecting every frame it gets, reconnecting when the server goes away."""
-
-    def __init__(self, server: Server, path: str, session_key: str) -> None:
-        super().__init__(daemon=True)
-        self.server, self.path, self.session_key = server, path, session_key
-        self.frames: list[dict] = []
-        self.stopping = threading.Event()
-
-    def run(self) -> None:
-        while not self.stopping.is_set():
-            try:
-                with connect(f"ws://127.0.0.1:{self.server.port}{self.path}", origin=self.server.url,
-                             additional_headers={"Cookie": f"sessionid={self.session_key}"}, proxy=None,
-                             open_timeout=5) as socket_:
-                    while not self.stopping.is_set():
-                        with contextlib.suppress(TimeoutError):
-                            self.frames.append(json.loads(socket_.recv(timeout=0.5)))
-            except (OSError, ConnectionClosed, TimeoutError):
-                time.sleep(0.3)
-
-    def of(self, kind: str) -> list[dict]:
-        return [frame for frame in list(self.frames) if frame.get("type") == kind]
-
-    def close(self) -> None:
-        self.stopping.set()
-        self.join(timeout=10)
-
-
 class Proxy(threading.Thread):
     """A TCP relay between the station and the server whose connections the test can cut:
     a network drop that the server sees as a closed socket and the station as a lost link."""
@@ -359,10 +327,11 @@ def test_an_attempt_started_in_the_browser_runs_live_and_is_graded_once(tmp_path
     try:
         station.start()
         server.wait_station("a", online=True)
-        monitor = Watcher(server, "/ws/monitor/", server.world["a"]["instructor"])
+        monitor = PageSocket(f"ws://127.0.0.1:{server.port}/ws/monitor/", server.url, server.world["a"]["instructor"])
         monitor.start()
         attempt_id = server.launch("a")
-        student = Watcher(server, f"/ws/attempts/{attempt_id}/", server.world["a"]["student"])
+        student = PageSocket(f"ws://127.0.0.1:{server.port}/ws/attempts/{attempt_id}/", server.url,
+                             server.world["a"]["student"])
         student.start()
         assert server.wait_status(attempt_id, {"finished", "verified"}) in ("finished", "verified")
         # the worker replays the uploaded session log: the attempt counts once it is verified
