@@ -161,6 +161,14 @@ def stop_sentence(stopped: str) -> str:
     return stopped[:1].upper() + stopped[1:]
 
 
+def _rounded(value: float, places: int) -> str:
+    """``value`` to ``places`` decimals in the active language's format, rounded as Python's
+    ``format`` rounds it (the English summary is written with f-strings): Django's
+    ``number_format`` cuts a float's digits off rather than rounding them, so 0.55 s would read
+    0.5 here and 0.6 in the stored summary."""
+    return number_format(round(value, places), places)
+
+
 def verification_summary(verification) -> str:
     """What the replay of an attempt found (an ``assignments.models.Verification``), in the
     active language: made again from the record's figures, as ``assignments.verification``
@@ -173,7 +181,7 @@ def verification_summary(verification) -> str:
                  else _("and reproduced every statistic the station reported"))
         text = _("The server replayed the %(steps)s steps (%(session)s s) of the session log in %(replay)s s %(found)s.") % {
             "steps": number_format(verification.steps, force_grouping=True),
-            "session": number_format(verification.session_s, 0), "replay": number_format(verification.replay_s, 1),
+            "session": _rounded(verification.session_s, 0), "replay": _rounded(verification.replay_s, 1),
             "found": found}
         return text + (" " + _("The log was recorded by another build: %(build)s.") % {"build": other} if other else "")
     if verification.differences:

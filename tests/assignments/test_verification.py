@@ -109,6 +109,10 @@ def test_an_honest_attempt_verifies_counts_and_queues_its_report_and_the_course_
     assert "reproduced every statistic the station reported and its thickness field" in verification.summary
     # the pages and the report say it again in the reader's language, in English word for word
     assert verification_summary(verification) == verification.summary
+    for replay_s in (0.55, 0.45, 1.25, 2.05, 0.5500001):  # half-way times read as the stored summary has them
+        verification.replay_s = replay_s
+        assert f" in {replay_s:.1f} s " in verification_summary(verification)
+    verification.refresh_from_db()
     with translation.override("sv"):
         assert "och återskapade varje statistikvärde stationen rapporterade och dess tjockleksfält" in (
             verification_summary(verification))
