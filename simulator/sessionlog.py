@@ -20,8 +20,9 @@ session, so a verifier can replay the stretches between them side by side; ``END
 on a clean close) holds the step count, why the session stopped, its final statistics and the
 SHA-256 of every byte before it. A writer flushes a block every ``block_steps`` steps, so a station that crashes loses at most that many steps: the reader
 returns everything up to the last complete block and reports the log incomplete. A checksum
-that fails anywhere but in a torn last block means the file was altered, and reading stops
-with :class:`LogError`. The checksums show corruption, not authorship: the LMS trusts an
+that fails anywhere but in a torn last block means the file was altered, as does a record that
+runs past the end of a log which ends with its end record (a closed log has no torn block), and
+reading stops with :class:`LogError`. The checksums show corruption, not authorship: the LMS trusts an
 attempt because replaying its log reproduces the statistics the station reported.
 """
 
@@ -50,6 +51,9 @@ _HEAD, _STEP, _CKPT, _END = b"HEAD", b"STEP", b"CKPT", b"END_"
 BLOCK_STEPS = 60
 # Bound on one record's payload so a corrupt length cannot make the reader allocate gigabytes.
 _MAX_PAYLOAD = 64 * 1024 * 1024
+# How far from a log's end its end record is looked for (it holds the final statistics as
+# compressed JSON: a few kilobytes)
+_END_SEARCH_BYTES = 1024 * 1024
 
 
 class LogError(ValueError):
@@ -212,6 +216,10 @@ class LogReader:
             raise LogError(f"{self.path}: damaged record at byte {start}")
         payload = self._file.read(length)
         if len(payload) < length:
+            if self._closed():
+                # a log that closed cleanly has no torn record: this one's length was altered
+                raise LogError(f"{self.path}: the record at byte {start} claims {length:,} bytes, "
+                               f"more than the log holds (altered)")
             self.problem = f"the log ends inside a record at byte {start} (the session did not close)"
             return None
         if zlib.crc32(payload, zlib.crc32(frame[:12])) != crc:
@@ -223,6 +231,24 @@ class LogReader:
         self._digest.update(frame)
         self._digest.update(payload)
         return tag, count, payload, digest_before
+
+    def _closed(self) -> bool:
+        """Whether the file ends with an intact end record: the one a clean close writes last,
+        found from the file's end (an END tag whose frame runs exactly to the end of the file
+        and whose checksum holds)."""
+        size = os.fstat(self._file.fileno()).st_size
+        tail_from = max(len(SIGNATURE), size - _END_SEARCH_BYTES)
+        with open(self.path, "rb") as file:
+            file.seek(tail_from)
+            tail = file.read()
+        at = len(tail)
+        while (at := tail.rfind(_END, 0, at)) >= 0:
+            if at + _FRAME.size <= len(tail):
+                _, count, length, crc = _FRAME.unpack(tail[at:at + _FRAME.size])
+                payload = tail[at + _FRAME.size:]
+                if len(payload) == length and zlib.crc32(payload, zlib.crc32(tail[at:at + 12])) == crc:
+                    return True
+        return False
 
     def __iter__(self) -> Iterator[ControlState]:
         return self.controls()

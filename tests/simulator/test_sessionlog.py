@@ -110,6 +110,23 @@ def test_a_flipped_byte_is_caught(tmp_path):
         list(read_log(path)[1])
 
 
+def test_a_flipped_byte_in_a_records_length_is_caught_not_taken_for_a_crash(tmp_path):
+    """A longer length makes the record run past the end of the file, as a torn last block
+    would; but a log that closed has no torn block."""
+    path = tmp_path / "a.soelog"
+    _write(path, _controls(100))
+    data = bytearray(path.read_bytes())
+    offset, _, _, _ = [f for f in _frames(bytes(data)) if f[1] == b"STEP"][3]
+    data[offset + 9] ^= 0xFF  # the second byte of the payload length
+    path.write_bytes(bytes(data))
+    with pytest.raises(LogError, match="more than the log holds"):
+        list(read_log(path)[1])
+    # the same record torn by a crash (the file ends inside it, no end record) still reads
+    path.write_bytes(bytes(data[:offset + 16 + 5]))
+    _, controls = read_log(path)
+    assert len(list(controls)) == 30
+
+
 def test_a_rewritten_block_with_a_fresh_checksum_is_caught(tmp_path):
     """Replacing the controls of a block and recomputing its CRC breaks the content hash."""
     path = tmp_path / "a.soelog"
