@@ -17,12 +17,17 @@ the nozzle is, the rock in front of it and how thick the concrete already is. Th
    small overfill), each pass starts with a run-in so the jet opens only at that speed, and
    the spray is off where the concrete has reached the target.
 4. **Touch-ups**: later rounds go over the thin stretches of the lines that have thin patches
-   only, in short bursts, until the region's coverage reaches the goal; then it presses
-   ``end``. A pass the boom cannot reach from the set-up is given up after ``STALL_S``.
+   only, in short bursts with the pump turned down, until the region's coverage reaches the
+   goal; then it sets the pump back and presses ``end``. Where the boom does not get to a
+   pass's start, the start moves along the pass until it does; a pass stuck at its end ends
+   there; one the boom cannot follow at all is given up after ``STALL_S``.
 
 Joint speeds come from damped least squares on the nozzle's Jacobian (position and jet
-direction; links near the rock pushed away from it; the redundant joints pulled towards a low,
-compact boom posture), scaled into the axes' [-1, 1].
+direction; links near the rock pushed away from it; the redundant joints pulled towards the
+reach planner's solution for the target, solved from the last one, else a low, compact boom
+posture), in shares of each joint's top speed and scaled into the axes' [-1, 1]; a joint is
+slowed near a limit only while it moves towards it, and where the joints are at their top
+speed the pass is followed slower rather than let the nozzle fall off its line.
 :class:`AutopilotParams` holds the technique and the deliberate faults (distance error, angle
 error, erratic path, top-down order) that make the demo student who fails.
 :class:`AutopilotOperator` is the autopilot as an :class:`~simulator.operators.Operator`,
@@ -49,6 +54,9 @@ TRACK_TOLERANCE_M = 0.15  # the sweep waits while the nozzle is farther than thi
 TRACK_TOLERANCE_DEG = 8.0
 ARRIVED_M = 0.1  # a transit ends this close to the start of the pass
 SETTLE_S = 1.0  # or, this long after it could have arrived, within the sweep's tolerance
+CREEP_AFTER_S = 2.0  # not there this long after it could have arrived: the start moves along
+CREEP_M_S = 0.2  # at this speed
+CREEP_END_M = 0.25  # and a pass stuck this near its end (or past it) ends there
 TRANSIT_SPEED_M_S = 0.8  # nozzle speed between passes, spray off
 POSITION_GAIN = 5.0  # 1/s, task-space feedback on the nozzle position
 ORIENTATION_GAIN = 3.0  # 1/s, on the jet direction
@@ -67,7 +75,9 @@ STOW_GAIN = 1.5  # 1/s
 STOW_S = 20.0  # longest it folds before it drives anyway
 LOOK_STEP_M = 0.05  # the thickness along a pass is noted at this spacing before it is sprayed
 TOUCH_UP_BELOW = 1.0  # touch-ups spray where a cell's thin end is under this share of the target
-THIN_QUANTILE = 0.2  # a cell's thin end: this quantile of its vertices' thickness
+# a cell's thin end: this quantile of its vertices' thickness, in the first touch-up round,
+# then the next ones: each round looks closer, for the few thin vertices the last one left
+THIN_QUANTILES = (0.2, 0.1, 0.0)
 SWEEP_ACCEL_M_S2 = 2.0  # how fast the sweep picks up speed at the start of a pass
 EDGE_OVERRUN_M = 0.05  # the spray runs this far past the region's edges (below the jet's spot radius:
 #                       the edge gets most of a full layer, little lands beyond it)
@@ -93,6 +103,9 @@ class AutopilotParams:
                         oscillating jet's spot at the optimum distance)
     min_sweep_m_s, max_sweep_m_s : nozzle speed along a pass, m/s
     max_touch_up_m_s  : top nozzle speed in the touch-up rounds, m/s
+    touch_up_pump_share : the pump turned down to this share of the working rate for the
+                        touch-up rounds (the passes lay thinner: at the top speed a full-rate
+                        pass lays about three quarters of a 50 mm layer)
     overfill          : aim this share above the target so the thin spots reach it
     expected_adhesion : share of the concrete assumed to stick, for the sweep speed
     coverage_goal     : stop once this share of the region's area has the target thickness
@@ -117,7 +130,8 @@ class AutopilotParams:
     min_sweep_m_s: float = 0.15
     max_sweep_m_s: float = 0.9
     max_touch_up_m_s: float = 0.9
-    overfill: float = 0.3
+    touch_up_pump_share: float = 0.5
+    overfill: float = 0.2
     expected_adhesion: float = 0.9
     coverage_goal: float = 0.92
     max_rounds: int = 4
@@ -134,9 +148,10 @@ class AutopilotParams:
     @classmethod
     def sloppy(cls, seed: int = 0) -> AutopilotParams:
         """A beginner: too far away, off perpendicular, wandering, spraying top-down, with the
-        oscillation left on at any sweep speed, and no going back over the thin spots."""
+        oscillation left on at any sweep speed, laying it on thick for fear of thin spots, and
+        no going back over them."""
         return cls(distance_error_m=0.7, angle_error_deg=20.0, erratic=0.6, top_down=True, oscillate=True,
-                   max_rounds=1, seed=seed)
+                   overfill=0.45, max_rounds=1, seed=seed)
 
 
 class _Chart:
@@ -230,26 +245,26 @@ class _Chart:
         return [(i0, j0), (i1, j0), (i0, j1), (i1, j1)], [(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b]
 
     def thin(self, thickness: np.ndarray, w: float, u_lo: float, u_hi: float,
-             below_m: float) -> tuple[float, float] | None:
-        """The stretch (u_lo, u_hi) of the pass line at ``w`` that holds its thin patches (under
-        ``below_m``), or None where it has none."""
+             below_m: float, quantile: float) -> tuple[float, float] | None:
+        """The stretch (u_lo, u_hi) of the pass line at ``w`` that holds its thin patches (a
+        cell's ``quantile`` under ``below_m``), or None where it has none."""
         along = np.arange(u_lo, u_hi + CELL_M / 2, CELL_M / 2)
-        thin = [u for u in along if self.thickness(thickness, u, w, low=True) < below_m]
+        thin = [u for u in along if self.thickness(thickness, u, w, low=quantile) < below_m]
         if not thin:
             return None
         return max(u_lo, thin[0] - CELL_M), min(u_hi, thin[-1] + CELL_M)
 
-    def thickness(self, thickness: np.ndarray, u: float, w: float, low: bool = False) -> float:
+    def thickness(self, thickness: np.ndarray, u: float, w: float, low: float | None = None) -> float:
         """Concrete thickness around (u, w), m, from the per-vertex ``thickness`` (n,): bilinear
-        over the cells' mean thickness, or with ``low`` over their thin end (the
-        ``THIN_QUANTILE`` of their vertices: where a patch falls short of the target)."""
+        over the cells' mean thickness, or with ``low`` over their thin end (that quantile of
+        their vertices: where a patch falls short of the target)."""
         cells, weights = self._bilinear(u, w)
         total = 0.0
         for (i, j), weight in zip(cells, weights, strict=True):
             ci, cj = self._cell_of[i, j]
             c = ci * self.nw + cj
             values = thickness[self.members[self.ptr[c]:self.ptr[c + 1]]]
-            total += weight * float(np.quantile(values, THIN_QUANTILE) if low else values.mean())
+            total += weight * float(np.quantile(values, low) if low is not None else values.mean())
         return total
 
     def _rest(self, u: float, w: float) -> tuple[np.ndarray, np.ndarray]:
@@ -283,6 +298,9 @@ class _Station:
     charts: list[_Chart]
     reach: list[list[tuple[float, float] | None]]
     sprayed: np.ndarray  # the parts' vertices within those stretches
+    # for each line reached, how far beyond each end of its stretch the boom reaches too (the
+    # room for the run-ins, RUN_IN_M at most; none where the stretch ends at the reach's limit)
+    run_in: list[list[tuple[float, float]]]
 
 
 def _longest_run(along: np.ndarray, ok: np.ndarray) -> tuple[float, float] | None:
@@ -350,7 +368,12 @@ class Autopilot:
         self.env = env
         self.params = params or AutopilotParams()
         self.target_m = float(target_thickness_m)
-        self.flow_m3s = pump_m3h / 3600.0
+        # the pump: the working rate for the layer, turned down for touch-ups by the buttons (one
+        # step of the remote's detent a press), so the pump's setting is known from the presses
+        self.working_pump_m3h = float(pump_m3h)
+        self._pump_m3h = float(pump_m3h)
+        self._pump_range = robot.spec.pump_range_m3h
+        self._pump_pressed = False
         self.dt = dt
         model = model or AdhesionModel()
         base = self.params.standoff_m if self.params.standoff_m is not None else model.optimum_distance_m
@@ -364,6 +387,7 @@ class Autopilot:
         self._u_min = float(env.chainage.min()) + FACE_CLEAR_M
         self._u_max = float(env.chainage.max()) - FACE_CLEAR_M
         self.unreachable: list[str] = []
+        self._planner = None
         self._unreached: dict[str, tuple[float, float, float]] = {}
         self._stations = self._plan_stations()
         # what no set-up reaches, part by part: "left_wall: 2.3 m² at chainage 0.5-2.1 m"
@@ -382,6 +406,8 @@ class Autopilot:
         self._transit_from: np.ndarray | None = None
         self._previous_target: np.ndarray | None = None
         self._toggle_oscillation = False
+        self._posture_reference: np.ndarray | None = None
+        self._ratio = 1.0  # how far the last step's joint rates were over the joints' top speeds
         self._next_station()
 
     @property
@@ -401,12 +427,15 @@ class Autopilot:
         count = max(1, math.ceil((hi - lo) / params.station_length_m - 1e-9))
         edges = np.linspace(lo, hi, count + 1)
         planner = ReachPlanner(self.robot, env)
+        stations: list[_Station] = []
         try:
-            stations: list[_Station] = []
             for a, b in zip(edges[:-1], edges[1:], strict=True):
                 stations += self._place(planner, a, b, splits=MAX_STATION_SPLITS)
-        finally:
+        except BaseException:
             planner.close()
+            raise
+        # kept: the live tracker takes its posture from the planner's solutions (see _reference)
+        self._planner = planner
         return stations
 
     def _parts(self, a: float, b: float) -> list[np.ndarray]:
@@ -450,8 +479,9 @@ class Autopilot:
             return []
         # each pass line is sprayed over the stretch the boom reaches from the set-up
         reach: list[list[tuple[float, float] | None]] = []
+        run_in: list[list[tuple[float, float]]] = []
         for c, (chart, levels) in enumerate(zip(charts, lines, strict=True)):
-            spans = []
+            spans, rooms = [], []
             part = self.env.region_names[self.env.region_id[parts[c][0]]]
             for w, u_lo, u_hi, _ in levels:
                 along = np.linspace(*self._clip_u(chart, u_lo, u_hi), LINE_SAMPLES)
@@ -465,6 +495,13 @@ class Autopilot:
 
                     span = (_edge(reached, span[0], span[0] - step) if span[0] > along[0] else span[0],
                             _edge(reached, span[1], span[1] + step) if span[1] < along[-1] else span[1])
+                    # the run-ins: where the stretch is the whole line, as far past its ends as
+                    # the boom reaches (at a line's end the carrier's set-up may not reach on)
+                    rooms.append(tuple(
+                        self._run_in_room(chart, reached, end, sign) if end == line_end else 0.0
+                        for end, line_end, sign in ((span[0], along[0], -1.0), (span[1], along[-1], 1.0))))
+                else:
+                    rooms.append((0.0, 0.0))
                 spans.append(span)
                 missing = float(along[-1] - along[0]) - (0.0 if span is None else span[1] - span[0])
                 if missing > 1e-6 and chart.along_tunnel:
@@ -474,6 +511,7 @@ class Autopilot:
                 elif missing > 1e-6:
                     self._missed(part, missing * self.params.pass_spacing_m, a, b)
             reach.append(spans)
+            run_in.append(rooms)
         if all(span is None for spans in reach for span in spans):
             return []  # nothing of it within reach from here (noted above)
         # the vertices the passes spray: near a line, within the stretch of it reached (all of
@@ -489,7 +527,17 @@ class Autopilot:
             lo = np.array([span[0] if span else np.inf for span in spans])[nearest]
             hi = np.array([span[1] if span else -np.inf for span in spans])[nearest]
             sprayed.append(vertices[(chart._u >= lo - EDGE_OVERRUN_M) & (chart._u <= hi + EDGE_OVERRUN_M)])
-        return [_Station(placement.pose, parts, charts, reach, np.concatenate(sprayed))]
+        return [_Station(placement.pose, parts, charts, reach, np.concatenate(sprayed), run_in)]
+
+    def _run_in_room(self, chart: _Chart, reached, end: float, sign: float) -> float:
+        """How far past ``end`` of a line (towards ``sign``) the boom reaches, RUN_IN_M at most
+        (and not beyond the tunnel's ends)."""
+        far = end + sign * RUN_IN_M
+        if chart.along_tunnel:
+            far = min(max(far, self._u_min), self._u_max)
+        if abs(far - end) < 1e-9 or reached(far):
+            return abs(far - end)
+        return abs(_edge(reached, end, far) - end)
 
     def _missed(self, part: str, area_m2: float, a: float, b: float) -> None:
         """Note ``area_m2`` of ``part`` between chainages ``a`` and ``b`` as out of reach."""
@@ -514,6 +562,7 @@ class Autopilot:
         return math.sqrt(max(reach**2 - max(lateral - self.standoff_m, 0.0) ** 2, 1.0))
 
     def _next_station(self) -> None:
+        self._posture_reference = None
         self._approach: np.ndarray | None = None
         self._approaches = 0
         self._stowed = False
@@ -523,6 +572,7 @@ class Autopilot:
         self._round = 0
         if self._station >= len(self._stations):
             self.phase = "done"
+            self.close()
             return
         self.phase = "drive"
 
@@ -530,22 +580,23 @@ class Autopilot:
         params = self.params
         station = self._stations[self._station]
         passes: list[_Pass] = []
-        for chart, spans in zip(station.charts, station.reach, strict=True):
-            levels = [(w, *span) for (w, _, _, _), span in zip(chart.levels(params.pass_spacing_m), spans, strict=True)
-                      if span is not None]
+        for chart, spans, rooms in zip(station.charts, station.reach, station.run_in, strict=True):
+            levels = [(w, *span, *room) for (w, _, _, _), span, room
+                      in zip(chart.levels(params.pass_spacing_m), spans, rooms, strict=True) if span is not None]
             if params.top_down:
                 levels = levels[::-1]
-            for w, u_lo, u_hi in levels:
+            for w, reach_lo, reach_hi, room_lo, room_hi in levels:
+                u_lo, u_hi = reach_lo, reach_hi
                 if self._round > 0:
                     # touch-ups go over the thin stretch of a line only, and skip the lines done
-                    stretch = chart.thin(self.env.thickness, w, u_lo, u_hi, self._touch_up_below)
+                    stretch = chart.thin(self.env.thickness, w, u_lo, u_hi, self._touch_up_below,
+                                         THIN_QUANTILES[min(self._round, len(THIN_QUANTILES)) - 1])
                     if stretch is None:
                         continue
                     u_lo, u_hi = stretch
-                # back and forth: each pass starts at the end where the last one finished
-                ends = (u_lo - RUN_IN_M, u_hi + RUN_IN_M)
-                if chart.along_tunnel:
-                    ends = (max(ends[0], self._u_min), min(ends[1], self._u_max))
+                # back and forth: each pass starts at the end where the last one finished; its
+                # run-ins as long as the boom reaches past the stretch
+                ends = (max(u_lo - RUN_IN_M, reach_lo - room_lo), min(u_hi + RUN_IN_M, reach_hi + room_hi))
                 u_from, u_to = ends if len(passes) % 2 == 0 else ends[::-1]
                 passes.append(_Pass(chart, w, u_from, u_to, u_lo - EDGE_OVERRUN_M, u_hi + EDGE_OVERRUN_M))
         self._passes = passes
@@ -573,6 +624,10 @@ class Autopilot:
         """The controls for this step."""
         self._time += self.dt
         if self.phase == "done":
+            button = self._pump_button(self.working_pump_m3h)
+            if button is not None or self._pump_pressed:
+                # the pump back at its working rate before the session ends, a press every other step
+                return ControlState(buttons=self._press_pump(button))
             if not self._ended:
                 self._ended = True
                 self.done = True
@@ -588,6 +643,9 @@ class Autopilot:
             self._toggle_oscillation = False
         current = self._passes[self._pass]
         spray = False
+        pump = self._pump_button(self._round_pump_m3h)
+        if self.phase == "transit" and (pump is not None or self._pump_pressed):
+            buttons |= self._press_pump(pump)  # the pump set for the round between passes
         if self.phase == "transit":
             target_p, target_u = self._pose_at(current, self._u)
             start = self._transit_from
@@ -600,10 +658,12 @@ class Autopilot:
             # where the boom closes in only slowly (near its limits) the start within the sweep's
             # tolerance will do: the run-in settles it before the jet opens
             close = error_m < (ARRIVED_M if self._settle_s < SETTLE_S else TRACK_TOLERANCE_M)
-            if self._transit_s >= length and close and error_deg < TRACK_TOLERANCE_DEG:
+            if self._transit_s >= length and close and error_deg < TRACK_TOLERANCE_DEG and pump is None:
                 self.phase = "sweep"
                 self._stuck_s = 0.0
                 self._look(current)
+            elif self._settle_s >= CREEP_AFTER_S and self._creep(current):
+                pass  # the start is out of the boom's way: try a little further along the pass
             elif self._stalled():
                 return ControlState(axes, buttons)
         else:
@@ -632,13 +692,23 @@ class Autopilot:
             spray = on_track and spray_here and self._speed >= 0.9 * speed
             if on_track:
                 self._stuck_s = 0.0
-                step = self._speed * self.dt
+                # where the boom's joints are at their top speed the line is followed slower,
+                # rather than let the nozzle fall behind and off it
+                step = self._speed * self.dt / self._ratio
                 forward = current.u_to >= current.u_from
                 self._u = min(current.u_to, self._u + step) if forward else max(current.u_to, self._u - step)
                 if self._u == current.u_to:
                     self._finish_pass()
             else:
                 self._speed = 0.0
+                forward = current.u_to >= current.u_from
+                sprayed = (self._u > current.spray_hi - CREEP_END_M if forward
+                           else self._u < current.spray_lo + CREEP_END_M)
+                if sprayed and self._stuck_s + self.dt >= CREEP_AFTER_S:
+                    # the run-out, or the very end, is out of the boom's way
+                    self._stuck_s = 0.0
+                    self._finish_pass()
+                    return ControlState(axes, buttons)
                 if self._stalled():
                     return ControlState(axes, buttons)
         if spray:
@@ -646,7 +716,77 @@ class Autopilot:
         return ControlState(axes, buttons)
 
     def close(self) -> None:
-        """Nothing to release."""
+        """Release the reach planner's model."""
+        if self._planner is not None:
+            self._planner.close()
+            self._planner = None
+
+    def _reference(self, target_p: np.ndarray, target_u: np.ndarray) -> np.ndarray | None:
+        """The joint positions that put the nozzle at the target from this set-up, as the reach
+        planner solves them starting from the last ones (so they change smoothly along a pass):
+        the posture the tracker leans towards. Tracking the nozzle alone, the boom takes the
+        shortest way at each step and can end with a telescope fully in at a point it reaches
+        only with the telescope out and the boom folded further."""
+        if self._planner is None:
+            return None
+        start = self._posture_reference
+        if start is None:
+            start = np.array(list(self.robot.joint_positions.values()), dtype=float)
+        pose = self._stations[self._station].pose
+        from simulator.operators.reach import Target
+
+        ok, solution = self._planner.solve(pose, Target(target_p, target_u), start.copy())
+        if ok:
+            self._posture_reference = solution
+        return self._posture_reference
+
+    @property
+    def _thin_quantile(self) -> float:
+        """The quantile of a cell's vertices this touch-up round reads as its thin end."""
+        return THIN_QUANTILES[min(self._round - 1, len(THIN_QUANTILES)) - 1]
+
+    @property
+    def flow_m3s(self) -> float:
+        """Concrete out of the nozzle at the pump's setting, m³/s."""
+        return self._pump_m3h / 3600.0
+
+    @property
+    def _round_pump_m3h(self) -> float:
+        """The pump rate this round sprays at: the working rate for the layer, less for the
+        touch-ups (thin patches want thinner passes than the fastest sweep lays at full rate)."""
+        if self._round <= 1:
+            return self.working_pump_m3h
+        return max(self._pump_range[0], round(self.working_pump_m3h * self.params.touch_up_pump_share))
+
+    def _press_pump(self, button: str | None) -> set[str]:
+        """The buttons for this step: ``button`` pressed, or released where it was held in the
+        last step (the session acts on a press, not on a held button); the pump's setting noted."""
+        if self._pump_pressed or button is None:
+            self._pump_pressed = False
+            return set()
+        self._pump_pressed = True
+        step = 1.0 if button == "pump_up" else -1.0
+        self._pump_m3h = min(max(self._pump_m3h + step, self._pump_range[0]), self._pump_range[1])
+        return {button}
+
+    def _pump_button(self, wanted: float) -> str | None:
+        """The pump button that brings the pump nearer ``wanted``, m³/h (None: it is there)."""
+        if abs(wanted - self._pump_m3h) < 0.5:
+            return None
+        return "pump_up" if wanted > self._pump_m3h else "pump_down"
+
+    def _creep(self, current: _Pass) -> bool:
+        """Move the start of ``current`` along it, towards its sprayed stretch, where the boom
+        does not get to the planned one (its reach there is tighter than planned: the booms
+        kept off the rock); False once it would pass the middle of the stretch."""
+        forward = current.u_to >= current.u_from
+        middle = (current.spray_lo + current.spray_hi) / 2
+        step = CREEP_M_S * self.dt
+        u = self._u + step if forward else self._u - step
+        if (u > middle) if forward else (u < middle):
+            return False
+        self._u = u
+        return True
 
     def _stalled(self) -> bool:
         """Count a step without progress; past ``STALL_S`` of them the pass is given up (the boom
@@ -664,7 +804,8 @@ class Autopilot:
         concrete now. The sweep speed follows this, not the concrete it is laying."""
         seen = self.env.thickness if self._round > 1 else self._before_round
         self._seen_u = np.arange(current.spray_lo, current.spray_hi + LOOK_STEP_M, LOOK_STEP_M)
-        self._seen_thickness = np.array([current.chart.thickness(seen, u, current.w, low=self._round > 1)
+        self._seen_thickness = np.array([current.chart.thickness(seen, u, current.w,
+                                                                 low=self._thin_quantile if self._round > 1 else None)
                                          for u in self._seen_u])
 
     def _finish_pass(self) -> None:
@@ -735,6 +876,7 @@ class Autopilot:
     def _track(self, target_p: np.ndarray, target_u: np.ndarray) -> tuple[dict[str, float], float, float]:
         """Axis values driving the nozzle towards the target pose; and the errors (m, deg)."""
         robot = self.robot
+        reference = self._reference(target_p, target_u)
         nozzle = robot.spec.nozzle
         position, direction = robot.nozzle_pose(oscillation=False)
         feedforward = np.zeros(3)
@@ -766,8 +908,10 @@ class Autopilot:
                 continue
             span = joint.upper - joint.lower
             room = min(q[i] - joint.lower, joint.upper - q[i]) / (LIMIT_MARGIN * span)
-            fade[i] = min(1.0, max(0.05, room))
-            if joint.control not in WRIST_AND_SLEW:
+            fade[i] = min(1.0, max(0.0, room))
+            if reference is not None and joint.control not in WRIST_AND_SLEW:
+                posture[i] = POSTURE_GAIN * (reference[i] - q[i])
+            elif joint.control not in WRIST_AND_SLEW:
                 # the boom keeps a compact, low posture: the transport pose, telescopes half out
                 rest = (joint.lower + joint.upper) / 2 if joint.kind == "prismatic" else joint.home
                 posture[i] = POSTURE_GAIN * (rest - q[i])
@@ -778,12 +922,33 @@ class Autopilot:
                 push = KEEP_CLEAR_GAIN * (KEEP_CLEAR_M - clearance) / KEEP_CLEAR_M
                 a = np.vstack([a, away @ link_linear])
                 b = np.append(b, push)
-        scaled = a * fade
         rows = len(b)
-        inverse = scaled.T @ np.linalg.inv(scaled @ scaled.T + DAMPING**2 * np.eye(rows))
-        rates = fade * (inverse @ b + (np.eye(len(joints)) - inverse @ scaled) @ posture)
+        # solved in shares of each joint's top speed: the motion goes to the joints with speed to
+        # spare, not to the one that covers the most ground per radian (which then saturates and
+        # slows them all, and the nozzle lags its line)
+        speeds = np.array([joint.speed for joint in joints])
+
+        def solve(weights: np.ndarray) -> np.ndarray:
+            weights = weights * speeds
+            scaled = a * weights
+            inverse = scaled.T @ np.linalg.inv(scaled @ scaled.T + DAMPING**2 * np.eye(rows))
+            return weights * (inverse @ b + (np.eye(len(joints)) - inverse @ scaled) @ (posture / speeds))
+
+        # a joint is slowed near a limit only while it moves towards it: one at its limit moves
+        # away freely when the task needs it (a telescope fully in extends again). Slowing one
+        # shifts the work onto the others, which may then head for their own limits: again,
+        # until none does (each joint is slowed once at most)
+        lower_half = np.array([q[i] - j.lower < j.upper - q[i] for i, j in enumerate(joints)])
+        weights = np.ones(len(joints))
+        for _ in range(len(joints)):
+            rates = solve(weights)
+            towards = ((rates < 0) == lower_half) & (fade < weights)
+            if not towards.any():
+                break
+            weights = np.where(towards, fade, weights)
         axes = {}
         ratio = max(1.0, max(abs(r) / j.speed for r, j in zip(rates, joints, strict=True)))
+        self._ratio = ratio
         for rate, joint in zip(rates, joints, strict=True):
             axes[joint.control] = rate / joint.speed / ratio
         return axes, float(np.linalg.norm(error_p)), angle

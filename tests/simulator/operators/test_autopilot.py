@@ -47,16 +47,26 @@ def _spray(env: Environment, params: AutopilotParams, time_limit_s: float = 400.
     reached = np.full(env.n_vertices, np.nan)
     good = spraying = 0
     controls = []
+    pumps = []  # the pump's rate at each step that sprayed
     steps = 0
+    held = set()
     while steps * DT < time_limit_s and not autopilot.done:
         state = autopilot.poll()
         controls.append(state)
+        # the pump buttons act on a press, one detent (1 m³/h) each, as in the session
+        pressed = set(state.buttons) - held
+        held = set(state.buttons)
+        for button, step in (("pump_up", 1.0), ("pump_down", -1.0)):
+            if button in pressed:
+                low, high = robot.spec.pump_range_m3h
+                settings = SpraySettings(pump_m3h=min(high, max(low, settings.pump_m3h + step)))
         robot.step(state, DT)
         nozzle, jet = robot.nozzle_pose()
         split = engine.step(nozzle, jet, settings, DT, state.button("spray"), TARGET_M, mask)
         steps += 1
         if split.sprayed_m3 > 0:
             spraying += 1
+            pumps.append(settings.pump_m3h)
             distance, angle = split.mean_distance_m, split.mean_angle_deg
             good += (GOOD_DISTANCE_M[0] <= distance <= GOOD_DISTANCE_M[1]) and angle <= GOOD_ANGLE_DEG
         if steps % 30 == 0:
@@ -78,6 +88,8 @@ def _spray(env: Environment, params: AutopilotParams, time_limit_s: float = 400.
         "bottom_up": float(bottom_up),
         "collisions": robot.collisions,
         "controls": controls,
+        "pumps": pumps,
+        "pump_at_end": settings.pump_m3h,
     }
     robot.close()
     return result
@@ -95,6 +107,9 @@ def test_autopilot_covers_a_wall_to_target_and_sloppy_settings_do_worse(tunnel):
     assert skilled["good_pose"] >= 0.9 and skilled["distance_error_m"] < 0.1 and skilled["angle_deg"] < 10
     assert skilled["bottom_up"] > 0.5  # from the wall foot upwards
     assert skilled["collisions"] == 0
+    # the touch-ups spray with the pump turned down to half, and it is set back before the end
+    assert set(skilled["pumps"]) == {PUMP_M3H, PUMP_M3H / 2}
+    assert skilled["pump_at_end"] == PUMP_M3H
 
     # the same time at the wall, with a beginner's technique
     sloppy = _spray(env, AutopilotParams.sloppy(), time_limit_s=skilled["time_s"])
