@@ -236,11 +236,10 @@ class LogReader:
         """Whether the file ends with an intact end record: the one a clean close writes last,
         found from the file's end (an END tag whose frame runs exactly to the end of the file
         and whose checksum holds)."""
-        size = os.fstat(self._file.fileno()).st_size
-        tail_from = max(len(SIGNATURE), size - _END_SEARCH_BYTES)
-        with open(self.path, "rb") as file:
-            file.seek(tail_from)
-            tail = file.read()
+        # called after a short read, at the end of the file: nothing is read after it
+        size = self._file.seek(0, os.SEEK_END)
+        self._file.seek(max(len(SIGNATURE), size - _END_SEARCH_BYTES))
+        tail = self._file.read()
         at = len(tail)
         while (at := tail.rfind(_END, 0, at)) >= 0:
             if at + _FRAME.size <= len(tail):

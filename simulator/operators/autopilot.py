@@ -342,6 +342,11 @@ class _Pass:
     spray_lo: float
     spray_hi: float
 
+    @property
+    def forward(self) -> bool:
+        """Whether the pass runs towards larger u."""
+        return self.u_to >= self.u_from
+
 
 class Autopilot:
     """Sprays ``region`` of ``env`` to ``target_thickness_m`` with ``robot``; poll it each step.
@@ -407,6 +412,7 @@ class Autopilot:
         self._previous_target: np.ndarray | None = None
         self._toggle_oscillation = False
         self._posture_reference: np.ndarray | None = None
+        self._thin_quantile: float | None = None
         self._ratio = 1.0  # how far the last step's joint rates were over the joints' top speeds
         self._next_station()
 
@@ -580,6 +586,9 @@ class Autopilot:
         params = self.params
         station = self._stations[self._station]
         passes: list[_Pass] = []
+        # touch-ups read a cell's thin end, closer each round (None: the first round, the mean)
+        self._thin_quantile = (THIN_QUANTILES[min(self._round, len(THIN_QUANTILES)) - 1]
+                               if self._round > 0 else None)
         for chart, spans, rooms in zip(station.charts, station.reach, station.run_in, strict=True):
             levels = [(w, *span, *room) for (w, _, _, _), span, room
                       in zip(chart.levels(params.pass_spacing_m), spans, rooms, strict=True) if span is not None]
@@ -590,7 +599,7 @@ class Autopilot:
                 if self._round > 0:
                     # touch-ups go over the thin stretch of a line only, and skip the lines done
                     stretch = chart.thin(self.env.thickness, w, u_lo, u_hi, self._touch_up_below,
-                                         THIN_QUANTILES[min(self._round, len(THIN_QUANTILES)) - 1])
+                                         self._thin_quantile)
                     if stretch is None:
                         continue
                     u_lo, u_hi = stretch
@@ -695,14 +704,12 @@ class Autopilot:
                 # where the boom's joints are at their top speed the line is followed slower,
                 # rather than let the nozzle fall behind and off it
                 step = self._speed * self.dt / self._ratio
-                forward = current.u_to >= current.u_from
-                self._u = min(current.u_to, self._u + step) if forward else max(current.u_to, self._u - step)
+                self._u = min(current.u_to, self._u + step) if current.forward else max(current.u_to, self._u - step)
                 if self._u == current.u_to:
                     self._finish_pass()
             else:
                 self._speed = 0.0
-                forward = current.u_to >= current.u_from
-                sprayed = (self._u > current.spray_hi - CREEP_END_M if forward
+                sprayed = (self._u > current.spray_hi - CREEP_END_M if current.forward
                            else self._u < current.spray_lo + CREEP_END_M)
                 if sprayed and self._stuck_s + self.dt >= CREEP_AFTER_S:
                     # the run-out, or the very end, is out of the boom's way
@@ -741,11 +748,6 @@ class Autopilot:
         return self._posture_reference
 
     @property
-    def _thin_quantile(self) -> float:
-        """The quantile of a cell's vertices this touch-up round reads as its thin end."""
-        return THIN_QUANTILES[min(self._round - 1, len(THIN_QUANTILES)) - 1]
-
-    @property
     def flow_m3s(self) -> float:
         """Concrete out of the nozzle at the pump's setting, m³/s."""
         return self._pump_m3h / 3600.0
@@ -779,11 +781,10 @@ class Autopilot:
         """Move the start of ``current`` along it, towards its sprayed stretch, where the boom
         does not get to the planned one (its reach there is tighter than planned: the booms
         kept off the rock); False once it would pass the middle of the stretch."""
-        forward = current.u_to >= current.u_from
         middle = (current.spray_lo + current.spray_hi) / 2
         step = CREEP_M_S * self.dt
-        u = self._u + step if forward else self._u - step
-        if (u > middle) if forward else (u < middle):
+        u = self._u + step if current.forward else self._u - step
+        if (u > middle) if current.forward else (u < middle):
             return False
         self._u = u
         return True
@@ -804,8 +805,7 @@ class Autopilot:
         concrete now. The sweep speed follows this, not the concrete it is laying."""
         seen = self.env.thickness if self._round > 1 else self._before_round
         self._seen_u = np.arange(current.spray_lo, current.spray_hi + LOOK_STEP_M, LOOK_STEP_M)
-        self._seen_thickness = np.array([current.chart.thickness(seen, u, current.w,
-                                                                 low=self._thin_quantile if self._round > 1 else None)
+        self._seen_thickness = np.array([current.chart.thickness(seen, u, current.w, low=self._thin_quantile)
                                          for u in self._seen_u])
 
     def _finish_pass(self) -> None:
