@@ -283,7 +283,7 @@ class ConcreteEngine:
         slots = min(rays, POOL_TRIANGLES)
         self._pool = np.empty(max(slots * 16, self._max_candidates), dtype=np.int32)
         self._pool_ptr = np.zeros(slots + 1, dtype=np.int64)
-        self._pool_xyz = np.zeros((6, len(self._pool)))
+        self._pool_xyz = np.zeros((7, len(self._pool)))
         self._pool_volume = np.zeros(len(self._pool))
         self._weight = np.zeros(len(self._pool))
         self._face_mark = np.zeros(env.n_faces, dtype=np.int64)

@@ -502,7 +502,7 @@ def _flush_pool(pool, pool_volume, count, vertex_area, delta, touched_mark, touc
 
 
 @njit(cache=True)
-def _gather(first_ray, n_gathered, generation, tri, ray_out, faces, vertices, normals, vv_ptr, vv_idx,
+def _gather(first_ray, n_gathered, generation, tri, ray_out, faces, vertices, normals, vertex_area, vv_ptr, vv_idx,
             visit, stamp, face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates,
             ray_slot, slot_ray_ptr, slot_rays, cand_start, cand_pool, cand_used):
     """Gather, from ray ``first_ray`` on, the deposit candidates of each triangle hit by a ray with
@@ -561,12 +561,13 @@ def _gather(first_ray, n_gathered, generation, tri, ray_out, faces, vertices, no
                         cand_pool[used + 1 + q] = pool[first + q]
                     cand_start[f] = used
                     cand_used[0] = used + 1 + count
-            # the candidates' positions and normals, a row per coordinate, for the rays to stream
+            # the candidates' positions, normals and areas, a row each, for the rays to stream
             for k in range(pool_ptr[n_slots], size):
                 v = pool[k]
                 pool_volume[k] = 0.0
                 pool_xyz[0, k], pool_xyz[1, k], pool_xyz[2, k] = vertices[v, 0], vertices[v, 1], vertices[v, 2]
                 pool_xyz[3, k], pool_xyz[4, k], pool_xyz[5, k] = normals[v, 0], normals[v, 1], normals[v, 2]
+                pool_xyz[6, k] = vertex_area[v]
             n_slots += 1
             pool_ptr[n_slots] = size
         ray_slot[r] = face_slot[f]
@@ -603,7 +604,9 @@ def shade_deposit(origin, ray_dir, weights, volume, tri, t, bu, bv, side, faces,
     Deposition: the candidates of a ray are the corners of its hit triangle and their one-ring
     (gathered once per hit triangle and step); each facing the hit (its normal against the
     interpolated normal at the hit) and within ``radius`` of the hit gets weight
-    ``(1 - (r / R)^2)^2``, and the ray's concrete is shared in proportion. At the meshes'
+    ``(1 - (r / R)^2)^2`` times its area, and the ray's concrete is shared in proportion: the
+    splash is a thickness profile, so a vertex's layer does not depend on how much surface the
+    mesh gives it (shared by weight alone, a small vertex got a thicker layer). At the meshes'
     resolution (the radius about one edge) that is every vertex within the radius: a vertex two
     rings out lies farther than the radius from any point of the triangle, all but on small or
     sliver triangles, where its weight is near zero anyway. A ray with no candidate within the
@@ -620,7 +623,7 @@ def shade_deposit(origin, ray_dir, weights, volume, tri, t, bu, bv, side, faces,
 
     Workspaces: visit (n,) int64 vertex marks (stamp + g + 1 marks the g-th gathering of a
     triangle's candidates, g < N); face_mark (m,) int64 and face_slot (m,) int32 (triangles
-    gathered since the last flush carry ``stamp + flushes``); pool int32, pool_xyz (6,
+    gathered since the last flush carry ``stamp + flushes``); pool int32, pool_xyz (7,
     len(pool)), pool_volume and weight (len(pool),) float64 hold the gathered candidates, pool_ptr
     (S + 1,) int64 where each triangle's start, for up to S triangles at a time (len(pool) at
     least ``max_candidates``, the most a triangle can have: three plus its corners' valences);
@@ -696,13 +699,14 @@ def shade_deposit(origin, ray_dir, weights, volume, tri, t, bu, bv, side, faces,
     r2 = radius * radius
     inv_r2 = 1.0 / r2
     px, py, pz, qx, qy, qz = pool_xyz[0], pool_xyz[1], pool_xyz[2], pool_xyz[3], pool_xyz[4], pool_xyz[5]
+    pa = pool_xyz[6]
     first_ray = 0
     n_gathered = 0
     n_touched = 0
     generation = 0
     while True:
         n_slots, first_ray, n_gathered = _gather(
-            first_ray, n_gathered, generation, tri, ray_out, faces, vertices, normals, vv_ptr, vv_idx,
+            first_ray, n_gathered, generation, tri, ray_out, faces, vertices, normals, vertex_area, vv_ptr, vv_idx,
             visit, stamp, face_mark, face_slot, pool_ptr, pool, pool_xyz, pool_volume, max_candidates,
             ray_slot, slot_ray_ptr, slot_rays, cand_start, cand_pool, cand_used)
         # each triangle's rays, in ray order, shared over its candidates: its own range only
@@ -726,7 +730,7 @@ def shade_deposit(origin, ray_dir, weights, volume, tri, t, bu, bv, side, faces,
                     d2 = ex * ex + ey * ey + ez * ez
                     facing = qx[k] * mx + qy[k] * my + qz[k] * mz
                     x = 1.0 - d2 * inv_r2
-                    weight[k] = x * x if (d2 < r2) & (facing > 0.0) else 0.0
+                    weight[k] = x * x * pa[k] if (d2 < r2) & (facing > 0.0) else 0.0
                 total = 0.0
                 for k in range(begin, end):
                     total += weight[k]

@@ -14,6 +14,8 @@ from simulator.concrete.engine import ConcreteEngine
 from simulator.concrete.kernels import incidence_angle_deg
 from simulator.concrete.model import AdhesionModel, SpraySettings
 from simulator.environment.geometry import vertex_normals
+from simulator.environment.mesh import Environment
+from simulator.environment.panel import flat_panel
 
 from .meshes import panel, tunnel
 
@@ -335,3 +337,29 @@ def test_loose_vertices_are_the_ones_no_triangle_of_their_own_segment_uses():
     used = np.zeros(env.n_vertices, dtype=bool)
     used[env.faces[own]] = True
     assert np.array_equal(loose, np.flatnonzero(~used)) and ptr[-1] == len(loose)
+
+
+def _raster_layer(env: Environment, half: float, target: float = 0.05) -> None:
+    """Passes 0.15 m apart across the wall panel at a steady 0.6 m/s, the nozzle 1.5 m off."""
+    engine = ConcreteEngine(env, rays=512, seed=0)
+    settings = SpraySettings()
+    assessed = np.ones(env.n_vertices, dtype=bool)
+    for i, z in enumerate(np.arange(-half, half + 1e-9, 0.15)):
+        ys = np.arange(-half - 0.3, half + 0.3, 0.01)
+        for y in ys if i % 2 == 0 else ys[::-1]:
+            engine.step(np.array([1.5, y, z]), TOWARDS_WALL, settings, 1 / 60, True, target, assessed)
+
+
+def test_an_even_layer_is_as_thick_on_small_vertices_as_on_large_ones():
+    # a scanned mesh has vertices of uneven area; the splash is a thickness profile, so the
+    # layer under a steady raster must not follow the mesh (a small vertex piling up more)
+    surface = flat_panel(1.8, 1.8, 0.03, "wall")
+    rng = np.random.default_rng(1)
+    surface.vertices[:, 1:] += rng.uniform(-0.3, 0.3, (len(surface.vertices), 2)) * 0.03
+    env = Environment.from_surface(surface, segment_size=0.5)
+    _raster_layer(env, half=0.6)
+    inner = (np.abs(env.rest_vertices[:, 1]) < 0.4) & (np.abs(env.rest_vertices[:, 2]) < 0.4)
+    thickness, area = env.thickness[inner], env.vertex_area[inner]
+    assert area.std() / area.mean() > 0.15  # the mesh is uneven enough to show it
+    assert abs(np.corrcoef(thickness, 1 / area)[0, 1]) < 0.5
+    assert thickness.std() / thickness.mean() < 0.08
