@@ -14,7 +14,7 @@ the nozzle is, the rock in front of it and how thick the concrete already is. Th
 3. **Technique**: the nozzle is held at the optimal distance from the current (sprayed)
    surface and perpendicular to it (the surface normal smoothed over the rock's roughness),
    the sweep speed is set so one layer of passes lays what the area lacked before it (plus a
-   small overfill), each pass starts with a run-in so the jet opens only at that speed, and
+   small overfill, and allowing for the rebound the adhesion model predicts there), each pass starts with a run-in so the jet opens only at that speed, and
    the spray is off where the concrete has reached the target.
 4. **Touch-ups**: later rounds go over the thin stretches of the lines that have thin patches
    only, in short bursts with the pump turned down, until the region's coverage reaches the
@@ -23,11 +23,12 @@ the nozzle is, the rock in front of it and how thick the concrete already is. Th
    there; one the boom cannot follow at all is given up after ``STALL_S``.
 
 Joint speeds come from damped least squares on the nozzle's Jacobian (position and jet
-direction; links near the rock pushed away from it; the redundant joints pulled towards the
-reach planner's solution for the target, solved from the last one, else a low, compact boom
-posture), in shares of each joint's top speed and scaled into the axes' [-1, 1]; a joint is
-slowed near a limit only while it moves towards it, and where the joints are at their top
-speed the pass is followed slower rather than let the nozzle fall off its line.
+direction, the target's motion and turn fed forward; links near the rock pushed away from it;
+the redundant joints pulled towards the reach planner's solution for the target, solved from
+the last one, else a low, compact boom posture), in shares of each joint's top speed and
+scaled into the axes' [-1, 1]; a joint is slowed near a limit only while it moves towards it,
+the pull gives way where the joints would pass their top speed, and where the task alone needs
+more the pass is followed slower rather than let the nozzle fall off its line.
 :class:`AutopilotParams` holds the technique and the deliberate faults (distance error, angle
 error, erratic path, top-down order) that make the demo student who fails.
 :class:`AutopilotOperator` is the autopilot as an :class:`~simulator.operators.Operator`,
@@ -107,7 +108,10 @@ class AutopilotParams:
                         touch-up rounds (the passes lay thinner: at the top speed a full-rate
                         pass lays about three quarters of a 50 mm layer)
     overfill          : aim this share above the target so the thin spots reach it
-    expected_adhesion : share of the concrete assumed to stick, for the sweep speed
+    expected_adhesion : share of the concrete assumed to stick on a bare wall, for the sweep speed
+    anticipates_rebound : the sweep speed allows for the rebound the adhesion model predicts
+                        where the pass is (more on the upper wall, which faces down, less on a
+                        layer already laid), relative to a bare wall; False: the same everywhere
     coverage_goal     : stop once this share of the region's area has the target thickness
     max_rounds        : rounds of passes at most
     min_nozzle_height_m : the nozzle stays this high above the floor (at the wall foot it sprays
@@ -130,9 +134,10 @@ class AutopilotParams:
     min_sweep_m_s: float = 0.15
     max_sweep_m_s: float = 0.9
     max_touch_up_m_s: float = 0.9
-    touch_up_pump_share: float = 0.5
+    touch_up_pump_share: float = 0.3
     overfill: float = 0.2
     expected_adhesion: float = 0.9
+    anticipates_rebound: bool = True
     coverage_goal: float = 0.92
     max_rounds: int = 4
     min_nozzle_height_m: float = 0.45
@@ -151,7 +156,7 @@ class AutopilotParams:
         oscillation left on at any sweep speed, laying it on thick for fear of thin spots, and
         no going back over them."""
         return cls(distance_error_m=0.7, angle_error_deg=20.0, erratic=0.6, top_down=True, oscillate=True,
-                   overfill=0.45, max_rounds=1, seed=seed)
+                   overfill=0.45, max_rounds=1, anticipates_rebound=False, seed=seed)
 
 
 class _Chart:
@@ -358,6 +363,8 @@ class Autopilot:
     pump_m3h : the pump rate the session sprays at (for the sweep speed), m³/h
     params   : technique and sloppiness
     model    : the adhesion model (its optimum distance is the standoff); the default model
+    settings : the spray settings the session sprays with (mix, air, accelerator), for the
+               rebound the sweeps allow for; None: the defaults
     dt       : the session's step, s
 
     ``phase`` says what it is doing ("drive", "transit", "sweep", "done"); ``done`` is True
@@ -366,8 +373,8 @@ class Autopilot:
 
     def __init__(self, robot: Robot, env, region: str | None, target_thickness_m: float,
                  pump_m3h: float = 20.0, params: AutopilotParams | None = None, model=None,
-                 dt: float = 1 / 60) -> None:
-        from simulator.concrete.model import AdhesionModel
+                 dt: float = 1 / 60, settings=None) -> None:
+        from simulator.concrete.model import AdhesionModel, SpraySettings
 
         self.robot = robot
         self.env = env
@@ -383,6 +390,9 @@ class Autopilot:
         model = model or AdhesionModel()
         base = self.params.standoff_m if self.params.standoff_m is not None else model.optimum_distance_m
         self.standoff_m = base + self.params.distance_error_m
+        self._model = model
+        self._settings = settings or SpraySettings()
+        self._bare_wall_adhesion = model.adhesion(self.standoff_m, 1.0, 0.0, 0.0, self._settings)
         self.mask = env.region_mask(region)
         if not self.mask.any():
             raise ValueError(f"region {region!r} selects no surface")
@@ -410,6 +420,7 @@ class Autopilot:
         self._ended = False
         self._transit_from: np.ndarray | None = None
         self._previous_target: np.ndarray | None = None
+        self._previous_direction: np.ndarray | None = None
         self._toggle_oscillation = False
         self._posture_reference: np.ndarray | None = None
         self._thin_quantile: float | None = None
@@ -656,7 +667,7 @@ class Autopilot:
         if self.phase == "transit" and (pump is not None or self._pump_pressed):
             buttons |= self._press_pump(pump)  # the pump set for the round between passes
         if self.phase == "transit":
-            target_p, target_u = self._pose_at(current, self._u)
+            target_p, target_u, _ = self._pose_at(current, self._u)
             start = self._transit_from
             length = float(np.linalg.norm(target_p - start))
             self._transit_s = min(length, self._transit_s + TRANSIT_SPEED_M_S * self.dt)
@@ -686,15 +697,15 @@ class Autopilot:
             fastest = self.params.max_touch_up_m_s if touch_up else self.params.max_sweep_m_s
             thin_here = local < (self._touch_up_below if touch_up else wanted)
             spray_here = inside and thin_here
+            target_p, target_u, normal = self._pose_at(current, self._u)
             speed = fastest
             if thin_here:
-                speed = self.flow_m3s * self.params.expected_adhesion / (
+                speed = self.flow_m3s * self._expected_adhesion(normal[2], local) / (
                     self.params.pass_spacing_m * max(wanted - local, 1e-6))
                 speed = min(fastest, max(self.params.min_sweep_m_s, speed))
             speed *= self._erratic_speed()
             # the nozzle speeds up smoothly at the start of each pass, as the boom can
             self._speed = min(speed, self._speed + SWEEP_ACCEL_M_S2 * self.dt)
-            target_p, target_u = self._pose_at(current, self._u)
             axes, error_m, error_deg = self._track(target_p, target_u)
             on_track = error_m < TRACK_TOLERANCE_M and error_deg < TRACK_TOLERANCE_DEG
             # the jet opens only at the pace set: a slow nozzle lays a lump
@@ -746,6 +757,15 @@ class Autopilot:
         if ok:
             self._posture_reference = solution
         return self._posture_reference
+
+    def _expected_adhesion(self, normal_z: float, layer_m: float) -> float:
+        """Share of the concrete the sweep speed assumes to stick where the rock's normal has
+        z ``normal_z`` and ``layer_m`` is laid already."""
+        expected = self.params.expected_adhesion
+        if not self.params.anticipates_rebound or self._bare_wall_adhesion <= 0.0:
+            return expected
+        here = self._model.adhesion(self.standoff_m, 1.0, normal_z, layer_m, self._settings)
+        return expected * here / self._bare_wall_adhesion
 
     @property
     def flow_m3s(self) -> float:
@@ -830,12 +850,18 @@ class Autopilot:
 
     # --- geometry and control -----------------------------------------------------------
 
-    def _pose_at(self, current: _Pass, u: float) -> tuple[np.ndarray, np.ndarray]:
-        """Nozzle target position (3,) and jet direction (3,) for the pass at ``u``."""
-        return self._aim(current.chart, u, current.w + self._erratic_offset())
+    def _pose_at(self, current: _Pass, u: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nozzle target position (3,), jet direction (3,) and the rock's smoothed normal (3,)
+        for the pass at ``u``."""
+        return self._aim_at(current.chart, u, current.w + self._erratic_offset())
 
     def _aim(self, chart: _Chart, u: float, w: float) -> tuple[np.ndarray, np.ndarray]:
         """Nozzle position (3,) and jet direction (3,) that spray the point (u, w) of ``chart``."""
+        nozzle, jet, _ = self._aim_at(chart, u, w)
+        return nozzle, jet
+
+    def _aim_at(self, chart: _Chart, u: float, w: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_aim`, and the smoothed normal there."""
         params = self.params
         point, normal = chart.surface(self.env, u, w)
         nozzle = point + self.standoff_m * normal
@@ -857,7 +883,7 @@ class Autopilot:
             jet /= np.linalg.norm(jet)
             nozzle = point - self.standoff_m * jet
             nozzle[2] = max(nozzle[2], floor)
-        return nozzle, jet
+        return nozzle, jet, normal
 
     def _erratic_offset(self) -> float:
         if not self.params.erratic:
@@ -879,12 +905,19 @@ class Autopilot:
         reference = self._reference(target_p, target_u)
         nozzle = robot.spec.nozzle
         position, direction = robot.nozzle_pose(oscillation=False)
+        # the target's own motion, fed forward: the feedback alone lets the nozzle lag, and the
+        # jet's turn lag, by an amount that changes along the pass, so the jet's spot on the rock
+        # would speed up and slow down (a lumpy layer)
         feedforward = np.zeros(3)
+        turn = np.zeros(3)
         if self._previous_target is not None:
             feedforward = (target_p - self._previous_target) / self.dt
-            if np.linalg.norm(feedforward) > 2.0:  # a jump to a new target, not a motion
+            turn = _cross(self._previous_direction, target_u) / self.dt
+            if np.linalg.norm(feedforward) > 2.0 or np.linalg.norm(turn) > 2.0:  # a jump, not a motion
                 feedforward = np.zeros(3)
+                turn = np.zeros(3)
         self._previous_target = target_p.copy()
+        self._previous_direction = target_u.copy()
         error_p = target_p - position
         error_u = _cross(direction, target_u)
         angle = math.degrees(math.atan2(np.linalg.norm(error_u), float(direction @ target_u)))
@@ -892,7 +925,7 @@ class Autopilot:
         speed = np.linalg.norm(velocity)
         if speed > 1.5:
             velocity *= 1.5 / speed
-        omega = ORIENTATION_GAIN * error_u
+        omega = turn + ORIENTATION_GAIN * error_u
         if angle > 90.0:  # pointing away: turn at full rate about any perpendicular axis
             omega = ORIENTATION_GAIN * _perpendicular(direction)
         linear, angular = robot.jacobian(nozzle.link, nozzle.origin)
@@ -928,11 +961,12 @@ class Autopilot:
         # slows them all, and the nozzle lags its line)
         speeds = np.array([joint.speed for joint in joints])
 
-        def solve(weights: np.ndarray) -> np.ndarray:
+        def solve(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            # the task's joint rates, and the posture's pull in the task's null space
             weights = weights * speeds
             scaled = a * weights
             inverse = scaled.T @ np.linalg.inv(scaled @ scaled.T + DAMPING**2 * np.eye(rows))
-            return weights * (inverse @ b + (np.eye(len(joints)) - inverse @ scaled) @ (posture / speeds))
+            return weights * (inverse @ b), weights * ((np.eye(len(joints)) - inverse @ scaled) @ (posture / speeds))
 
         # a joint is slowed near a limit only while it moves towards it: one at its limit moves
         # away freely when the task needs it (a telescope fully in extends again). Slowing one
@@ -941,11 +975,13 @@ class Autopilot:
         lower_half = np.array([q[i] - j.lower < j.upper - q[i] for i, j in enumerate(joints)])
         weights = np.ones(len(joints))
         for _ in range(len(joints)):
-            rates = solve(weights)
+            task, pull = solve(weights)
+            rates = task + pull
             towards = ((rates < 0) == lower_half) & (fade < weights)
             if not towards.any():
                 break
             weights = np.where(towards, fade, weights)
+        rates = task + _pull_within(task, pull, speeds) * pull
         axes = {}
         ratio = max(1.0, max(abs(r) / j.speed for r, j in zip(rates, joints, strict=True)))
         self._ratio = ratio
@@ -1044,6 +1080,24 @@ def _perpendicular(direction: np.ndarray) -> np.ndarray:
     return axis / np.linalg.norm(axis)
 
 
+def _pull_within(task: np.ndarray, pull: np.ndarray, speeds: np.ndarray) -> float:
+    """The share, 0..1, of the posture's pull that keeps every joint within its top speed on top
+    of ``task`` (0 where the task alone needs more: the pull gives way before the line is
+    followed slower)."""
+    if np.all(np.abs(task + pull) <= speeds):
+        return 1.0
+    lo, hi = 0.0, 1.0
+    if not np.all(np.abs(task) <= speeds):
+        return 0.0
+    for _ in range(12):
+        mid = (lo + hi) / 2
+        if np.all(np.abs(task + mid * pull) <= speeds):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product of two (3,) vectors (numpy's is slow for single vectors)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
@@ -1068,7 +1122,7 @@ class AutopilotOperator:
         try:
             self.pilot = Autopilot(session.robot, session.env, scenario.assessed_region,
                                    scenario.target_thickness_m, pump_m3h=pump, params=self.params,
-                                   model=session.model, dt=session.dt)
+                                   model=session.model, dt=session.dt, settings=session.settings)
         except ValueError as error:
             raise OperatorError(f"the autopilot cannot spray this scenario: {error}") from None
 

@@ -82,6 +82,7 @@ def _spray(env: Environment, params: AutopilotParams, time_limit_s: float = 400.
         "adhesion": totals.adhered_m3 / totals.sprayed_m3,
         "coverage": stats[metrics.COVERAGE_RATIO.name],
         "mean_mm": stats[metrics.THICKNESS_MEAN_MM.name],
+        "cv": stats[metrics.THICKNESS_CV.name],
         "distance_error_m": abs(totals.mean_distance_m - 1.5),
         "angle_deg": totals.mean_angle_deg,
         "good_pose": good / max(spraying, 1),
@@ -104,11 +105,15 @@ def test_autopilot_covers_a_wall_to_target_and_sloppy_settings_do_worse(tunnel):
     assert skilled["coverage"] >= 0.9
     # the layer lands near the target: a skilled operator does not pile concrete on
     assert TARGET_M * 1e3 <= skilled["mean_mm"] <= 1.45 * TARGET_M * 1e3
+    # and evenly: the jet's spot moves along the rock at the pace set (0.14 before the tracker
+    # fed the target's motion and turn forward, 0.09 since)
+    assert skilled["cv"] < 0.12
     assert skilled["good_pose"] >= 0.9 and skilled["distance_error_m"] < 0.1 and skilled["angle_deg"] < 10
     assert skilled["bottom_up"] > 0.5  # from the wall foot upwards
     assert skilled["collisions"] == 0
-    # the touch-ups spray with the pump turned down to half, and it is set back before the end
-    assert set(skilled["pumps"]) == {PUMP_M3H, PUMP_M3H / 2}
+    # the touch-ups spray with the pump turned down (to 4 m³/h, the pump's least, from 12), and
+    # it is set back before the end
+    assert set(skilled["pumps"]) == {PUMP_M3H, 4.0}
     assert skilled["pump_at_end"] == PUMP_M3H
 
     # the same time at the wall, with a beginner's technique
@@ -120,6 +125,23 @@ def test_autopilot_covers_a_wall_to_target_and_sloppy_settings_do_worse(tunnel):
     assert sloppy["coverage"] < skilled["coverage"] - 0.2
     assert sloppy["good_pose"] < 0.5 and sloppy["distance_error_m"] > 0.4 and sloppy["angle_deg"] > 15
     assert sloppy["bottom_up"] < 0  # from the crown down
+
+
+def test_the_sweep_allows_for_the_rebound_the_model_predicts_where_the_pass_is(tunnel):
+    robot = Robot("potenza", tunnel, base_pose=START)
+    try:
+        skilled = Autopilot(robot, tunnel, REGION, TARGET_M, PUMP_M3H, AutopilotParams(), dt=DT)
+        sloppy = Autopilot(robot, tunnel, REGION, TARGET_M, PUMP_M3H, AutopilotParams.sloppy(), dt=DT)
+        wall, facing_down, on_a_layer = (skilled._expected_adhesion(normal_z, layer)
+                                         for normal_z, layer in ((0.0, 0.0), (-0.5, 0.0), (0.0, 0.03)))
+    finally:
+        robot.close()
+    # a bare wall at the optimum is what the technique's figure says; the upper wall, facing
+    # down, rebounds more (so the sweep is slower there), a layer less (so it is faster)
+    assert wall == pytest.approx(AutopilotParams().expected_adhesion)
+    assert facing_down < wall - 0.01 and on_a_layer > wall
+    # a beginner does not think of it
+    assert sloppy._expected_adhesion(-0.5, 0.0) == sloppy._expected_adhesion(0.0, 0.0)
 
 
 def test_autopilot_controls_replay_to_the_same_concrete(tunnel):
