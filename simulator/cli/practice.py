@@ -1,8 +1,9 @@
 """``python -m simulator practice``: a free spraying session in a window, with a results screen.
 
-``python -m simulator practice [--env NAME|FILE.npz] [--robot NAME] [--device keyboard|gamepad|serial:PORT]``
-opens the station's 3D view (see :mod:`simulator.station.practice` for the keys) on the free
-practice scenario, or on ``--scenario FILE``. Nothing is sent anywhere; the results (statistics,
+``python -m simulator practice [--env NAME|FILE.npz] [--robot NAME] [--device keyboard|gamepad|serial:PORT]
+[--mapping FILE]`` opens the station's 3D view (see :mod:`simulator.station.practice` for the keys)
+on the free practice scenario, or on ``--scenario FILE``, with the device read through ``--mapping``
+(a file ``controls learn`` wrote; default: the shipped mapping). Nothing is sent anywhere; the results (statistics,
 thickness map) are written to ``--out DIR`` when given.
 """
 
@@ -23,6 +24,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="built-in environment name or environment file (default: the scenario's)")
     parser.add_argument("--robot", default=None, help="robot model (default: the scenario's)")
     parser.add_argument("--device", default="keyboard", help="keyboard, gamepad or serial:PORT")
+    parser.add_argument("--mapping", type=Path, default=None, metavar="FILE",
+                        help="the device's mapping file, e.g. one `controls learn` wrote (default: the shipped one)")
     parser.add_argument("--scenario", default="practice",
                         help="scenario file, or the name of a shipped one (default: practice)")
     parser.add_argument("--size", type=window_size, default=(1280, 720), help="window size, WIDTHxHEIGHT")
@@ -42,6 +45,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from simulator.controls.mapping import MappingError, mapping_for_device
     from simulator.render.scene import load_environment
     from simulator.render.stereo import StereoMode
     from simulator.scenario import ScenarioError, load_scenario
@@ -61,6 +65,10 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(str(error)) from None
     if args.duration is not None and not args.duration > 0:
         raise CommandError("--duration must be a positive number of seconds")
+    try:
+        mapping = mapping_for_device(args.mapping, args.device) if args.mapping is not None else None
+    except MappingError as error:
+        raise CommandError(f"--mapping: {error}") from None
     for name, value in (("--eye-separation-mm", args.eye_separation_mm), ("--focal-m", args.focal_m)):
         if value is not None and not value > 0:
             raise CommandError(f"{name} must be positive")
@@ -75,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
             duration_s=args.duration, results_s=args.results_seconds, presses=presses,
             out_dir=args.out, seed=args.seed, overlay=not args.no_overlay,
             eye_separation_m=None if args.eye_separation_mm is None else args.eye_separation_mm / 1000,
-            focal_m=args.focal_m)
+            focal_m=args.focal_m, mapping=mapping)
         app = PracticeApp(make_session, args.device, options)
         status = app.run()
     except (ScenarioError, SessionError, PracticeError) as error:

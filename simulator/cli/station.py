@@ -1,7 +1,8 @@
 """``python -m simulator station``: the station program, connected to the LMS.
 
 ``python -m simulator station --server URL --key-file FILE [--device keyboard|gamepad|
-serial:PORT|autopilot|sloppy] [--headless] [--data-dir DIR] [--speed FACTOR] [--size WxH]`` connects to the LMS at ``URL``
+serial:PORT|autopilot|sloppy] [--mapping FILE] [--headless] [--data-dir DIR] [--speed FACTOR]
+[--size WxH]`` connects to the LMS at ``URL``
 (``http(s)://host:port``; the websocket is ``ws(s)://host:port/ws/station/``), says hello with
 the station key read from the first non-empty line of ``FILE`` (sent in the Authorization
 header only, never printed) and runs the attempts the LMS launches on this station, delivering
@@ -18,8 +19,10 @@ Without ``--headless`` the station opens one window for the life of the program 
 :mod:`simulator.station.window`): the idle screen with the station's name and the link's
 state, each attempt's student and assignment, the session with the HUD driven by the device
 (keyboard by default; the autopilot and the sloppy operator drive in the window too) and the
-results screen. Closing the window stops the program as SIGTERM does. ``--headless`` needs
-the autopilot or the sloppy operator and logs only.
+results screen. Closing the window stops the program as SIGTERM does. ``--mapping`` gives the
+control device a mapping file of its own (one ``controls learn`` wrote for this station's
+remote) instead of the shipped one. ``--headless`` needs the autopilot or the sloppy operator
+and logs only.
 """
 
 from __future__ import annotations
@@ -45,6 +48,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="keyboard", metavar=DEVICES,
                         help="what drives the sessions: a control device in the window, or the "
                              "autopilot / sloppy operator (default keyboard)")
+    parser.add_argument("--mapping", type=Path, default=None, metavar="FILE",
+                        help="the control device's mapping file, e.g. one `controls learn` wrote "
+                             "(default: the shipped one)")
     parser.add_argument("--headless", action="store_true",
                         help="no window: log to stderr; needs --device autopilot or sloppy")
     parser.add_argument("--data-dir", type=Path, default=None, metavar="DIR",
@@ -101,6 +107,14 @@ def run(args: argparse.Namespace) -> int:
     if args.headless and device not in ("autopilot", "sloppy"):
         raise CommandError(f"--headless needs --device autopilot or sloppy (no one can drive "
                            f"{device!r} without a window)")
+    mapping = None
+    if args.mapping is not None:
+        from simulator.controls.mapping import MappingError, mapping_for_device
+
+        try:
+            mapping = mapping_for_device(args.mapping, device)
+        except MappingError as error:
+            raise CommandError(f"--mapping: {error}") from None
     if not (math.isfinite(args.speed) and args.speed >= 0):
         raise CommandError("--speed must be a number >= 0 (0: as fast as possible)")
     data_dir = args.data_dir or Path(os.environ.get("SOE_STATION_DIR") or
@@ -120,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         program = StationProgram(StationConfig(ws_url=ws_url, origin=origin, key=key, data_dir=data_dir,
                                                device=device, headless=args.headless, speed=args.speed,
-                                               window_size=args.size))
+                                               window_size=args.size, mapping=mapping))
     except OutboxError as error:
         raise CommandError(str(error)) from None
     if args.headless:

@@ -307,6 +307,22 @@ def load_mapping(path: str | Path) -> Mapping:
     return parse_mapping(doc, str(path))
 
 
+def mapping_for_device(path: str | Path, device_spec: str) -> Mapping:
+    """The mapping file ``path`` for the device a command line names (``keyboard``, ``gamepad``
+    or ``serial:PORT``): MappingError when it cannot be read, or when it maps another device
+    (a serial remote's learned file given to a gamepad) or the device is an operator."""
+    device = device_spec.split(":", 1)[0]
+    if device not in DEVICES:
+        raise MappingError(f"a mapping file is for a control device (keyboard, gamepad or serial:PORT), "
+                           f"not {device_spec!r}")
+    mapping = load_mapping(path)
+    if mapping.device != device:
+        kind = {"serial": "serial remote", "gamepad": "gamepad", "keyboard": "keyboard"}
+        raise MappingError(f"{str(path)!r} is a {kind[mapping.device]} mapping, and this runs with a "
+                           f"{kind[device]}")
+    return mapping
+
+
 def default_mapping(device: str) -> Mapping:
     """The shipped default mapping of ``device`` ("serial", "gamepad", "keyboard")."""
     if device not in DEVICES:

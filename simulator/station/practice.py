@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from simulator.controls.mapping import Mapping
 from simulator.controls.state import MACHINE_AXES, ControlState
 from simulator.i18n import gettext as _
 from simulator.render.cameras import CameraRig, ViewInput
@@ -89,7 +90,8 @@ class PracticeOptions:
     results_s : close the results screen by itself after this many seconds (None: wait for a
     key); presses : scripted key holds (demos, tests); out_dir : where the results go
     (results.json, thickness_map.png and results_screen.png, the window as the results screen
-    showed it; None: a temporary folder); seed : session seed.
+    showed it; None: a temporary folder); seed : session seed; mapping : the device's mapping
+    (of the device's kind; None: the shipped one).
     """
 
     size: tuple[int, int] = (1280, 720)
@@ -103,6 +105,7 @@ class PracticeOptions:
     overlay: bool = True
     eye_separation_m: float | None = None
     focal_m: float | None = None
+    mapping: Mapping | None = None
     frames: int = field(default=0, init=False)  # frames drawn so far
 
 
@@ -252,18 +255,18 @@ class PracticeApp:
         if spec == "keyboard":
             from simulator.controls.keyboard import Keyboard
 
-            return Keyboard()
+            return Keyboard(mapping=self.options.mapping)
         if spec == "gamepad":
             from simulator.controls.gamepad import Gamepad, GamepadError
 
             try:
-                return Gamepad(pump_events=False)
+                return Gamepad(mapping=self.options.mapping, pump_events=False)
             except GamepadError as error:
                 raise PracticeError(str(error)) from None
         if spec.startswith("serial:") and len(spec) > len("serial:"):
             from simulator.controls.serial import SerialRemote
 
-            return SerialRemote(spec.split(":", 1)[1])
+            return SerialRemote(spec.split(":", 1)[1], self.options.mapping)
         raise PracticeError(f"unknown device {spec!r}; use keyboard, gamepad or serial:PORT")
 
     def start_session(self, session) -> None:

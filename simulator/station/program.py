@@ -49,6 +49,7 @@ import numpy as np
 
 from simulator import __version__, metrics
 from simulator.build import build_id
+from simulator.controls.mapping import Mapping
 from simulator.station import protocol, uploader
 from simulator.station.link import Inbound, Link, LinkState
 from simulator.station.outbox import Outbox, OutboxError
@@ -77,7 +78,8 @@ class StationConfig:
     """How the program runs: the server's websocket URL and HTTP origin, the key, the data
     folder (``outbox/``, ``sessions/``), the device (an operator name when headless; in the
     window also keyboard, gamepad or serial:PORT), the speed (simulated seconds per wall-clock
-    second; 0: as fast as possible) and the window's size (px)."""
+    second; 0: as fast as possible), the window's size (px) and the control device's mapping
+    (None: the shipped one)."""
 
     ws_url: str
     origin: str
@@ -87,6 +89,7 @@ class StationConfig:
     headless: bool = True
     speed: float = 1.0
     window_size: tuple[int, int] = (1280, 720)
+    mapping: Mapping | None = None
 
 
 class LaunchFailed(RuntimeError):
@@ -128,7 +131,7 @@ class StationProgram:
 
             self.window = StationWindow("none" if config.device in HEADLESS_DEVICES else config.device,
                                         size=config.window_size, speed=config.speed,
-                                        on_quit=self.request_stop)
+                                        on_quit=self.request_stop, mapping=config.mapping)
         self._stop = threading.Event()
         self._running: dict[str, Any] | None = None  # the launch payload of the attempt running
         self._ended: set[int] = set()  # attempts this run finished

@@ -29,6 +29,7 @@ from typing import Any
 
 from PIL import Image, ImageDraw
 
+from simulator.controls.mapping import Mapping
 from simulator.controls.state import ControlState
 from simulator.render.hud import DIM, STATE_COLOURS, TEXT, font
 from simulator.station.link import (
@@ -131,11 +132,12 @@ def card_image(title: str, lines: list[Line], size: tuple[int, int]) -> Image.Im
 
 class StationWindow(PracticeApp):
     """The station's window (module docstring). ``device_spec``: keyboard, gamepad,
-    serial:PORT, or "none" when an operator drives; ``on_quit()``: the program is to stop."""
+    serial:PORT, or "none" when an operator drives; ``on_quit()``: the program is to stop;
+    ``mapping``: the device's mapping (None: the shipped one)."""
 
     def __init__(self, device_spec: str, *, size: tuple[int, int], speed: float,
-                 on_quit: Callable[[], None]) -> None:
-        super().__init__(None, device_spec, PracticeOptions(size=size, results_s=RESULTS_S))
+                 on_quit: Callable[[], None], mapping: Mapping | None = None) -> None:
+        super().__init__(None, device_spec, PracticeOptions(size=size, results_s=RESULTS_S, mapping=mapping))
         self.speed = speed
         self.on_quit = on_quit
         self.closed = False

@@ -12,6 +12,7 @@ from simulator.controls.mapping import (
     Source,
     default_mapping,
     load_mapping,
+    mapping_for_device,
     parse_mapping,
     save_mapping,
 )
@@ -130,3 +131,18 @@ def test_serial_channel_thresholds_and_bit_pairs():
     channels[9] = 50000
     state = mapping.apply(RawInput(channels=channels, bits=1 << 5))
     assert state.button("spray") and state.axis("boom_telescope") == -1.0
+
+
+def test_a_mapping_file_is_taken_only_for_the_device_it_maps(tmp_path):
+    learned = default_mapping("serial")
+    learned.name = "bay 1 remote"
+    path = tmp_path / "remote.toml"
+    save_mapping(learned, path)
+    assert mapping_for_device(path, "serial:/dev/ttyUSB0").name == "bay 1 remote"
+    # a serial remote's file given to a gamepad, or to an operator, is refused by name
+    with pytest.raises(MappingError, match="is a serial remote mapping, and this runs with a gamepad"):
+        mapping_for_device(path, "gamepad")
+    with pytest.raises(MappingError, match="for a control device"):
+        mapping_for_device(path, "autopilot")
+    with pytest.raises(MappingError, match="not found"):
+        mapping_for_device(tmp_path / "missing.toml", "keyboard")

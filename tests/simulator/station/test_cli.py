@@ -116,3 +116,17 @@ def test_a_station_killed_after_the_outbox_write_delivers_on_the_next_start(key_
     assert kept or delivered  # in the outbox for the next start, unless it went out already
     assert KEY not in stderr and "Traceback" not in stderr
     assert "link: online as Bay 1 (Tunnel Co)" in stderr
+
+
+def test_a_mapping_for_another_device_is_refused_before_connecting(key_file, tmp_path):
+    # a learned serial remote's file, given with the keyboard: no window opens, nothing connects
+    learned = tmp_path / "remote.toml"
+    learned.write_text((ROOT / "simulator" / "controls" / "serial-default.toml").read_text())
+    result = station("--server", "http://lms:8000", "--key-file", str(key_file), "--device", "keyboard",
+                     "--mapping", str(learned), "--data-dir", str(tmp_path / "data"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "--mapping" in result.stderr and "is a serial remote mapping" in result.stderr
+    assert not (tmp_path / "data").exists()
+    result = station("--server", "http://lms:8000", "--key-file", str(key_file), "--headless",
+                     "--device", "autopilot", "--mapping", str(learned))
+    assert result.returncode == 2 and "for a control device" in result.stderr

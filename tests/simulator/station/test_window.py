@@ -146,3 +146,21 @@ def test_the_station_window_idles_runs_an_attempt_shows_its_results_and_idles_ag
     results = np.asarray(Image.open(data / "sessions" / "12" / "results_screen.png")).astype(float)
     assert results[60:180, 80:240].std() > 5  # the results text over the middle of the view
     assert (shots / "launch-1.png").is_file() and (shots / "results-1.png").is_file()
+
+
+def test_the_device_is_opened_with_the_mapping_it_was_given(tmp_path):
+    # a station whose keyboard sprays on F (its learned or edited file), not the shipped Space
+    from simulator.controls.mapping import load_mapping
+    from simulator.station.practice import PracticeApp, PracticeOptions
+
+    path = tmp_path / "keys.toml"
+    shipped = (Path(__file__).resolve().parents[3] / "simulator" / "controls" / "keyboard-default.toml").read_text()
+    path.write_text(shipped.replace('spray = "key:space"', 'spray = "key:f"'))
+    keyboard = PracticeApp(None, "keyboard", PracticeOptions(mapping=load_mapping(path)))._open_device()
+    keyboard.key_down("space")
+    assert not keyboard.poll().button("spray")
+    keyboard.key_down("f")
+    assert keyboard.poll().button("spray")
+    shipped_keyboard = PracticeApp(None, "keyboard", PracticeOptions())._open_device()
+    shipped_keyboard.key_down("space")
+    assert shipped_keyboard.poll().button("spray")
