@@ -344,7 +344,8 @@ class Hud:
             out.append(warnings)
 
         gauge = self._gauge(state, size, pad, s, room)
-        out.append(_fitted(gauge, (width - gauge.width) // 2, height - gauge.height - margin, width, height))
+        gauge = _fitted(gauge, (width - gauge.width) // 2, height - gauge.height - margin, width, height)
+        out.append(gauge)
 
         if state.legend is not None and state.results is None:
             legend = self._legend(state.legend, size, pad, s)
@@ -352,7 +353,7 @@ class Hud:
                                width, height))
 
         if state.results is not None:
-            out.append(self._results(state, size, pad, s, width, height, margin))
+            out.append(self._results(state, size, pad, s, width, max(gauge.y - margin // 2, height // 2), margin))
         elif state.paused:
             column = _Column(size + max(1, int(4 * s)), pad)
             column.text(_("PAUSED"), TEXT)
@@ -518,8 +519,10 @@ class Hud:
         return column.panel("legend", 0, 0)
 
     @staticmethod
-    def _results(state: HudState, size: int, pad: int, s: float, width: int, height: int,
+    def _results(state: HudState, size: int, pad: int, s: float, width: int, bottom: int,
                  margin: int) -> PanelLayout:
+        """The results panel, centred above ``bottom`` (the gauge's top: the thickness map
+        scales to the room left there rather than run over the gauge)."""
         title, lines = state.results
         size += max(1, int(2 * s))
         room = min(width - 2 * margin, max(int(560 * s), 0))
@@ -533,7 +536,7 @@ class Hud:
         picture = picture_rect = None
         if state.results_image is not None:
             picture_size = _picture_size(state.results_image, os.stat(state.results_image).st_mtime_ns)
-            space = max(40, height - 2 * margin - column.y - 2 * pad)
+            space = max(40, bottom - 2 * margin - column.y - 2 * pad)
             scale = min((panel_width - 2 * pad) / picture_size[0], space / picture_size[1])
             w, h = max(1, int(picture_size[0] * scale)), max(1, int(picture_size[1] * scale))
             left = (panel_width - w) // 2
@@ -542,7 +545,7 @@ class Hud:
             column.space(h + pad)
         panel = column.panel("results", 0, 0, min_width=panel_width, picture=picture,
                              picture_rect=picture_rect)
-        return _fitted(panel, (width - panel.width) // 2, (height - panel.height) // 2, width, height)
+        return _fitted(panel, (width - panel.width) // 2, (bottom - panel.height) // 2, width, bottom)
 
 
 @lru_cache(maxsize=8)

@@ -108,3 +108,19 @@ def test_the_loss_banner_says_why_in_full_at_every_size():
     for width, height in SIZES:
         warnings = next(p for p in Hud().layout(state, width, height) if p.name == "warnings")
         assert " ".join(line.text for line in warnings.lines) == LOSS
+
+
+@pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
+def test_the_results_screen_s_thickness_map_stays_clear_of_the_gauge(size, tmp_path):
+    # a tall map (a high wall) scales down into the room above the gauge instead of over it
+    from PIL import Image
+
+    picture = tmp_path / "thickness_map.png"
+    Image.new("RGB", (400, 1000), (40, 160, 60)).save(picture)
+    width, height = size
+    layout = {p.name: p for p in Hud().layout(HudState(results=RESULTS.results, results_image=str(picture)),
+                                              width, height)}
+    results, gauge = layout["results"], layout["gauge"]
+    assert results.picture_rect is not None
+    assert results.y + results.height <= gauge.y
+    assert results.y >= 0 and results.picture_rect[3] - results.picture_rect[1] > height // 3
