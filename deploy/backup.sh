@@ -11,16 +11,8 @@
 # file a record of the dump names is already on disk when the files are archived.
 set -euo pipefail
 
-env_file=${SOE_ENV_FILE:-/etc/soe/soe.env}
-if [ -f "$env_file" ]; then
-    set -a
-    # shellcheck disable=SC1090
-    . "$env_file"
-    set +a
-fi
-: "${DATABASE_URL:?DATABASE_URL is not set (in $env_file or the environment)}"
-data_dir=${SOE_DATA_DIR:-/var/lib/soe}
-key_dir=${SOE_BADGES_KEY_DIR:-$data_dir/badge-keys}
+# shellcheck source=deploy/settings.sh
+. "$(dirname "$0")/settings.sh"
 dest_root=${1:-/var/backups/soe}
 keep=${KEEP:-14}
 case "$keep" in '' | *[!0-9]* | 0) echo "KEEP must be a whole number of at least 1, not '$keep'" >&2; exit 2 ;; esac

@@ -11,14 +11,8 @@
 set -euo pipefail
 
 backup=${1:?usage: deploy/restore-drill.sh BACKUP_DIR}
-env_file=${SOE_ENV_FILE:-/etc/soe/soe.env}
-if [ -f "$env_file" ]; then
-    set -a
-    # shellcheck disable=SC1090
-    . "$env_file"
-    set +a
-fi
-: "${DATABASE_URL:?DATABASE_URL is not set (in $env_file or the environment)}"
+# shellcheck source=deploy/settings.sh
+. "$(dirname "$0")/settings.sh"
 here=$(cd "$(dirname "$0")/.." && pwd)
 python=${PYTHON:-$here/.venv/bin/python}
 drill_db=${DRILL_DATABASE:-soe_restore_drill}

@@ -11,16 +11,8 @@
 set -euo pipefail
 
 backup=${1:?usage: deploy/restore.sh BACKUP_DIR}
-env_file=${SOE_ENV_FILE:-/etc/soe/soe.env}
-if [ -f "$env_file" ]; then
-    set -a
-    # shellcheck disable=SC1090
-    . "$env_file"
-    set +a
-fi
-: "${DATABASE_URL:?DATABASE_URL is not set (in $env_file or the environment)}"
-data_dir=${SOE_DATA_DIR:-/var/lib/soe}
-key_dir=${SOE_BADGES_KEY_DIR:-$data_dir/badge-keys}
+# shellcheck source=deploy/settings.sh
+. "$(dirname "$0")/settings.sh"
 
 for file in database.dump media.tar.gz SHA256SUMS; do
     [ -f "$backup/$file" ] || { echo "$backup has no $file: not a backup of deploy/backup.sh" >&2; exit 2; }
