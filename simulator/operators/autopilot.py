@@ -14,8 +14,9 @@ the nozzle is, the rock in front of it and how thick the concrete already is. Th
 3. **Technique**: the nozzle is held at the optimal distance from the current (sprayed)
    surface and perpendicular to it (the surface normal smoothed over the rock's roughness),
    the sweep speed is set so one layer of passes lays what the area lacked before it (plus a
-   small overfill, and allowing for the rebound the adhesion model predicts there), each pass starts with a run-in so the jet opens only at that speed, and
-   the spray is off where the concrete has reached the target.
+   small overfill, and allowing for the rebound the adhesion model predicts there), each pass
+   starts with a run-in so the jet opens only at that speed, and the spray is off where the
+   concrete has reached the target.
 4. **Touch-ups**: later rounds go over the thin stretches of the lines that have thin patches
    only, in short bursts with the pump turned down, until the region's coverage reaches the
    goal; then it sets the pump back and presses ``end``. Where the boom does not get to a
@@ -42,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from simulator.concrete.model import ray_adhesion
 from simulator.controls.state import ControlState
 from simulator.operators import OperatorError
 from simulator.robot.robot import Robot
@@ -390,9 +392,9 @@ class Autopilot:
         model = model or AdhesionModel()
         base = self.params.standoff_m if self.params.standoff_m is not None else model.optimum_distance_m
         self.standoff_m = base + self.params.distance_error_m
-        self._model = model
-        self._settings = settings or SpraySettings()
-        self._bare_wall_adhesion = model.adhesion(self.standoff_m, 1.0, 0.0, 0.0, self._settings)
+        # the adhesion formula's numbers for these settings, once: the sweep reads it every step
+        self._ray_params = model.ray_params(settings or SpraySettings())
+        self._bare_wall_adhesion = ray_adhesion(self._ray_params, self.standoff_m, 1.0, 0.0, 0.0, 0.0)
         self.mask = env.region_mask(region)
         if not self.mask.any():
             raise ValueError(f"region {region!r} selects no surface")
@@ -764,7 +766,7 @@ class Autopilot:
         expected = self.params.expected_adhesion
         if not self.params.anticipates_rebound or self._bare_wall_adhesion <= 0.0:
             return expected
-        here = self._model.adhesion(self.standoff_m, 1.0, normal_z, layer_m, self._settings)
+        here = ray_adhesion(self._ray_params, self.standoff_m, 1.0, normal_z, layer_m, 0.0)
         return expected * here / self._bare_wall_adhesion
 
     @property
